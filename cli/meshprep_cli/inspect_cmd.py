@@ -1,0 +1,97 @@
+"""``meshprep inspect``: the convexity report of a mesh file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import click
+
+from meshprep import io
+from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
+from meshprep.errors import MeshprepError
+from meshprep_cli.app import main, reports_errors
+
+BAR_WIDTH = 40
+
+
+@main.command("inspect")
+@click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--theta", "thetas", type=float, multiple=True,
+              help="Threshold Θ to count failing triangles for (repeatable). "
+                   "Default: the paper's 0, 1/2, 3/4, 7/8, 15/16, 31/32.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+@click.option("--plot", type=click.Path(dir_okay=False, path_type=Path),
+              help="Also write a PNG histogram with the thresholds drawn.")
+@click.option("--bins", type=click.IntRange(1, 1000), default=20, show_default=True,
+              help="Histogram bins over [-1, 1].")
+@click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
+@reports_errors
+def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: Path | None,
+                    bins: int, force: bool) -> None:
+    """Report the convexity cos φ of every triangle of PATH.
+
+    cos φ is the smallest pairwise dot product of a triangle's unit vertex normals; a
+    triangle meets the level Θ when cos φ ≥ Θ. The report gives counts, normals source,
+    cos φ statistics, failing triangles and edge halvings per Θ, and a histogram, for
+    the whole file and for each mesh in it.
+
+    \b
+    Example:
+      meshprep inspect examples/torus.ply --theta 0.875 --theta 0.96875
+      meshprep inspect scene.glb --json --plot convexity.png
+    """
+    thetas = tuple(check_theta(t) for t in thetas) or PAPER_THETAS
+    if plot is not None:
+        from meshprep.plot import check_png_path
+
+        check_png_path(plot)
+        if plot.exists() and not force:
+            raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
+    scene = io.load(path)
+    report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
+    if plot is not None:
+        from meshprep.plot import histogram_png
+
+        io.write_atomic(plot, histogram_png(report, thetas, title=path.name))
+    if as_json:
+        click.echo(json.dumps(report, indent=2))
+    else:
+        click.echo(format_report(report))
+
+
+def format_report(report: dict) -> str:
+    """The terminal text for a :func:`~meshprep.analysis.scene_report` dict."""
+    lines = [f"{report['file']}: {len(report['meshes'])} mesh(es)"]
+    lines += _format_one(report, indent="  ")
+    if len(report["meshes"]) > 1:
+        for mesh in report["meshes"]:
+            lines.append(f"  mesh {mesh['name']!r}:")
+            lines += _format_one(mesh, indent="    ")
+    return "\n".join(lines)
+
+
+def _format_one(report: dict, indent: str) -> list[str]:
+    cos = report["cos_phi"]
+    lines = [
+        f"{indent}faces {report['faces']:,}, vertices {report['vertices']:,}",
+        f"{indent}normals: {report['normals_source']}"
+        f" ({report['normals_renormalized']} renormalized, {report['normals_repaired']} repaired;"
+        f" {report['polygons_triangulated']} polygons triangulated)",
+        f"{indent}cos φ: min {cos['min']:.6f}  mean {cos['mean']:.6f}  p01 {cos['p01']:.6f}"
+        f"  p05 {cos['p05']:.6f}  p50 {cos['p50']:.6f}",
+        f"{indent}{'Θ':>10} {'failing':>10} {'fraction':>9} {'halvings':>9}",
+    ]
+    for key, fail in report["failing"].items():
+        halvings = "never" if fail["halvings"] < 0 else str(fail["halvings"])
+        lines.append(f"{indent}{key:>10} {fail['count']:>10,} {100 * fail['fraction']:>8.2f}%"
+                     f" {halvings:>9}")
+    hist = report["histogram"]
+    peak = max(hist["counts"]) or 1
+    lines.append(f"{indent}histogram of cos φ:")
+    for low, high, count in zip(hist["edges"], hist["edges"][1:], hist["counts"]):
+        if count or low >= 0:
+            bar = "#" * math.ceil(BAR_WIDTH * count / peak)
+            lines.append(f"{indent}  [{low:+.2f}, {high:+.2f}) {count:>9,} {bar}")
+    return lines

@@ -1,0 +1,133 @@
+"""The in-memory mesh every stage works on: plain numpy arrays, one vertex per corner kind.
+
+A :class:`Mesh` keeps vertices *split* exactly as authored: two vertices at the same
+position with different normals (a hard edge) or UVs (a seam) stay two vertices. Stages
+never merge them; where they need geometric adjacency they match vertices by position
+(:func:`position_ids`).
+
+Per-vertex attributes other than positions and normals live in ``Mesh.attributes``, a
+dict of ``(V, k)`` float64 arrays keyed by name:
+
+- ``"uv"``, ``"uv1"`` …  texture coordinates, ``(V, 2)``
+- ``"color"``            vertex colours, ``(V, 3)`` or ``(V, 4)``, in [0, 1]
+- ``"tangent"``          ``(V, 4)``: xyz unit tangent, w = handedness ±1
+- anything else          generic float data (interpolated linearly by the refiner)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+#: Attribute keys that hold unit tangents with a handedness sign in column 3.
+TANGENT_KEYS = ("tangent",)
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh with authored per-vertex data.
+
+    Attributes
+    ----------
+    positions : (V, 3) float64
+    faces : (F, 3) int64, counter-clockwise vertex indices
+    normals : (V, 3) float64, unit length
+    attributes : dict of str -> (V, k) float64, see the module docstring
+    face_groups : (F,) int64, material / group index of each face
+    group_names : names of the groups, indexed by ``face_groups``
+    name : the mesh's name in its file (glTF mesh name, OBJ object), may be empty
+    info : facts from loading, e.g. ``normals_source`` (``"file"`` | ``"computed"``),
+        ``normals_renormalized``, ``normals_repaired``, ``polygons_triangulated``
+    """
+
+    positions: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    attributes: dict[str, np.ndarray] = field(default_factory=dict)
+    face_groups: np.ndarray | None = None
+    group_names: list[str] = field(default_factory=list)
+    name: str = ""
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.positions = np.asarray(self.positions, dtype=np.float64).reshape(-1, 3)
+        self.faces = np.asarray(self.faces, dtype=np.int64).reshape(-1, 3)
+        self.normals = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3)
+        self.attributes = {
+            k: np.asarray(v, dtype=np.float64).reshape(len(self.positions), -1)
+            for k, v in self.attributes.items()
+        }
+        if self.face_groups is None:
+            self.face_groups = np.zeros(len(self.faces), dtype=np.int64)
+        self.face_groups = np.asarray(self.face_groups, dtype=np.int64).reshape(-1)
+
+    @property
+    def vertex_count(self) -> int:
+        return len(self.positions)
+
+    @property
+    def face_count(self) -> int:
+        return len(self.faces)
+
+    def copy(self) -> Mesh:
+        """A deep copy (arrays copied)."""
+        return replace(
+            self,
+            positions=self.positions.copy(),
+            faces=self.faces.copy(),
+            normals=self.normals.copy(),
+            attributes={k: v.copy() for k, v in self.attributes.items()},
+            face_groups=self.face_groups.copy(),
+            group_names=list(self.group_names),
+            info=dict(self.info),
+        )
+
+
+@dataclass
+class Scene:
+    """Everything loaded from one file: its meshes, and what is needed to write it back.
+
+    Attributes
+    ----------
+    meshes : the triangle meshes (one per glTF primitive; one for other formats)
+    source : the path it was loaded from
+    format : ``"obj"``, ``"ply"``, ``"stl"``, ``"off"``, ``"gltf"`` or ``"glb"``
+    document : format-specific data kept for a faithful save (the glTF document and
+        which primitive each mesh came from); ``None`` where the format has none
+    """
+
+    meshes: list[Mesh]
+    source: str = ""
+    format: str = ""
+    document: Any = None
+
+    def with_meshes(self, meshes: list[Mesh]) -> Scene:
+        """The same scene with its meshes replaced one for one (same order, same count)."""
+        if len(meshes) != len(self.meshes):
+            raise ValueError("with_meshes needs one mesh for each mesh of the scene")
+        return replace(self, meshes=list(meshes))
+
+
+def position_ids(positions: np.ndarray) -> np.ndarray:
+    """Give vertices at bit-identical positions one shared id.
+
+    Parameters
+    ----------
+    positions : (V, 3) float
+
+    Returns
+    -------
+    ids : (V,) int64, ids in order of first occurrence, so identical inputs give
+        identical ids.
+    """
+    positions = np.ascontiguousarray(positions, dtype=np.float64)
+    # +0.0 folds -0.0 onto 0.0 so that the byte view matches equal coordinates.
+    keys = (positions + 0.0).view(np.dtype((np.void, 24))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    # Renumber so ids follow first occurrence rather than byte order.
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return rank[inverse.ravel()].astype(np.int64)
