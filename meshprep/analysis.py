@@ -33,22 +33,43 @@ def check_theta(theta: float) -> float:
     return value
 
 
+#: Faces per block in :func:`face_cos_phi`: the gathered normals of a block stay in cache.
+CHUNK_FACES = 1 << 15
+
+
 def face_cos_phi(normals: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Convexity of every triangle.
 
     Parameters
     ----------
-    normals : (V, 3) float, unit vertex normals
+    normals : (V, 3) float64, unit vertex normals
     faces : (F, 3) int, vertex indices
 
     Returns
     -------
     cos_phi : (F,) float64, the smallest pairwise dot product of the face's normals
-    worst_edge : (F,) int8, which edge attains it (0 = corners 0-1, 1 = 1-2, 2 = 2-0)
+    worst_edge : (F,) int8, which edge attains it (0 = corners 0-1, 1 = 1-2, 2 = 2-0; the
+        lowest such edge on ties)
     """
-    dots = face_edge_dots(normals, faces)
-    worst = np.argmin(dots, axis=1).astype(np.int8)
-    return np.take_along_axis(dots, worst[:, None].astype(np.intp), axis=1)[:, 0], worst
+    normals = np.asarray(normals, dtype=np.float64)
+    count = len(faces)
+    cos_phi = np.empty(count)
+    worst = np.empty(count, dtype=np.int8)
+    gathered = np.empty((min(count, CHUNK_FACES), 3, 3))
+    # Block by block, gathering into one reused buffer: this runs at the speed of the
+    # gather itself (see benchmarks/bench_analyze.py).
+    for start in range(0, count, CHUNK_FACES):
+        block = faces[start:start + CHUNK_FACES]
+        corners = gathered[: len(block)]
+        np.take(normals, block, axis=0, out=corners)
+        a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+        d0 = np.einsum("ij,ij->i", a, b)
+        d1 = np.einsum("ij,ij->i", b, c)
+        d2 = np.einsum("ij,ij->i", c, a)
+        low = np.minimum(np.minimum(d0, d1), d2)
+        cos_phi[start:start + len(block)] = low
+        worst[start:start + len(block)] = np.where(d0 == low, 0, np.where(d1 == low, 1, 2))
+    return cos_phi, worst
 
 
 def face_edge_dots(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
