@@ -28,6 +28,7 @@ from __future__ import annotations
 import base64
 import copy
 import io
+import json
 import os
 import re
 import tempfile
@@ -40,6 +41,7 @@ import trimesh
 from trimesh.exchange import ply as trimesh_ply
 from trimesh.exchange import stl as trimesh_stl
 
+from meshprep import export
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene, position_ids
 
@@ -108,8 +110,37 @@ def save(scene: Scene, path: str | os.PathLike, force: bool = False) -> None:
         raise MeshprepError(f"{path}: already exists (use --force to overwrite)")
     if not path.parent.is_dir():
         raise MeshprepError(f"{path}: folder {path.parent} does not exist")
+    sidecar = sidecar_path(path) if fmt in _SIDECAR_FORMATS and _file_tags(scene) else None
+    if sidecar is not None and sidecar.exists() and not force:
+        raise MeshprepError(f"{sidecar}: already exists (use --force to overwrite)")
     payload = _WRITERS[fmt](scene, path)
     write_atomic(path, payload)
+    if sidecar is not None:
+        write_atomic(sidecar, (json.dumps(_file_tags(scene), indent=2) + "\n").encode())
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """Where OBJ, OFF and STL outputs keep their tags as JSON: ``OUT.meshprep.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".meshprep.json")
+
+
+def _file_tags(scene: Scene) -> dict | None:
+    """The tag of a single-mesh file format: the first mesh's (all carry the file's)."""
+    return scene.meshes[0].tags if scene.meshes else None
+
+
+def _read_tags(path: Path, comment_lines: Sequence[str]) -> dict | None:
+    """Tags from a file's comment lines, else from its sidecar, else None."""
+    try:
+        tags = export.parse_tag_lines(comment_lines)
+        if tags is None and path.suffix.lower()[1:] in _SIDECAR_FORMATS:
+            sidecar = sidecar_path(path)
+            if sidecar.is_file():
+                tags = json.loads(sidecar.read_text())
+    except (MeshprepError, json.JSONDecodeError) as error:
+        raise MeshprepError(f"{path}: unreadable meshprep tags ({error})") from error
+    return tags
 
 
 def format_of(path: str | os.PathLike) -> str:
@@ -320,6 +351,7 @@ def _read_obj(path: Path, data: bytes) -> Scene:
         name=path.stem,
         info={"polygons_triangulated": triangulated},
     )
+    mesh.tags = _read_tags(path, re.findall(r"^#\s?(meshprep .*)$", text, flags=re.M))
     mtllib = re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, flags=re.M)
     return Scene([mesh], source=str(path), format="obj", document={"mtllib": mtllib})
 
@@ -363,6 +395,9 @@ def _obj_corner_triples(
 def _write_obj(scene: Scene, path: Path) -> bytes:
     out = io.StringIO()
     out.write("# written by meshprep\n")
+    tags = _file_tags(scene)
+    if tags:
+        out.writelines(f"# {line}\n" for line in export.tag_lines(tags))
     for line in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
         out.write(f"mtllib {line}\n")
     offset = np.zeros(3, dtype=np.int64)
@@ -457,12 +492,14 @@ def _read_ply(path: Path, data: bytes) -> Scene:
     if key is None:
         raise MeshprepError(f"{path}: PLY faces have no vertex_indices property")
     faces, triangulated = fan_triangulate(_ply_polygons(face["data"][key]))
+    header = data[: data.find(b"end_header")].decode("ascii", errors="replace")
     mesh = Mesh(
         positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
         faces=faces,
         normals=normals,
         attributes=attributes,
         name=path.stem,
+        tags=_read_tags(path, re.findall(r"^comment (meshprep .*?)\r?$", header, flags=re.M)),
         info={"polygons_triangulated": triangulated},
     )
     return Scene([mesh], source=str(path), format="ply")
@@ -510,7 +547,8 @@ def _write_ply(scene: Scene, path: Path) -> bytes:
     faces["n"] = 3
     faces["v"] = mesh.faces
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
-    header += [f"comment {line}" for line in (scene.document or {}).get("comments", [])]
+    if mesh.tags:
+        header += [f"comment {line}" for line in export.tag_lines(mesh.tags)]
     header.append(f"element vertex {mesh.vertex_count}")
     ply_names = {"<f4": "float", "<f8": "double"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
@@ -557,7 +595,7 @@ def _read_stl(path: Path, data: bytes) -> Scene:
     positions = np.zeros((ids.max() + 1, 3))
     positions[ids] = raw["vertices"]
     mesh = Mesh(positions=positions, faces=ids[raw["faces"]], normals=np.empty((0, 3)),
-                name=path.stem, info={"polygons_triangulated": 0})
+                name=path.stem, tags=_read_tags(path, []), info={"polygons_triangulated": 0})
     return Scene([mesh], source=str(path), format="stl")
 
 
@@ -567,7 +605,8 @@ def _write_stl(scene: Scene, path: Path) -> bytes:
 
 
 def _read_off(path: Path, data: bytes) -> Scene:
-    lines = [line.split("#", 1)[0].split() for line in data.decode("utf-8", "replace").splitlines()]
+    text = data.decode("utf-8", "replace")
+    lines = [line.split("#", 1)[0].split() for line in text.splitlines()]
     lines = [line for line in lines if line]
     if not lines or not lines[0][0].upper().endswith("OFF"):
         raise MeshprepError(f"{path}: not an OFF file (no 'OFF' header)")
@@ -586,6 +625,7 @@ def _read_off(path: Path, data: bytes) -> Scene:
         raise MeshprepError(f"{path}: malformed OFF data ({error})") from error
     faces, triangulated = fan_triangulate(polygons)
     mesh = Mesh(positions=positions, faces=faces, normals=np.empty((0, 3)), name=path.stem,
+                tags=_read_tags(path, re.findall(r"^#\s?(meshprep .*)$", text, flags=re.M)),
                 info={"polygons_triangulated": triangulated})
     return Scene([mesh], source=str(path), format="off")
 
@@ -593,7 +633,10 @@ def _read_off(path: Path, data: bytes) -> Scene:
 def _write_off(scene: Scene, path: Path) -> bytes:
     mesh = _single(scene, path)
     out = io.StringIO()
-    out.write(f"OFF\n{mesh.vertex_count} {mesh.face_count} 0\n")
+    out.write("OFF\n")
+    if mesh.tags:
+        out.writelines(f"# {line}\n" for line in export.tag_lines(mesh.tags))
+    out.write(f"{mesh.vertex_count} {mesh.face_count} 0\n")
     _write_rows_plain(out, mesh.positions)
     out.write("\n".join("3 " + " ".join(map(str, f)) for f in mesh.faces.tolist()) + "\n")
     return out.getvalue().encode()
@@ -640,7 +683,10 @@ def _read_gltf(path: Path, data: bytes) -> Scene:
             name = gltf_mesh.name or f"mesh{mesh_index}"
             if len(gltf_mesh.primitives) > 1:
                 name = f"{name}/{prim_index}"
-            meshes.append(_primitive_mesh(path, document, buffers, primitive, name))
+            mesh = _primitive_mesh(path, document, buffers, primitive, name)
+            extras = gltf_mesh.extras if isinstance(gltf_mesh.extras, dict) else {}
+            mesh.tags = extras.get("meshprep")
+            meshes.append(mesh)
             sources.append((mesh_index, prim_index))
     originals = [m.copy() for m in meshes]
     return Scene(meshes, source=str(path), format=path.suffix.lower()[1:],
@@ -835,12 +881,21 @@ def _edited_document(scene: Scene) -> tuple[pygltflib.GLTF2, bytes]:
             primitive = document.meshes[mesh_index].primitives[prim_index]
             replaced.update(_primitive_accessors(primitive))
             changed.append((mesh, primitive))
+    for mesh, (mesh_index, _) in zip(scene.meshes, state["sources"]):
+        _set_tags(document.meshes[mesh_index], mesh.tags)
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
     for mesh, primitive in changed:
         _encode_primitive(writer, mesh, mesh.faces, primitive)
     _prune(document, replaced)
     return document, writer.blob()
+
+
+def _set_tags(gltf_mesh: pygltflib.Mesh, tags: dict | None) -> None:
+    """Put ``tags`` at ``extras.meshprep``, keeping every other extra."""
+    if tags is not None:
+        extras = gltf_mesh.extras if isinstance(gltf_mesh.extras, dict) else {}
+        gltf_mesh.extras = {**extras, "meshprep": tags}
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
@@ -939,6 +994,7 @@ def _new_document(scene: Scene) -> tuple[pygltflib.GLTF2, bytes]:
     writer = _BlobWriter(document)
     for mesh in scene.meshes:
         gltf_mesh = pygltflib.Mesh(name=mesh.name or None)
+        _set_tags(gltf_mesh, mesh.tags)
         for group in np.unique(mesh.face_groups):
             primitive = pygltflib.Primitive()
             name = mesh.group_names[group] if group < len(mesh.group_names) else None
@@ -953,6 +1009,9 @@ def _new_document(scene: Scene) -> tuple[pygltflib.GLTF2, bytes]:
     document.scene = 0
     return document, writer.blob()
 
+
+#: Formats whose tags also go to a JSON sidecar file.
+_SIDECAR_FORMATS = ("obj", "off", "stl")
 
 _READERS: dict[str, Callable[[Path, bytes], Scene]] = {
     "obj": _read_obj, "ply": _read_ply, "stl": _read_stl, "off": _read_off,

@@ -38,6 +38,8 @@ class Mesh:
     face_groups : (F,) int64, material / group index of each face
     group_names : names of the groups, indexed by ``face_groups``
     name : the mesh's name in its file (glTF mesh name, OBJ object), may be empty
+    tags : the meshprep tag object stored with the mesh (see :mod:`meshprep.export`), or
+        None
     info : facts from loading, e.g. ``normals_source`` (``"file"`` | ``"computed"``),
         ``normals_renormalized``, ``normals_repaired``, ``polygons_triangulated``
     """
@@ -49,6 +51,7 @@ class Mesh:
     face_groups: np.ndarray | None = None
     group_names: list[str] = field(default_factory=list)
     name: str = ""
+    tags: dict | None = None
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -81,6 +84,7 @@ class Mesh:
             attributes={k: v.copy() for k, v in self.attributes.items()},
             face_groups=self.face_groups.copy(),
             group_names=list(self.group_names),
+            tags=None if self.tags is None else dict(self.tags),
             info=dict(self.info),
         )
 

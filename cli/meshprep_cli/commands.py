@@ -1,6 +1,12 @@
 """Entry point: the command group with every command module registered on it."""
 
-from meshprep_cli import inspect_cmd  # noqa: F401  (registers its commands)
+from meshprep_cli import (  # noqa: F401  (each module registers its commands)
+    approx_cmd,
+    batch_cmd,
+    inspect_cmd,
+    refine_cmd,
+    render_cmd,
+)
 from meshprep_cli.app import main
 
 __all__ = ["main"]

@@ -1,0 +1,76 @@
+"""Timings of the approximation core: ``python benchmarks/bench_approx.py [--check]``.
+
+Prints the median of repeated runs for one fit (cold: cache cleared; warm: cached),
+the comparison alternatives, ``paper.compare`` and the whole ``meshprep tables``
+command in a fresh process, and ``plan``. ``--check`` exits 1 if a fit takes 50 ms or
+more, or ``meshprep tables`` 2 s or more (the issue's targets).
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+
+from meshprep import approx, paper
+
+FIT_CASES = [
+    (theta, degree, method, domain)
+    for domain in approx.DOMAINS
+    for method in approx.METHODS
+    for theta in (0.0, 0.9, 0.96875, 1 - 1e-12)
+    for degree in (1, 2, 4, 8)
+]
+
+
+def median_seconds(action: Callable[[], object], repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        action()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def cold_fit(case: tuple) -> None:
+    approx._fit_cached.cache_clear()
+    approx.fit(*case)
+
+
+def main() -> int:
+    check = "--check" in sys.argv[1:]
+    approx.fit(0.5, 2)  # imports and first-call set-up out of the way
+    cold = {case: median_seconds(lambda c=case: cold_fit(c), 5) for case in FIT_CASES}
+    worst_case = max(cold, key=cold.get)
+    warm = median_seconds(lambda: approx.fit(0.96875, 2), 50)
+    print(f"fit, cold, median over {len(FIT_CASES)} cases: "
+          f"{1000 * statistics.median(cold.values()):.1f} ms; slowest case {worst_case}: "
+          f"{1000 * cold[worst_case]:.1f} ms")
+    print(f"fit, warm (cached): {1e6 * warm:.1f} us")
+    narrow = median_seconds(lambda: approx.alternatives(0.96875, "triangle"), 3)
+    approx._fast_inverse_sqrt_error.cache_clear()
+    wide = median_seconds(lambda: (approx._fast_inverse_sqrt_error.cache_clear(),
+                                   approx.alternatives(0.0, "triangle")), 3)
+    print(f"alternatives: theta 0.96875 {1000 * narrow:.0f} ms, theta 0 (exhaustive "
+          f"fast inverse sqrt over ~14M floats) {1000 * wide:.0f} ms")
+    compare = median_seconds(lambda: (approx._fit_cached.cache_clear(), paper.compare()), 3)
+    command = [sys.executable, "-c", "from meshprep_cli.commands import main; main()", "tables"]
+    tables = median_seconds(lambda: subprocess.run(command, check=True, capture_output=True), 3)
+    print(f"paper.compare: {1000 * compare:.0f} ms; `meshprep tables` (fresh process): "
+          f"{1000 * tables:.0f} ms")
+    plan = median_seconds(
+        lambda: (approx._fit_cached.cache_clear(),
+                 [approx.loosest_theta(0.5 / 255, n, "triangle") for n in range(5)]),
+        3,
+    )
+    print(f"plan, degrees 0-4, cold: {1000 * plan:.0f} ms")
+    if check and (cold[worst_case] >= 0.05 or tables >= 2.0):
+        print("FAILED: over the issue's targets (fit < 50 ms, tables < 2 s)")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

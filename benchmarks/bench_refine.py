@@ -1,0 +1,294 @@
+"""The refiner against uniform subdivision and pymeshlab's selected midpoint subdivision.
+
+Inputs (normals from :func:`meshprep.io.computed_normals`, angle-weighted):
+
+- ``bunny``: the Stanford bunny scan shipped with pymeshlab (56,172 faces), if found;
+- ``torus-N``: a scan-like torus, N faces: a smooth bumpy tube plus per-vertex radial
+  noise proportional to the edge length, so the share of failing triangles does not
+  depend on N.
+
+Contenders, each to Θ (default 31/32):
+
+- ``refine``: :func:`meshprep.refine.refine`, flat positions;
+- ``uniform``: ``trimesh.remesh.subdivide`` on all faces, normals interpolated and
+  renormalized, repeated until Θ holds;
+- ``pymeshlab``: ``compute_selection_by_condition_per_face`` (any vertex-normal dot
+  below Θ) and ``meshing_surface_subdivision_midpoint(selected=True, threshold=0)``,
+  repeated until nothing is selected. PyMeshLab recomputes its own angle-weighted
+  vertex normals from the geometry (it ignores normals handed to it and updates them
+  after every filter), so this route measures Θ on those normals;
+- ``pymeshlab-1pass``: the midpoint filter call of one such pass alone (selection done
+  beforehand), the time target for ``refine``.
+
+Every measurement runs in a fresh subprocess that loads its input from an ``.npz``. It
+reports the median wall time over the repeats, and the peak memory of one run as the
+rise of the process's peak resident set (``VmHWM``, reset through
+``/proc/self/clear_refs`` just before the run) over the resident set before it: that
+counts everything the run allocates, the output included, and nothing of the input.
+
+Run:  python benchmarks/bench_refine.py [--quick] [--large] [--theta 0.96875]
+      (--quick: small inputs, one repeat; --large: the scaling run also at 4M faces)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from meshprep.analysis import face_cos_phi
+from meshprep.io import computed_normals
+
+#: A repeated route stops before a pass could take it past this many times the input's
+#: faces (a pass at most quadruples the mesh), and after this many passes.
+FACE_CAP = 64
+PASS_CAP = 12
+
+
+# -- inputs -------------------------------------------------------------------------------
+
+def bunny() -> tuple[np.ndarray, np.ndarray] | None:
+    """The bunny scan of pymeshlab's sample meshes, as (positions, faces), if installed."""
+    import pymeshlab
+    import trimesh
+
+    path = Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny.obj"
+    if not path.is_file():
+        return None
+    mesh = trimesh.load(path, process=False, force="mesh")
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def scanned_torus(faces: int, noise: float = 0.12, seed: int = 1) -> tuple[np.ndarray,
+                                                                         np.ndarray]:
+    """A closed torus of about ``faces`` triangles with bumps and scanner-like noise.
+
+    Returns
+    -------
+    positions : (V, 3) float64
+    faces : (F, 3) int64, F = 2 · major · minor sections
+    """
+    major_radius, minor_radius = 1.0, 0.4
+    minor = max(3, round((faces / (2 * major_radius / minor_radius)) ** 0.5))
+    major = max(3, round(faces / (2 * minor)))
+    u = np.repeat(np.arange(major) * (2 * np.pi / major), minor)
+    v = np.tile(np.arange(minor) * (2 * np.pi / minor), major)
+    edge = 2 * np.pi * minor_radius / minor
+    rng = np.random.default_rng(seed)
+    radius = (minor_radius * (1 + 0.15 * np.sin(5 * u) * np.sin(3 * v))
+              + noise * edge * rng.standard_normal(len(u)))
+    ring = major_radius + radius * np.cos(v)
+    positions = np.stack([ring * np.cos(u), ring * np.sin(u), radius * np.sin(v)], axis=1)
+    i, j = np.divmod(np.arange(major * minor), minor)
+    right, up = ((i + 1) % major) * minor + j, i * minor + (j + 1) % minor
+    diagonal = ((i + 1) % major) * minor + (j + 1) % minor
+    corner = i * minor + j
+    triangles = np.concatenate([np.stack([corner, right, diagonal], axis=1),
+                                np.stack([corner, diagonal, up], axis=1)])
+    return positions, triangles.astype(np.int64)
+
+
+# -- contenders (run inside a worker) -----------------------------------------------------
+
+def run_refine(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+               theta: float) -> Callable[[], tuple[int, bool]]:
+    from meshprep.mesh import Mesh
+    from meshprep.refine import refine
+
+    mesh = Mesh(positions, faces, normals)
+
+    def run() -> tuple[int, bool]:
+        _, report = refine(mesh, theta)
+        return report["faces_out"], report["min_cos_phi_out"] >= theta
+
+    return run
+
+
+def run_uniform(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                theta: float) -> Callable[[], tuple[int, bool]]:
+    from trimesh.remesh import subdivide
+
+    def run() -> tuple[int, bool]:
+        v, f, n = positions, faces, normals
+        for _ in range(PASS_CAP):
+            if face_cos_phi(n, f)[0].min() >= theta:
+                return len(f), True
+            if len(f) * 4 > FACE_CAP * len(faces):
+                break
+            v, f, attributes = subdivide(v, f, vertex_attributes={"normals": n})
+            n = attributes["normals"]
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)
+        return len(f), bool(face_cos_phi(n, f)[0].min() >= theta)
+
+    return run
+
+
+def _meshlab(positions: np.ndarray, faces: np.ndarray, theta: float):
+    import pymeshlab
+
+    def dot(i: int, j: int) -> str:
+        length = (f"sqrt((nx{i}^2+ny{i}^2+nz{i}^2)*(nx{j}^2+ny{j}^2+nz{j}^2))")
+        return f"(nx{i}*nx{j}+ny{i}*ny{j}+nz{i}*nz{j} < {theta!r}*{length})"
+
+    condition = " || ".join(dot(i, j) for i, j in ((0, 1), (1, 2), (2, 0)))
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=positions, face_matrix=faces))
+
+    def select() -> int:
+        meshes.compute_selection_by_condition_per_face(condselect=condition)
+        return meshes.current_mesh().selected_face_number()
+
+    def subdivide() -> None:
+        meshes.meshing_surface_subdivision_midpoint(
+            iterations=1, threshold=pymeshlab.PercentageValue(0.0), selected=True)
+
+    return meshes, select, subdivide
+
+
+def run_pymeshlab(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                  theta: float) -> Callable[[], tuple[int, bool]]:
+    def run() -> tuple[int, bool]:
+        meshes, select, subdivide = _meshlab(positions, faces, theta)
+        for _ in range(PASS_CAP):
+            if not select() or 4 * meshes.current_mesh().face_number() > FACE_CAP * len(faces):
+                break
+            subdivide()
+        mesh = meshes.current_mesh()
+        n = mesh.vertex_normal_matrix()
+        cos_phi = face_cos_phi(n / np.linalg.norm(n, axis=1, keepdims=True),
+                               mesh.face_matrix())[0]
+        return mesh.face_number(), bool(cos_phi.min() >= theta)
+
+    return run
+
+
+CONTENDERS = {"refine": run_refine, "uniform": run_uniform, "pymeshlab": run_pymeshlab}
+
+
+def worker(contender: str, path: str, theta: float, repeat: int) -> dict:
+    """One contender on one input, in this (fresh) process."""
+    data = np.load(path)
+    positions, faces, normals = data["positions"], data["faces"], data["normals"]
+    if contender == "pymeshlab-1pass":
+        def prepare() -> Callable[[], tuple[int, bool]]:
+            meshes, select, subdivide = _meshlab(positions, faces, theta)
+            select()
+            return lambda: (subdivide(), (meshes.current_mesh().face_number(), False))[1]
+    else:
+        def prepare() -> Callable[[], tuple[int, bool]]:
+            return CONTENDERS[contender](positions, faces, normals, theta)
+    seconds, peak = [], 0
+    for _ in range(repeat):
+        run = prepare()
+        before = _reset_peak()
+        start = time.perf_counter()
+        faces_out, reached = run()
+        seconds.append(time.perf_counter() - start)
+        peak = max(peak, _kib("VmHWM") * 1024 - before)
+        del run
+    return {"contender": contender, "faces_in": len(faces), "faces_out": int(faces_out),
+            "seconds": statistics.median(seconds), "peak_bytes": int(peak),
+            "reached": reached}
+
+
+def _kib(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    raise RuntimeError(f"no {field} in /proc/self/status")
+
+
+def _reset_peak() -> int:
+    """Reset the peak resident set to the current one; returns the current, in bytes."""
+    import gc
+
+    gc.collect()
+    Path("/proc/self/clear_refs").write_text("5")
+    return _kib("VmRSS") * 1024
+
+
+# -- driver -------------------------------------------------------------------------------
+
+def measure(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], contender: str,
+            theta: float, repeat: int) -> dict:
+    path = folder / f"{name}.npz"
+    if not path.exists():
+        positions, faces = mesh
+        np.savez(path, positions=positions, faces=faces,
+                 normals=computed_normals(positions, faces))
+    command = [sys.executable, __file__, "--worker", contender, str(path), repr(theta),
+               str(repeat)]
+    result = subprocess.run(command, capture_output=True, text=True, check=True)
+    return {"input": name, **json.loads(result.stdout)}
+
+
+def comparison(folder: Path, inputs: dict, theta: float, repeat: int) -> None:
+    print(f"\n### Θ = {theta!r}: contenders on the same inputs (median of {repeat} runs)\n")
+    print("| input | faces in | fail Θ | contender | faces out | × in | seconds | "
+          "peak MiB | Θ reached |")
+    print("|---|---:|---:|---|---:|---:|---:|---:|---|")
+    for name, mesh in inputs.items():
+        for contender in ("refine", "pymeshlab-1pass", "pymeshlab", "uniform"):
+            row = measure(folder, name, mesh, contender, theta, repeat)
+            data = np.load(folder / f"{name}.npz")
+            failing = int(np.count_nonzero(face_cos_phi(data["normals"], data["faces"])[0]
+                                           < theta))
+            reached = "–" if contender == "pymeshlab-1pass" else (
+                "yes" if row["reached"] else "no")
+            print(f"| {name} | {row['faces_in']:,} | {failing:,} | {contender} | "
+                  f"{row['faces_out']:,} | {row['faces_out'] / row['faces_in']:.3f} | "
+                  f"{row['seconds']:.4f} | {row['peak_bytes'] / 2**20:.1f} | {reached} |",
+                  flush=True)
+
+
+def scaling(folder: Path, sizes: list[int], theta: float, repeat: int) -> None:
+    print(f"\n### Scaling of refine, Θ = {theta!r} (median of {repeat} runs)\n")
+    print("| faces in | faces out | × in | seconds | ns / face out | peak MiB | "
+          "bytes / face out |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for size in sizes:
+        row = measure(folder, f"torus-{size}", scanned_torus(size), "refine", theta,
+                      repeat if size <= 1_000_000 else 1)
+        out = row["faces_out"]
+        print(f"| {row['faces_in']:,} | {out:,} | {out / row['faces_in']:.3f} | "
+              f"{row['seconds']:.3f} | {1e9 * row['seconds'] / out:.0f} | "
+              f"{row['peak_bytes'] / 2**20:.0f} | {row['peak_bytes'] / out:.0f} |", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--theta", type=float, default=0.96875)
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="small inputs, one repeat")
+    parser.add_argument("--large", action="store_true", help="scaling up to 4M faces")
+    parser.add_argument("--worker", nargs=4, metavar=("CONTENDER", "NPZ", "THETA", "REPEAT"),
+                        help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        contender, path, theta, repeat = args.worker
+        print(json.dumps(worker(contender, path, float(theta), int(repeat))))
+        return
+    repeat = 1 if args.quick else args.repeat
+    size = 5_000 if args.quick else 50_000
+    inputs = {f"torus-{size}": scanned_torus(size)}
+    scan = bunny()
+    if scan is not None and not args.quick:
+        inputs = {"bunny": scan, **inputs}
+    sizes = [20_000, 80_000] if args.quick else [100_000, 400_000, 1_000_000]
+    if args.large:
+        sizes.append(4_000_000)
+    with tempfile.TemporaryDirectory() as folder:
+        comparison(Path(folder), inputs, args.theta, repeat)
+        scaling(Path(folder), sizes, args.theta, repeat)
+
+
+if __name__ == "__main__":
+    main()

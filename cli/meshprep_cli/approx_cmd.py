@@ -1,0 +1,152 @@
+"""``meshprep coeffs``, ``meshprep tables`` and ``meshprep plan``: the approximation core."""
+
+from __future__ import annotations
+
+import json
+import math
+from fractions import Fraction
+
+import click
+
+from meshprep import approx, paper, shaders
+from meshprep.errors import MeshprepError
+from meshprep_cli.app import main, reports_errors
+
+_COEFF_FORMATS = ("table", "json", *shaders.LANGUAGES)
+
+
+def parse_number(text: str, what: str) -> float:
+    """A float from ``0.96875``, ``31/32``, ``0.5/255``, ``nan``, ``inf`` or ``4%`` (= 0.04)."""
+    raw = text.strip()
+    scale = 1.0
+    if raw.endswith("%"):
+        raw, scale = raw[:-1].strip(), 0.01
+    try:
+        if "/" in raw:
+            num, den = raw.split("/")
+            value = float(Fraction(num.strip()) / Fraction(den.strip()))
+        else:
+            value = float(raw)
+    except (ValueError, ZeroDivisionError):
+        raise MeshprepError(f"{what} must be a number (e.g. 0.96875, 31/32), got {text!r}") from None
+    return value * scale
+
+
+def _choice(value: str, choices: tuple[str, ...], what: str) -> str:
+    if value not in choices:
+        raise MeshprepError(f"unknown {what} {value!r}; choose one of {', '.join(choices)}")
+    return value
+
+
+def _degree(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise MeshprepError(
+            f"degree must be an integer from 0 to {approx.MAX_DEGREE}, got {text!r}"
+        ) from None
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.4g} %"
+
+
+@main.command("coeffs")
+@click.option("--theta", required=True, help="Convexity threshold Θ, e.g. 0.96875 or 31/32.")
+@click.option("--degree", default="2", show_default=True,
+              help=f"Degree of P, 0 (no normalization) to {approx.MAX_DEGREE}.")
+@click.option("--method", default="minimax", show_default=True,
+              help=f"One of: {', '.join(approx.METHODS)}.")
+@click.option("--domain", default="triangle", show_default=True,
+              help=f"One of: {', '.join(approx.DOMAINS)}.")
+@click.option("--format", "fmt", default="table", show_default=True,
+              help=f"One of: {', '.join(_COEFF_FORMATS)}.")
+@reports_errors
+def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
+    """Coefficients of P(d) ~ 1/sqrt(d) for Θ, with float64 and float32 error bounds."""
+    fmt = _choice(fmt, _COEFF_FORMATS, "format")
+    result = approx.fit(parse_number(theta, "theta"), _degree(degree), method, domain)
+    if fmt in shaders.LANGUAGES:
+        click.echo(shaders.snippet(result, fmt), nl=False)
+        return
+    others = approx.alternatives(result.theta, result.domain)
+    if fmt == "json":
+        click.echo(json.dumps({**result.to_dict(), "alternatives": others}, indent=2))
+        return
+    click.echo(f"theta               {result.theta!r}")
+    click.echo(f"domain              {result.domain}  (d in [{result.d_min:.12g}, 1])")
+    click.echo(f"degree, method      {result.degree}, {result.method}")
+    for i, (c, c32) in enumerate(zip(result.coefficients, result.coefficients_f32)):
+        click.echo(f"  d^{i}  {c:+.17g}   float32 {shaders.float32_literal(c32)}")
+    click.echo(f"max_rel_error       {result.max_rel_error:.6g}  ({_pct(result.max_rel_error)})")
+    click.echo(
+        f"max_rel_error_f32   {result.max_rel_error_f32:.6g}  ({_pct(result.max_rel_error_f32)}; "
+        f"float32 arithmetic accounts for {result.f32_rounding_bound:.3g})"
+    )
+    click.echo("\nalternatives over the same domain:")
+    for row in others:
+        click.echo(
+            f"  {row['name']:<28} {row['formula']:<48} "
+            f"{_pct(row['max_rel_error']):>12} {_pct(row['max_rel_error_f32']):>12} (f32)"
+        )
+
+
+@main.command("tables")
+@click.option("--format", "fmt", default="text", show_default=True, help="text or json.")
+@reports_errors
+def tables(fmt: str) -> None:
+    """The paper's Tables 1-4 beside this module's numbers, and what is reproduced."""
+    fmt = _choice(fmt, ("text", "json"), "format")
+    result = paper.compare()
+    if fmt == "json":
+        click.echo(json.dumps(result, indent=2))
+    else:
+        click.echo(paper.format_text(result), nl=False)
+
+
+@main.command("plan")
+@click.option("--max-error", "max_error", required=True,
+              help="Relative error budget: 0.04, 4%, or 0.5/255 (half an 8-bit level).")
+@click.option("--domain", default="triangle", show_default=True,
+              help=f"One of: {', '.join(approx.DOMAINS)}.")
+@click.option("--method", default="minimax", show_default=True,
+              help=f"One of: {', '.join(approx.METHODS)}.")
+@click.option("--max-degree", "max_degree", default="4", show_default=True,
+              help="List degrees 0 to this.")
+@click.option("--format", "fmt", default="table", show_default=True, help="table or json.")
+@reports_errors
+def plan(max_error: str, domain: str, method: str, max_degree: str, fmt: str) -> None:
+    """For each degree, the loosest Θ whose float32 error bound stays within the budget."""
+    fmt = _choice(fmt, ("table", "json"), "format")
+    budget = parse_number(max_error, "max-error")
+    if not (math.isfinite(budget) and 0 < budget):
+        raise MeshprepError(f"max-error must be a positive number, got {max_error!r}")
+    top = _degree(max_degree)
+    approx.fit(1.0, top, method, domain)  # validates degree, method and domain up front
+    rows = []
+    for degree in range(top + 1):
+        theta = approx.loosest_theta(budget, degree, domain, method)
+        row = {"degree": degree, "theta": theta}
+        if theta is not None:
+            result = approx.fit(theta, degree, method, domain)
+            row.update(
+                max_angle_deg=math.degrees(math.acos(theta)),
+                d_min=result.d_min,
+                max_rel_error=result.max_rel_error,
+                max_rel_error_f32=result.max_rel_error_f32,
+            )
+        rows.append(row)
+    if fmt == "json":
+        click.echo(json.dumps({"max_error": budget, "domain": domain, "method": method,
+                               "degrees": rows}, indent=2))
+        return
+    click.echo(f"error budget {budget:.6g} ({_pct(budget)}), domain {domain}, method {method}")
+    click.echo(f"{'degree':>6} {'loosest theta':>16} {'max angle':>10} {'f32 bound':>12}")
+    for row in rows:
+        if row["theta"] is None:
+            click.echo(f"{row['degree']:>6} {'unreachable':>16}  (float32 rounding alone exceeds it)")
+        else:
+            click.echo(
+                f"{row['degree']:>6} {row['theta']:>16.10f} {row['max_angle_deg']:>9.3f}° "
+                f"{row['max_rel_error_f32']:>12.4g}"
+            )

@@ -1,0 +1,79 @@
+"""``meshprep batch``: refine and tag whole folders, locally or on a Dask cluster."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from meshprep.batch import MANIFEST_NAME, run_batch
+from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import settings_options
+
+
+@main.command("batch")
+@reports_errors
+@click.argument("inputs", nargs=-1, required=True)
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder; outputs keep their paths relative to each input folder.")
+@settings_options
+@click.option("--format", "suffix", type=click.Choice([".obj", ".ply", ".glb", ".gltf", ".off", ".stl"]),
+              default=None, help="Write every output in this format.  [default: the input's]")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes.  [default: CPU count]")
+@click.option("--scheduler", metavar="ADDRESS", default=None,
+              help="Run on an existing Dask distributed cluster (tcp://host:port).")
+@click.option("--resume", is_flag=True,
+              help="Skip files already refined from the same content with the same settings.")
+@click.option("--force", is_flag=True, help="Replace existing outputs.")
+@click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
+def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str | None,
+                  workers: int | None, scheduler: str | None, resume: bool, force: bool,
+                  as_json: bool) -> None:
+    """Refine every mesh in INPUTS (files, folders, glob patterns) into --out.
+
+    One bad file never stops the batch: it is listed with its error, and the exit status
+    is 1 when any file failed. The manifest is written to DIR/meshprep-manifest.json after
+    every file, so an interrupted batch can be finished with --resume.
+
+    \b
+    Example:
+      meshprep batch assets/ --out refined/ --theta 0.96875 --workers 2
+      meshprep batch 'scans/**/*.ply' --out out/ --theta 0.875 --scheduler tcp://10.0.0.5:8786
+    """
+    show_bar = not as_json and sys.stdout.isatty()
+    if show_bar:
+        with click.progressbar(length=1, label="refining", show_pos=True) as bar:
+            def progress(entry: dict) -> None:
+                bar.length = max(bar.length, bar.pos + 1)
+                bar.update(1)
+            manifest = run_batch(inputs, out_dir, settings, suffix=suffix, workers=workers,
+                                 scheduler=scheduler, resume=resume, force=force, progress=progress)
+    else:
+        manifest = run_batch(inputs, out_dir, settings, suffix=suffix, workers=workers,
+                             scheduler=scheduler, resume=resume, force=force)
+    if as_json:
+        click.echo(json.dumps(manifest, indent=2))
+    else:
+        click.echo(format_summary(manifest, out_dir / MANIFEST_NAME))
+    if manifest["summary"]["failed"]:
+        sys.exit(1)
+
+
+def format_summary(manifest: dict, manifest_path: Path) -> str:
+    """The end-of-batch table: one row per file, then totals."""
+    rows = [f"{'file':<40} {'status':>7} {'faces in':>10} {'faces out':>10} {'seconds':>8}"]
+    for entry in manifest["files"]:
+        status = "skipped" if entry.get("skipped") else entry["status"]
+        rows.append(f"{Path(entry['input']).name[:40]:<40} {status:>7} "
+                    f"{entry.get('faces_in', 0):>10,} {entry.get('faces_out', 0):>10,} "
+                    f"{entry.get('seconds_total', 0.0):>8.2f}")
+        if entry["status"] == "failed":
+            rows.append(f"    error: {entry['error']}")
+    total = manifest["summary"]
+    rows.append(f"{total['files']} files: {total['ok']} ok ({total['skipped']} skipped), "
+                f"{total['failed']} failed; faces {total['faces_in']:,} -> {total['faces_out']:,}; "
+                f"{total['seconds']:.1f} s; manifest {manifest_path}")
+    return "\n".join(rows)

@@ -1,0 +1,135 @@
+"""Tags that tell a shader what a mesh guarantees: Θ, the polynomial, and its bounds.
+
+A tag is a JSON object (schema: ``meshprep/data/extras.schema.json``, version
+:data:`SCHEMA_VERSION`) stored with the mesh: ``extras.meshprep`` of each glTF mesh, or
+``comment meshprep …`` header lines in PLY, or ``# meshprep …`` lines at the top of an
+OBJ, OFF or STL-sidecar (OBJ, OFF and STL also get ``OUT.meshprep.json``). The values
+are what :mod:`meshprep.approx` proves for the level the mesh actually meets, its min
+cos φ, computed from the normals as they are stored (float32 where the format says so).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from importlib import resources
+
+import numpy as np
+
+from meshprep import __version__, approx
+from meshprep.analysis import face_cos_phi
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Mesh
+
+SCHEMA_VERSION = 1
+#: The paper's visual threshold: images look identical under 4 % intensity error.
+VISUAL_THRESHOLD = 0.04
+#: Characters of JSON per header/comment line (PLY and OBJ readers keep lines short).
+LINE_CHUNK = 200
+TAG_PREFIX = "meshprep "
+
+
+def schema() -> dict:
+    """The JSON Schema of a tag object."""
+    text = resources.files("meshprep").joinpath("data/extras.schema.json").read_text()
+    return json.loads(text)
+
+
+def achieved_theta(meshes: Sequence[Mesh]) -> float:
+    """The convexity level ``meshes`` meet: min cos φ, also over float32-rounded normals.
+
+    Shaders receive float32 normals; taking the smaller of the float64 and float32 values
+    keeps the tag true for the data as stored in either precision.
+    """
+    low = 1.0
+    for mesh in meshes:
+        for normals in (mesh.normals, mesh.normals.astype(np.float32).astype(np.float64)):
+            low = min(low, float(face_cos_phi(normals, mesh.faces)[0].min(initial=1.0)))
+    return max(-1.0, low)
+
+
+def make_tags(
+    meshes: Sequence[Mesh],
+    theta_requested: float,
+    degrees: Sequence[int] | str = "auto",
+    max_error: float = VISUAL_THRESHOLD,
+    method: str = "minimax",
+    domain: str = "triangle",
+) -> dict:
+    """The tag object for ``meshes`` (refined to ``theta_requested``).
+
+    Parameters
+    ----------
+    degrees : the polynomial degrees to write, or ``"auto"``: the lowest degree whose
+        float32 bound meets ``max_error`` (refused when no degree up to
+        :data:`meshprep.approx.MAX_DEGREE` does)
+    max_error : relative error budget that ``recommended_degree`` meets
+
+    Returns
+    -------
+    dict following :func:`schema`
+    """
+    theta = achieved_theta(meshes)
+    if theta < theta_requested:
+        raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
+                            f"{theta_requested!r}: refine it first")
+    if degrees == "auto":
+        chosen = next((f for f in (approx.fit(theta, n, method, domain)
+                                   for n in range(approx.MAX_DEGREE + 1))
+                       if f.max_rel_error_f32 <= max_error), None)
+        if chosen is None:
+            raise MeshprepError(f"no polynomial up to degree {approx.MAX_DEGREE} meets the error "
+                                f"budget {max_error!r} at Θ = {theta!r}; refine to a higher Θ")
+        fits = [chosen]
+    else:
+        fits = [approx.fit(theta, n, method, domain) for n in sorted(set(degrees))]
+    meeting = [f.degree for f in fits if f.max_rel_error_f32 <= max_error]
+    return {
+        "version": SCHEMA_VERSION,
+        "theta_requested": float(theta_requested),
+        "theta": theta,
+        "domain": domain,
+        "d_min": fits[0].d_min,
+        "max_error": float(max_error),
+        "approximations": [
+            {
+                "degree": f.degree,
+                "method": f.method,
+                "coefficients": list(f.coefficients_f32),
+                "max_rel_error": f.max_rel_error,
+                "max_rel_error_f32": f.max_rel_error_f32,
+            }
+            for f in fits
+        ],
+        "recommended_degree": min(meeting) if meeting else None,
+        "generator": {"name": "meshprep", "version": __version__},
+    }
+
+
+def recommended(tags: dict) -> approx.Approximation:
+    """The :class:`~meshprep.approx.Approximation` behind a tag's recommended degree.
+
+    Falls back to the tag's first approximation when none met the budget.
+    """
+    degree = tags["recommended_degree"]
+    entry = next((a for a in tags["approximations"] if a["degree"] == degree),
+                 tags["approximations"][0])
+    method = entry["method"] if entry["degree"] else "minimax"  # degree 0 is "none": P = 1
+    return approx.fit(tags["theta"], entry["degree"], method, tags["domain"])
+
+
+def tag_lines(tags: dict) -> list[str]:
+    """The tag as ``meshprep <chunk>`` lines (compact JSON cut into short pieces)."""
+    text = json.dumps(tags, separators=(",", ":"))
+    return [TAG_PREFIX + text[i:i + LINE_CHUNK] for i in range(0, len(text), LINE_CHUNK)]
+
+
+def parse_tag_lines(lines: Sequence[str]) -> dict | None:
+    """Read back the tag from comment lines (those starting ``meshprep ``), or None."""
+    chunks = [line[len(TAG_PREFIX):] for line in lines if line.startswith(TAG_PREFIX)]
+    if not chunks:
+        return None
+    try:
+        return json.loads("".join(chunks))
+    except json.JSONDecodeError as error:
+        raise MeshprepError(f"meshprep tag comments are not valid JSON ({error})") from error

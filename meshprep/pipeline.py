@@ -1,0 +1,131 @@
+"""One file through the whole pipeline: load, refine to Θ, tag, save, emit a shader snippet.
+
+:func:`refine_file` is the job that ``meshprep refine`` runs once and ``meshprep batch``
+runs for every file, locally or on a Dask worker (it only takes and returns plain
+picklable values).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from meshprep import approx, export, io, shaders
+from meshprep.analysis import check_theta
+from meshprep.mesh import Mesh, Scene
+from meshprep.refine import refine
+
+SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """Everything that decides a refined, tagged output (recorded in batch manifests).
+
+    ``degrees`` is ``"auto"`` or a tuple of degrees to write; ``shader`` a language of
+    :data:`SHADER_LANGUAGES` or None.
+    """
+
+    theta: float
+    position: str = "flat"
+    shape_factor: float = 0.75
+    max_faces: int | None = None
+    degrees: tuple[int, ...] | str = "auto"
+    max_error: float = export.VISUAL_THRESHOLD
+    method: str = "minimax"
+    domain: str = "triangle"
+    shader: str | None = None
+
+    def __post_init__(self) -> None:
+        approx.check_theta(check_theta(self.theta), self.domain)
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["degrees"] = self.degrees if isinstance(self.degrees, str) else list(self.degrees)
+        return out
+
+
+def refine_file(source: str | Path, target: str | Path, settings: RefineSettings,
+                force: bool = False) -> dict:
+    """Refine ``source`` to ``settings.theta``, tag it, and write ``target`` (atomically).
+
+    Returns
+    -------
+    report : dict with ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``,
+        ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
+        only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
+        polynomial of the loosest mesh), ``tags`` (per mesh) and ``meshes``
+    """
+    started = time.perf_counter()
+    source, target = Path(source), Path(target)
+    io.format_of(target)  # refuse an unknown output format before any work
+    if settings.shader is not None:
+        snippet_path = shader_path(target, settings.shader)
+        if snippet_path.exists() and not force:
+            raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
+    scene = io.load(source)
+    results = [refine(mesh, settings.theta, position=settings.position,
+                      shape_factor=settings.shape_factor, max_faces=settings.max_faces)
+               for mesh in scene.meshes]
+    refined = tag_scene(scene.with_meshes([mesh for mesh, _ in results]), settings,
+                        io.format_of(target))
+    worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
+    chosen = export.recommended(worst)
+    io.save(refined, target, force=force)
+    if settings.shader is not None:
+        io.write_atomic(snippet_path, shaders.snippet(chosen, settings.shader).encode())
+    reports = [report for _, report in results]
+    return {
+        "file": str(source),
+        "output": str(target),
+        "theta": settings.theta,
+        "position": settings.position,
+        **combined(reports),
+        "degree": chosen.degree,
+        "max_rel_error": chosen.max_rel_error,
+        "max_rel_error_f32": chosen.max_rel_error_f32,
+        "theta_achieved": worst["theta"],
+        "shader": str(snippet_path) if settings.shader else None,
+        "seconds_total": time.perf_counter() - started,
+        "meshes": [{"name": mesh.name, **one} for mesh, one in zip(scene.meshes, reports)],
+    }
+
+
+def tag_scene(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:
+    """``scene`` with every mesh tagged for writing as ``target_format``.
+
+    glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
+    mesh; other formats hold one mesh, so one tag covers the whole file.
+    """
+    gltf_out = target_format in ("gltf", "glb")
+    sources = (scene.document or {}).get("sources") if scene.format in ("gltf", "glb") else None
+    groups: dict[int, list[int]] = {}
+    for index in range(len(scene.meshes)):
+        key = (sources[index][0] if sources else index) if gltf_out else 0
+        groups.setdefault(key, []).append(index)
+    tagged: list[Mesh] = list(scene.meshes)
+    for members in groups.values():
+        tags = export.make_tags([scene.meshes[i] for i in members], settings.theta,
+                                settings.degrees, settings.max_error, settings.method,
+                                settings.domain)
+        for i in members:
+            tagged[i] = scene.meshes[i].copy()
+            tagged[i].tags = tags
+    return scene.with_meshes(tagged)
+
+
+def shader_path(target: Path, language: str) -> Path:
+    """Where the snippet for ``target`` goes: ``OUT.glsl`` (``.hlsl``, ``.wgsl``)."""
+    return target.with_name(f"{target.name}.{language}")
+
+
+def combined(reports: list[dict]) -> dict:
+    """The :func:`~meshprep.refine.refine` reports of a scene's meshes taken together."""
+    total = {key: sum(r[key] for r in reports)
+             for key in ("faces_in", "faces_out", "vertices_in", "vertices_out", "seconds")}
+    total["rounds"] = max(r["rounds"] for r in reports)
+    for key in ("min_cos_phi_in", "min_cos_phi_out"):
+        values = [r[key] for r in reports if r[key] is not None]
+        total[key] = min(values) if values else None
+    return total

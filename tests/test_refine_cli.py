@@ -1,0 +1,101 @@
+"""Tests of ``meshprep refine`` through the click command group."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from meshprep_cli.commands import main
+from test_refine import MESHES, is_watertight, load
+
+from meshprep.analysis import face_cos_phi
+
+REPORT_KEYS = {"faces_in", "faces_out", "vertices_in", "vertices_out", "rounds",
+               "min_cos_phi_in", "min_cos_phi_out", "seconds", "seconds_total"}
+
+
+def run(*args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(main, ["refine", *args])
+    return result.exit_code, result.stdout, result.stderr
+
+
+@pytest.mark.parametrize(("name", "suffix"), [("spot.obj", ".ply"), ("duck.glb", ".glb"),
+                                              ("block-coin.glb", ".gltf"),
+                                              ("cube.obj", ".obj")])
+def test_refine_writes_a_mesh_that_meets_theta(tmp_path: Path, name: str, suffix: str) -> None:
+    target = tmp_path / f"out{suffix}"
+    code, out, err = run(str(MESHES / name), str(target), "--theta", "0.96875", "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    assert REPORT_KEYS <= set(report)
+    assert report["min_cos_phi_out"] >= 0.96875
+    assert 0 <= report["seconds"] <= report["seconds_total"]
+    written = load(target)
+    assert sum(m.face_count for m in written) == report["faces_out"]
+    for mesh in written:
+        assert face_cos_phi(mesh.normals, mesh.faces)[0].min() >= 0.96875 - 1e-6
+    if suffix == ".glb":  # float32 in the file: originals kept to float32 precision
+        (source,) = load(MESHES / name)
+        (refined,) = written
+        count = source.vertex_count
+        np.testing.assert_allclose(refined.positions[:count], source.positions, rtol=1e-6)
+        np.testing.assert_allclose(refined.normals[:count], source.normals, atol=1e-6)
+        np.testing.assert_allclose(refined.attributes["uv"][:count], source.attributes["uv"],
+                                   atol=1e-6)
+        assert is_watertight(refined)
+
+
+def test_text_report_and_positions(tmp_path: Path) -> None:
+    for position in ("phong", "pn"):
+        target = tmp_path / f"{position}.obj"
+        code, out, err = run(str(MESHES / "spot.obj"), str(target), "--theta", "0.875",
+                             "--position", position)
+        assert code == 0, err
+        assert "5,856 ->" in out and "Θ = 0.875" in out
+        (mesh,) = load(target)
+        assert is_watertight(mesh)
+
+
+def test_existing_output_needs_force(tmp_path: Path) -> None:
+    target = tmp_path / "out.obj"
+    target.write_text("keep")
+    args = (str(MESHES / "spot.obj"), str(target), "--theta", "0.5")
+    code, _, err = run(*args)
+    assert code == 1 and "already exists" in err and target.read_text() == "keep"
+    code, _, err = run(*args, "--force")
+    assert code == 0, err
+    assert target.read_text() != "keep"
+
+
+def test_face_limit_fails_and_writes_nothing(tmp_path: Path) -> None:
+    target = tmp_path / "out.obj"
+    code, out, err = run(str(MESHES / "spot.obj"), str(target), "--theta", "0.99",
+                         "--max-faces", "6000")
+    assert code == 1 and out == ""
+    assert err.startswith("meshprep: error: refining to Θ = 0.99 needs more than the limit "
+                          "of 6,000 faces")
+    assert "triangles still fail, worst cos φ = 0.51" in err
+    assert not target.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(("theta", "message"), [
+    ("nan", "not a number in [-1, 1]"), ("1.5", "not a number in [-1, 1]"),
+    ("-2", "not a number in [-1, 1]"), ("abc", "is not a valid float"),
+])
+def test_bad_theta_is_refused(tmp_path: Path, theta: str, message: str) -> None:
+    target = tmp_path / "out.obj"
+    code, _, err = run(str(MESHES / "spot.obj"), str(target), f"--theta={theta}")
+    assert code != 0 and message in err
+    assert not target.exists()
+
+
+def test_bad_files_are_refused(tmp_path: Path) -> None:
+    code, _, err = run(str(tmp_path / "missing.obj"), str(tmp_path / "out.obj"), "--theta",
+                       "0.5")
+    assert code == 1 and "no such file" in err
+    code, _, err = run(str(MESHES / "spot.obj"), str(tmp_path / "out.xyz"), "--theta", "0.5")
+    assert code == 1 and "unknown format" in err
+    assert not list(tmp_path.iterdir())

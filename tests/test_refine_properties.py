@@ -1,0 +1,137 @@
+"""Property-based tests of meshprep.refine on generated closed meshes.
+
+Each generated mesh is a closed base shape whose vertices are split by random "charts"
+(every face picks a chart; a vertex gets one copy per chart around it). Copies share
+the position and get their own UV (seams); with ``hard`` they also get their own
+normal (hard edges). Normals are the shape's normals plus random noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_refine import (
+    assert_originals_kept,
+    assert_same_mesh,
+    edge_length_by_multiplicity,
+    is_watertight,
+    merged,
+    surface_distance,
+    total_area,
+    unit,
+)
+
+from meshprep.analysis import PAPER_THETAS, face_cos_phi
+from meshprep.mesh import Mesh
+from meshprep.refine import refine
+
+BASES = {
+    "tetrahedron": lambda: trimesh.Trimesh(
+        [[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]],
+        [[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]]),
+    "box": lambda: trimesh.creation.box(),
+    "icosphere": lambda: trimesh.creation.icosphere(1),
+    "torus": lambda: trimesh.creation.torus(1.0, 0.4, major_sections=8, minor_sections=5),
+}
+
+
+def generated_mesh(base: str, seed: int, charts: int, hard: bool, noise: float) -> Mesh:
+    shape = BASES[base]()
+    rng = np.random.default_rng(seed)
+    chart = rng.integers(charts, size=len(shape.faces))
+    corner_keys = shape.faces * charts + chart[:, None]  # (vertex, chart) per corner
+    keys, faces = np.unique(corner_keys, return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    original = keys // charts
+    shared = shape.vertex_normals + noise * rng.normal(size=shape.vertices.shape)
+    normals = shared[original]
+    if hard:
+        normals = normals + noise * rng.normal(size=normals.shape)
+    tangent = np.concatenate([unit(rng.normal(size=(len(keys), 3))),
+                              rng.choice([-1.0, 1.0], size=(len(keys), 1))], axis=1)
+    return Mesh(
+        positions=shape.vertices[original],
+        faces=faces,
+        normals=unit(normals),
+        attributes={"uv": rng.random((len(keys), 2)), "color": rng.random((len(keys), 4)),
+                    "tangent": tangent, "weight": rng.normal(size=(len(keys), 1))},
+        face_groups=rng.integers(3, size=len(faces)),
+    )
+
+
+meshes = st.builds(
+    generated_mesh,
+    base=st.sampled_from(sorted(BASES)),
+    seed=st.integers(0, 2**32 - 1),
+    charts=st.integers(1, 3),
+    hard=st.booleans(),
+    noise=st.floats(0.0, 0.6),
+)
+thetas = st.sampled_from(PAPER_THETAS) | st.floats(-0.9, 0.97)
+
+
+@settings(max_examples=120, deadline=None)
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
+def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
+                                                   position: str) -> None:
+    assert is_watertight(mesh)
+    out, report = refine(mesh, theta, position=position)
+    cos_phi = face_cos_phi(out.normals, out.faces)[0]
+    assert cos_phi.min() >= theta
+    assert report["faces_out"] == out.face_count and report["min_cos_phi_out"] >= theta
+    assert is_watertight(out)
+    assert merged(out).is_volume or position != "flat"
+    assert_originals_kept(mesh, out)
+    new = slice(mesh.vertex_count, None)
+    np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, rtol=1e-12)
+    tangent = out.attributes["tangent"][new]
+    np.testing.assert_allclose(np.linalg.norm(tangent[:, :3], axis=1), 1, rtol=1e-12)
+    assert np.isin(tangent[:, 3], [-1.0, 1.0]).all()
+    for key in ("uv", "color"):  # linear interpolation stays inside the input's range
+        values = out.attributes[key]
+        assert (values.min(axis=0) >= mesh.attributes[key].min(axis=0)).all()
+        assert (values.max(axis=0) <= mesh.attributes[key].max(axis=0)).all()
+    if report["rounds"] == 0:
+        assert_same_mesh(mesh, out)
+
+
+@settings(max_examples=80, deadline=None)
+@given(mesh=meshes, theta=thetas)
+def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
+    out, _ = refine(mesh, theta)
+    assert np.isclose(total_area(out), total_area(mesh), rtol=1e-12)
+    scale = np.abs(mesh.positions).max()
+    distance = surface_distance(out.positions[mesh.vertex_count:], mesh)
+    assert distance.max(initial=0.0) <= 1e-12 * scale
+    assert np.isclose(merged(out).volume, merged(mesh).volume, rtol=1e-12)
+    assert edge_length_by_multiplicity(out) == edge_length_by_multiplicity(mesh)
+    for group in np.unique(mesh.face_groups):  # faces keep their group
+        assert np.isclose(total_area(_group(out, group)), total_area(_group(mesh, group)),
+                          rtol=1e-12, atol=1e-15)
+
+
+@settings(max_examples=40, deadline=None)
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
+def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str) -> None:
+    one, report_one = refine(mesh, theta, position=position)
+    two, report_two = refine(mesh.copy(), theta, position=position)
+    assert_same_mesh(one, two)
+    assert {k: v for k, v in report_one.items() if k != "seconds"} == {
+        k: v for k, v in report_two.items() if k != "seconds"}
+
+
+@settings(max_examples=40, deadline=None)
+@given(mesh=meshes, theta=st.floats(-0.9, 0.9), step=st.floats(0.01, 0.07))
+def test_refined_mesh_meeting_theta_is_a_fixed_point(mesh: Mesh, theta: float,
+                                                     step: float) -> None:
+    out, _ = refine(mesh, theta + step)
+    again, report = refine(out, theta)
+    assert report["rounds"] == 0
+    assert_same_mesh(out, again)
+
+
+def _group(mesh: Mesh, group: int) -> Mesh:
+    keep = mesh.face_groups == group
+    return Mesh(mesh.positions, mesh.faces[keep], mesh.normals)
