@@ -163,7 +163,8 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
         return
     if scheduler:
         try:
-            from distributed import Client, as_completed as dask_completed
+            from distributed import Client
+            from distributed import as_completed as dask_completed
         except ImportError as error:
             raise MeshprepError("--scheduler needs dask.distributed: "
                                 "pip install 'meshprep[cluster]'") from error

@@ -146,3 +146,17 @@ def test_auto_refuses_a_budget_no_degree_meets(shared_meshes, tmp_path):
         refine_file(shared_meshes / "cube.obj", tmp_path / "x.ply",
                     RefineSettings(theta=0.0, max_error=1e-9))
     assert not (tmp_path / "x.ply").exists()
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".ply", ".obj"])
+def test_inspect_shows_the_tags(shared_meshes, tmp_path, suffix):
+    from click.testing import CliRunner
+    from meshprep_cli.commands import main
+
+    out = tmp_path / f"spot{suffix}"
+    refine_file(shared_meshes / "spot.obj", out, RefineSettings(theta=0.9, degrees=(2,)))
+    tags = io.load(out).meshes[0].tags
+    report = json.loads(CliRunner().invoke(main, ["inspect", str(out), "--json"]).output)
+    assert report["meshes"][0]["tags"] == tags
+    text = CliRunner().invoke(main, ["inspect", str(out)]).output
+    assert "meshprep tag v1" in text and "degree 2 (minimax)" in text

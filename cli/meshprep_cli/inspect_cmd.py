@@ -51,6 +51,8 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
             raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
     scene = io.load(path)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
+    for entry, mesh in zip(report["meshes"], scene.meshes):
+        entry["tags"] = mesh.tags
     if plot is not None:
         from meshprep.plot import histogram_png
 
@@ -65,11 +67,25 @@ def format_report(report: dict) -> str:
     """The terminal text for a :func:`~meshprep.analysis.scene_report` dict."""
     lines = [f"{report['file']}: {len(report['meshes'])} mesh(es)"]
     lines += _format_one(report, indent="  ")
-    if len(report["meshes"]) > 1:
-        for mesh in report["meshes"]:
+    for mesh in report["meshes"]:
+        if len(report["meshes"]) > 1:
             lines.append(f"  mesh {mesh['name']!r}:")
             lines += _format_one(mesh, indent="    ")
+        if mesh.get("tags"):
+            lines += _format_tags(mesh["tags"], indent="    " if len(report["meshes"]) > 1 else "  ")
     return "\n".join(lines)
+
+
+def _format_tags(tags: dict, indent: str) -> list[str]:
+    """The meshprep tag stored with a mesh, one line per approximation."""
+    lines = [f"{indent}meshprep tag v{tags.get('version')}: Θ = {tags.get('theta')!r} "
+             f"(requested {tags.get('theta_requested')!r}), domain {tags.get('domain')}, "
+             f"recommended degree {tags.get('recommended_degree')}"]
+    for entry in tags.get("approximations", []):
+        coefficients = ", ".join(f"{c:.9g}" for c in entry["coefficients"])
+        lines.append(f"{indent}  degree {entry['degree']} ({entry['method']}): [{coefficients}]"
+                     f"  bound {entry['max_rel_error_f32']:.3g} (float32)")
+    return lines
 
 
 def _format_one(report: dict, indent: str) -> list[str]:
