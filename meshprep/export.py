@@ -2,8 +2,8 @@
 
 A tag is a JSON object (schema: ``meshprep/data/extras.schema.json``, version
 :data:`SCHEMA_VERSION`) stored with the mesh: ``extras.meshprep`` of each glTF mesh, or
-``comment meshprep …`` header lines in PLY, or ``# meshprep …`` lines at the top of an
-OBJ, OFF or STL-sidecar (OBJ, OFF and STL also get ``OUT.meshprep.json``). The values
+``comment meshprep …`` header lines in PLY, or ``# meshprep …`` comment lines in OBJ and
+OFF; OBJ, OFF and STL outputs also get a sidecar ``OUT.meshprep.json``. The values
 are what :mod:`meshprep.approx` proves for the level the mesh actually meets, its min
 cos φ, computed from the normals as they are stored (float32 where the format says so).
 """

@@ -55,3 +55,162 @@ def check_png_path(path: str | Path) -> Path:
     if not path.parent.is_dir():
         raise MeshprepError(f"{path}: folder {path.parent} does not exist")
     return path
+
+
+# ----------------------------------------------------------------- meshprep compare figures
+
+#: Colours of the compare figures' methods, by row label.
+_LABEL_COLOURS = {"none": "#8c8c8c", "poly-1": "#4c72b0", "poly-2": "#55a868",
+                  "poly-3": "#8172b2", "newton": "#c44e52", "fast_rsqrt": "#dd8452",
+                  "exact": "#000000"}
+#: Where a zero error is drawn on a log axis (exact against itself).
+ZERO_ERROR_PLOTTED_AT = 2.0**-26
+
+
+def _png(figure, plt) -> bytes:
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def _labels(rows: Sequence[dict]) -> list[str]:
+    return list(dict.fromkeys(row["label"] for row in rows))
+
+
+def error_vs_theta_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
+    """Measured max relative intensity error against Θ, one line per method, log scale.
+
+    ``rows`` are :func:`meshprep.measure.compare` rows. Dashed lines of the same colour
+    are the float32 bounds; horizontal lines mark the 4 % visual threshold and 1/255.
+    ``exact`` (the reference, error 0) is left out.
+    """
+    from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD
+
+    plt = _pyplot()
+    figure, axes = plt.subplots(figsize=(7, 4.5), dpi=dpi)
+    for label in _labels(rows):
+        if label == "exact":
+            continue
+        mine = [r for r in rows if r["label"] == label and r["max_rel_error"] is not None]
+        colour = _LABEL_COLOURS.get(label)
+        axes.plot([r["theta"] for r in mine],
+                  [max(r["max_rel_error"], ZERO_ERROR_PLOTTED_AT) for r in mine],
+                  marker="o", color=colour, label=label)
+        if all(r["bound"] is not None for r in mine):
+            axes.plot([r["theta"] for r in mine], [r["bound"] for r in mine], linestyle="--",
+                      linewidth=0.8, color=colour)
+    for level, text in ((VISUAL_THRESHOLD, "4 % visual threshold"), (ONE_LEVEL, "1/255")):
+        axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
+        axes.annotate(text, (0.0, level), xycoords=("axes fraction", "data"), fontsize=7,
+                      va="bottom", xytext=(3, 1), textcoords="offset points")
+    axes.set_yscale("log")
+    axes.set_xlabel("Θ (refined until every triangle's cos φ ≥ Θ)")
+    axes.set_ylabel("max relative intensity error vs exact")
+    axes.set_title(title or "Measured error (solid) and float32 bound (dashed)")
+    axes.legend(fontsize=7, ncol=2)
+    return _png(figure, plt)
+
+
+def faces_vs_theta_png(refinement: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
+    """Triangles and vertices after refinement against Θ.
+
+    ``refinement`` is :func:`meshprep.measure.compare`'s list of per-Θ cost dicts.
+    """
+    plt = _pyplot()
+    figure, axes = plt.subplots(figsize=(7, 4), dpi=dpi)
+    thetas = [c["theta"] for c in refinement]
+    axes.plot(thetas, [c["faces"] for c in refinement], marker="o", label="triangles")
+    axes.plot(thetas, [c["vertices"] for c in refinement], marker="s", label="vertices")
+    axes.axhline(refinement[0]["faces_in"], color="#888888", linestyle=":", linewidth=0.8,
+                 label="input triangles")
+    axes.set_xlabel("Θ")
+    axes.set_ylabel("count after refinement")
+    axes.set_title(title or "Mesh size after refinement")
+    axes.legend(fontsize=8)
+    return _png(figure, plt)
+
+
+def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
+    """Max relative error against frame time, every (Θ, method); the Pareto front ringed.
+
+    The cost is the row's ``frame_ms``: the refined mesh drawn with that method, so it
+    grows with both the shader and the triangles. Rows without a time are left out;
+    ``exact`` (error 0) is drawn at :data:`ZERO_ERROR_PLOTTED_AT`.
+    """
+    from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD, pareto_front
+
+    plt = _pyplot()
+    timed = [r for r in rows if r["frame_ms"] is not None and r["max_rel_error"] is not None]
+    figure, axes = plt.subplots(figsize=(7, 4.5), dpi=dpi)
+    costs = [r["frame_ms"] for r in timed]
+    errors = [r["max_rel_error"] for r in timed]
+    front = pareto_front(costs, errors)
+    for label in _labels(timed):
+        mine = [r for r in timed if r["label"] == label]
+        axes.scatter([r["frame_ms"] for r in mine],
+                     [max(r["max_rel_error"], ZERO_ERROR_PLOTTED_AT) for r in mine],
+                     s=18, color=_LABEL_COLOURS.get(label), label=label)
+    best = sorted((c, max(e, ZERO_ERROR_PLOTTED_AT), f"{r['label']} Θ={r['theta']:g}")
+                  for c, e, r, keep in zip(costs, errors, timed, front) if keep)
+    axes.scatter([b[0] for b in best], [b[1] for b in best], s=70, facecolors="none",
+                 edgecolors="black", label="Pareto front")
+    axes.step([b[0] for b in best], [b[1] for b in best], where="post", color="black",
+              linewidth=0.6)
+    for cost, error, text in best:
+        axes.annotate(text, (cost, error), fontsize=6, xytext=(4, 2),
+                      textcoords="offset points")
+    for level in (VISUAL_THRESHOLD, ONE_LEVEL):
+        axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
+    axes.set_yscale("log")
+    axes.set_xlabel("frame time, ms (median; this machine's rasterizer)")
+    axes.set_ylabel("max relative intensity error vs exact (exact: drawn at 2⁻²⁶)")
+    axes.set_title(title or "Error against cost")
+    axes.legend(fontsize=7, ncol=2)
+    return _png(figure, plt)
+
+
+def renders_png(images: dict, poly: str = "poly-1", title: str = "", dpi: int = 100) -> bytes:
+    """Side-by-side renders (exact, none, ``poly``) and heat maps of their error.
+
+    Parameters
+    ----------
+    images : :func:`meshprep.measure.compare`'s ``images``: ``theta``, ``mask`` (H, W)
+        bool and ``labels``, label -> (H, W) float32 intensity
+    poly : the label of the polynomial shown
+
+    The heat maps show ``|I - I_exact|`` in 8-bit levels on one shared log colour scale.
+    """
+    import numpy as np
+    from matplotlib.colors import LogNorm
+
+    plt = _pyplot()
+    shown = ("exact", "none", poly)
+    pictures = images["labels"]
+    mask = images["mask"]
+    errors = {label: np.where(mask, 255.0 * np.abs(pictures[label].astype(np.float64)
+                                                   - pictures["exact"]), np.nan)
+              for label in shown[1:]}
+    top = max(float(np.nanmax(e)) for e in errors.values())
+    norm = LogNorm(vmin=max(top * 1e-4, 1e-6), vmax=max(top, 2e-6), clip=True)
+    figure, grid = plt.subplots(2, 3, figsize=(9, 6.2), dpi=dpi)
+    for axes, label in zip(grid[0], shown):
+        axes.imshow(pictures[label], cmap="gray", vmin=0.0, vmax=1.0, interpolation="nearest")
+        axes.set_title(label, fontsize=9)
+    grid[1][0].axis("off")
+    grid[1][0].text(0.0, 0.5, f"Θ = {images['theta']:g}\nbelow: |I − I_exact|\nin 8-bit levels"
+                    "\n(log scale)", fontsize=9, va="center")
+    for axes, label in zip(grid[1][1:], shown[1:]):
+        heat = axes.imshow(np.maximum(errors[label], norm.vmin), cmap="inferno", norm=norm,
+                           interpolation="nearest")
+        axes.set_title(f"{label}: max {np.nanmax(errors[label]):.3g} levels", fontsize=9)
+    for axes in grid.ravel():
+        axes.set_xticks([])
+        axes.set_yticks([])
+    figure.colorbar(heat, ax=list(grid[1][1:]), shrink=0.8, label="8-bit levels")
+    figure.suptitle(title or "Renders and error against exact")
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    plt.close(figure)
+    return buffer.getvalue()

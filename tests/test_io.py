@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import struct
 
 import numpy as np
@@ -306,3 +307,11 @@ def test_glb_header_length_is_consistent(tmp_path):
     chunk_length, chunk_type = struct.unpack("<I4s", data[12:20])
     assert chunk_type == b"JSON"
     assert json.loads(data[20:20 + chunk_length])["asset"]["version"] == "2.0"
+
+
+def test_outputs_get_the_usual_file_mode(tmp_path):
+    path = tmp_path / "strip.ply"
+    io.save(Scene([hard_edged_quad_strip()]), path)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask

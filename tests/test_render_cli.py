@@ -52,7 +52,20 @@ def test_poly_clamps_theta_above_the_domain_limit(tmp_path: Path) -> None:
     source.write_text("\n".join(lines) + "\nf 1//1 2//2 3//3\n")
     code, out, err = run(source, tmp_path / "fan.png", "--method", "poly", "--size", 16, 16)
     assert code == 0, err
-    assert "clamped from min cos φ -0.500000" in out
+    assert "its min cos φ -0.500000, clamped" in out
+
+
+def test_poly_uses_the_tagged_theta(shared_meshes: Path, tmp_path: Path) -> None:
+    from meshprep import io
+    from meshprep.pipeline import RefineSettings, refine_file
+
+    tagged = tmp_path / "spot.glb"
+    refine_file(shared_meshes / "spot.obj", tagged, RefineSettings(theta=0.9))
+    theta = io.load(tagged).meshes[0].tags["theta"]
+    code, out, err = run(tagged, tmp_path / "spot.png", "--method", "poly", "--degree", 2,
+                         "--size", 32, 32)
+    assert code == 0, err
+    assert f"Θ = {theta:.6f} (from the mesh's meshprep tag" in out
 
 
 def test_existing_output_needs_force(shared_meshes: Path, tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from meshprep import approx
+from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.refine import POSITION_MODES
@@ -25,6 +26,15 @@ def parse_degrees(text: str) -> tuple[int, ...] | str:
     if not all(0 <= d <= approx.MAX_DEGREE for d in degrees):
         raise click.BadParameter(f"degrees go from 0 to {approx.MAX_DEGREE}")
     return degrees
+
+
+def parse_size(size: tuple[str, str]) -> tuple[int, int]:
+    """``--size W H`` as two ints, or a one-line :class:`MeshprepError`."""
+    try:
+        return int(size[0]), int(size[1])
+    except ValueError:
+        raise MeshprepError(f"--size {size[0]} {size[1]}: width and height must be "
+                            "integers") from None
 
 
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:

@@ -11,6 +11,7 @@ from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import parse_size
 
 #: ``--method`` choices: the built-in GLSL sources of :mod:`meshprep.render`, and ``poly``.
 METHODS = ("exact", "none", "newton", "fast_rsqrt", "poly")
@@ -54,7 +55,7 @@ def render_command(source: Path, target: Path, method: str, degree: int | None,
 
     if degree is not None and method != "poly":
         raise MeshprepError("--degree applies only to --method poly")
-    size = render.check_size(_parse_size(size))
+    size = render.check_size(parse_size(size))
     if target.suffix.lower() != ".png":
         raise MeshprepError(f"{target}: the output must be a .png file")
     if target.exists() and not force:
@@ -73,23 +74,21 @@ def render_command(source: Path, target: Path, method: str, degree: int | None,
                f"{int(mask.sum()):,} pixels covered")
 
 
-def _parse_size(size: tuple[str, str]) -> tuple[int, int]:
-    """``--size W H`` as two ints, or a one-line :class:`MeshprepError`."""
-    try:
-        return int(size[0]), int(size[1])
-    except ValueError:
-        raise MeshprepError(f"--size {size[0]} {size[1]}: width and height must be "
-                            "integers") from None
-
-
 def _poly_glsl(meshes: list[Mesh], degree: int) -> tuple[str, str]:
     """The GLSL of the minimax P fitted for the meshes' smallest cos φ, and a note on it."""
     from meshprep import approx, shaders
 
-    cos_phi = min(float(face_cos_phi(m.normals, m.faces)[0].min()) for m in meshes)
-    theta = min(1.0, max(cos_phi, approx.THETA_LIMIT["triangle"] + THETA_MARGIN))
-    fitted = approx.fit(theta, degree, method="minimax", domain="triangle")
-    clamped = "" if theta == cos_phi else f", clamped from min cos φ {cos_phi:.6f}"
-    note = (f" degree {fitted.degree} fitted for Θ = {theta:.6f}{clamped}"
-            f" (max relative error {fitted.max_rel_error_f32:.3g} where cos φ ≥ Θ)")
+    tags = [m.tags for m in meshes if m.tags]
+    if tags:  # a tagged mesh: the Θ it is known to meet
+        worst = min(tags, key=lambda t: t["theta"])
+        theta, domain = worst["theta"], worst["domain"]
+        source = "from the mesh's meshprep tag"
+    else:
+        cos_phi = min(float(face_cos_phi(m.normals, m.faces)[0].min()) for m in meshes)
+        theta = min(1.0, max(cos_phi, approx.THETA_LIMIT["triangle"] + THETA_MARGIN))
+        domain = "triangle"
+        source = "its min cos φ" + ("" if theta == cos_phi else f" {cos_phi:.6f}, clamped")
+    fitted = approx.fit(theta, degree, method="minimax", domain=domain)
+    note = (f" degree {fitted.degree} fitted for Θ = {theta:.6f} ({source};"
+            f" max relative error {fitted.max_rel_error_f32:.3g} where cos φ ≥ Θ)")
     return shaders.glsl(fitted), note
