@@ -26,8 +26,9 @@ rise of the process's peak resident set (``VmHWM``, reset through
 ``/proc/self/clear_refs`` just before the run) over the resident set before it: that
 counts everything the run allocates, the output included, and nothing of the input.
 
-Run:  python benchmarks/bench_refine.py [--quick] [--large] [--theta 0.96875]
-      (--quick: small inputs, one repeat; --large: the scaling run also at 4M faces)
+Run:  python benchmarks/bench_refine.py [--quick] [--large] [--scaling-only] [--repeat 5]
+      [--theta 0.96875]   (--quick: small inputs, one repeat; --large: the scaling run
+      also at 4M faces)
 """
 
 from __future__ import annotations
@@ -195,7 +196,8 @@ def worker(contender: str, path: str, theta: float, repeat: int) -> dict:
         peak = max(peak, _kib("VmHWM") * 1024 - before)
         del run
     return {"contender": contender, "faces_in": len(faces), "faces_out": int(faces_out),
-            "seconds": statistics.median(seconds), "peak_bytes": int(peak),
+            "seconds": statistics.median(seconds), "best_seconds": min(seconds),
+            "peak_bytes": int(peak),
             "reached": reached}
 
 
@@ -250,17 +252,17 @@ def comparison(folder: Path, inputs: dict, theta: float, repeat: int) -> None:
 
 
 def scaling(folder: Path, sizes: list[int], theta: float, repeat: int) -> None:
-    print(f"\n### Scaling of refine, Θ = {theta!r} (median of {repeat} runs)\n")
-    print("| faces in | faces out | × in | seconds | ns / face out | peak MiB | "
-          "bytes / face out |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    print(f"\n### Scaling of refine, Θ = {theta!r} (median and best of {repeat} runs)\n")
+    print("| faces in | faces out | × in | seconds | ns / face out | best ns / face out | "
+          "peak MiB | bytes / face out |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for size in sizes:
-        row = measure(folder, f"torus-{size}", scanned_torus(size), "refine", theta,
-                      repeat if size <= 1_000_000 else 1)
+        row = measure(folder, f"torus-{size}", scanned_torus(size), "refine", theta, repeat)
         out = row["faces_out"]
         print(f"| {row['faces_in']:,} | {out:,} | {out / row['faces_in']:.3f} | "
               f"{row['seconds']:.3f} | {1e9 * row['seconds'] / out:.0f} | "
-              f"{row['peak_bytes'] / 2**20:.0f} | {row['peak_bytes'] / out:.0f} |", flush=True)
+              f"{1e9 * row['best_seconds'] / out:.0f} | {row['peak_bytes'] / 2**20:.0f} | "
+              f"{row['peak_bytes'] / out:.0f} |", flush=True)
 
 
 def main() -> None:
@@ -269,6 +271,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="small inputs, one repeat")
     parser.add_argument("--large", action="store_true", help="scaling up to 4M faces")
+    parser.add_argument("--scaling-only", action="store_true", help="skip the comparison")
     parser.add_argument("--worker", nargs=4, metavar=("CONTENDER", "NPZ", "THETA", "REPEAT"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -286,7 +289,8 @@ def main() -> None:
     if args.large:
         sizes.append(4_000_000)
     with tempfile.TemporaryDirectory() as folder:
-        comparison(Path(folder), inputs, args.theta, repeat)
+        if not args.scaling_only:
+            comparison(Path(folder), inputs, args.theta, repeat)
         scaling(Path(folder), sizes, args.theta, repeat)
 
 

@@ -42,16 +42,21 @@ Rules for degenerate input
       out of range are refused.
 
 Termination
-    A child's new edges are halves of split edges (half the angle), edges of the
-    parent that already passed, or edges from a midpoint inside the parent; for angles
-    below 90° the latter are no longer than the parent's longest failing edge times
-    √3/2, so the worst failing angle shrinks geometrically. ``max_rounds`` and
-    ``max_faces`` bound every case with a :class:`MeshprepError`.
+    Every failing edge is split. A child's edges are halves of split edges (half the
+    angle), unsplit edges of the parent (which pass) or new edges inside the parent.
+    While the normals of a triangle are close enough to behave like points in a plane,
+    an edge from a midpoint to the opposite corner passes when the parent's two other
+    edges pass, and of a two-split quadrilateral's diagonals the one taken (the larger
+    normal dot) is at most √3/2 of the parent's longest failing edge, so the worst
+    failing angle shrinks geometrically round by round. ``max_rounds`` and
+    ``max_faces`` bound every other case with a :class:`MeshprepError`.
 
 Order
     New vertices are appended after the originals, round by round, in the order of
-    their vertex-index pairs. Each input face is replaced in place by its descendants,
-    so the output is a deterministic function of the input.
+    their vertex-index pairs. An untouched input face keeps its index; a refined one
+    gives its index to its first descendant, and its other descendants follow the
+    input's faces, input face by input face. The output is a deterministic function of
+    the input.
 """
 
 from __future__ import annotations
@@ -61,15 +66,15 @@ from dataclasses import replace
 
 import numpy as np
 
-from meshprep.analysis import EDGE_CORNERS, check_theta, face_edge_dots
+from meshprep.analysis import EDGE_CORNERS, check_theta, face_cos_phi, face_edge_dots
 from meshprep.errors import MeshprepError
 from meshprep.mesh import TANGENT_KEYS, Mesh, position_ids
 
 #: Accepted values of ``position``.
 POSITION_MODES = ("flat", "phong", "pn")
 
-#: Rounds before :func:`refine` gives up; each round halves the angle of every edge it
-#: splits, so 64 reaches any Θ < 1 that a float64 normal can resolve.
+#: Rounds before :func:`refine` gives up. The worst failing angle roughly halves per
+#: round, so real inputs need a handful; 64 only stops inputs that can never meet Θ.
 DEFAULT_MAX_ROUNDS = 64
 
 #: The default face limit is this many times the input's faces (but at least
@@ -184,24 +189,31 @@ def refine(
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
     while len(active):
-        dots = face_edge_dots(normals, active)
-        fails = dots < theta
+        cos_phi = face_cos_phi(normals, active)[0]
+        lowest = float(cos_phi.min())
         if worst_in is None:
-            worst_in = float(dots.min())
-        if not fails.any():
-            worst.append(float(dots.min()))
+            worst_in = lowest
+        if lowest >= theta:
+            worst.append(lowest)
             break
         if rounds == max_rounds:
-            raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds", dots,
-                               theta)
-        split = _spread_to_shared_edges(fails, active, vertex_pid, pid_count, shares)
-        touched = split.any(axis=1)
-        done_faces.append(active[~touched])
-        done_roots.append(active_root[~touched])
-        done_count += len(done_faces[-1])
-        if len(done_faces[-1]):
-            worst.append(float(dots[~touched].min()))
-        active, active_root, split = active[touched], active_root[touched], split[touched]
+            raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds",
+                               cos_phi, theta)
+        # Only a failing face, or one with a vertex that shares its position (a seam or
+        # hard edge partner of a failing face), can have an edge to split.
+        candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
+        split = _spread_to_shared_edges(
+            face_edge_dots(normals, active[candidates]) < theta, active[candidates],
+            vertex_pid, pid_count, shares)
+        touched = np.zeros(len(active), dtype=bool)
+        touched[candidates] = split.any(axis=1)
+        split = split[touched[candidates]]
+        done_count += len(touched) - int(np.count_nonzero(touched))
+        worst.append(float(np.min(cos_phi, where=~touched, initial=np.inf)))
+        if rounds:  # untouched input faces stay where they are in ``mesh.faces``
+            done_faces.append(active[~touched])
+            done_roots.append(active_root[~touched])
+        active, active_root = active[touched], active_root[touched]
 
         pattern = split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]
         expected = done_count + int(_COUNTS[pattern].sum())
@@ -209,7 +221,7 @@ def refine(
             raise _limit_error(
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
                 f"({expected:,} after round {rounds + 1}; raise --max-faces)",
-                dots[touched], theta)
+                cos_phi[touched], theta)
 
         ends = active[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
         low, high = ends.min(axis=1), ends.max(axis=1)
@@ -242,12 +254,10 @@ def refine(
     if rounds == 0:
         refined = mesh.copy()
     else:
-        faces = np.concatenate([*done_faces, active])
-        roots = np.concatenate([*done_roots, active_root])
-        order = np.argsort(roots, kind="stable")  # descendants replace their root in place
-        roots = roots[order]
-        refined = replace(mesh, positions=positions, faces=faces[order], normals=normals,
-                          attributes=attributes, face_groups=mesh.face_groups[roots],
+        faces, groups = _place_descendants(mesh.faces, mesh.face_groups,
+                                           [*done_faces, active], [*done_roots, active_root])
+        refined = replace(mesh, positions=positions, faces=faces, normals=normals,
+                          attributes=attributes, face_groups=groups,
                           group_names=list(mesh.group_names),
                           tags=None if mesh.tags is None else dict(mesh.tags),
                           info=dict(mesh.info))
@@ -263,6 +273,35 @@ def refine(
         "seconds": time.perf_counter() - start,
     }
     return refined, report
+
+
+def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.ndarray],
+                       batch_roots: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The output faces: each refined input face's first descendant takes its index.
+
+    Parameters
+    ----------
+    faces : (F, 3) int64, the input faces
+    groups : (F,) int64, their groups
+    batches : (B_i, 3) int64 arrays, the descendants of refined input faces
+    batch_roots : (B_i,) int64 arrays, the input face of each descendant
+
+    Returns
+    -------
+    faces : (F', 3) int64: the untouched input faces at their indices, the first
+        descendant of a refined face at its index, then the other descendants, input
+        face by input face
+    groups : (F',) int64, each output face's group (its input face's)
+    """
+    descendants = np.concatenate(batches)
+    roots = np.concatenate(batch_roots)
+    order = np.argsort(roots, kind="stable")
+    descendants, roots = descendants[order], roots[order]
+    first = np.ones(len(roots), dtype=bool)
+    np.not_equal(roots[1:], roots[:-1], out=first[1:])
+    out = np.concatenate([faces, descendants[~first]])
+    out[roots[first]] = descendants[first]
+    return out, np.concatenate([groups, groups[roots[~first]]])
 
 
 def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray, vertex_pid: np.ndarray,
@@ -403,9 +442,11 @@ def _check_opposite(normals: np.ndarray, a: np.ndarray, b: np.ndarray,
         f"vertices {pairs}{more}{created}; fix or split the normals there")
 
 
-def _limit_error(reason: str, dots: np.ndarray, theta: float) -> MeshprepError:
-    """The error for a reached limit: how many triangles still fail, and the worst."""
-    cos_phi = dots.min(axis=1)
+def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepError:
+    """The error for a reached limit: how many triangles still fail, and the worst.
+
+    ``cos_phi`` holds (at least) every failing face's cos φ.
+    """
     failing = int(np.count_nonzero(cos_phi < theta))
     return MeshprepError(f"{reason}: {failing:,} triangles still fail, worst cos φ = "
                          f"{float(cos_phi.min()):.6f}")

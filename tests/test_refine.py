@@ -149,7 +149,7 @@ THREE_SPLIT = [tilt(-25), tilt(25), tilt(0, 40)]
 
 
 def test_winding_is_kept_in_every_pattern() -> None:
-    cases = {  # normals -> number of split edges
+    cases = {  # number of split edges -> corner normals
         1: [tilt(-20), tilt(20), [0, 0, 1]],
         2: TWO_SPLIT,
         3: THREE_SPLIT,
@@ -175,6 +175,18 @@ def test_two_split_diagonal_takes_the_larger_normal_dot() -> None:
                                                            (f[2], f[0]))}
     middle_01, middle_12 = 3, 4  # new vertices come sorted by their vertex pair
     assert (2, middle_01) in edges and (0, middle_12) not in edges
+
+
+def test_untouched_faces_keep_their_index() -> None:
+    positions, _ = curved_strip()
+    normals = np.tile([0.0, 0.0, 1.0], (len(positions), 1))
+    normals[[0, 1]] = [tilt(-20), tilt(20)]  # only edge 0-1 (40°) fails
+    mesh = Mesh(positions, cylinder_faces(), normals)
+    out, _ = refine(mesh, 0.9)
+    touched = (mesh.faces == 0).any(axis=1) & (mesh.faces == 1).any(axis=1)
+    assert np.count_nonzero(touched) == 1
+    np.testing.assert_array_equal(out.faces[:12][~touched], mesh.faces[~touched])
+    assert out.face_count == 13
 
 
 def test_input_meeting_theta_comes_back_unchanged() -> None:
@@ -345,7 +357,11 @@ def test_duplicate_faces_get_identical_descendants() -> None:
     single, _ = refine(Mesh(positions, faces, normals), 0.97)
     double, _ = refine(Mesh(positions, np.concatenate([faces, faces]), normals), 0.97)
     np.testing.assert_array_equal(double.positions, single.positions)
-    np.testing.assert_array_equal(double.faces, np.concatenate([single.faces, single.faces]))
+    count = len(faces)  # first descendants in place, then the others, root by root
+    np.testing.assert_array_equal(double.faces[:count], single.faces[:count])
+    np.testing.assert_array_equal(double.faces[count:2 * count], single.faces[:count])
+    np.testing.assert_array_equal(double.faces[2 * count:],
+                                  np.concatenate([single.faces[count:]] * 2))
 
 
 def test_non_manifold_edge_is_split_on_every_face() -> None:

@@ -12,6 +12,7 @@ from meshprep_cli.commands import main
 from test_refine import MESHES, is_watertight, load
 
 from meshprep.analysis import face_cos_phi
+from meshprep.pipeline import combined
 
 REPORT_KEYS = {"faces_in", "faces_out", "vertices_in", "vertices_out", "rounds",
                "min_cos_phi_in", "min_cos_phi_out", "seconds", "seconds_total"}
@@ -99,3 +100,13 @@ def test_bad_files_are_refused(tmp_path: Path) -> None:
     code, _, err = run(str(MESHES / "spot.obj"), str(tmp_path / "out.xyz"), "--theta", "0.5")
     assert code == 1 and "unknown format" in err
     assert not list(tmp_path.iterdir())
+
+
+def test_reports_of_several_meshes_are_combined() -> None:
+    one = {"faces_in": 4, "faces_out": 10, "vertices_in": 4, "vertices_out": 8, "rounds": 2,
+           "min_cos_phi_in": 0.2, "min_cos_phi_out": 0.99, "seconds": 0.5}
+    two = {**one, "rounds": 1, "min_cos_phi_in": 0.5, "min_cos_phi_out": 0.98,
+           "seconds": 0.25}
+    assert combined([one, two]) == {
+        "faces_in": 8, "faces_out": 20, "vertices_in": 8, "vertices_out": 16, "rounds": 2,
+        "min_cos_phi_in": 0.2, "min_cos_phi_out": 0.98, "seconds": 0.75}

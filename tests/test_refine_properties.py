@@ -72,7 +72,7 @@ meshes = st.builds(
 thetas = st.sampled_from(PAPER_THETAS) | st.floats(-0.9, 0.97)
 
 
-@settings(max_examples=120, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
 def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
                                                    position: str) -> None:
@@ -84,6 +84,8 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
     assert is_watertight(out)
     assert merged(out).is_volume or position != "flat"
     assert_originals_kept(mesh, out)
+    # every input face's index holds it or its first descendant (same group)
+    np.testing.assert_array_equal(out.face_groups[:mesh.face_count], mesh.face_groups)
     new = slice(mesh.vertex_count, None)
     np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, rtol=1e-12)
     tangent = out.attributes["tangent"][new]
@@ -97,7 +99,7 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
         assert_same_mesh(mesh, out)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(mesh=meshes, theta=thetas)
 def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
     out, _ = refine(mesh, theta)
@@ -112,7 +114,7 @@ def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
                           rtol=1e-12, atol=1e-15)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
 def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str) -> None:
     one, report_one = refine(mesh, theta, position=position)
@@ -122,7 +124,7 @@ def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str) ->
         k: v for k, v in report_two.items() if k != "seconds"}
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(mesh=meshes, theta=st.floats(-0.9, 0.9), step=st.floats(0.01, 0.07))
 def test_refined_mesh_meeting_theta_is_a_fixed_point(mesh: Mesh, theta: float,
                                                      step: float) -> None:
