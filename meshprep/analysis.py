@@ -25,6 +25,8 @@ EDGE_CORNERS = np.array([[0, 1], [1, 2], [2, 0]])
 def check_theta(theta: float) -> float:
     """Θ as a float if it is a finite number in [-1, 1], else a :class:`MeshprepError`."""
     try:
+        if isinstance(theta, bool):
+            raise TypeError
         value = float(theta)
     except (TypeError, ValueError):
         raise MeshprepError(f"theta {theta!r} is not a number") from None

@@ -126,12 +126,32 @@ def position_ids(positions: np.ndarray) -> np.ndarray:
     ids : (V,) int64, ids in order of first occurrence, so identical inputs give
         identical ids.
     """
-    positions = np.ascontiguousarray(positions, dtype=np.float64)
-    # +0.0 folds -0.0 onto 0.0 so that the byte view matches equal coordinates.
-    keys = (positions + 0.0).view(np.dtype((np.void, 24))).ravel()
+    # +0.0 folds -0.0 onto 0.0 so that equal coordinates have equal bits.
+    bits = np.ascontiguousarray(np.asarray(positions, dtype=np.float64) + 0.0).view(np.uint64)
+    bits = bits.reshape(-1, 3)
+    # One 64-bit key per position sorts three times faster than the 24-byte rows; a
+    # collision is caught by checking that every position equals its group's first.
+    keys = _mix64(_mix64(_mix64(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    # Renumber so ids follow first occurrence rather than byte order.
+    inverse = inverse.ravel()
+    if not np.array_equal(bits[first[inverse]], bits):
+        rows = bits.view(np.dtype((np.void, 24))).ravel()
+        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+    # Renumber so ids follow first occurrence rather than key order.
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return rank[inverse.ravel()].astype(np.int64)
+    return rank[inverse].astype(np.int64)
+
+
+def _mix64(values: np.ndarray) -> np.ndarray:
+    """The splitmix64 finalizer, elementwise on uint64: every input bit moves every output bit.
+
+    (A plain multiply-xor would map mirrored positions such as (x, y, z) and (-x, -y, z)
+    to one key.)
+    """
+    with np.errstate(over="ignore"):
+        values = (values ^ (values >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        values = (values ^ (values >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return values ^ (values >> np.uint64(31))

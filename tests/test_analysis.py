@@ -99,3 +99,8 @@ def test_scene_report_has_one_report_per_mesh_and_a_total():
 def test_bad_theta_is_refused(bad):
     with pytest.raises(MeshprepError, match="theta"):
         check_theta(bad)
+
+
+def test_bool_is_not_a_theta():
+    with pytest.raises(MeshprepError, match="not a number"):
+        check_theta(True)
