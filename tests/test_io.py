@@ -315,3 +315,19 @@ def test_outputs_get_the_usual_file_mode(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert path.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+@pytest.mark.parametrize("suffix", [".off", ".stl"])
+def test_position_only_formats_round_trip_their_geometry(shared_meshes, tmp_path, suffix):
+    source = io.load(shared_meshes / "spot.ply")  # welded, no normals: all these formats hold
+    out = tmp_path / f"spot{suffix}"
+    io.save(source, out)
+    back = io.load(out).meshes[0]
+    mesh = source.meshes[0]
+    assert back.face_count == mesh.face_count
+    if suffix == ".off":  # text with shortest round-trip reprs: bit for bit, same order
+        assert np.array_equal(back.positions, mesh.positions)
+        assert np.array_equal(back.faces, mesh.faces)
+    else:  # STL stores float32 facets; welding gives the same positions per corner
+        assert np.array_equal(back.positions[back.faces], mesh.positions[mesh.faces])
+    assert np.allclose(back.normals[back.faces], mesh.normals[mesh.faces], atol=1e-6)

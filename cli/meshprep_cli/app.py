@@ -23,7 +23,7 @@ def main(ctx: click.Context, debug: bool) -> None:
 
     \b
     Example:
-      meshprep inspect examples/torus.ply --theta 0.96875
+      meshprep inspect examples/spot.obj --theta 0.96875
     """
     ctx.obj = {"debug": debug}
 

@@ -63,7 +63,18 @@ def _pct(x: float) -> str:
               help=f"One of: {', '.join(_COEFF_FORMATS)}.")
 @reports_errors
 def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
-    """Coefficients of P(d) ~ 1/sqrt(d) for Θ, with float64 and float32 error bounds."""
+    """Coefficients of P(d) ~ 1/sqrt(d) for Θ, with float64 and float32 error bounds.
+
+    Coefficients are in ascending powers of d = dot(N, N). The triangle domain (default)
+    covers every point of every triangle whose vertex normals pairwise meet Θ; the
+    edge domain is the paper's range. The alternatives (no normalization, Newton step,
+    Lyon's series, fast inverse square root) are listed for comparison.
+
+    \b
+    Example:
+      meshprep coeffs --theta 31/32 --degree 2
+      meshprep coeffs --theta 0.875 --degree 1 --format glsl > fastNormalize.glsl
+    """
     fmt = _choice(fmt, _COEFF_FORMATS, "format")
     result = approx.fit(parse_number(theta, "theta"), _degree(degree), method, domain)
     if fmt in shaders.LANGUAGES:
@@ -95,7 +106,12 @@ def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
 @click.option("--format", "fmt", default="text", show_default=True, help="text or json.")
 @reports_errors
 def tables(fmt: str) -> None:
-    """The paper's Tables 1-4 beside this module's numbers, and what is reproduced."""
+    """The paper's Tables 1-4 beside this module's numbers, and what is reproduced.
+
+    \b
+    Example:
+      meshprep tables
+    """
     fmt = _choice(fmt, ("text", "json"), "format")
     result = paper.compare()
     if fmt == "json":
@@ -116,7 +132,13 @@ def tables(fmt: str) -> None:
 @click.option("--format", "fmt", default="table", show_default=True, help="table or json.")
 @reports_errors
 def plan(max_error: str, domain: str, method: str, max_degree: str, fmt: str) -> None:
-    """For each degree, the loosest Θ whose float32 error bound stays within the budget."""
+    """For each degree, the loosest Θ whose float32 error bound stays within the budget.
+
+    \b
+    Example:
+      meshprep plan --max-error 4%
+      meshprep plan --max-error 0.5/255 --domain edge
+    """
     fmt = _choice(fmt, ("table", "json"), "format")
     budget = parse_number(max_error, "max-error")
     if not (math.isfinite(budget) and 0 < budget):

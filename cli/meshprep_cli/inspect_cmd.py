@@ -39,7 +39,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
 
     \b
     Example:
-      meshprep inspect examples/torus.ply --theta 0.875 --theta 0.96875
+      meshprep inspect examples/spot.obj --theta 0.875 --theta 0.96875
       meshprep inspect scene.glb --json --plot convexity.png
     """
     thetas = tuple(check_theta(t) for t in thetas) or PAPER_THETAS
