@@ -34,6 +34,7 @@ import re
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from urllib.parse import quote, unquote
 
 import numpy as np
 import pygltflib
@@ -798,6 +799,7 @@ def _write_gltf(scene: Scene, path: Path) -> bytes:
     binary = path.suffix.lower() == ".glb"
     if scene.format in ("gltf", "glb") and scene.document:
         document, blob = _edited_document(scene)
+        _relocate_image_uris(document, Path(scene.source).parent, path.parent)
     else:
         document, blob = _new_document(scene)
     document.buffers = [pygltflib.Buffer(byteLength=len(blob))] if blob else []
@@ -808,6 +810,19 @@ def _write_gltf(scene: Scene, path: Path) -> bytes:
         document.buffers[0].uri = ("data:application/octet-stream;base64,"
                                    + base64.b64encode(blob).decode("ascii"))
     return document.gltf_to_json().encode("utf-8")
+
+
+def _relocate_image_uris(document: pygltflib.GLTF2, source_dir: Path, target_dir: Path) -> None:
+    """Point relative image URIs that resolve from ``source_dir`` at the same files from
+    ``target_dir``, so textures stay found when the output is written elsewhere."""
+    for image in document.images:
+        uri = image.uri
+        if not uri or uri.startswith("data:") or "://" in uri:
+            continue
+        original = source_dir / unquote(uri)
+        if original.is_file():
+            relative = os.path.relpath(original.resolve(), target_dir.resolve())
+            image.uri = quote(Path(relative).as_posix())
 
 
 class _BlobWriter:

@@ -160,3 +160,23 @@ def test_inspect_shows_the_tags(shared_meshes, tmp_path, suffix):
     assert report["meshes"][0]["tags"] == tags
     text = CliRunner().invoke(main, ["inspect", str(out)]).output
     assert "meshprep tag v1" in text and "degree 2 (minimax)" in text
+
+
+def test_external_textures_stay_found_from_another_folder(shared_meshes, tmp_path):
+    # block-coin.glb refers to Textures/colormap.png, which its source does not ship:
+    # give it one, then write the refined output into a different folder.
+    source_dir = tmp_path / "assets"
+    (source_dir / "Textures").mkdir(parents=True)
+    shutil.copy(shared_meshes / "block-coin.glb", source_dir / "coin.glb")
+    png = (shared_meshes / "boxtextured.glb").read_bytes()
+    png = png[png.index(b"\x89PNG"):]  # any valid PNG will do
+    (source_dir / "Textures" / "colormap.png").write_bytes(png[:png.index(b"IEND") + 8])
+    out_dir = tmp_path / "out" / "deeper"
+    out_dir.mkdir(parents=True)
+    out = out_dir / "coin.glb"
+    refine_file(source_dir / "coin.glb", out, RefineSettings(theta=0.9375))
+    uri = pygltflib.GLTF2().load(str(out)).images[0].uri
+    assert uri == "../../assets/Textures/colormap.png"
+    assert (out_dir / uri).resolve().is_file()
+    (issues,) = validate_gltf(out)
+    assert issues["numErrors"] == 0, issues["messages"]
