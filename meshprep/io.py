@@ -662,6 +662,9 @@ _NORMALIZE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 655
 _GLTF_ATTRIBUTE_KEYS = {"TEXCOORD_0": "uv", "TEXCOORD_1": "uv1", "COLOR_0": "color",
                         "TANGENT": "tangent"}
 _TRIANGLES, _STRIP, _FAN = 4, 5, 6
+#: Extensions whose geometry lives in compressed blobs this reader does not decode.
+_COMPRESSION_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
+                           "KHR_meshopt_compression"}
 
 
 def _read_gltf(path: Path, data: bytes) -> Scene:
@@ -675,6 +678,10 @@ def _read_gltf(path: Path, data: bytes) -> Scene:
         document = pygltflib.GLTF2.load_from_bytes(data)
     else:
         document = pygltflib.GLTF2.gltf_from_json(data.decode("utf-8"))
+    compressed = sorted(set(document.extensionsUsed or []) & _COMPRESSION_EXTENSIONS)
+    if compressed:
+        raise MeshprepError(f"{path}: compressed glTF ({', '.join(compressed)}) is not "
+                            "supported; decompress it first (e.g. gltf-transform copy)")
     buffers = [_buffer_bytes(path, document, i) for i in range(len(document.buffers))]
     for index, (buffer, blob) in enumerate(zip(document.buffers, buffers)):
         if len(blob) < buffer.byteLength:
