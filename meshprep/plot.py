@@ -86,8 +86,6 @@ def error_vs_theta_png(rows: Sequence[dict], title: str = "", dpi: int = 100) ->
     are the float32 bounds; horizontal lines mark the 4 % visual threshold and 1/255.
     ``exact`` (the reference, error 0) is left out.
     """
-    from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD
-
     plt = _pyplot()
     figure, axes = plt.subplots(figsize=(7, 4.5), dpi=dpi)
     for label in _labels(rows):
@@ -101,16 +99,23 @@ def error_vs_theta_png(rows: Sequence[dict], title: str = "", dpi: int = 100) ->
         if all(r["bound"] is not None for r in mine):
             axes.plot([r["theta"] for r in mine], [r["bound"] for r in mine], linestyle="--",
                       linewidth=0.8, color=colour)
-    for level, text in ((VISUAL_THRESHOLD, "4 % visual threshold"), (ONE_LEVEL, "1/255")):
-        axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
-        axes.annotate(text, (0.0, level), xycoords=("axes fraction", "data"), fontsize=7,
-                      va="bottom", xytext=(3, 1), textcoords="offset points")
+    _threshold_lines(axes)
     axes.set_yscale("log")
     axes.set_xlabel("Θ (refined until every triangle's cos φ ≥ Θ)")
     axes.set_ylabel("max relative intensity error vs exact")
     axes.set_title(title or "Measured error (solid) and float32 bound (dashed)")
     axes.legend(fontsize=7, ncol=2)
     return _png(figure, plt)
+
+
+def _threshold_lines(axes) -> None:
+    """Dotted, labelled lines at the 4 % visual threshold and at one 8-bit level."""
+    from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD
+
+    for level, text in ((VISUAL_THRESHOLD, "4 % visual threshold"), (ONE_LEVEL, "1/255")):
+        axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
+        axes.annotate(text, (0.0, level), xycoords=("axes fraction", "data"), fontsize=7,
+                      va="bottom", xytext=(3, 1), textcoords="offset points")
 
 
 def faces_vs_theta_png(refinement: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
@@ -139,7 +144,7 @@ def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
     grows with both the shader and the triangles. Rows without a time are left out;
     ``exact`` (error 0) is drawn at :data:`ZERO_ERROR_PLOTTED_AT`.
     """
-    from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD, pareto_front
+    from meshprep.measure import pareto_front
 
     plt = _pyplot()
     timed = [r for r in rows if r["frame_ms"] is not None and r["max_rel_error"] is not None]
@@ -161,8 +166,7 @@ def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
     for cost, error, text in best:
         axes.annotate(text, (cost, error), fontsize=6, xytext=(4, 2),
                       textcoords="offset points")
-    for level in (VISUAL_THRESHOLD, ONE_LEVEL):
-        axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
+    _threshold_lines(axes)
     axes.set_yscale("log")
     axes.set_xlabel("frame time, ms (median; this machine's rasterizer)")
     axes.set_ylabel("max relative intensity error vs exact (exact: drawn at 2⁻²⁶)")
