@@ -696,6 +696,7 @@ def _read_gltf(path: Path, data: bytes) -> Scene:
             if len(gltf_mesh.primitives) > 1:
                 name = f"{name}/{prim_index}"
             mesh = _primitive_mesh(path, document, buffers, primitive, name)
+            mesh.info["source_mesh"] = mesh_index  # primitives of one mesh share edges
             extras = gltf_mesh.extras if isinstance(gltf_mesh.extras, dict) else {}
             mesh.tags = extras.get("meshprep")
             meshes.append(mesh)

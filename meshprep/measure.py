@@ -85,7 +85,7 @@ from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep.io import concatenate
 from meshprep.mesh import Mesh
-from meshprep.refine import refine
+from meshprep.pipeline import refine_meshes
 
 #: The paper's thresholds above 0: 1/2, 3/4, 7/8, 15/16, 31/32.
 DEFAULT_THETAS: tuple[float, ...] = (0.5, 0.75, 0.875, 0.9375, 0.96875)
@@ -185,14 +185,13 @@ def refine_scene(meshes: Sequence[Mesh], theta: float) -> tuple[list[Mesh], dict
     try:
         tracemalloc.reset_peak()
         base = tracemalloc.get_traced_memory()[0]
-        results = [refine(mesh, theta) for mesh in meshes]
+        refined, reports = refine_meshes(meshes, theta)
         peak = tracemalloc.get_traced_memory()[1] - base
     finally:
         if not tracing:
             tracemalloc.stop()
-    refined = [mesh for mesh, _ in results]
     tags = export.make_tags(refined, theta, degrees=DEGREES)
-    seconds = sum(report["seconds"] for _, report in results)
+    seconds = sum(report["seconds"] for report in reports)
     faces = sum(mesh.face_count for mesh in refined)
     cost = {
         "theta": theta,
@@ -201,7 +200,7 @@ def refine_scene(meshes: Sequence[Mesh], theta: float) -> tuple[list[Mesh], dict
         "faces": faces,
         "vertices_in": sum(mesh.vertex_count for mesh in meshes),
         "vertices": sum(mesh.vertex_count for mesh in refined),
-        "rounds": max(report["rounds"] for _, report in results),
+        "rounds": max(report["rounds"] for report in reports),
         "seconds": seconds,
         "peak_mib": peak / 2**20,
         "faces_per_second": faces / seconds if seconds > 0 else None,

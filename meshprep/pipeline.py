@@ -8,8 +8,11 @@ picklable values).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 from meshprep import approx, export, io, shaders
 from meshprep.analysis import check_theta
@@ -65,17 +68,15 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         if snippet_path.exists() and not force:
             raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
     scene = io.load(source)
-    results = [refine(mesh, settings.theta, position=settings.position,
-                      shape_factor=settings.shape_factor, max_faces=settings.max_faces)
-               for mesh in scene.meshes]
-    refined = tag_scene(scene.with_meshes([mesh for mesh, _ in results]), settings,
-                        io.format_of(target))
+    meshes, reports = refine_meshes(scene.meshes, settings.theta, position=settings.position,
+                                    shape_factor=settings.shape_factor,
+                                    max_faces=settings.max_faces)
+    refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target))
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
     io.save(refined, target, force=force)
     if settings.shader is not None:
         io.write_atomic(snippet_path, shaders.snippet(chosen, settings.shader).encode())
-    reports = [report for _, report in results]
     return {
         "file": str(source),
         "output": str(target),
@@ -88,8 +89,90 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "theta_achieved": worst["theta"],
         "shader": str(snippet_path) if settings.shader else None,
         "seconds_total": time.perf_counter() - started,
-        "meshes": [{"name": mesh.name, **one} for mesh, one in zip(scene.meshes, reports)],
+        "meshes": reports,
     }
+
+
+def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list[Mesh], list[dict]]:
+    """Refine every mesh; primitives of one glTF mesh are refined as one.
+
+    Primitives of one glTF mesh (``info["source_mesh"]``) share the edges along which
+    their materials meet, possibly as hard edges with other normals on each side. Refined
+    apart, one side could split such an edge and the other not; refined as one mesh,
+    both sides split alike and the seam stays closed. ``options`` go to
+    :func:`meshprep.refine.refine`.
+
+    Returns
+    -------
+    meshes : the refined meshes, one for each input, in order
+    reports : one refine report per refined unit (a mesh, or a glTF mesh's primitives
+        together), with ``name``
+    """
+    units: dict[object, list[int]] = {}
+    for index, mesh in enumerate(meshes):
+        units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)
+    refined: list[Mesh] = list(meshes)
+    reports = []
+    for members in units.values():
+        parts = [meshes[i] for i in members]
+        joined, width = _join(parts)
+        result, report = refine(joined, theta, **options)
+        pieces = _split(result, parts, width) if len(parts) > 1 else [result]
+        for i, piece in zip(members, pieces):
+            refined[i] = piece
+        reports.append({"name": ", ".join(m.name for m in parts), **report})
+    return refined, reports
+
+
+def _join(meshes: list[Mesh]) -> tuple[Mesh, int]:
+    """One mesh of all ``meshes``; face group ``g`` of mesh ``i`` becomes ``i * width + g``.
+
+    Attributes some meshes lack are zero-filled there; :func:`_split` drops them again
+    (a face's vertices all come from one mesh, so the filler never mixes with real data).
+    """
+    if len(meshes) == 1:
+        return meshes[0], 1
+    widths: dict[str, int] = {}
+    for mesh in meshes:
+        for key, values in mesh.attributes.items():
+            widths.setdefault(key, values.shape[1])
+    width = max(int(m.face_groups.max(initial=0)) for m in meshes) + 1
+    offsets = np.cumsum([0] + [m.vertex_count for m in meshes[:-1]])
+    return Mesh(
+        positions=np.concatenate([m.positions for m in meshes]),
+        faces=np.concatenate([m.faces + o for m, o in zip(meshes, offsets)]),
+        normals=np.concatenate([m.normals for m in meshes]),
+        attributes={key: np.concatenate([m.attributes.get(key, np.zeros((m.vertex_count, w)))
+                                         for m in meshes]) for key, w in widths.items()},
+        face_groups=np.concatenate([m.face_groups + i * width for i, m in enumerate(meshes)]),
+        name=meshes[0].name,
+    ), width
+
+
+def _split(joined: Mesh, meshes: list[Mesh], width: int) -> list[Mesh]:
+    """Undo :func:`_join` on the refined mesh: each part keeps its vertices in order,
+    its new vertices after them, and its faces in order."""
+    owner_of_face = joined.face_groups // width
+    owner = np.empty(joined.vertex_count, dtype=np.int64)
+    owner[: sum(m.vertex_count for m in meshes)] = np.repeat(
+        np.arange(len(meshes)), [m.vertex_count for m in meshes])
+    owner[joined.faces.ravel()] = np.repeat(owner_of_face, 3)  # new vertices: their faces'
+    parts = []
+    for index, mesh in enumerate(meshes):
+        vertices = np.flatnonzero(owner == index)
+        remap = np.full(joined.vertex_count, -1, dtype=np.int64)
+        remap[vertices] = np.arange(len(vertices))
+        mine = owner_of_face == index
+        parts.append(replace(
+            mesh,
+            positions=joined.positions[vertices],
+            faces=remap[joined.faces[mine]],
+            normals=joined.normals[vertices],
+            attributes={key: joined.attributes[key][vertices] for key in mesh.attributes},
+            face_groups=joined.face_groups[mine] % width,
+            info={**mesh.info, "refine": joined.info.get("refine")},
+        ))
+    return parts
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:

@@ -180,3 +180,42 @@ def test_external_textures_stay_found_from_another_folder(shared_meshes, tmp_pat
     assert (out_dir / uri).resolve().is_file()
     (issues,) = validate_gltf(out)
     assert issues["numErrors"] == 0, issues["messages"]
+
+
+def test_primitives_of_one_gltf_mesh_are_refined_together(tmp_path):
+    """A hard edge where two primitives meet: smooth normals above, flat below.
+
+    The upper side's edges along the equator fail Θ and the lower side's pass; refined
+    apart, only the upper side would split them and leave T-junctions. Together, both
+    sides split alike and the closed surface stays closed.
+    """
+    import trimesh
+
+    from meshprep.mesh import Mesh, Scene, position_ids
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    positions, faces = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    upper = positions[faces].mean(axis=1)[:, 2] > 0
+    # Give every face its own three vertices so each side has its own normals.
+    corners = positions[faces].reshape(-1, 3)
+    normals = corners / np.linalg.norm(corners, axis=1, keepdims=True)
+    normals[np.repeat(~upper, 3)] = (0.0, 0.0, -1.0)
+    mesh = Mesh(positions=corners, faces=np.arange(len(corners)).reshape(-1, 3),
+                normals=normals, face_groups=(~upper).astype(int), group_names=["top", "base"],
+                name="ball")
+    two_primitives = tmp_path / "ball.glb"
+    io.save(Scene([mesh]), two_primitives)
+    assert len(io.load(two_primitives).meshes) == 2
+    out = tmp_path / "ball_refined.glb"
+    report = refine_file(two_primitives, out, RefineSettings(theta=0.99))
+    parts = io.load(out).meshes
+    assert report["faces_out"] == sum(p.face_count for p in parts) > mesh.face_count
+    merged = np.concatenate([p.positions for p in parts])
+    offsets = np.cumsum([0] + [p.vertex_count for p in parts[:-1]])
+    ids = position_ids(merged)
+    welded = trimesh.Trimesh(np.zeros((ids.max() + 1, 3)),
+                             ids[np.concatenate([p.faces + o for p, o in zip(parts, offsets)])],
+                             process=False)
+    assert welded.is_watertight
+    for part in parts:
+        assert face_cos_phi(part.normals, part.faces)[0].min() >= 0.99
