@@ -41,7 +41,9 @@ def collect_inputs(inputs: Sequence[str]) -> list[tuple[Path, Path]]:
         path = Path(item)
         if path.is_dir():
             for file in sorted(path.rglob("*")):
-                if file.is_file() and file.suffix.lower() in io.FORMATS:
+                # Anything with a mesh suffix but a folder: a broken link or an unreadable
+                # file is then reported as a failed file, not silently skipped.
+                if not file.is_dir() and file.suffix.lower() in io.FORMATS:
                     found.setdefault(file.relative_to(path), file)
         elif path.is_file():
             found.setdefault(Path(path.name), path)
@@ -49,7 +51,7 @@ def collect_inputs(inputs: Sequence[str]) -> list[tuple[Path, Path]]:
             root = _fixed_prefix(item)
             for name in sorted(glob.glob(item, recursive=True)):
                 file = Path(name)
-                if file.is_file():
+                if not file.is_dir():
                     found.setdefault(file.relative_to(root) if root else Path(file.name), file)
         else:
             raise MeshprepError(f"{item}: no such file, folder or matching pattern")
@@ -126,7 +128,13 @@ def run_batch(
     jobs = []
     for source, relative in files:
         target = out_dir / (relative.with_suffix(suffix) if suffix else relative)
-        digest = file_digest(source)
+        try:
+            digest = file_digest(source)
+        except OSError as error:
+            entries[str(target)] = {"input": str(source), "output": str(target),
+                                    "status": "failed", "seconds_total": 0.0,
+                                    "error": f"{source}: cannot read: {error.strerror or error}"}
+            continue
         key = settings_key(settings, target.suffix)
         entry = {"input": str(source), "output": str(target), "input_sha256": digest,
                  "settings_key": key}

@@ -73,6 +73,8 @@ def load(path: str | os.PathLike) -> Scene:
     """
     path = Path(path)
     fmt = format_of(path)
+    if path.is_symlink() and not path.exists():
+        raise MeshprepError(f"{path}: cannot read: broken symbolic link to {os.readlink(path)}")
     if not path.is_file():
         raise MeshprepError(f"{path}: no such file")
     try:

@@ -32,7 +32,9 @@ def assets(shared_meshes, tmp_path) -> Path:
         shutil.copy(shared_meshes / name, root / ("sub" if i % 2 else ".") / name)
     (root / "corrupt.glb").write_bytes(b"glTF\x02\x00\x00\x00garbage")
     (root / "empty.ply").write_bytes(b"")
-    (root / "unreadable.obj").mkdir()  # a folder with a mesh name: not a readable file
+    (root / "folder.obj").mkdir()  # a folder with a mesh name: not a mesh, skipped
+    # Root reads any file whatever its mode; a link to nowhere is unreadable for everyone.
+    (root / "unreadable.obj").symlink_to(root / "gone.obj")
     (root / "notes.txt").write_text("not a mesh")
     return root
 
@@ -40,9 +42,9 @@ def assets(shared_meshes, tmp_path) -> Path:
 def test_collect_inputs_finds_meshes_recursively_and_by_glob(assets):
     found = {str(rel) for _, rel in collect_inputs([str(assets)])}
     assert found == {"spot.obj", "sub/cube.obj", "duck.glb", "sub/spot.ply", "corrupt.glb",
-                     "empty.ply"}
+                     "empty.ply", "unreadable.obj"}
     by_glob = {str(rel) for _, rel in collect_inputs([str(assets / "**" / "*.obj")])}
-    assert by_glob == {"spot.obj", "sub/cube.obj"}
+    assert by_glob == {"spot.obj", "sub/cube.obj", "unreadable.obj"}
     with pytest.raises(io.MeshprepError, match="no such file"):
         collect_inputs([str(assets / "missing")])
 
@@ -55,12 +57,13 @@ def test_bad_files_are_reported_and_the_rest_complete(assets, tmp_path):
     manifest = json.loads(result.output)
     status = {Path(f["input"]).name: f["status"] for f in manifest["files"]}
     assert status == {"spot.obj": "ok", "cube.obj": "ok", "duck.glb": "ok", "spot.ply": "ok",
-                      "corrupt.glb": "failed", "empty.ply": "failed"}
+                      "corrupt.glb": "failed", "empty.ply": "failed", "unreadable.obj": "failed"}
     errors = {Path(f["input"]).name: f["error"] for f in manifest["files"] if f["status"] == "failed"}
     assert "corrupt.glb" in errors["corrupt.glb"] and "empty" in errors["empty.ply"]
+    assert "cannot read" in errors["unreadable.obj"]
     for rel in ("spot.obj", "sub/cube.obj", "duck.glb", "sub/spot.ply"):
         assert io.load(out / rel).meshes[0].tags["theta"] >= 0.875
-    assert json.loads((out / MANIFEST_NAME).read_text())["summary"]["failed"] == 2
+    assert json.loads((out / MANIFEST_NAME).read_text())["summary"]["failed"] == 3
 
 
 def test_batch_runs_on_a_dask_cluster(shared_meshes, tmp_path):
