@@ -405,8 +405,8 @@ def _write_obj(scene: Scene, path: Path) -> bytes:
     tags = _file_tags(scene)
     if tags:
         out.writelines(f"# {line}\n" for line in export.tag_lines(tags))
-    for line in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
-        out.write(f"mtllib {line}\n")
+    for name in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
+        out.write(f"mtllib {_relocated(name, Path(scene.source).parent, path.parent)}\n")
     offset = np.zeros(3, dtype=np.int64)
     for index, mesh in enumerate(scene.meshes):
         out.write(f"o {mesh.name or f'mesh{index}'}\n")
@@ -823,16 +823,20 @@ def _write_gltf(scene: Scene, path: Path) -> bytes:
 
 
 def _relocate_image_uris(document: pygltflib.GLTF2, source_dir: Path, target_dir: Path) -> None:
-    """Point relative image URIs that resolve from ``source_dir`` at the same files from
-    ``target_dir``, so textures stay found when the output is written elsewhere."""
+    """Point relative image URIs at the same files from ``target_dir``."""
     for image in document.images:
-        uri = image.uri
-        if not uri or uri.startswith("data:") or "://" in uri:
-            continue
-        original = source_dir / unquote(uri)
-        if original.is_file():
-            relative = os.path.relpath(original.resolve(), target_dir.resolve())
-            image.uri = quote(Path(relative).as_posix())
+        if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
+            image.uri = quote(_relocated(unquote(image.uri), source_dir, target_dir))
+
+
+def _relocated(reference: str, source_dir: Path, target_dir: Path) -> str:
+    """A relative file reference (texture, material library) that resolves from
+    ``source_dir``, rewritten to resolve to the same file from ``target_dir``, so that it
+    stays found when the output is written elsewhere; other references are kept."""
+    original = source_dir / reference
+    if Path(reference).is_absolute() or not original.is_file():
+        return reference
+    return Path(os.path.relpath(original.resolve(), target_dir.resolve())).as_posix()
 
 
 class _BlobWriter:

@@ -340,3 +340,17 @@ def test_compressed_gltf_is_refused(shared_meshes, tmp_path):
     document.save(str(path))
     with pytest.raises(MeshprepError, match="compressed glTF"):
         io.load(path)
+
+
+def test_obj_material_library_stays_found_from_another_folder(tmp_path):
+    source = tmp_path / "assets" / "two.obj"
+    source.parent.mkdir()
+    (source.parent / "two.mtl").write_text("newmtl red\nKd 1 0 0\n")
+    source.write_text("mtllib two.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl red\nf 1 2 3\n")
+    out = tmp_path / "out" / "two.obj"
+    out.parent.mkdir()
+    io.save(io.load(source), out)
+    assert "mtllib ../assets/two.mtl" in out.read_text()
+    same_folder = source.parent / "copy.obj"
+    io.save(io.load(source), same_folder)
+    assert "mtllib two.mtl" in same_folder.read_text()
