@@ -99,23 +99,26 @@ def error_vs_theta_png(rows: Sequence[dict], title: str = "", dpi: int = 100) ->
         if all(r["bound"] is not None for r in mine):
             axes.plot([r["theta"] for r in mine], [r["bound"] for r in mine], linestyle="--",
                       linewidth=0.8, color=colour)
-    _threshold_lines(axes)
-    axes.set_yscale("log")
-    axes.set_xlabel("Θ (refined until every triangle's cos φ ≥ Θ)")
-    axes.set_ylabel("max relative intensity error vs exact")
-    axes.set_title(title or "Measured error (solid) and float32 bound (dashed)")
-    axes.legend(fontsize=7, ncol=2)
+    _error_axes(axes, "Θ (refined until every triangle's cos φ ≥ Θ)",
+                "max relative intensity error vs exact",
+                title or "Measured error (solid) and float32 bound (dashed)")
     return _png(figure, plt)
 
 
-def _threshold_lines(axes) -> None:
-    """Dotted, labelled lines at the 4 % visual threshold and at one 8-bit level."""
+def _error_axes(axes, xlabel: str, ylabel: str, title: str) -> None:
+    """Finish an error plot: log y, labelled lines at the 4 % visual threshold and at one
+    8-bit level, labels, title and legend."""
     from meshprep.measure import ONE_LEVEL, VISUAL_THRESHOLD
 
     for level, text in ((VISUAL_THRESHOLD, "4 % visual threshold"), (ONE_LEVEL, "1/255")):
         axes.axhline(level, color="#333333", linewidth=0.8, linestyle=":")
         axes.annotate(text, (0.0, level), xycoords=("axes fraction", "data"), fontsize=7,
                       va="bottom", xytext=(3, 1), textcoords="offset points")
+    axes.set_yscale("log")
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    axes.set_title(title)
+    axes.legend(fontsize=7, ncol=2)
 
 
 def faces_vs_theta_png(refinement: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
@@ -166,12 +169,9 @@ def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
     for cost, error, text in best:
         axes.annotate(text, (cost, error), fontsize=6, xytext=(4, 2),
                       textcoords="offset points")
-    _threshold_lines(axes)
-    axes.set_yscale("log")
-    axes.set_xlabel("frame time, ms (median; this machine's rasterizer)")
-    axes.set_ylabel("max relative intensity error vs exact (exact: drawn at 2⁻²⁶)")
-    axes.set_title(title or "Error against cost")
-    axes.legend(fontsize=7, ncol=2)
+    _error_axes(axes, "frame time, ms (median; this machine's rasterizer)",
+                "max relative intensity error vs exact (exact: drawn at 2⁻²⁶)",
+                title or "Error against cost")
     return _png(figure, plt)
 
 
