@@ -40,6 +40,8 @@ Rules for degenerate input
       angle), never from the geometry.
     - Non-finite positions or normals, normals that are not unit length and face indices
       out of range are refused.
+    - Skinned meshes (``JOINTS_n`` / ``WEIGHTS_n`` attributes) are refused when an edge
+      must be split: joint indices have no midpoint. Ones that already meet Θ pass.
 
 Termination
     Every failing edge is split. A child's edges are halves of split edges (half the
@@ -87,6 +89,9 @@ OPPOSITE_TOLERANCE = 1e-3
 
 #: Largest accepted deviation of an input normal's length from 1.
 UNIT_TOLERANCE = 1e-3
+
+#: glTF skinning attributes (JOINTS_n, WEIGHTS_n): joint indices cannot be averaged.
+SKIN_PREFIXES = ("JOINTS_", "WEIGHTS_")
 
 #: The PN-triangle edge midpoint is the Phong tessellation one with this shape factor.
 PN_SHAPE_FACTOR = 0.5
@@ -413,6 +418,9 @@ def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> 
     -------
     values : (P, k) float64; tangents (``(P, 4)``) normalized with ``a``'s handedness
     """
+    if key.startswith(SKIN_PREFIXES):
+        raise MeshprepError(f"skinned meshes cannot be refined yet: vertex attribute {key!r} "
+                            "holds joint indices or weights, which have no midpoint")
     if key not in TANGENT_KEYS or values.shape[1] != 4:
         return (values[a] + values[b]) * 0.5
     xyz = values[a, :3] + values[b, :3]
