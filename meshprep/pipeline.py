@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from meshprep import approx, export, io, shaders
-from meshprep.analysis import check_theta
+from meshprep.analysis import check_theta, warnings
 from meshprep.mesh import Mesh, Scene
 from meshprep.refine import refine
 
@@ -88,6 +88,7 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
         "shader": str(snippet_path) if settings.shader else None,
+        "warnings": warnings(scene.meshes),
         "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }

@@ -66,6 +66,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
 def format_report(report: dict) -> str:
     """The terminal text for a :func:`~meshprep.analysis.scene_report` dict."""
     lines = [f"{report['file']}: {len(report['meshes'])} mesh(es)"]
+    lines += [f"  warning: {warning}" for warning in report["warnings"]]
     lines += _format_one(report, indent="  ")
     for mesh in report["meshes"]:
         if len(report["meshes"]) > 1:

@@ -36,6 +36,8 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
       meshprep refine duck.glb duck-pn.glb --theta 0.875 --position pn --shader glsl --json
     """
     report = refine_file(source, target, settings, force=force)
+    for warning in report["warnings"]:
+        click.echo(f"meshprep: warning: {warning}", err=True)
     if as_json:
         click.echo(json.dumps(report, indent=2))
     else:
