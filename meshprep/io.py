@@ -44,7 +44,7 @@ from trimesh.exchange import stl as trimesh_stl
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.mesh import Mesh, Scene, position_ids
+from meshprep.mesh import Mesh, Scene, join, position_ids
 
 #: File suffix -> format name.
 FORMATS = {
@@ -577,18 +577,16 @@ def _single(scene: Scene, path: Path) -> Mesh:
 
 
 def concatenate(meshes: Sequence[Mesh]) -> Mesh:
-    """One mesh holding all of ``meshes``; attributes kept where every mesh has them."""
+    """One mesh holding all of ``meshes`` for a one-mesh format: each source mesh becomes a
+    face group named after it; attributes are kept where every mesh has them."""
+    joined, width = join(meshes)
+    if joined is meshes[0]:  # join hands a single mesh back as it is; don't edit the caller's
+        joined = joined.copy()
     common = set.intersection(*(set(m.attributes) for m in meshes))
-    offsets = np.cumsum([0] + [m.vertex_count for m in meshes[:-1]])
-    return Mesh(
-        positions=np.concatenate([m.positions for m in meshes]),
-        faces=np.concatenate([m.faces + o for m, o in zip(meshes, offsets)]),
-        normals=np.concatenate([m.normals for m in meshes]),
-        attributes={k: np.concatenate([m.attributes[k] for m in meshes]) for k in sorted(common)},
-        face_groups=np.concatenate([np.full(m.face_count, i) for i, m in enumerate(meshes)]),
-        group_names=[m.name or f"mesh{i}" for i, m in enumerate(meshes)],
-        name=meshes[0].name,
-    )
+    joined.attributes = {k: v for k, v in joined.attributes.items() if k in common}
+    joined.face_groups = joined.face_groups // width
+    joined.group_names = [m.name or f"mesh{i}" for i, m in enumerate(meshes)]
+    return joined
 
 
 # ---------------------------------------------------------------------------------------

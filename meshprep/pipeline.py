@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
-
-import numpy as np
 
 from meshprep import approx, export, io, shaders
 from meshprep.analysis import check_theta, warnings
-from meshprep.mesh import Mesh, Scene
+from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
@@ -116,64 +114,13 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list
     reports = []
     for members in units.values():
         parts = [meshes[i] for i in members]
-        joined, width = _join(parts)
+        joined, width = join(parts)
         result, report = refine(joined, theta, **options)
-        pieces = _split(result, parts, width) if len(parts) > 1 else [result]
+        pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece in zip(members, pieces):
             refined[i] = piece
         reports.append({"name": ", ".join(m.name for m in parts), **report})
     return refined, reports
-
-
-def _join(meshes: list[Mesh]) -> tuple[Mesh, int]:
-    """One mesh of all ``meshes``; face group ``g`` of mesh ``i`` becomes ``i * width + g``.
-
-    Attributes some meshes lack are zero-filled there; :func:`_split` drops them again
-    (a face's vertices all come from one mesh, so the filler never mixes with real data).
-    """
-    if len(meshes) == 1:
-        return meshes[0], 1
-    widths: dict[str, int] = {}
-    for mesh in meshes:
-        for key, values in mesh.attributes.items():
-            widths.setdefault(key, values.shape[1])
-    width = max(int(m.face_groups.max(initial=0)) for m in meshes) + 1
-    offsets = np.cumsum([0] + [m.vertex_count for m in meshes[:-1]])
-    return Mesh(
-        positions=np.concatenate([m.positions for m in meshes]),
-        faces=np.concatenate([m.faces + o for m, o in zip(meshes, offsets)]),
-        normals=np.concatenate([m.normals for m in meshes]),
-        attributes={key: np.concatenate([m.attributes.get(key, np.zeros((m.vertex_count, w)))
-                                         for m in meshes]) for key, w in widths.items()},
-        face_groups=np.concatenate([m.face_groups + i * width for i, m in enumerate(meshes)]),
-        name=meshes[0].name,
-    ), width
-
-
-def _split(joined: Mesh, meshes: list[Mesh], width: int) -> list[Mesh]:
-    """Undo :func:`_join` on the refined mesh: each part keeps its vertices in order,
-    its new vertices after them, and its faces in order."""
-    owner_of_face = joined.face_groups // width
-    owner = np.empty(joined.vertex_count, dtype=np.int64)
-    owner[: sum(m.vertex_count for m in meshes)] = np.repeat(
-        np.arange(len(meshes)), [m.vertex_count for m in meshes])
-    owner[joined.faces.ravel()] = np.repeat(owner_of_face, 3)  # new vertices: their faces'
-    parts = []
-    for index, mesh in enumerate(meshes):
-        vertices = np.flatnonzero(owner == index)
-        remap = np.full(joined.vertex_count, -1, dtype=np.int64)
-        remap[vertices] = np.arange(len(vertices))
-        mine = owner_of_face == index
-        parts.append(replace(
-            mesh,
-            positions=joined.positions[vertices],
-            faces=remap[joined.faces[mine]],
-            normals=joined.normals[vertices],
-            attributes={key: joined.attributes[key][vertices] for key in mesh.attributes},
-            face_groups=joined.face_groups[mine] % width,
-            info={**mesh.info, "refine": joined.info.get("refine")},
-        ))
-    return parts
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:

@@ -354,3 +354,17 @@ def test_obj_material_library_stays_found_from_another_folder(tmp_path):
     same_folder = source.parent / "copy.obj"
     io.save(io.load(source), same_folder)
     assert "mtllib two.mtl" in same_folder.read_text()
+
+
+def test_concatenate_keeps_common_attributes_and_leaves_inputs_alone():
+    a, b = hard_edged_quad_strip(), hard_edged_quad_strip()
+    b.attributes["quality"] = np.ones((b.vertex_count, 1))
+    b.name = "other"
+    joined = io.concatenate([a, b])
+    assert sorted(joined.attributes) == ["uv"]
+    assert joined.face_groups.tolist() == [0] * 4 + [1] * 4
+    assert joined.group_names == ["strip", "other"]
+    assert np.array_equal(joined.faces[4:], b.faces + a.vertex_count)
+    alone = io.concatenate([a])
+    alone.group_names.append("x")
+    assert a.group_names == [] and alone is not a
