@@ -14,11 +14,10 @@ Run:  python benchmarks/bench_analyze.py [--subdivisions 9] [--repeat 7]
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 import trimesh
+from timing import median_seconds
 
 from meshprep.analysis import face_cos_phi, summarize
 from meshprep.io import computed_normals
@@ -33,13 +32,6 @@ def smooth_mesh(subdivisions: int) -> Mesh:
     return Mesh(positions=positions, faces=faces, normals=computed_normals(positions, faces))
 
 
-def median_seconds(function, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:

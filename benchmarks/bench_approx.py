@@ -11,8 +11,8 @@ from __future__ import annotations
 import statistics
 import subprocess
 import sys
-import time
-from collections.abc import Callable
+
+from timing import median_seconds
 
 from meshprep import approx, paper
 
@@ -25,13 +25,6 @@ FIT_CASES = [
 ]
 
 
-def median_seconds(action: Callable[[], object], repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        action()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def cold_fit(case: tuple) -> None:

@@ -88,6 +88,7 @@ from dataclasses import asdict, dataclass
 import mpmath
 import numpy as np
 
+from meshprep import analysis
 from meshprep.errors import MeshprepError
 
 #: Where d can lie: the paper's edge range, or the whole barycentric triangle.
@@ -162,14 +163,7 @@ def check_theta(theta: float, domain: str = "triangle") -> float:
     or below the domain's limit (where d_min reaches 0 and 1/sqrt(d) is unbounded)."""
     if domain not in DOMAINS:
         raise MeshprepError(f"unknown domain {domain!r}; choose one of {', '.join(DOMAINS)}")
-    if isinstance(theta, bool):
-        raise MeshprepError(f"theta must be a number, got {theta!r}")
-    try:
-        value = float(theta)
-    except (TypeError, ValueError):
-        raise MeshprepError(f"theta must be a number, got {theta!r}") from None
-    if not math.isfinite(value) or not -1.0 <= value <= 1.0:
-        raise MeshprepError(f"theta must be a finite number in [-1, 1], got {value!r}")
+    value = analysis.check_theta(theta)
     limit = THETA_LIMIT[domain]
     if value <= limit:
         formula = "(1+2Θ)/3" if domain == "triangle" else "(1+Θ)/2"

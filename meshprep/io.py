@@ -44,7 +44,7 @@ from trimesh.exchange import stl as trimesh_stl
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.mesh import Mesh, Scene, join, position_ids
+from meshprep.mesh import Mesh, Scene, join, position_ids, unique_rows_in_order
 
 #: File suffix -> format name.
 FORMATS = {
@@ -331,12 +331,8 @@ def _read_obj(path: Path, data: bytes) -> Scene:
     vn = _parse_rows(path, "vn", normals, (3,))
     # One vertex per distinct (v, vt, vn) triple, in order of first use.
     triples, polygons = _obj_corner_triples(path, corners, (len(v), len(vt), len(vn)))
-    keys, first, inverse = np.unique(triples, axis=0, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    corner_vertex = rank[inverse.ravel()]
-    keys = keys[order]
+    corner_vertex, first = unique_rows_in_order(triples)
+    keys = triples[first]
     starts = np.concatenate([[0], np.cumsum([len(p) for p in polygons])[:-1]])
     faces, triangulated = fan_triangulate(
         [corner_vertex[s:s + len(p)] for s, p in zip(starts, polygons)]
@@ -412,12 +408,12 @@ def _write_obj(scene: Scene, path: Path) -> bytes:
         out.write(f"o {mesh.name or f'mesh{index}'}\n")
         color = mesh.attributes.get("color")
         vrows = mesh.positions if color is None else np.c_[mesh.positions, color[:, :3]]
-        v_ids, v_rows = _unique_rows(vrows)
-        n_ids, n_rows = _unique_rows(mesh.normals)
+        v_ids, v_rows = _unique_values(vrows)
+        n_ids, n_rows = _unique_values(mesh.normals)
         uv = mesh.attributes.get("uv")
         _write_rows(out, "v", v_rows)
         if uv is not None:
-            t_ids, t_rows = _unique_rows(uv)
+            t_ids, t_rows = _unique_values(uv)
             _write_rows(out, "vt", t_rows)
         _write_rows(out, "vn", n_rows)
         corner = [v_ids + 1 + offset[0]]
@@ -437,14 +433,10 @@ def _write_obj(scene: Scene, path: Path) -> bytes:
     return out.getvalue().encode()
 
 
-def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _unique_values(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index of each row into the distinct rows (first-occurrence order), and those rows."""
-    keys = np.ascontiguousarray(rows + 0.0).view(np.dtype((np.void, rows.shape[1] * 8))).ravel()
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return rank[inverse.ravel()], rows[np.sort(first)]
+    ids, first = unique_rows_in_order(rows)
+    return ids, rows[first]
 
 
 def _write_rows(out: io.StringIO, kind: str, rows: np.ndarray) -> None:

@@ -134,16 +134,38 @@ def position_ids(positions: np.ndarray) -> np.ndarray:
     # collision is caught by checking that every position equals its group's first.
     keys = _mix64(_mix64(_mix64(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    if not np.array_equal(bits[first[inverse]], bits):
-        rows = bits.view(np.dtype((np.void, 24))).ravel()
-        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-    # Renumber so ids follow first occurrence rather than key order.
+    if not np.array_equal(bits[first[inverse.ravel()]], bits):
+        return unique_rows_in_order(bits)[0]
+    return _in_order(first, inverse.ravel())[0]
+
+
+def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Number the distinct rows of ``rows`` in order of first occurrence.
+
+    Parameters
+    ----------
+    rows : (N, k) array; float rows compare by value (-0.0 equals 0.0)
+
+    Returns
+    -------
+    ids : (N,) int64, the number of each row's distinct value
+    first : (U,) int64, where each distinct value first occurs, in id order
+    """
+    rows = np.asarray(rows)
+    if rows.dtype.kind == "f":
+        rows = rows + 0.0
+    rows = np.ascontiguousarray(rows)
+    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    return _in_order(first, inverse.ravel())
+
+
+def _in_order(first: np.ndarray, inverse: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber :func:`numpy.unique`'s groups (key order) by first occurrence."""
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return rank[inverse].astype(np.int64)
+    return rank[inverse].astype(np.int64), first[order].astype(np.int64)
 
 
 def _mix64(values: np.ndarray) -> np.ndarray:

@@ -36,4 +36,4 @@ def test_a_hash_collision_falls_back_to_exact_rows(monkeypatch):
 
     monkeypatch.setattr(mesh_module.np, "unique", colliding_unique)
     assert position_ids(positions).tolist() == [0, 1, 2, 1]
-    assert len(calls) == 2  # the hashed keys, then the exact 24-byte rows
+    assert calls[0] == np.uint64 and len(calls) == 2  # hashed keys, then the exact rows
