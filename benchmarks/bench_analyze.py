@@ -20,8 +20,8 @@ import trimesh
 from timing import median_seconds
 
 from meshprep.analysis import face_cos_phi, summarize
-from meshprep.io import computed_normals
 from meshprep.mesh import Mesh
+from meshprep.normals import computed_normals
 
 
 def smooth_mesh(subdivisions: int) -> Mesh:

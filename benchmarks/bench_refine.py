@@ -1,6 +1,6 @@
 """The refiner against uniform subdivision and pymeshlab's selected midpoint subdivision.
 
-Inputs (normals from :func:`meshprep.io.computed_normals`, angle-weighted):
+Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted):
 
 - ``bunny``: the Stanford bunny scan shipped with pymeshlab (56,172 faces), if found;
 - ``torus-N``: a scan-like torus, N faces: a smooth bumpy tube plus per-vertex radial
@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from meshprep.analysis import face_cos_phi
-from meshprep.io import computed_normals
+from meshprep.normals import computed_normals
 
 #: A repeated route stops before a pass could take it past this many times the input's
 #: faces (a pass at most quadruples the mesh), and after this many passes.

@@ -1,0 +1,96 @@
+"""What the format modules share: tags in comments and sidecars, fan triangulation,
+joining a scene into one mesh for one-mesh formats, and relocating relative references."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from meshprep import export
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Mesh, Scene, join
+
+#: Formats whose tags also go to a JSON sidecar file.
+SIDECAR_FORMATS = ("obj", "off", "stl")
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """Where OBJ, OFF and STL outputs keep their tags as JSON: ``OUT.meshprep.json``."""
+    path = Path(path)
+    return path.with_name(path.name + ".meshprep.json")
+
+
+def file_tags(scene: Scene) -> dict | None:
+    """The tag of a single-mesh file format: the first mesh's (all carry the file's)."""
+    return scene.meshes[0].tags if scene.meshes else None
+
+
+def read_tags(path: Path, comment_lines: Sequence[str]) -> dict | None:
+    """Tags from a file's comment lines, else from its sidecar, else None."""
+    try:
+        tags = export.parse_tag_lines(comment_lines)
+        if tags is None and path.suffix.lower()[1:] in SIDECAR_FORMATS:
+            sidecar = sidecar_path(path)
+            if sidecar.is_file():
+                tags = json.loads(sidecar.read_text())
+    except (MeshprepError, json.JSONDecodeError) as error:
+        raise MeshprepError(f"{path}: unreadable meshprep tags ({error})") from error
+    return tags
+
+
+def fan_triangulate(polygons: Sequence[Sequence[int]]) -> tuple[np.ndarray, int]:
+    """Fan-triangulate polygons in order.
+
+    Returns
+    -------
+    faces : (F, 3) int64
+    triangulated : number of input polygons with more than three corners
+    """
+    lengths = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
+    if len(lengths) and (lengths < 3).any():
+        raise MeshprepError(f"face {int(np.argmax(lengths < 3))} has fewer than 3 corners")
+    if len(lengths) and (lengths == 3).all():
+        return np.asarray(polygons, dtype=np.int64).reshape(-1, 3), 0
+    flat = np.fromiter((i for p in polygons for i in p), dtype=np.int64, count=int(lengths.sum()))
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    tri_counts = lengths - 2
+    owner = np.repeat(np.arange(len(lengths)), tri_counts)
+    within = np.arange(int(tri_counts.sum())) - np.repeat(np.cumsum(tri_counts) - tri_counts,
+                                                           tri_counts)
+    base = starts[owner]
+    faces = np.stack([flat[base], flat[base + within + 1], flat[base + within + 2]], axis=1)
+    return faces, int((lengths > 3).sum())
+
+
+def single_mesh(scene: Scene) -> Mesh:
+    """The scene as one mesh, for formats that hold one (faces grouped by source mesh)."""
+    if len(scene.meshes) == 1:
+        return scene.meshes[0]
+    return concatenate(scene.meshes)
+
+
+def concatenate(meshes: Sequence[Mesh]) -> Mesh:
+    """One mesh holding all of ``meshes`` for a one-mesh format: each source mesh becomes a
+    face group named after it; attributes are kept where every mesh has them."""
+    joined, width = join(meshes)
+    if joined is meshes[0]:  # join hands a single mesh back as it is; don't edit the caller's
+        joined = joined.copy()
+    common = set.intersection(*(set(m.attributes) for m in meshes))
+    joined.attributes = {k: v for k, v in joined.attributes.items() if k in common}
+    joined.face_groups = joined.face_groups // width
+    joined.group_names = [m.name or f"mesh{i}" for i, m in enumerate(meshes)]
+    return joined
+
+
+def relocated(reference: str, source_dir: Path, target_dir: Path) -> str:
+    """A relative file reference (texture, material library) that resolves from
+    ``source_dir``, rewritten to resolve to the same file from ``target_dir``, so that it
+    stays found when the output is written elsewhere; other references are kept."""
+    original = source_dir / reference
+    if Path(reference).is_absolute() or not original.is_file():
+        return reference
+    return Path(os.path.relpath(original.resolve(), target_dir.resolve())).as_posix()

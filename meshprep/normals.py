@@ -1,0 +1,88 @@
+"""Vertex normals as meshprep needs them: unit length, repaired, or computed.
+
+Loading leaves every mesh with unit normals (:func:`repair_normals`) and records in
+``Mesh.info`` what was done (``normals_source``, ``normals_renormalized``,
+``normals_repaired``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from meshprep.mesh import Mesh, position_ids
+
+#: A normal whose length differs from 1 by more than float32 rounding explains (4 units
+#: of 2**-24) is renormalized.
+UNIT_TOLERANCE = 2.0**-22
+
+
+def repair_normals(mesh: Mesh) -> Mesh:
+    """Make every normal of ``mesh`` unit length, in place, and record what was done.
+
+    A mesh without normals (``normals`` empty) gets angle-weighted vertex normals,
+    computed over vertices merged by position. Non-unit normals are normalized; zero or
+    non-finite ones are replaced by the area-weighted normal of the faces at that position.
+    """
+    info = mesh.info
+    if len(mesh.normals) != mesh.vertex_count:
+        mesh.normals = computed_normals(mesh.positions, mesh.faces)
+        info.update(normals_source="computed", normals_renormalized=0, normals_repaired=0)
+        return mesh
+    info.setdefault("normals_source", "file")
+    normals = mesh.normals
+    length = np.linalg.norm(normals, axis=1)
+    broken = ~np.isfinite(length) | (length < 1e-12)
+    off_unit = ~broken & (np.abs(length - 1.0) > UNIT_TOLERANCE)
+    if off_unit.any():
+        normals[off_unit] /= length[off_unit, None]
+    if broken.any():
+        normals[broken] = _area_weighted_normals(mesh.positions, mesh.faces)[broken]
+    info["normals_renormalized"] = int(off_unit.sum())
+    info["normals_repaired"] = int(broken.sum())
+    return mesh
+
+
+def computed_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Angle-weighted vertex normals, shared by all vertices at one position.
+
+    Returns
+    -------
+    normals : (V, 3) float64, unit length (area-weighted where angles give nothing)
+    """
+    import trimesh  # only where normals must be computed: it is slow to import
+
+    ids = position_ids(positions)
+    merged = trimesh.Trimesh(
+        vertices=np.zeros((ids.max() + 1, 3)), faces=ids[faces], process=False
+    )
+    merged.vertices[ids] = positions
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = trimesh.geometry.weighted_vertex_normals(
+            len(merged.vertices), merged.faces, merged.face_normals, merged.face_angles
+        )[ids]
+    return _fill_degenerate(normals, positions, faces)
+
+
+def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Sum of the (area-scaled) face normals around each position, normalized; (V, 3)."""
+    ids = position_ids(positions)
+    cross = np.cross(
+        positions[faces[:, 1]] - positions[faces[:, 0]],
+        positions[faces[:, 2]] - positions[faces[:, 0]],
+    )
+    sums = np.zeros((ids.max() + 1, 3))
+    np.add.at(sums, ids[faces].ravel(), np.repeat(cross, 3, axis=0))
+    length = np.linalg.norm(sums, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.where(length > 0, sums / length, np.nan)
+    return unit[ids]
+
+
+def _fill_degenerate(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Replace non-unit rows by area-weighted normals, then by +Z where nothing is defined."""
+    bad = ~np.isfinite(normals).all(axis=1) | (np.abs(np.linalg.norm(normals, axis=1) - 1) > 1e-6)
+    if bad.any():
+        normals[bad] = _area_weighted_normals(positions, faces)[bad]
+        still = ~np.isfinite(normals).all(axis=1)
+        normals[still] = (0.0, 0.0, 1.0)
+    return normals
