@@ -39,7 +39,7 @@ import functools
 import operator
 import statistics
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from io import BytesIO
 from types import TracebackType
 from typing import TYPE_CHECKING
@@ -96,8 +96,12 @@ vec3 fastNormalize(vec3 n) {
 """,
 }
 
-_VERTEX_SHADER = """\
-#version 330 core
+#: The version line of the render shaders. Their bodies below are also valid GLSL ES 3.00
+#: (with ``precision highp float;``), which :mod:`meshprep.shader_cost` runs in WebGL2.
+GLSL_VERSION = "#version 330 core\n"
+
+#: The vertex shader's body: positions to NDC by :func:`framing`'s ``center`` and ``scale``.
+VERTEX_SHADER_BODY = """\
 uniform vec3 u_center;
 uniform vec3 u_scale;
 in vec3 in_position;
@@ -109,8 +113,9 @@ void main() {
 }
 """
 
-_FRAGMENT_SHADER = """\
-#version 330 core
+#: The fragment shader's body, a template: ``{normalize_glsl}`` is the method's
+#: ``fastNormalize``; it writes ``(intensity, 1)`` (the 1 marks coverage).
+FRAGMENT_SHADER_BODY = """\
 uniform vec3 u_light;
 in vec3 v_normal;
 out vec2 f_shade;
@@ -159,13 +164,13 @@ def context() -> moderngl.Context:
 
 
 @functools.lru_cache(maxsize=64)
-def _program(normalize_glsl: str) -> moderngl.Program:
+def _program(normalize_glsl: str, fragment_body: str = FRAGMENT_SHADER_BODY) -> moderngl.Program:
     import moderngl
 
     try:
         return context().program(
-            vertex_shader=_VERTEX_SHADER,
-            fragment_shader=_FRAGMENT_SHADER.format(normalize_glsl=normalize_glsl),
+            vertex_shader=GLSL_VERSION + VERTEX_SHADER_BODY,
+            fragment_shader=GLSL_VERSION + fragment_body.format(normalize_glsl=normalize_glsl),
         )
     except moderngl.Error as error:
         raise MeshprepError(
@@ -262,8 +267,9 @@ class _Target:
         for obj in (self.fbo, self.depth, self.color, self.ibo, self.vbo):
             obj.release()
 
-    def draw(self, program: moderngl.Program) -> None:
-        """Clear the framebuffer and draw the mesh once with ``program``."""
+    def draw(self, program: moderngl.Program, uniforms: Mapping[str, object] | None = None) -> None:
+        """Clear the framebuffer and draw the mesh once with ``program`` and, beyond the
+        camera and light, ``uniforms`` (name -> value)."""
         import moderngl
 
         vao = self.vaos.get(program.glo)
@@ -275,6 +281,8 @@ class _Target:
         program["u_center"].value = tuple(self.center)
         program["u_scale"].value = tuple(self.scale)
         program["u_light"].value = LIGHT_DIRECTION
+        for name, value in (uniforms or {}).items():
+            program[name].value = value
         self.fbo.use()
         self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.enable(moderngl.DEPTH_TEST)
@@ -290,7 +298,8 @@ class _Target:
 
 
 def render(
-    mesh: Mesh | Sequence[Mesh], normalize_glsl: str, size: Sequence[int] = (128, 128)
+    mesh: Mesh | Sequence[Mesh], normalize_glsl: str, size: Sequence[int] = (128, 128), *,
+    fragment_body: str = FRAGMENT_SHADER_BODY, uniforms: Mapping[str, object] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rasterize ``mesh`` with diffuse shading through the normalization ``normalize_glsl``.
 
@@ -300,6 +309,9 @@ def render(
     normalize_glsl : GLSL source defining ``vec3 fastNormalize(vec3 n)``, e.g. a value of
         :data:`NORMALIZE_GLSL` or :func:`meshprep.shaders.glsl` of an approximation
     size : (W, H) int, the image size in pixels
+    fragment_body, uniforms : another fragment shader body (a template like
+        :data:`FRAGMENT_SHADER_BODY`, writing ``(intensity, 1)``) and the values of its own
+        uniforms; the microbenchmark of :mod:`meshprep.shader_cost` uses them
 
     Returns
     -------
@@ -313,15 +325,16 @@ def render(
         for a bad size, GLSL that does not compile, or no EGL context.
     """
     meshes, size = _meshes(mesh), check_size(size)
-    program = _program(normalize_glsl)
+    program = _program(normalize_glsl, fragment_body)
     with _Target(meshes, size) as target:
-        target.draw(program)
+        target.draw(program, uniforms)
         return target.read()
 
 
 def frame_ms(
     mesh: Mesh | Sequence[Mesh], normalize_glsl: str, size: Sequence[int] = (512, 512),
-    frames: int = 50,
+    frames: int = 50, *, fragment_body: str = FRAGMENT_SHADER_BODY,
+    uniforms: Mapping[str, object] | None = None,
 ) -> float:
     """The median wall time of one frame, drawn and finished (``ctx.finish()``), in ms.
 
@@ -331,7 +344,7 @@ def frame_ms(
 
     Parameters
     ----------
-    mesh, normalize_glsl, size : as for :func:`render`
+    mesh, normalize_glsl, size, fragment_body, uniforms : as for :func:`render`
     frames : int >= 1, timed frames
 
     Returns
@@ -341,12 +354,12 @@ def frame_ms(
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise MeshprepError(f"frames must be a positive integer, got {frames!r}")
     meshes, size = _meshes(mesh), check_size(size)
-    program = _program(normalize_glsl)
+    program = _program(normalize_glsl, fragment_body)
     times = []
     with _Target(meshes, size) as target:
         for index in range(WARMUP_FRAMES + frames):
             start = time.perf_counter()
-            target.draw(program)
+            target.draw(program, uniforms)
             target.ctx.finish()
             if index >= WARMUP_FRAMES:
                 times.append(time.perf_counter() - start)

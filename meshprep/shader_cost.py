@@ -1,0 +1,418 @@
+r"""The cost of one normalization, isolated: an ALU-bound microbenchmark and SPIR-V counts.
+
+A whole frame hides a few instructions per pixel behind rasterization set-up and
+read-back. Here a fragment shader normalizes ``K`` vectors per pixel instead of one
+(:data:`COST_FRAGMENT_BODY`): the interpolated normal first, then ``K - 1`` more, each
+``v_normal + u_step * n.yzx`` built from the last result, so that the compiler can
+neither fold them nor share them. With ``u_step = 0`` each of them equals the first
+exactly, so the image is the single-normalization render of :mod:`meshprep.render`
+whatever ``K`` (the tests check it); the timings use :data:`DEFAULT_STEP`.
+
+The scene is :func:`quad`, a square filling the image (less :data:`meshprep.render.MARGIN`)
+whose corner normals keep every interpolated ``d = N·N`` inside the polynomials' domain.
+The methods (:func:`methods`) are ``exact`` (``normalize()``), ``none`` (no normalization:
+the baseline, which pays for the loop and the dependency like every other method), the
+emitted ``fastNormalize`` of degree 0–3 (:func:`meshprep.shaders.glsl`, minimax at
+:data:`COST_THETA`; the cost does not depend on Θ, only on the degree), ``newton`` and
+``fast_rsqrt`` (:data:`meshprep.render.NORMALIZE_GLSL`).
+
+The cost of one normalization is ``(T_method - T_none) / (K · pixels)``, ``T`` the median
+frame time of a timing run and ``pixels`` the covered pixels; the runs of all methods are
+:func:`meshprep.measure.interleaved`, each round giving one value per method, and
+:func:`per_normalization` reports the median over rounds with the lowest and highest.
+
+Where it runs: :func:`egl_times` on the process's EGL context (Mesa's llvmpipe without a
+GPU, else the GPU's driver); :func:`webgl_times` in headless Chromium through WebGL2
+(SwiftShader with :data:`CHROMIUM_ARGS`), driven by Playwright with the system's
+``chromium``. :func:`spirv_counts` is the static side: the method compiled to SPIR-V by
+glslang, optimized by ``spirv-opt -O``, its instructions counted by kind.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+import shutil
+import subprocess
+import tempfile
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from meshprep import approx, measure, render, shaders
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Mesh
+
+#: The Θ (and domain) of the polynomials timed; their cost depends on the degree only.
+COST_THETA = 0.875
+COST_DOMAIN = "triangle"
+#: Degrees of the emitted ``fastNormalize`` timed.
+DEGREES: tuple[int, ...] = (0, 1, 2, 3)
+#: The method every other one is timed against: no normalization at all.
+BASELINE = "none"
+#: The method ratios are given against.
+REFERENCE = "exact"
+#: Normalizations per pixel, and the weight of the last result in the next vector.
+DEFAULT_COUNT = 64
+DEFAULT_STEP = 2.0**-6
+
+#: The microbenchmark's fragment shader body (a :data:`meshprep.render.FRAGMENT_SHADER_BODY`
+#: alike): ``u_count`` normalizations per pixel, chained.
+COST_FRAGMENT_BODY = """\
+uniform vec3 u_light;
+uniform int u_count;
+uniform float u_step;
+in vec3 v_normal;
+out vec2 f_shade;
+
+{normalize_glsl}
+
+void main() {{
+    vec3 n = fastNormalize(v_normal);
+    for (int i = 1; i < u_count; ++i) {{
+        n = fastNormalize(v_normal + u_step * n.yzx);
+    }}
+    f_shade = vec2(max(dot(u_light, n), 0.0), 1.0);
+}}
+"""
+
+#: Chromium's switches for WebGL2 on SwiftShader in a headless browser.
+CHROMIUM_ARGS: tuple[str, ...] = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+                                  "--use-gl=angle", "--ignore-gpu-blocklist")
+
+#: Tilt of the quad's corner normals from +z: corners pairwise at cos φ >= 0.91.
+_CORNER_TILT = 0.15
+
+#: SPIR-V opcodes that only move data in and out of the tested function.
+_SPIRV_PLUMBING = frozenset({"OpFunction", "OpFunctionEnd", "OpLabel", "OpReturn", "OpLoad",
+                             "OpStore", "OpCompositeExtract", "OpCompositeConstruct",
+                             "OpVariable"})
+_SPIRV_ARITHMETIC = re.compile(r"Op(F|I|S|U(?!ndef)|Dot|VectorTimes|MatrixTimes|Shift|Bitwise|"
+                               r"Not$|Bitcast|Convert)")
+
+
+def methods(theta: float = COST_THETA, domain: str = COST_DOMAIN) -> dict[str, str]:
+    """Every method timed, label -> GLSL defining ``vec3 fastNormalize(vec3 n)``: exact,
+    none, poly-0 … poly-3 (the emitted minimax snippets at Θ), newton, fast_rsqrt."""
+    polys = {f"poly-{degree}": shaders.glsl(approx.fit(theta, degree, "minimax", domain))
+             for degree in DEGREES}
+    builtin = render.NORMALIZE_GLSL
+    return {"exact": builtin["exact"], "none": builtin["none"], **polys,
+            "newton": builtin["newton"], "fast_rsqrt": builtin["fast_rsqrt"]}
+
+
+@functools.lru_cache(maxsize=1)
+def quad() -> Mesh:
+    """The microbenchmark's scene: the square [-1, 1]² at z = 0, two triangles, its corner
+    normals tilted by :data:`_CORNER_TILT` towards each corner."""
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+    normals = np.column_stack([_CORNER_TILT * corners, np.ones(4)])
+    return Mesh(positions=np.column_stack([corners, np.zeros(4)]),
+                faces=np.array([[0, 1, 2], [0, 2, 3]]),
+                normals=normals / np.linalg.norm(normals, axis=1, keepdims=True))
+
+
+def _uniforms(count: int, step: float) -> dict[str, object]:
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise MeshprepError(f"the normalizations per pixel must be a positive integer, got {count!r}")
+    return {"u_count": int(count), "u_step": float(step)}
+
+
+def render_cost(normalize_glsl: str, count: int, size: Sequence[int], step: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The microbenchmark's image on the EGL context: :func:`meshprep.render.render`'s
+    ``(image, mask)`` of :func:`quad` through :data:`COST_FRAGMENT_BODY`."""
+    return render.render(quad(), normalize_glsl, size, fragment_body=COST_FRAGMENT_BODY,
+                         uniforms=_uniforms(count, step))
+
+
+def egl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
+              size: Sequence[int] = (256, 256), frames: int = 10, repeats: int = 5,
+              step: float = DEFAULT_STEP) -> dict:
+    """Time every method on the process's EGL context (:func:`meshprep.render.context`).
+
+    Parameters
+    ----------
+    sources : label -> GLSL, e.g. :func:`methods`; must hold :data:`BASELINE`
+    count : normalizations per pixel, K
+    size : (W, H) int, the image
+    frames : :func:`meshprep.render.frame_ms` frames per timing run (their median)
+    repeats : interleaved rounds
+
+    Returns
+    -------
+    dict with ``renderer`` (the OpenGL renderer string), ``pixels`` (covered pixels),
+    ``count``, ``size``, ``frames``, ``repeats`` and ``frame_ms``: label -> (repeats,) list
+    of float, the median frame time of each round
+    """
+    size = render.check_size(size)
+    uniforms = _uniforms(count, step)
+    _, mask = render_cost(sources[BASELINE], 1, size)
+    timers = [functools.partial(render.frame_ms, quad(), source, size, frames,
+                                fragment_body=COST_FRAGMENT_BODY, uniforms=uniforms)
+              for source in sources.values()]
+    times = measure.interleaved(timers, repeats)
+    return {"renderer": render.context().info["GL_RENDERER"], "pixels": int(mask.sum()),
+            "count": count, "size": list(size), "frames": frames, "repeats": repeats,
+            "frame_ms": dict(zip(sources, times))}
+
+
+def per_normalization(timing: dict, reference: str = REFERENCE) -> dict[str, dict]:
+    """Nanoseconds per normalization and the ratio to ``reference``, from a timing.
+
+    Parameters
+    ----------
+    timing : an :func:`egl_times` or :func:`webgl_times` result
+
+    Returns
+    -------
+    label -> dict with ``frame_ms`` (median over rounds), ``ns`` (median over rounds of
+    ``(T - T_baseline) / (K · pixels)``, in ns), ``ns_low``, ``ns_high`` (the rounds'
+    extremes), ``ratio``, ``ratio_low``, ``ratio_high`` (the same for ``ns / ns_reference``
+    within each round)
+    """
+    times = {label: np.asarray(t, dtype=np.float64) for label, t in timing["frame_ms"].items()}
+    per_ns = 1e6 / (timing["count"] * timing["pixels"])  # ms per frame -> ns per normalization
+    ns = {label: (t - times[BASELINE]) * per_ns for label, t in times.items()}
+    out = {}
+    for label, values in ns.items():
+        ratios = values / ns[reference]
+        out[label] = {"frame_ms": float(np.median(times[label])), "ns": float(np.median(values)),
+                      "ns_low": float(values.min()), "ns_high": float(values.max()),
+                      "ratio": float(np.median(ratios)), "ratio_low": float(ratios.min()),
+                      "ratio_high": float(ratios.max())}
+    return out
+
+
+# ------------------------------------------------------------------------------ WebGL2
+
+_PAGE = """<!doctype html><canvas id="c"></canvas>"""
+
+#: Sets up WebGL2 on the page: compiles every program, uploads the quad; returns the
+#: renderer string. Argument: {width, height, vertex, fragments: {label: source},
+#: vertices: [...], indices: [...], center, scale, light}.
+_SETUP_JS = """(setup) => {
+  const canvas = document.getElementById('c');
+  canvas.width = setup.width; canvas.height = setup.height;
+  const gl = canvas.getContext('webgl2', {antialias: false, depth: false});
+  if (!gl) return {error: 'no WebGL2 context'};
+  const compile = (type, source) => {
+    const shader = gl.createShader(type);
+    gl.shaderSource(shader, source); gl.compileShader(shader);
+    if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) throw new Error(gl.getShaderInfoLog(shader));
+    return shader;
+  };
+  const programs = {};
+  try {
+    for (const [label, source] of Object.entries(setup.fragments)) {
+      const program = gl.createProgram();
+      gl.attachShader(program, compile(gl.VERTEX_SHADER, setup.vertex));
+      gl.attachShader(program, compile(gl.FRAGMENT_SHADER, source));
+      gl.bindAttribLocation(program, 0, 'in_position');
+      gl.bindAttribLocation(program, 1, 'in_normal');
+      gl.linkProgram(program);
+      if (!gl.getProgramParameter(program, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(program));
+      programs[label] = program;
+    }
+  } catch (error) { return {error: String(error)}; }
+  const vbo = gl.createBuffer();
+  gl.bindBuffer(gl.ARRAY_BUFFER, vbo);
+  gl.bufferData(gl.ARRAY_BUFFER, new Float32Array(setup.vertices), gl.STATIC_DRAW);
+  const ibo = gl.createBuffer();
+  gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, ibo);
+  gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, new Uint16Array(setup.indices), gl.STATIC_DRAW);
+  gl.enableVertexAttribArray(0); gl.vertexAttribPointer(0, 3, gl.FLOAT, false, 24, 0);
+  gl.enableVertexAttribArray(1); gl.vertexAttribPointer(1, 3, gl.FLOAT, false, 24, 12);
+  gl.viewport(0, 0, setup.width, setup.height);
+  const pixel = new Uint8Array(4);
+  const draw = (label, uniforms) => {
+    const program = programs[label];
+    gl.useProgram(program);
+    gl.uniform3fv(gl.getUniformLocation(program, 'u_center'), setup.center);
+    gl.uniform3fv(gl.getUniformLocation(program, 'u_scale'), setup.scale);
+    gl.uniform3fv(gl.getUniformLocation(program, 'u_light'), setup.light);
+    gl.uniform1i(gl.getUniformLocation(program, 'u_count'), uniforms.u_count);
+    gl.uniform1f(gl.getUniformLocation(program, 'u_step'), uniforms.u_step);
+    gl.clearColor(0, 0, 0, 0); gl.clear(gl.COLOR_BUFFER_BIT);
+    gl.drawElements(gl.TRIANGLES, setup.indices.length, gl.UNSIGNED_SHORT, 0);
+    // Reading a pixel waits for the frame: WebGL's finish() need not block.
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+  };
+  // One timing run: the median of `frames` frames after `warmup` untimed ones, in ms.
+  window.meshprepTime = (label, uniforms, frames, warmup) => {
+    const times = [];
+    for (let i = 0; i < warmup + frames; ++i) {
+      const start = performance.now();
+      draw(label, uniforms);
+      if (i >= warmup) times.push(performance.now() - start);
+    }
+    times.sort((a, b) => a - b);
+    const mid = times.length >> 1;
+    return times.length % 2 ? times[mid] : (times[mid - 1] + times[mid]) / 2;
+  };
+  // The covered pixels of one frame (green = the coverage channel).
+  window.meshprepCovered = (label, uniforms) => {
+    draw(label, uniforms);
+    const image = new Uint8Array(setup.width * setup.height * 4);
+    gl.readPixels(0, 0, setup.width, setup.height, gl.RGBA, gl.UNSIGNED_BYTE, image);
+    let covered = 0;
+    for (let i = 1; i < image.length; i += 4) covered += image[i] > 127;
+    return covered;
+  };
+  const info = gl.getExtension('WEBGL_debug_renderer_info');
+  return {renderer: info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)};
+}"""
+
+
+def glsl_es(body: str) -> str:
+    """A render shader body as GLSL ES 3.00 (WebGL2), with highp floats and ints."""
+    return "#version 300 es\nprecision highp float;\nprecision highp int;\n" + body
+
+
+def chromium_path() -> str:
+    """The system's Chromium (Debian ``chromium``), or a MeshprepError naming it."""
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if path is None:
+        raise MeshprepError("the WebGL2 timing needs Chromium: install Debian's chromium")
+    return path
+
+
+def webgl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
+                size: Sequence[int] = (256, 256), frames: int = 10, repeats: int = 5,
+                step: float = DEFAULT_STEP, args: Sequence[str] = CHROMIUM_ARGS) -> dict:
+    """Time every method in headless Chromium through WebGL2 (SwiftShader by default).
+
+    The same scene, shaders (as GLSL ES 3.00) and interleaved rounds as :func:`egl_times`,
+    timed in the page with ``performance.now()``; each frame ends with a one-pixel
+    ``readPixels``, which waits for it. Returns the same dict as :func:`egl_times`
+    (``renderer`` is WebGL's unmasked renderer string).
+    """
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        raise MeshprepError("the WebGL2 timing needs Playwright: pip install playwright") from None
+    width, height = render.check_size(size)
+    uniforms = _uniforms(count, step)
+    mesh = quad()
+    center, scale = render.framing(mesh.positions, (width, height))
+    setup = {"width": width, "height": height, "vertex": glsl_es(render.VERTEX_SHADER_BODY),
+             "fragments": {label: glsl_es(COST_FRAGMENT_BODY.format(normalize_glsl=source))
+                           for label, source in sources.items()},
+             "vertices": np.concatenate([mesh.positions, mesh.normals], axis=1).ravel().tolist(),
+             "indices": mesh.faces.ravel().tolist(), "center": center.tolist(),
+             "scale": scale.tolist(), "light": list(render.LIGHT_DIRECTION)}
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium_path(), headless=True,
+                                             args=list(args))
+        try:
+            page = browser.new_page()
+            page.set_content(_PAGE)
+            ready = page.evaluate(_SETUP_JS, setup)
+            if "error" in ready:
+                raise MeshprepError(f"WebGL2 in Chromium: {' '.join(ready['error'].split())}")
+            pixels = page.evaluate("([label, u]) => meshprepCovered(label, u)",
+                                   [BASELINE, uniforms])
+
+            def timer(label: str) -> Callable[[], float]:
+                return lambda: page.evaluate(
+                    "([label, u, frames, warmup]) => meshprepTime(label, u, frames, warmup)",
+                    [label, uniforms, frames, render.WARMUP_FRAMES])
+
+            times = measure.interleaved([timer(label) for label in sources], repeats)
+        finally:
+            browser.close()
+    return {"renderer": ready["renderer"], "pixels": int(pixels), "count": count,
+            "size": [width, height], "frames": frames, "repeats": repeats,
+            "frame_ms": dict(zip(sources, times))}
+
+
+# ------------------------------------------------------------------------------ SPIR-V
+
+#: The fragment shader each method is compiled in for :func:`spirv_counts`.
+_SPIRV_SHADER = """\
+#version 450
+layout(location = 0) in vec3 v_normal;
+layout(location = 0) out vec4 f_color;
+{normalize_glsl}
+void main() {{
+    f_color = vec4(fastNormalize(v_normal), 1.0);
+}}
+"""
+
+#: The tools :func:`spirv_counts` runs, and the Debian packages that hold them.
+SPIRV_TOOLS = {"glslangValidator": "glslang-tools", "spirv-opt": "spirv-tools",
+               "spirv-dis": "spirv-tools"}
+
+
+def _tool(name: str) -> str:
+    path = shutil.which(name)
+    if path is None:
+        raise MeshprepError(f"SPIR-V counts need {name}: install Debian's {SPIRV_TOOLS[name]}")
+    return path
+
+
+def _run(command: list[str]) -> str:
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise MeshprepError(f"{Path(command[0]).name} failed: "
+                            f"{' '.join((done.stdout + done.stderr).split())}")
+    return done.stdout
+
+
+def spirv_counts(normalize_glsl: str) -> dict:
+    """Static instruction counts of one method, compiled to SPIR-V and optimized.
+
+    The method's ``fastNormalize`` is called once in a fragment shader (``f_color =
+    vec4(fastNormalize(v_normal), 1)``), compiled by ``glslangValidator -V``, optimized
+    by ``spirv-opt -O`` (which inlines it) and disassembled by ``spirv-dis``. Counted are
+    the instructions of ``main`` except those that only load the input and store the
+    output (so ``none`` counts 0).
+
+    Returns
+    -------
+    dict with ``arithmetic`` (core float and integer arithmetic, dot products, shifts and
+    bit casts), ``extended`` (GLSL.std.450 instruction name -> count, e.g.
+    ``InverseSqrt``, ``Normalize``, ``Fma``), ``other`` (opcode -> count) and ``total``
+    """
+    with tempfile.TemporaryDirectory(prefix="meshprep-spirv-") as folder:
+        source, binary, optimized = (Path(folder) / name for name in
+                                     ("cost.frag", "cost.spv", "cost.opt.spv"))
+        source.write_text(_SPIRV_SHADER.format(normalize_glsl=normalize_glsl))
+        _run([_tool("glslangValidator"), "-V", str(source), "-o", str(binary)])
+        _run([_tool("spirv-opt"), "-O", str(binary), "-o", str(optimized)])
+        text = _run([_tool("spirv-dis"), "--no-header", "--raw-id", str(optimized)])
+    body = text[text.index(" OpFunction "):]
+    arithmetic, extended, other = 0, Counter(), Counter()
+    for line in body.splitlines():
+        words = line.split("=")[-1].split()
+        if not words or words[0] in _SPIRV_PLUMBING:
+            continue
+        if words[0] == "OpExtInst":
+            extended[words[3]] += 1
+        elif _SPIRV_ARITHMETIC.match(words[0]):
+            arithmetic += 1
+        else:
+            other[words[0]] += 1
+    return {"arithmetic": arithmetic, "extended": dict(extended), "other": dict(other),
+            "total": arithmetic + sum(extended.values()) + sum(other.values())}
+
+
+def cost_table(sources: Mapping[str, str], timings: Mapping[str, dict]) -> list[dict]:
+    """One row per method: its SPIR-V counts and, per rasterizer, ns and ratio.
+
+    Parameters
+    ----------
+    sources : label -> GLSL
+    timings : rasterizer name -> an :func:`egl_times` / :func:`webgl_times` result
+
+    Returns
+    -------
+    list of dicts with ``label``, ``spirv`` (:func:`spirv_counts`) and, per rasterizer
+    name, its :func:`per_normalization` entry
+    """
+    costs = {name: per_normalization(timing) for name, timing in timings.items()}
+    return [{"label": label, "spirv": spirv_counts(source),
+             **{name: cost[label] for name, cost in costs.items()}}
+            for label, source in sources.items()]
