@@ -1,58 +1,55 @@
-"""Shader cost of each normalization method: frame time against ``exact``, one run.
+"""The cost of one normalization, isolated: ns per normalization and the ratio to normalize().
 
-The bundled Spot is refined to Θ (default 31/32) and drawn with every method of
-:func:`meshprep.measure.variants` (exact, none, poly 1–3, newton, fast_rsqrt) at each
-image size, the methods interleaved within every repeat (:func:`meshprep.measure.frame_times`,
-medians of medians). Larger images put more weight on the fragment shader, where the
-methods differ; the ratio against ``exact`` is the result. On Mesa's llvmpipe the times
-are CPU times of a software rasterizer, not GPU times.
+A fragment shader normalizes K chained vectors per pixel of a full-image quad
+(:mod:`meshprep.shader_cost`) with each method: exact (``normalize()``), none (the
+baseline), the emitted fastNormalize of degree 0–3, one Newton step and the fast inverse
+square root. The cost of one normalization is (frame time − none's frame time) / (K ×
+pixels), per interleaved round; the table gives the median over rounds with the lowest and
+highest, the ratio to exact, and the SPIR-V instruction counts (glslang, ``spirv-opt -O``).
 
-Run:  python benchmarks/bench_shading.py [--theta 0.96875] [--size 256 1024] [--frames 30]
-      [--repeats 5] [--json]
+Rasterizers: ``egl``, the process's EGL context (Mesa's llvmpipe without a GPU), and
+``webgl``, headless Chromium's WebGL2 on SwiftShader (Debian ``chromium`` driven by
+Playwright). Times are CPU times of software rasterizers unless the renderer is a GPU.
+
+Run:  python benchmarks/bench_shading.py [--rasterizer egl webgl] [--count 256] [--size 256]
+      [--frames 10] [--repeats 7] [--json]
+      python benchmarks/bench_shading.py --gpu     # on a machine with a GPU: EGL only,
+                                                   # 2048² and K = 512, ratios to exact
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
+import sys
 
-from meshprep import io, measure, render
+from meshprep import shader_cost
 
-SPOT = Path(__file__).resolve().parents[1] / "examples" / "spot.obj"
+#: --gpu's settings: a frame large enough that a GPU's fixed costs are small beside it.
+GPU_SETTINGS = {"rasterizer": ["egl"], "size": 2048, "count": 512, "frames": 20, "repeats": 9}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--theta", type=float, default=0.96875)
-    parser.add_argument("--size", type=int, nargs="+", default=[256, 1024],
-                        help="square image sides to time at")
-    parser.add_argument("--frames", type=int, default=30)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rasterizer", nargs="+", choices=list(shader_cost.RASTERIZERS),
+                        default=["egl", "webgl"])
+    parser.add_argument("--count", type=int, default=256, help="normalizations per pixel, K")
+    parser.add_argument("--size", type=int, default=256, help="square image side, pixels")
+    parser.add_argument("--frames", type=int, default=10, help="frames per timing run (median)")
+    parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds")
+    parser.add_argument("--gpu", action="store_true",
+                        help=f"time on the EGL device present with {GPU_SETTINGS}")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args()
+    if args.gpu:
+        parser.set_defaults(**GPU_SETTINGS)
+        args = parser.parse_args()
 
-    refined, tags, cost = measure.refine_scene(io.load(SPOT).meshes, args.theta)
-    methods = measure.variants(tags)
-    result = {"renderer": render.context().info["GL_RENDERER"], "theta": args.theta,
-              "faces": cost["faces"], "frames": args.frames, "repeats": args.repeats,
-              "sizes": []}
-    for side in args.size:
-        times = measure.frame_times(refined, [v.glsl for v in methods], (side, side),
+    cost = shader_cost.measure_cost(args.rasterizer, args.count, (args.size, args.size),
                                     args.frames, args.repeats)
-        result["sizes"].append({"size": side, "frame_ms": {v.label: t for v, t in
-                                                          zip(methods, times)},
-                                "ratio": {v.label: t / times[0] for v, t in zip(methods, times)}})
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return
-    print(f"{result['renderer']}, Spot refined to Θ = {args.theta} ({cost['faces']:,} faces), "
-          f"{args.frames} frames × {args.repeats} interleaved repeats")
-    print(f"{'size':>6} " + " ".join(f"{v.label:>10}" for v in methods))
-    for entry in result["sizes"]:
-        print(f"{entry['size']:>6} " + " ".join(f"{entry['frame_ms'][v.label]:>8.3f}ms"
-                                                for v in methods))
-        print(f"{'':>6} " + " ".join(f"{entry['ratio'][v.label]:>9.3f}x" for v in methods))
+    if args.gpu and "llvmpipe" in cost["timings"]["egl"]["renderer"]:
+        print("warning: --gpu found no GPU, the EGL renderer is llvmpipe", file=sys.stderr)
+    print(json.dumps(cost, indent=2) if args.json else shader_cost.format_cost(cost))
 
 
 if __name__ == "__main__":

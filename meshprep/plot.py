@@ -140,24 +140,37 @@ def faces_vs_theta_png(refinement: Sequence[dict], title: str = "", dpi: int = 1
     return _png(figure, plt)
 
 
-def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
-    """Max relative error against frame time, every (Θ, method); the Pareto front ringed.
+def pareto_png(rows: Sequence[dict], cost: dict | None = None, title: str = "",
+               dpi: int = 100) -> bytes:
+    """Max relative error against cost, every (Θ, method); the Pareto front ringed.
 
-    The cost is the row's ``frame_ms``: the refined mesh drawn with that method, so it
-    grows with both the shader and the triangles. Rows without a time are left out;
-    ``exact`` (error 0) is drawn at :data:`ZERO_ERROR_PLOTTED_AT`.
+    With ``cost`` (a :func:`meshprep.shader_cost.measure_cost` result) the cost is the
+    method's isolated ns per normalization on its first rasterizer, the same at every Θ
+    (rows whose method it did not time are left out); without it, the row's ``frame_ms``:
+    the refined mesh drawn with that method, which grows with both the shader and the
+    triangles. Rows without a time are left out; ``exact`` (error 0) is drawn at
+    :data:`ZERO_ERROR_PLOTTED_AT`.
     """
     from meshprep.measure import pareto_front
 
     plt = _pyplot()
-    timed = [r for r in rows if r["frame_ms"] is not None and r["max_rel_error"] is not None]
+    rows = [r for r in rows if r["max_rel_error"] is not None]
+    if cost is not None:
+        name, timing = next(iter(cost["timings"].items()))
+        ns = {row["label"]: row[name]["ns"] for row in cost["methods"]}
+        timed = [dict(r, cost=ns[r["label"]]) for r in rows if r["label"] in ns]
+        xlabel = (f"ns per normalization on {timing['renderer'].split(' (')[0]} (median; "
+                  f"K = {cost['settings']['count']} per pixel, less no normalization)")
+    else:
+        timed = [dict(r, cost=r["frame_ms"]) for r in rows if r["frame_ms"] is not None]
+        xlabel = "frame time, ms (median; this machine's rasterizer)"
     figure, axes = plt.subplots(figsize=(7, 4.5), dpi=dpi)
-    costs = [r["frame_ms"] for r in timed]
+    costs = [r["cost"] for r in timed]
     errors = [r["max_rel_error"] for r in timed]
     front = pareto_front(costs, errors)
     for label in _labels(timed):
         mine = [r for r in timed if r["label"] == label]
-        axes.scatter([r["frame_ms"] for r in mine],
+        axes.scatter([r["cost"] for r in mine],
                      [max(r["max_rel_error"], ZERO_ERROR_PLOTTED_AT) for r in mine],
                      s=18, color=_LABEL_COLOURS.get(label), label=label)
     best = sorted((c, max(e, ZERO_ERROR_PLOTTED_AT), f"{r['label']} Θ={r['theta']:g}")
@@ -166,11 +179,9 @@ def pareto_png(rows: Sequence[dict], title: str = "", dpi: int = 100) -> bytes:
                  edgecolors="black", label="Pareto front")
     axes.step([b[0] for b in best], [b[1] for b in best], where="post", color="black",
               linewidth=0.6)
-    for cost, error, text in best:
-        axes.annotate(text, (cost, error), fontsize=6, xytext=(4, 2),
-                      textcoords="offset points")
-    _error_axes(axes, "frame time, ms (median; this machine's rasterizer)",
-                "max relative intensity error vs exact (exact: drawn at 2⁻²⁶)",
+    for c, error, text in best:
+        axes.annotate(text, (c, error), fontsize=6, xytext=(4, 2), textcoords="offset points")
+    _error_axes(axes, xlabel, "max relative intensity error vs exact (exact: drawn at 2⁻²⁶)",
                 title or "Error against cost")
     return _png(figure, plt)
 

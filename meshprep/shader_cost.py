@@ -416,3 +416,56 @@ def cost_table(sources: Mapping[str, str], timings: Mapping[str, dict]) -> list[
     return [{"label": label, "spirv": spirv_counts(source),
              **{name: cost[label] for name, cost in costs.items()}}
             for label, source in sources.items()]
+
+
+#: The rasterizers :func:`measure_cost` can time: name -> timing function.
+RASTERIZERS: dict[str, Callable[..., dict]] = {"egl": egl_times, "webgl": webgl_times}
+
+
+def measure_cost(rasterizers: Sequence[str] = ("egl",), count: int = DEFAULT_COUNT,
+                 size: Sequence[int] = (256, 256), frames: int = 10, repeats: int = 5,
+                 step: float = DEFAULT_STEP) -> dict:
+    """Every method of :func:`methods` timed on each rasterizer, and its SPIR-V counts.
+
+    Parameters
+    ----------
+    rasterizers : names of :data:`RASTERIZERS` (``egl``: the EGL context, llvmpipe without
+        a GPU; ``webgl``: headless Chromium's WebGL2, SwiftShader)
+    count, size, frames, repeats, step : as for :func:`egl_times`
+
+    Returns
+    -------
+    dict with ``settings`` (``theta``, ``domain``, ``count``, ``step``, ``size``,
+    ``frames``, ``repeats``), ``timings`` (name -> the timing function's result) and
+    ``methods`` (:func:`cost_table`)
+    """
+    unknown = [name for name in rasterizers if name not in RASTERIZERS]
+    if unknown:
+        raise MeshprepError(f"unknown rasterizer {unknown[0]!r}: use one of {', '.join(RASTERIZERS)}")
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise MeshprepError(f"the cost needs at least one timing round, got repeats={repeats!r}")
+    sources = methods()
+    timings = {name: RASTERIZERS[name](sources, count, size, frames, repeats, step)
+               for name in rasterizers}
+    return {"settings": {"theta": COST_THETA, "domain": COST_DOMAIN, "count": count,
+                         "step": step, "size": list(render.check_size(size)), "frames": frames,
+                         "repeats": repeats},
+            "timings": timings, "methods": cost_table(sources, timings)}
+
+
+def format_cost(cost: dict) -> str:
+    """Terminal text of a :func:`measure_cost` result: one line per method."""
+    names = list(cost["timings"])
+    settings = cost["settings"]
+    lines = [f"{name}: {timing['renderer']}, {timing['pixels']:,} pixels × K = {settings['count']}"
+             f" normalizations, {settings['frames']} frames × {settings['repeats']} rounds"
+             for name, timing in cost["timings"].items()]
+    lines.append(f"{'method':<11}" + "".join(f" {name + ' ns [low, high]':>24} {'× exact':>7}"
+                                             for name in names)
+                 + f" {'SPIR-V: arith':>14}  extended")
+    for row in cost["methods"]:
+        cells = "".join(f" {row[n]['ns']:>7.3f} [{row[n]['ns_low']:>6.2f}, {row[n]['ns_high']:>6.2f}]"
+                        f" {row[n]['ratio']:>7.2f}" for n in names)
+        extended = ", ".join(f"{k} {v}" for k, v in sorted(row["spirv"]["extended"].items()))
+        lines.append(f"{row['label']:<11}{cells} {row['spirv']['arithmetic']:>14}  {extended or '-'}")
+    return "\n".join(lines)

@@ -41,11 +41,16 @@ RENDERS_POLY = "poly-1"
                    "missing).")
 @click.option("--render-theta", type=float, default=None,
               help="The Θ of renders.png.  [default: the smallest --theta]")
+@click.option("--cost", "cost_on", type=click.Choice(["egl", "webgl"]), multiple=True,
+              help="Also measure the isolated cost of one normalization (ns, K chained per "
+                   "pixel) on the EGL context (llvmpipe without a GPU) and/or headless "
+                   "Chromium's WebGL2 (SwiftShader), with SPIR-V counts; pareto.png then uses "
+                   "the first one's ns (repeatable).")
 @click.option("--force", is_flag=True, help="Overwrite report files that exist.")
 @reports_errors
 def compare_command(source: Path, thetas: tuple[float, ...], size: tuple[str, str],
                     frames: int, repeats: int, as_json: bool, report: Path | None,
-                    render_theta: float | None, force: bool) -> None:
+                    render_theta: float | None, cost_on: tuple[str, ...], force: bool) -> None:
     """Render IN refined to each Θ with every normalization method and compare to exact.
 
     For each Θ, IN is refined in memory until every triangle meets cos φ ≥ Θ and tagged;
@@ -55,11 +60,12 @@ def compare_command(source: Path, thetas: tuple[float, ...], size: tuple[str, st
     absolute and relative intensity error, the error in 8-bit levels, the float32 bound
     and whether the error stays within it net of float32 shading rounding, and the
     median frame time (a ratio against exact; on llvmpipe, CPU times, not GPU times).
+    --cost adds the cost of one normalization alone (meshprep.shader_cost).
 
     \b
     Example:
       meshprep compare examples/spot.obj --theta 0.875 --theta 0.96875
-      meshprep compare examples/spot.obj --report docs/compare --force
+      meshprep compare examples/spot.obj --report docs/compare --cost egl --force
     """
     from meshprep import render
 
@@ -68,6 +74,8 @@ def compare_command(source: Path, thetas: tuple[float, ...], size: tuple[str, st
     render_theta = min(thetas) if render_theta is None else check_theta(render_theta)
     if render_theta not in thetas:
         raise MeshprepError(f"--render-theta {render_theta!r} is not one of the --theta values")
+    if cost_on and repeats == 0:
+        raise MeshprepError("--cost needs timing: --repeats must be at least 1")
     if report is not None:
         from meshprep.plot import _pyplot
 
@@ -77,6 +85,11 @@ def compare_command(source: Path, thetas: tuple[float, ...], size: tuple[str, st
                              images_theta=render_theta if report is not None else None)
     images = result.pop("images", None)
     result = {"file": str(source), **result}
+    if cost_on:
+        from meshprep import shader_cost
+
+        result["cost"] = shader_cost.measure_cost(cost_on, shader_cost.DEFAULT_COUNT, size,
+                                                  frames, repeats)
     if report is not None:
         _write_report(report, result, images, title=source.name)
     if as_json:
@@ -117,7 +130,8 @@ def _write_report(folder: Path, result: dict, images: dict, title: str) -> None:
                                                       "error (solid), float32 bound (dashed)"),
         "faces_vs_theta.png": plot.faces_vs_theta_png(result["refinement"],
                                                       title=f"{title}: size after refinement"),
-        "pareto.png": plot.pareto_png(result["rows"], title=f"{title}: error against frame time"),
+        "pareto.png": plot.pareto_png(result["rows"], result.get("cost"),
+                                      title=f"{title}: error against cost"),
         "renders.png": plot.renders_png(images, RENDERS_POLY, title=f"{title}, Θ = "
                                         f"{images['theta']:g}"),
     }
@@ -158,4 +172,10 @@ def format_result(result: dict) -> str:
                            result["shader_cost"].items() if label != "exact")
         lines.append(f"frame time / exact (median over Θ): {ratios}; times are this "
                      "machine's rasterizer, not a GPU's unless the renderer above is one")
+    if "cost" in result:
+        from meshprep import shader_cost
+
+        lines.append("cost of one normalization alone (ns, median [lowest, highest] of the "
+                     "rounds; × exact) and SPIR-V instructions after spirv-opt -O:")
+        lines.append(shader_cost.format_cost(result["cost"]))
     return "\n".join(lines)
