@@ -73,10 +73,9 @@ refined meshes and image size; ``frame_ratio`` is that over ``exact``'s.
 
 from __future__ import annotations
 
-import functools
 import statistics
 import tracemalloc
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -327,31 +326,19 @@ def reference_errors(meshes: Sequence[Mesh], exact: np.ndarray, mask: np.ndarray
     }
 
 
-def interleaved(timers: Sequence[Callable[[], float]], repeats: int) -> list[list[float]]:
-    """Every timer's value in each of ``repeats`` rounds, the timers interleaved.
-
-    Round ``r`` starts at timer ``r mod n``, so that no timer is always run first (right
-    after the upload and warm-up of another run).
-
-    Returns
-    -------
-    (n, repeats) list of float: ``times[i][r]`` is timer ``i`` in round ``r``
-    """
-    times: list[list[float]] = [[0.0] * repeats for _ in timers]
-    for repeat in range(repeats):
-        for index in range(len(timers)):
-            slot = (repeat + index) % len(timers)
-            times[slot][repeat] = timers[slot]()
-    return times
-
-
 def frame_times(meshes: Sequence[Mesh], sources: Sequence[str], size: Sequence[int],
                  frames: int, repeats: int) -> list[float]:
-    """Median :func:`meshprep.render.frame_ms` of each source, the sources
-    :func:`interleaved`."""
-    timers = [functools.partial(render.frame_ms, meshes, source, size, frames)
-              for source in sources]
-    return [statistics.median(slot) for slot in interleaved(timers, repeats)]
+    """Median :func:`meshprep.render.frame_ms` of each source, the sources interleaved.
+
+    Repeat ``r`` starts at source ``r mod n``, so that no source is always timed first
+    (right after the upload and warm-up of another run).
+    """
+    times: list[list[float]] = [[] for _ in sources]
+    for repeat in range(repeats):
+        for index in range(len(sources)):
+            slot = (repeat + index) % len(sources)
+            times[slot].append(render.frame_ms(meshes, sources[slot], size, frames))
+    return [statistics.median(slot) for slot in times]
 
 
 def compare(meshes: Sequence[Mesh], thetas: Sequence[float] = DEFAULT_THETAS,

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import functools
 import operator
-import statistics
 import time
 from collections.abc import Mapping, Sequence
 from io import BytesIO
@@ -333,37 +332,63 @@ def render(
 
 def frame_ms(
     mesh: Mesh | Sequence[Mesh], normalize_glsl: str, size: Sequence[int] = (512, 512),
-    frames: int = 50, *, fragment_body: str = FRAGMENT_SHADER_BODY,
-    uniforms: Mapping[str, object] | None = None,
+    frames: int = 50,
 ) -> float:
     """The median wall time of one frame, drawn and finished (``ctx.finish()``), in ms.
 
     The mesh is uploaded once; after :data:`WARMUP_FRAMES` untimed frames, each of
-    ``frames`` frames is a clear, one draw and ``finish``, timed on its own. Compare
-    methods by the ratio of their medians on the same mesh, size and machine.
+    ``frames`` frames is a clear, one draw and ``finish``, timed on its own (see
+    :func:`frame_times_ms`). Compare methods by the ratio of their medians on the same
+    mesh, size and machine.
 
     Parameters
     ----------
-    mesh, normalize_glsl, size, fragment_body, uniforms : as for :func:`render`
+    mesh, normalize_glsl, size : as for :func:`render`
     frames : int >= 1, timed frames
 
     Returns
     -------
     float, the median frame time in milliseconds
     """
+    return float(np.median(frame_times_ms(mesh, [normalize_glsl], size, frames)))
+
+
+def frame_times_ms(
+    mesh: Mesh | Sequence[Mesh], sources: Sequence[str], size: Sequence[int], frames: int, *,
+    fragment_body: str = FRAGMENT_SHADER_BODY, uniforms: Mapping[str, object] | None = None,
+) -> np.ndarray:
+    """Wall times of frames drawn with each of several sources in turn, in ms.
+
+    The mesh is uploaded once. Every source draws :data:`WARMUP_FRAMES` untimed frames;
+    then, ``frames`` times, every source draws one frame (a clear, one draw and
+    ``finish``), timed on its own, round ``f`` starting at source ``f mod n``: all sources
+    meet the same machine, frame by frame.
+
+    Parameters
+    ----------
+    mesh, size, fragment_body, uniforms : as for :func:`render`
+    sources : the ``normalize_glsl`` of each method
+    frames : int >= 1, timed frames per source
+
+    Returns
+    -------
+    (len(sources), frames) float64, milliseconds
+    """
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise MeshprepError(f"frames must be a positive integer, got {frames!r}")
     meshes, size = _meshes(mesh), check_size(size)
-    program = _program(normalize_glsl, fragment_body)
-    times = []
+    programs = [_program(source, fragment_body) for source in sources]
+    times = np.zeros((len(programs), frames))
     with _Target(meshes, size) as target:
         for index in range(WARMUP_FRAMES + frames):
-            start = time.perf_counter()
-            target.draw(program, uniforms)
-            target.ctx.finish()
-            if index >= WARMUP_FRAMES:
-                times.append(time.perf_counter() - start)
-    return 1000.0 * statistics.median(times)
+            for offset in range(len(programs)):
+                slot = (index + offset) % len(programs)
+                start = time.perf_counter()
+                target.draw(programs[slot], uniforms)
+                target.ctx.finish()
+                if index >= WARMUP_FRAMES:
+                    times[slot, index - WARMUP_FRAMES] = 1000.0 * (time.perf_counter() - start)
+    return times
 
 
 def to_png(image: np.ndarray) -> bytes:

@@ -16,10 +16,12 @@ emitted ``fastNormalize`` of degree 0–3 (:func:`meshprep.shaders.glsl`, minima
 :data:`COST_THETA`; the cost does not depend on Θ, only on the degree), ``newton`` and
 ``fast_rsqrt`` (:data:`meshprep.render.NORMALIZE_GLSL`).
 
-The cost of one normalization is ``(T_method - T_none) / (K · pixels)``, ``T`` the median
-frame time of a timing run and ``pixels`` the covered pixels; the runs of all methods are
-:func:`meshprep.measure.interleaved`, each round giving one value per method, and
-:func:`per_normalization` reports the median over rounds with the lowest and highest.
+The cost of one normalization is ``(T_method - T_none) / (K · pixels)``, ``T`` a round's
+median frame time and ``pixels`` the covered pixels. In a round the methods take turns
+frame by frame (:func:`meshprep.render.frame_times_ms`), so that all meet the same load
+of a shared machine; :func:`per_normalization` reports the median over rounds with the
+lowest and highest. The chain makes it the cost of a normalization on the critical path
+(latency, not throughput), as for a shading normal that everything after it waits for.
 
 Where it runs: :func:`egl_times` on the process's EGL context (Mesa's llvmpipe without a
 GPU, else the GPU's driver); :func:`webgl_times` in headless Chromium through WebGL2
@@ -41,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, measure, render, shaders
+from meshprep import approx, render, shaders
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 
@@ -138,25 +140,28 @@ def egl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
     sources : label -> GLSL, e.g. :func:`methods`; must hold :data:`BASELINE`
     count : normalizations per pixel, K
     size : (W, H) int, the image
-    frames : :func:`meshprep.render.frame_ms` frames per timing run (their median)
-    repeats : interleaved rounds
+    frames : frames per method in a round (:func:`meshprep.render.frame_times_ms`: the
+        methods take turns frame by frame); a round's time is their median
+    repeats : rounds
 
     Returns
     -------
     dict with ``renderer`` (the OpenGL renderer string), ``pixels`` (covered pixels),
-    ``count``, ``size``, ``frames``, ``repeats`` and ``frame_ms``: label -> (repeats,) list
-    of float, the median frame time of each round
+    ``count``, ``size``, ``frames``, ``repeats``, ``frame_ms`` (label -> (repeats,) list of
+    float, the median frame time of each round) and ``inversesqrt``
+    (:func:`inversesqrt_summary` of the renderer's, one d per pixel)
     """
     size = render.check_size(size)
     uniforms = _uniforms(count, step)
     _, mask = render_cost(sources[BASELINE], 1, size)
-    timers = [functools.partial(render.frame_ms, quad(), source, size, frames,
-                                fragment_body=COST_FRAGMENT_BODY, uniforms=uniforms)
-              for source in sources.values()]
-    times = measure.interleaved(timers, repeats)
+    rounds = [np.median(render.frame_times_ms(quad(), list(sources.values()), size, frames,
+                                              fragment_body=COST_FRAGMENT_BODY,
+                                              uniforms=uniforms), axis=1)
+              for _ in range(repeats)]
     return {"renderer": render.context().info["GL_RENDERER"], "pixels": int(mask.sum()),
             "count": count, "size": list(size), "frames": frames, "repeats": repeats,
-            "frame_ms": dict(zip(sources, times))}
+            "frame_ms": {label: [float(r[i]) for r in rounds] for i, label in enumerate(sources)},
+            "inversesqrt": egl_inversesqrt(size)}
 
 
 def per_normalization(timing: dict, reference: str = REFERENCE) -> dict[str, dict]:
@@ -186,17 +191,103 @@ def per_normalization(timing: dict, reference: str = REFERENCE) -> dict[str, dic
     return out
 
 
+# ------------------------------------------------------------------------------ inversesqrt
+
+#: The float32 bit patterns of the probe's d: evenly spaced from 0.25 up to 4.
+_PROBE_FIRST, _PROBE_END = 0x3E800000, 0x40800000
+
+
+def _probe_body(output: str, store: str) -> str:
+    """A fragment body template that writes ``r = inversesqrt(d)`` of the pixel's own d."""
+    return f"""\
+uniform int u_width;
+uniform int u_first;
+uniform int u_stride;
+{output}
+{{normalize_glsl}}
+void main() {{{{
+    int index = int(gl_FragCoord.y) * u_width + int(gl_FragCoord.x);
+    float r = inversesqrt(intBitsToFloat(u_first + index * u_stride));
+    {store}
+}}}}
+"""
+
+
+#: The probe on the EGL context: r into the float32 target (the light and normal, which
+#: :func:`meshprep.render.render` sets, kept alive in the coverage channel at no cost).
+PROBE_EGL_BODY = _probe_body("uniform vec3 u_light;\nin vec3 v_normal;\nout vec2 f_shade;",
+                             "f_shade = vec2(r, 1.0 + 1e-30 * dot(u_light, v_normal));")
+#: The probe in WebGL2: the bits of r as four bytes (the canvas is RGBA8), high byte first.
+PROBE_WEBGL_BODY = _probe_body(
+    "out vec4 f_color;", "uint bits = floatBitsToUint(r);\n    f_color = vec4(uvec4(bits >> 24, "
+    "(bits >> 16) & 255u, (bits >> 8) & 255u, bits & 255u)) / 255.0;")
+
+
+def _probe_uniforms(width: int, height: int) -> dict[str, int]:
+    return {"u_width": width, "u_first": _PROBE_FIRST,
+            "u_stride": (_PROBE_END - _PROBE_FIRST) // (width * height)}
+
+
+def _probe_d(width: int, height: int) -> np.ndarray:
+    """(H, W) float32: the probe's d of each pixel, row 0 at the bottom (gl_FragCoord's)."""
+    stride = _probe_uniforms(width, height)["u_stride"]
+    bits = _PROBE_FIRST + stride * np.arange(width * height, dtype=np.int64)
+    return bits.astype(np.uint32).view(np.float32).reshape(height, width)
+
+
+def inversesqrt_summary(d: np.ndarray, r: np.ndarray) -> dict:
+    """How a rasterizer's ``inversesqrt`` compares with ``1/sqrt`` computed in float32.
+
+    Parameters
+    ----------
+    d, r : (n,) float32, the arguments and the rasterizer's results
+
+    Returns
+    -------
+    dict with ``samples``, ``d_range``, ``sqrt_then_divide`` (the fraction of results
+    equal to float32 ``1 / sqrt(d)``, both correctly rounded), ``correctly_rounded`` (the
+    fraction equal to ``1/sqrt(d)`` rounded once), ``max_ulp`` (the largest error in units
+    of the float32 spacing at the result) and ``reading`` (one line saying what it is)
+    """
+    d, r = np.asarray(d, dtype=np.float32), np.asarray(r, dtype=np.float32)
+    exact = 1.0 / np.sqrt(d.astype(np.float64))
+    sqrt_then_divide = float(np.mean(r == np.float32(1.0) / np.sqrt(d)))
+    max_ulp = float(np.max(np.abs(r - exact) / np.spacing(exact.astype(np.float32))))
+    if sqrt_then_divide == 1.0:
+        reading = "a square root and a division (every result equals float32 1/sqrt(d))"
+    else:
+        reading = (f"not float32 1/sqrt(d) ({100 * sqrt_then_divide:.1f} % of results equal "
+                   f"it; error up to {max_ulp:.2f} ulp): an estimate refined, or another sequence")
+    return {"samples": int(d.size), "d_range": [float(d.min()), float(d.max())],
+            "sqrt_then_divide": sqrt_then_divide,
+            "correctly_rounded": float(np.mean(r == exact.astype(np.float32))),
+            "max_ulp": max_ulp, "reading": reading}
+
+
+def egl_inversesqrt(size: Sequence[int] = (256, 256)) -> dict:
+    """:func:`inversesqrt_summary` of the EGL context's ``inversesqrt``, one d per pixel."""
+    width, height = render.check_size(size)
+    image, mask = render.render(quad(), "", (width, height), fragment_body=PROBE_EGL_BODY,
+                                uniforms=_probe_uniforms(width, height))
+    d = _probe_d(width, height)[::-1]  # rows from the top, like the image
+    return inversesqrt_summary(d[mask], image[mask])
+
+
 # ------------------------------------------------------------------------------ WebGL2
 
 _PAGE = """<!doctype html><canvas id="c"></canvas>"""
+#: The label of the inversesqrt probe's program in the page.
+_PROBE = "inversesqrt probe"
 
 #: Sets up WebGL2 on the page: compiles every program, uploads the quad; returns the
-#: renderer string. Argument: {width, height, vertex, fragments: {label: source},
+#: renderer string. Uniforms are passed as {name: [kind, value]}, kind "1i" or "1f".
+#: Argument: {width, height, vertex, fragments: {label: source},
 #: vertices: [...], indices: [...], center, scale, light}.
 _SETUP_JS = """(setup) => {
   const canvas = document.getElementById('c');
   canvas.width = setup.width; canvas.height = setup.height;
-  const gl = canvas.getContext('webgl2', {antialias: false, depth: false});
+  const gl = canvas.getContext('webgl2', {antialias: false, depth: false,
+                                          premultipliedAlpha: false});
   if (!gl) return {error: 'no WebGL2 context'};
   const compile = (type, source) => {
     const shader = gl.createShader(type);
@@ -233,33 +324,38 @@ _SETUP_JS = """(setup) => {
     gl.uniform3fv(gl.getUniformLocation(program, 'u_center'), setup.center);
     gl.uniform3fv(gl.getUniformLocation(program, 'u_scale'), setup.scale);
     gl.uniform3fv(gl.getUniformLocation(program, 'u_light'), setup.light);
-    gl.uniform1i(gl.getUniformLocation(program, 'u_count'), uniforms.u_count);
-    gl.uniform1f(gl.getUniformLocation(program, 'u_step'), uniforms.u_step);
+    for (const [name, [kind, value]] of Object.entries(uniforms)) {
+      gl['uniform' + kind](gl.getUniformLocation(program, name), value);
+    }
     gl.clearColor(0, 0, 0, 0); gl.clear(gl.COLOR_BUFFER_BIT);
     gl.drawElements(gl.TRIANGLES, setup.indices.length, gl.UNSIGNED_SHORT, 0);
     // Reading a pixel waits for the frame: WebGL's finish() need not block.
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
   };
-  // One timing run: the median of `frames` frames after `warmup` untimed ones, in ms.
-  window.meshprepTime = (label, uniforms, frames, warmup) => {
-    const times = [];
-    for (let i = 0; i < warmup + frames; ++i) {
-      const start = performance.now();
-      draw(label, uniforms);
-      if (i >= warmup) times.push(performance.now() - start);
-    }
-    times.sort((a, b) => a - b);
-    const mid = times.length >> 1;
-    return times.length % 2 ? times[mid] : (times[mid - 1] + times[mid]) / 2;
+  // One round, as meshprep.render.frame_times_ms: the methods take turns frame by frame;
+  // returns label -> the median of its `frames` timed frames, in ms.
+  const median = (values) => {
+    const sorted = [...values].sort((a, b) => a - b), mid = sorted.length >> 1;
+    return sorted.length % 2 ? sorted[mid] : (sorted[mid - 1] + sorted[mid]) / 2;
   };
-  // The covered pixels of one frame (green = the coverage channel).
-  window.meshprepCovered = (label, uniforms) => {
+  window.meshprepTimes = (labels, uniforms, frames, warmup) => {
+    const times = Object.fromEntries(labels.map((label) => [label, []]));
+    for (let i = 0; i < warmup + frames; ++i) {
+      for (let k = 0; k < labels.length; ++k) {
+        const label = labels[(i + k) % labels.length];
+        const start = performance.now();
+        draw(label, uniforms);
+        if (i >= warmup) times[label].push(performance.now() - start);
+      }
+    }
+    return Object.fromEntries(labels.map((label) => [label, median(times[label])]));
+  };
+  // The RGBA bytes of one frame, bottom row first.
+  window.meshprepRead = (label, uniforms) => {
     draw(label, uniforms);
     const image = new Uint8Array(setup.width * setup.height * 4);
     gl.readPixels(0, 0, setup.width, setup.height, gl.RGBA, gl.UNSIGNED_BYTE, image);
-    let covered = 0;
-    for (let i = 1; i < image.length; i += 4) covered += image[i] > 127;
-    return covered;
+    return Array.from(image);
   };
   const info = gl.getExtension('WEBGL_debug_renderer_info');
   return {renderer: info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)};
@@ -284,10 +380,11 @@ def webgl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
                 step: float = DEFAULT_STEP, args: Sequence[str] = CHROMIUM_ARGS) -> dict:
     """Time every method in headless Chromium through WebGL2 (SwiftShader by default).
 
-    The same scene, shaders (as GLSL ES 3.00) and interleaved rounds as :func:`egl_times`,
+    The same scene, shaders (as GLSL ES 3.00) and rounds as :func:`egl_times`,
     timed in the page with ``performance.now()``; each frame ends with a one-pixel
     ``readPixels``, which waits for it. Returns the same dict as :func:`egl_times`
-    (``renderer`` is WebGL's unmasked renderer string).
+    (``renderer`` is WebGL's unmasked renderer string; the probe's results come back as
+    the bytes of their bits).
     """
     try:
         from playwright.sync_api import sync_playwright
@@ -299,7 +396,8 @@ def webgl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
     center, scale = render.framing(mesh.positions, (width, height))
     setup = {"width": width, "height": height, "vertex": glsl_es(render.VERTEX_SHADER_BODY),
              "fragments": {label: glsl_es(COST_FRAGMENT_BODY.format(normalize_glsl=source))
-                           for label, source in sources.items()},
+                           for label, source in sources.items()}
+             | {_PROBE: glsl_es(PROBE_WEBGL_BODY.format(normalize_glsl=""))},
              "vertices": np.concatenate([mesh.positions, mesh.normals], axis=1).ravel().tolist(),
              "indices": mesh.faces.ravel().tolist(), "center": center.tolist(),
              "scale": scale.tolist(), "light": list(render.LIGHT_DIRECTION)}
@@ -312,20 +410,32 @@ def webgl_times(sources: Mapping[str, str], count: int = DEFAULT_COUNT,
             ready = page.evaluate(_SETUP_JS, setup)
             if "error" in ready:
                 raise MeshprepError(f"WebGL2 in Chromium: {' '.join(ready['error'].split())}")
-            pixels = page.evaluate("([label, u]) => meshprepCovered(label, u)",
-                                   [BASELINE, uniforms])
+            def read(label: str, values: Mapping[str, object]) -> np.ndarray:
+                """(H, W, 4) uint8, row 0 at the bottom."""
+                data = page.evaluate("([label, u]) => meshprepRead(label, u)",
+                                     [label, _typed(values)])
+                return np.array(data, dtype=np.uint8).reshape(height, width, 4)
 
-            def timer(label: str) -> Callable[[], float]:
-                return lambda: page.evaluate(
-                    "([label, u, frames, warmup]) => meshprepTime(label, u, frames, warmup)",
-                    [label, uniforms, frames, render.WARMUP_FRAMES])
-
-            times = measure.interleaved([timer(label) for label in sources], repeats)
+            covered = read(BASELINE, uniforms)[..., 1] > 127
+            probe = read(_PROBE, _probe_uniforms(width, height)).astype(np.uint32)
+            rounds = [page.evaluate("(a) => meshprepTimes(...a)",
+                                    [list(sources), _typed(uniforms), frames,
+                                     render.WARMUP_FRAMES])
+                      for _ in range(repeats)]
         finally:
             browser.close()
-    return {"renderer": ready["renderer"], "pixels": int(pixels), "count": count,
+    bits = (probe[..., 0] << 24) | (probe[..., 1] << 16) | (probe[..., 2] << 8) | probe[..., 3]
+    return {"renderer": ready["renderer"], "pixels": int(covered.sum()), "count": count,
             "size": [width, height], "frames": frames, "repeats": repeats,
-            "frame_ms": dict(zip(sources, times))}
+            "frame_ms": {label: [r[label] for r in rounds] for label in sources},
+            "inversesqrt": inversesqrt_summary(_probe_d(width, height)[covered],
+                                               bits.view(np.float32)[covered])}
+
+
+def _typed(uniforms: Mapping[str, object]) -> dict[str, list]:
+    """Uniform values as the page's draw() takes them: name -> [kind, value]."""
+    return {name: ["1i" if isinstance(value, int) else "1f", value]
+            for name, value in uniforms.items()}
 
 
 # ------------------------------------------------------------------------------ SPIR-V
@@ -457,9 +567,12 @@ def format_cost(cost: dict) -> str:
     """Terminal text of a :func:`measure_cost` result: one line per method."""
     names = list(cost["timings"])
     settings = cost["settings"]
-    lines = [f"{name}: {timing['renderer']}, {timing['pixels']:,} pixels × K = {settings['count']}"
-             f" normalizations, {settings['frames']} frames × {settings['repeats']} rounds"
-             for name, timing in cost["timings"].items()]
+    lines = []
+    for name, timing in cost["timings"].items():
+        lines.append(f"{name}: {timing['renderer']}, {timing['pixels']:,} pixels × K = "
+                     f"{settings['count']} normalizations, {settings['frames']} frames × "
+                     f"{settings['repeats']} rounds; its inversesqrt is "
+                     f"{timing['inversesqrt']['reading']}")
     lines.append(f"{'method':<11}" + "".join(f" {name + ' ns [low, high]':>24} {'× exact':>7}"
                                              for name in names)
                  + f" {'SPIR-V: arith':>14}  extended")

@@ -103,10 +103,33 @@ def test_spirv_counts_refuse_glsl_that_does_not_compile() -> None:
 
 
 def test_webgl2_harness_runs_every_variant_in_headless_chromium() -> None:
-    """Chromium's SwiftShader compiles every variant as GLSL ES 3.00 and covers the same
-    pixels as llvmpipe."""
-    timing = shader_cost.webgl_times(METHODS, count=2, size=(16, 16), frames=1, repeats=1)
+    """Chromium's SwiftShader compiles every variant as GLSL ES 3.00, covers the same
+    pixels as llvmpipe, and its inversesqrt probe reads back within GLSL's 2 ulp."""
+    timing = shader_cost.webgl_times(METHODS, count=2, size=(32, 32), frames=1, repeats=1)
     assert "SwiftShader" in timing["renderer"]
     assert set(timing["frame_ms"]) == set(METHODS)
-    _, mask = shader_cost.render_cost(METHODS["none"], 1, (16, 16))
+    _, mask = shader_cost.render_cost(METHODS["none"], 1, (32, 32))
     assert timing["pixels"] == mask.sum()
+    probe = timing["inversesqrt"]
+    assert probe["samples"] == mask.sum() and probe["max_ulp"] <= 2.0
+
+
+def test_inversesqrt_probe_on_egl_reads_one_d_per_pixel() -> None:
+    probe = shader_cost.egl_inversesqrt((40, 30))
+    _, mask = shader_cost.render_cost(METHODS["none"], 1, (40, 30))
+    assert probe["samples"] == mask.sum()
+    assert 0.25 <= probe["d_range"][0] < 0.5 and 3.0 < probe["d_range"][1] < 4.0
+    assert probe["max_ulp"] <= 2.0  # GLSL's precision for inversesqrt
+
+
+def test_inversesqrt_summary_tells_sqrt_then_divide_from_an_estimate() -> None:
+    d = np.linspace(0.25, 4.0, 1001, dtype=np.float32)
+    divided = np.float32(1.0) / np.sqrt(d)
+    summary = shader_cost.inversesqrt_summary(d, divided)
+    assert summary["sqrt_then_divide"] == 1.0 and summary["reading"].startswith("a square root")
+    assert summary["max_ulp"] < 1.5  # two correctly rounded steps
+    estimate = divided.copy()
+    estimate[::10] = np.nextafter(estimate[::10], np.float32(np.inf))
+    other = shader_cost.inversesqrt_summary(d, estimate)
+    assert other["sqrt_then_divide"] == pytest.approx(0.9, abs=0.01)
+    assert other["reading"].startswith("not float32") and other["max_ulp"] > summary["max_ulp"]
