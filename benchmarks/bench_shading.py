@@ -33,7 +33,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rasterizer", nargs="+", choices=list(shader_cost.RASTERIZERS),
                         default=["egl", "webgl"])
-    parser.add_argument("--count", type=int, default=256, help="normalizations per pixel, K")
+    parser.add_argument("--count", type=int, default=shader_cost.DEFAULT_COUNT,
+                        help="normalizations per pixel, K")
     parser.add_argument("--size", type=int, default=256, help="square image side, pixels")
     parser.add_argument("--frames", type=int, default=10, help="frames per timing run (median)")
     parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds")

@@ -173,8 +173,13 @@ def pareto_png(rows: Sequence[dict], cost: dict | None = None, title: str = "",
         axes.scatter([r["cost"] for r in mine],
                      [max(r["max_rel_error"], ZERO_ERROR_PLOTTED_AT) for r in mine],
                      s=18, color=_LABEL_COLOURS.get(label), label=label)
-    best = sorted((c, max(e, ZERO_ERROR_PLOTTED_AT), f"{r['label']} Θ={r['theta']:g}")
-                  for c, e, r, keep in zip(costs, errors, timed, front) if keep)
+    # Equal points on the front (exact at every Θ) get one label naming their Θ range.
+    groups: dict[tuple[float, float, str], list[float]] = {}
+    for c, e, r, keep in zip(costs, errors, timed, front):
+        if keep:
+            groups.setdefault((c, max(e, ZERO_ERROR_PLOTTED_AT), r["label"]), []).append(r["theta"])
+    best = sorted((c, e, f"{label} Θ={min(t):g}" + (f"–{max(t):g}" if len(t) > 1 else ""))
+                  for (c, e, label), t in groups.items())
     axes.scatter([b[0] for b in best], [b[1] for b in best], s=70, facecolors="none",
                  edgecolors="black", label="Pareto front")
     axes.step([b[0] for b in best], [b[1] for b in best], where="post", color="black",

@@ -57,7 +57,7 @@ BASELINE = "none"
 #: The method ratios are given against.
 REFERENCE = "exact"
 #: Normalizations per pixel, and the weight of the last result in the next vector.
-DEFAULT_COUNT = 64
+DEFAULT_COUNT = 256
 DEFAULT_STEP = 2.0**-6
 
 #: The microbenchmark's fragment shader body (a :data:`meshprep.render.FRAGMENT_SHADER_BODY`
