@@ -189,18 +189,6 @@ def scene_report(
         return report
 
     report = one(meshes)
-    report["warnings"] = warnings(meshes)
     report["meshes"] = [{"name": m.name, **one([m])} for m in meshes]
     return report
 
-
-def warnings(meshes: Sequence[Mesh]) -> list[str]:
-    """What a user must know before trusting cos φ (and any tag) for these meshes."""
-    found = []
-    for mesh in meshes:
-        nodes = mesh.info.get("nonuniform_scale_nodes")
-        if nodes:
-            found.append(f"mesh {mesh.name!r} is drawn with a non-uniform scale by "
-                         f"{', '.join(nodes)}: the shader's normal matrix changes the angles "
-                         "between its normals, so cos φ and the tags hold in mesh space only")
-    return found

@@ -55,6 +55,7 @@ def make_tags(
     max_error: float = VISUAL_THRESHOLD,
     method: str = "minimax",
     domain: str = "triangle",
+    poses: dict | None = None,
 ) -> dict:
     """The tag object for ``meshes`` (refined to ``theta_requested``).
 
@@ -64,6 +65,8 @@ def make_tags(
         float32 bound meets ``max_error`` (refused when no degree up to
         :data:`meshprep.approx.MAX_DEGREE` does)
     max_error : relative error budget that ``recommended_degree`` meets
+    poses : which poses ``meshes`` stand for (:func:`meshprep.poses.describe`); the tag's
+        ``poses``. The caller passes every posed copy of the meshes too, so Θ covers them
 
     Returns
     -------
@@ -103,6 +106,7 @@ def make_tags(
         ],
         "recommended_degree": min(meeting) if meeting else None,
         "generator": {"name": "meshprep", "version": __version__},
+        **({} if poses is None else {"poses": poses}),
     }
 
 

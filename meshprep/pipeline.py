@@ -7,13 +7,15 @@ picklable values).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from meshprep import approx, export, io, shaders
-from meshprep.analysis import check_theta, warnings
+from meshprep import approx, export, io, poses, shaders, skin
+from meshprep.analysis import check_theta
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
 
@@ -25,7 +27,8 @@ class RefineSettings:
     """Everything that decides a refined, tagged output (recorded in batch manifests).
 
     ``degrees`` is ``"auto"`` or a tuple of degrees to write; ``shader`` a language of
-    :data:`SHADER_LANGUAGES` or None.
+    :data:`SHADER_LANGUAGES` or None; ``poses`` which poses Θ must hold in
+    (:data:`meshprep.poses.POSE_MODES`).
     """
 
     theta: float
@@ -37,9 +40,12 @@ class RefineSettings:
     method: str = "minimax"
     domain: str = "triangle"
     shader: str | None = None
+    poses: str = "keyframes"
 
     def __post_init__(self) -> None:
         approx.check_theta(check_theta(self.theta), self.domain)
+        if self.poses not in poses.POSE_MODES:
+            raise MeshprepError(f"poses {self.poses!r} is not one of {', '.join(poses.POSE_MODES)}")
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -56,7 +62,8 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     report : dict with ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``,
         ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
         only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
-        polynomial of the loosest mesh), ``tags`` (per mesh) and ``meshes``
+        polynomial of the loosest mesh), ``poses`` (what Θ covers: ``mode``, ``count``
+        of normal sets over all meshes, ``animations``), ``tags`` (per mesh) and ``meshes``
     """
     started = time.perf_counter()
     source, target = Path(source), Path(target)
@@ -66,10 +73,14 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         if snippet_path.exists() and not force:
             raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
     scene = io.load(source)
-    meshes, reports = refine_meshes(scene.meshes, settings.theta, position=settings.position,
+    mesh_poses = poses.scene_poses(scene, settings.poses)
+    levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
+              if scene.format in ("gltf", "glb") and scene.document else None)
+    meshes, reports = refine_meshes(scene.meshes, settings.theta, mesh_poses=mesh_poses,
+                                    weight_levels=levels, position=settings.position,
                                     shape_factor=settings.shape_factor,
                                     max_faces=settings.max_faces)
-    refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target))
+    refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target), mesh_poses)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
     io.save(refined, target, force=force)
@@ -86,13 +97,17 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
         "shader": str(snippet_path) if settings.shader else None,
-        "warnings": warnings(scene.meshes),
+        "poses": poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
+                                 for p in found], poses.covered(scene, settings.poses)),
         "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }
 
 
-def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list[Mesh], list[dict]]:
+def refine_meshes(meshes: Sequence[Mesh], theta: float,
+                  mesh_poses: Sequence[Sequence[poses.Pose]] | None = None,
+                  weight_levels: Sequence[int | None] | None = None,
+                  **options) -> tuple[list[Mesh], list[dict]]:
     """Refine every mesh; primitives of one glTF mesh are refined as one.
 
     Primitives of one glTF mesh (``info["source_mesh"]``) share the edges along which
@@ -101,11 +116,19 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list
     both sides split alike and the seam stays closed. ``options`` go to
     :func:`meshprep.refine.refine`.
 
+    Parameters
+    ----------
+    mesh_poses : per mesh, the poses Θ must also hold in (:func:`meshprep.poses.scene_poses`;
+        primitives of one glTF mesh share theirs); None: mesh space only
+    weight_levels : per mesh, the grid of its stored skin weights
+        (:func:`meshprep.skin.weight_levels`): new vertices' weights are put on it
+
     Returns
     -------
     meshes : the refined meshes, one for each input, in order
     reports : one refine report per refined unit (a mesh, or a glTF mesh's primitives
-        together), with ``name``
+        together), with ``name`` and ``poses`` (how many poses besides mesh space Θ
+        holds in)
     """
     units: dict[object, list[int]] = {}
     for index, mesh in enumerate(meshes):
@@ -115,19 +138,26 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
-        result, report = refine(joined, theta, **options)
+        unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
+        hook = functools.partial(poses.posed_normals, poses=unit_poses) if unit_poses else None
+        result, report = refine(joined, theta, pose_normals=hook, **options)
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
-        for i, piece in zip(members, pieces):
-            refined[i] = piece
-        reports.append({"name": ", ".join(m.name for m in parts), **report})
+        for i, piece, part in zip(members, pieces, parts):
+            levels = weight_levels[i] if weight_levels else None
+            refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
+        reports.append({"name": ", ".join(m.name for m in parts), **report,
+                        "poses": len(unit_poses)})
     return refined, reports
 
 
-def tag_scene(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:
+def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
+              mesh_poses: Sequence[Sequence[poses.Pose]] | None = None) -> Scene:
     """``scene`` with every mesh tagged for writing as ``target_format``.
 
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
-    mesh; other formats hold one mesh, so one tag covers the whole file.
+    mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
+    in mesh space and in every pose of ``mesh_poses`` (per mesh), and its ``poses`` says
+    which.
     """
     gltf_out = target_format in ("gltf", "glb")
     sources = (scene.document or {}).get("sources") if scene.format in ("gltf", "glb") else None
@@ -136,10 +166,17 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str) -> Sce
         key = (sources[index][0] if sources else index) if gltf_out else 0
         groups.setdefault(key, []).append(index)
     tagged: list[Mesh] = list(scene.meshes)
+    mode = poses.covered(scene, settings.poses)
     for members in groups.values():
-        tags = export.make_tags([scene.meshes[i] for i in members], settings.theta,
+        views, measured = [], {}
+        for i in members:
+            found = list(mesh_poses[i]) if mesh_poses else []
+            measured.update({id(p): p for p in found})
+            views += [replace(scene.meshes[i], normals=n)
+                      for n in poses.posed_normals(scene.meshes[i], found)]
+        tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
-                                settings.domain)
+                                settings.domain, poses=poses.describe(list(measured.values()), mode))
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags

@@ -17,9 +17,13 @@ New vertex data
     The normal is the normalized sum of the end normals (the arc midpoint: it halves
     the angle). Tangents (:data:`~meshprep.mesh.TANGENT_KEYS`) get the normalized sum
     of the end tangents and the handedness ``w`` of the end with the lower vertex index
-    (the xyz of that end where the two tangents cancel); every other attribute, UVs and
-    colours included, the mean of the ends. Original vertices are never changed; a
-    child face keeps its parent's group.
+    (the xyz of that end where the two tangents cancel). Skins (``JOINTS_n`` /
+    ``WEIGHTS_n``): the union of both ends' joints with their mean weights (a joint
+    missing at one end counts 0 there), the largest that fit the mesh's sets (4 per
+    set), scaled to sum to 1 (:mod:`meshprep.skin`; the caller puts weights stored as
+    normalized integers on their grid with :func:`meshprep.skin.quantize_weights`).
+    Every other attribute, UVs, colours and morph-target deltas included, the mean of
+    the ends. Original vertices are never changed; a child face keeps its parent's group.
 
 Positions
     ``flat``: the straight midpoint. ``phong``: Phong tessellation (Boubekeur & Alexa
@@ -40,8 +44,6 @@ Rules for degenerate input
       angle), never from the geometry.
     - Non-finite positions or normals, normals that are not unit length and face indices
       out of range are refused.
-    - Skinned meshes (``JOINTS_n`` / ``WEIGHTS_n`` attributes) are refused when an edge
-      must be split: joint indices have no midpoint. Ones that already meet Θ pass.
 
 Termination
     Every failing edge is split. A child's edges are halves of split edges (half the
@@ -64,10 +66,12 @@ Order
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
+from meshprep import skin
 from meshprep.analysis import EDGE_CORNERS, check_theta, face_cos_phi, face_edge_dots
 from meshprep.errors import MeshprepError
 from meshprep.mesh import TANGENT_KEYS, Mesh, position_ids
@@ -89,9 +93,6 @@ OPPOSITE_TOLERANCE = 1e-3
 
 #: Largest accepted deviation of an input normal's length from 1.
 UNIT_TOLERANCE = 1e-3
-
-#: glTF skinning attributes (JOINTS_n, WEIGHTS_n): joint indices cannot be averaged.
-SKIN_PREFIXES = ("JOINTS_", "WEIGHTS_")
 
 #: The PN-triangle edge midpoint is the Phong tessellation one with this shape factor.
 PN_SHAPE_FACTOR = 0.5
@@ -143,6 +144,7 @@ def refine(
     shape_factor: float = 0.75,
     max_faces: int | None = None,
     max_rounds: int = DEFAULT_MAX_ROUNDS,
+    pose_normals: Callable[[Mesh], np.ndarray] | None = None,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -155,6 +157,12 @@ def refine(
     shape_factor : Phong tessellation's α in [0, 1]; used by ``"phong"`` only
     max_faces : most faces the result may have; default ``16 × faces``, at least 100,000
     max_rounds : most rounds of splitting
+    pose_normals : the other normals the mesh is drawn with (node transforms, skins,
+        morphs: :func:`meshprep.poses.posed_normals`): called each round with the current
+        mesh (its faces left empty), it returns (P, V, 3) unit normals. An edge is split
+        when its end normals fail Θ in the mesh's own normals or in any of these, and
+        cos φ in the report is the lowest over all of them. New vertices get their data
+        as without it; their posed normals are the hook's.
 
     Returns
     -------
@@ -194,7 +202,8 @@ def refine(
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
     while len(active):
-        cos_phi = face_cos_phi(normals, active)[0]
+        normal_sets = _normal_sets(positions, normals, attributes, pose_normals)
+        cos_phi = np.min([face_cos_phi(n, active)[0] for n in normal_sets], axis=0)
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
@@ -207,9 +216,9 @@ def refine(
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
         candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
-        split = _spread_to_shared_edges(
-            face_edge_dots(normals, active[candidates]) < theta, active[candidates],
-            vertex_pid, pid_count, shares)
+        edge_dots = np.min([face_edge_dots(n, active[candidates]) for n in normal_sets], axis=0)
+        split = _spread_to_shared_edges(edge_dots < theta, active[candidates],
+                                        vertex_pid, pid_count, shares)
         touched = np.zeros(len(active), dtype=bool)
         touched[candidates] = split.any(axis=1)
         split = split[touched[candidates]]
@@ -245,8 +254,7 @@ def refine(
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
         normals = np.concatenate([normals, _normalized(normals[a] + normals[b])])
-        attributes = {key: np.concatenate([values, _interpolate(key, values, a, b)])
-                      for key, values in attributes.items()}
+        attributes = _extend_attributes(attributes, a, b)
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
         pid_count += edge_count
         shares = np.concatenate([shares, np.bincount(pair_mark)[pair_mark] > 1])
@@ -278,6 +286,16 @@ def refine(
         "seconds": time.perf_counter() - start,
     }
     return refined, report
+
+
+def _normal_sets(positions: np.ndarray, normals: np.ndarray, attributes: dict[str, np.ndarray],
+                 pose_normals: Callable[[Mesh], np.ndarray] | None) -> list[np.ndarray]:
+    """The (V, 3) normal sets Θ must hold in: the mesh's own, then each pose's."""
+    if pose_normals is None:
+        return [normals]
+    current = Mesh(positions=positions, faces=np.empty((0, 3), dtype=np.int64),
+                   normals=normals, attributes=attributes)
+    return [normals, *pose_normals(current)]
 
 
 def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.ndarray],
@@ -411,16 +429,22 @@ def _edge_positions(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.n
     return edge_positions[pair_mark]
 
 
+def _extend_attributes(attributes: dict[str, np.ndarray], a: np.ndarray,
+                       b: np.ndarray) -> dict[str, np.ndarray]:
+    """Every attribute with the midpoints of vertex edges ``(a, b)`` appended."""
+    skinned = skin.midpoint_attributes(attributes, a, b)
+    return {key: np.concatenate([values, skinned[key] if key in skinned
+                                 else _interpolate(key, values, a, b)])
+            for key, values in attributes.items()}
+
+
 def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Attribute ``key`` of the midpoints of vertex edges ``(a, b)``, ``a < b``.
+    """Attribute ``key`` (not a skin set) of the midpoints of vertex edges ``(a, b)``, ``a < b``.
 
     Returns
     -------
     values : (P, k) float64; tangents (``(P, 4)``) normalized with ``a``'s handedness
     """
-    if key.startswith(SKIN_PREFIXES):
-        raise MeshprepError(f"skinned meshes cannot be refined yet: vertex attribute {key!r} "
-                            "holds joint indices or weights, which have no midpoint")
     if key not in TANGENT_KEYS or values.shape[1] != 4:
         return (values[a] + values[b]) * 0.5
     xyz = values[a, :3] + values[b, :3]

@@ -219,21 +219,3 @@ def test_primitives_of_one_gltf_mesh_are_refined_together(tmp_path):
     assert welded.is_watertight
     for part in parts:
         assert face_cos_phi(part.normals, part.faces)[0].min() >= 0.99
-
-
-def test_nonuniform_node_scale_is_warned_about(shared_meshes, tmp_path):
-    from click.testing import CliRunner
-    from meshprep_cli.commands import main
-
-    document = pygltflib.GLTF2().load(str(shared_meshes / "boxtextured.glb"))
-    mesh_node = next(n for n in document.nodes if n.mesh is not None)
-    mesh_node.matrix, mesh_node.scale = None, [1.0, 3.0, 1.0]
-    stretched = tmp_path / "stretched.glb"
-    document.save(str(stretched))
-    report = json.loads(CliRunner().invoke(main, ["inspect", str(stretched), "--json"]).output)
-    assert len(report["warnings"]) == 1 and "non-uniform scale" in report["warnings"][0]
-    result = refine_file(stretched, tmp_path / "out.glb", RefineSettings(theta=0.9))
-    assert result["warnings"] == report["warnings"]
-    plain = json.loads(CliRunner().invoke(
-        main, ["inspect", str(shared_meshes / "duck.glb"), "--json"]).output)
-    assert plain["warnings"] == []  # the duck's 0.01 scale is uniform

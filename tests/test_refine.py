@@ -494,14 +494,3 @@ def test_faceted_real_meshes_meet_every_paper_theta_unchanged(name: str) -> None
         out, report = refine(mesh, PAPER_THETAS[-1])
         assert report["rounds"] == 0
         assert_same_mesh(mesh, out)
-
-
-def test_skinned_meshes_are_refused_only_when_they_need_splitting():
-    normals = np.array([[0, 0, 1.0], [0.6, 0, 0.8], [0, 0.6, 0.8]])
-    mesh = Mesh(positions=np.eye(3), faces=[[0, 1, 2]], normals=normals,
-                attributes={"JOINTS_0": np.zeros((3, 4)), "WEIGHTS_0": np.ones((3, 4)) / 4})
-    unchanged, report = refine(mesh, 0.5)
-    assert report["rounds"] == 0 and np.array_equal(unchanged.attributes["JOINTS_0"],
-                                                    mesh.attributes["JOINTS_0"])
-    with pytest.raises(MeshprepError, match="skinned meshes cannot be refined"):
-        refine(mesh, 0.99)

@@ -8,12 +8,16 @@ from pathlib import Path
 
 import click
 
-from meshprep import io
+from meshprep import io, poses
 from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
 from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import poses_option
 
 BAR_WIDTH = 40
+#: A drawn pose is worth a warning when its cos φ is this much below mesh space's (less is
+#: float rounding of the transformed normals).
+WARN_MARGIN = 1e-6
 
 
 @main.command("inspect")
@@ -27,15 +31,18 @@ BAR_WIDTH = 40
 @click.option("--bins", type=click.IntRange(1, 1000), default=20, show_default=True,
               help="Histogram bins over [-1, 1].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
+@poses_option
 @reports_errors
 def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: Path | None,
-                    bins: int, force: bool) -> None:
+                    bins: int, force: bool, pose_mode: str) -> None:
     """Report the convexity cos φ of every triangle of PATH.
 
     cos φ is the smallest pairwise dot product of a triangle's unit vertex normals; a
     triangle meets the level Θ when cos φ ≥ Θ. The report gives counts, normals source,
     cos φ statistics, failing triangles and edge halvings per Θ, and a histogram, for
-    the whole file and for each mesh in it.
+    the whole file and for each mesh in it. The statistics are in mesh space; "worst
+    pose" names the node, GPU instance and animation time (--poses) where the normals
+    that reach the rasterizer have the lowest cos φ, and that cos φ.
 
     \b
     Example:
@@ -51,8 +58,22 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
             raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
     scene = io.load(path)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
-    for entry, mesh in zip(report["meshes"], scene.meshes):
+    mesh_poses = poses.scene_poses(scene, pose_mode)
+    worst = []
+    for entry, mesh, found in zip(report["meshes"], scene.meshes, mesh_poses):
         entry["tags"] = mesh.tags
+        entry["worst_pose"] = poses.worst_pose(mesh, found)
+        worst.append(entry["worst_pose"] | {"mesh": mesh.name})
+    measured = [w for w in worst if w["cos_phi"] is not None]
+    report["poses"] = {
+        **poses.describe([p for f in {id(f): f for f in mesh_poses}.values() for p in f],
+                         poses.covered(scene, pose_mode)),
+        "worst": min(measured, key=lambda w: w["cos_phi"]) if measured else None}
+    report["warnings"] = [
+        f"mesh {w['mesh']!r} reaches only cos φ = {w['cos_phi']:.6f} as drawn "
+        f"({poses.format_pose(w)}); the statistics below are in mesh space"
+        for w, entry in zip(worst, report["meshes"])
+        if w["node"] is not None and w["cos_phi"] < entry["cos_phi"]["min"] - WARN_MARGIN]
     if plot is not None:
         from meshprep.plot import histogram_png
 
@@ -68,6 +89,10 @@ def format_report(report: dict) -> str:
     lines = [f"{report['file']}: {len(report['meshes'])} mesh(es)"]
     lines += [f"  warning: {warning}" for warning in report["warnings"]]
     lines += _format_one(report, indent="  ")
+    covered, worst = report["poses"], report["poses"]["worst"]
+    if worst is not None:
+        lines.append(f"  worst pose ({covered['count']} measured, {covered['mode']}): mesh "
+                     f"{worst['mesh']!r}, {poses.format_pose(worst)}: cos φ {worst['cos_phi']:.6f}")
     for mesh in report["meshes"]:
         if len(report["meshes"]) > 1:
             lines.append(f"  mesh {mesh['name']!r}:")

@@ -12,6 +12,7 @@ from meshprep import approx
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
+from meshprep.poses import POSE_MODES
 from meshprep.refine import POSITION_MODES
 
 
@@ -35,6 +36,14 @@ def parse_size(size: tuple[str, str]) -> tuple[int, int]:
     except ValueError:
         raise MeshprepError(f"--size {size[0]} {size[1]}: width and height must be "
                             "integers") from None
+
+
+#: ``--poses``, shared by ``refine``, ``batch`` and ``inspect``.
+poses_option = click.option(
+    "--poses", "pose_mode", type=click.Choice(POSE_MODES), default="keyframes", show_default=True,
+    help="Where cos φ is measured besides mesh space: every node and GPU instance that draws "
+         "the mesh ('rest'), and also every keyframe of every glTF animation (skins, morph "
+         "weights, node motion; 'keyframes', the same as 'rest' without animations).")
 
 
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
@@ -64,15 +73,17 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                           "(the paper's range)."),
         click.option("--shader", type=click.Choice(SHADER_LANGUAGES), default=None,
                      help="Also write the ready fastNormalize snippet as OUT.<language>."),
+        poses_option,
     ]
 
     @functools.wraps(command)
     def wrapper(*args: Any, theta: float, position: str, shape_factor: float,
                 max_faces: int | None, degrees: str, max_error: float, domain: str,
-                shader: str | None, **kwargs: Any) -> Any:
+                shader: str | None, pose_mode: str, **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,
                                   max_faces=max_faces, degrees=parse_degrees(degrees),
-                                  max_error=max_error, domain=domain, shader=shader)
+                                  max_error=max_error, domain=domain, shader=shader,
+                                  poses=pose_mode)
         return command(*args, settings=settings, **kwargs)
 
     for option in reversed(options):

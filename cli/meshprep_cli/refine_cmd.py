@@ -36,8 +36,6 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
       meshprep refine duck.glb duck-pn.glb --theta 0.875 --position pn --shader glsl --json
     """
     report = refine_file(source, target, settings, force=force)
-    for warning in report["warnings"]:
-        click.echo(f"meshprep: warning: {warning}", err=True)
     if as_json:
         click.echo(json.dumps(report, indent=2))
     else:
@@ -47,4 +45,5 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
             f"{report['rounds']} round(s); min cos φ {report['min_cos_phi_in']:.6f} -> "
             f"{report['min_cos_phi_out']:.6f} (Θ = {settings.theta!r}); "
             f"degree {report['degree']} bound {report['max_rel_error_f32']:.3g} (float32); "
-            f"{report['seconds']:.3f} s")
+            f"{report['seconds']:.3f} s; Θ holds in {report['poses']['count']} pose(s) "
+            f"({report['poses']['mode']})")

@@ -66,48 +66,10 @@ def read(path: Path, data: bytes) -> Scene:
             mesh.tags = extras.get("meshprep")
             meshes.append(mesh)
             sources.append((mesh_index, prim_index))
-    stretched = _stretching_nodes(document)
-    for mesh in meshes:
-        nodes = stretched.get(mesh.info["source_mesh"])
-        if nodes:
-            mesh.info["nonuniform_scale_nodes"] = nodes
     originals = [m.copy() for m in meshes]
     return Scene(meshes, source=str(path), format=path.suffix.lower()[1:],
                  document={"gltf": document, "buffers": buffers, "sources": sources,
                            "originals": originals})
-
-
-def _stretching_nodes(document: pygltflib.GLTF2) -> dict[int, list[str]]:
-    """glTF mesh index -> the nodes that draw it with a non-uniform world scale.
-
-    A shader transforms normals by the inverse transpose of such a node's matrix, which
-    changes the angles between them: cos φ measured on the mesh does not hold there.
-    """
-    local = []
-    for node in document.nodes:
-        if node.matrix is not None:
-            local.append(np.asarray(node.matrix, dtype=float).reshape(4, 4).T[:3, :3])
-        else:
-            x, y, z, w = node.rotation if node.rotation is not None else (0.0, 0.0, 0.0, 1.0)
-            rotation = np.array([
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-            local.append(rotation * np.asarray(node.scale or (1.0, 1.0, 1.0), dtype=float))
-    parents = {child: index for index, node in enumerate(document.nodes)
-               for child in node.children or []}
-    found: dict[int, list[str]] = {}
-    for index, node in enumerate(document.nodes):
-        if node.mesh is None:
-            continue
-        world, at = local[index], index
-        while at in parents and len(world):  # walk up to the root
-            at = parents[at]
-            world = local[at] @ world
-        singular = np.linalg.svd(world, compute_uv=False)
-        if singular.max() > (1 + 1e-6) * singular.min():
-            found.setdefault(node.mesh, []).append(node.name or f"node {index}")
-    return found
 
 
 def _buffer_bytes(path: Path, document: pygltflib.GLTF2, index: int) -> bytes:
@@ -164,6 +126,10 @@ def _accessor(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
     if accessor.normalized:
         return np.maximum(values.astype(np.float64) / _NORMALIZE[dtype.type], -1.0)
     return values.astype(np.int64)
+
+
+#: Public name of the accessor decoder, for the stages that read skins and animations.
+read_accessor = _accessor
 
 
 def _primitive_mesh(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
