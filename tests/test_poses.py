@@ -1,0 +1,298 @@
+"""cos φ of the normals that reach the rasterizer: nodes, GPU instances, skins, morph keyframes.
+
+The expected values come from this file's own small glTF reader and vertex stage
+(:func:`decode`, :func:`min_cos_phi`, scipy's rotations), not from meshprep's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pygltflib
+import pytest
+from click.testing import CliRunner
+from meshprep_cli.commands import main
+from scipy.spatial.transform import Rotation
+
+from meshprep import io, poses
+from meshprep.mesh import Mesh
+from meshprep.pipeline import RefineSettings, refine_file
+
+SAMPLES = Path("gltf-samples")
+ALPHA = math.radians(60.0)  # the bend of the built skin and morph: cos φ = 1/2 at t = 1
+_TYPES = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+def decode(document: pygltflib.GLTF2, index: int) -> np.ndarray:
+    """Accessor ``index`` of a GLB document as a (count, width) float64 array (tightly
+    packed or strided views, normalized integers scaled)."""
+    accessor = document.accessors[index]
+    view = document.bufferViews[accessor.bufferView]
+    dtype, width = np.dtype(_TYPES[accessor.componentType]), _WIDTHS[accessor.type]
+    item = dtype.itemsize * width
+    stride = view.byteStride or item
+    start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
+    blob = document.binary_blob()
+    rows = [np.frombuffer(blob, dtype, width, start + i * stride) for i in range(accessor.count)]
+    values = np.array(rows, dtype=np.float64).reshape(accessor.count, width)
+    if accessor.normalized:
+        values /= np.iinfo(dtype).max
+    return values
+
+
+def min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float:
+    unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    corners = unit[faces]
+    return float(min(np.einsum("ij,ij->i", corners[:, i], corners[:, j]).min()
+                     for i, j in ((0, 1), (1, 2), (2, 0))))
+
+
+class Builder:
+    """A GLB document assembled from numpy arrays."""
+
+    def __init__(self) -> None:
+        self.document = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0"))
+        self.blob = b""
+
+    def accessor(self, values: np.ndarray, component: int = pygltflib.FLOAT,
+                 kind: str | None = None) -> int:
+        values = np.asarray(values, dtype=_TYPES[component])
+        values = values.reshape(len(values), -1)
+        self.blob += b"\0" * (-len(self.blob) % 4)
+        self.document.bufferViews.append(pygltflib.BufferView(
+            buffer=0, byteOffset=len(self.blob), byteLength=values.nbytes))
+        self.blob += values.tobytes()
+        accessor = pygltflib.Accessor(
+            bufferView=len(self.document.bufferViews) - 1, componentType=component,
+            count=len(values), type=kind or {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}[
+                values.shape[1]])
+        if kind is None and values.shape[1] == 3:
+            accessor.min, accessor.max = values.min(0).tolist(), values.max(0).tolist()
+        self.document.accessors.append(accessor)
+        return len(self.document.accessors) - 1
+
+    def save(self, path: Path) -> Path:
+        self.document.buffers = [pygltflib.Buffer(byteLength=len(self.blob))]
+        self.document.set_binary_blob(self.blob)
+        self.document.save(str(path))
+        return path
+
+
+def bend_triangle(builder: Builder, morph: bool) -> tuple[pygltflib.Primitive, np.ndarray]:
+    """A flat triangle (normals +z) whose corner 1 is to tilt by ALPHA round y."""
+    positions = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    normals = np.tile([0.0, 0.0, 1.0], (3, 1))
+    primitive = pygltflib.Primitive(attributes=pygltflib.Attributes(
+        POSITION=builder.accessor(positions), NORMAL=builder.accessor(normals)),
+        indices=builder.accessor(np.array([0, 1, 2]), pygltflib.UNSIGNED_SHORT))
+    if morph:
+        delta = np.zeros((3, 3))
+        delta[1] = [math.sin(ALPHA), 0.0, math.cos(ALPHA) - 1.0]
+        primitive.targets = [{"NORMAL": builder.accessor(delta, kind="VEC3")}]
+    return primitive, positions
+
+
+def bent_skin_file(path: Path) -> Path:
+    """Joint 1 (corner 1's only joint) turns by ALPHA/2 at t = 0.5 s and ALPHA at 1 s."""
+    builder = Builder()
+    primitive, _ = bend_triangle(builder, morph=False)
+    primitive.attributes.JOINTS_0 = builder.accessor(
+        np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]]), pygltflib.UNSIGNED_BYTE)
+    primitive.attributes.WEIGHTS_0 = builder.accessor(np.tile([1.0, 0, 0, 0], (3, 1)))
+    document = builder.document
+    document.meshes = [pygltflib.Mesh(name="bent", primitives=[primitive])]
+    document.nodes = [pygltflib.Node(name="skinned", mesh=0, skin=0),
+                      pygltflib.Node(name="root", children=[2]), pygltflib.Node(name="tip")]
+    document.skins = [pygltflib.Skin(joints=[1, 2])]
+    turns = Rotation.from_rotvec([[0, a, 0] for a in (0.0, ALPHA / 2, ALPHA)]).as_quat()
+    document.animations = [pygltflib.Animation(
+        name="bend", samplers=[pygltflib.AnimationSampler(
+            input=builder.accessor(np.array([0.0, 0.5, 1.0]), kind="SCALAR"),
+            output=builder.accessor(turns))],
+        channels=[pygltflib.AnimationChannel(
+            sampler=0, target=pygltflib.AnimationChannelTarget(node=2, path="rotation"))])]
+    document.scenes, document.scene = [pygltflib.Scene(nodes=[0, 1])], 0
+    return builder.save(path)
+
+
+def bent_morph_file(path: Path) -> Path:
+    """The morph target tilts corner 1's normal by ALPHA; its weight goes 0 -> 1 in 1 s."""
+    builder = Builder()
+    primitive, _ = bend_triangle(builder, morph=True)
+    document = builder.document
+    document.meshes = [pygltflib.Mesh(name="bent", primitives=[primitive], weights=[0.0])]
+    document.nodes = [pygltflib.Node(name="morphed", mesh=0)]
+    document.animations = [pygltflib.Animation(
+        name="bend", samplers=[pygltflib.AnimationSampler(
+            input=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"),
+            output=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"))],
+        channels=[pygltflib.AnimationChannel(
+            sampler=0, target=pygltflib.AnimationChannelTarget(node=0, path="weights"))])]
+    document.scenes, document.scene = [pygltflib.Scene(nodes=[0])], 0
+    return builder.save(path)
+
+
+def written_mesh(path: Path) -> dict[str, np.ndarray]:
+    """The first primitive of a written GLB, decoded by this file's reader."""
+    document = pygltflib.GLTF2().load(str(path))
+    primitive = document.meshes[0].primitives[0]
+    out = {key: decode(document, index) for key, index in vars(primitive.attributes).items()
+           if index is not None}
+    out["faces"] = decode(document, primitive.indices).astype(np.int64).reshape(-1, 3)
+    for t, target in enumerate(primitive.targets or []):
+        out[f"target{t}:NORMAL"] = decode(document, target["NORMAL"])
+    out["tag"] = document.meshes[0].extras["meshprep"]
+    return out
+
+
+def inspect_json(path: Path, *options: str) -> dict:
+    result = CliRunner().invoke(main, ["inspect", str(path), "--json", *options])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.output)
+
+
+@pytest.mark.parametrize("kind", ["skin", "morph"])
+def test_keyframes_are_measured_and_refined_until_every_pose_meets_theta(tmp_path, kind):
+    source = (bent_skin_file if kind == "skin" else bent_morph_file)(tmp_path / "in.glb")
+    report = inspect_json(source)
+    assert report["cos_phi"]["min"] == 1.0  # flat in mesh space
+    worst = report["poses"]["worst"]
+    assert (worst["animation"], worst["time"]) == ("bend", 1.0)
+    assert worst["cos_phi"] == pytest.approx(math.cos(ALPHA), abs=1e-7)  # float32 data
+    assert report["poses"]["mode"] == "keyframes" and report["warnings"]
+
+    out = tmp_path / "out.glb"
+    result = refine_file(source, out, RefineSettings(theta=0.9))
+    assert result["poses"]["mode"] == "keyframes" and result["poses"]["animations"] == ["bend"]
+    data = written_mesh(out)
+    assert data["tag"]["poses"]["mode"] == "keyframes" and data["tag"]["theta"] >= 0.9
+    # The last keyframe, by this file's own vertex stage.
+    if kind == "skin":
+        joints = data["JOINTS_0"].astype(int)
+        turn = np.stack([np.eye(3), Rotation.from_rotvec([0, ALPHA, 0]).as_matrix()])
+        blended = np.einsum("vk,vkab->vab", data["WEIGHTS_0"], turn[joints])
+        posed = np.einsum("vba,vb->va", np.linalg.inv(blended), data["NORMAL"])
+    else:
+        posed = data["NORMAL"] + data["target0:NORMAL"]
+    assert min_cos_phi(posed, data["faces"]) >= data["tag"]["theta"] - 1e-6
+    assert min_cos_phi(data["NORMAL"], data["faces"]) >= data["tag"]["theta"] - 1e-6
+    after = inspect_json(out)["poses"]["worst"]
+    assert after["cos_phi"] >= 0.9
+
+
+def test_rest_poses_ignore_animation(tmp_path):
+    source = bent_skin_file(tmp_path / "in.glb")
+    assert inspect_json(source, "--poses", "rest")["poses"]["worst"]["cos_phi"] == 1.0
+    out = tmp_path / "out.glb"
+    run = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.9",
+                                    "--poses", "rest", "--json"])
+    assert run.exit_code == 0, run.output
+    result = json.loads(run.output)
+    assert result["rounds"] == 0 and result["poses"]["mode"] == "rest"
+    tag = written_mesh(out)["tag"]["poses"]
+    assert (tag["mode"], tag["count"]) == ("rest", 2)  # mesh space and the bind pose
+
+
+def stretched_spot(tmp_path: Path, shared_meshes: Path, scale: list[float]) -> Path:
+    """spot.obj as a GLB whose one node scales it by ``scale``."""
+    plain = tmp_path / "spot.glb"
+    io.save(io.load(shared_meshes / "spot.obj"), plain)
+    document = pygltflib.GLTF2().load(str(plain))
+    document.nodes[0].scale = scale
+    document.save(str(tmp_path / "stretched.glb"))
+    return tmp_path / "stretched.glb"
+
+
+def test_nonuniform_node_scale_is_measured_and_refined(shared_meshes, tmp_path):
+    stretched = stretched_spot(tmp_path, shared_meshes, [1.0, 3.0, 1.0])
+    normal_matrix = np.linalg.inv(np.diag([1.0, 3.0, 1.0])).T
+    (mesh,) = io.load(stretched).meshes
+    drawn = min_cos_phi(mesh.normals @ normal_matrix.T, mesh.faces)
+    assert drawn < min_cos_phi(mesh.normals, mesh.faces) - 0.01  # the scale matters
+    report = inspect_json(stretched)
+    worst = report["poses"]["worst"]
+    node = pygltflib.GLTF2().load(str(stretched)).nodes[0].name
+    assert worst["node"] == node and worst["cos_phi"] == pytest.approx(drawn, abs=1e-9)
+    assert f"node {node!r}" in report["warnings"][0]
+
+    out = tmp_path / "out.glb"
+    refine_file(stretched, out, RefineSettings(theta=0.9))
+    data = written_mesh(out)
+    assert data["tag"]["theta"] >= 0.9
+    assert min_cos_phi(data["NORMAL"] @ normal_matrix.T, data["faces"]) >= data["tag"]["theta"] - 1e-6
+    # Refined in mesh space only, the stretched spot would not meet Θ on screen.
+    plain = tmp_path / "plain.glb"
+    refine_file(tmp_path / "spot.glb", plain, RefineSettings(theta=0.9))
+    flat = written_mesh(plain)
+    assert min_cos_phi(flat["NORMAL"] @ normal_matrix.T, flat["faces"]) < 0.9
+
+
+def test_uniform_scales_and_rotations_add_no_pose(shared_meshes, tmp_path):
+    stretched = stretched_spot(tmp_path, shared_meshes, [2.0, 2.0, 2.0])
+    assert poses.scene_poses(io.load(stretched)) == [[]]
+
+
+def test_every_gpu_instance_is_measured(shared_meshes):
+    path = shared_meshes / SAMPLES / "SimpleInstancing/glTF-Binary/SimpleInstancing.glb"
+    scene = io.load(path)
+    (found,) = poses.scene_poses(scene)
+    document = pygltflib.GLTF2().load(str(path))
+    attributes = document.nodes[0].extensions["EXT_mesh_gpu_instancing"]["attributes"]
+    rotations = decode(document, attributes["ROTATION"])
+    scales = decode(document, attributes["SCALE"])
+    measured = {p.label["instance"] for p in found}
+    uniform = {k for k, s in enumerate(scales) if np.ptp(s) == 0}  # rotation · uniform scale
+    assert len(found) == len(measured) and measured == set(range(len(scales))) - uniform
+    assert len(measured) > 100
+    (mesh,) = scene.meshes
+    for pose, normals in zip(found, poses.posed_normals(mesh, found)):
+        k = pose.label["instance"]
+        linear = Rotation.from_quat(rotations[k]).as_matrix() * scales[k]
+        expected = mesh.normals @ np.linalg.inv(linear)
+        expected /= np.linalg.norm(expected, axis=1, keepdims=True)
+        np.testing.assert_allclose(normals, expected, atol=1e-6)
+
+
+def test_the_worst_instance_decides(shared_meshes, tmp_path):
+    (mesh,) = io.load(shared_meshes / "spot.obj").meshes
+    calm = poses.Pose({"animation": None, "time": None, "node": "n", "instance": 0},
+                      np.diag([1.0, 1.2, 1.0]))
+    wild = poses.Pose({"animation": None, "time": None, "node": "n", "instance": 1},
+                      np.diag([1.0, 4.0, 1.0]))
+    worst = poses.worst_pose(mesh, [calm, wild])
+    assert worst["instance"] == 1
+    stretched = mesh.normals @ np.linalg.inv(np.diag([1.0, 4.0, 1.0]))
+    assert worst["cos_phi"] == pytest.approx(min_cos_phi(stretched, mesh.faces), abs=1e-12)
+
+
+def test_a_mirror_keeps_every_dot_product() -> None:
+    rng = np.random.default_rng(1)
+    normals = rng.normal(size=(30, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    mesh = Mesh(positions=rng.normal(size=(30, 3)), faces=rng.integers(0, 30, (40, 3)),
+                normals=normals)
+    mirror = Rotation.random(random_state=2).as_matrix() @ np.diag([-1.0, 1.0, 1.0]) * 2.5
+    pose = poses.Pose({"animation": None, "time": None, "node": "m", "instance": None}, mirror)
+    (posed,) = poses.posed_normals(mesh, [pose])
+    np.testing.assert_allclose(posed @ posed.T, normals @ normals.T, atol=1e-12)
+
+
+def test_negative_scales_come_through_unchanged(shared_meshes, tmp_path):
+    path = shared_meshes / SAMPLES / "NegativeScaleTest/glTF-Binary/NegativeScaleTest.glb"
+    scene = io.load(path)
+    for mesh, found in zip(scene.meshes, poses.scene_poses(scene)):
+        assert poses.worst_pose(mesh, found)["cos_phi"] == pytest.approx(
+            min_cos_phi(mesh.normals, mesh.faces), abs=1e-6)  # mirrors change no dot
+    out = tmp_path / "out.glb"
+    result = refine_file(path, out, RefineSettings(theta=0.999))
+    assert result["faces_out"] > result["faces_in"]
+    before, after = pygltflib.GLTF2().load(str(path)), pygltflib.GLTF2().load(str(out))
+    assert [n.to_dict() for n in after.nodes] == [n.to_dict() for n in before.nodes]
+    for mesh in io.load(out).meshes:  # winding still agrees with the normals
+        p = mesh.positions[mesh.faces]
+        geometric = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        assert (np.einsum("ij,ij->i", geometric, mesh.normals[mesh.faces].mean(axis=1)) > 0).all()
