@@ -16,14 +16,19 @@ Which poses (``mode``)
 
 The vertex stage, per the glTF 2.0 specification
     Morph targets first: ``n' = n + Σ w_i ΔN_i`` (targets without ``NORMAL`` leave
-    normals alone). A skinned mesh then goes through ``B = Σ_k w_k J_k``, the
-    weight-blended joint matrices ``J = world(joint) · inverseBindMatrix`` (the skinned
-    node's own transform is ignored, which is what the spec's
-    ``world(mesh node)⁻¹ · world(joint) · inverseBindMatrix`` followed by the mesh node's
-    transform comes to); an unskinned one through the node's world matrix ``M`` times the
-    instance's ``T · R · S``. Normals take the inverse transpose of the 3 × 3 part and
-    are normalized. A mirroring matrix (negative determinant) keeps dot products: its
-    inverse transpose is a reflection times a scale, so winding and cos φ are unchanged.
+    normals alone). An unskinned mesh then goes through the node's world matrix ``M``
+    times the instance's ``T · R · S``, normals through the inverse transpose of its
+    3 × 3 part. A skinned mesh goes through its joint matrices
+    ``J = world(joint) · inverseBindMatrix`` (the skinned node's own transform is
+    ignored, which is what the spec's ``world(mesh node)⁻¹ · world(joint) ·
+    inverseBindMatrix`` followed by the mesh node's transform comes to), normals through
+    ``Σ_k w_k J_k⁻ᵀ``, the weight-blended normal matrices of the joints, as the Khronos
+    glTF Sample Viewer does (for rigid joints this is ``Σ_k w_k J_k``, three.js's
+    choice). The inverse transpose of the blended matrix instead flips the normal where
+    the blend passes through a singular matrix (two joints turned far apart: the
+    "candy wrapper"), which no refinement can follow. The result is normalized. A
+    mirroring matrix (negative determinant) keeps dot products: its inverse transpose
+    is a reflection times a scale, so winding and cos φ are unchanged.
 
 Poses that give the mesh-space normals up to a rotation and a uniform scale (the common
 rigid nodes and instances) are dropped: they cannot change any dot product.
@@ -47,8 +52,6 @@ POSE_MODES = ("rest", "keyframes")
 
 #: Matrices and weights are compared rounded to this many decimals when poses are deduplicated.
 _KEY_DECIMALS = 9
-#: |det| below this: a blended skin matrix is singular and leaves the normal as it is.
-_SINGULAR = 1e-12
 
 
 @dataclass(frozen=True)
@@ -157,11 +160,10 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
             if delta is not None and w:
                 normals += w * delta
         if pose.skinned:
-            blended = np.einsum("vk,vkab->vab", weights, pose.linear[joints])
-            singular = np.abs(np.linalg.det(blended)) < _SINGULAR
-            blended[singular] = np.eye(3)
-            # inverse transpose applied to n: solve B^T x = n
-            normals = np.linalg.solve(blended.transpose(0, 2, 1), normals[..., None])[..., 0]
+            # Σ w_k · J_k^-T: the weight-blended normal matrices of the joints
+            joint_normal = np.linalg.inv(pose.linear).transpose(0, 2, 1)
+            blended = np.einsum("vk,vkab->vab", weights, joint_normal[joints])
+            normals = np.einsum("vab,vb->va", blended, normals)
         else:
             normals = normals @ np.linalg.inv(pose.linear)  # (M^-T n^T)^T = n M^-1
         length = np.linalg.norm(normals, axis=1, keepdims=True)

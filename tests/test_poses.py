@@ -174,8 +174,9 @@ def test_keyframes_are_measured_and_refined_until_every_pose_meets_theta(tmp_pat
     if kind == "skin":
         joints = data["JOINTS_0"].astype(int)
         turn = np.stack([np.eye(3), Rotation.from_rotvec([0, ALPHA, 0]).as_matrix()])
+        # the weight-blended normal matrices of the joints, R^-T = R for rotations
         blended = np.einsum("vk,vkab->vab", data["WEIGHTS_0"], turn[joints])
-        posed = np.einsum("vba,vb->va", np.linalg.inv(blended), data["NORMAL"])
+        posed = np.einsum("vab,vb->va", blended, data["NORMAL"])
     else:
         posed = data["NORMAL"] + data["target0:NORMAL"]
     assert min_cos_phi(posed, data["faces"]) >= data["tag"]["theta"] - 1e-6
@@ -296,3 +297,19 @@ def test_negative_scales_come_through_unchanged(shared_meshes, tmp_path):
         p = mesh.positions[mesh.faces]
         geometric = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         assert (np.einsum("ij,ij->i", geometric, mesh.normals[mesh.faces].mean(axis=1)) > 0).all()
+
+
+def test_rigged_simple_meets_theta_in_every_keyframe(shared_meshes, tmp_path):
+    source = shared_meshes / SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb"
+    before = inspect_json(source)
+    assert before["poses"]["worst"]["cos_phi"] < 0.96875 < before["cos_phi"]["min"]
+    out, rest = tmp_path / "keyframes.glb", tmp_path / "rest.glb"
+    result = refine_file(source, out, RefineSettings(theta=0.96875))
+    assert result["faces_out"] > result["faces_in"] and result["poses"]["count"] > 40
+    after = inspect_json(out)
+    tag = after["meshes"][0]["tags"]
+    assert tag["poses"]["mode"] == "keyframes" and tag["theta"] >= 0.96875
+    assert after["poses"]["worst"]["cos_phi"] >= tag["theta"] - 1e-6
+    # Refined for the rest pose alone, the animation still breaks Θ.
+    refine_file(source, rest, RefineSettings(theta=0.96875, poses="rest"))
+    assert inspect_json(rest)["poses"]["worst"]["cos_phi"] < 0.96875
