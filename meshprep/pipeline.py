@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
 from meshprep import approx, export, io, poses, shaders, skin
 from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
@@ -121,7 +123,8 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
     mesh_poses : per mesh, the poses Θ must also hold in (:func:`meshprep.poses.scene_poses`;
         primitives of one glTF mesh share theirs); None: mesh space only
     weight_levels : per mesh, the grid of its stored skin weights
-        (:func:`meshprep.skin.weight_levels`): new vertices' weights are put on it
+        (:func:`meshprep.skin.weight_levels`): new vertices' weights are put on it (the
+        first primitive's grid for all of a glTF mesh), and the poses measured with them
 
     Returns
     -------
@@ -139,15 +142,23 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
         unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
-        hook = functools.partial(poses.posed_normals, poses=unit_poses) if unit_poses else None
+        levels = weight_levels[members[0]] if weight_levels else None
+        hook = functools.partial(_snapped_pose_normals, found=unit_poses,
+                                 first_new=joined.vertex_count, levels=levels) \
+            if unit_poses else None
         result, report = refine(joined, theta, pose_normals=hook, **options)
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
-            levels = weight_levels[i] if weight_levels else None
             refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
         reports.append({"name": ", ".join(m.name for m in parts), **report,
                         "poses": len(unit_poses)})
     return refined, reports
+
+
+def _snapped_pose_normals(mesh: Mesh, found: list[poses.Pose], first_new: int,
+                          levels: int | None) -> np.ndarray:
+    """Posed normals of ``mesh`` with its new vertices' weights as they will be stored."""
+    return poses.posed_normals(skin.snap_new_weights(mesh, first_new, levels), found)
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,

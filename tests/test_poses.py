@@ -96,13 +96,18 @@ def bend_triangle(builder: Builder, morph: bool) -> tuple[pygltflib.Primitive, n
     return primitive, positions
 
 
-def bent_skin_file(path: Path) -> Path:
-    """Joint 1 (corner 1's only joint) turns by ALPHA/2 at t = 0.5 s and ALPHA at 1 s."""
+def bent_skin_file(path: Path, weights: int = pygltflib.FLOAT) -> Path:
+    """Joint 1 (corner 1's only joint) turns by ALPHA/2 at t = 0.5 s and ALPHA at 1 s.
+
+    ``weights``: the weights' component type (FLOAT, or normalized UNSIGNED_BYTE).
+    """
     builder = Builder()
     primitive, _ = bend_triangle(builder, morph=False)
     primitive.attributes.JOINTS_0 = builder.accessor(
         np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]]), pygltflib.UNSIGNED_BYTE)
-    primitive.attributes.WEIGHTS_0 = builder.accessor(np.tile([1.0, 0, 0, 0], (3, 1)))
+    scale = 1.0 if weights == pygltflib.FLOAT else 255.0
+    primitive.attributes.WEIGHTS_0 = builder.accessor(np.tile([scale, 0, 0, 0], (3, 1)), weights)
+    builder.document.accessors[-1].normalized = weights != pygltflib.FLOAT or None
     document = builder.document
     document.meshes = [pygltflib.Mesh(name="bent", primitives=[primitive])]
     document.nodes = [pygltflib.Node(name="skinned", mesh=0, skin=0),
@@ -183,6 +188,20 @@ def test_keyframes_are_measured_and_refined_until_every_pose_meets_theta(tmp_pat
     assert min_cos_phi(data["NORMAL"], data["faces"]) >= data["tag"]["theta"] - 1e-6
     after = inspect_json(out)["poses"]["worst"]
     assert after["cos_phi"] >= 0.9
+
+
+def test_byte_weights_are_measured_as_they_will_be_stored(tmp_path):
+    source = bent_skin_file(tmp_path / "in.glb", pygltflib.UNSIGNED_BYTE)
+    out = tmp_path / "out.glb"
+    refine_file(source, out, RefineSettings(theta=0.9))
+    data = written_mesh(out)
+    steps = data["WEIGHTS_0"][3:] * 255  # the new vertices
+    np.testing.assert_allclose(steps, np.rint(steps), atol=1e-4)
+    assert (np.rint(steps).sum(axis=1) == 255).all()
+    turn = np.stack([np.eye(3), Rotation.from_rotvec([0, ALPHA, 0]).as_matrix()])
+    blended = np.einsum("vk,vkab->vab", data["WEIGHTS_0"], turn[data["JOINTS_0"].astype(int)])
+    posed = np.einsum("vab,vb->va", blended, data["NORMAL"])
+    assert min_cos_phi(posed, data["faces"]) >= data["tag"]["theta"] - 1e-6 >= 0.9 - 1e-6
 
 
 def test_rest_poses_ignore_animation(tmp_path):
