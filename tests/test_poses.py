@@ -332,3 +332,20 @@ def test_rigged_simple_meets_theta_in_every_keyframe(shared_meshes, tmp_path):
     # Refined for the rest pose alone, the animation still breaks Θ.
     refine_file(source, rest, RefineSettings(theta=0.96875, poses="rest"))
     assert inspect_json(rest)["poses"]["worst"]["cos_phi"] < 0.96875
+
+
+def test_batch_covers_the_keyframes_unless_told_rest(shared_meshes, tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "rigged.glb").write_bytes(
+        (shared_meshes / SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb").read_bytes())
+    entries = {}
+    for mode in ("keyframes", "rest"):
+        result = CliRunner().invoke(main, ["batch", str(folder), "--out", str(tmp_path / mode),
+                                           "--theta", "0.96875", "--workers", "1",
+                                           "--poses", mode, "--json"])
+        assert result.exit_code == 0, result.output
+        (entries[mode],) = json.loads(result.output)["files"]
+    assert entries["keyframes"]["poses"]["mode"] == "keyframes"
+    assert entries["rest"]["poses"]["mode"] == "rest"
+    assert entries["keyframes"]["faces_out"] > entries["rest"]["faces_out"]
