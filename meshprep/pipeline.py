@@ -7,7 +7,6 @@ picklable values).
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -143,9 +142,7 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         joined, width = join(parts)
         unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
         levels = weight_levels[members[0]] if weight_levels else None
-        hook = functools.partial(_snapped_pose_normals, found=unit_poses,
-                                 first_new=joined.vertex_count, levels=levels) \
-            if unit_poses else None
+        hook = _PoseHook(unit_poses, joined.vertex_count, levels) if unit_poses else None
         result, report = refine(joined, theta, pose_normals=hook, **options)
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
@@ -155,10 +152,28 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
     return refined, reports
 
 
-def _snapped_pose_normals(mesh: Mesh, found: list[poses.Pose], first_new: int,
-                          levels: int | None) -> np.ndarray:
-    """Posed normals of ``mesh`` with its new vertices' weights as they will be stored."""
-    return poses.posed_normals(skin.snap_new_weights(mesh, first_new, levels), found)
+class _PoseHook:
+    """The refiner's ``pose_normals`` for one mesh: posed normals, new vertices' weights
+    as they will be stored.
+
+    The refiner only appends vertices and never changes one, so each call computes the
+    vertices added since the last call only.
+    """
+
+    def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None) -> None:
+        self.found, self.first_new, self.levels = found, first_new, levels
+        self.normals = np.empty((len(found), 0, 3))
+
+    def __call__(self, mesh: Mesh) -> np.ndarray:
+        done = self.normals.shape[1]
+        if mesh.vertex_count > done:
+            stored = skin.snap_new_weights(mesh, self.first_new, self.levels)
+            tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
+                        normals=stored.normals[done:],
+                        attributes={k: v[done:] for k, v in stored.attributes.items()})
+            self.normals = np.concatenate([self.normals, poses.posed_normals(tail, self.found)],
+                                          axis=1)
+        return self.normals
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
