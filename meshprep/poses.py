@@ -181,8 +181,8 @@ def worst_pose(mesh: Mesh, poses: Sequence[Pose]) -> dict:
     """
     best = {"cos_phi": _min_cos_phi(mesh.normals, mesh.faces), "animation": None,
             "time": None, "node": None, "instance": None}
-    for pose, normals in zip(poses, posed_normals(mesh, poses)):
-        low = _min_cos_phi(normals, mesh.faces)
+    for pose in poses:  # one at a time: all of them at once can be large
+        low = _min_cos_phi(posed_normals(mesh, [pose])[0], mesh.faces)
         if low is not None and low < best["cos_phi"]:
             best = {"cos_phi": low, **pose.label}
     return best

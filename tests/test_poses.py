@@ -169,6 +169,8 @@ def test_keyframes_are_measured_and_refined_until_every_pose_meets_theta(tmp_pat
     assert (worst["animation"], worst["time"]) == ("bend", 1.0)
     assert worst["cos_phi"] == pytest.approx(math.cos(ALPHA), abs=1e-7)  # float32 data
     assert report["poses"]["mode"] == "keyframes" and report["warnings"]
+    text = CliRunner().invoke(main, ["inspect", str(source)]).output
+    assert "worst pose" in text and "animation 'bend' at t = 1 s" in text
 
     out = tmp_path / "out.glb"
     result = refine_file(source, out, RefineSettings(theta=0.9))
