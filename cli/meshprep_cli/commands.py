@@ -6,8 +6,8 @@ from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     compare_cmd,
     inspect_cmd,
     refine_cmd,
-    report_cmd,
     render_cmd,
+    report_cmd,
 )
 from meshprep_cli.app import main
 
