@@ -80,7 +80,7 @@
     scene.add(gltf.scene);
     const sphere = new THREE.Box3().setFromObject(gltf.scene).getBoundingSphere(new THREE.Sphere());
     const distance = sphere.radius / Math.sin(THREE.MathUtils.degToRad(camera.fov / 2));
-    camera.position.copy(sphere.center).add(new THREE.Vector3(0.35, 0.2, 1).normalize().multiplyScalar(distance));
+    camera.position.copy(sphere.center).add(new THREE.Vector3(0.5, 0.25, -1).normalize().multiplyScalar(distance));
     camera.near = distance / 20;
     camera.far = distance * 4;
     camera.lookAt(sphere.center);

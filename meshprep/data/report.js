@@ -25,6 +25,11 @@
     for (let k = 0; k < 3; k++) out[offset + k] = stops[i][k] + f * (stops[i + 1][k] - stops[i][k]);
   }
 
+  // The scale sampled finely enough that neighbouring entries differ by under one 8-bit level.
+  const LUT_SIZE = 1024;
+  const lut = new Float32Array(3 * LUT_SIZE);
+  for (let i = 0; i < LUT_SIZE; i++) colour(data.scale.low + (1 - data.scale.low) * i / (LUT_SIZE - 1), lut, 3 * i);
+
   const canvas = document.getElementById('view');
   const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
   // Linear output: a pixel is the triangle's colour times its lighting, so the legend's
@@ -103,20 +108,20 @@
 
   function recolour() {
     const index = Number(select.value);
+    const scale = (LUT_SIZE - 1) / (1 - data.scale.low);
     let failing = 0;
     let faces = 0;
     for (const item of views[current]) {
       const colours = item.geometry.getAttribute('color');
       const out = colours.array;
       for (let f = 0; f < item.count; f++) {
-        const fails = index >= 0 && item.levels[f] <= index;
-        if (fails) {
-          for (let k = 0; k < 9; k++) out[9 * f + k] = highlight[k % 3];
-        } else {
-          colour(item.cos[f], out, 9 * f);
-          out.copyWithin(9 * f + 3, 9 * f, 9 * f + 3);
-          out.copyWithin(9 * f + 6, 9 * f, 9 * f + 3);
+        let rgb = highlight;
+        let at = 0;
+        if (index < 0 || item.levels[f] > index) {
+          rgb = lut;
+          at = 3 * Math.min(Math.max(Math.round((item.cos[f] - data.scale.low) * scale), 0), LUT_SIZE - 1);
         }
+        for (let k = 0; k < 9; k++) out[9 * f + k] = rgb[at + k % 3];
       }
       colours.needsUpdate = true;
     }
@@ -189,7 +194,8 @@
     draw();
   }
 
-  function draw() { renderer.render(scene, camera); }
+  let starting = true; // draw once when everything is set up, not after each step
+  function draw() { if (!starting) renderer.render(scene, camera); }
 
   function legend() {
     const bar = document.getElementById('legend-bar');
@@ -245,5 +251,7 @@
   resize();
   recolour();
   fit();
+  starting = false;
+  draw();
   window.meshprepReport = { ready: true, select: (index) => { select.value = String(index); recolour(); } };
 })();
