@@ -107,3 +107,18 @@ def test_tampered_coefficients_exceed_the_bound(browser, refined_glb, tmp_path):
     assert tags["theta"] == 0.96875 and tags["approximations"][0]["coefficients"] == [1.0]
     assert excess(exact, fast, tags) > 0
     assert log.errors == []
+
+
+def test_example_works_offline_from_file(browser, refined_glb):  # noqa: F811
+    context = browser.new_context(offline=True)
+    log = PageLog(context.new_page())
+    page = ROOT / "examples/threejs/index.html"
+    log.page.goto(page.as_uri())
+    log.page.set_input_files("#file", refined_glb)
+    log.page.wait_for_function("window.meshprepExample.ready", timeout=60_000)
+    log.page.check("input[value=fast]")
+    assert "recommended degree 1" in log.page.text_content("#tag")
+    context.close()
+    assert log.errors == []
+    assert log.requests == [page.as_uri(), (ROOT / "meshprep/data/vendor/three.min.js").as_uri(),
+                            (ROOT / "examples/threejs/fast-normalize.js").as_uri()]
