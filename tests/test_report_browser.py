@@ -26,9 +26,10 @@ REFINE_THETA = 0.875
 THETAS = (0.75, 0.875, 0.96875)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
-    """Debian's Chromium, never a downloaded one."""
+    """Debian's Chromium, never a downloaded one (one per module: Playwright's sync API
+    runs one instance at a time, and a module that imports this fixture gets its own)."""
     executable = shutil.which("chromium")
     assert executable, "chromium is missing: apt-get install chromium (see .ci/run)"
     with sync_playwright() as playwright:
