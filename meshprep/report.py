@@ -99,8 +99,11 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
     if refined is not None:
         views["refined"] = [view_payload(r, thetas, stride, original=m)
                             for r, m in zip(refined, meshes)]
-    low = min(float(face_cos_phi(m.normals, m.faces)[0].min(initial=1.0)) for m in meshes)
-    scale_low = max(-1.0, math.floor(min(low, thetas[0]) * 20) / 20)
+    input_cos = np.concatenate([face_cos_phi(m.normals, m.faces)[0] for m in meshes]
+                               or [np.empty(0)])
+    # the scale starts at a round value below every cos φ and Θ, and below 1 (Θ = 1 alone)
+    scale_low = max(-1.0, min(math.floor(min(input_cos.min(initial=1.0), thetas[0]) * 20) / 20,
+                              0.95))
     data = {
         "thetas": thetas,
         "thetaKeys": [theta_key(t) for t in thetas],
@@ -115,8 +118,7 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
         _preview_note(stride, total),
         _warnings_html(warnings(meshes)),
         "<h2>cos φ</h2>",
-        histogram_svg(np.concatenate([face_cos_phi(m.normals, m.faces)[0] for m in meshes]),
-                      thetas, scale_low),
+        histogram_svg(input_cos, thetas, scale_low),
         "<h2>Failing triangles</h2>",
         failing_table(summary, meshes, thetas),
         "<h2>Tags read back</h2>",
@@ -175,8 +177,9 @@ def view_payload(mesh: Mesh, thetas: Sequence[float], stride: int = 1,
         "levels": _b64(levels[shown], np.uint8),
     }
     if original is not None:
-        payload["isNew"] = _b64(new_faces(original.faces, mesh.faces)[shown], np.uint8)
-        payload["newTotal"] = int(np.count_nonzero(new_faces(original.faces, mesh.faces)))
+        fresh = new_faces(original.faces, mesh.faces)
+        payload["isNew"] = _b64(fresh[shown], np.uint8)
+        payload["newTotal"] = int(np.count_nonzero(fresh))
     return payload
 
 

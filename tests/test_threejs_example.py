@@ -6,8 +6,10 @@ Headless Chromium (SwiftShader) renders a refined shared mesh once with three.js
 What the tagged bound ε allows: the fast normal is ``N̂ (1 + e)`` with ``|e| <= ε``, in
 the exact normal's direction. The page lights with one directional light from the eye
 and no ambient light, on a rough dielectric (roughness 1, so the GGX lobe is flat): the
-diffuse term is proportional to ``N·L`` and changes by the factor ``1 + e``; the
-specular term's ``N·L / (N·L + N·V)`` and ``D`` do not change. So each pixel's linear
+diffuse term is proportional to ``N·L`` and changes by the factor ``1 + e``; in the
+specular term ``F`` (light from the eye: ``V·H = 1``), ``D`` (flat) and
+``N·L / (N·L + N·V)`` do not change, and its multiple-scattering compensation, a lookup in
+``N·V`` weighted by ``F0 = 0.04``, changes by a small fraction of ``e``. So each pixel's linear
 intensity changes by at most ``ε`` of itself; the sRGB encoding (a power 1/2.4 above its
 linear toe) shrinks a relative change, so the encoded value changes by at most ``ε`` of
 itself too. With both images rounded to 8 bits, a pixel of level ``x`` in the exact

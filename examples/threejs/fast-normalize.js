@@ -15,8 +15,8 @@
   const camera = new THREE.PerspectiveCamera(35, canvas.width / canvas.height, 0.01, 100);
   // One light from the eye and no ambient light; with a rough dielectric (roughness 1, the
   // GGX lobe flat) every pixel's light is the diffuse term, which scales exactly with the
-  // length of N, plus a specular term that does not depend on it: the intensity error is at
-  // most the relative length error of the normal.
+  // length of N, plus a specular term that all but ignores it: the intensity error is at
+  // most the relative length error of the normal (tests/test_threejs_example.py).
   const light = new THREE.DirectionalLight(0xffffff, 2.6);
   camera.add(light);
   camera.add(light.target);

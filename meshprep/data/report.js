@@ -104,7 +104,9 @@
   const select = document.getElementById('theta');
   select.add(new Option('none', '-1'));
   data.thetaKeys.forEach((key, i) => select.add(new Option(key, String(i))));
-  select.value = String(data.thetas.length > 0 ? data.thetas.length - 1 : -1);
+  // start on the --refine Θ, else on the strictest
+  const start = data.thetas.indexOf(data.refineTheta);
+  select.value = String(start >= 0 ? start : data.thetas.length - 1);
 
   function recolour() {
     const index = Number(select.value);
