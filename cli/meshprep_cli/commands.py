@@ -7,6 +7,7 @@ from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     inspect_cmd,
     refine_cmd,
     render_cmd,
+    report_cmd,
 )
 from meshprep_cli.app import main
 
