@@ -210,6 +210,37 @@ def describe(poses: Sequence[Pose], mode: str) -> dict:
     return {"mode": mode, "count": 1 + len(poses), "animations": animations}
 
 
+#: A drawn pose is worth a warning when its cos φ is this much below mesh space's (less is
+#: float rounding of the transformed normals).
+WARN_MARGIN = 1e-6
+
+
+def scene_summary(scene: Scene, mode: str = "keyframes") -> tuple[list[dict], dict, list[str]]:
+    """The worst pose of each mesh of ``scene``, of the scene, and the warnings they call for.
+
+    Returns
+    -------
+    per_mesh : one :func:`worst_pose` result per mesh
+    summary : :func:`describe` of every pose measured, plus ``worst`` (the lowest of
+        ``per_mesh``, with its ``mesh`` name; None without faces)
+    warnings : one line per mesh whose drawn cos φ is below its mesh-space one
+    """
+    mesh_poses = scene_poses(scene, mode)
+    per_mesh = [worst_pose(mesh, found) for mesh, found in zip(scene.meshes, mesh_poses)]
+    named = [w | {"mesh": m.name} for w, m in zip(per_mesh, scene.meshes)]
+    measured = [w for w in named if w["cos_phi"] is not None]
+    distinct = {id(found): found for found in mesh_poses}.values()
+    summary = {**describe([p for found in distinct for p in found], covered(scene, mode)),
+               "worst": min(measured, key=lambda w: w["cos_phi"]) if measured else None}
+    rest = [_min_cos_phi(m.normals, m.faces) for m in scene.meshes]
+    warnings = [
+        f"mesh {w['mesh']!r} reaches only cos φ = {w['cos_phi']:.6f} as drawn "
+        f"({format_pose(w)}); the statistics below are in mesh space"
+        for w, low in zip(named, rest)
+        if w["node"] is not None and low is not None and w["cos_phi"] < low - WARN_MARGIN]
+    return per_mesh, summary, warnings
+
+
 def format_pose(worst: dict) -> str:
     """One line naming where a :func:`worst_pose` result comes from."""
     if worst["node"] is None:

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, export, io
-from meshprep.analysis import check_theta, face_cos_phi, summarize, theta_key, warnings
+from meshprep import approx, export, io, poses
+from meshprep.analysis import check_theta, face_cos_phi, summarize, theta_key
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
 from meshprep.pipeline import RefineSettings, combined, refine_meshes, tag_scene
@@ -116,7 +116,7 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
     summary = summarize(meshes, thetas)
     sections = [
         _preview_note(stride, total),
-        _warnings_html(warnings(meshes)),
+        _warnings_html(poses.scene_summary(scene)[2]),
         "<h2>cos φ</h2>",
         histogram_svg(input_cos, thetas, scale_low),
         "<h2>Failing triangles</h2>",

@@ -15,9 +15,6 @@ from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import poses_option
 
 BAR_WIDTH = 40
-#: A drawn pose is worth a warning when its cos φ is this much below mesh space's (less is
-#: float rounding of the transformed normals).
-WARN_MARGIN = 1e-6
 
 
 @main.command("inspect")
@@ -58,22 +55,10 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
             raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
     scene = io.load(path)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
-    mesh_poses = poses.scene_poses(scene, pose_mode)
-    worst = []
-    for entry, mesh, found in zip(report["meshes"], scene.meshes, mesh_poses):
+    per_mesh, report["poses"], report["warnings"] = poses.scene_summary(scene, pose_mode)
+    for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
         entry["tags"] = mesh.tags
-        entry["worst_pose"] = poses.worst_pose(mesh, found)
-        worst.append(entry["worst_pose"] | {"mesh": mesh.name})
-    measured = [w for w in worst if w["cos_phi"] is not None]
-    report["poses"] = {
-        **poses.describe([p for f in {id(f): f for f in mesh_poses}.values() for p in f],
-                         poses.covered(scene, pose_mode)),
-        "worst": min(measured, key=lambda w: w["cos_phi"]) if measured else None}
-    report["warnings"] = [
-        f"mesh {w['mesh']!r} reaches only cos φ = {w['cos_phi']:.6f} as drawn "
-        f"({poses.format_pose(w)}); the statistics below are in mesh space"
-        for w, entry in zip(worst, report["meshes"])
-        if w["node"] is not None and w["cos_phi"] < entry["cos_phi"]["min"] - WARN_MARGIN]
+        entry["worst_pose"] = worst
     if plot is not None:
         from meshprep.plot import histogram_png
 
