@@ -162,24 +162,32 @@ def test_inspect_shows_the_tags(shared_meshes, tmp_path, suffix):
     assert "meshprep tag v1" in text and "degree 2 (minimax)" in text
 
 
-def test_external_textures_stay_found_from_another_folder(shared_meshes, tmp_path):
+def test_external_textures_stay_found_or_are_embedded(shared_meshes, tmp_path):
     # block-coin.glb refers to Textures/colormap.png, which its source does not ship:
-    # give it one, then write the refined output into a different folder.
+    # give it one, then write the refined outputs into a different folder. A .gltf
+    # output points at the same file; a .glb output embeds it.
     source_dir = tmp_path / "assets"
     (source_dir / "Textures").mkdir(parents=True)
     shutil.copy(shared_meshes / "block-coin.glb", source_dir / "coin.glb")
     png = (shared_meshes / "boxtextured.glb").read_bytes()
     png = png[png.index(b"\x89PNG"):]  # any valid PNG will do
-    (source_dir / "Textures" / "colormap.png").write_bytes(png[:png.index(b"IEND") + 8])
+    png = png[:png.index(b"IEND") + 8]
+    (source_dir / "Textures" / "colormap.png").write_bytes(png)
     out_dir = tmp_path / "out" / "deeper"
     out_dir.mkdir(parents=True)
-    out = out_dir / "coin.glb"
-    refine_file(source_dir / "coin.glb", out, RefineSettings(theta=0.9375))
-    uri = pygltflib.GLTF2().load(str(out)).images[0].uri
+    out_gltf, out_glb = out_dir / "coin.gltf", out_dir / "coin.glb"
+    for out in (out_gltf, out_glb):
+        refine_file(source_dir / "coin.glb", out, RefineSettings(theta=0.9375))
+    uri = pygltflib.GLTF2().load(str(out_gltf)).images[0].uri
     assert uri == "../../assets/Textures/colormap.png"
     assert (out_dir / uri).resolve().is_file()
-    (issues,) = validate_gltf(out)
-    assert issues["numErrors"] == 0, issues["messages"]
+    embedded = pygltflib.GLTF2().load(str(out_glb))
+    image = embedded.images[0]
+    view = embedded.bufferViews[image.bufferView]
+    assert image.uri is None and image.mimeType == "image/png"
+    assert embedded.binary_blob()[view.byteOffset:view.byteOffset + view.byteLength] == png
+    for issues in validate_gltf(out_gltf, out_glb):
+        assert issues["numErrors"] == 0, issues["messages"]
 
 
 def test_primitives_of_one_gltf_mesh_are_refined_together(tmp_path):

@@ -14,7 +14,8 @@ file order. After loading, every mesh's normals are unit length (see
 - ``polygons_triangulated``: face records with more than three corners
 
 One module per format (:mod:`.obj`, :mod:`.ply`, :mod:`.stl`, :mod:`.off`, :mod:`.gltf`),
-each with ``read(path, data) -> Scene`` and ``write(scene, path) -> bytes``; this module
+each with ``read(path, data) -> Scene`` and ``write(scene, path) -> bytes`` (and
+``write_files`` where an output has companion files, see :func:`payloads`); this module
 picks one by the file's suffix and imports it only then, so a command pays only for the
 formats it touches. Writes are atomic (a temporary file in the target folder, then a
 rename) and never replace an existing file unless asked to.
@@ -35,7 +36,7 @@ from meshprep.io.common import SIDECAR_FORMATS, concatenate, file_tags, sidecar_
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
 
-__all__ = ["FORMATS", "load", "save", "format_of", "write_atomic", "sidecar_path", "concatenate"]
+__all__ = ["FORMATS", "load", "save", "payloads", "format_of", "write_atomic", "sidecar_path", "concatenate"]
 
 #: File suffix -> format name.
 FORMATS = {
@@ -102,13 +103,24 @@ def save(scene: Scene, path: str | os.PathLike, force: bool = False) -> None:
         raise MeshprepError(f"{path}: already exists (use --force to overwrite)")
     if not path.parent.is_dir():
         raise MeshprepError(f"{path}: folder {path.parent} does not exist")
-    sidecar = sidecar_path(path) if fmt in SIDECAR_FORMATS and file_tags(scene) else None
-    if sidecar is not None and sidecar.exists() and not force:
-        raise MeshprepError(f"{sidecar}: already exists (use --force to overwrite)")
-    payload = _module(fmt).write(scene, path)
-    write_atomic(path, payload)
-    if sidecar is not None:
-        write_atomic(sidecar, (json.dumps(file_tags(scene), indent=2) + "\n").encode())
+    files = payloads(scene, path)
+    if fmt in SIDECAR_FORMATS and file_tags(scene):
+        files.append((sidecar_path(path), (json.dumps(file_tags(scene), indent=2) + "\n").encode()))
+    for companion, _ in files[1:]:
+        if companion.exists() and not force:
+            raise MeshprepError(f"{companion}: already exists (use --force to overwrite)")
+    for file, payload in files[1:] + files[:1]:  # the output last: it names the others
+        write_atomic(file, payload)
+
+
+def payloads(scene: Scene, path: Path) -> list[tuple[Path, bytes]]:
+    """The files an output ``path`` consists of, ``path`` first, then its companions (a
+    ``.gltf``'s ``OUT.bin``): a format module's ``write_files`` if it has one, else its
+    ``write``."""
+    module = _module(format_of(path))
+    if hasattr(module, "write_files"):
+        return module.write_files(scene, path)
+    return [(path, module.write(scene, path))]
 
 
 def format_of(path: str | os.PathLike) -> str:

@@ -1,14 +1,29 @@
-"""glTF and GLB, edited in place with pygltflib.
+"""glTF and GLB, edited in place.
 
-Only the primitives whose data changed get new accessors, so node transforms, materials,
-textures, cameras, extensions and extras survive a round trip; replaced accessors are
-pruned and every reference to the others is renumbered.
+Reading checks every primitive's accessors against what its attribute semantics allow
+(:data:`_ALLOWED`). A primitive without ``NORMAL`` is flat-shaded (glTF 2.0, 3.7.2.1):
+it is loaded with its corners unwelded and each face's own normal, so cos φ is 1 on
+every triangle (up to the rounding of ``n · n``) and ``info["normals_source"]`` is
+``"flat"``; it is never given a ``NORMAL`` accessor.
+
+Writing works on the document's JSON: only the primitives whose data changed get new
+accessors, in the component type, ``normalized`` flag and type of the accessors they
+replace (integer data of untouched vertices is copied bit for bit); replaced accessors
+are pruned and every accessor and bufferView reference in the document, extensions
+included, is renumbered by one walk over it (:func:`_references`). So node transforms,
+materials, textures, cameras, skins, animations, extensions and extras survive. A
+``.glb`` embeds every buffer and image; a ``.gltf`` keeps its binary data in
+``OUT.bin`` beside it (:func:`write_files`).
 """
 
 from __future__ import annotations
 
 import base64
 import copy
+import json
+import os
+import struct
+from collections.abc import Iterator
 from pathlib import Path
 from urllib.parse import quote, unquote
 
@@ -17,19 +32,53 @@ import pygltflib
 
 from meshprep.errors import MeshprepError
 from meshprep.io.common import relocated
-from meshprep.mesh import Mesh, Scene
+from meshprep.mesh import Mesh, Scene, unique_rows_in_order
+from meshprep.normals import repair_normals
 
-_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
-              5125: np.uint32, 5126: np.float32}
+_FLOAT, _BYTE, _UBYTE, _SHORT, _USHORT, _UINT = 5126, 5120, 5121, 5122, 5123, 5125
+_COMPONENT = {_BYTE: np.int8, _UBYTE: np.uint8, _SHORT: np.int16, _USHORT: np.uint16,
+              _UINT: np.uint32, _FLOAT: np.float32}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_TYPE_OF_WIDTH = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}
 _NORMALIZE = {np.int8: 127.0, np.uint8: 255.0, np.int16: 32767.0, np.uint16: 65535.0}
-#: glTF attribute name -> Mesh.attributes key (others keep their glTF name).
+#: glTF attribute name -> Mesh.attributes key (see :func:`_mesh_key`).
 _GLTF_ATTRIBUTE_KEYS = {"TEXCOORD_0": "uv", "TEXCOORD_1": "uv1", "COLOR_0": "color",
                         "TANGENT": "tangent"}
+_MESH_ATTRIBUTE_NAMES = {v: k for k, v in _GLTF_ATTRIBUTE_KEYS.items()}
+#: Attribute semantics the specification defines (others must start with "_").
+_STANDARD = ("POSITION", "NORMAL", "TANGENT", "TEXCOORD_", "COLOR_", "JOINTS_", "WEIGHTS_")
 _TRIANGLES, _STRIP, _FAN = 4, 5, 6
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
 #: Extensions whose geometry lives in compressed blobs this reader does not decode.
 _COMPRESSION_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
                            "KHR_meshopt_compression"}
+_QUANTIZATION = "KHR_mesh_quantization"
+
+_F, _N, _I = (_FLOAT, False), True, False  # float; then "normalized" flags for integers
+_SIGNED_N = {(_BYTE, _N), (_SHORT, _N)}
+_UNSIGNED_N = {(_UBYTE, _N), (_USHORT, _N)}
+_ANY_16 = {(c, n) for c in (_BYTE, _UBYTE, _SHORT, _USHORT) for n in (_N, _I)}
+#: semantic -> (allowed types, allowed (componentType, normalized), also allowed with
+#: KHR_mesh_quantization); from the glTF 2.0 specification (3.7.2.1) and the extension.
+_ALLOWED = {
+    "POSITION": ({"VEC3"}, {_F}, _ANY_16),
+    "NORMAL": ({"VEC3"}, {_F}, _SIGNED_N),
+    "TANGENT": ({"VEC4"}, {_F}, _SIGNED_N),
+    "TEXCOORD_": ({"VEC2"}, {_F} | _UNSIGNED_N, _ANY_16),
+    "COLOR_": ({"VEC3", "VEC4"}, {_F} | _UNSIGNED_N, set()),
+    "JOINTS_": ({"VEC4"}, {(_UBYTE, _I), (_USHORT, _I)}, set()),
+    "WEIGHTS_": ({"VEC4"}, {_F} | _UNSIGNED_N, set()),
+}
+#: Morph targets: displacements (3.7.2.2), quantized as signed integers by the extension.
+_TARGET_ALLOWED = {
+    "POSITION": ({"VEC3"}, {_F}, {(_BYTE, _N), (_SHORT, _N), (_BYTE, _I), (_SHORT, _I)}),
+    "NORMAL": ({"VEC3"}, {_F}, _SIGNED_N),
+    "TANGENT": ({"VEC3"}, {_F}, _SIGNED_N),
+}
+_INDEX_COMPONENTS = {_UBYTE, _USHORT, _UINT}
+#: Image MIME types by file suffix, for images embedded into a GLB.
+_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
+         ".webp": "image/webp", ".ktx2": "image/ktx2"}
 
 
 def read(path: Path, data: bytes) -> Scene:
@@ -119,15 +168,15 @@ def _buffer_bytes(path: Path, document: pygltflib.GLTF2, index: int) -> bytes:
         return blob
     if buffer.uri.startswith("data:"):
         return base64.b64decode(buffer.uri.split(",", 1)[1])
-    target = path.parent / buffer.uri
+    target = path.parent / unquote(buffer.uri)
     if not target.is_file():
         raise MeshprepError(f"{path}: buffer file {buffer.uri!r} is missing")
     return target.read_bytes()
 
 
-def _accessor(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
-              index: int) -> np.ndarray:
-    """Decode accessor ``index`` to an (count, width) float64 or int64 array."""
+def _stored_values(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
+                   index: int) -> np.ndarray:
+    """Accessor ``index`` as stored: a (count, width) array of its component type."""
     accessor = document.accessors[index]
     dtype = np.dtype(_COMPONENT[accessor.componentType]).newbyteorder("<")
     width = _WIDTH[accessor.type]
@@ -143,9 +192,8 @@ def _accessor(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
         if count and end > len(blob):
             raise MeshprepError(f"{path}: accessor {index} runs past the end of its buffer "
                                 "(truncated file?)")
-        raw = np.frombuffer(blob, dtype=np.uint8, count=end - start, offset=start) if count \
-            else np.empty(0, np.uint8)
         if count:
+            raw = np.frombuffer(blob, dtype=np.uint8, count=end - start, offset=start)
             rows = np.lib.stride_tricks.as_strided(raw, shape=(count, item), strides=(stride, 1))
             values = np.ascontiguousarray(rows).view(dtype).reshape(count, width)
     if accessor.sparse is not None:
@@ -157,13 +205,64 @@ def _accessor(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
         val_view = document.bufferViews[sparse.values.bufferView]
         vals = np.frombuffer(buffers[val_view.buffer], dtype=dtype, count=sparse.count * width,
                              offset=(val_view.byteOffset or 0) + (sparse.values.byteOffset or 0))
+        if len(idx) and int(idx.max()) >= count:
+            raise MeshprepError(f"{path}: accessor {index}: sparse index {int(idx.max())} out "
+                                f"of range (count {count})")
         values = values.copy()
         values[idx] = vals.reshape(-1, width)
-    if dtype.kind == "f":
+    return values
+
+
+def _decoded(values: np.ndarray, normalized: bool) -> np.ndarray:
+    """Stored accessor values as the client sees them: float64 (or int64 indices/joints)."""
+    if values.dtype.kind == "f":
         return values.astype(np.float64)
-    if accessor.normalized:
-        return np.maximum(values.astype(np.float64) / _NORMALIZE[dtype.type], -1.0)
+    if normalized:
+        return np.maximum(values.astype(np.float64) / _NORMALIZE[values.dtype.type], -1.0)
     return values.astype(np.int64)
+
+
+def _check_accessor(path: Path, document: pygltflib.GLTF2, mesh: str, label: str,
+                    index: int, allowed: tuple | None, count: int | None) -> None:
+    """One line naming the file, mesh and attribute if accessor ``index`` is not allowed."""
+    where = f"{path}: mesh {mesh!r} {label}"
+    if not isinstance(index, int) or not 0 <= index < len(document.accessors):
+        raise MeshprepError(f"{where}: accessor {index!r} does not exist")
+    accessor = document.accessors[index]
+    if accessor.componentType not in _COMPONENT or accessor.type not in _WIDTH:
+        raise MeshprepError(f"{where}: accessor {index} has unknown componentType "
+                            f"{accessor.componentType!r} or type {accessor.type!r}")
+    if allowed is not None:
+        types, components, quantized = allowed
+        if _QUANTIZATION in (document.extensionsUsed or []):
+            components = components | quantized
+        kind = (accessor.componentType, bool(accessor.normalized)
+                if accessor.componentType != _FLOAT else False)
+        if accessor.type not in types or kind not in components:
+            norm = " normalized" if accessor.normalized else ""
+            raise MeshprepError(
+                f"{where}: accessor {index} is {accessor.type} of "
+                f"{np.dtype(_COMPONENT[accessor.componentType]).name}{norm}; allowed: "
+                f"{'/'.join(sorted(types))} of {_component_names(components)}")
+    if count is not None and accessor.count != count:
+        raise MeshprepError(f"{where}: accessor {index} has {accessor.count} elements, "
+                            f"POSITION has {count}")
+
+
+def _component_names(components: set) -> str:
+    return ", ".join(sorted(np.dtype(_COMPONENT[c]).name + (" normalized" if n and c != _FLOAT else "")
+                            for c, n in components))
+
+
+def _rule(semantic: str, table: dict) -> tuple | None:
+    """The allowed types for ``semantic`` (``TEXCOORD_1`` -> the ``TEXCOORD_`` rule)."""
+    for key, rule in table.items():
+        if semantic == key or (key.endswith("_") and semantic.startswith(key)):
+            return rule
+    if semantic.startswith("_"):  # application-specific: anything but unsigned int
+        return (set(_TYPE_OF_WIDTH.values()) | {"MAT2", "MAT3", "MAT4"},
+                {_F} | _ANY_16, set())
+    return None
 
 
 def _primitive_mesh(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
@@ -171,24 +270,87 @@ def _primitive_mesh(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
     attributes = {k: v for k, v in vars(primitive.attributes).items() if v is not None}
     if "POSITION" not in attributes:
         raise MeshprepError(f"{path}: mesh {name!r} has no POSITION attribute")
-    read = lambda i: _accessor(path, document, buffers, i)  # noqa: E731
+    check = lambda label, i, rule, count: _check_accessor(  # noqa: E731
+        path, document, name, label, i, rule, count)
+    check("attribute 'POSITION'", attributes["POSITION"], _ALLOWED["POSITION"], None)
+    count = document.accessors[attributes["POSITION"]].count
+    for semantic, index in attributes.items():
+        check(f"attribute {semantic!r}", index, _rule(semantic, _ALLOWED), count)
+    for t, target in enumerate(primitive.targets or []):
+        for semantic, index in target.items():
+            check(f"morph target {t} attribute {semantic!r}", index,
+                  _rule(semantic, _TARGET_ALLOWED), count)
+
+    def read(index: int) -> np.ndarray:
+        values = _stored_values(path, document, buffers, index)
+        return _decoded(values, bool(document.accessors[index].normalized))
+
     positions = read(attributes.pop("POSITION"))
-    normals = read(attributes.pop("NORMAL")) if "NORMAL" in attributes else np.empty((0, 3))
-    data = {_GLTF_ATTRIBUTE_KEYS.get(k, k): read(i) for k, i in sorted(attributes.items())}
+    normals = read(attributes.pop("NORMAL")) if "NORMAL" in attributes else None
+    data = {_mesh_key(k): read(i) for k, i in sorted(attributes.items())}
     for t, target in enumerate(primitive.targets or []):
         for key, index in sorted(target.items()):
             data[f"target{t}:{key}"] = read(index)
     if primitive.indices is not None:
+        check("indices", primitive.indices, ({"SCALAR"}, {(c, False) for c in _INDEX_COMPONENTS},
+                                             set()), None)
         indices = read(primitive.indices).reshape(-1)
+        if len(indices) and int(indices.max()) >= count:
+            raise MeshprepError(f"{path}: mesh {name!r} indices: index {int(indices.max())} out "
+                                f"of range (POSITION has {count} elements)")
     else:
         indices = np.arange(len(positions))
     mode = _TRIANGLES if primitive.mode is None else primitive.mode
-    faces, triangulated = _gltf_triangles(indices, mode)
+    try:
+        faces, triangulated = _gltf_triangles(indices, mode)
+    except MeshprepError as error:
+        raise MeshprepError(f"{path}: mesh {name!r}: {error}") from None
     info = {"polygons_triangulated": triangulated}
     if mode != _TRIANGLES:
         info["triangulated_from"] = {_STRIP: "TRIANGLE_STRIP", _FAN: "TRIANGLE_FAN"}[mode]
+    if normals is None:
+        return _flat_mesh(positions, faces, data, name, info)
     return Mesh(positions=positions, faces=faces, normals=normals, attributes=data,
                 name=name, info=info)
+
+
+def _flat_mesh(positions: np.ndarray, faces: np.ndarray, attributes: dict, name: str,
+               info: dict) -> Mesh:
+    """A primitive without normals, as glTF draws it: flat. Every corner becomes its own
+    vertex carrying its face's unit normal, so cos φ = n · n on every face."""
+    corners = faces.reshape(-1)
+    normals = np.cross(positions[faces[:, 1]] - positions[faces[:, 0]],
+                       positions[faces[:, 2]] - positions[faces[:, 0]])
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    # a zero-area face shows nothing; any unit normal keeps cos φ = 1 there
+    normals = np.where(length > 0, normals / np.where(length > 0, length, 1.0), (0.0, 0.0, 1.0))
+    return Mesh(positions=positions[corners], faces=np.arange(len(corners)).reshape(-1, 3),
+                normals=np.repeat(normals, 3, axis=0),
+                attributes={k: v[corners] for k, v in attributes.items()}, name=name,
+                info={**info, "normals_source": "flat"})
+
+
+def _mesh_key(name: str) -> str:
+    """The Mesh.attributes key of glTF attribute ``name``: ``uv``, ``color``, … for the
+    standard ones; application-specific ``_CONFIDENCE`` becomes ``confidence`` (as in PLY),
+    other names are kept."""
+    if name in _GLTF_ATTRIBUTE_KEYS:
+        return _GLTF_ATTRIBUTE_KEYS[name]
+    if name.startswith("_") and name[1:] == name[1:].upper() and name[1:].lower() != name[1:]:
+        return name[1:].lower()
+    return name
+
+
+def _gltf_name(key: str) -> str:
+    """The glTF attribute name of Mesh.attributes ``key`` (inverse of :func:`_mesh_key`):
+    a semantic the specification does not define gets the leading underscore it requires
+    for application-specific data (``confidence`` -> ``_CONFIDENCE``)."""
+    if key in _MESH_ATTRIBUTE_NAMES:
+        return _MESH_ATTRIBUTE_NAMES[key]
+    if key.startswith("_") or key in ("POSITION", "NORMAL", "TANGENT") or (
+            key.startswith(_STANDARD[3:]) and key.rsplit("_", 1)[-1].isdigit()):
+        return key
+    return "_" + key.upper()
 
 
 def _gltf_triangles(indices: np.ndarray, mode: int) -> tuple[np.ndarray, int]:
@@ -206,120 +368,232 @@ def _gltf_triangles(indices: np.ndarray, mode: int) -> tuple[np.ndarray, int]:
     return faces, 1
 
 
+# --- writing ------------------------------------------------------------------------------
+
+
 def write(scene: Scene, path: Path) -> bytes:
-    binary = path.suffix.lower() == ".glb"
+    """The file at ``path`` (a ``.gltf``'s companion ``OUT.bin``: :func:`write_files`)."""
+    return write_files(scene, path)[0][1]
+
+
+def write_files(scene: Scene, path: Path) -> list[tuple[Path, bytes]]:
+    """Every file the output ``path`` consists of, the output itself first: a ``.glb``
+    is one file; a ``.gltf`` is its JSON and, with binary data, ``OUT.bin`` beside it."""
     if scene.format in ("gltf", "glb") and scene.document:
-        document, blob = _edited_document(scene)
-        _relocate_image_uris(document, Path(scene.source).parent, path.parent)
+        document, writer = _edited_document(scene, path)
     else:
-        document, blob = _new_document(scene)
-    document.buffers = [pygltflib.Buffer(byteLength=len(blob))] if blob else []
-    if binary:
-        document.set_binary_blob(blob)
-        return b"".join(document.save_to_bytes())
+        document, writer = _new_document(scene)
+    blob = writer.blob()
+    document["buffers"] = [{"byteLength": len(blob)}] if blob else []
+    if not blob:
+        document.pop("bufferViews", None)
+    if path.suffix.lower() == ".glb":
+        return [(path, _glb_bytes(document, blob))]
+    companions = []
     if blob:
-        document.buffers[0].uri = ("data:application/octet-stream;base64,"
-                                   + base64.b64encode(blob).decode("ascii"))
-    return document.gltf_to_json().encode("utf-8")
+        companion = path.with_suffix(".bin")
+        _check_not_an_input(scene, companion)
+        document["buffers"][0]["uri"] = quote(companion.name)
+        companions.append((companion, blob))
+    return [(path, (json.dumps(document, indent=1) + "\n").encode("utf-8")), *companions]
 
 
-def _relocate_image_uris(document: pygltflib.GLTF2, source_dir: Path, target_dir: Path) -> None:
-    """Point relative image URIs at the same files from ``target_dir``."""
-    for image in document.images:
-        if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
-            image.uri = quote(relocated(unquote(image.uri), source_dir, target_dir))
+def _check_not_an_input(scene: Scene, companion: Path) -> None:
+    """Refuse to replace a file the input reads (its buffer or image files)."""
+    if not companion.exists() or not scene.source:
+        return
+    source = Path(scene.source)
+    document = (scene.document or {}).get("gltf")
+    uris = [b.uri for b in document.buffers] + [i.uri for i in document.images] if document else []
+    for uri in uris:
+        used = source.parent / unquote(uri) if uri and not uri.startswith("data:") else None
+        if used is not None and used.exists() and os.path.samefile(used, companion):
+            raise MeshprepError(f"{companion}: is a file of the input {source}; write the "
+                                "output elsewhere")
+
+
+def _glb_bytes(document: dict, blob: bytes) -> bytes:
+    """A GLB container: header, JSON chunk (space-padded), BIN chunk (zero-padded)."""
+    text = json.dumps(document, separators=(",", ":")).encode("utf-8")
+    text += b" " * ((-len(text)) % 4)
+    chunks = struct.pack("<I4s", len(text), b"JSON") + text
+    if blob:
+        blob += b"\0" * ((-len(blob)) % 4)
+        chunks += struct.pack("<I4s", len(blob), b"BIN\0") + blob
+    return struct.pack("<4sII", b"glTF", 2, 12 + len(chunks)) + chunks
 
 
 class _BlobWriter:
-    """Appends aligned bufferViews and accessors to a document being written."""
+    """Appends aligned bufferViews and accessors to a document (JSON) being written."""
 
-    def __init__(self, document: pygltflib.GLTF2) -> None:
+    def __init__(self, document: dict) -> None:
         self.document = document
         self.parts: list[bytes] = []
         self.size = 0
 
-    def view(self, payload: bytes, target: int | None = None) -> int:
+    def view(self, payload: bytes, extra: dict | None = None) -> int:
         pad = (-self.size) % 4
         if pad:
             self.parts.append(b"\0" * pad)
             self.size += pad
-        self.document.bufferViews.append(pygltflib.BufferView(
-            buffer=0, byteOffset=self.size, byteLength=len(payload), target=target))
+        views = self.document.setdefault("bufferViews", [])
+        views.append({"buffer": 0, "byteOffset": self.size, "byteLength": len(payload),
+                      **(extra or {})})
         self.parts.append(payload)
         self.size += len(payload)
-        return len(self.document.bufferViews) - 1
+        return len(views) - 1
 
-    def accessor(self, values: np.ndarray, indices: bool = False, bounds: bool = False) -> int:
-        if indices:
-            dtype = np.uint16 if values.max(initial=0) < 65535 else np.uint32
-            values = values.reshape(-1).astype(dtype)
-            kind, component, target = "SCALAR", 5123 if dtype == np.uint16 else 5125, 34963
-        else:
-            values = np.asarray(values, dtype=np.float32).reshape(len(values), -1)
-            kind = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}[values.shape[1]]
-            component, target = 5126, 34962
-        accessor = pygltflib.Accessor(
-            bufferView=self.view(np.ascontiguousarray(values).tobytes(), target),
-            componentType=component, count=len(values), type=kind)
+    def accessor(self, stored: np.ndarray, kind: dict, target: int, bounds: bool = False) -> int:
+        """A new accessor of ``stored`` ((count, width), the component type's dtype)
+        with ``kind``'s componentType, normalized and type (and name)."""
+        stored = np.ascontiguousarray(stored)
+        item = stored.dtype.itemsize * stored.shape[1]
+        extra = {"target": target}
+        payload = stored.tobytes()
+        if target == _ARRAY_BUFFER and item % 4:
+            # vertex attribute elements must be 4-byte aligned: pad each to a stride
+            stride = item + (-item) % 4
+            padded = np.zeros((len(stored), stride), np.uint8)
+            padded[:, :item] = stored.view(np.uint8).reshape(len(stored), item)
+            payload, extra["byteStride"] = padded.tobytes(), stride
+        accessor = {"bufferView": self.view(payload, extra), "componentType": kind["componentType"],
+                    "count": len(stored), "type": kind["type"]}
+        if kind.get("normalized"):
+            accessor["normalized"] = True
+        if kind.get("name"):
+            accessor["name"] = kind["name"]
         if bounds:
-            accessor.min = values.min(axis=0).astype(float).tolist()
-            accessor.max = values.max(axis=0).astype(float).tolist()
-        self.document.accessors.append(accessor)
-        return len(self.document.accessors) - 1
+            accessor["min"] = stored.min(axis=0).tolist() if len(stored) else []
+            accessor["max"] = stored.max(axis=0).tolist() if len(stored) else []
+        accessors = self.document.setdefault("accessors", [])
+        accessors.append(accessor)
+        return len(accessors) - 1
 
     def blob(self) -> bytes:
         return b"".join(self.parts) + b"\0" * ((-self.size) % 4)
 
 
-def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray,
-                      primitive: pygltflib.Primitive) -> None:
-    """Point ``primitive`` at new accessors holding ``mesh``'s data for ``faces``."""
+def _float_kind(width: int) -> dict:
+    return {"componentType": _FLOAT, "type": _TYPE_OF_WIDTH[width]}
+
+
+def _quantized(values: np.ndarray, kind: dict) -> np.ndarray:
+    """``values`` (float64, as decoded) in ``kind``'s component type, rounded to nearest."""
+    dtype = np.dtype(_COMPONENT[kind["componentType"]])
+    if dtype.kind == "f":
+        return values.astype(np.float32)
+    if kind.get("normalized"):
+        scale = _NORMALIZE[dtype.type]
+        return np.clip(np.rint(values * scale), -scale if dtype.kind == "i" else 0, scale).astype(dtype)
+    limits = np.iinfo(dtype)
+    return np.clip(np.rint(values), limits.min, limits.max).astype(dtype)
+
+
+def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primitive: dict,
+                      kinds: dict[str, dict] | None = None,
+                      kept: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+    """Point ``primitive`` (JSON) at new accessors holding ``mesh``'s data for ``faces``.
+
+    ``kinds``: glTF attribute name (``target0:POSITION`` for targets) -> the accessor kind
+    to keep (componentType, normalized, type); float otherwise. ``kept``: name -> (rows,
+    stored values) of untouched vertices, copied as they are. A flat mesh (no normals in
+    the file) is welded back by its data and written without ``NORMAL``.
+    """
+    kinds, kept = kinds or {}, kept or {}
+    flat = mesh.info.get("normals_source") == "flat"
+    columns = {"POSITION": mesh.positions}
+    if not flat:
+        columns["NORMAL"] = mesh.normals
+    columns.update({_gltf_name(k) if not k.startswith("target") else k: v
+                    for k, v in mesh.attributes.items()})
     used, local = np.unique(faces, return_inverse=True)
-    keys = {v: k for k, v in _GLTF_ATTRIBUTE_KEYS.items()}
-    attributes = pygltflib.Attributes(
-        POSITION=writer.accessor(mesh.positions[used], bounds=True),
-        NORMAL=writer.accessor(mesh.normals[used]))
+    local = local.reshape(-1, 3)
+    if flat:  # corners with equal data become one vertex again
+        rows = np.concatenate([columns[k][used] for k in sorted(columns)], axis=1)
+        ids, first = unique_rows_in_order(rows)
+        used, local = used[first], ids[local]
+    attributes: dict[str, int] = {}
     targets: dict[int, dict[str, int]] = {}
-    for key, values in mesh.attributes.items():
-        index = writer.accessor(values[used])
-        if key.startswith("target") and ":" in key:
-            number, name = key[len("target"):].split(":", 1)
-            targets.setdefault(int(number), {})[name] = index
+    for name, values in columns.items():
+        kind = kinds.get(name, _float_kind(values.shape[1]))
+        stored = _quantized(values[used], kind)
+        if name in kept:
+            rows, original = kept[name]
+            where = np.flatnonzero(np.isin(used, rows))
+            stored[where] = original[used[where]]
+        semantic = name.split(":", 1)[-1]
+        index = writer.accessor(stored, kind, _ARRAY_BUFFER, bounds=semantic == "POSITION")
+        if name.startswith("target"):
+            targets.setdefault(int(name[len("target"):].split(":")[0]), {})[semantic] = index
         else:
-            setattr(attributes, keys.get(key, key), index)
-    primitive.attributes = attributes
-    primitive.targets = [targets[t] for t in sorted(targets)]
-    primitive.indices = writer.accessor(local.reshape(-1, 3), indices=True)
-    primitive.mode = _TRIANGLES
+            attributes[name] = index
+    primitive["attributes"] = attributes
+    if targets:
+        primitive["targets"] = [targets[t] for t in sorted(targets)]
+    else:
+        primitive.pop("targets", None)
+    component = _USHORT if len(used) <= 65535 else _UINT
+    primitive["indices"] = writer.accessor(
+        local.reshape(-1, 1).astype(_COMPONENT[component]),
+        {"componentType": component, "type": "SCALAR"}, _ELEMENT_ARRAY_BUFFER)
+    primitive["mode"] = _TRIANGLES
 
 
-def _edited_document(scene: Scene) -> tuple[pygltflib.GLTF2, bytes]:
-    """The source document with changed primitives re-encoded and the buffer repacked."""
+def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primitive,
+               mesh: Mesh, original: Mesh) -> tuple[dict, dict]:
+    """The accessor kinds of ``source``'s attributes, and for its integer (quantized)
+    attributes the stored values of the vertices refinement left as they were loaded."""
+    names = {k: v for k, v in vars(source.attributes).items() if v is not None}
+    names.update({f"target{t}:{k}": v for t, target in enumerate(source.targets or [])
+                  for k, v in target.items()})
+    kinds, kept = {}, {}
+    loaded = repair_normals(original.copy())  # the mesh as load() handed it out
+    columns = {"POSITION": (mesh.positions, loaded.positions),
+               "NORMAL": (mesh.normals, loaded.normals)}
+    columns.update({(_gltf_name(k) if not k.startswith("target") else k): (v, loaded.attributes[k])
+                    for k, v in mesh.attributes.items() if k in loaded.attributes})
+    for name, index in names.items():
+        accessor = document.accessors[index]
+        kinds[name] = {"componentType": accessor.componentType, "type": accessor.type,
+                       "normalized": bool(accessor.normalized), "name": accessor.name}
+        if accessor.componentType == _FLOAT or name not in columns or \
+                mesh.info.get("normals_source") == "flat":
+            continue  # float data round-trips exactly; flat corners are welded by value
+        now, then = columns[name]
+        count = len(then)
+        same = np.flatnonzero((now[:count] == then).all(axis=1))
+        kept[name] = (same, _stored_values(Path(""), document, state["buffers"], index))
+    return kinds, kept
+
+
+def _edited_document(scene: Scene, path: Path) -> tuple[dict, _BlobWriter]:
+    """The source document (JSON) with changed primitives re-encoded and one buffer."""
     state = scene.document
-    document = copy.deepcopy(state["gltf"])
-    replaced: set[int] = set()
-    changed = []
-    for mesh, original, (mesh_index, prim_index) in zip(
-            scene.meshes, state["originals"], state["sources"]):
-        if not _same_mesh(mesh, original):
-            primitive = document.meshes[mesh_index].primitives[prim_index]
-            replaced.update(_primitive_accessors(primitive))
-            changed.append((mesh, primitive))
-    for mesh, (mesh_index, _) in zip(scene.meshes, state["sources"]):
-        _set_tags(document.meshes[mesh_index], mesh.tags)
+    source: pygltflib.GLTF2 = state["gltf"]
+    document = json.loads(source.gltf_to_json())
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
-    for mesh, primitive in changed:
-        _encode_primitive(writer, mesh, mesh.faces, primitive)
+    _place_images(document, writer, Path(scene.source).parent, path)
+    replaced: set[int] = set()
+    for mesh, original, (mesh_index, prim_index) in zip(
+            scene.meshes, state["originals"], state["sources"]):
+        primitive = document["meshes"][mesh_index]["primitives"][prim_index]
+        if not _same_mesh(mesh, original):
+            replaced.update(c[k] for c, k in _references(primitive, "accessor"))
+            kinds, kept = _kept_data(state, source, source.meshes[mesh_index].primitives[prim_index],
+                                     mesh, original)
+            _encode_primitive(writer, mesh, mesh.faces, primitive, kinds, kept)
+    for mesh, (mesh_index, _) in zip(scene.meshes, state["sources"]):
+        _set_tags(document["meshes"][mesh_index], mesh.tags)
     _prune(document, replaced)
-    return document, writer.blob()
+    return document, writer
 
 
-def _set_tags(gltf_mesh: pygltflib.Mesh, tags: dict | None) -> None:
+def _set_tags(gltf_mesh: dict, tags: dict | None) -> None:
     """Put ``tags`` at ``extras.meshprep``, keeping every other extra."""
     if tags is not None:
-        extras = gltf_mesh.extras if isinstance(gltf_mesh.extras, dict) else {}
-        gltf_mesh.extras = {**extras, "meshprep": tags}
+        extras = gltf_mesh.get("extras") if isinstance(gltf_mesh.get("extras"), dict) else {}
+        gltf_mesh["extras"] = {**extras, "meshprep": copy.deepcopy(tags)}
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
@@ -329,106 +603,120 @@ def _same_mesh(a: Mesh, b: Mesh) -> bool:
             and all(np.array_equal(a.attributes[k], b.attributes[k]) for k in a.attributes))
 
 
-def _primitive_accessors(primitive: pygltflib.Primitive) -> list[int]:
-    found = [v for v in vars(primitive.attributes).values() if v is not None]
-    found += [v for target in primitive.targets or [] for v in target.values()]
-    if primitive.indices is not None:
-        found.append(primitive.indices)
-    return found
+#: Keys whose integer value is an accessor index; keys whose value maps names to them.
+_ACCESSOR_KEYS = {"indices", "inverseBindMatrices", "input", "output"}
+_ACCESSOR_MAPS = {"attributes"}
 
 
-def _repack_views(document: pygltflib.GLTF2, buffers: list[bytes], writer: _BlobWriter) -> None:
+def _references(node, kind: str) -> Iterator[tuple[dict, object]]:
+    """Every place in a glTF JSON tree that holds an ``"accessor"`` or ``"bufferView"``
+    index, as (container, key): primitive attributes and indices, morph targets, skins,
+    animation samplers, and the same keys in any extension (e.g. the ``attributes`` of
+    ``EXT_mesh_gpu_instancing``); bufferViews of accessors, sparse data and images."""
+    if isinstance(node, list):
+        for item in node:
+            yield from _references(item, kind)
+        return
+    if not isinstance(node, dict):
+        return
+    for key, value in node.items():
+        if kind == "bufferView" and key == "bufferView" and isinstance(value, int):
+            yield node, key
+        elif kind == "accessor" and key in _ACCESSOR_KEYS and isinstance(value, int):
+            yield node, key
+        elif kind == "accessor" and key in _ACCESSOR_MAPS and isinstance(value, dict):
+            yield from ((value, k) for k, v in value.items() if isinstance(v, int))
+        elif kind == "accessor" and key == "targets" and isinstance(value, list):
+            for target in value:
+                if isinstance(target, dict):
+                    yield from ((target, k) for k, v in target.items() if isinstance(v, int))
+        else:
+            yield from _references(value, kind)
+
+
+def _renumber(document: dict, kind: str, keep: list[int]) -> None:
+    """Keep the listed ``kind`` items (in order) and point every reference at them."""
+    remap = {old: new for new, old in enumerate(keep)}
+    for container, key in list(_references(document, kind)):
+        container[key] = remap[container[key]]
+    items = document["accessors" if kind == "accessor" else "bufferViews"]
+    items[:] = [items[i] for i in keep]
+
+
+def _prune(document: dict, candidates: set[int]) -> None:
+    """Remove replaced accessors nothing refers to any more, then unused bufferViews."""
+    referenced = {c[k] for c, k in _references(document, "accessor")}
+    accessors = document.get("accessors", [])
+    drop = candidates - referenced
+    if drop:
+        _renumber(document, "accessor", [i for i in range(len(accessors)) if i not in drop])
+    views = document.get("bufferViews", [])
+    used = {c[k] for c, k in _references(document, "bufferView")}
+    if len(used) < len(views):
+        _renumber(document, "bufferView", [i for i in range(len(views)) if i in used])
+
+
+def _repack_views(document: dict, buffers: list[bytes], writer: _BlobWriter) -> None:
     """Copy every bufferView into the writer's single buffer, in order (indices kept)."""
-    views = document.bufferViews
-    document.bufferViews = []
+    views = document.get("bufferViews", [])
+    document["bufferViews"] = []
     for view in views:
-        start = view.byteOffset or 0
-        payload = buffers[view.buffer][start:start + view.byteLength]
-        index = writer.view(payload, view.target)
-        new = document.bufferViews[index]
-        new.byteStride, new.name, new.extras = view.byteStride, view.name, view.extras
-        new.extensions = view.extensions
+        start = view.get("byteOffset", 0)
+        payload = buffers[view["buffer"]][start:start + view["byteLength"]]
+        writer.view(payload, {k: v for k, v in view.items()
+                              if k not in ("buffer", "byteOffset", "byteLength")})
 
 
-def _prune(document: pygltflib.GLTF2, candidates: set[int]) -> None:
-    """Remove replaced accessors nothing refers to any more, and their bufferViews."""
-    referenced: set[int] = set()
-    for gltf_mesh in document.meshes:
-        for primitive in gltf_mesh.primitives:
-            referenced.update(_primitive_accessors(primitive))
-    for skin in document.skins:
-        if skin.inverseBindMatrices is not None:
-            referenced.add(skin.inverseBindMatrices)
-    for animation in document.animations:
-        for sampler in animation.samplers:
-            referenced.update((sampler.input, sampler.output))
-    drop = sorted(candidates - referenced)
-    if not drop:
-        return
-    keep = [i for i in range(len(document.accessors)) if i not in set(drop)]
-    remap = {old: new for new, old in enumerate(keep)}
-    dropped_views = {document.accessors[i].bufferView for i in drop} - {None}
-    document.accessors = [document.accessors[i] for i in keep]
-    _remap_accessor_refs(document, remap)
-    used_views = {a.bufferView for a in document.accessors} | {
-        v for a in document.accessors if a.sparse
-        for v in (a.sparse.indices.bufferView, a.sparse.values.bufferView)}
-    used_views |= {image.bufferView for image in document.images}
-    _drop_views(document, sorted(dropped_views - used_views))
+def _place_images(document: dict, writer: _BlobWriter, source_dir: Path, path: Path) -> None:
+    """Images of a ``.glb`` go into its buffer; a ``.gltf``'s relative image URIs are
+    pointed at the same files from the output's folder."""
+    binary = path.suffix.lower() == ".glb"
+    for image in document.get("images", []):
+        uri = image.get("uri")
+        if not uri:
+            continue
+        if uri.startswith("data:"):
+            if binary:
+                header, payload = uri.split(",", 1)
+                image.pop("uri")
+                image["mimeType"] = image.get("mimeType") or header[5:].split(";")[0]
+                image["bufferView"] = writer.view(base64.b64decode(payload))
+        elif "://" not in uri:
+            file = source_dir / unquote(uri)
+            if binary and file.is_file():
+                image.pop("uri")
+                image["mimeType"] = image.get("mimeType") or _MIME.get(file.suffix.lower(),
+                                                                       "image/png")
+                image["bufferView"] = writer.view(file.read_bytes())
+            else:  # a missing file stays referenced, as in the input
+                image["uri"] = quote(relocated(unquote(uri), source_dir, path.parent))
 
 
-def _remap_accessor_refs(document: pygltflib.GLTF2, remap: dict[int, int]) -> None:
-    for gltf_mesh in document.meshes:
-        for primitive in gltf_mesh.primitives:
-            for key, value in vars(primitive.attributes).items():
-                if value is not None:
-                    setattr(primitive.attributes, key, remap[value])
-            primitive.targets = [{k: remap[v] for k, v in t.items()}
-                                 for t in primitive.targets or []]
-            if primitive.indices is not None:
-                primitive.indices = remap[primitive.indices]
-    for skin in document.skins:
-        if skin.inverseBindMatrices is not None:
-            skin.inverseBindMatrices = remap[skin.inverseBindMatrices]
-    for animation in document.animations:
-        for sampler in animation.samplers:
-            sampler.input, sampler.output = remap[sampler.input], remap[sampler.output]
-
-
-def _drop_views(document: pygltflib.GLTF2, drop: list[int]) -> None:
-    if not drop:
-        return
-    keep = [i for i in range(len(document.bufferViews)) if i not in set(drop)]
-    remap = {old: new for new, old in enumerate(keep)}
-    document.bufferViews = [document.bufferViews[i] for i in keep]
-    for accessor in document.accessors:
-        if accessor.bufferView is not None:
-            accessor.bufferView = remap[accessor.bufferView]
-        if accessor.sparse:
-            accessor.sparse.indices.bufferView = remap[accessor.sparse.indices.bufferView]
-            accessor.sparse.values.bufferView = remap[accessor.sparse.values.bufferView]
-    for image in document.images:
-        if image.bufferView is not None:
-            image.bufferView = remap[image.bufferView]
-
-
-def _new_document(scene: Scene) -> tuple[pygltflib.GLTF2, bytes]:
-    """A fresh glTF document for a scene loaded from another format."""
-    document = pygltflib.GLTF2(asset=pygltflib.Asset(generator="meshprep", version="2.0"))
+def _new_document(scene: Scene) -> tuple[dict, _BlobWriter]:
+    """A fresh glTF document (JSON) for a scene loaded from another format."""
+    document: dict = {"asset": {"generator": "meshprep", "version": "2.0"},
+                      "meshes": [], "nodes": [], "materials": []}
     writer = _BlobWriter(document)
     for mesh in scene.meshes:
-        gltf_mesh = pygltflib.Mesh(name=mesh.name or None)
+        gltf_mesh: dict = {"primitives": []}
+        if mesh.name:
+            gltf_mesh["name"] = mesh.name
         _set_tags(gltf_mesh, mesh.tags)
         for group in np.unique(mesh.face_groups):
-            primitive = pygltflib.Primitive()
+            primitive: dict = {}
             name = mesh.group_names[group] if group < len(mesh.group_names) else None
             if name is not None:
-                primitive.material = len(document.materials)
-                document.materials.append(pygltflib.Material(name=name))
+                primitive["material"] = len(document["materials"])
+                document["materials"].append({"name": name})
             _encode_primitive(writer, mesh, mesh.faces[mesh.face_groups == group], primitive)
-            gltf_mesh.primitives.append(primitive)
-        document.nodes.append(pygltflib.Node(mesh=len(document.meshes), name=mesh.name or None))
-        document.meshes.append(gltf_mesh)
-    document.scenes = [pygltflib.Scene(nodes=list(range(len(document.nodes))))]
-    document.scene = 0
-    return document, writer.blob()
+            gltf_mesh["primitives"].append(primitive)
+        node = {"mesh": len(document["meshes"])}
+        if mesh.name:
+            node["name"] = mesh.name
+        document["nodes"].append(node)
+        document["meshes"].append(gltf_mesh)
+    if not document["materials"]:
+        del document["materials"]
+    document["scenes"] = [{"nodes": list(range(len(document["nodes"])))}]
+    document["scene"] = 0
+    return document, writer
