@@ -22,7 +22,7 @@ from pathlib import Path
 
 from meshprep import __version__, io
 from meshprep.errors import MeshprepError
-from meshprep.pipeline import RefineSettings, refine_file
+from meshprep.pipeline import RefineSettings, output_suffix, refine_file
 
 MANIFEST_NAME = "meshprep-manifest.json"
 
@@ -110,7 +110,8 @@ def run_batch(
 
     Parameters
     ----------
-    suffix : output format for every file (e.g. ``".glb"``); None keeps each input's
+    suffix : output format for every file (e.g. ``".glb"``); None keeps each input's,
+        except STL and OFF (they store no normals), which become ``.ply``
     workers : local processes (default: CPU count); ignored with ``scheduler``
     scheduler : address of a Dask distributed scheduler (``tcp://host:port``)
     resume : skip files already done with the same input content and settings
@@ -127,7 +128,7 @@ def run_batch(
     entries: dict[str, dict] = {}
     jobs = []
     for source, relative in files:
-        target = out_dir / (relative.with_suffix(suffix) if suffix else relative)
+        target = out_dir / relative.with_suffix(output_suffix(relative, suffix))
         try:
             digest = file_digest(source)
         except OSError as error:

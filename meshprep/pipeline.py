@@ -14,10 +14,13 @@ from pathlib import Path
 
 from meshprep import approx, export, io, shaders
 from meshprep.analysis import check_theta, warnings
+from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
+#: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
+NORMALS_OUTPUT = ".ply"
 
 
 @dataclass(frozen=True)
@@ -60,7 +63,7 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     """
     started = time.perf_counter()
     source, target = Path(source), Path(target)
-    io.format_of(target)  # refuse an unknown output format before any work
+    check_target(target)  # refuse before any work
     if settings.shader is not None:
         snippet_path = shader_path(target, settings.shader)
         if snippet_path.exists() and not force:
@@ -90,6 +93,24 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }
+
+
+def check_target(target: str | Path) -> str:
+    """The format of output ``target``, or a one-line :class:`MeshprepError` for an unknown
+    one and for STL and OFF, which cannot store the normals a tag is about."""
+    fmt = io.format_of(target)
+    if fmt in NO_NORMAL_FORMATS:
+        raise no_normals_error(target)
+    return fmt
+
+
+def output_suffix(source: str | Path, suffix: str | None) -> str:
+    """The output suffix for ``source``: ``suffix`` if given, else the input's own, except
+    that STL and OFF inputs (no normals to carry) become :data:`NORMALS_OUTPUT` files."""
+    if suffix:
+        return suffix
+    own = Path(source).suffix
+    return NORMALS_OUTPUT if own.lower()[1:] in NO_NORMAL_FORMATS else own
 
 
 def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list[Mesh], list[dict]]:

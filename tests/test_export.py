@@ -35,7 +35,7 @@ def error_codes(issues: dict) -> set[str]:
     return {m["code"] for m in issues["messages"] if m["severity"] == 0}
 
 
-@pytest.mark.parametrize("suffix", [".glb", ".gltf", ".ply", ".obj", ".off", ".stl"])
+@pytest.mark.parametrize("suffix", [".glb", ".gltf", ".ply", ".obj"])
 def test_tags_are_written_read_back_and_match_the_schema(shared_meshes, tmp_path, suffix):
     out = tmp_path / f"spot{suffix}"
     report = refine_file(shared_meshes / "spot.obj", out, RefineSettings(theta=0.9, degrees=(1, 2)))
@@ -50,7 +50,7 @@ def test_tags_are_written_read_back_and_match_the_schema(shared_meshes, tmp_path
         assert entry["coefficients"] == list(expected.coefficients_f32)
         assert entry["max_rel_error_f32"] == expected.max_rel_error_f32
     assert report["faces_out"] == io.load(out).meshes[0].face_count
-    if suffix in (".obj", ".off", ".stl"):
+    if suffix == ".obj":
         assert json.loads(io.sidecar_path(out).read_text()) == tags
 
 

@@ -19,8 +19,10 @@ from meshprep_cli.options import settings_options
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder; outputs keep their paths relative to each input folder.")
 @settings_options
-@click.option("--format", "suffix", type=click.Choice([".obj", ".ply", ".glb", ".gltf", ".off", ".stl"]),
-              default=None, help="Write every output in this format.  [default: the input's]")
+@click.option("--format", "suffix", type=click.Choice([".obj", ".ply", ".glb", ".gltf"]),
+              default=None,
+              help="Write every output in this format.  [default: the input's; STL and OFF "
+                   "inputs, which store no vertex normals, are written as .ply]")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Local worker processes.  [default: CPU count]")
 @click.option("--scheduler", metavar="ADDRESS", default=None,

@@ -15,11 +15,24 @@ from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene, join
 
 #: Formats whose tags also go to a JSON sidecar file.
-SIDECAR_FORMATS = ("obj", "off", "stl")
+SIDECAR_FORMATS = ("obj",)
+#: Formats that store no vertex normals (the readers compute them), so they cannot carry
+#: a tag: its Θ is about normals no reader of the file sees. (OFF's NOFF variant stores
+#: normals, but trimesh reads only the positions of a NOFF file.)
+NO_NORMAL_FORMATS = ("off", "stl")
+#: What to write instead.
+NORMAL_FORMATS = ".ply, .obj, .glb or .gltf"
+
+
+def no_normals_error(path: str | os.PathLike) -> MeshprepError:
+    """The one-line refusal to write a tag (or a refined mesh) to an OFF or STL file."""
+    fmt = Path(path).suffix.lower()[1:].upper()
+    return MeshprepError(f"{path}: {fmt} stores no vertex normals, so it cannot carry the "
+                         f"refined normals or their tag; write {NORMAL_FORMATS} instead")
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
-    """Where OBJ, OFF and STL outputs keep their tags as JSON: ``OUT.meshprep.json``."""
+    """Where OBJ outputs also keep their tags as JSON: ``OUT.meshprep.json``."""
     path = Path(path)
     return path.with_name(path.name + ".meshprep.json")
 

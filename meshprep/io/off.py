@@ -1,5 +1,6 @@
-"""OFF: positions and polygons only (normals computed); tags in ``# meshprep`` comments
-and a sidecar."""
+"""OFF: positions and polygons only (normals computed on reading). It cannot carry a tag
+(:data:`~meshprep.io.common.NO_NORMAL_FORMATS`); tags in ``# meshprep`` comments of older
+files are still read."""
 
 from __future__ import annotations
 
@@ -9,9 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.io.common import fan_triangulate, read_tags, single_mesh
+from meshprep.io.common import fan_triangulate, no_normals_error, read_tags, single_mesh
 from meshprep.mesh import Mesh, Scene
 
 
@@ -43,10 +43,10 @@ def read(path: Path, data: bytes) -> Scene:
 
 def write(scene: Scene, path: Path) -> bytes:
     mesh = single_mesh(scene)
+    if mesh.tags:
+        raise no_normals_error(path)
     out = io.StringIO()
     out.write("OFF\n")
-    if mesh.tags:
-        out.writelines(f"# {line}\n" for line in export.tag_lines(mesh.tags))
     out.write(f"{mesh.vertex_count} {mesh.face_count} 0\n")
     _write_rows_plain(out, mesh.positions)
     out.write("\n".join("3 " + " ".join(map(str, f)) for f in mesh.faces.tolist()) + "\n")
