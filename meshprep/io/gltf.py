@@ -90,7 +90,9 @@ def read(path: Path, data: bytes) -> Scene:
             raise MeshprepError(f"{path}: truncated or padded GLB: header says {declared} bytes, "
                                 f"file has {len(data)}")
         document = pygltflib.GLTF2.load_from_bytes(data)
+        text = data[20:20 + int.from_bytes(data[12:16], "little")]
     else:
+        text = data
         document = pygltflib.GLTF2.gltf_from_json(data.decode("utf-8"))
     compressed = sorted(set(document.extensionsUsed or []) & _COMPRESSION_EXTENSIONS)
     if compressed:
@@ -122,8 +124,8 @@ def read(path: Path, data: bytes) -> Scene:
             mesh.info["nonuniform_scale_nodes"] = nodes
     originals = [m.copy() for m in meshes]
     return Scene(meshes, source=str(path), format=path.suffix.lower()[1:],
-                 document={"gltf": document, "buffers": buffers, "sources": sources,
-                           "originals": originals})
+                 document={"gltf": document, "json": json.loads(text), "buffers": buffers,
+                           "sources": sources, "originals": originals})
 
 
 def _stretching_nodes(document: pygltflib.GLTF2) -> dict[int, list[str]]:
@@ -570,7 +572,7 @@ def _edited_document(scene: Scene, path: Path) -> tuple[dict, _BlobWriter]:
     """The source document (JSON) with changed primitives re-encoded and one buffer."""
     state = scene.document
     source: pygltflib.GLTF2 = state["gltf"]
-    document = json.loads(source.gltf_to_json())
+    document = copy.deepcopy(state["json"])  # the input's own JSON, as it was written
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
     _place_images(document, writer, Path(scene.source).parent, path)
