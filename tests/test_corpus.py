@@ -95,10 +95,11 @@ class Gltf:
             view = self.json["bufferViews"][accessor["bufferView"]]
             item = dtype.itemsize * width
             stride = view.get("byteStride") or item
-            raw = np.frombuffer(self.view_bytes(accessor["bufferView"]), np.uint8)
-            offset = accessor.get("byteOffset", 0)
-            for row in range(count):
-                values[row] = raw[offset + row * stride:offset + row * stride + item].view(dtype)
+            raw = np.frombuffer(self.view_bytes(accessor["bufferView"]), np.uint8,
+                                offset=accessor.get("byteOffset", 0))
+            assert count == 0 or (count - 1) * stride + item <= len(raw), "accessor overruns"
+            rows = np.lib.stride_tricks.as_strided(raw, (count, item), (stride, 1))
+            values = rows.copy().view(dtype).reshape(count, width)
         if "sparse" in accessor:
             sparse = accessor["sparse"]
             idx = np.frombuffer(self.view_bytes(sparse["indices"]["bufferView"]),

@@ -311,3 +311,55 @@ def test_invalid_accessors_are_refused_naming_file_mesh_and_attribute(tmp_path, 
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and "mesh 'mesh0'" in lines[0]
     assert message in lines[0], lines[0]
+
+
+def test_flat_primitive_beside_a_smooth_one_is_split_alike_and_stays_flat(tmp_path):
+    """A ball: smooth upper primitive, flat (no NORMAL) lower one, meeting at the equator.
+    The upper side's splits reach the shared edges; the flat side splits them too (no
+    T-junctions) and is written back without NORMAL."""
+    from meshprep.mesh import Mesh, Scene
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    positions, faces = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    upper = positions[faces].mean(axis=1)[:, 2] > 0
+    corners = positions[faces].reshape(-1, 3)
+    mesh = Mesh(positions=corners, faces=np.arange(len(corners)).reshape(-1, 3),
+                normals=corners / np.linalg.norm(corners, axis=1, keepdims=True),
+                face_groups=(~upper).astype(int), group_names=["top", "base"], name="ball")
+    smooth = tmp_path / "smooth.glb"
+    io.save(Scene([mesh]), smooth)
+    document = pygltflib.GLTF2().load(str(smooth))
+    document.meshes[0].primitives[1].attributes.NORMAL = None  # the base: flat-shaded
+    source = tmp_path / "ball.glb"
+    document.save(str(source))
+    out = tmp_path / "ball_refined.glb"
+    report = refine_file(source, out, RefineSettings(theta=0.99))
+    assert report["faces_out"] > report["faces_in"]
+    written = pygltflib.GLTF2().load(str(out))
+    top, base = written.meshes[0].primitives
+    assert top.attributes.NORMAL is not None and base.attributes.NORMAL is None
+    parts = io.load(out).meshes
+    assert parts[1].info["normals_source"] == "flat"
+    assert parts[1].face_count > int((~upper).sum())  # split along the shared edges
+    welded_positions = np.concatenate([p.positions for p in parts]).astype(np.float32)
+    _, ids = np.unique(welded_positions, axis=0, return_inverse=True)
+    offsets = np.cumsum([0] + [p.vertex_count for p in parts[:-1]])
+    faces_out = np.concatenate([p.faces + o for p, o in zip(parts, offsets)])
+    assert trimesh.Trimesh(np.zeros((ids.max() + 1, 3)), ids.reshape(-1)[faces_out],
+                           process=False).is_watertight
+    before, after = validate_gltf(source, out)
+    assert codes(after) <= codes(before), after["messages"]
+
+
+def test_bin_companion_never_replaces_a_file_of_the_input(shared_meshes, tmp_path):
+    import shutil
+
+    folder = tmp_path / "suzanne"
+    shutil.copytree(sample(shared_meshes, "Suzanne").parent, folder)
+    (folder / "Suzanne.gltf").rename(folder / "source.gltf")  # still reads Suzanne.bin
+    before = (folder / "Suzanne.bin").read_bytes()
+    with pytest.raises(io.MeshprepError, match="Suzanne.bin: is a file of the input"):
+        refine_file(folder / "source.gltf", folder / "Suzanne.gltf", RefineSettings(theta=0.875),
+                    force=True)
+    assert (folder / "Suzanne.bin").read_bytes() == before
+    assert not (folder / "Suzanne.gltf").exists()
