@@ -109,7 +109,7 @@ class Gltf:
                                  sparse["count"] * width, sparse["values"].get("byteOffset", 0))
             values[idx] = vals.reshape(-1, width)
         if decode and accessor.get("normalized"):
-            return np.maximum(values / _SCALE[dtype.str], -1.0)
+            return np.maximum(values / _SCALE[_COMPONENT[accessor["componentType"]]], -1.0)
         return values.astype(np.float64) if decode else values
 
     def image_bytes(self, image: dict) -> bytes | None:

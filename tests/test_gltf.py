@@ -188,30 +188,70 @@ def quantized_dome(path) -> dict:
     return stored
 
 
+def stored_attribute(document: pygltflib.GLTF2, index: int, dtype: np.dtype) -> np.ndarray:
+    """Accessor ``index`` of a GLB as stored (its bytes viewed as ``dtype``)."""
+    accessor = document.accessors[index]
+    view = document.bufferViews[accessor.bufferView]
+    width = int(accessor.type[-1])
+    item = np.dtype(dtype).itemsize * width
+    stride = view.byteStride or item
+    rows = np.frombuffer(document.binary_blob(), np.uint8,
+                         count=stride * (accessor.count - 1) + item,
+                         offset=view.byteOffset + (accessor.byteOffset or 0))
+    rows = np.lib.stride_tricks.as_strided(rows, (accessor.count, item), (stride, 1))
+    return rows.copy().view(dtype).reshape(accessor.count, width)
+
+
+COMPONENTS = {np.int8: 5120, np.uint8: 5121, np.int16: 5122, np.uint16: 5123, np.float32: 5126}
+
+
 def test_quantized_accessors_are_written_back_in_their_types(tmp_path):
     source = tmp_path / "dome.glb"
     stored = quantized_dome(source)
-    out = tmp_path / "dome_refined.glb"
-    report = refine_file(source, out, RefineSettings(theta=0.96875))
-    assert report["faces_out"] > report["faces_in"]
+    scene = io.load(source)
+    mesh = scene.meshes[0].copy()
+    mesh.faces = mesh.faces[::-1].copy()  # re-encoded, no tag to keep
+    out = tmp_path / "dome_edited.glb"
+    io.save(scene.with_meshes([mesh]), out)
     document = pygltflib.GLTF2().load(str(out))
     attributes = document.meshes[0].primitives[0].attributes
-    blob = document.binary_blob()
     for name, (values, normalized) in stored.items():
         accessor = document.accessors[getattr(attributes, name)]
-        component = {np.int8: 5120, np.uint8: 5121, np.int16: 5122, np.uint16: 5123}
-        assert accessor.componentType == component[values.dtype.type], name
+        assert accessor.componentType == COMPONENTS[values.dtype.type], name
         assert bool(accessor.normalized) == normalized, name
-        view = document.bufferViews[accessor.bufferView]
-        item = values.dtype.itemsize * values.shape[1]
-        stride = view.byteStride or item
-        rows = np.frombuffer(blob, np.uint8, count=stride * (len(values) - 1) + item,
-                             offset=view.byteOffset + (accessor.byteOffset or 0))
-        written = np.lib.stride_tricks.as_strided(rows, (len(values), item), (stride, 1))
-        written = np.ascontiguousarray(written).view(values.dtype).reshape(len(values), -1)
+        written = stored_attribute(document, getattr(attributes, name), values.dtype)
         assert np.array_equal(written, values), f"{name}: untouched vertices changed"
     position = document.accessors[attributes.POSITION]
     assert position.min is not None and all(float(v).is_integer() for v in position.min)
+    before, after = validate_gltf(source, out)
+    assert codes(after) <= codes(before), after["messages"]
+
+
+@pytest.mark.parametrize("theta", [0.875, 0.96875])
+def test_refined_quantized_mesh_keeps_its_types_and_a_true_tag(tmp_path, theta):
+    from test_corpus import Gltf, gltf_meshes, worst_cos_phi
+
+    source = tmp_path / "dome.glb"
+    stored = quantized_dome(source)
+    out = tmp_path / "dome_refined.glb"
+    report = refine_file(source, out, RefineSettings(theta=theta))
+    assert report["faces_out"] > report["faces_in"]
+    document = pygltflib.GLTF2().load(str(out))
+    attributes = document.meshes[0].primitives[0].attributes
+    for name, (values, normalized) in stored.items():
+        accessor = document.accessors[getattr(attributes, name)]
+        if name == "NORMAL" and accessor.componentType == 5126:
+            # rounding the new normals to int8 would have broken the tag: float instead
+            written = stored_attribute(document, attributes.NORMAL, np.float32)[:len(values)]
+            unit = values / np.linalg.norm(values.astype(float), axis=1, keepdims=True)
+            assert np.allclose(written, unit, atol=1e-6)
+            continue
+        assert accessor.componentType == COMPONENTS[values.dtype.type], name
+        assert bool(accessor.normalized) == normalized, name
+        written = stored_attribute(document, getattr(attributes, name), values.dtype)
+        assert np.array_equal(written[:len(values)], values), f"{name}: old vertices changed"
+    (mesh,) = gltf_meshes(Gltf(out))
+    assert worst_cos_phi(mesh, "rest") >= mesh["tag"]["theta"] >= theta
     before, after = validate_gltf(source, out)
     assert codes(after) <= codes(before), after["messages"]
 

@@ -8,7 +8,8 @@ every triangle (up to the rounding of ``n · n``) and ``info["normals_source"]``
 
 Writing works on the document's JSON: only the primitives whose data changed get new
 accessors, in the component type, ``normalized`` flag and type of the accessors they
-replace (integer data of untouched vertices is copied bit for bit); replaced accessors
+replace (integer data of untouched vertices is copied bit for bit; quantized normals that
+would no longer meet the tag's Θ are written as float instead); replaced accessors
 are pruned and every accessor and bufferView reference in the document, extensions
 included, is renumbered by one walk over it (:func:`_references`). So node transforms,
 materials, textures, cameras, skins, animations, extensions and extras survive. A
@@ -30,6 +31,7 @@ from urllib.parse import quote, unquote
 import numpy as np
 import pygltflib
 
+from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io.common import relocated
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
@@ -523,6 +525,8 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
             rows, original = kept[name]
             where = np.flatnonzero(np.isin(used, rows))
             stored[where] = original[used[where]]
+        if name == "NORMAL" and not _keeps_tag(stored, kind, local, mesh.tags):
+            kind, stored = _float_kind(3), values[used].astype(np.float32)
         semantic = name.split(":", 1)[-1]
         index = writer.accessor(stored, kind, _ARRAY_BUFFER, bounds=semantic == "POSITION")
         if name.startswith("target"):
@@ -539,6 +543,18 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
         local.reshape(-1, 1).astype(_COMPONENT[component]),
         {"componentType": component, "type": "SCALAR"}, _ELEMENT_ARRAY_BUFFER)
     primitive["mode"] = _TRIANGLES
+
+
+def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | None) -> bool:
+    """Whether quantized normals ``stored`` still meet the Θ that ``tags`` promise (the
+    client normalizes them); float normals are what the tag was measured on."""
+    if stored.dtype.kind == "f" or not tags:
+        return True
+    normals = _decoded(stored, bool(kind.get("normalized")))
+    normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
+    low = min(float(face_cos_phi(n, faces)[0].min(initial=1.0))
+              for n in (normals, normals.astype(np.float32).astype(np.float64)))
+    return low >= tags["theta"]
 
 
 def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primitive,
