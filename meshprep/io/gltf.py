@@ -84,6 +84,10 @@ _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
 
 
 def read(path: Path, data: bytes) -> Scene:
+    """The file's triangle primitives as meshes; ``Scene.document`` holds what writing
+    needs: ``gltf`` (the pygltflib document), ``json`` (the file's own JSON, which the
+    writer edits), ``buffers`` (bytes of each buffer), ``sources`` ((mesh, primitive) of
+    each mesh) and ``originals`` (the meshes as read, to tell which changed)."""
     if path.suffix.lower() == ".glb":
         if data[:4] != b"glTF":
             raise MeshprepError(f"{path}: not a GLB file (no 'glTF' magic)")
