@@ -51,13 +51,14 @@ interval's width.
 
 Error bounds
 ------------
-``max_rel_error`` is the maximum of ``|e|`` for the reported float64 coefficients. The
-coefficients are converted back, in mpmath at a precision adapted to ε, into the scaled
-residual above, which float64 evaluates to full relative accuracy; its extrema are the
-endpoints and the local extrema of ``|e|``, bracketed on a 2049-point Chebyshev grid in
-t (far finer than the spacing of the at most ~n+2 extrema) and refined by repeated
-local sampling; the maximum is accurate to about 1e-12 relative, and the float32 bound
-below is padded by 1e-9 relative to stay an upper bound.
+``max_rel_error`` is the maximum of ``|e|`` for the reported float64 coefficients,
+rounded up to the next float64: an upper bound within 2.3e-16 relative. The
+coefficients are converted, in mpmath at a precision that leaves 30 digits beyond the
+cancellation in ``1 - sqrt(d) P(d)``, into ``Q(s)``; the interior extrema of ``e`` are the
+real roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)`` (float64
+roots polished by Newton's method in mpmath), evaluated there and at the endpoints. The
+interval itself is held in mpmath (d_min is never rounded to float64), so the bound
+holds up to Θ = 1 - 2^-53.
 
 ``max_rel_error_f32`` bounds what a shader computes in IEEE binary32 (round to nearest,
 any contraction to fused multiply-add), assuming the rasterizer delivers ``N`` with
@@ -414,31 +415,97 @@ def _power_coefficients(interval: _Interval, n: int, cheb_coef: np.ndarray) -> n
 
 def _error_extrema(coefficients: Sequence[float], interval: _Interval) -> tuple[np.ndarray, np.ndarray]:
     """Extrema of ``e(d) = 1 - sqrt(d) P(d)`` (exact arithmetic on the given float64
-    coefficients) on the interval: ``(d, e)`` arrays, endpoints included."""
-    b = [mpmath.mpf(float(x)) for x in coefficients]
-    n = len(b) - 1
-    eps_f = interval.eps
-    if eps_f == 0.0:
-        with mpmath.workdps(40):
-            c = interval.c_mp
-            value = 1 - mpmath.sqrt(c) * mpmath.polyval(b[::-1], c)
-        return np.array([float(c)]), np.array([float(value)])
-    digits = 30 + int((n + 1) * max(0.0, -math.log10(eps_f)))
+    coefficients) on the interval: ``(d, e)`` arrays, endpoints included.
+
+    With ``d = c(1 + s)``, ``s = εt`` and ``Q(s) = sqrt(c) P(d)``, ``e = 1 - sqrt(1+s) Q(s)``
+    and ``de/ds = -(Q + 2(1+s)Q') / (2 sqrt(1+s))``: the interior extrema are the real
+    roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)``, found by
+    :func:`mpmath.polyroots` and evaluated, like the endpoints, in mpmath at a precision
+    that leaves 30 digits beyond the cancellation in ``1 - sqrt(1+s) Q(s)``.
+    """
+    t, e, _ = _extrema_checked(coefficients, interval)
+    d = np.array([float(interval.c_mp * (1 + interval.eps_mp * x)) for x in t])
+    return d, np.array([float(x) for x in e])
+
+
+def _max_error(coefficients: Sequence[float], interval: _Interval) -> float:
+    """``max |e|`` over the interval, rounded up to a float64 (an upper bound within
+    2.3e-16 relative of the exact maximum)."""
+    _, e, digits = _extrema_checked(coefficients, interval)
     with mpmath.workdps(digits):
-        c, eps = interval.c_mp, interval.eps_mp
-        # Q(s) = sqrt(c) P(c(1+s)) = Σ_k q_k s^k
-        q = [
-            mpmath.sqrt(c) * mpmath.fsum(b[j] * math.comb(j, k) * c**j for j in range(k, n + 1))
-            for k in range(n + 1)
-        ]
-        tau = _taylor_mp(n)
-        r = np.array([float((q[k] - tau[k]) / eps ** (n + 1 - k)) for k in range(n + 1)])
-    t, v = _local_extrema(_residual(_scaled_target(n, eps_f), eps_f, r))
-    return interval.d_of_t(t), v * eps_f ** (n + 1)
+        largest = max(abs(x) for x in e)
+        value = float(largest)
+        return math.nextafter(value, math.inf) if mpmath.mpf(value) < largest else value
+
+
+def _extrema_checked(coefficients: Sequence[float], interval: _Interval) -> tuple[list, list, int]:
+    """:func:`_extrema_mp` at a precision raised until 30 digits survive the cancellation,
+    and that precision (decimal digits)."""
+    b = [mpmath.mpf(float(x)) for x in coefficients]
+    eps_f = float(interval.eps_mp)
+    digits = 40 + int(len(b) * max(0.0, -math.log10(eps_f))) if eps_f > 0 else 40
+    for _ in range(4):
+        with mpmath.workdps(digits):
+            t, e = _extrema_mp(b, interval.c_mp, interval.eps_mp)
+            largest = max(abs(x) for x in e)
+            lost = -int(mpmath.log10(largest)) if largest else 0
+        if lost + 30 <= digits:
+            break
+        digits = lost + 40
+    return t, e, digits
+
+
+def _extrema_mp(b: list, c: mpmath.mpf, eps: mpmath.mpf) -> tuple[list, list]:
+    """``(t, e)`` at the endpoints and the interior extrema, ascending in t (see above)."""
+    n = len(b) - 1
+    # Q(s) = sqrt(c) P(c(1+s)) = Σ_k q_k s^k
+    q = [
+        mpmath.sqrt(c) * mpmath.fsum(b[j] * math.comb(j, k) * c**j for j in range(k, n + 1))
+        for k in range(n + 1)
+    ]
+    points = [mpmath.mpf(-1), mpmath.mpf(1)] if eps else [mpmath.mpf(0)]
+    if n and eps:
+        # Q + 2(1+s)Q' = Σ_k ((2k+1) q_k + 2(k+1) q_{k+1}) s^k, as a polynomial in t
+        h = [((2 * k + 1) * q[k] + (2 * (k + 1) * q[k + 1] if k < n else 0)) * eps**k
+             for k in range(n + 1)]
+        scale = max(abs(x) for x in h)
+        while len(h) > 1 and abs(h[-1]) <= scale * mpmath.eps * 2**20:
+            h.pop()  # a vanishing leading coefficient: the root went to infinity
+        if len(h) > 1:
+            points += [_polish_root(h, x) for x in _real_roots_f64(h)]
+    points.sort()
+    values = [1 - mpmath.sqrt(1 + eps * t) * mpmath.polyval(q[::-1], eps * t) for t in points]
+    return points, values
+
+
+def _real_roots_f64(h: list) -> list[float]:
+    """Real parts of the float64 roots of ``Σ h_k t^k`` that are real within 1e-6 and in
+    (-1, 1): the starting points for :func:`_polish_root` (a spurious one costs nothing:
+    the error at any point of the interval is at most its maximum)."""
+    scale = max(abs(x) for x in h)
+    roots = np.roots([float(x / scale) for x in h[::-1]])
+    return [float(r.real) for r in roots if abs(r.imag) <= 1e-6 and -1 < r.real < 1]
+
+
+def _polish_root(h: list, t: float) -> mpmath.mpf:
+    """Newton's method in mpmath from ``t`` on ``Σ h_k t^k``, kept within [-1, 1]."""
+    coefficients = h[::-1]
+    x = mpmath.mpf(t)
+    for _ in range(60):
+        value, slope = mpmath.polyval(coefficients, x, derivative=True)
+        if not slope:
+            break
+        step = value / slope
+        x = min(max(x - step, mpmath.mpf(-1)), mpmath.mpf(1))
+        if abs(step) <= mpmath.eps * 4:
+            break
+    return x
 
 
 def _interval(lo: float | mpmath.mpf, hi: float | mpmath.mpf = 1.0) -> _Interval:
-    return _Interval(mpmath.mpf(lo), mpmath.mpf(hi))
+    # At high precision, so that an mpmath d_min is not rounded to float64.
+    with mpmath.workdps(80):
+        return _Interval(mpmath.mpf(lo), mpmath.mpf(hi))
 
 
 def error_extrema(
@@ -462,8 +529,11 @@ def error_extrema(
 
 
 def max_rel_error(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0) -> float:
-    """``max |1 - sqrt(d) P(d)|`` over [d_lo, d_hi], exact arithmetic on the coefficients."""
-    return float(np.max(np.abs(error_extrema(coefficients, d_lo, d_hi)[1])))
+    """``max |1 - sqrt(d) P(d)|`` over [d_lo, d_hi], exact arithmetic on the coefficients,
+    rounded up to the next float64 (an upper bound within 2.3e-16 relative)."""
+    if not 0.0 < d_lo <= d_hi:
+        raise MeshprepError(f"need 0 < d_lo <= d_hi, got [{d_lo!r}, {d_hi!r}]")
+    return _max_error(coefficients, _interval(d_lo, d_hi))
 
 
 def _f32_bound(coefficients_f32: Sequence[float], lo: mpmath.mpf, hi: mpmath.mpf) -> tuple[float, float]:
@@ -528,7 +598,7 @@ def _fit_cached(theta: float, degree: int, method: str, domain: str) -> Approxim
         method=method if degree else "none",
         coefficients=coefficients,
         coefficients_f32=f32,
-        max_rel_error=float(np.max(np.abs(_error_extrema(coefficients, _interval(lo))[1]))),
+        max_rel_error=_max_error(coefficients, _interval(lo)),
         max_rel_error_f32=bound,
         f32_rounding_bound=rounding,
     )
@@ -618,7 +688,7 @@ def alternatives(theta: float, domain: str = "triangle") -> list[dict]:
             wide = _fast_inverse_sqrt_error(float(lo) * (1 - g3), 1.0 + g3)
             f32 = (wide + 1.01 * (g3 / 2 + _U) * (1 + wide)) * (1 + 1e-9)
         else:
-            exact = float(np.max(np.abs(_error_extrema(coefficients, _interval(lo))[1])))
+            exact = _max_error(coefficients, _interval(lo))
             f32 = _f32_bound([float(np.float32(x)) for x in coefficients], lo, mpmath.mpf(1))[0]
         rows.append(
             {
