@@ -104,6 +104,16 @@ MAX_DEGREE = 8
 THETA_LIMIT: dict[str, float] = {"edge": -1.0, "triangle": -0.5}
 
 _U = 2.0**-24
+#: The 29 float64 fraction bits below float32's 23, and their pattern halfway between two
+#: float32.
+_DROPPED_BITS = np.int64((1 << 29) - 1)
+_HALFWAY_BITS = np.int64(1 << 28)
+_EXPONENT_BITS = np.int64(0x7FF0000000000000)
+#: Consecutive float32 d per chunk of the float32 bound, and chunks evaluated per pass.
+_CHUNK = 4096
+_CHUNKS_PER_PASS = 8
+#: Float32 d evaluated exactly by the float32 bound, at most (about 0.1 s).
+_MAX_EVALUATED = 2_000_000
 _GRID = 2049
 _REMEZ_ITERATIONS = 40
 _REMEZ_TOLERANCE = 1e-12
@@ -536,22 +546,193 @@ def max_rel_error(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0)
     return _max_error(coefficients, _interval(d_lo, d_hi))
 
 
+def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray | np.float32) -> np.ndarray:
+    """``a*b + c`` rounded once to float32 (an IEEE fused multiply-add), for float32 arrays."""
+    return _fused_and_unfused(a.astype(np.float64) * b.astype(np.float64), np.float64(c))[0]
+
+
+def _fused_and_unfused(product: np.ndarray, addend: np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """``fl32(product + addend)`` and ``fl32(fl32(product) + addend)`` for an exact float64
+    product of two float32 and a float32 addend.
+
+    Rounding the float64 sum to float32 differs from one rounding of the exact sum only
+    when the float64 sum is exactly halfway between two float32 and itself inexact: there
+    the exact rest (TwoSum) says which way to go.
+    """
+    total = product + addend
+    fused = total.astype(np.float32)
+    halfway = np.flatnonzero((total.view(np.int64) & _DROPPED_BITS) == _HALFWAY_BITS)
+    if len(halfway):
+        s, p = total[halfway], product[halfway]
+        back = s - p
+        rest = (p - (s - back)) + (addend - back)
+        nudged = np.nextafter(s, np.where(rest > 0, np.inf, -np.inf))
+        fused[halfway] = np.where(rest != 0, nudged, s).astype(np.float32)
+    unfused = product.astype(np.float32)
+    unfused += np.float32(addend)
+    return fused, unfused
+
+
+def horner32_range(coefficients_f32: Sequence[float], d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and greatest float32 Horner value of ``Σ c_k d^k`` at each float32 ``d >= 0``
+    over every choice of fusing each step or not (2^n programs).
+
+    A step ``x -> fl(x d + c)`` and ``x -> fl(fl(x d) + c)`` are both nondecreasing in x,
+    so the least (greatest) result of a step over the reachable x is the lesser (greater)
+    of the two steps applied to the least (greatest) x: exact, not an enclosure.
+    """
+    c = np.asarray(coefficients_f32, dtype=np.float64)
+    d64 = d.astype(np.float64)
+    lo = hi = np.full(d.shape, c[-1])
+    for ck in c[-2::-1]:
+        fused, unfused = _fused_and_unfused(lo * d64, ck)
+        if hi is lo:
+            lo, hi = np.minimum(fused, unfused), np.maximum(fused, unfused)
+        else:
+            lo = np.minimum(fused, unfused)
+            hi = np.maximum(*_fused_and_unfused(hi * d64, ck))
+    return lo.astype(np.float32), hi.astype(np.float32)
+
+
+def _half_ulp32(v: np.ndarray) -> np.ndarray:
+    """Half a float32 ulp in the binade of each positive float64 ``v`` (its largest
+    rounding error to nearest, for normal float32)."""
+    return (v.view(np.int64) & _EXPONENT_BITS).view(np.float64) * 2.0**-24
+
+
+def _dot_slack(d: np.ndarray, x_top: float) -> np.ndarray:
+    """Δ with ``|fl(dot(N, N)) - |N|²| <= Δ`` for float32 ``N`` of 3 components and
+    ``|N|² <= x_top``, where ``d = fl(dot(N, N))``, in any order, fused or not.
+
+    The three squares err by at most ``u x_i²`` (``u |N|²`` together), the two sums by
+    half an ulp of their results: the last one is ``d``, the partial one is at most
+    ``|N|² (1+u)²``. With ``|N|² <= d (1 + 4u)`` (Δ < 3u |N|² + rounding), so
+    ``Δ = u X + h(X (1+3u)) + h(d)``, ``X = min(x_top, d (1 + 4u))``.
+    """
+    top = np.minimum(x_top, d * (1 + 4 * _U))
+    return _U * top + _half_ulp32(top * (1 + 3 * _U)) + _half_ulp32(d)
+
+
+def _float32_bits(lo: float, hi: float) -> tuple[int, int]:
+    """Bit patterns of the largest float32 <= lo and the smallest float32 >= hi (lo > 0)."""
+    first = np.float32(lo)
+    if float(first) > lo:
+        first = np.nextafter(first, np.float32(0))
+    last = np.float32(hi)
+    if float(last) < hi:
+        last = np.nextafter(last, np.float32(np.inf))
+    return int(np.array([first]).view(np.int32)[0]), int(np.array([last]).view(np.int32)[0])
+
+
+def _shader_error(coefficients_f32: Sequence[float], d32: np.ndarray, slack: np.ndarray,
+                  x_lo: float, x_hi: float) -> np.ndarray:
+    """The largest ``|1 - |fl(N * p)||`` over every float32 N with ``|N|² ∈ [x_lo, x_hi]``
+    and ``fl(dot(N, N))`` equal to each ``d32`` (so ``||N|² - d| <= slack``, see
+    :func:`_dot_slack`), every fusing of Horner, and the final product's rounding (the
+    length within ``1 ± u``); 0 where no such N exists.
+
+    Parameters
+    ----------
+    d32 : (m,) float32; slack : (m,) float64
+    """
+    d = d32.astype(np.float64)
+    p_lo, p_hi = (p.astype(np.float64) for p in horner32_range(coefficients_f32, d32))
+    if not (p_lo > 0).all():  # a sign change: |p| down to 0
+        p_lo, p_hi = (np.where(p_lo * p_hi > 0, np.minimum(np.abs(p_lo), np.abs(p_hi)), 0.0),
+                      np.maximum(np.abs(p_lo), np.abs(p_hi)))
+    low, high = np.maximum(x_lo, d - slack), np.minimum(x_hi, d + slack)
+    worst = np.maximum(1 - np.sqrt(np.maximum(low, 0.0)) * p_lo * (1 - _U),
+                       np.sqrt(high) * p_hi * (1 + _U) - 1)
+    return np.where(low <= high, worst, 0.0)
+
+
 def _f32_bound(coefficients_f32: Sequence[float], lo: mpmath.mpf, hi: mpmath.mpf) -> tuple[float, float]:
-    """(bound, rounding part) of the float32 evaluation; see the module docstring."""
-    n = len(coefficients_f32) - 1
-    g3 = _gamma(3)
-    with mpmath.workdps(80):
-        wide = _Interval(lo * (1 - mpmath.mpf(g3)), hi * (1 + mpmath.mpf(g3)))
-    exact = float(np.max(np.abs(_error_extrema(coefficients_f32, wide)[1])))
-    d_hi = float(wide.hi)
-    horner = (
-        math.sqrt(d_hi) * _gamma(2 * n) * sum(abs(x) * d_hi**k for k, x in enumerate(coefficients_f32))
-        if n
-        else 0.0
-    )
-    eta = 1.01 * (g3 / 2 + _U)
-    rounding = horner + eta * (1.0 + exact + horner)
-    return (exact + rounding) * (1 + 1e-9), rounding
+    """(bound, rounding part) of the float32 evaluation; see the module docstring.
+
+    Every float32 ``d`` that ``fl(dot(N, N))`` can return is a candidate; they are taken
+    in chunks of consecutive values within one binade. A chunk's cheap upper bound (the
+    exact error of the float32 coefficients there, plus running-error bounds of Horner,
+    of the dot product and of the final product) orders the chunks; chunks are evaluated
+    exactly (:func:`_shader_error`) from the highest upper bound down until the next
+    upper bound is at most the largest error found, which is then the bound; after
+    :data:`_MAX_EVALUATED` values, the next chunk's upper bound is taken instead.
+    """
+    x_lo = math.nextafter(float(lo), 0.0)
+    x_hi = math.nextafter(float(hi), math.inf)
+    start, stop = _float32_bits(x_lo * (1 - 4 * _U), x_hi * (1 + 4 * _U))
+    begins = np.arange(start - start % _CHUNK, stop + 1, _CHUNK, dtype=np.int64)
+    begins[0] = start
+    ends = np.minimum(begins - begins % _CHUNK + _CHUNK - 1, stop)
+    a = begins.astype(np.int32).view(np.float32).astype(np.float64)
+    b = ends.astype(np.int32).view(np.float32).astype(np.float64)
+    slack = _dot_slack(b, x_hi)  # nondecreasing in d: the chunk's largest
+    # chunks where a half ulp in it jumps (near the top of a binade) take it per value
+    jumps = slack - _dot_slack(a, x_hi) > 2 * _U * (b - a)
+    exact_d, exact_e = _error_extrema(coefficients_f32, _interval(float(a[0]), float(b[-1])))
+    upper = _chunk_upper_bounds(coefficients_f32, a, b, slack, exact_d, exact_e)
+    worst, evaluated = 0.0, 0
+    order = np.argsort(-upper)
+    for at in range(0, len(order), _CHUNKS_PER_PASS):
+        batch = order[at:at + _CHUNKS_PER_PASS]
+        if upper[batch[0]] <= worst:
+            break
+        if evaluated >= _MAX_EVALUATED:
+            worst = float(upper[batch[0]])
+            break
+        sizes = ends[batch] - begins[batch] + 1
+        bits = np.concatenate([np.arange(begins[i], ends[i] + 1) for i in batch])
+        d32 = bits.astype(np.int32).view(np.float32)
+        per_value = (_dot_slack(d32.astype(np.float64), x_hi) if jumps[batch].any()
+                     else np.repeat(slack[batch], sizes))
+        errors = _shader_error(coefficients_f32, d32, per_value, x_lo, x_hi)
+        worst = max(worst, float(errors.max()))
+        evaluated += len(d32)
+    # float64 evaluation of the products and differences: a few ulps of 1 + worst
+    bound = worst + 8 * 2.0**-53 * (1 + worst)
+    return bound, max(0.0, bound - float(np.max(np.abs(exact_e))))
+
+
+def _chunk_upper_bounds(coefficients_f32: Sequence[float], a: np.ndarray, b: np.ndarray,
+                        slack: np.ndarray, exact_d: np.ndarray, exact_e: np.ndarray) -> np.ndarray:
+    """For chunks ``[a_i, b_i]`` of float32 d: an upper bound of :func:`_shader_error` on
+    each, from ``max |ẽ|`` there (ẽ the exact error of the float32 coefficients, monotone
+    between its extrema ``exact_d``) and first-order-free running-error bounds."""
+    c = np.asarray(coefficients_f32, dtype=np.float64)
+    n = len(c) - 1
+    absolute = np.abs(c)
+
+    def exact_error(d: np.ndarray) -> np.ndarray:
+        return np.abs(1 - np.sqrt(d) * np.polynomial.polynomial.polyval(d, c))
+
+    # float64 evaluation of ẽ at the ends: a few ulps of sqrt(d) Σ |c_k| d^k
+    fuzz = 16 * 2.0**-53 * (1 + np.sqrt(b) * np.polynomial.polynomial.polyval(b, absolute))
+    top = np.maximum(exact_error(a), exact_error(b))
+    inside = np.searchsorted(a, exact_d[1:-1], side="right") - 1
+    for shift in (-1, 0, 1):  # an extremum rounded to float64 may sit across a chunk end
+        where = np.clip(inside + shift, 0, len(a) - 1)
+        np.maximum.at(top, where, np.abs(exact_e[1:-1]))
+    top = top + fuzz
+    # |y_k| over the chunk, y_k = Σ_{j>=k} c_j d^(j-k) (Horner's exact intermediates)
+    width = b - a
+    y = []
+    for k in range(n + 1):
+        tail = c[k:]
+        slope = sum((j * absolute[k + j] * b ** (j - 1) for j in range(1, len(tail))), np.zeros_like(b))
+        y.append((np.abs(np.polynomial.polynomial.polyval(a, tail)), width * slope))
+    # Horner's rounding, fused or not: each rounding errs by at most half an ulp of the
+    # binade of (a bound on) its result
+    horner = np.zeros_like(b)
+    for k in range(n - 1, -1, -1):
+        product = (y[k + 1][0] + y[k + 1][1] + horner) * b
+        product_error = _half_ulp32(product * (1 + _U))
+        sum_bound = y[k][0] + y[k][1] + horner * b + product_error
+        horner = horner * b + product_error + _half_ulp32(sum_bound * (1 + _U))
+    horner *= 1 + 1e-10
+    value = np.maximum(y[0][0] - y[0][1], 1e-300)
+    beta = horner / value
+    alpha = slack / (2 * a) * (1 + slack / a)
+    kappa = (1 + alpha) * (1 + beta) * (1 + _U) - 1
+    return top + (1 + top) * kappa + 1e-15
 
 
 def max_rel_error_f32(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0) -> float:
