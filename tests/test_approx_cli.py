@@ -65,18 +65,6 @@ def test_coeffs_shader_formats(language, head):
         (["coeffs", "--theta", "1.5"], "[-1, 1]"),
         (["coeffs", "--theta", "-0.5"], "limit -0.5"),
         (["coeffs", "--theta", "-1", "--domain", "edge"], "limit -1.0"),
-        (["coeffs", "--theta", "abc"], "theta must be a number"),
-        (["coeffs", "--theta", "1/0"], "theta must be a number"),
-        (["coeffs", "--theta", "0.9", "--degree", "9"], "degree"),
-        (["coeffs", "--theta", "0.9", "--degree", "two"], "degree"),
-        (["coeffs", "--theta", "0.9", "--method", "taylor"], "method"),
-        (["coeffs", "--theta", "0.9", "--domain", "quad"], "domain"),
-        (["coeffs", "--theta", "0.9", "--format", "metal"], "format"),
-        (["plan", "--max-error", "0"], "positive"),
-        (["plan", "--max-error", "x"], "max-error must be a number"),
-        (["plan", "--max-error", "0.04", "--domain", "quad"], "domain"),
-        (["plan", "--max-error", "0.04", "--max-degree", "99"], "degree"),
-        (["tables", "--format", "csv"], "format"),
     ],
 )
 def test_errors_are_one_line_exit_1(args, message):
@@ -85,6 +73,32 @@ def test_errors_are_one_line_exit_1(args, message):
     lines = result.output.strip().splitlines()
     assert len(lines) == 1, result.output
     assert lines[0].startswith("meshprep: error: ") and message in lines[0]
+    assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    "args, option, message",
+    [
+        (["coeffs", "--theta", "abc"], "--theta", "'abc' is not a number"),
+        (["coeffs", "--theta", "1/0"], "--theta", "'1/0' is not a number"),
+        (["coeffs", "--theta", "4%"], "--theta", "'4%' is not a number"),  # no percent Θ
+        (["coeffs", "--theta", "0.9", "--degree", "9"], "--degree", "0<=x<=8"),
+        (["coeffs", "--theta", "0.9", "--degree", "two"], "--degree", "not a valid integer"),
+        (["coeffs", "--theta", "0.9", "--method", "taylor"], "--method", "minimax"),
+        (["coeffs", "--theta", "0.9", "--domain", "quad"], "--domain", "triangle"),
+        (["coeffs", "--theta", "0.9", "--format", "metal"], "--format", "glsl"),
+        (["plan", "--max-error", "0"], "--max-error", "positive"),
+        (["plan", "--max-error", "-1%"], "--max-error", "positive"),
+        (["plan", "--max-error", "x"], "--max-error", "'x' is not a number"),
+        (["plan", "--max-error", "0.04", "--domain", "quad"], "--domain", "triangle"),
+        (["plan", "--max-error", "0.04", "--max-degree", "99"], "--max-degree", "0<=x<=8"),
+        (["tables", "--format", "csv"], "--format", "text"),
+    ],
+)
+def test_bad_option_values_are_usage_errors_naming_the_option(args, option, message):
+    result = run(*args)
+    assert result.exit_code == 2
+    assert f"Invalid value for '{option}'" in result.output and message in result.output
     assert "Traceback" not in result.output
 
 
@@ -126,3 +140,16 @@ def test_plan_table_half_an_8_bit_level():
 def test_plan_unreachable():
     result = run("plan", "--max-error", "1e-9", "--max-degree", "1")
     assert result.exit_code == 0 and "unreachable" in result.output
+
+
+def test_theta_fraction_and_decimal_give_the_same_fit():
+    by_fraction = json.loads(run("coeffs", "--theta", "31/32", "--format", "json").output)
+    by_decimal = json.loads(run("coeffs", "--theta", "0.96875", "--format", "json").output)
+    assert by_fraction == by_decimal and by_fraction["theta"] == 0.96875
+
+
+@pytest.mark.parametrize("text", ["4%", "0.04", "1/25", " 4 % ", "2/50"])
+def test_plan_budget_spellings_agree(text):
+    result = run("plan", "--max-error", text, "--max-degree", "1", "--format", "json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output)["max_error"] == pytest.approx(0.04, rel=1e-15)

@@ -4,47 +4,14 @@ from __future__ import annotations
 
 import json
 import math
-from fractions import Fraction
 
 import click
 
 from meshprep import approx, paper, shaders
-from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import ERROR, THETA
 
 _COEFF_FORMATS = ("table", "json", *shaders.LANGUAGES)
-
-
-def parse_number(text: str, what: str) -> float:
-    """A float from ``0.96875``, ``31/32``, ``0.5/255``, ``nan``, ``inf`` or ``4%`` (= 0.04)."""
-    raw = text.strip()
-    scale = 1.0
-    if raw.endswith("%"):
-        raw, scale = raw[:-1].strip(), 0.01
-    try:
-        if "/" in raw:
-            num, den = raw.split("/")
-            value = float(Fraction(num.strip()) / Fraction(den.strip()))
-        else:
-            value = float(raw)
-    except (ValueError, ZeroDivisionError):
-        raise MeshprepError(f"{what} must be a number (e.g. 0.96875, 31/32), got {text!r}") from None
-    return value * scale
-
-
-def _choice(value: str, choices: tuple[str, ...], what: str) -> str:
-    if value not in choices:
-        raise MeshprepError(f"unknown {what} {value!r}; choose one of {', '.join(choices)}")
-    return value
-
-
-def _degree(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise MeshprepError(
-            f"degree must be an integer from 0 to {approx.MAX_DEGREE}, got {text!r}"
-        ) from None
 
 
 def _pct(x: float) -> str:
@@ -52,17 +19,17 @@ def _pct(x: float) -> str:
 
 
 @main.command("coeffs")
-@click.option("--theta", required=True, help="Convexity threshold Θ, e.g. 0.96875 or 31/32.")
-@click.option("--degree", default="2", show_default=True,
-              help=f"Degree of P, 0 (no normalization) to {approx.MAX_DEGREE}.")
-@click.option("--method", default="minimax", show_default=True,
-              help=f"One of: {', '.join(approx.METHODS)}.")
-@click.option("--domain", default="triangle", show_default=True,
-              help=f"One of: {', '.join(approx.DOMAINS)}.")
-@click.option("--format", "fmt", default="table", show_default=True,
-              help=f"One of: {', '.join(_COEFF_FORMATS)}.")
+@click.option("--theta", type=THETA, required=True, help="Convexity threshold Θ, e.g. 0.96875 or 31/32.")
+@click.option("--degree", type=click.IntRange(0, approx.MAX_DEGREE), default=2, show_default=True,
+              help="Degree of P (0: no normalization).")
+@click.option("--method", type=click.Choice(approx.METHODS), default="minimax", show_default=True,
+              help="How P is fitted.")
+@click.option("--domain", type=click.Choice(approx.DOMAINS), default="triangle", show_default=True,
+              help="Where the bounds hold: every point of every triangle, or edges only.")
+@click.option("--format", "fmt", type=click.Choice(_COEFF_FORMATS), default="table",
+              show_default=True, help="A table, JSON, or a ready shader snippet.")
 @reports_errors
-def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
+def coeffs(theta: float, degree: int, method: str, domain: str, fmt: str) -> None:
     """Coefficients of P(d) ~ 1/sqrt(d) for Θ, with float64 and float32 error bounds.
 
     Coefficients are in ascending powers of d = dot(N, N). The triangle domain (default)
@@ -75,8 +42,7 @@ def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
       meshprep coeffs --theta 31/32 --degree 2
       meshprep coeffs --theta 0.875 --degree 1 --format glsl > fastNormalize.glsl
     """
-    fmt = _choice(fmt, _COEFF_FORMATS, "format")
-    result = approx.fit(parse_number(theta, "theta"), _degree(degree), method, domain)
+    result = approx.fit(theta, degree, method, domain)
     if fmt in shaders.LANGUAGES:
         click.echo(shaders.snippet(result, fmt), nl=False)
         return
@@ -103,7 +69,8 @@ def coeffs(theta: str, degree: str, method: str, domain: str, fmt: str) -> None:
 
 
 @main.command("tables")
-@click.option("--format", "fmt", default="text", show_default=True, help="text or json.")
+@click.option("--format", "fmt", type=click.Choice(("text", "json")), default="text",
+              show_default=True, help="Output format.")
 @reports_errors
 def tables(fmt: str) -> None:
     """The paper's Tables 1-4 beside this module's numbers, and what is reproduced.
@@ -112,7 +79,6 @@ def tables(fmt: str) -> None:
     Example:
       meshprep tables
     """
-    fmt = _choice(fmt, ("text", "json"), "format")
     result = paper.compare()
     if fmt == "json":
         click.echo(json.dumps(result, indent=2))
@@ -121,17 +87,18 @@ def tables(fmt: str) -> None:
 
 
 @main.command("plan")
-@click.option("--max-error", "max_error", required=True,
+@click.option("--max-error", "max_error", type=ERROR, required=True,
               help="Relative error budget: 0.04, 4%, or 0.5/255 (half an 8-bit level).")
-@click.option("--domain", default="triangle", show_default=True,
-              help=f"One of: {', '.join(approx.DOMAINS)}.")
-@click.option("--method", default="minimax", show_default=True,
-              help=f"One of: {', '.join(approx.METHODS)}.")
-@click.option("--max-degree", "max_degree", default="4", show_default=True,
-              help="List degrees 0 to this.")
-@click.option("--format", "fmt", default="table", show_default=True, help="table or json.")
+@click.option("--domain", type=click.Choice(approx.DOMAINS), default="triangle", show_default=True,
+              help="Where the bound holds: every point of every triangle, or edges only.")
+@click.option("--method", type=click.Choice(approx.METHODS), default="minimax", show_default=True,
+              help="How P is fitted.")
+@click.option("--max-degree", "max_degree", type=click.IntRange(0, approx.MAX_DEGREE), default=4,
+              show_default=True, help="List degrees 0 to this.")
+@click.option("--format", "fmt", type=click.Choice(("table", "json")), default="table",
+              show_default=True, help="Output format.")
 @reports_errors
-def plan(max_error: str, domain: str, method: str, max_degree: str, fmt: str) -> None:
+def plan(max_error: float, domain: str, method: str, max_degree: int, fmt: str) -> None:
     """For each degree, the loosest Θ whose float32 error bound stays within the budget.
 
     \b
@@ -139,14 +106,9 @@ def plan(max_error: str, domain: str, method: str, max_degree: str, fmt: str) ->
       meshprep plan --max-error 4%
       meshprep plan --max-error 0.5/255 --domain edge
     """
-    fmt = _choice(fmt, ("table", "json"), "format")
-    budget = parse_number(max_error, "max-error")
-    if not (math.isfinite(budget) and 0 < budget):
-        raise MeshprepError(f"max-error must be a positive number, got {max_error!r}")
-    top = _degree(max_degree)
-    approx.fit(1.0, top, method, domain)  # validates degree, method and domain up front
+    budget = max_error
     rows = []
-    for degree in range(top + 1):
+    for degree in range(max_degree + 1):
         theta = approx.loosest_theta(budget, degree, domain, method)
         row = {"degree": degree, "theta": theta}
         if theta is not None:

@@ -13,7 +13,7 @@ from meshprep import io, measure
 from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import parse_size
+from meshprep_cli.options import THETA, parse_size
 
 #: The files ``--report DIR`` writes.
 REPORT_FILES = ("rows.csv", "rows.json", "error_vs_theta.png", "faces_vs_theta.png",
@@ -25,7 +25,7 @@ RENDERS_POLY = "poly-1"
 
 @main.command("compare")
 @click.argument("source", metavar="IN", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--theta", "thetas", type=float, multiple=True,
+@click.option("--theta", "thetas", type=THETA, multiple=True,
               help="Level Θ to refine to and compare at (repeatable).  [default: 1/2, 3/4, "
                    "7/8, 15/16, 31/32]")
 @click.option("--size", type=(str, str), default=("256", "256"), show_default=True,
@@ -39,7 +39,7 @@ RENDERS_POLY = "poly-1"
 @click.option("--report", type=click.Path(path_type=Path), default=None,
               help="Write rows.csv, rows.json and PNG figures into this folder (made if "
                    "missing).")
-@click.option("--render-theta", type=float, default=None,
+@click.option("--render-theta", type=THETA, default=None,
               help="The Θ of renders.png.  [default: the smallest --theta]")
 @click.option("--force", is_flag=True, help="Overwrite report files that exist.")
 @reports_errors

@@ -12,13 +12,14 @@ from meshprep import io
 from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
 from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import THETA
 
 BAR_WIDTH = 40
 
 
 @main.command("inspect")
 @click.argument("path", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--theta", "thetas", type=float, multiple=True,
+@click.option("--theta", "thetas", type=THETA, multiple=True,
               help="Threshold Θ to count failing triangles for (repeatable). "
                    "Default: the paper's 0, 1/2, 3/4, 7/8, 15/16, 31/32.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")

@@ -1,9 +1,12 @@
-"""Options shared by ``refine`` and ``batch``: everything that decides a refined output."""
+"""Options shared by the commands: the one way to write a number (Θ, error budgets), and
+everything that decides a refined output (``refine`` and ``batch``)."""
 
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
+from fractions import Fraction
 from typing import Any
 
 import click
@@ -13,6 +16,49 @@ from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.refine import POSITION_MODES
+
+
+def parse_number(text: str, percent: bool = False) -> float:
+    """A float from a decimal (``0.96875``, ``1e-3``, ``nan``), a fraction (``31/32``,
+    ``0.5/255``) or, with ``percent``, a percentage of either (``4%`` = 0.04).
+
+    Raises ValueError (or ZeroDivisionError) when ``text`` is none of these.
+    """
+    raw = text.strip()
+    scale = 1
+    if percent and raw.endswith("%"):
+        raw, scale = raw[:-1].strip(), 100
+    if "/" in raw:
+        numerator, denominator = raw.split("/")
+        return float(Fraction(numerator.strip()) / Fraction(denominator.strip()) / scale)
+    return float(raw) / scale
+
+
+class Number(click.ParamType):
+    """A click type for every Θ and error option: :func:`parse_number`, and for error
+    budgets (``budget=True``) percentages too, and only positive finite values."""
+
+    def __init__(self, budget: bool = False) -> None:
+        self.budget = budget
+        self.name = "error" if budget else "theta"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        if isinstance(value, float):
+            return value
+        examples = "0.04, 4%, 0.5/255" if self.budget else "0.96875, 31/32"
+        try:
+            number = parse_number(str(value), percent=self.budget)
+        except (ValueError, ZeroDivisionError):
+            self.fail(f"{value!r} is not a number (write it like {examples})", param, ctx)
+        if self.budget and not (math.isfinite(number) and number > 0):
+            self.fail(f"{value!r}: an error budget must be a positive number", param, ctx)
+        return number
+
+
+#: Θ options: a decimal or a fraction (the library checks the range).
+THETA = Number()
+#: Error-budget options: a decimal, a fraction or a percentage, positive.
+ERROR = Number(budget=True)
 
 
 def parse_degrees(text: str) -> tuple[int, ...] | str:
@@ -40,8 +86,8 @@ def parse_size(size: tuple[str, str]) -> tuple[int, int]:
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Add the refine/tag options to ``command`` and pass them as one ``settings``."""
     options = [
-        click.option("--theta", type=float, required=True,
-                     help="Convexity level Θ: every triangle ends with cos φ ≥ Θ."),
+        click.option("--theta", type=THETA, required=True,
+                     help="Convexity level Θ (0.96875 or 31/32): every triangle ends with cos φ ≥ Θ."),
         click.option("--position", type=click.Choice(POSITION_MODES), default="flat",
                      show_default=True,
                      help="Where new vertices go: on the straight edge, by Phong tessellation, "
@@ -54,10 +100,9 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--degree", "degrees", default="auto", show_default=True,
                      help="Polynomial degrees to tag: 'auto' (the lowest whose float32 bound "
                           "meets --max-error) or a list like 1,2."),
-        click.option("--max-error", type=click.FloatRange(min=0.0, min_open=True),
-                     default=VISUAL_THRESHOLD, show_default=True,
-                     help="Relative intensity error budget (0.04 is the paper's visual "
-                          "threshold; 0.5/255 ≈ 0.00196 is half an 8-bit level)."),
+        click.option("--max-error", type=ERROR, default=VISUAL_THRESHOLD, show_default=True,
+                     help="Relative intensity error budget: 0.04 or 4% (the paper's visual "
+                          "threshold), 0.5/255 (half an 8-bit level)."),
         click.option("--domain", type=click.Choice(approx.DOMAINS), default="triangle",
                      show_default=True,
                      help="Where the bound holds: every point of every triangle, or edges only "
