@@ -129,7 +129,8 @@ def test_fma_matches_exact_rational_rounding():
     for ai, bi, ci, gi in zip(a, b, c, got):
         exact = Fraction(float(ai)) * Fraction(float(bi)) + Fraction(float(ci))
         below = np.float32(float(exact))
-        neighbours = [np.nextafter(below, np.float32(-np.inf)), below, np.nextafter(below, np.float32(np.inf))]
+        neighbours = [np.nextafter(below, np.float32(-np.inf)), below,
+                      np.nextafter(below, np.float32(np.inf))]
         best = min(neighbours, key=lambda v: (abs(Fraction(float(v)) - exact),
                                               int(np.array([v]).view(np.int32)[0]) & 1))
         assert gi == best

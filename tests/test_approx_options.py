@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 import pytest
+import trimesh
 from click.testing import CliRunner
 from meshprep_cli import options
 from meshprep_cli.commands import main
@@ -63,15 +64,14 @@ def test_every_fixed_set_of_values_is_a_choice_shown_in_help():
         if param.name in named:
             assert isinstance(param.type, click.Choice), (command, param.name)
             help_text = CliRunner().invoke(main, [command, "--help"]).output
-            assert "[" + "|".join(param.type.choices) + "]" in " ".join(help_text.split()), (command, param.name)
+            listed = "[" + "|".join(param.type.choices) + "]"
+            assert listed in " ".join(help_text.split()), (command, param.name)
             found += 1
     assert found >= 10
 
 
 @pytest.mark.parametrize("command", ["inspect", "refine"])
 def test_theta_fractions_reach_other_commands(command, tmp_path):
-    import trimesh
-
     source = tmp_path / "box.ply"
     trimesh.creation.icosphere(subdivisions=1).export(source)
     args = [command, str(source), "--theta", "7/8", "--json"]
