@@ -61,22 +61,27 @@ interval itself is held in mpmath (d_min is never rounded to float64), so the bo
 holds up to Θ = 1 - 2^-53.
 
 ``max_rel_error_f32`` bounds what a shader computes in IEEE binary32 (round to nearest,
-any contraction to fused multiply-add), assuming the rasterizer delivers ``N`` with
-``|N|² ∈ [d_min, 1]``:
+any step of Horner's rule fused into a multiply-add or not), assuming the rasterizer
+delivers a float32 ``N`` with ``|N|² ∈ [d_min, 1]``. The polynomial's input is a float32,
+so every input it can see is enumerated rather than bounded:
 
-- ``d̂ = fl(dot(N, N)) = |N|² (1 + θ)``, ``|θ| <= γ3``, so the polynomial is evaluated on
-  the widened domain ``[d_min (1 - γ3), 1 + γ3]`` (``γk = k u / (1 - k u)``,
-  ``u = 2^-24``);
-- the exact error there of the polynomial with float32-rounded coefficients ``c̃``,
-  computed as above;
-- Horner's rule in float32, fused or not, errs by at most ``γ_2n Σ |c̃k| d̂^k``
-  (Higham, *Accuracy and Stability of Numerical Algorithms*, eq. 5.3), times ``sqrt(d̂)``;
-- ``sqrt(|N|²) = sqrt(d̂)(1 + η)`` with ``|η| <= γ3/2`` (to first order, padded), and the
-  final product ``N * p`` changes the length by a factor within ``1 ± u``.
+- ``d̂ = fl(dot(N, N))`` is within ``Δ(d̂) = u X + h(X(1+3u)) + h(d̂)`` of ``|N|²``
+  (``u = 2^-24``, ``h`` half a float32 ulp in a value's binade, ``X`` a bound on ``|N|²``;
+  the three squares err by ``u x_i²`` at most, the two sums by half an ulp of their
+  result), in any order, fused or not; so the candidates are the float32 in
+  ``[d_min - Δ, 1 + Δ]``, and each ``d̂`` comes from ``|N|² ∈ [d̂ - Δ, d̂ + Δ] ∩ [d_min, 1]``;
+- for each ``d̂`` the least and greatest float32 Horner value over all ``2^n`` ways of
+  fusing the steps (:func:`horner32_range`; exact, each step being monotone);
+- ``N * p`` rounds each component by a relative ``u`` at most, so the length is
+  ``|N| p (1 ± u)``.
 
-At high degree the power coefficients alternate and grow, so the Horner term
-``γ_2n Σ|c̃k|`` can exceed the approximation error by orders of magnitude; the figure
-reports that honestly (see :attr:`Approximation.f32_rounding_bound`).
+The bound is the largest ``|1 - sqrt(|N|²) p (1 ± u)|`` over all of these. The float32
+``d̂`` are taken in chunks; a chunk is skipped when a cheap rigorous upper bound on it
+(the exact error of the float32 coefficients there, from its extrema, plus running-error
+bounds of Horner) is already below the largest error found (:func:`_f32_bound`). Only
+the rounding of ``dot(N, N)`` (as ``Δ``) and of the final product (as ``1 ± u``) are
+worst cases rather than enumerated; where float32 rounding dominates, the bound is within
+1.2× of the worst error a float32 pipeline was found to reach (tests/test_approx_f32.py).
 """
 
 from __future__ import annotations
@@ -142,9 +147,10 @@ class Approximation:
     max_rel_error : max over the domain of ``|1 - sqrt(d) P(d)|`` (float64 coefficients,
         exact arithmetic)
     max_rel_error_f32 : upper bound of the same for the float32 coefficients evaluated
-        by Horner's rule in float32 (see the module docstring)
-    f32_rounding_bound : the part of ``max_rel_error_f32`` due to float32 arithmetic
-        (Horner, ``dot(N, N)``, the final product), not to the approximation
+        by Horner's rule in float32, fused or not (see the module docstring)
+    f32_rounding_bound : what float32 arithmetic (Horner, ``dot(N, N)``, the final
+        product) adds to the exact error of the float32 coefficients in
+        ``max_rel_error_f32``
     """
 
     theta: float
@@ -583,14 +589,14 @@ def horner32_range(coefficients_f32: Sequence[float], d: np.ndarray) -> tuple[np
     """
     c = np.asarray(coefficients_f32, dtype=np.float64)
     d64 = d.astype(np.float64)
-    lo = hi = np.full(d.shape, c[-1])
+    lo = hi = np.full(d.shape, np.float32(c[-1]))
     for ck in c[-2::-1]:
         fused, unfused = _fused_and_unfused(lo * d64, ck)
-        if hi is lo:
-            lo, hi = np.minimum(fused, unfused), np.maximum(fused, unfused)
-        else:
-            lo = np.minimum(fused, unfused)
-            hi = np.maximum(*_fused_and_unfused(hi * d64, ck))
+        split = np.flatnonzero(hi != lo)  # elsewhere the greatest follows the least
+        lo, greatest = np.minimum(fused, unfused), np.maximum(fused, unfused)
+        if len(split):
+            greatest[split] = np.maximum(*_fused_and_unfused(hi[split] * d64[split], ck))
+        hi = greatest
     return lo.astype(np.float32), hi.astype(np.float32)
 
 
