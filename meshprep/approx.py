@@ -117,7 +117,8 @@ _EXPONENT_BITS = np.int64(0x7FF0000000000000)
 #: Consecutive float32 d per chunk of the float32 bound, and chunks evaluated per pass.
 _CHUNK = 4096
 _CHUNKS_PER_PASS = 8
-#: Float32 d evaluated exactly by the float32 bound, at most (about 0.1 s).
+#: Float32 d evaluated exactly by the float32 bound, at most (a fraction of a second;
+#: reached only where rounding dominates a wide domain, e.g. Θ <= 0.5 at degree >= 6).
 _MAX_EVALUATED = 2_000_000
 _GRID = 2049
 _REMEZ_ITERATIONS = 40
@@ -435,9 +436,10 @@ def _error_extrema(coefficients: Sequence[float], interval: _Interval) -> tuple[
 
     With ``d = c(1 + s)``, ``s = εt`` and ``Q(s) = sqrt(c) P(d)``, ``e = 1 - sqrt(1+s) Q(s)``
     and ``de/ds = -(Q + 2(1+s)Q') / (2 sqrt(1+s))``: the interior extrema are the real
-    roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)``, found by
-    :func:`mpmath.polyroots` and evaluated, like the endpoints, in mpmath at a precision
-    that leaves 30 digits beyond the cancellation in ``1 - sqrt(1+s) Q(s)``.
+    roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)``, found in
+    float64 and polished by Newton's method in mpmath, and evaluated, like the endpoints,
+    in mpmath at a precision that leaves 30 digits beyond the cancellation in
+    ``1 - sqrt(1+s) Q(s)``.
     """
     t, e, _ = _extrema_checked(coefficients, interval)
     d = np.array([float(interval.c_mp * (1 + interval.eps_mp * x)) for x in t])

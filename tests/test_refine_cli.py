@@ -84,7 +84,7 @@ def test_face_limit_fails_and_writes_nothing(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("theta", "message"), [
     ("nan", "not a number in [-1, 1]"), ("1.5", "not a number in [-1, 1]"),
-    ("-2", "not a number in [-1, 1]"), ("abc", "is not a valid float"),
+    ("-2", "not a number in [-1, 1]"), ("abc", "is not a number"),
 ])
 def test_bad_theta_is_refused(tmp_path: Path, theta: str, message: str) -> None:
     target = tmp_path / "out.obj"
