@@ -632,26 +632,36 @@ def _float32_bits(lo: float, hi: float) -> tuple[int, int]:
     return int(np.array([first]).view(np.int32)[0]), int(np.array([last]).view(np.int32)[0])
 
 
-def _shader_error(coefficients_f32: Sequence[float], d32: np.ndarray, slack: np.ndarray,
-                  x_lo: float, x_hi: float) -> np.ndarray:
+def _shader_error(coefficients_f32: Sequence[float], d32: np.ndarray, sizes: np.ndarray,
+                  slack: np.ndarray, x_lo: float, x_hi: float) -> float:
     """The largest ``|1 - |fl(N * p)||`` over every float32 N with ``|N|² ∈ [x_lo, x_hi]``
-    and ``fl(dot(N, N))`` equal to each ``d32`` (so ``||N|² - d| <= slack``, see
-    :func:`_dot_slack`), every fusing of Horner, and the final product's rounding (the
-    length within ``1 ± u``); 0 where no such N exists.
+    and ``fl(dot(N, N))`` among ``d32`` (so ``||N|² - d| <= slack``, see :func:`_dot_slack`),
+    every fusing of Horner, and the final product's rounding (the length within
+    ``1 ± u``).
 
     Parameters
     ----------
-    d32 : (m,) float32; slack : (m,) float64
+    d32 : (m,) float32, ascending runs (chunks) of ``sizes`` values each
+    sizes : (k,) int, the chunks' lengths; slack : (k,) float64, Δ per chunk
     """
-    d = d32.astype(np.float64)
-    p_lo, p_hi = (p.astype(np.float64) for p in horner32_range(coefficients_f32, d32))
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    p_lo, p_hi = horner32_range(coefficients_f32, d32)
     if not (p_lo > 0).all():  # a sign change: |p| down to 0
-        p_lo, p_hi = (np.where(p_lo * p_hi > 0, np.minimum(np.abs(p_lo), np.abs(p_hi)), 0.0),
+        p_lo, p_hi = (np.where(p_lo * p_hi > 0, np.minimum(np.abs(p_lo), np.abs(p_hi)), 0),
                       np.maximum(np.abs(p_lo), np.abs(p_hi)))
-    low, high = np.maximum(x_lo, d - slack), np.minimum(x_hi, d + slack)
+    d = d32.astype(np.float64)
+    a, b = d[starts], d[starts + sizes - 1]
+    if (a - slack >= x_lo).all() and (b + slack <= x_hi).all():
+        # |N|² spans [d - Δ, d + Δ]: sqrt(d ± Δ) within sqrt(d) sqrt(1 ± Δ/a) in a chunk
+        root = np.sqrt(d)
+        shortest = np.minimum.reduceat(root * p_lo, starts) * np.sqrt(1 - slack / a) * (1 - _U)
+        longest = np.maximum.reduceat(root * p_hi, starts) * np.sqrt(1 + slack / a) * (1 + _U)
+        return float(max((1 - shortest).max(), (longest - 1).max()))
+    per_value = np.repeat(slack, sizes)
+    low, high = np.maximum(x_lo, d - per_value), np.minimum(x_hi, d + per_value)
     worst = np.maximum(1 - np.sqrt(np.maximum(low, 0.0)) * p_lo * (1 - _U),
                        np.sqrt(high) * p_hi * (1 + _U) - 1)
-    return np.where(low <= high, worst, 0.0)
+    return float(np.where(low <= high, worst, 0.0).max())
 
 
 def _f32_bound(coefficients_f32: Sequence[float], lo: mpmath.mpf, hi: mpmath.mpf) -> tuple[float, float]:
@@ -690,10 +700,11 @@ def _f32_bound(coefficients_f32: Sequence[float], lo: mpmath.mpf, hi: mpmath.mpf
         sizes = ends[batch] - begins[batch] + 1
         bits = np.concatenate([np.arange(begins[i], ends[i] + 1) for i in batch])
         d32 = bits.astype(np.int32).view(np.float32)
-        per_value = (_dot_slack(d32.astype(np.float64), x_hi) if jumps[batch].any()
-                     else np.repeat(slack[batch], sizes))
-        errors = _shader_error(coefficients_f32, d32, per_value, x_lo, x_hi)
-        worst = max(worst, float(errors.max()))
+        if jumps[batch].any():  # a jump inside: each value its own chunk
+            sizes, batch_slack = np.ones(len(d32), dtype=np.int64), _dot_slack(d32.astype(np.float64), x_hi)
+        else:
+            batch_slack = slack[batch]
+        worst = max(worst, _shader_error(coefficients_f32, d32, sizes, batch_slack, x_lo, x_hi))
         evaluated += len(d32)
     # float64 evaluation of the products and differences: a few ulps of 1 + worst
     bound = worst + 8 * 2.0**-53 * (1 + worst)

@@ -195,8 +195,8 @@ def test_fitted_polynomial_stays_within_its_bound() -> None:
     none, _ = render.render(mesh, render.NORMALIZE_GLSL["none"], SIZE)
     lit = mask & (exact > 0.05)
     relative = np.abs(poly[lit] / exact[lit] - 1.0)
-    # Slack for normalize()'s own float32 rounding in the exact image.
-    assert relative.max() <= fitted.max_rel_error_f32 + 1e-6
+    # Slack for the float32 shading rounding of both images (as `compare` allows).
+    assert (relative <= fitted.max_rel_error_f32 + 16 * 2.0**-24 / exact[lit]).all()
     assert relative.max() < np.abs(none[lit] / exact[lit] - 1.0).max() / 10
 
 
