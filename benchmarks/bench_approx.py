@@ -13,6 +13,7 @@ import statistics
 import subprocess
 import sys
 
+from approx_f32_table import OLD_COMMIT, old_module
 from timing import median_seconds
 
 from meshprep import approx, paper
@@ -31,19 +32,26 @@ FIT_CASES = [
 ]
 
 
-def cold_fit(case: tuple) -> None:
-    approx._fit_cached.cache_clear()
-    approx.fit(*case)
+def cold_fit(case: tuple, module=approx) -> None:
+    module._fit_cached.cache_clear()
+    module.fit(*case)
 
 
 def main() -> int:
     check = "--check" in sys.argv[1:]
     approx.fit(0.5, 2)  # imports and first-call set-up out of the way
-    paper_cold = {case: median_seconds(lambda c=case: cold_fit(c), 3) for case in PAPER_CASES}
+    old = old_module()
+    old.fit(0.5, 2)
+    paper_cold, paper_old = {}, {}
+    for case in PAPER_CASES:  # interleaved, so that load from other jobs hits both alike
+        paper_old[case] = median_seconds(lambda c=case: cold_fit(c, old), 3)
+        paper_cold[case] = median_seconds(lambda c=case: cold_fit(c), 3)
     slowest_paper = max(paper_cold, key=paper_cold.get)
     print(f"fit, cold, median over the {len(PAPER_CASES)} paper cases: "
-          f"{1000 * statistics.median(paper_cold.values()):.1f} ms; slowest {slowest_paper}: "
-          f"{1000 * paper_cold[slowest_paper]:.1f} ms")
+          f"{1000 * statistics.median(paper_cold.values()):.1f} ms (before issue 14, commit "
+          f"{OLD_COMMIT}: {1000 * statistics.median(paper_old.values()):.1f} ms); slowest "
+          f"{slowest_paper}: {1000 * paper_cold[slowest_paper]:.1f} ms "
+          f"(before: {1000 * paper_old[slowest_paper]:.1f} ms)")
     cold = {case: median_seconds(lambda c=case: cold_fit(c), 3) for case in FIT_CASES}
     worst_case = max(cold, key=cold.get)
     warm = median_seconds(lambda: approx.fit(0.96875, 2), 50)

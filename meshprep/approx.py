@@ -116,7 +116,7 @@ _HALFWAY_BITS = np.int64(1 << 28)
 _EXPONENT_BITS = np.int64(0x7FF0000000000000)
 #: Consecutive float32 d per chunk of the float32 bound, and chunks evaluated per pass.
 _CHUNK = 4096
-_CHUNKS_PER_PASS = 8
+_CHUNKS_PER_PASS = 4
 #: Float32 d evaluated exactly by the float32 bound, at most (a fraction of a second;
 #: reached only where rounding dominates a wide domain, e.g. Θ <= 0.5 at degree >= 6).
 _MAX_EVALUATED = 2_000_000
