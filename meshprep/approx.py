@@ -913,7 +913,10 @@ def loosest_theta(
     Solved by the Illinois variant of regula falsi on ``log(bound(Θ)) - log(max_error)``,
     bracketed between the domain's limit (where the error tends to 1) and Θ = 1, until the
     bracket is narrower than 1e-10; the Θ returned is the bracket's upper end, which
-    itself meets the budget.
+    itself meets the budget. The bound grows as Θ falls wherever the approximation error
+    dominates it; where float32 rounding does (budgets near 1e-6), it wobbles by a few
+    percent with Θ, and the Θ returned is one where it crosses the budget, not
+    necessarily the smallest.
 
     Returns
     -------
