@@ -715,7 +715,8 @@ def _chunk_upper_bounds(coefficients_f32: Sequence[float], a: np.ndarray, b: np.
                         slack: np.ndarray, exact_d: np.ndarray, exact_e: np.ndarray) -> np.ndarray:
     """For chunks ``[a_i, b_i]`` of float32 d: an upper bound of :func:`_shader_error` on
     each, from ``max |ẽ|`` there (ẽ the exact error of the float32 coefficients, monotone
-    between its extrema ``exact_d``) and first-order-free running-error bounds."""
+    between its extrema ``exact_d``) plus running-error bounds (absolute, so that a P
+    near 0 costs nothing)."""
     c = np.asarray(coefficients_f32, dtype=np.float64)
     n = len(c) - 1
     absolute = np.abs(c)
@@ -747,11 +748,10 @@ def _chunk_upper_bounds(coefficients_f32: Sequence[float], a: np.ndarray, b: np.
         sum_bound = y[k][0] + y[k][1] + horner * b + product_error
         horner = horner * b + product_error + _half_ulp32(sum_bound * (1 + _U))
     horner *= 1 + 1e-10
-    value = np.maximum(y[0][0] - y[0][1], 1e-300)
-    beta = horner / value
+    # sqrt(|N|²) p (1 ± u) - sqrt(d) P(d), with sqrt(|N|²/d) within 1 ± alpha, |p - P| <= horner
     alpha = slack / (2 * a) * (1 + slack / a)
-    kappa = (1 + alpha) * (1 + beta) * (1 + _U) - 1
-    return top + (1 + top) * kappa + 1e-15
+    grow = (1 + alpha) * (1 + _U)
+    return top + np.sqrt(b) * ((y[0][0] + y[0][1]) * (grow - 1) + horner * grow) * (1 + 1e-12) + 1e-15
 
 
 def max_rel_error_f32(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0) -> float:

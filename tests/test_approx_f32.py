@@ -181,3 +181,10 @@ def test_new_bound_is_far_below_the_old_one_where_rounding_dominates():
     """Issue 14: Θ = 31/32 degree 2 was bounded by 1.12e-6, degree 3 by 2.3e-6."""
     assert approx.fit(31 / 32, 2).max_rel_error_f32 < 0.45e-6
     assert approx.fit(31 / 32, 3).max_rel_error_f32 < 0.4e-6
+
+
+def test_bound_stays_finite_next_to_the_domain_limit():
+    """There P is near 0 somewhere; the chunk bounds are absolute, so no division blows up
+    (the bound before issue 14 was 2.64 here)."""
+    fit = approx.fit(-0.5 + 1e-9, 8)
+    assert fit.max_rel_error <= fit.max_rel_error_f32 < 1.1
