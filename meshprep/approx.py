@@ -565,10 +565,35 @@ def _fused_and_unfused(product: np.ndarray, addend: np.float64) -> tuple[np.ndar
 
     Rounding the float64 sum to float32 differs from one rounding of the exact sum only
     when the float64 sum is exactly halfway between two float32 and itself inexact: there
-    the exact rest (TwoSum) says which way to go.
+    the exact rest (TwoSum) says which way to go. The sum is exact, and the check skipped,
+    when the exponents of ``|addend|`` and ``|product|`` differ by -28 to 4: the product
+    has at most 48 significant bits from 2^(e-47) up, the addend 24, so the sum's bits
+    then span at most 52 places.
     """
     total = product + addend
     fused = total.astype(np.float32)
+    if not _sum_is_exact(product, addend):
+        _fix_halfway(total, product, addend, fused)
+    unfused = product.astype(np.float32)
+    unfused += np.float32(addend)
+    return fused, unfused
+
+
+def _sum_is_exact(product: np.ndarray, addend: np.float64) -> bool:
+    """Whether ``product + addend`` is exact in float64 for every entry (see above)."""
+    if addend == 0 or not len(product):
+        return True
+    smallest, largest = float(product.min()), float(product.max())
+    if smallest <= 0 <= largest:
+        return False
+    low, high = sorted((abs(smallest), abs(largest)))
+    exponent = math.frexp(float(addend))[1]
+    return exponent - math.frexp(high)[1] >= -28 and exponent - math.frexp(low)[1] <= 4
+
+
+def _fix_halfway(total: np.ndarray, product: np.ndarray, addend: np.float64, fused: np.ndarray) -> None:
+    """Round, in ``fused``, the entries whose float64 sum fell exactly halfway between two
+    float32 the way the exact sum goes."""
     halfway = np.flatnonzero((total.view(np.int64) & _DROPPED_BITS) == _HALFWAY_BITS)
     if len(halfway):
         s, p = total[halfway], product[halfway]
@@ -576,9 +601,6 @@ def _fused_and_unfused(product: np.ndarray, addend: np.float64) -> tuple[np.ndar
         rest = (p - (s - back)) + (addend - back)
         nudged = np.nextafter(s, np.where(rest > 0, np.inf, -np.inf))
         fused[halfway] = np.where(rest != 0, nudged, s).astype(np.float32)
-    unfused = product.astype(np.float32)
-    unfused += np.float32(addend)
-    return fused, unfused
 
 
 def horner32_range(coefficients_f32: Sequence[float], d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
