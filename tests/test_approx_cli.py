@@ -153,3 +153,11 @@ def test_plan_budget_spellings_agree(text):
     result = run("plan", "--max-error", text, "--max-degree", "1", "--format", "json")
     assert result.exit_code == 0, result.output
     assert json.loads(result.output)["max_error"] == pytest.approx(0.04, rel=1e-15)
+
+
+def test_coeffs_json_bound_for_the_case_quoted_in_issue_14():
+    """It claimed 2.0872197498175395e-14, below the true 2.0872197507427e-14."""
+    result = run("coeffs", "--theta", "0.999999", "--degree", "1", "--method", "chebyshev",
+                 "--format", "json")
+    claimed = json.loads(result.output)["max_rel_error"]
+    assert 2.0872197507427e-14 <= claimed <= 2.0872197507427e-14 * (1 + 1e-9)
