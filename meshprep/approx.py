@@ -51,31 +51,37 @@ interval's width.
 
 Error bounds
 ------------
-``max_rel_error`` is the maximum of ``|e|`` for the reported float64 coefficients. The
-coefficients are converted back, in mpmath at a precision adapted to ε, into the scaled
-residual above, which float64 evaluates to full relative accuracy; its extrema are the
-endpoints and the local extrema of ``|e|``, bracketed on a 2049-point Chebyshev grid in
-t (far finer than the spacing of the at most ~n+2 extrema) and refined by repeated
-local sampling; the maximum is accurate to about 1e-12 relative, and the float32 bound
-below is padded by 1e-9 relative to stay an upper bound.
+``max_rel_error`` is the maximum of ``|e|`` for the reported float64 coefficients,
+rounded up to the next float64: an upper bound within 2.3e-16 relative. The
+coefficients are converted, in mpmath at a precision that leaves 30 digits beyond the
+cancellation in ``1 - sqrt(d) P(d)``, into ``Q(s)``; the interior extrema of ``e`` are the
+real roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)`` (float64
+roots polished by Newton's method in mpmath), evaluated there and at the endpoints. The
+interval itself is held in mpmath (d_min is never rounded to float64), so the bound
+holds up to Θ = 1 - 2^-53.
 
 ``max_rel_error_f32`` bounds what a shader computes in IEEE binary32 (round to nearest,
-any contraction to fused multiply-add), assuming the rasterizer delivers ``N`` with
-``|N|² ∈ [d_min, 1]``:
+any step of Horner's rule fused into a multiply-add or not), assuming the rasterizer
+delivers a float32 ``N`` with ``|N|² ∈ [d_min, 1]``. The polynomial's input is a float32,
+so every input it can see is enumerated rather than bounded:
 
-- ``d̂ = fl(dot(N, N)) = |N|² (1 + θ)``, ``|θ| <= γ3``, so the polynomial is evaluated on
-  the widened domain ``[d_min (1 - γ3), 1 + γ3]`` (``γk = k u / (1 - k u)``,
-  ``u = 2^-24``);
-- the exact error there of the polynomial with float32-rounded coefficients ``c̃``,
-  computed as above;
-- Horner's rule in float32, fused or not, errs by at most ``γ_2n Σ |c̃k| d̂^k``
-  (Higham, *Accuracy and Stability of Numerical Algorithms*, eq. 5.3), times ``sqrt(d̂)``;
-- ``sqrt(|N|²) = sqrt(d̂)(1 + η)`` with ``|η| <= γ3/2`` (to first order, padded), and the
-  final product ``N * p`` changes the length by a factor within ``1 ± u``.
+- ``d̂ = fl(dot(N, N))`` is within ``Δ(d̂) = u X + h(X(1+3u)) + h(d̂)`` of ``|N|²``
+  (``u = 2^-24``, ``h`` half a float32 ulp in a value's binade, ``X`` a bound on ``|N|²``;
+  the three squares err by ``u x_i²`` at most, the two sums by half an ulp of their
+  result), in any order, fused or not; so the candidates are the float32 in
+  ``[d_min - Δ, 1 + Δ]``, and each ``d̂`` comes from ``|N|² ∈ [d̂ - Δ, d̂ + Δ] ∩ [d_min, 1]``;
+- for each ``d̂`` the least and greatest float32 Horner value over all ``2^n`` ways of
+  fusing the steps (:func:`horner32_range`; exact, each step being monotone);
+- ``N * p`` rounds each component by a relative ``u`` at most, so the length is
+  ``|N| p (1 ± u)``.
 
-At high degree the power coefficients alternate and grow, so the Horner term
-``γ_2n Σ|c̃k|`` can exceed the approximation error by orders of magnitude; the figure
-reports that honestly (see :attr:`Approximation.f32_rounding_bound`).
+The bound is the largest ``|1 - sqrt(|N|²) p (1 ± u)|`` over all of these. The float32
+``d̂`` are taken in chunks; a chunk is skipped when a cheap rigorous upper bound on it
+(the exact error of the float32 coefficients there, from its extrema, plus running-error
+bounds of Horner) is already below the largest error found (:func:`_f32_bound`). Only
+the rounding of ``dot(N, N)`` (as ``Δ``) and of the final product (as ``1 ± u``) are
+worst cases rather than enumerated; where float32 rounding dominates, the bound is within
+1.2× of the worst error a float32 pipeline was found to reach (tests/test_approx_f32.py).
 """
 
 from __future__ import annotations
@@ -103,6 +109,17 @@ MAX_DEGREE = 8
 THETA_LIMIT: dict[str, float] = {"edge": -1.0, "triangle": -0.5}
 
 _U = 2.0**-24
+#: The 29 float64 fraction bits below float32's 23, and their pattern halfway between two
+#: float32.
+_DROPPED_BITS = np.int64((1 << 29) - 1)
+_HALFWAY_BITS = np.int64(1 << 28)
+_EXPONENT_BITS = np.int64(0x7FF0000000000000)
+#: Consecutive float32 d per chunk of the float32 bound, and chunks evaluated per pass.
+_CHUNK = 4096
+_CHUNKS_PER_PASS = 4
+#: Float32 d evaluated exactly by the float32 bound, at most (a fraction of a second;
+#: reached only where rounding dominates a wide domain, e.g. Θ <= 0.5 at degree >= 6).
+_MAX_EVALUATED = 2_000_000
 _GRID = 2049
 _REMEZ_ITERATIONS = 40
 _REMEZ_TOLERANCE = 1e-12
@@ -131,9 +148,10 @@ class Approximation:
     max_rel_error : max over the domain of ``|1 - sqrt(d) P(d)|`` (float64 coefficients,
         exact arithmetic)
     max_rel_error_f32 : upper bound of the same for the float32 coefficients evaluated
-        by Horner's rule in float32 (see the module docstring)
-    f32_rounding_bound : the part of ``max_rel_error_f32`` due to float32 arithmetic
-        (Horner, ``dot(N, N)``, the final product), not to the approximation
+        by Horner's rule in float32, fused or not (see the module docstring)
+    f32_rounding_bound : what float32 arithmetic (Horner, ``dot(N, N)``, the final
+        product) adds to the exact error of the float32 coefficients in
+        ``max_rel_error_f32``
     """
 
     theta: float
@@ -414,31 +432,98 @@ def _power_coefficients(interval: _Interval, n: int, cheb_coef: np.ndarray) -> n
 
 def _error_extrema(coefficients: Sequence[float], interval: _Interval) -> tuple[np.ndarray, np.ndarray]:
     """Extrema of ``e(d) = 1 - sqrt(d) P(d)`` (exact arithmetic on the given float64
-    coefficients) on the interval: ``(d, e)`` arrays, endpoints included."""
-    b = [mpmath.mpf(float(x)) for x in coefficients]
-    n = len(b) - 1
-    eps_f = interval.eps
-    if eps_f == 0.0:
-        with mpmath.workdps(40):
-            c = interval.c_mp
-            value = 1 - mpmath.sqrt(c) * mpmath.polyval(b[::-1], c)
-        return np.array([float(c)]), np.array([float(value)])
-    digits = 30 + int((n + 1) * max(0.0, -math.log10(eps_f)))
+    coefficients) on the interval: ``(d, e)`` arrays, endpoints included.
+
+    With ``d = c(1 + s)``, ``s = εt`` and ``Q(s) = sqrt(c) P(d)``, ``e = 1 - sqrt(1+s) Q(s)``
+    and ``de/ds = -(Q + 2(1+s)Q') / (2 sqrt(1+s))``: the interior extrema are the real
+    roots in [-1, 1] of the degree-n polynomial ``Q(εt) + 2(1+εt) Q'(εt)``, found in
+    float64 and polished by Newton's method in mpmath, and evaluated, like the endpoints,
+    in mpmath at a precision that leaves 30 digits beyond the cancellation in
+    ``1 - sqrt(1+s) Q(s)``.
+    """
+    t, e, _ = _extrema_checked(coefficients, interval)
+    d = np.array([float(interval.c_mp * (1 + interval.eps_mp * x)) for x in t])
+    return d, np.array([float(x) for x in e])
+
+
+def _max_error(coefficients: Sequence[float], interval: _Interval) -> float:
+    """``max |e|`` over the interval, rounded up to a float64 (an upper bound within
+    2.3e-16 relative of the exact maximum)."""
+    _, e, digits = _extrema_checked(coefficients, interval)
     with mpmath.workdps(digits):
-        c, eps = interval.c_mp, interval.eps_mp
-        # Q(s) = sqrt(c) P(c(1+s)) = Σ_k q_k s^k
-        q = [
-            mpmath.sqrt(c) * mpmath.fsum(b[j] * math.comb(j, k) * c**j for j in range(k, n + 1))
-            for k in range(n + 1)
-        ]
-        tau = _taylor_mp(n)
-        r = np.array([float((q[k] - tau[k]) / eps ** (n + 1 - k)) for k in range(n + 1)])
-    t, v = _local_extrema(_residual(_scaled_target(n, eps_f), eps_f, r))
-    return interval.d_of_t(t), v * eps_f ** (n + 1)
+        largest = max(abs(x) for x in e)
+        value = float(largest)
+        return math.nextafter(value, math.inf) if mpmath.mpf(value) < largest else value
+
+
+def _extrema_checked(coefficients: Sequence[float], interval: _Interval) -> tuple[list, list, int]:
+    """:func:`_extrema_mp` at a precision raised until 30 digits survive the cancellation,
+    and that precision (decimal digits)."""
+    b = [mpmath.mpf(float(x)) for x in coefficients]
+    eps_f = float(interval.eps_mp)
+    digits = 40 + int(len(b) * max(0.0, -math.log10(eps_f))) if eps_f > 0 else 40
+    for _ in range(4):
+        with mpmath.workdps(digits):
+            t, e = _extrema_mp(b, interval.c_mp, interval.eps_mp)
+            largest = max(abs(x) for x in e)
+            lost = -int(mpmath.log10(largest)) if largest else 0
+        if lost + 30 <= digits:
+            break
+        digits = lost + 40
+    return t, e, digits
+
+
+def _extrema_mp(b: list, c: mpmath.mpf, eps: mpmath.mpf) -> tuple[list, list]:
+    """``(t, e)`` at the endpoints and the interior extrema, ascending in t (see above)."""
+    n = len(b) - 1
+    # Q(s) = sqrt(c) P(c(1+s)) = Σ_k q_k s^k
+    q = [
+        mpmath.sqrt(c) * mpmath.fsum(b[j] * math.comb(j, k) * c**j for j in range(k, n + 1))
+        for k in range(n + 1)
+    ]
+    points = [mpmath.mpf(-1), mpmath.mpf(1)] if eps else [mpmath.mpf(0)]
+    if n and eps:
+        # Q + 2(1+s)Q' = Σ_k ((2k+1) q_k + 2(k+1) q_{k+1}) s^k, as a polynomial in t
+        h = [((2 * k + 1) * q[k] + (2 * (k + 1) * q[k + 1] if k < n else 0)) * eps**k
+             for k in range(n + 1)]
+        scale = max(abs(x) for x in h)
+        while len(h) > 1 and abs(h[-1]) <= scale * mpmath.eps * 2**20:
+            h.pop()  # a vanishing leading coefficient: the root went to infinity
+        if len(h) > 1:
+            points += [_polish_root(h, x) for x in _real_roots_f64(h)]
+    points.sort()
+    values = [1 - mpmath.sqrt(1 + eps * t) * mpmath.polyval(q[::-1], eps * t) for t in points]
+    return points, values
+
+
+def _real_roots_f64(h: list) -> list[float]:
+    """Real parts of the float64 roots of ``Σ h_k t^k`` that are real within 1e-6 and in
+    (-1, 1): the starting points for :func:`_polish_root` (a spurious one costs nothing:
+    the error at any point of the interval is at most its maximum)."""
+    scale = max(abs(x) for x in h)
+    roots = np.roots([float(x / scale) for x in h[::-1]])
+    return [float(r.real) for r in roots if abs(r.imag) <= 1e-6 and -1 < r.real < 1]
+
+
+def _polish_root(h: list, t: float) -> mpmath.mpf:
+    """Newton's method in mpmath from ``t`` on ``Σ h_k t^k``, kept within [-1, 1]."""
+    coefficients = h[::-1]
+    x = mpmath.mpf(t)
+    for _ in range(60):
+        value, slope = mpmath.polyval(coefficients, x, derivative=True)
+        if not slope:
+            break
+        step = value / slope
+        x = min(max(x - step, mpmath.mpf(-1)), mpmath.mpf(1))
+        if abs(step) <= mpmath.eps * 4:
+            break
+    return x
 
 
 def _interval(lo: float | mpmath.mpf, hi: float | mpmath.mpf = 1.0) -> _Interval:
-    return _Interval(mpmath.mpf(lo), mpmath.mpf(hi))
+    # At high precision, so that an mpmath d_min is not rounded to float64.
+    with mpmath.workdps(80):
+        return _Interval(mpmath.mpf(lo), mpmath.mpf(hi))
 
 
 def error_extrema(
@@ -462,26 +547,233 @@ def error_extrema(
 
 
 def max_rel_error(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0) -> float:
-    """``max |1 - sqrt(d) P(d)|`` over [d_lo, d_hi], exact arithmetic on the coefficients."""
-    return float(np.max(np.abs(error_extrema(coefficients, d_lo, d_hi)[1])))
+    """``max |1 - sqrt(d) P(d)|`` over [d_lo, d_hi], exact arithmetic on the coefficients,
+    rounded up to the next float64 (an upper bound within 2.3e-16 relative)."""
+    if not 0.0 < d_lo <= d_hi:
+        raise MeshprepError(f"need 0 < d_lo <= d_hi, got [{d_lo!r}, {d_hi!r}]")
+    return _max_error(coefficients, _interval(d_lo, d_hi))
+
+
+def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray | np.float32) -> np.ndarray:
+    """``a*b + c`` rounded once to float32 (an IEEE fused multiply-add), for float32 arrays."""
+    return _fused_and_unfused(a.astype(np.float64) * b.astype(np.float64), np.float64(c))[0]
+
+
+def _fused_and_unfused(product: np.ndarray, addend: np.float64) -> tuple[np.ndarray, np.ndarray]:
+    """``fl32(product + addend)`` and ``fl32(fl32(product) + addend)`` for an exact float64
+    product of two float32 and a float32 addend.
+
+    Rounding the float64 sum to float32 differs from one rounding of the exact sum only
+    when the float64 sum is exactly halfway between two float32 and itself inexact: there
+    the exact rest (TwoSum) says which way to go. The sum is exact, and the check skipped,
+    when the exponents of ``|addend|`` and ``|product|`` differ by -28 to 4: the product
+    has at most 48 significant bits from 2^(e-47) up, the addend 24, so the sum's bits
+    then span at most 52 places.
+    """
+    total = product + addend
+    fused = total.astype(np.float32)
+    if not _sum_is_exact(product, addend):
+        _fix_halfway(total, product, addend, fused)
+    unfused = product.astype(np.float32)
+    unfused += np.float32(addend)
+    return fused, unfused
+
+
+def _sum_is_exact(product: np.ndarray, addend: np.float64) -> bool:
+    """Whether ``product + addend`` is exact in float64 for every entry (see above)."""
+    if addend == 0 or not len(product):
+        return True
+    smallest, largest = float(product.min()), float(product.max())
+    if smallest <= 0 <= largest:
+        return False
+    low, high = sorted((abs(smallest), abs(largest)))
+    exponent = math.frexp(float(addend))[1]
+    return exponent - math.frexp(high)[1] >= -28 and exponent - math.frexp(low)[1] <= 4
+
+
+def _fix_halfway(total: np.ndarray, product: np.ndarray, addend: np.float64, fused: np.ndarray) -> None:
+    """Round, in ``fused``, the entries whose float64 sum fell exactly halfway between two
+    float32 the way the exact sum goes."""
+    halfway = np.flatnonzero((total.view(np.int64) & _DROPPED_BITS) == _HALFWAY_BITS)
+    if len(halfway):
+        s, p = total[halfway], product[halfway]
+        back = s - p
+        rest = (p - (s - back)) + (addend - back)
+        nudged = np.nextafter(s, np.where(rest > 0, np.inf, -np.inf))
+        fused[halfway] = np.where(rest != 0, nudged, s).astype(np.float32)
+
+
+def horner32_range(coefficients_f32: Sequence[float], d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and greatest float32 Horner value of ``Σ c_k d^k`` at each float32 ``d >= 0``
+    over every choice of fusing each step or not (2^n programs).
+
+    A step ``x -> fl(x d + c)`` and ``x -> fl(fl(x d) + c)`` are both nondecreasing in x,
+    so the least (greatest) result of a step over the reachable x is the lesser (greater)
+    of the two steps applied to the least (greatest) x: exact, not an enclosure.
+    """
+    c = np.asarray(coefficients_f32, dtype=np.float64)
+    d64 = d.astype(np.float64)
+    lo = hi = np.full(d.shape, np.float32(c[-1]))
+    for ck in c[-2::-1]:
+        fused, unfused = _fused_and_unfused(lo * d64, ck)
+        split = np.flatnonzero(hi != lo)  # elsewhere the greatest follows the least
+        lo, greatest = np.minimum(fused, unfused), np.maximum(fused, unfused)
+        if len(split):
+            greatest[split] = np.maximum(*_fused_and_unfused(hi[split] * d64[split], ck))
+        hi = greatest
+    return lo.astype(np.float32), hi.astype(np.float32)
+
+
+def _half_ulp32(v: np.ndarray) -> np.ndarray:
+    """Half a float32 ulp in the binade of each positive float64 ``v`` (its largest
+    rounding error to nearest, for normal float32)."""
+    return (v.view(np.int64) & _EXPONENT_BITS).view(np.float64) * 2.0**-24
+
+
+def _dot_slack(d: np.ndarray, x_top: float) -> np.ndarray:
+    """Δ with ``|fl(dot(N, N)) - |N|²| <= Δ`` for float32 ``N`` of 3 components and
+    ``|N|² <= x_top``, where ``d = fl(dot(N, N))``, in any order, fused or not.
+
+    The three squares err by at most ``u x_i²`` (``u |N|²`` together), the two sums by
+    half an ulp of their results: the last one is ``d``, the partial one is at most
+    ``|N|² (1+u)²``. With ``|N|² <= d (1 + 4u)`` (Δ < 3u |N|² + rounding), so
+    ``Δ = u X + h(X (1+3u)) + h(d)``, ``X = min(x_top, d (1 + 4u))``.
+    """
+    top = np.minimum(x_top, d * (1 + 4 * _U))
+    return _U * top + _half_ulp32(top * (1 + 3 * _U)) + _half_ulp32(d)
+
+
+def _float32_bits(lo: float, hi: float) -> tuple[int, int]:
+    """Bit patterns of the largest float32 <= lo and the smallest float32 >= hi (lo > 0)."""
+    first = np.float32(lo)
+    if float(first) > lo:
+        first = np.nextafter(first, np.float32(0))
+    last = np.float32(hi)
+    if float(last) < hi:
+        last = np.nextafter(last, np.float32(np.inf))
+    return int(np.array([first]).view(np.int32)[0]), int(np.array([last]).view(np.int32)[0])
+
+
+def _shader_error(coefficients_f32: Sequence[float], d32: np.ndarray, sizes: np.ndarray,
+                  slack: np.ndarray, x_lo: float, x_hi: float) -> float:
+    """The largest ``|1 - |fl(N * p)||`` over every float32 N with ``|N|² ∈ [x_lo, x_hi]``
+    and ``fl(dot(N, N))`` among ``d32`` (so ``||N|² - d| <= slack``, see :func:`_dot_slack`),
+    every fusing of Horner, and the final product's rounding (the length within
+    ``1 ± u``).
+
+    Parameters
+    ----------
+    d32 : (m,) float32, ascending runs (chunks) of ``sizes`` values each
+    sizes : (k,) int, the chunks' lengths; slack : (k,) float64, Δ per chunk
+    """
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    p_lo, p_hi = horner32_range(coefficients_f32, d32)
+    if not (p_lo > 0).all():  # a sign change: |p| down to 0
+        p_lo, p_hi = (np.where(p_lo * p_hi > 0, np.minimum(np.abs(p_lo), np.abs(p_hi)), 0),
+                      np.maximum(np.abs(p_lo), np.abs(p_hi)))
+    d = d32.astype(np.float64)
+    a, b = d[starts], d[starts + sizes - 1]
+    if (a - slack >= x_lo).all() and (b + slack <= x_hi).all():
+        # |N|² spans [d - Δ, d + Δ]: sqrt(d ± Δ) within sqrt(d) sqrt(1 ± Δ/a) in a chunk
+        root = np.sqrt(d)
+        shortest = np.minimum.reduceat(root * p_lo, starts) * np.sqrt(1 - slack / a) * (1 - _U)
+        longest = np.maximum.reduceat(root * p_hi, starts) * np.sqrt(1 + slack / a) * (1 + _U)
+        return float(max((1 - shortest).max(), (longest - 1).max()))
+    per_value = np.repeat(slack, sizes)
+    low, high = np.maximum(x_lo, d - per_value), np.minimum(x_hi, d + per_value)
+    worst = np.maximum(1 - np.sqrt(np.maximum(low, 0.0)) * p_lo * (1 - _U),
+                       np.sqrt(high) * p_hi * (1 + _U) - 1)
+    return float(np.where(low <= high, worst, 0.0).max())
 
 
 def _f32_bound(coefficients_f32: Sequence[float], lo: mpmath.mpf, hi: mpmath.mpf) -> tuple[float, float]:
-    """(bound, rounding part) of the float32 evaluation; see the module docstring."""
-    n = len(coefficients_f32) - 1
-    g3 = _gamma(3)
-    with mpmath.workdps(80):
-        wide = _Interval(lo * (1 - mpmath.mpf(g3)), hi * (1 + mpmath.mpf(g3)))
-    exact = float(np.max(np.abs(_error_extrema(coefficients_f32, wide)[1])))
-    d_hi = float(wide.hi)
-    horner = (
-        math.sqrt(d_hi) * _gamma(2 * n) * sum(abs(x) * d_hi**k for k, x in enumerate(coefficients_f32))
-        if n
-        else 0.0
-    )
-    eta = 1.01 * (g3 / 2 + _U)
-    rounding = horner + eta * (1.0 + exact + horner)
-    return (exact + rounding) * (1 + 1e-9), rounding
+    """(bound, rounding part) of the float32 evaluation; see the module docstring.
+
+    Every float32 ``d`` that ``fl(dot(N, N))`` can return is a candidate; they are taken
+    in chunks of consecutive values within one binade. A chunk's cheap upper bound (the
+    exact error of the float32 coefficients there, plus running-error bounds of Horner,
+    of the dot product and of the final product) orders the chunks; chunks are evaluated
+    exactly (:func:`_shader_error`) from the highest upper bound down until the next
+    upper bound is at most the largest error found, which is then the bound; after
+    :data:`_MAX_EVALUATED` values, the next chunk's upper bound is taken instead.
+    """
+    x_lo = math.nextafter(float(lo), 0.0)
+    x_hi = math.nextafter(float(hi), math.inf)
+    start, stop = _float32_bits(x_lo * (1 - 4 * _U), x_hi * (1 + 4 * _U))
+    begins = np.arange(start - start % _CHUNK, stop + 1, _CHUNK, dtype=np.int64)
+    begins[0] = start
+    ends = np.minimum(begins - begins % _CHUNK + _CHUNK - 1, stop)
+    a = begins.astype(np.int32).view(np.float32).astype(np.float64)
+    b = ends.astype(np.int32).view(np.float32).astype(np.float64)
+    slack = _dot_slack(b, x_hi)  # nondecreasing in d: the chunk's largest
+    # chunks where a half ulp in it jumps (near the top of a binade) take it per value
+    jumps = slack - _dot_slack(a, x_hi) > 2 * _U * (b - a)
+    exact_d, exact_e = _error_extrema(coefficients_f32, _interval(float(a[0]), float(b[-1])))
+    upper = _chunk_upper_bounds(coefficients_f32, a, b, slack, exact_d, exact_e)
+    worst, evaluated = 0.0, 0
+    order = np.argsort(-upper)
+    for at in range(0, len(order), _CHUNKS_PER_PASS):
+        batch = order[at:at + _CHUNKS_PER_PASS]
+        if upper[batch[0]] <= worst:
+            break
+        if evaluated >= _MAX_EVALUATED:
+            worst = float(upper[batch[0]])
+            break
+        sizes = ends[batch] - begins[batch] + 1
+        bits = np.concatenate([np.arange(begins[i], ends[i] + 1) for i in batch])
+        d32 = bits.astype(np.int32).view(np.float32)
+        if jumps[batch].any():  # a jump inside: each value its own chunk
+            sizes, batch_slack = np.ones(len(d32), dtype=np.int64), _dot_slack(d32.astype(np.float64), x_hi)
+        else:
+            batch_slack = slack[batch]
+        worst = max(worst, _shader_error(coefficients_f32, d32, sizes, batch_slack, x_lo, x_hi))
+        evaluated += len(d32)
+    # float64 evaluation of the products and differences: a few ulps of 1 + worst
+    bound = worst + 8 * 2.0**-53 * (1 + worst)
+    return bound, max(0.0, bound - float(np.max(np.abs(exact_e))))
+
+
+def _chunk_upper_bounds(coefficients_f32: Sequence[float], a: np.ndarray, b: np.ndarray,
+                        slack: np.ndarray, exact_d: np.ndarray, exact_e: np.ndarray) -> np.ndarray:
+    """For chunks ``[a_i, b_i]`` of float32 d: an upper bound of :func:`_shader_error` on
+    each, from ``max |ẽ|`` there (ẽ the exact error of the float32 coefficients, monotone
+    between its extrema ``exact_d``) plus running-error bounds (absolute, so that a P
+    near 0 costs nothing)."""
+    c = np.asarray(coefficients_f32, dtype=np.float64)
+    n = len(c) - 1
+    absolute = np.abs(c)
+
+    def exact_error(d: np.ndarray) -> np.ndarray:
+        return np.abs(1 - np.sqrt(d) * np.polynomial.polynomial.polyval(d, c))
+
+    # float64 evaluation of ẽ at the ends: a few ulps of sqrt(d) Σ |c_k| d^k
+    fuzz = 16 * 2.0**-53 * (1 + np.sqrt(b) * np.polynomial.polynomial.polyval(b, absolute))
+    top = np.maximum(exact_error(a), exact_error(b))
+    inside = np.searchsorted(a, exact_d[1:-1], side="right") - 1
+    for shift in (-1, 0, 1):  # an extremum rounded to float64 may sit across a chunk end
+        where = np.clip(inside + shift, 0, len(a) - 1)
+        np.maximum.at(top, where, np.abs(exact_e[1:-1]))
+    top = top + fuzz
+    # |y_k| over the chunk, y_k = Σ_{j>=k} c_j d^(j-k) (Horner's exact intermediates)
+    width = b - a
+    y = []
+    for k in range(n + 1):
+        tail = c[k:]
+        slope = sum((j * absolute[k + j] * b ** (j - 1) for j in range(1, len(tail))), np.zeros_like(b))
+        y.append((np.abs(np.polynomial.polynomial.polyval(a, tail)), width * slope))
+    # Horner's rounding, fused or not: each rounding errs by at most half an ulp of the
+    # binade of (a bound on) its result
+    horner = np.zeros_like(b)
+    for k in range(n - 1, -1, -1):
+        product = (y[k + 1][0] + y[k + 1][1] + horner) * b
+        product_error = _half_ulp32(product * (1 + _U))
+        sum_bound = y[k][0] + y[k][1] + horner * b + product_error
+        horner = horner * b + product_error + _half_ulp32(sum_bound * (1 + _U))
+    horner *= 1 + 1e-10
+    # sqrt(|N|²) p (1 ± u) - sqrt(d) P(d), with sqrt(|N|²/d) within 1 ± alpha, |p - P| <= horner
+    alpha = slack / (2 * a) * (1 + slack / a)
+    grow = (1 + alpha) * (1 + _U)
+    return top + np.sqrt(b) * ((y[0][0] + y[0][1]) * (grow - 1) + horner * grow) * (1 + 1e-12) + 1e-15
 
 
 def max_rel_error_f32(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0) -> float:
@@ -528,7 +820,7 @@ def _fit_cached(theta: float, degree: int, method: str, domain: str) -> Approxim
         method=method if degree else "none",
         coefficients=coefficients,
         coefficients_f32=f32,
-        max_rel_error=float(np.max(np.abs(_error_extrema(coefficients, _interval(lo))[1]))),
+        max_rel_error=_max_error(coefficients, _interval(lo)),
         max_rel_error_f32=bound,
         f32_rounding_bound=rounding,
     )
@@ -618,7 +910,7 @@ def alternatives(theta: float, domain: str = "triangle") -> list[dict]:
             wide = _fast_inverse_sqrt_error(float(lo) * (1 - g3), 1.0 + g3)
             f32 = (wide + 1.01 * (g3 / 2 + _U) * (1 + wide)) * (1 + 1e-9)
         else:
-            exact = float(np.max(np.abs(_error_extrema(coefficients, _interval(lo))[1])))
+            exact = _max_error(coefficients, _interval(lo))
             f32 = _f32_bound([float(np.float32(x)) for x in coefficients], lo, mpmath.mpf(1))[0]
         rows.append(
             {
@@ -643,7 +935,10 @@ def loosest_theta(
     Solved by the Illinois variant of regula falsi on ``log(bound(Θ)) - log(max_error)``,
     bracketed between the domain's limit (where the error tends to 1) and Θ = 1, until the
     bracket is narrower than 1e-10; the Θ returned is the bracket's upper end, which
-    itself meets the budget.
+    itself meets the budget. The bound grows as Θ falls wherever the approximation error
+    dominates it; where float32 rounding does (budgets near 1e-6), it wobbles by a few
+    percent with Θ, and the Θ returned is one where it crosses the budget, not
+    necessarily the smallest.
 
     Returns
     -------

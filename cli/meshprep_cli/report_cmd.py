@@ -9,19 +9,19 @@ import click
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.report import PREVIEW_FACES, write_report
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import ERROR, THETA
 
 
 @main.command("report")
 @click.argument("source", metavar="IN", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("target", metavar="OUT.html", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--theta", "thetas", type=float, multiple=True,
+@click.option("--theta", "thetas", type=THETA, multiple=True,
               help="Θ to count and highlight failing triangles for (repeatable). "
                    "Default: 0.5, 0.75, 0.875, 0.9375, 0.96875.")
-@click.option("--refine", "refine_theta", type=float, default=None,
+@click.option("--refine", "refine_theta", type=THETA, default=None,
               help="Also refine to this Θ: adds the refined view with its new triangles, "
                    "the refine report, its tags and the plan trade table.")
-@click.option("--max-error", type=click.FloatRange(min=0.0, min_open=True),
-              default=VISUAL_THRESHOLD, show_default=True,
+@click.option("--max-error", type=ERROR, default=VISUAL_THRESHOLD, show_default=True,
               help="Error budget of the tags and of the plan table.")
 @click.option("--preview-faces", type=click.IntRange(min=1), default=PREVIEW_FACES,
               show_default=True,
