@@ -184,7 +184,8 @@ def scene_report(
         report = summarize(group, thetas, bins)
         sources = {m.info.get("normals_source", "file") for m in group}
         report["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
-        for key in ("normals_renormalized", "normals_repaired", "polygons_triangulated"):
+        for key in ("normals_computed", "normals_renormalized", "normals_repaired",
+                    "polygons_triangulated"):
             report[key] = int(sum(m.info.get(key, 0) for m in group))
         return report
 

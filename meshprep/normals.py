@@ -1,8 +1,9 @@
 """Vertex normals as meshprep needs them: unit length, repaired, or computed.
 
 Loading leaves every mesh with unit normals (:func:`repair_normals`) and records in
-``Mesh.info`` what was done (``normals_source``, ``normals_renormalized``,
-``normals_repaired``).
+``Mesh.info`` what was done (``normals_source``, ``normals_computed``,
+``normals_renormalized``, ``normals_repaired``). A file that gives normals for some
+vertices only keeps those and gets the rest computed (:func:`fill_missing_normals`).
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ def repair_normals(mesh: Mesh) -> Mesh:
     info = mesh.info
     if len(mesh.normals) != mesh.vertex_count:
         mesh.normals = computed_normals(mesh.positions, mesh.faces)
-        info.update(normals_source="computed", normals_renormalized=0, normals_repaired=0)
+        info.update(normals_source="computed", normals_computed=mesh.vertex_count,
+                    normals_renormalized=0, normals_repaired=0)
         return mesh
     info.setdefault("normals_source", "file")
+    info.setdefault("normals_computed", 0)
     normals = mesh.normals
     length = np.linalg.norm(normals, axis=1)
     broken = ~np.isfinite(length) | (length < 1e-12)
@@ -39,6 +42,20 @@ def repair_normals(mesh: Mesh) -> Mesh:
         normals[broken] = _area_weighted_normals(mesh.positions, mesh.faces)[broken]
     info["normals_renormalized"] = int(off_unit.sum())
     info["normals_repaired"] = int(broken.sum())
+    return mesh
+
+
+def fill_missing_normals(mesh: Mesh, missing: np.ndarray) -> Mesh:
+    """Compute the normals of the vertices a file gave none (``missing``: (V,) bool), in
+    place, keeping the authored ones; ``Mesh.info`` says ``normals_source:
+    "file+computed"`` and ``normals_computed``: how many were computed.
+
+    The computed ones are :func:`computed_normals` (angle-weighted over all faces at the
+    position), as for a file without normals.
+    """
+    missing = np.asarray(missing, dtype=bool)
+    mesh.normals[missing] = computed_normals(mesh.positions, mesh.faces)[missing]
+    mesh.info.update(normals_source="file+computed", normals_computed=int(missing.sum()))
     return mesh
 
 

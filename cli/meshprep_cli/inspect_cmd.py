@@ -94,7 +94,8 @@ def _format_one(report: dict, indent: str) -> list[str]:
     lines = [
         f"{indent}faces {report['faces']:,}, vertices {report['vertices']:,}",
         f"{indent}normals: {report['normals_source']}"
-        f" ({report['normals_renormalized']} renormalized, {report['normals_repaired']} repaired;"
+        f" ({report['normals_computed']} computed,"
+        f" {report['normals_renormalized']} renormalized, {report['normals_repaired']} repaired;"
         f" {report['polygons_triangulated']} polygons triangulated)",
         f"{indent}cos φ: min {cos['min']:.6f}  mean {cos['mean']:.6f}  p01 {cos['p01']:.6f}"
         f"  p05 {cos['p05']:.6f}  p50 {cos['p50']:.6f}",

@@ -51,19 +51,86 @@ def fan_triangulate(polygons: Sequence[Sequence[int]]) -> tuple[np.ndarray, int]
     triangulated : number of input polygons with more than three corners
     """
     lengths = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
-    if len(lengths) and (lengths < 3).any():
-        raise MeshprepError(f"face {int(np.argmax(lengths < 3))} has fewer than 3 corners")
     if len(lengths) and (lengths == 3).all():
         return np.asarray(polygons, dtype=np.int64).reshape(-1, 3), 0
     flat = np.fromiter((i for p in polygons for i in p), dtype=np.int64, count=int(lengths.sum()))
+    return fan_triangulate_flat(flat, lengths)
+
+
+def fan_triangulate_flat(corners: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, int]:
+    """Fan-triangulate polygons given as their (C,) corners end to end and (P,) lengths.
+
+    Returns
+    -------
+    faces : (F, 3) int64
+    triangulated : number of input polygons with more than three corners
+    """
+    if len(lengths) and (lengths < 3).any():
+        raise MeshprepError(f"face {int(np.argmax(lengths < 3))} has fewer than 3 corners")
+    if (lengths == 3).all():
+        return np.asarray(corners, dtype=np.int64).reshape(-1, 3), 0
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     tri_counts = lengths - 2
     owner = np.repeat(np.arange(len(lengths)), tri_counts)
     within = np.arange(int(tri_counts.sum())) - np.repeat(np.cumsum(tri_counts) - tri_counts,
                                                            tri_counts)
     base = starts[owner]
-    faces = np.stack([flat[base], flat[base + within + 1], flat[base + within + 2]], axis=1)
-    return faces, int((lengths > 3).sum())
+    faces = np.stack([corners[base], corners[base + within + 1], corners[base + within + 2]], axis=1)
+    return faces.astype(np.int64), int((lengths > 3).sum())
+
+
+def float_lines(prefix: str, rows: np.ndarray) -> bytes:
+    """``prefix`` then the row's numbers, a line per row of the (N, k) float array; each
+    number is its shortest round-trip decimal (``repr``'s, so it reads back bit-exactly).
+
+    orjson formats floats this way (Ryu-style) about ten times faster than ``repr``; it
+    cannot write NaN or infinity, which fall back to ``repr``.
+    """
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    if not rows.size:
+        return b""
+    if not np.isfinite(rows).all():
+        line = prefix + " ".join(["%r"] * rows.shape[1]) + "\n"
+        return ((line * len(rows)) % tuple(rows.ravel().tolist())).encode()
+    import orjson  # only where text numbers are written
+
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+    head = prefix.encode()
+    return head + text.replace(b"],[", b"\n" + head).replace(b",", b" ") + b"\n"
+
+
+def int_lines(layout: str, rows: np.ndarray, block: int = 1 << 16) -> bytes:
+    """A line per row of the (N, k) array of non-negative ints: ``layout`` with ``{}`` for
+    each of the k numbers (e.g. ``"f {}/{}/{} {}/{}/{} {}/{}/{}"``).
+
+    Vectorized: the digits of all numbers come out of k * D numpy passes (D digits), laid
+    in a byte matrix beside the layout's fixed bytes and compressed, ``block`` rows at once.
+    """
+    rows = np.asarray(rows, dtype=np.int64)
+    if not rows.size:
+        return b""
+    pieces = (layout + "\n").split("{}")
+    if len(pieces) != rows.shape[1] + 1 or rows.min() < 0:
+        raise ValueError("int_lines: layout and rows do not match")
+    width = len(str(int(rows.max())))
+    powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
+    fixed = [np.frombuffer(piece.encode(), dtype=np.uint8) for piece in pieces]
+    out = []
+    for begin in range(0, len(rows), block):
+        part = rows[begin:begin + block]
+        digits = part[:, :, None] // powers  # (n, k, D): leading zeros become 0 here
+        shown = (digits > 0) | (powers == 1)  # no leading zeros; 0 itself shows one digit
+        shown = np.maximum.accumulate(shown, axis=2)
+        chars = (digits % 10 + 48).astype(np.uint8)
+        columns, visible = [], []
+        for index, piece in enumerate(fixed):
+            columns.append(np.broadcast_to(piece, (len(part), len(piece))))
+            visible.append(np.ones((len(part), len(piece)), dtype=bool))
+            if index < rows.shape[1]:
+                columns.append(chars[:, index])
+                visible.append(shown[:, index])
+        out.append(np.concatenate(columns, axis=1)[np.concatenate(visible, axis=1)].tobytes())
+    return b"".join(out)
 
 
 def single_mesh(scene: Scene) -> Mesh:
@@ -94,3 +161,4 @@ def relocated(reference: str, source_dir: Path, target_dir: Path) -> str:
     if Path(reference).is_absolute() or not original.is_file():
         return reference
     return Path(os.path.relpath(original.resolve(), target_dir.resolve())).as_posix()
+

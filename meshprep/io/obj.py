@@ -2,169 +2,363 @@
 ``mtllib`` survive a round trip; tags in ``# meshprep`` comments and a sidecar.
 
 trimesh's OBJ loader is not used: it drops normals and UVs when the material library is
-missing and keeps quads untriangulated with ``maintain_order``.
+missing and keeps quads untriangulated with ``maintain_order``. tinyobjloader reads a
+malformed number as a silent value. This reader is numpy over the file's bytes, a chunk
+of lines at a time: every line is classified by its first bytes, the numbers of all ``v``,
+``vt`` and ``vn`` lines are converted in one :func:`numpy.fromstring` call (correctly
+rounded, as ``float()``) and the face indices in another, and every line's count of
+numbers and every face corner's ``/`` layout is checked against what was converted, so
+that a malformed line is an error naming its line number, never a silent zero.
 """
 
 from __future__ import annotations
 
-import io
 import re
+import warnings
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.io.common import fan_triangulate, file_tags, read_tags, relocated
+from meshprep.io.common import (
+    fan_triangulate_flat,
+    file_tags,
+    float_lines,
+    int_lines,
+    read_tags,
+    relocated,
+)
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
+from meshprep.normals import fill_missing_normals
 
-_OBJ_NUMBER = re.compile(rb"\s+")
+#: Bytes of file parsed per step: big enough that numpy's per-call cost vanishes, small
+#: enough that the per-byte masks stay a fraction of the file's size.
+CHUNK_BYTES = 1 << 22
+
+#: Numbers per line each vertex-data kind may have (``v`` with an RGB colour: 6 or 7).
+WIDTHS = {"v": (3, 4, 6, 7), "vt": (1, 2, 3), "vn": (3,)}
+KINDS = ("v", "vt", "vn")
+
+#: Bytes up to the space count as white space (tab, CR, newline and other controls).
+_SPACE, _TAB, _NL, _SLASH = 32, 9, 10, 47
+#: Line classes (0: anything else, ignored unless special).
+_V, _VT, _VN, _F = 1, 2, 3, 4
+
+
+@dataclass
+class _Parsed:
+    """What the chunks of one file add up to."""
+
+    rows: dict[str, list[np.ndarray]] = field(default_factory=lambda: {k: [] for k in KINDS})
+    widths: dict[str, int] = field(default_factory=dict)
+    corners: list[np.ndarray] = field(default_factory=list)      # (C, 3) one-based, 0 absent
+    lengths: list[np.ndarray] = field(default_factory=list)      # corners per face line
+    groups: list[np.ndarray] = field(default_factory=list)       # group per face line
+    group_names: dict[str, int] = field(default_factory=dict)
+    group: int = 0
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
+    lines: int = 0
+    comments: list[str] = field(default_factory=list)
+    mtllib: list[str] = field(default_factory=list)
 
 
 def read(path: Path, data: bytes) -> Scene:
-    text = data.decode("utf-8", errors="replace")
-    positions: list[str] = []
-    texcoords: list[str] = []
-    normals: list[str] = []
-    corners: list[list[str]] = []
-    face_group: list[int] = []
-    groups: dict[str, int] = {}
-    group = 0
-    for number, line in enumerate(text.splitlines(), start=1):
-        head, _, rest = line.strip().partition(" ")
-        if head == "v":
-            positions.append(rest)
-        elif head == "vt":
-            texcoords.append(rest)
-        elif head == "vn":
-            normals.append(rest)
-        elif head == "f":
-            tokens = rest.split()
-            if len(tokens) < 3:
-                raise MeshprepError(f"{path}: line {number}: face with fewer than 3 corners")
-            corners.append(tokens)
-            face_group.append(group)
-        elif head == "usemtl":
-            group = groups.setdefault(rest.strip(), len(groups))
-    if not corners:
+    parsed = _Parsed()
+    start = 0
+    while start < len(data):
+        stop = data.find(b"\n", min(start + CHUNK_BYTES, len(data)) - 1) + 1 or len(data)
+        _parse_chunk(path, data[start:stop], parsed)
+        start = stop
+    if not parsed.corners:
         raise MeshprepError(f"{path}: contains no faces")
-    v = _parse_rows(path, "v", positions, (3, 4, 6, 7))
-    vt = _parse_rows(path, "vt", texcoords, (1, 2, 3))
-    vn = _parse_rows(path, "vn", normals, (3,))
+    v, vt, vn = (_stacked(parsed, kind) for kind in KINDS)
+    triples = np.concatenate(parsed.corners) - 1  # zero-based, -1 where absent
+    lengths = np.concatenate(parsed.lengths)
+    _check_range(path, triples, (len(v), len(vt), len(vn)))
     # One vertex per distinct (v, vt, vn) triple, in order of first use.
-    triples, polygons = _obj_corner_triples(path, corners, (len(v), len(vt), len(vn)))
-    corner_vertex, first = unique_rows_in_order(triples)
+    corner_vertex, first = _number_triples(triples)
     keys = triples[first]
-    starts = np.concatenate([[0], np.cumsum([len(p) for p in polygons])[:-1]])
-    faces, triangulated = fan_triangulate(
-        [corner_vertex[s:s + len(p)] for s, p in zip(starts, polygons)]
-    )
-    tri_per_poly = np.array([len(p) - 2 for p in polygons])
+    faces, triangulated = fan_triangulate_flat(corner_vertex, lengths)
     attributes = {}
     if v.shape[1] >= 6:
         attributes["color"] = v[keys[:, 0], -3:]
     if len(vt) and (keys[:, 1] >= 0).all():
         attributes["uv"] = vt[keys[:, 1], :2] if vt.shape[1] > 1 else np.c_[vt[keys[:, 1]], 0]
-    has_normals = len(vn) and (keys[:, 2] >= 0).all()
+    with_normal = keys[:, 2] >= 0
+    normals = np.empty((0, 3))
+    if len(vn) and with_normal.any():
+        normals = vn[np.maximum(keys[:, 2], 0)]
     mesh = Mesh(
         positions=v[keys[:, 0], :3],
         faces=faces,
-        normals=vn[keys[:, 2]] if has_normals else np.empty((0, 3)),
+        normals=normals,
         attributes=attributes,
-        face_groups=np.repeat(np.array(face_group), tri_per_poly),
-        group_names=list(groups) or [],
+        face_groups=np.repeat(np.concatenate(parsed.groups), lengths - 2),
+        group_names=list(parsed.group_names),
         name=path.stem,
         info={"polygons_triangulated": triangulated},
     )
-    mesh.tags = read_tags(path, re.findall(r"^#\s?(meshprep .*)$", text, flags=re.M))
-    mtllib = re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, flags=re.M)
-    return Scene([mesh], source=str(path), format="obj", document={"mtllib": mtllib})
+    if len(normals) and not with_normal.all():  # keep the authored normals, compute the rest
+        fill_missing_normals(mesh, ~with_normal)
+    mesh.tags = read_tags(path, parsed.comments)
+    return Scene([mesh], source=str(path), format="obj", document={"mtllib": parsed.mtllib})
 
 
-def _parse_rows(path: Path, kind: str, rows: list[str], widths: tuple[int, ...]) -> np.ndarray:
-    if not rows:
-        return np.empty((0, widths[0]))
-    values = np.array(" ".join(rows).split(), dtype=np.float64)
-    width = len(rows[0].split())
-    if width not in widths or len(values) != width * len(rows):
-        raise MeshprepError(f"{path}: malformed '{kind}' lines (expected {widths} numbers each)")
-    return values.reshape(len(rows), width)
+def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
+    """Parse the whole lines of ``chunk`` into ``parsed``, a run of same-kind lines at once."""
+    buf = np.frombuffer(chunk, dtype=np.uint8)
+    ends = np.flatnonzero(buf == _NL)
+    if not len(ends) or ends[-1] != len(buf) - 1:
+        ends = np.append(ends, len(buf))
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    padded = np.concatenate([buf, [_NL] * 3])
+    b0, b1, b2 = padded[starts], padded[starts + 1], padded[starts + 2]
+    if ((b0 == _SPACE) | (b0 == _TAB)).any():  # indented lines: strip them, then as usual
+        _parse_chunk(path, b"\n".join(line.strip() for line in chunk.split(b"\n")), parsed)
+        return
+    vertex_like = b0 == ord("v")
+    kind = np.zeros(len(starts), dtype=np.uint8)
+    kind[vertex_like & (b1 <= _SPACE)] = _V
+    kind[vertex_like & (b1 == ord("t")) & (b2 <= _SPACE)] = _VT
+    kind[vertex_like & (b1 == ord("n")) & (b2 <= _SPACE)] = _VN
+    kind[(b0 == ord("f")) & (b1 <= _SPACE)] = _F
+    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#", np.uint8)))
+    group_lines, group_ids = _special_lines(chunk, starts, ends, special, parsed)
+    context = _Context(path, chunk, starts, ends, parsed.lines)
+    parsed.lines += len(starts)
+    text = buf.copy()  # heads become spaces, and '/' in faces
+    change = np.flatnonzero(kind[1:] != kind[:-1]) + 1
+    for first, last in zip(np.r_[0, change].tolist(), np.r_[change, len(kind)].tolist()):
+        code = int(kind[first])
+        if not code:
+            continue
+        low = starts[first]
+        run = text[low:ends[last - 1]]
+        line_starts = starts[first:last] - low
+        run[line_starts] = _SPACE
+        if code != _V and code != _F:
+            run[line_starts + 1] = _SPACE
+        if code == _F:
+            _parse_faces(context.at(first, low), run, line_starts, parsed)
+            # The group of a face line: that of the last usemtl line before it.
+            last_group = np.searchsorted(group_lines, np.arange(first, last)) - 1
+            parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1])
+        else:
+            _parse_vertex_data(context.at(first, low), KINDS[code - 1], run, line_starts, parsed)
+    if len(group_ids):
+        parsed.group = int(group_ids[-1])
 
 
-def _obj_corner_triples(
-    path: Path, corners: list[list[str]], counts: tuple[int, int, int]
-) -> tuple[np.ndarray, list[list[str]]]:
-    """(C, 3) int64 zero-based (v, vt, vn) index per corner (-1 where absent)."""
-    flat = [token for face in corners for token in face]
-    parts = [token.split("/") for token in flat]
-    triples = np.full((len(parts), 3), -1, dtype=np.int64)
-    for column in range(3):
-        values = [p[column] if len(p) > column and p[column] else "0" for p in parts]
-        try:
-            triples[:, column] = np.array(values, dtype=np.int64)
-        except ValueError as error:
-            raise MeshprepError(f"{path}: malformed face index ({error})") from error
+@dataclass
+class _Context:
+    """Where a run of lines is in the file, for naming a bad line."""
+
+    path: Path
+    chunk: bytes
+    starts: np.ndarray
+    ends: np.ndarray
+    line_base: int
+    first_line: int = 0
+    offset: int = 0
+
+    def at(self, first_line: int, offset: int) -> _Context:
+        return replace(self, first_line=first_line, offset=offset)
+
+    def fail(self, position: int, problem: str) -> MeshprepError:
+        """An error naming the line holding byte ``position`` of the run."""
+        line = int(np.searchsorted(self.starts, self.offset + position, side="right")) - 1
+        text = self.chunk[self.starts[line]:self.ends[line]].decode("utf-8", "replace").strip()
+        if len(text) > 60:
+            text = text[:57] + "..."
+        return MeshprepError(f"{self.path}: line {self.line_base + line + 1}: {problem}: {text!r}")
+
+
+def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_starts: np.ndarray,
+                       parsed: _Parsed) -> None:
+    """The numbers of a run of ``name`` lines (``run``: their bytes, heads blanked)."""
+    field_starts = _run_starts(run > _SPACE)
+    per_line = _per_segment(field_starts, line_starts)
+    width = parsed.widths.setdefault(name, int(per_line[0]))
+    wrong = per_line != width
+    if wrong.any() or width not in WIDTHS[name]:
+        line = int(np.argmax(wrong)) if wrong.any() else 0
+        raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} numbers "
+                           f"(expected {width if wrong.any() else WIDTHS[name]})")
+    values = _numbers(context, run, np.float64, field_starts)
+    parsed.rows[name].append(values.reshape(-1, width))
+    parsed.counts[KINDS.index(name)] += len(line_starts)
+
+
+#: Face corner layouts by (numbers, slashes, double slashes) -> the (v, vt, vn) slots of
+#: their numbers: ``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``.
+_LAYOUTS = {(1, 0, 0): (0,), (2, 1, 0): (0, 1), (2, 2, 1): (0, 2), (3, 2, 0): (0, 1, 2)}
+
+
+def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
+                 parsed: _Parsed) -> None:
+    """A run of face lines as one-based (v, vt, vn) corner triples, 0 where absent."""
+    solid = run > _SPACE
+    slash = run == _SLASH
+    corner_starts = _run_starts(solid)
+    field_starts = _run_starts(solid & ~slash)
+    double = np.append(slash[1:] & slash[:-1], False)
+    lengths = _per_segment(corner_starts, line_starts)
+    if (lengths < 3).any():
+        raise context.fail(int(line_starts[np.argmax(lengths < 3)]), "face with fewer than 3 corners")
+    corners = np.flatnonzero(corner_starts)
+    layout = np.stack([_per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
+    run[slash] = _SPACE
+    values = _numbers(context, run, np.int64, field_starts)
+    uniform = (layout == layout[0]).all()
+    triples = np.zeros((len(corners), 3), dtype=np.int64)
+    if uniform and tuple(layout[0]) in _LAYOUTS:
+        triples[:, _LAYOUTS[tuple(layout[0])]] = values.reshape(len(corners), -1)
+    else:
+        code = layout @ [100, 10, 1]
+        known = np.isin(code, [a * 100 + b * 10 + c for a, b, c in _LAYOUTS])
+        if not known.all():
+            raise context.fail(int(corners[np.argmax(~known)]), "malformed face corner")
+        count = layout[:, 0]
+        owner = np.repeat(np.arange(len(corners)), count)
+        within = np.arange(len(values)) - np.repeat(np.cumsum(count) - count, count)
+        triples[owner, within + ((code[owner] == 221) & (within == 1))] = values
+    if (values == 0).any():  # OBJ counts from 1
+        raise context.fail(int(np.flatnonzero(field_starts)[np.argmax(values == 0)]),
+                           "face index 0")
+    negative = triples < 0
+    if negative.any():  # relative indices count back from the data defined so far
+        triples[negative] += np.broadcast_to(parsed.counts, triples.shape)[negative] + 1
+        if (triples[negative] <= 0).any():
+            bad = corners[np.argmax((negative & (triples <= 0)).any(axis=1))]
+            raise context.fail(int(bad), "relative face index before the first vertex")
+    parsed.corners.append(triples)
+    parsed.lengths.append(lengths)
+
+
+def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray,
+                   parsed: _Parsed) -> tuple[np.ndarray, np.ndarray]:
+    """Handle ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the chunk's usemtl
+    line numbers and their group ids."""
+    group_lines, group_ids = [], []
+    for line in lines.tolist():
+        text = chunk[starts[line]:ends[line]].decode("utf-8", "replace").strip()
+        head, _, rest = text.partition(" ")
+        if head == "usemtl":
+            group_lines.append(line)
+            group_ids.append(parsed.group_names.setdefault(rest.strip(), len(parsed.group_names)))
+        elif head == "mtllib":
+            parsed.mtllib.append(rest.strip())
+        elif (match := re.match(r"#\s?(meshprep .*)$", text)) is not None:
+            parsed.comments.append(match.group(1))
+    return np.array(group_lines, dtype=np.int64), np.array(group_ids, dtype=np.int64)
+
+
+def _run_starts(mask: np.ndarray) -> np.ndarray:
+    """(n,) bool: True where a run of True in ``mask`` begins."""
+    begins = mask.copy()
+    begins[1:] &= ~mask[:-1]
+    return begins
+
+
+def _per_segment(mask: np.ndarray, segment_starts: np.ndarray) -> np.ndarray:
+    """How many True of ``mask`` lie in each segment ``[segment_starts[i], segment_starts[i+1])``
+    (the last to the end); like ``np.add.reduceat``, but faster on sparse masks."""
+    marks = np.flatnonzero(mask)
+    return np.diff(np.searchsorted(marks, segment_starts), append=len(marks))
+
+
+def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.ndarray) -> np.ndarray:
+    """The numbers of ``run``, one per field (a run of non-space bytes; ``field_starts``
+    marks their first bytes), or an error naming the line of the first that is no number."""
+    count = int(np.count_nonzero(field_starts))
+    values = np.zeros(0, dtype=dtype)
+    if count:  # (numpy reads a blank text as one -1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)  # it stops at unmatched data
+            try:
+                values = np.fromstring(run.tobytes(), dtype=dtype, sep=" ")
+            except (ValueError, DeprecationWarning):
+                pass
+    if len(values) != count:
+        convert = float if dtype is np.float64 else int
+        positions = np.flatnonzero(field_starts)
+        for start, end in zip(positions.tolist(), np.append(positions[1:], len(run)).tolist()):
+            try:
+                convert(run[start:end].tobytes())
+            except ValueError:
+                raise context.fail(start, "malformed number") from None
+        raise context.fail(int(positions[min(len(values), count - 1)]), "malformed number")
+    return values
+
+
+def _stacked(parsed: _Parsed, kind: str) -> np.ndarray:
+    parts = parsed.rows[kind]
+    return np.concatenate(parts) if parts else np.empty((0, WIDTHS[kind][0]))
+
+
+def _check_range(path: Path, triples: np.ndarray, counts: tuple[int, int, int]) -> None:
     for column, count in enumerate(counts):
-        ref = triples[:, column]
-        ref[ref < 0] += count + 1  # negative indices count back from the end
-        bad = (ref > count) | ((ref <= 0) & (triples[:, column] != 0))
+        bad = triples[:, column] >= count
         if bad.any():
-            token = flat[int(np.argmax(bad))]
-            raise MeshprepError(f"{path}: face index {token!r} out of range")
-        triples[:, column] = ref - 1
-    if (triples[:, 0] < 0).any():
-        raise MeshprepError(f"{path}: a face corner has no vertex index")
-    return triples, corners
+            index = int(triples[int(np.argmax(bad)), column])
+            name = KINDS[column]
+            raise MeshprepError(f"{path}: face index {index + 1} out of range "
+                                f"(file has {count} '{name}' lines)")
+
+
+def _number_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~meshprep.mesh.unique_rows_in_order` of (C, 3) index triples, without
+    sorting them all: a corner whose triple is that of the first corner with its ``v``
+    (most corners, in most files) takes that corner's number; only the others are sorted.
+
+    Returns ``ids`` (C,) int64 and ``first`` (U,) int64, as that function does.
+    """
+    count = len(triples)
+    first_of_v = np.full(int(triples[:, 0].max()) + 1, count)
+    np.minimum.at(first_of_v, triples[:, 0], np.arange(count))
+    owner = first_of_v[triples[:, 0]]  # the corner that first has each triple
+    rest = np.flatnonzero((triples != triples[owner]).any(axis=1))
+    if len(rest):
+        ids, first = unique_rows_in_order(triples[rest])
+        owner[rest] = rest[first][ids]
+    is_first = np.zeros(count, dtype=bool)
+    is_first[owner] = True
+    return (np.cumsum(is_first) - 1)[owner], np.flatnonzero(is_first)
 
 
 def write(scene: Scene, path: Path) -> bytes:
-    out = io.StringIO()
-    out.write("# written by meshprep\n")
+    parts = [b"# written by meshprep\n"]
     tags = file_tags(scene)
     if tags:
-        out.writelines(f"# {line}\n" for line in export.tag_lines(tags))
+        parts.append("".join(f"# {line}\n" for line in export.tag_lines(tags)).encode())
     for name in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
-        out.write(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n")
+        parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
     offset = np.zeros(3, dtype=np.int64)
     for index, mesh in enumerate(scene.meshes):
-        out.write(f"o {mesh.name or f'mesh{index}'}\n")
+        parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
         color = mesh.attributes.get("color")
         vrows = mesh.positions if color is None else np.c_[mesh.positions, color[:, :3]]
-        v_ids, v_rows = _unique_values(vrows)
-        n_ids, n_rows = _unique_values(mesh.normals)
         uv = mesh.attributes.get("uv")
-        _write_rows(out, "v", v_rows)
-        if uv is not None:
-            t_ids, t_rows = _unique_values(uv)
-            _write_rows(out, "vt", t_rows)
-        _write_rows(out, "vn", n_rows)
-        corner = [v_ids + 1 + offset[0]]
-        corner.append(t_ids + 1 + offset[1] if uv is not None else None)
-        corner.append(n_ids + 1 + offset[2])
-        offset += (len(v_rows), len(t_rows) if uv is not None else 0, len(n_rows))
-        refs = np.char.add(np.char.add(corner[0].astype(str), "/"),
-                           corner[1].astype(str) if uv is not None else "")
-        refs = np.char.add(np.char.add(refs, "/"), corner[2].astype(str))
+        columns = [_unique_values(vrows), _unique_values(uv) if uv is not None else None,
+                   _unique_values(mesh.normals)]
+        for kind, column in zip(KINDS, columns):
+            if column is not None:
+                parts.append(float_lines(f"{kind} ", column[1]))
+        corner = np.stack([c[0] + 1 + o for c, o in zip(columns, offset) if c is not None], axis=1)
+        offset += [len(c[1]) if c is not None else 0 for c in columns]
+        layout = "/".join(["{}", "{}", "{}"] if uv is not None else ["{}", "", "{}"])
         names = mesh.group_names
         for group in np.unique(mesh.face_groups):
             if names:
-                out.write(f"usemtl {names[group]}\n")
-            tri = refs[mesh.faces[mesh.face_groups == group]]
-            out.write("\n".join("f " + " ".join(row) for row in tri.tolist()))
-            out.write("\n")
-    return out.getvalue().encode()
+                parts.append(f"usemtl {names[group]}\n".encode())
+            faces = corner[mesh.faces[mesh.face_groups == group]]  # (F, 3, k)
+            parts.append(int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1)))
+    return b"".join(parts)
 
 
 def _unique_values(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Index of each row into the distinct rows (first-occurrence order), and those rows."""
     ids, first = unique_rows_in_order(rows)
     return ids, rows[first]
-
-
-def _write_rows(out: io.StringIO, kind: str, rows: np.ndarray) -> None:
-    if len(rows):
-        out.write("\n".join(f"{kind} " + " ".join(map(repr, r)) for r in rows.tolist()))
-        out.write("\n")
-
-
-# ---------------------------------------------------------------------------------------

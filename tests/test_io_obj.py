@@ -1,0 +1,130 @@
+"""The vectorized OBJ reader: same meshes as line-by-line reading, chunk boundaries
+invisible, every malformed line one error naming the file and the line, partial normals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import corner_records
+
+from meshprep import io
+from meshprep.errors import MeshprepError
+from meshprep.io import obj
+from meshprep.normals import computed_normals
+
+MIXED = (
+    "mtllib m.mtl\n"
+    "# made by hand\n"
+    "v 0 0 0\nv 1 0 0\r\nv 1 1 0\n  v 0 1 0\n\tv 0.5 1.5 0.25\n"
+    "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+    "vn 0 0 1\nvn 0 0.6 0.8\n"
+    "usemtl red\n"
+    "f 1/1/1 2/2/1 3/3/1\n"
+    "f 1//2 3//2 4//2\n"
+    "usemtl blue\n"
+    "f -5/1 -4/2 -3/3 -1/4\n"
+    "s off\n"
+    "f 1 2 5\n"
+)
+
+
+def _write(tmp_path, text, name="m.obj"):
+    path = tmp_path / name
+    path.write_bytes(text.encode() if isinstance(text, str) else text)
+    return path
+
+
+def test_every_corner_layout_groups_and_relative_indices(tmp_path):
+    mesh = io.load(_write(tmp_path, MIXED)).meshes[0]
+    assert mesh.face_count == 1 + 1 + 2 + 1
+    assert mesh.info["polygons_triangulated"] == 1
+    assert mesh.group_names == ["red", "blue"]
+    assert mesh.face_groups.tolist() == [0, 0, 1, 1, 1]
+    # corner triples (v, vt, vn) numbered in order of first use, never merged
+    assert mesh.vertex_count == 3 + 3 + 4 + 3  # each face line adds new triples
+    assert mesh.faces.tolist()[2:4] == [[6, 7, 8], [6, 8, 9]]  # -5/1 is v1/vt1
+    assert np.array_equal(mesh.positions[6], [0, 0, 0])
+
+
+def test_chunk_boundaries_are_invisible(tmp_path, monkeypatch, shared_meshes):
+    for path, sizes in ((_write(tmp_path, MIXED * 3), (7, 64)), (shared_meshes / "spot.obj", (4096,))):
+        whole = io.load(path).meshes[0]
+        for size in sizes:
+            monkeypatch.setattr(obj, "CHUNK_BYTES", size)
+            pieces = io.load(path).meshes[0]
+            assert np.array_equal(corner_records(pieces), corner_records(whole))
+            assert np.array_equal(pieces.faces, whole.faces)
+            assert pieces.face_groups.tolist() == whole.face_groups.tolist()
+            assert pieces.group_names == whole.group_names
+        monkeypatch.undo()
+
+
+def test_numbers_are_correctly_rounded(tmp_path):
+    values = np.random.default_rng(3).standard_normal(3000) * 10.0 ** np.arange(-30, 30, 0.02)
+    spellings = [repr(float(x)) for x in values] + [f"{x:.6f}" for x in values[:996]]  # 1332 rows
+    rows = len(spellings) // 3
+    text = "".join(f"v {a} {b} {c}\n" for a, b, c in zip(*[iter(spellings)] * 3))
+    text += "".join(f"f {i} {i + 1} {i + 2}\n" for i in range(1, rows + 1, 3))
+    mesh = io.load(_write(tmp_path, text)).meshes[0]
+    expected = np.array([float(s) for s in spellings]).reshape(-1, 3)
+    assert mesh.positions.tobytes() == expected.tobytes()
+
+
+@pytest.mark.parametrize("body, line, problem", [
+    ("v 0 0 0\nv 1 x 0\nv 0 1 0\nf 1 2 3\n", 2, "malformed number"),
+    ("v 0 0 0\nv 1 0 0 x\nv 0 1 0\nf 1 2 3\n", 2, "with 4 numbers"),
+    ("v 0 0 0\nv 1-2 0 0\nv 0 1 0\nf 1 2 3\n", 2, "malformed number"),  # no silent split
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1e5x 0 0\nf 1 2 3\n", 4, "malformed number"),
+    ("v 0 0 0\nv 1 0\nv 0 1 0\nf 1 2 3\n", 2, "with 2 numbers"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", 4, "fewer than 3 corners"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3.5\n", 4, "malformed number"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", 4, "malformed number"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", 4, "face index 0"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1/1/1 2 3\n", 4, "malformed face corner"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf /1 2 3\n", 4, "malformed face corner"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", 4, "before the first vertex"),
+    ("vn 0 0 1 1\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", 1, "'vn' line with 4 numbers"),
+])
+def test_malformed_lines_name_file_and_line(tmp_path, body, line, problem):
+    path = _write(tmp_path, "# header\n" + body)
+    with pytest.raises(MeshprepError) as caught:
+        io.load(path)
+    message = str(caught.value)
+    assert message.startswith(f"{path}: line {line + 1}: ") and problem in message, message
+    assert "\n" not in message
+
+
+def test_out_of_range_names_the_kind(tmp_path):
+    path = _write(tmp_path, "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//2\n")
+    with pytest.raises(MeshprepError, match=r"face index 2 out of range \(file has 1 'vn' lines\)"):
+        io.load(path)
+
+
+def test_faces_without_vn_keep_the_authored_normals(tmp_path):
+    # Two triangles with authored (tilted) normals, two without: only those are computed.
+    tilted = np.array([0.0, 0.6, 0.8])
+    text = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\n"
+            f"vn {tilted[0]} {tilted[1]} {tilted[2]}\n"
+            "f 1//1 2//1 3//1\nf 1//1 3//1 4//1\nf 2 5 6\nf 2 6 3\n")
+    mesh = io.load(_write(tmp_path, text)).meshes[0]
+    assert mesh.info["normals_source"] == "file+computed"
+    assert mesh.info["normals_computed"] == 4  # v2, v5, v6, v3 without vn
+    authored = np.isin(np.arange(mesh.vertex_count), mesh.faces[:2].ravel())
+    assert authored.sum() == 4
+    assert np.array_equal(mesh.normals[authored], np.tile(tilted, (4, 1)))
+    computed = computed_normals(mesh.positions, mesh.faces)
+    assert np.array_equal(mesh.normals[~authored], computed[~authored])
+    assert np.allclose(mesh.normals[~authored], [0, 0, 1])
+
+
+def test_write_is_shortest_round_trip_and_reads_back(tmp_path):
+    mesh = io.load(_write(tmp_path, MIXED)).meshes[0]
+    mesh.positions[0] = [0.1, 1e-300, -2.5e17]
+    out = tmp_path / "out.obj"
+    io.save(io.Scene([mesh]), out)
+    text = out.read_text()
+    assert "v 0.1 1e-300 -2.5e17\n" in text
+    back = io.load(out).meshes[0]
+    assert np.array_equal(corner_records(back), corner_records(mesh))
+    assert back.group_names == mesh.group_names
+    assert back.face_groups.tolist() == mesh.face_groups.tolist()
