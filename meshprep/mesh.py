@@ -155,6 +155,16 @@ def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if rows.dtype.kind == "f":
         rows = rows + 0.0
     rows = np.ascontiguousarray(rows)
+    if rows.dtype.itemsize == 8 and len(rows):
+        # Sort by the columns' bits (much faster than comparing whole rows as bytes).
+        columns = rows.view(np.int64)
+        order = np.lexsort(columns.T[::-1])
+        ordered = columns[order]
+        starts = np.ones(len(rows), dtype=bool)
+        starts[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
+        group = np.empty(len(rows), dtype=np.int64)
+        group[order] = np.cumsum(starts) - 1
+        return _in_order(order[starts], group)  # lexsort is stable: a group's first index
     keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
     return _in_order(first, inverse.ravel())

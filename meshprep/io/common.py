@@ -99,38 +99,32 @@ def float_lines(prefix: str, rows: np.ndarray) -> bytes:
     return head + text.replace(b"],[", b"\n" + head).replace(b",", b" ") + b"\n"
 
 
-def int_lines(layout: str, rows: np.ndarray, block: int = 1 << 16) -> bytes:
-    """A line per row of the (N, k) array of non-negative ints: ``layout`` with ``{}`` for
-    each of the k numbers (e.g. ``"f {}/{}/{} {}/{}/{} {}/{}/{}"``).
+def int_lines(layout: str, rows: np.ndarray) -> bytes:
+    """A line per row of the (N, k) int array: ``layout`` with ``{}`` for each of the k
+    numbers (e.g. ``"f {}/{}/{} {}/{}/{} {}/{}/{}"``).
 
-    Vectorized: the digits of all numbers come out of k * D numpy passes (D digits), laid
-    in a byte matrix beside the layout's fixed bytes and compressed, ``block`` rows at once.
+    orjson writes the numbers (``[[1,2,3],[4,5,6]]``); numpy then puts each separator of
+    ``layout`` in place of its comma (a stand-in byte for longer ones) and bytes.replace
+    spells out the rest, all at C speed.
     """
-    rows = np.asarray(rows, dtype=np.int64)
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
     if not rows.size:
         return b""
-    pieces = (layout + "\n").split("{}")
-    if len(pieces) != rows.shape[1] + 1 or rows.min() < 0:
-        raise ValueError("int_lines: layout and rows do not match")
-    width = len(str(int(rows.max())))
-    powers = 10 ** np.arange(width - 1, -1, -1, dtype=np.int64)
-    fixed = [np.frombuffer(piece.encode(), dtype=np.uint8) for piece in pieces]
-    out = []
-    for begin in range(0, len(rows), block):
-        part = rows[begin:begin + block]
-        digits = part[:, :, None] // powers  # (n, k, D): leading zeros become 0 here
-        shown = (digits > 0) | (powers == 1)  # no leading zeros; 0 itself shows one digit
-        shown = np.maximum.accumulate(shown, axis=2)
-        chars = (digits % 10 + 48).astype(np.uint8)
-        columns, visible = [], []
-        for index, piece in enumerate(fixed):
-            columns.append(np.broadcast_to(piece, (len(part), len(piece))))
-            visible.append(np.ones((len(part), len(piece)), dtype=bool))
-            if index < rows.shape[1]:
-                columns.append(chars[:, index])
-                visible.append(shown[:, index])
-        out.append(np.concatenate(columns, axis=1)[np.concatenate(visible, axis=1)].tobytes())
-    return b"".join(out)
+    import orjson  # only where text numbers are written
+
+    prefix, *separators, suffix = [piece.encode() for piece in layout.split("{}")]
+    if len(separators) != rows.shape[1] - 1:
+        raise ValueError(f"int_lines: layout {layout!r} does not have {rows.shape[1]} numbers")
+    stand_ins = {sep: bytes([1 + i]) for i, sep in enumerate(sorted(set(separators))) if len(sep) != 1}
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].replace(b"],[", b"\n")
+    if separators:
+        chars = np.frombuffer(text, dtype=np.uint8).copy()
+        pattern = np.frombuffer(b"".join(stand_ins.get(sep, sep) for sep in separators), np.uint8)
+        chars[chars == ord(",")] = np.tile(pattern, len(rows))
+        text = chars.tobytes()
+    for sep, stand_in in stand_ins.items():
+        text = text.replace(stand_in, sep)
+    return prefix + text.replace(b"\n", suffix + b"\n" + prefix) + suffix + b"\n"
 
 
 def single_mesh(scene: Scene) -> Mesh:
@@ -161,4 +155,3 @@ def relocated(reference: str, source_dir: Path, target_dir: Path) -> str:
     if Path(reference).is_absolute() or not original.is_file():
         return reference
     return Path(os.path.relpath(original.resolve(), target_dir.resolve())).as_posix()
-
