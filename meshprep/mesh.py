@@ -130,13 +130,7 @@ def position_ids(positions: np.ndarray) -> np.ndarray:
     # +0.0 folds -0.0 onto 0.0 so that equal coordinates have equal bits.
     bits = np.ascontiguousarray(np.asarray(positions, dtype=np.float64) + 0.0).view(np.uint64)
     bits = bits.reshape(-1, 3)
-    # One 64-bit key per position sorts three times faster than the 24-byte rows; a
-    # collision is caught by checking that every position equals its group's first.
-    keys = _mix64(_mix64(_mix64(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    if not np.array_equal(bits[first[inverse.ravel()]], bits):
-        return unique_rows_in_order(bits)[0]
-    return _in_order(first, inverse.ravel())[0]
+    return unique_rows_in_order(bits)[0]
 
 
 def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -155,16 +149,16 @@ def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if rows.dtype.kind == "f":
         rows = rows + 0.0
     rows = np.ascontiguousarray(rows)
-    if rows.dtype.itemsize == 8 and len(rows):
-        # Sort by the columns' bits (much faster than comparing whole rows as bytes).
-        columns = rows.view(np.int64)
-        order = np.lexsort(columns.T[::-1])
-        ordered = columns[order]
-        starts = np.ones(len(rows), dtype=bool)
-        starts[1:] = (ordered[1:] != ordered[:-1]).any(axis=1)
-        group = np.empty(len(rows), dtype=np.int64)
-        group[order] = np.cumsum(starts) - 1
-        return _in_order(order[starts], group)  # lexsort is stable: a group's first index
+    if rows.dtype.itemsize == 8 and rows.ndim == 2 and len(rows):
+        # One 64-bit key per row sorts several times faster than the rows as bytes; a
+        # collision is caught by checking that every row equals its group's first.
+        bits = rows.view(np.uint64)
+        keys = _mix64(bits[:, 0])
+        for column in range(1, bits.shape[1]):
+            keys = _mix64(keys ^ bits[:, column])
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        if np.array_equal(bits[first[inverse.ravel()]], bits):
+            return _in_order(first, inverse.ravel())
     keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1]))).ravel()
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
     return _in_order(first, inverse.ravel())
