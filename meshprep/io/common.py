@@ -79,6 +79,20 @@ def fan_triangulate_flat(corners: np.ndarray, lengths: np.ndarray) -> tuple[np.n
     return faces.astype(np.int64), int((lengths > 3).sum())
 
 
+def run_starts(mask: np.ndarray) -> np.ndarray:
+    """(n,) bool: True where a run of True in ``mask`` begins."""
+    begins = mask.copy()
+    begins[1:] &= ~mask[:-1]
+    return begins
+
+
+def per_segment(mask: np.ndarray, segment_starts: np.ndarray) -> np.ndarray:
+    """How many True of ``mask`` lie in each segment ``[segment_starts[i], segment_starts[i+1])``
+    (the last to the end); like ``np.add.reduceat``, but faster on sparse masks."""
+    marks = np.flatnonzero(mask)
+    return np.diff(np.searchsorted(marks, segment_starts), append=len(marks))
+
+
 def float_lines(prefix: str, rows: np.ndarray) -> bytes:
     """``prefix`` then the row's numbers, a line per row of the (N, k) float array; each
     number is its shortest round-trip decimal (``repr``'s, so it reads back bit-exactly).

@@ -27,8 +27,10 @@ from meshprep.io.common import (
     file_tags,
     float_lines,
     int_lines,
+    per_segment,
     read_tags,
     relocated,
+    run_starts,
 )
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import fill_missing_normals
@@ -178,8 +180,8 @@ class _Context:
 def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_starts: np.ndarray,
                        parsed: _Parsed) -> None:
     """The numbers of a run of ``name`` lines (``run``: their bytes, heads blanked)."""
-    field_starts = _run_starts(run > _SPACE)
-    per_line = _per_segment(field_starts, line_starts)
+    field_starts = run_starts(run > _SPACE)
+    per_line = per_segment(field_starts, line_starts)
     width = parsed.widths.setdefault(name, int(per_line[0]))
     wrong = per_line != width
     if wrong.any() or width not in WIDTHS[name]:
@@ -201,14 +203,14 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
     """A run of face lines as one-based (v, vt, vn) corner triples, 0 where absent."""
     solid = run > _SPACE
     slash = run == _SLASH
-    corner_starts = _run_starts(solid)
-    field_starts = _run_starts(solid & ~slash)
+    corner_starts = run_starts(solid)
+    field_starts = run_starts(solid & ~slash)
     double = np.append(slash[1:] & slash[:-1], False)
-    lengths = _per_segment(corner_starts, line_starts)
+    lengths = per_segment(corner_starts, line_starts)
     if (lengths < 3).any():
         raise context.fail(int(line_starts[np.argmax(lengths < 3)]), "face with fewer than 3 corners")
     corners = np.flatnonzero(corner_starts)
-    layout = np.stack([_per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
+    layout = np.stack([per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
     run[slash] = _SPACE
     values = _numbers(context, run, np.int64, field_starts)
     uniform = (layout == layout[0]).all()
@@ -253,20 +255,6 @@ def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np
         elif (match := re.match(r"#\s?(meshprep .*)$", text)) is not None:
             parsed.comments.append(match.group(1))
     return np.array(group_lines, dtype=np.int64), np.array(group_ids, dtype=np.int64)
-
-
-def _run_starts(mask: np.ndarray) -> np.ndarray:
-    """(n,) bool: True where a run of True in ``mask`` begins."""
-    begins = mask.copy()
-    begins[1:] &= ~mask[:-1]
-    return begins
-
-
-def _per_segment(mask: np.ndarray, segment_starts: np.ndarray) -> np.ndarray:
-    """How many True of ``mask`` lie in each segment ``[segment_starts[i], segment_starts[i+1])``
-    (the last to the end); like ``np.add.reduceat``, but faster on sparse masks."""
-    marks = np.flatnonzero(mask)
-    return np.diff(np.searchsorted(marks, segment_starts), append=len(marks))
 
 
 def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.ndarray) -> np.ndarray:

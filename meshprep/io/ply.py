@@ -1,38 +1,75 @@
 """PLY, ASCII and binary: positions, normals, UVs, colours and any other vertex property
-(properties ``name_0 … name_k`` join into one attribute); tags in ``comment meshprep``
-header lines. trimesh's PLY reader parses the elements; writing is binary little-endian,
-float32 where every value is one (bits kept), float64 otherwise."""
+(properties ``name_0 … name_k`` join into one attribute); faces as ``face`` polygons or
+``tristrips``; tags in ``comment meshprep`` header lines. Writing is binary
+little-endian, float32 where every value is one (bits kept), float64 otherwise.
+
+The reader is numpy over the bytes: a binary element whose lists all have the first
+record's length (every triangle mesh) is one structured :func:`numpy.frombuffer`, an
+ASCII element one :func:`numpy.fromstring`; other records are read one by one. Every
+element's announced count is checked against the data: a short file is an error naming
+the element, never fewer faces.
+"""
 
 from __future__ import annotations
 
-import io
 import re
+import struct
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from trimesh.exchange import ply as trimesh_ply
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.io.common import fan_triangulate, read_tags, single_mesh
+from meshprep.io.common import fan_triangulate_flat, per_segment, read_tags, run_starts, single_mesh
 from meshprep.mesh import Mesh, Scene
 
 _PLY_POSITION = ("x", "y", "z")
 _PLY_NORMAL = ("nx", "ny", "nz")
 _PLY_UV = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
 _PLY_COLOR = ("red", "green", "blue", "alpha")
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+
+
+@dataclass
+class _Property:
+    name: str
+    dtype: str  # numpy type code without byte order (item type for lists)
+    count_dtype: str | None = None  # a list's length type, None for a scalar
+
+
+@dataclass
+class _Element:
+    name: str
+    count: int
+    properties: list[_Property] = field(default_factory=list)
+    #: property name -> (N,) values, or for a list: (flat values, (N,) lengths)
+    data: dict = field(default_factory=dict)
 
 
 def read(path: Path, data: bytes) -> Scene:
     if not data.startswith(b"ply"):
         raise MeshprepError(f"{path}: not a PLY file (no 'ply' magic line)")
-    raw = trimesh_ply.load_ply(io.BytesIO(data))["metadata"]["_ply_raw"]
-    vertex = raw.get("vertex")
+    end = re.search(rb"end_header[ \t]*\r?\n", data)
+    if end is None:
+        raise MeshprepError(f"{path}: PLY header has no end_header line")
+    header = data[:end.start()].decode("ascii", errors="replace")
+    fmt, elements, comments = _parse_header(path, header)
+    if fmt == "ascii":
+        _read_ascii(path, data, end.end(), elements)
+    else:
+        _read_binary(path, data, end.end(), elements, "<" if fmt == "binary_little_endian" else ">")
+    by_name = {e.name: e for e in elements}
+    vertex = by_name.get("vertex")
     if vertex is None:
         raise MeshprepError(f"{path}: PLY file has no vertex element")
-    props = vertex["properties"]
-    columns = {name: np.asarray(vertex["data"][name], dtype=np.float64).reshape(-1)
-               for name in props if "$LIST" not in str(props[name])}
+    types = {p.name: p.dtype for p in vertex.properties if p.count_dtype is None}
+    columns = {name: vertex.data[name].astype(np.float64) for name in types}
     for name in _PLY_POSITION:
         if name not in columns:
             raise MeshprepError(f"{path}: PLY vertices have no {name!r} property")
@@ -49,28 +86,224 @@ def read(path: Path, data: bytes) -> Scene:
             break
     color = [n for n in _PLY_COLOR if n in columns]
     if len(color) >= 3:
-        scale = 255.0 if np.dtype(props[color[0]].lstrip("<>|")).kind in "ui" else 1.0
+        scale = 255.0 if np.dtype(types[color[0]]).kind in "ui" else 1.0
         attributes["color"] = np.stack([columns[n] for n in color], axis=1) / scale
         used.update(color)
     attributes.update(_grouped_columns({k: v for k, v in columns.items() if k not in used}))
-    face = raw.get("face")
-    if face is None or not face.get("length"):
-        raise MeshprepError(f"{path}: contains no faces")
-    key = next((k for k in ("vertex_indices", "vertex_index") if k in face["properties"]), None)
-    if key is None:
-        raise MeshprepError(f"{path}: PLY faces have no vertex_indices property")
-    faces, triangulated = fan_triangulate(_ply_polygons(face["data"][key]))
-    header = data[: data.find(b"end_header")].decode("ascii", errors="replace")
+    faces, triangulated = _faces(path, by_name)
     mesh = Mesh(
         positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
         faces=faces,
         normals=normals,
         attributes=attributes,
         name=path.stem,
-        tags=read_tags(path, re.findall(r"^comment (meshprep .*?)\r?$", header, flags=re.M)),
+        tags=read_tags(path, [c for c in comments if c.startswith("meshprep ")]),
         info={"polygons_triangulated": triangulated},
     )
     return Scene([mesh], source=str(path), format="ply")
+
+
+def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[str]]:
+    fmt, elements, comments = None, [], []
+    for number, line in enumerate(header.splitlines()[1:], start=2):
+        words = line.split()
+        if not words:
+            continue
+        try:
+            if words[0] == "format":
+                fmt = words[1]
+            elif words[0] == "comment":
+                comments.append(line.partition("comment")[2].strip())
+            elif words[0] == "element":
+                elements.append(_Element(words[1], int(words[2])))
+            elif words[0] == "property" and words[1] == "list":
+                elements[-1].properties.append(
+                    _Property(words[4], _PLY_TYPES[words[3]], _PLY_TYPES[words[2]]))
+            elif words[0] == "property":
+                elements[-1].properties.append(_Property(words[2], _PLY_TYPES[words[1]]))
+        except (IndexError, KeyError, ValueError) as error:
+            raise MeshprepError(f"{path}: header line {number}: malformed: {line.strip()!r}") from error
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise MeshprepError(f"{path}: PLY format {fmt!r} is not ascii or binary")
+    if any(e.count < 0 for e in elements):
+        raise MeshprepError(f"{path}: PLY element with a negative count")
+    return fmt, elements, comments
+
+
+def _short(path: Path, element: _Element, found: int) -> MeshprepError:
+    return MeshprepError(f"{path}: truncated: element {element.name!r} announces {element.count} "
+                         f"records, the file holds {found}")
+
+
+def _read_binary(path: Path, data: bytes, offset: int, elements: list[_Element], order: str) -> None:
+    for element in elements:
+        if element.count == 0:
+            element.data = {p.name: np.zeros(0, p.dtype) for p in element.properties}
+            continue
+        lengths = _first_list_lengths(data, offset, element, order)
+        if lengths is None:
+            raise _short(path, element, 0)
+        dtype = _record_dtype(element, lengths, order)
+        available = (len(data) - offset) // dtype.itemsize
+        records = np.frombuffer(data, dtype, min(element.count, available), offset)
+        uniform = all((records[f"_n_{p.name}"] == n).all() for p, n in zip(_lists(element), lengths))
+        if uniform and available >= element.count:
+            for prop in element.properties:
+                values = records[prop.name]
+                element.data[prop.name] = (values.reshape(-1), np.full(element.count, values.shape[1])) \
+                    if prop.count_dtype else values
+            offset += element.count * dtype.itemsize
+        else:
+            offset = _read_binary_records(path, data, offset, element, order)
+
+
+def _lists(element: _Element) -> list[_Property]:
+    return [p for p in element.properties if p.count_dtype]
+
+
+def _record_dtype(element: _Element, lengths: list[int], order: str) -> np.dtype:
+    """A record of ``element`` with each list of the given length."""
+    fields, lists = [], iter(lengths)
+    for prop in element.properties:
+        if prop.count_dtype:
+            fields.append((f"_n_{prop.name}", order + prop.count_dtype))
+            fields.append((prop.name, order + prop.dtype, (next(lists),)))
+        else:
+            fields.append((prop.name, order + prop.dtype))
+    return np.dtype(fields)
+
+
+def _first_list_lengths(data: bytes, offset: int, element: _Element, order: str) -> list[int] | None:
+    """The list lengths of ``element``'s first record (None where the data ends first)."""
+    lengths = []
+    for prop in element.properties:
+        if prop.count_dtype:
+            size = np.dtype(prop.count_dtype).itemsize
+            if offset + size > len(data):
+                return None
+            count = int(np.frombuffer(data, order + prop.count_dtype, 1, offset)[0])
+            lengths.append(count)
+            offset += size + count * np.dtype(prop.dtype).itemsize
+        else:
+            offset += np.dtype(prop.dtype).itemsize
+    return lengths
+
+
+def _read_binary_records(path: Path, data: bytes, offset: int, element: _Element, order: str) -> int:
+    """Read ``element`` record by record (lists of differing lengths); the offset after it."""
+    values: dict[str, list] = {p.name: [] for p in element.properties}
+    lengths: dict[str, list[int]] = {p.name: [] for p in _lists(element)}
+    formats = {p.name: struct.Struct(order + np.dtype(p.dtype).char) for p in element.properties}
+    counts = {p.name: struct.Struct(order + np.dtype(p.count_dtype).char) for p in _lists(element)}
+    try:
+        for _ in range(element.count):
+            for prop in element.properties:
+                if prop.count_dtype:
+                    (count,) = counts[prop.name].unpack_from(data, offset)
+                    offset += counts[prop.name].size
+                    items = struct.unpack_from(f"{order}{count}{np.dtype(prop.dtype).char}", data, offset)
+                    values[prop.name].extend(items)
+                    lengths[prop.name].append(count)
+                    offset += count * formats[prop.name].size
+                else:
+                    values[prop.name].append(formats[prop.name].unpack_from(data, offset)[0])
+                    offset += formats[prop.name].size
+    except struct.error:
+        raise _short(path, element, len(values[element.properties[0].name]) if element.properties
+                     else 0) from None
+    for prop in element.properties:
+        array = np.array(values[prop.name], dtype=prop.dtype)
+        element.data[prop.name] = (array, np.array(lengths[prop.name], dtype=np.int64)) \
+            if prop.count_dtype else array
+    return offset
+
+
+def _read_ascii(path: Path, data: bytes, offset: int, elements: list[_Element]) -> None:
+    chars = np.frombuffer(data, dtype=np.uint8, offset=offset)
+    line_starts = np.concatenate([[0], np.flatnonzero(chars == ord("\n")) + 1])
+    field_starts = run_starts(chars > ord(" "))
+    widths = per_segment(field_starts, line_starts)
+    records = line_starts[widths > 0]  # blank lines hold no record
+    widths = widths[widths > 0]
+    first = 0
+    for element in elements:
+        rows = slice(first, first + element.count)
+        if len(records[rows]) < element.count:
+            raise _short(path, element, len(records[rows]))
+        end = records[first + element.count] if first + element.count < len(records) else len(chars)
+        text = data[offset + (records[first] if element.count else 0):offset + end]
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)  # where it stops at bad data
+            try:
+                values = np.fromstring(text, dtype=np.float64, sep=" ") if element.count else np.zeros(0)
+            except (ValueError, DeprecationWarning):
+                raise MeshprepError(f"{path}: element {element.name!r}: malformed number") from None
+        if len(values) != widths[rows].sum():
+            raise MeshprepError(f"{path}: element {element.name!r}: malformed number")
+        _split_ascii(path, element, values, widths[rows] if _lists(element) else None)
+        first += element.count
+    if len(records) > first:
+        raise MeshprepError(f"{path}: {len(records) - first} data lines more than the header's "
+                            "elements announce")
+
+
+def _split_ascii(path: Path, element: _Element, values: np.ndarray, widths: np.ndarray | None) -> None:
+    """Share an element's numbers (in record order) out to its properties."""
+    props = element.properties
+    if widths is None:
+        if len(values) != element.count * len(props):
+            raise MeshprepError(f"{path}: element {element.name!r}: records do not have "
+                                f"{len(props)} numbers each")
+        table = values.reshape(element.count, len(props)) if props else values
+        for i, prop in enumerate(props):
+            element.data[prop.name] = table[:, i].astype(prop.dtype)
+        return
+    if len(_lists(element)) != 1 or props[-1].count_dtype is None:
+        raise MeshprepError(f"{path}: element {element.name!r}: ASCII lists other than one "
+                            "last list are not supported")
+    scalars = len(props) - 1
+    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
+    lengths = values[starts + scalars].astype(np.int64) if len(values) else np.zeros(0, np.int64)
+    if (widths != scalars + 1 + lengths).any():
+        raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
+                            "not match its numbers")
+    for i, prop in enumerate(props[:-1]):
+        element.data[prop.name] = values[starts + i].astype(prop.dtype)
+    keep = np.ones(len(values), dtype=bool)
+    keep[starts[:, None] + np.arange(scalars + 1)] = False
+    element.data[props[-1].name] = (values[keep].astype(props[-1].dtype), lengths)
+
+
+def _faces(path: Path, elements: dict[str, _Element]) -> tuple[np.ndarray, int]:
+    """Triangles of the ``face`` element, or of ``tristrips``."""
+    for name in ("face", "tristrips"):
+        element = elements.get(name)
+        if element is None or not element.count:
+            continue
+        key = next((k for k in ("vertex_indices", "vertex_index") if k in element.data), None)
+        if key is None or not isinstance(element.data[key], tuple):
+            raise MeshprepError(f"{path}: PLY {name} element has no vertex_indices list")
+        flat, lengths = element.data[key]
+        flat = flat.astype(np.int64)
+        if name == "face":
+            return fan_triangulate_flat(flat, lengths)
+        return _strip_triangles(flat, lengths), 0
+    raise MeshprepError(f"{path}: contains no faces")
+
+
+def _strip_triangles(flat: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Triangles of triangle strips: ``flat`` holds the strips' indices, -1 between strips
+    and at the ends of records (``lengths``); every second triangle of a strip is turned
+    to keep the strip's winding; triangles with a repeated index (strip joins) are dropped."""
+    ends = np.cumsum(lengths)
+    indices = np.insert(flat, ends, -1)  # a record ends a strip
+    restart = indices < 0
+    strip_start = np.maximum.accumulate(np.where(restart, np.arange(len(indices)), -1)) + 1
+    a, b, c = indices[:-2], indices[1:-1], indices[2:]
+    odd = (np.arange(len(a)) - strip_start[:-2]) % 2 == 1
+    faces = np.stack([np.where(odd, b, a), np.where(odd, a, b), c], axis=1)
+    keep = (a >= 0) & (b >= 0) & (c >= 0) & (a != b) & (b != c) & (a != c)
+    return faces[keep]
 
 
 def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -83,15 +316,6 @@ def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         else:
             grouped[name] = [values]
     return {name: np.stack(parts, axis=1) for name, parts in grouped.items()}
-
-
-def _ply_polygons(lists: np.ndarray) -> list | np.ndarray:
-    """The face lists of trimesh's raw PLY data as a sequence of index sequences."""
-    if lists.dtype.names:  # binary: a (count, indices) record per face
-        lists = lists[lists.dtype.names[-1]]
-    if lists.dtype == object:
-        return list(lists)
-    return np.asarray(lists).reshape(len(lists), -1)
 
 
 def write(scene: Scene, path: Path) -> bytes:
