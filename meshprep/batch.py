@@ -17,7 +17,6 @@ import os
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from meshprep import __version__, io
@@ -186,6 +185,9 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
             for future in dask_completed(futures):
                 yield futures[future], future.result()
         return
+    # Imported here: multiprocessing costs every command's start-up ~40 ms otherwise.
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
     with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
         futures = {pool.submit(run_job, source, target, settings, force): entry
                    for entry, source, target, force in jobs}
