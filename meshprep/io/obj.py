@@ -36,8 +36,8 @@ from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import fill_missing_normals
 
 #: Bytes of file parsed per step: big enough that numpy's per-call cost vanishes, small
-#: enough that the per-byte masks stay a fraction of the file's size.
-CHUNK_BYTES = 1 << 22
+#: enough that the per-byte masks (about ten times the chunk) stay small beside the file.
+CHUNK_BYTES = 1 << 20
 
 #: Numbers per line each vertex-data kind may have (``v`` with an RGB colour: 6 or 7).
 WIDTHS = {"v": (3, 4, 6, 7), "vt": (1, 2, 3), "vn": (3,)}
@@ -55,7 +55,7 @@ class _Parsed:
 
     rows: dict[str, list[np.ndarray]] = field(default_factory=lambda: {k: [] for k in KINDS})
     widths: dict[str, int] = field(default_factory=dict)
-    corners: list[np.ndarray] = field(default_factory=list)      # (C, 3) one-based, 0 absent
+    corners: list[np.ndarray] = field(default_factory=list)      # (C, 3) int32 one-based, 0 absent
     lengths: list[np.ndarray] = field(default_factory=list)      # corners per face line
     groups: list[np.ndarray] = field(default_factory=list)       # group per face line
     group_names: dict[str, int] = field(default_factory=dict)
@@ -115,8 +115,8 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     if not len(ends) or ends[-1] != len(buf) - 1:
         ends = np.append(ends, len(buf))
     starts = np.concatenate([[0], ends[:-1] + 1])
-    padded = np.concatenate([buf, [_NL] * 3])
-    b0, b1, b2 = padded[starts], padded[starts + 1], padded[starts + 2]
+    last = len(buf) - 1  # (a line cut short by the end of the data reads its own bytes)
+    b0, b1, b2 = buf[starts], buf[np.minimum(starts + 1, last)], buf[np.minimum(starts + 2, last)]
     if ((b0 == _SPACE) | (b0 == _TAB)).any():  # indented lines: strip them, then as usual
         _parse_chunk(path, b"\n".join(line.strip() for line in chunk.split(b"\n")), parsed)
         return
@@ -214,7 +214,10 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
     run[slash] = _SPACE
     values = _numbers(context, run, np.int64, field_starts)
     uniform = (layout == layout[0]).all()
-    triples = np.zeros((len(corners), 3), dtype=np.int64)
+    if len(values) and np.abs(values).max() >= 2**31:
+        raise context.fail(int(np.flatnonzero(field_starts)[np.argmax(np.abs(values) >= 2**31)]),
+                           "face index out of range")
+    triples = np.zeros((len(corners), 3), dtype=np.int32)  # (half the memory of int64)
     if uniform and tuple(layout[0]) in _LAYOUTS:
         triples[:, _LAYOUTS[tuple(layout[0])]] = values.reshape(len(corners), -1)
     else:
@@ -309,7 +312,7 @@ def _number_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     owner = first_of_v[triples[:, 0]]  # the corner that first has each triple
     rest = np.flatnonzero((triples != triples[owner]).any(axis=1))
     if len(rest):
-        ids, first = unique_rows_in_order(triples[rest])
+        ids, first = unique_rows_in_order(triples[rest].astype(np.int64))
         owner[rest] = rest[first][ids]
     is_first = np.zeros(count, dtype=bool)
     is_first[owner] = True

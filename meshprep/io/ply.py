@@ -235,7 +235,8 @@ def _read_ascii(path: Path, data: bytes, offset: int, elements: list[_Element]) 
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # where it stops at bad data
             try:
-                values = np.fromstring(text, dtype=np.float64, sep=" ") if element.count else np.zeros(0)
+                values = np.fromstring(text, dtype=_ascii_type(element), sep=" ") \
+                    if element.count else np.zeros(0)
             except (ValueError, DeprecationWarning):
                 raise MeshprepError(f"{path}: element {element.name!r}: malformed number") from None
         if len(values) != widths[rows].sum():
@@ -245,6 +246,13 @@ def _read_ascii(path: Path, data: bytes, offset: int, elements: list[_Element]) 
     if len(records) > first:
         raise MeshprepError(f"{path}: {len(records) - first} data lines more than the header's "
                             "elements announce")
+
+
+def _ascii_type(element: _Element) -> type:
+    """int64 for an element of integers only (faces: parsed several times faster), else
+    float64 (exact for every PLY type)."""
+    kinds = {np.dtype(t).kind for p in element.properties for t in (p.dtype, p.count_dtype) if t}
+    return np.int64 if kinds <= {"i", "u"} else np.float64
 
 
 def _split_ascii(path: Path, element: _Element, values: np.ndarray, widths: np.ndarray | None) -> None:

@@ -1,0 +1,297 @@
+"""Mesh I/O and start-up against pymeshlab, trimesh and tinyobjloader, as ratios in one run.
+
+Inputs, written into a temporary folder: an icosphere subdivided to ``--faces`` (default
+about 1.3M faces) with spherical UVs and unit normals, as float32 values written in their
+shortest decimal (as exporters do), saved as
+
+- ``big-vtn.obj``: ``v``/``vt``/``vn``, ``f a/b/c`` (about 110 MB at 1.3M faces);
+- ``big-vn.obj``: ``v``/``vn``, ``f a//c``;
+- ``small.obj``: a UV sphere of about 50k faces, ``f a/b/c``;
+- ``big.ply`` (binary), ``big-ascii.ply``, ``big.glb``, ``big.gltf`` written by meshprep.
+
+Rows (each a median over ``--repeat`` runs, every run in a fresh process):
+
+- read: ``meshprep.io.load`` against pymeshlab's ``load_new_mesh`` (OBJ) and trimesh's
+  ``load`` (PLY, GLB, glTF); tinyobjloader's ``ParseFromFile`` is shown where installed;
+- write: ``meshprep.io.save`` against pymeshlab's ``save_current_mesh`` (OBJ, PLY) and
+  trimesh's ``export`` (GLB, glTF);
+- peak memory of a meshprep read: the rise of the peak resident set (``VmHWM``, reset just
+  before) over the resident set before, against the target 2 × the file's size plus the
+  arrays the read produces;
+- start-up: ``meshprep --help`` and ``meshprep coeffs --theta 0.875`` against
+  ``python -c "import numpy"``;
+- refine: ``meshprep refine big-vn.obj OUT.obj --theta 0.875`` as a command against a fresh
+  pymeshlab script that loads the file, selects the faces with a normal pair below Θ,
+  runs one selected midpoint subdivision and saves the result.
+
+The ratio is meshprep's time over the other's (target ≤ 1.0; start-up ≤ 1.5 and ≤ 2.5).
+The machine may be shared: the ratios, measured side by side, are what to quote.
+
+Run:  python benchmarks/bench_io.py [--quick] [--repeat 3] [--faces 1300000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": f"{ROOT}:{ROOT / 'cli'}"}
+THETA = 0.875
+
+
+# -- inputs -------------------------------------------------------------------------------
+
+def sphere(faces: int, uv_sphere: bool = False) -> dict[str, np.ndarray]:
+    """Positions, UVs, normals (float32 values) and faces of a sphere of about ``faces``."""
+    import trimesh
+
+    if uv_sphere:
+        side = int(np.sqrt(faces / 2))
+        mesh = trimesh.creation.uv_sphere(count=[side, side])
+    else:
+        level = max(1, int(round(np.log(faces / 20) / np.log(4))))
+        mesh = trimesh.creation.icosphere(subdivisions=level)
+    v = np.asarray(mesh.vertices, dtype=np.float32)
+    n = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
+    uv = np.c_[np.arctan2(v[:, 1], v[:, 0]) / (2 * np.pi) + 0.5,
+               np.arccos(np.clip(v[:, 2], -1, 1)) / np.pi].astype(np.float32)
+    return {"v": v, "vt": uv, "vn": n, "f": np.asarray(mesh.faces, dtype=np.int64) + 1}
+
+
+def write_obj(path: Path, data: dict[str, np.ndarray], kinds: tuple[str, ...]) -> None:
+    """An OBJ with one ``v``/``vt``/``vn`` line per vertex (shortest float32 decimals)."""
+    import orjson
+
+    with path.open("wb") as out:
+        for kind in kinds:
+            text = orjson.dumps(data[kind], option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+            out.write(f"{kind} ".encode() + text.replace(b"],[", f"\n{kind} ".encode())
+                      .replace(b",", b" ") + b"\n")
+        f = data["f"]
+        layout = "/".join("{}" if k in kinds else "" for k in ("v", "vt", "vn"))
+        refs = np.repeat(f[:, :, None], 3 if "vt" in kinds else 2, axis=2)
+        from meshprep.io.common import int_lines
+
+        out.write(int_lines("f " + " ".join([layout] * 3), refs.reshape(len(f), -1)))
+
+
+def make_inputs(folder: Path, faces: int) -> dict[str, Path]:
+    from meshprep import io
+
+    big, small = sphere(faces), sphere(50_000, uv_sphere=True)
+    paths = {name: folder / name for name in
+             ("big-vtn.obj", "big-vn.obj", "small.obj", "big.ply", "big-ascii.ply", "big.glb",
+              "big.gltf")}
+    write_obj(paths["big-vtn.obj"], big, ("v", "vt", "vn"))
+    write_obj(paths["big-vn.obj"], big, ("v", "vn"))
+    write_obj(paths["small.obj"], small, ("v", "vt", "vn"))
+    scene = io.load(paths["big-vtn.obj"])
+    for name in ("big.ply", "big.glb", "big.gltf"):
+        io.save(scene, paths[name])
+    import pymeshlab
+
+    meshes = pymeshlab.MeshSet()
+    meshes.load_new_mesh(str(paths["big.ply"]))
+    meshes.save_current_mesh(str(paths["big-ascii.ply"]), binary=False)
+    return paths
+
+
+# -- one measurement in a fresh process ---------------------------------------------------
+
+#: Python run by a worker process: ``ACTION`` is a statement on ``PATH`` / ``OUT``;
+#: ``SETUP`` prepares what it needs (outside the timing).
+WORKER = """
+import gc, json, sys, time
+from pathlib import Path
+PATH, OUT = Path(sys.argv[1]), Path(sys.argv[2])
+{setup}
+def kib(key):
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(key + ":"):
+            return int(line.split()[1])
+gc.collect()
+Path("/proc/self/clear_refs").write_text("5")
+before = kib("VmRSS")
+start = time.perf_counter()
+{action}
+seconds = time.perf_counter() - start
+print(json.dumps({{"seconds": seconds, "peak": (kib("VmHWM") - before) * 1024,
+                   "produced": int(globals().get("produced", 0))}}))
+"""
+
+ACTIONS = {
+    # The format's module is imported beforehand, as trimesh and pymeshlab are.
+    ("meshprep", "read"): ("from meshprep import io\nio._module(io.format_of(PATH))",
+                           "scene = io.load(PATH)\n"
+                           "m = scene.meshes[0]\n"
+                           "produced = sum(a.nbytes for a in (m.positions, m.faces, m.normals,"
+                           " m.face_groups, *m.attributes.values()))"),
+    ("meshprep", "write"): ("from meshprep import io\nscene = io.load(PATH)\nio._module(io.format_of(OUT))",
+                            "OUT.unlink(missing_ok=True)\nio.save(scene, OUT)"),
+    ("pymeshlab", "read"): ("import pymeshlab\nmeshes = pymeshlab.MeshSet()",
+                            "meshes.load_new_mesh(str(PATH))"),
+    ("pymeshlab", "write"): ("import pymeshlab\nmeshes = pymeshlab.MeshSet()\n"
+                             "meshes.load_new_mesh(str(PATH))",
+                             "meshes.save_current_mesh(str(OUT))"),
+    ("trimesh", "read"): ("import trimesh", "trimesh.load(PATH)"),
+    ("trimesh", "write"): ("import trimesh\nscene = trimesh.load(PATH)",
+                           "scene.export(OUT)"),
+    ("tinyobjloader", "read"): ("import tinyobjloader\nreader = tinyobjloader.ObjReader()",
+                                "assert reader.ParseFromFile(str(PATH))\n"
+                                "reader.GetAttrib().numpy_vertices()\n"
+                                "[s.mesh.numpy_indices() for s in reader.GetShapes()]"),
+}
+
+
+def run_worker(tool: str, op: str, path: Path, out: Path, repeat: int) -> dict | None:
+    setup, action = ACTIONS[(tool, op)]
+    code = WORKER.format(setup=setup, action=action)
+    runs = []
+    for _ in range(repeat):
+        done = subprocess.run([sys.executable, "-c", code, str(path), str(out)], env=ENV,
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            print(f"  {tool} {op} {path.name}: failed: {done.stderr.strip().splitlines()[-1:]}")
+            return None
+        runs.append(json.loads(done.stdout.splitlines()[-1]))
+    return {"seconds": statistics.median(r["seconds"] for r in runs),
+            "peak": max(r["peak"] for r in runs), "produced": runs[0]["produced"]}
+
+
+def command_seconds(argv: list[str], repeat: int) -> float:
+    """Median wall time of ``argv`` as a fresh process."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run(argv, env=ENV, check=True, capture_output=True)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+PYMESHLAB_REFINE = """
+import sys, pymeshlab
+theta = float(sys.argv[3])
+def dot(i, j):
+    length = f"sqrt((nx{i}^2+ny{i}^2+nz{i}^2)*(nx{j}^2+ny{j}^2+nz{j}^2))"
+    return f"(nx{i}*nx{j}+ny{i}*ny{j}+nz{i}*nz{j} < {theta!r}*{length})"
+meshes = pymeshlab.MeshSet()
+meshes.load_new_mesh(sys.argv[1])
+meshes.compute_selection_by_condition_per_face(
+    condselect=" || ".join(dot(i, j) for i, j in ((0, 1), (1, 2), (2, 0))))
+meshes.meshing_surface_subdivision_midpoint(
+    iterations=1, threshold=pymeshlab.PercentageValue(0.0), selected=True)
+meshes.save_current_mesh(sys.argv[2])
+"""
+
+
+# -- driver -------------------------------------------------------------------------------
+
+def io_rows(paths: dict[str, Path], folder: Path, repeat: int) -> list[dict]:
+    rows = []
+    plan = [
+        ("big-vtn.obj", "read", "pymeshlab"), ("big-vtn.obj", "write", "pymeshlab"),
+        ("big-vn.obj", "read", "pymeshlab"), ("big-vn.obj", "write", "pymeshlab"),
+        ("small.obj", "read", "pymeshlab"), ("small.obj", "write", "pymeshlab"),
+        ("big.ply", "read", "trimesh"), ("big.ply", "write", "pymeshlab"),
+        ("big-ascii.ply", "read", "trimesh"),
+        ("big.glb", "read", "trimesh"), ("big.glb", "write", "trimesh"),
+        ("big.gltf", "read", "trimesh"), ("big.gltf", "write", "trimesh"),
+    ]
+    for name, op, other in plan:
+        path = paths[name]
+        out = folder / f"out-{name}"
+        ours = run_worker("meshprep", op, path, out, repeat)
+        theirs = run_worker(other, op, path, folder / f"out-{other}-{name}", repeat)
+        row = {"file": name, "op": op, "other": other, "meshprep_s": ours and ours["seconds"],
+               "other_s": theirs and theirs["seconds"]}
+        if ours and theirs:
+            row["ratio"] = ours["seconds"] / theirs["seconds"]
+        if op == "read" and ours:
+            budget = 2 * path.stat().st_size + ours["produced"]
+            row["peak_over_budget"] = ours["peak"] / budget
+        if op == "read" and name.endswith(".obj"):
+            tiny = run_worker("tinyobjloader", "read", path, out, repeat) \
+                if _installed("tinyobjloader") else None
+            row["tinyobjloader_s"] = tiny and tiny["seconds"]
+        rows.append(row)
+        print(_format(row), flush=True)
+    return rows
+
+
+def _installed(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def _format(row: dict) -> str:
+    def seconds(value: float | None) -> str:
+        return "–" if value is None else f"{value:.3f} s"
+
+    text = (f"{row['file']:<14} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
+            f"{row['other']} {seconds(row['other_s'])}  ratio {row.get('ratio', float('nan')):.2f}")
+    if "peak_over_budget" in row:
+        text += f"  peak/(2×file+arrays) {row['peak_over_budget']:.2f}"
+    if row.get("tinyobjloader_s"):
+        text += f"  tinyobjloader {row['tinyobjloader_s']:.3f} s"
+    return text
+
+
+def startup_rows(repeat: int) -> list[dict]:
+    cli = [sys.executable, "-m", "meshprep_cli"]
+    numpy = command_seconds([sys.executable, "-c", "import numpy"], repeat)
+    rows = []
+    for label, argv, target in (("meshprep --help", cli + ["--help"], 1.5),
+                                ("meshprep coeffs --theta 0.875", cli + ["coeffs", "--theta", "0.875"],
+                                 2.5)):
+        seconds = command_seconds(argv, repeat)
+        rows.append({"command": label, "seconds": seconds, "numpy_s": numpy,
+                     "ratio": seconds / numpy, "target": target})
+        print(f"{label:<32} {seconds:.3f} s  import numpy {numpy:.3f} s  ratio {seconds / numpy:.2f}"
+              f"  (target ≤ {target})", flush=True)
+    return rows
+
+
+def refine_row(paths: dict[str, Path], folder: Path, repeat: int) -> dict:
+    source = paths["big-vn.obj"]
+    ours = folder / "refined.obj"
+    meshprep = command_seconds([sys.executable, "-m", "meshprep_cli", "refine", str(source), str(ours),
+                                "--theta", str(THETA), "--force"], repeat)
+    other = command_seconds([sys.executable, "-c", PYMESHLAB_REFINE, str(source),
+                             str(folder / "pml-refined.obj"), str(THETA)], repeat)
+    print(f"refine {source.name} --theta {THETA}: meshprep {meshprep:.3f} s  pymeshlab script "
+          f"{other:.3f} s  ratio {meshprep / other:.2f}", flush=True)
+    return {"file": source.name, "meshprep_s": meshprep, "pymeshlab_s": other, "ratio": meshprep / other}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="about 80k faces, one repeat")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--faces", type=int, default=1_300_000)
+    parser.add_argument("--json", type=Path, help="also write the rows to this file")
+    args = parser.parse_args()
+    faces, repeat = (80_000, 1) if args.quick else (args.faces, args.repeat)
+    with tempfile.TemporaryDirectory(prefix="bench_io_") as tmp:
+        folder = Path(tmp)
+        paths = make_inputs(folder, faces)
+        sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.0f} MB" for p in paths.values())
+        print(f"inputs: {sizes}", flush=True)
+        result = {"io": io_rows(paths, folder, repeat), "startup": startup_rows(max(repeat, 5)),
+                  "refine": refine_row(paths, folder, repeat)}
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
