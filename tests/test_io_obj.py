@@ -82,6 +82,9 @@ def test_numbers_are_correctly_rounded(tmp_path):
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", 4, "face index 0"),
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/1/1/1 2 3\n", 4, "malformed face corner"),
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf /1 2 3\n", 4, "malformed face corner"),
+    # as many numbers and slashes as three v/vt/vn corners, laid out otherwise
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1/1 2/1 3/1/1\n", 6, "malformed face corner"),
+    ("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2/1/ 3//1\n", 5, "malformed face corner"),
     ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", 4, "before the first vertex"),
     ("vn 0 0 1 1\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", 1, "'vn' line with 4 numbers"),
 ])

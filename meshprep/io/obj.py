@@ -181,10 +181,12 @@ def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_start
                        parsed: _Parsed) -> None:
     """The numbers of a run of ``name`` lines (``run``: their bytes, heads blanked)."""
     field_starts = run_starts(run > _SPACE)
-    per_line = per_segment(field_starts, line_starts)
-    width = parsed.widths.setdefault(name, int(per_line[0]))
-    wrong = per_line != width
-    if wrong.any() or width not in WIDTHS[name]:
+    fields = np.flatnonzero(field_starts)
+    width = parsed.widths.setdefault(name, int(np.searchsorted(fields, line_starts[1:2], "left")[0])
+                                     if len(line_starts) > 1 else len(fields))
+    if width not in WIDTHS[name] or not _grouped(fields, line_starts, len(run), width):
+        per_line = per_segment(field_starts, line_starts)
+        wrong = per_line != width
         line = int(np.argmax(wrong)) if wrong.any() else 0
         raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} numbers "
                            f"(expected {width if wrong.any() else WIDTHS[name]})")
@@ -206,11 +208,16 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
     corner_starts = run_starts(solid)
     field_starts = run_starts(solid & ~slash)
     double = np.append(slash[1:] & slash[:-1], False)
-    lengths = per_segment(corner_starts, line_starts)
+    corners = np.flatnonzero(corner_starts)
+    if _grouped(corners, line_starts, len(run), 3):  # all triangles (no searching needed)
+        lengths = np.full(len(line_starts), 3)
+    else:
+        lengths = per_segment(corner_starts, line_starts)
     if (lengths < 3).any():
         raise context.fail(int(line_starts[np.argmax(lengths < 3)]), "face with fewer than 3 corners")
-    corners = np.flatnonzero(corner_starts)
-    layout = np.stack([per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
+    layout = _uniform_layout(corners, np.flatnonzero(field_starts), np.flatnonzero(slash), len(run))
+    if layout is None:
+        layout = np.stack([per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
     run[slash] = _SPACE
     values = _numbers(context, run, np.int64, field_starts)
     uniform = (layout == layout[0]).all()
@@ -240,6 +247,36 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
             raise context.fail(int(bad), "relative face index before the first vertex")
     parsed.corners.append(triples)
     parsed.lengths.append(lengths)
+
+
+def _grouped(items: np.ndarray, spans: np.ndarray, end: int, size: int) -> bool:
+    """Whether the sorted positions ``items`` fall ``size`` into each span (spans begin at
+    the sorted ``spans`` and the last ends at ``end``): the cheap check of a uniform file."""
+    if len(items) != size * len(spans):
+        return False
+    span_end = np.append(spans[1:], end)
+    return bool((items[::size] >= spans).all() and (items[size - 1::size] < span_end).all())
+
+
+def _uniform_layout(corners: np.ndarray, fields: np.ndarray, slashes: np.ndarray,
+                    end: int) -> np.ndarray | None:
+    """The (numbers, slashes, double slashes) of every corner, (C, 3), where all corners
+    have the first one's layout (checked by position, not counted one by one), else None."""
+    if not len(corners):
+        return None
+    count, slash_count = len(fields) // len(corners), len(slashes) // len(corners)
+    key = (count, slash_count, int(slash_count == 2 and count == 2))
+    if key not in _LAYOUTS or not _grouped(fields, corners, end, count):
+        return None
+    if not (fields[::count] == corners).all():  # every corner starts with a number
+        return None
+    if slash_count:  # and ends with one after its last slash
+        last_field, last_slash = fields[count - 1::count], slashes[slash_count - 1::slash_count]
+        if not (_grouped(slashes, corners, end, slash_count) and (last_field > last_slash).all()):
+            return None
+    if key == (2, 2, 1) and not (slashes[1::2] == slashes[::2] + 1).all():
+        return None
+    return np.broadcast_to(np.array(key), (len(corners), 3))
 
 
 def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray,
