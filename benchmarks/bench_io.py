@@ -27,7 +27,8 @@ Rows (each a median over ``--repeat`` runs, every run in a fresh process):
 The ratio is meshprep's time over the other's (target ≤ 1.0; start-up ≤ 1.5 and ≤ 2.5).
 The machine may be shared: the ratios, measured side by side, are what to quote.
 
-Run:  python benchmarks/bench_io.py [--quick] [--repeat 3] [--faces 1300000]
+Run:  python benchmarks/bench_io.py [--quick] [--repeat 3] [--faces 1300000] [--only .obj]
+      [--no-startup] [--json FILE]
 """
 
 from __future__ import annotations
@@ -196,7 +197,7 @@ meshes.save_current_mesh(sys.argv[2])
 
 # -- driver -------------------------------------------------------------------------------
 
-def io_rows(paths: dict[str, Path], folder: Path, repeat: int) -> list[dict]:
+def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str) -> list[dict]:
     rows = []
     plan = [
         ("big-vtn.obj", "read", "pymeshlab"), ("big-vtn.obj", "write", "pymeshlab"),
@@ -208,6 +209,8 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int) -> list[dict]:
         ("big.gltf", "read", "trimesh"), ("big.gltf", "write", "trimesh"),
     ]
     for name, op, other in plan:
+        if only not in name:
+            continue
         path = paths[name]
         out = folder / f"out-{name}"
         ours = run_worker("meshprep", op, path, out, repeat)
@@ -280,6 +283,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--faces", type=int, default=1_300_000)
     parser.add_argument("--json", type=Path, help="also write the rows to this file")
+    parser.add_argument("--only", default="", help="only the I/O rows of files whose name has this")
+    parser.add_argument("--no-startup", action="store_true", help="leave out start-up and refine")
     args = parser.parse_args()
     faces, repeat = (80_000, 1) if args.quick else (args.faces, args.repeat)
     with tempfile.TemporaryDirectory(prefix="bench_io_") as tmp:
@@ -287,8 +292,9 @@ def main() -> None:
         paths = make_inputs(folder, faces)
         sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.0f} MB" for p in paths.values())
         print(f"inputs: {sizes}", flush=True)
-        result = {"io": io_rows(paths, folder, repeat), "startup": startup_rows(max(repeat, 5)),
-                  "refine": refine_row(paths, folder, repeat)}
+        result = {"io": io_rows(paths, folder, repeat, args.only)}
+        if not args.no_startup:
+            result.update(startup=startup_rows(max(repeat, 5)), refine=refine_row(paths, folder, repeat))
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
 

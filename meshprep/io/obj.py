@@ -76,7 +76,9 @@ def read(path: Path, data: bytes) -> Scene:
     if not parsed.corners:
         raise MeshprepError(f"{path}: contains no faces")
     v, vt, vn = (_stacked(parsed, kind) for kind in KINDS)
-    triples = np.concatenate(parsed.corners) - 1  # zero-based, -1 where absent
+    triples = np.concatenate(parsed.corners)
+    parsed.corners.clear()  # (each step frees what it read: peak memory)
+    triples -= 1  # zero-based, -1 where absent
     lengths = np.concatenate(parsed.lengths)
     _check_range(path, triples, (len(v), len(vt), len(vn)))
     # One vertex per distinct (v, vt, vn) triple, in order of first use.
@@ -322,7 +324,7 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
 
 
 def _stacked(parsed: _Parsed, kind: str) -> np.ndarray:
-    parts = parsed.rows[kind]
+    parts = parsed.rows.pop(kind)
     return np.concatenate(parts) if parts else np.empty((0, WIDTHS[kind][0]))
 
 
@@ -344,16 +346,23 @@ def _number_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns ``ids`` (C,) int64 and ``first`` (U,) int64, as that function does.
     """
     count = len(triples)
-    first_of_v = np.full(int(triples[:, 0].max()) + 1, count)
-    np.minimum.at(first_of_v, triples[:, 0], np.arange(count))
+    index = np.int32 if count < 2**31 else np.int64  # (half the memory where it fits)
+    first_of_v = np.full(int(triples[:, 0].max()) + 1, count, dtype=index)
+    np.minimum.at(first_of_v, triples[:, 0], np.arange(count, dtype=index))
     owner = first_of_v[triples[:, 0]]  # the corner that first has each triple
-    rest = np.flatnonzero((triples != triples[owner]).any(axis=1))
+    del first_of_v
+    differs = triples[:, 1] != triples[owner, 1]
+    differs |= triples[:, 2] != triples[owner, 2]
+    rest = np.flatnonzero(differs)
+    del differs
     if len(rest):
         ids, first = unique_rows_in_order(triples[rest].astype(np.int64))
         owner[rest] = rest[first][ids]
     is_first = np.zeros(count, dtype=bool)
     is_first[owner] = True
-    return (np.cumsum(is_first) - 1)[owner], np.flatnonzero(is_first)
+    number = np.cumsum(is_first, dtype=index)
+    number -= 1
+    return number[owner].astype(np.int64), np.flatnonzero(is_first)
 
 
 def write(scene: Scene, path: Path) -> bytes:
