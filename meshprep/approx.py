@@ -85,11 +85,13 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-import mpmath
 import numpy as np
 
 from meshprep import analysis
 from meshprep.errors import MeshprepError
+from meshprep.lazy import lazy_module
+
+mpmath = lazy_module("mpmath")  # imported at first use: `meshprep --help` need not pay for it
 
 #: Where d can lie: the paper's edge range, or the whole barycentric triangle.
 DOMAINS: tuple[str, ...] = ("triangle", "edge")
