@@ -117,8 +117,8 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     if not len(ends) or ends[-1] != len(buf) - 1:
         ends = np.append(ends, len(buf))
     starts = np.concatenate([[0], ends[:-1] + 1])
-    last = len(buf) - 1  # (a line cut short by the end of the data reads its own bytes)
-    b0, b1, b2 = buf[starts], buf[np.minimum(starts + 1, last)], buf[np.minimum(starts + 2, last)]
+    end = len(buf) - 1  # (a line cut short by the end of the data reads its own bytes)
+    b0, b1, b2 = buf[starts], buf[np.minimum(starts + 1, end)], buf[np.minimum(starts + 2, end)]
     if ((b0 == _SPACE) | (b0 == _TAB)).any():  # indented lines: strip them, then as usual
         _parse_chunk(path, b"\n".join(line.strip() for line in chunk.split(b"\n")), parsed)
         return
@@ -145,12 +145,12 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
         if code != _V and code != _F:
             run[line_starts + 1] = _SPACE
         if code == _F:
-            _parse_faces(context.at(first, low), run, line_starts, parsed)
+            _parse_faces(context.at(low), run, line_starts, parsed)
             # The group of a face line: that of the last usemtl line before it.
             last_group = np.searchsorted(group_lines, np.arange(first, last)) - 1
             parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1])
         else:
-            _parse_vertex_data(context.at(first, low), KINDS[code - 1], run, line_starts, parsed)
+            _parse_vertex_data(context.at(low), KINDS[code - 1], run, line_starts, parsed)
     if len(group_ids):
         parsed.group = int(group_ids[-1])
 
@@ -164,11 +164,10 @@ class _Context:
     starts: np.ndarray
     ends: np.ndarray
     line_base: int
-    first_line: int = 0
-    offset: int = 0
+    offset: int = 0  # of the run in the chunk
 
-    def at(self, first_line: int, offset: int) -> _Context:
-        return replace(self, first_line=first_line, offset=offset)
+    def at(self, offset: int) -> _Context:
+        return replace(self, offset=offset)
 
     def fail(self, position: int, problem: str) -> MeshprepError:
         """An error naming the line holding byte ``position`` of the run."""
