@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 from conftest import corner_records
+from meshprep_cli.commands import main
 
 from meshprep import io
 from meshprep.errors import MeshprepError
@@ -103,13 +105,16 @@ def test_out_of_range_names_the_kind(tmp_path):
         io.load(path)
 
 
+TILTED = np.array([0.0, 0.6, 0.8])
+#: Two triangles with authored (tilted) normals, two without.
+PARTIAL_NORMALS = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\n"
+                   f"vn {TILTED[0]} {TILTED[1]} {TILTED[2]}\n"
+                   "f 1//1 2//1 3//1\nf 1//1 3//1 4//1\nf 2 5 6\nf 2 6 3\n")
+
+
 def test_faces_without_vn_keep_the_authored_normals(tmp_path):
-    # Two triangles with authored (tilted) normals, two without: only those are computed.
-    tilted = np.array([0.0, 0.6, 0.8])
-    text = ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\n"
-            f"vn {tilted[0]} {tilted[1]} {tilted[2]}\n"
-            "f 1//1 2//1 3//1\nf 1//1 3//1 4//1\nf 2 5 6\nf 2 6 3\n")
-    mesh = io.load(_write(tmp_path, text)).meshes[0]
+    tilted = TILTED
+    mesh = io.load(_write(tmp_path, PARTIAL_NORMALS)).meshes[0]
     assert mesh.info["normals_source"] == "file+computed"
     assert mesh.info["normals_computed"] == 4  # v2, v5, v6, v3 without vn
     authored = np.isin(np.arange(mesh.vertex_count), mesh.faces[:2].ravel())
@@ -118,6 +123,14 @@ def test_faces_without_vn_keep_the_authored_normals(tmp_path):
     computed = computed_normals(mesh.positions, mesh.faces)
     assert np.array_equal(mesh.normals[~authored], computed[~authored])
     assert np.allclose(mesh.normals[~authored], [0, 0, 1])
+
+
+def test_inspect_shows_authored_and_computed_normals(tmp_path):
+    result = CliRunner().invoke(main, ["inspect", str(_write(tmp_path, PARTIAL_NORMALS))])
+    assert result.exit_code == 0, result.output
+    assert "normals: file+computed (4 computed," in result.output
+    result = CliRunner().invoke(main, ["inspect", str(tmp_path / "m.obj"), "--json"])
+    assert '"normals_computed": 4' in result.output
 
 
 def test_write_is_shortest_round_trip_and_reads_back(tmp_path):
