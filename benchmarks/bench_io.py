@@ -4,8 +4,8 @@ Inputs, written into a temporary folder: an icosphere subdivided to ``--faces`` 
 about 1.3M faces) with spherical UVs and unit normals, as float32 values written in their
 shortest decimal (as exporters do), saved as
 
-- ``big-vtn.obj``: ``v``/``vt``/``vn``, ``f a/b/c`` (about 110 MB at 1.3M faces);
-- ``big-vn.obj``: ``v``/``vn``, ``f a//c``;
+- ``big-vtn.obj``: ``v``/``vt``/``vn``, ``f a/b/c`` (146 MB at 1.3M faces);
+- ``big-vn.obj``: ``v``/``vn``, ``f a//c`` (107 MB);
 - ``small.obj``: a UV sphere of about 50k faces, ``f a/b/c``;
 - ``big.ply`` (binary), ``big-ascii.ply``, ``big.glb``, ``big.gltf`` written by meshprep.
 
