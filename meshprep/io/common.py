@@ -81,8 +81,9 @@ def fan_triangulate_flat(corners: np.ndarray, lengths: np.ndarray) -> tuple[np.n
 
 def run_starts(mask: np.ndarray) -> np.ndarray:
     """(n,) bool: True where a run of True in ``mask`` begins."""
-    begins = mask.copy()
-    begins[1:] &= ~mask[:-1]
+    begins = np.empty_like(mask)
+    begins[:1] = mask[:1]
+    np.greater(mask[1:], mask[:-1], out=begins[1:])  # True after False (no temporaries)
     return begins
 
 

@@ -221,8 +221,7 @@ def _read_binary_records(path: Path, data: bytes, offset: int, element: _Element
 def _read_ascii(path: Path, data: bytes, offset: int, elements: list[_Element]) -> None:
     chars = np.frombuffer(data, dtype=np.uint8, offset=offset)
     line_starts = np.concatenate([[0], np.flatnonzero(chars == ord("\n")) + 1])
-    field_starts = run_starts(chars > ord(" "))
-    widths = per_segment(field_starts, line_starts)
+    widths = per_segment(run_starts(chars > ord(" ")), line_starts)
     records = line_starts[widths > 0]  # blank lines hold no record
     widths = widths[widths > 0]
     first = 0
