@@ -48,6 +48,14 @@ def test_every_corner_layout_groups_and_relative_indices(tmp_path):
     assert np.array_equal(mesh.positions[6], [0, 0, 0])
 
 
+def test_line_ends_of_every_kind(tmp_path):
+    lf = io.load(_write(tmp_path, MIXED, "lf.obj")).meshes[0]
+    for name, text in (("crlf.obj", MIXED.replace("\n", "\r\n")), ("cr.obj", MIXED.replace("\n", "\r"))):
+        other = io.load(_write(tmp_path, text, name)).meshes[0]
+        assert np.array_equal(corner_records(other), corner_records(lf)), name
+        assert other.face_groups.tolist() == lf.face_groups.tolist()
+
+
 def test_chunk_boundaries_are_invisible(tmp_path, monkeypatch, shared_meshes):
     for path, sizes in ((_write(tmp_path, MIXED * 3), (7, 64)), (shared_meshes / "spot.obj", (4096,))):
         whole = io.load(path).meshes[0]

@@ -67,6 +67,8 @@ class _Parsed:
 
 
 def read(path: Path, data: bytes) -> Scene:
+    if b"\n" not in data:  # old Mac line ends (CR only)
+        data = data.replace(b"\r", b"\n")
     parsed = _Parsed()
     start = 0
     while start < len(data):
