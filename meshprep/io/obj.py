@@ -49,15 +49,41 @@ _SPACE, _TAB, _NL, _SLASH = 32, 9, 10, 47
 _V, _VT, _VN, _F = 1, 2, 3, 4
 
 
+class _Growing:
+    """An array filled a chunk at a time, in place: room is reserved for as much again as
+    the rest of the file could hold at this chunk's rate (pages become resident only when
+    written), so the parts are never concatenated and the peak memory stays low."""
+
+    def __init__(self) -> None:
+        self.data: np.ndarray | None = None
+        self.size = 0
+
+    def append(self, rows: np.ndarray, rest_per_chunk: float) -> None:
+        end = self.size + len(rows)
+        if self.data is None or end > len(self.data):
+            capacity = max(end + int(len(rows) * rest_per_chunk), 2 * self.size)
+            grown = np.empty((capacity, *rows.shape[1:]), dtype=rows.dtype)
+            if self.data is not None:
+                grown[:self.size] = self.data[:self.size]
+            self.data = grown
+        self.data[self.size:end] = rows
+        self.size = end
+
+    def array(self, empty: np.ndarray) -> np.ndarray:
+        """What was appended (``empty`` where nothing was)."""
+        return empty if self.data is None else self.data[:self.size]
+
+
 @dataclass
 class _Parsed:
     """What the chunks of one file add up to."""
 
-    rows: dict[str, list[np.ndarray]] = field(default_factory=lambda: {k: [] for k in KINDS})
+    rest_per_chunk: float = 0.0  # bytes after the current chunk over the chunk's bytes
+    rows: dict[str, _Growing] = field(default_factory=lambda: {k: _Growing() for k in KINDS})
     widths: dict[str, int] = field(default_factory=dict)
-    corners: list[np.ndarray] = field(default_factory=list)      # (C, 3) int32 one-based, 0 absent
-    lengths: list[np.ndarray] = field(default_factory=list)      # corners per face line
-    groups: list[np.ndarray] = field(default_factory=list)       # group per face line
+    corners: _Growing = field(default_factory=_Growing)  # (C, 3) int32 one-based, 0 absent
+    lengths: _Growing = field(default_factory=_Growing)  # corners per face line
+    groups: _Growing = field(default_factory=_Growing)   # group per face line
     group_names: dict[str, int] = field(default_factory=dict)
     group: int = 0
     counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
@@ -73,20 +99,22 @@ def read(path: Path, data: bytes) -> Scene:
     start = 0
     while start < len(data):
         stop = data.find(b"\n", min(start + CHUNK_BYTES, len(data)) - 1) + 1 or len(data)
+        parsed.rest_per_chunk = (len(data) - stop) / (stop - start)
         _parse_chunk(path, data[start:stop], parsed)
         start = stop
-    if not parsed.corners:
+    if not parsed.corners.size:
         raise MeshprepError(f"{path}: contains no faces")
-    v, vt, vn = (_stacked(parsed, kind) for kind in KINDS)
-    triples = np.concatenate(parsed.corners)
-    parsed.corners.clear()  # (each step frees what it read: peak memory)
+    v, vt, vn = (parsed.rows[kind].array(np.empty((0, WIDTHS[kind][0]))) for kind in KINDS)
+    triples = parsed.corners.array(np.empty((0, 3), np.int32))
     triples -= 1  # zero-based, -1 where absent
-    lengths = np.concatenate(parsed.lengths)
+    lengths = parsed.lengths.array(np.empty(0, np.int64))
     _check_range(path, triples, (len(v), len(vt), len(vn)))
     # One vertex per distinct (v, vt, vn) triple, in order of first use.
     corner_vertex, first = _number_triples(triples)
     keys = triples[first]
+    del triples
     faces, triangulated = fan_triangulate_flat(corner_vertex, lengths)
+    del corner_vertex
     attributes = {}
     if v.shape[1] >= 6:
         attributes["color"] = v[keys[:, 0], -3:]
@@ -101,7 +129,7 @@ def read(path: Path, data: bytes) -> Scene:
         faces=faces,
         normals=normals,
         attributes=attributes,
-        face_groups=np.repeat(np.concatenate(parsed.groups), lengths - 2),
+        face_groups=np.repeat(parsed.groups.array(np.empty(0, np.int64)), lengths - 2),
         group_names=list(parsed.group_names),
         name=path.stem,
         info={"polygons_triangulated": triangulated},
@@ -150,7 +178,7 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
             _parse_faces(context.at(low), run, line_starts, parsed)
             # The group of a face line: that of the last usemtl line before it.
             last_group = np.searchsorted(group_lines, np.arange(first, last)) - 1
-            parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1])
+            parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1], parsed.rest_per_chunk)
         else:
             _parse_vertex_data(context.at(low), KINDS[code - 1], run, line_starts, parsed)
     if len(group_ids):
@@ -194,7 +222,7 @@ def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_start
         raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} numbers "
                            f"(expected {width if wrong.any() else WIDTHS[name]})")
     values = _numbers(context, run, np.float64, field_starts)
-    parsed.rows[name].append(values.reshape(-1, width))
+    parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
     parsed.counts[KINDS.index(name)] += len(line_starts)
 
 
@@ -248,8 +276,8 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
         if (triples[negative] <= 0).any():
             bad = corners[np.argmax((negative & (triples <= 0)).any(axis=1))]
             raise context.fail(int(bad), "relative face index before the first vertex")
-    parsed.corners.append(triples)
-    parsed.lengths.append(lengths)
+    parsed.corners.append(triples, parsed.rest_per_chunk)
+    parsed.lengths.append(lengths, parsed.rest_per_chunk)
 
 
 def _grouped(items: np.ndarray, spans: np.ndarray, end: int, size: int) -> bool:
@@ -322,11 +350,6 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
                 raise context.fail(start, "malformed number") from None
         raise context.fail(int(positions[min(len(values), count - 1)]), "malformed number")
     return values
-
-
-def _stacked(parsed: _Parsed, kind: str) -> np.ndarray:
-    parts = parsed.rows.pop(kind)
-    return np.concatenate(parts) if parts else np.empty((0, WIDTHS[kind][0]))
 
 
 def _check_range(path: Path, triples: np.ndarray, counts: tuple[int, int, int]) -> None:
