@@ -137,7 +137,7 @@ def _short(path: Path, element: _Element, found: int) -> MeshprepError:
 
 def _read_binary(path: Path, data: bytes, offset: int, elements: list[_Element], order: str) -> None:
     for element in elements:
-        if element.count == 0:
+        if element.count == 0 or not element.properties:
             element.data = {p.name: np.zeros(0, p.dtype) for p in element.properties}
             continue
         lengths = _first_list_lengths(data, offset, element, order)
