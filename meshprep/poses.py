@@ -44,7 +44,6 @@ import numpy as np
 
 from meshprep import skin
 from meshprep.analysis import face_cos_phi
-from meshprep.io.gltf import read_accessor
 from meshprep.mesh import Mesh, Scene
 
 #: Accepted values of ``mode``.
@@ -96,6 +95,8 @@ def document_poses(document, buffers: list[bytes], mode: str,
     ----------
     document : a pygltflib ``GLTF2``; buffers : its decoded buffers; path : for messages
     """
+    from meshprep.io.gltf import read_accessor  # pygltflib only where a glTF is posed
+
     read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
     samples: list[tuple[str | None, float | None, dict]] = [(None, None, {})]
     if mode == "keyframes":

@@ -64,19 +64,95 @@ def fan_triangulate(polygons: Sequence[Sequence[int]]) -> tuple[np.ndarray, int]
     triangulated : number of input polygons with more than three corners
     """
     lengths = np.fromiter((len(p) for p in polygons), dtype=np.int64, count=len(polygons))
-    if len(lengths) and (lengths < 3).any():
-        raise MeshprepError(f"face {int(np.argmax(lengths < 3))} has fewer than 3 corners")
     if len(lengths) and (lengths == 3).all():
         return np.asarray(polygons, dtype=np.int64).reshape(-1, 3), 0
     flat = np.fromiter((i for p in polygons for i in p), dtype=np.int64, count=int(lengths.sum()))
+    return fan_triangulate_flat(flat, lengths)
+
+
+def fan_triangulate_flat(corners: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, int]:
+    """Fan-triangulate polygons given as their (C,) corners end to end and (P,) lengths.
+
+    Returns
+    -------
+    faces : (F, 3) int64
+    triangulated : number of input polygons with more than three corners
+    """
+    if len(lengths) and (lengths < 3).any():
+        raise MeshprepError(f"face {int(np.argmax(lengths < 3))} has fewer than 3 corners")
+    if (lengths == 3).all():
+        return np.asarray(corners, dtype=np.int64).reshape(-1, 3), 0
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     tri_counts = lengths - 2
     owner = np.repeat(np.arange(len(lengths)), tri_counts)
     within = np.arange(int(tri_counts.sum())) - np.repeat(np.cumsum(tri_counts) - tri_counts,
                                                            tri_counts)
     base = starts[owner]
-    faces = np.stack([flat[base], flat[base + within + 1], flat[base + within + 2]], axis=1)
-    return faces, int((lengths > 3).sum())
+    faces = np.stack([corners[base], corners[base + within + 1], corners[base + within + 2]], axis=1)
+    return faces.astype(np.int64), int((lengths > 3).sum())
+
+
+def run_starts(mask: np.ndarray) -> np.ndarray:
+    """(n,) bool: True where a run of True in ``mask`` begins."""
+    begins = np.empty_like(mask)
+    begins[:1] = mask[:1]
+    np.greater(mask[1:], mask[:-1], out=begins[1:])  # True after False (no temporaries)
+    return begins
+
+
+def per_segment(mask: np.ndarray, segment_starts: np.ndarray) -> np.ndarray:
+    """How many True of ``mask`` lie in each segment ``[segment_starts[i], segment_starts[i+1])``
+    (the last to the end); like ``np.add.reduceat``, but faster on sparse masks."""
+    marks = np.flatnonzero(mask)
+    return np.diff(np.searchsorted(marks, segment_starts), append=len(marks))
+
+
+def float_lines(prefix: str, rows: np.ndarray) -> bytes:
+    """``prefix`` then the row's numbers, a line per row of the (N, k) float array; each
+    number is its shortest round-trip decimal (``repr``'s, so it reads back bit-exactly).
+
+    orjson formats floats this way (Ryu-style) about ten times faster than ``repr``; it
+    cannot write NaN or infinity, which fall back to ``repr``.
+    """
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    if not rows.size:
+        return b""
+    if not np.isfinite(rows).all():
+        line = prefix + " ".join(["%r"] * rows.shape[1]) + "\n"
+        return ((line * len(rows)) % tuple(rows.ravel().tolist())).encode()
+    import orjson  # only where text numbers are written
+
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+    head = prefix.encode()
+    return head + text.replace(b"],[", b"\n" + head).replace(b",", b" ") + b"\n"
+
+
+def int_lines(layout: str, rows: np.ndarray) -> bytes:
+    """A line per row of the (N, k) int array: ``layout`` with ``{}`` for each of the k
+    numbers (e.g. ``"f {}/{}/{} {}/{}/{} {}/{}/{}"``).
+
+    orjson writes the numbers (``[[1,2,3],[4,5,6]]``); numpy then puts each separator of
+    ``layout`` in place of its comma (a stand-in byte for longer ones) and bytes.replace
+    spells out the rest, all at C speed.
+    """
+    rows = np.ascontiguousarray(rows, dtype=np.int64)
+    if not rows.size:
+        return b""
+    import orjson  # only where text numbers are written
+
+    prefix, *separators, suffix = [piece.encode() for piece in layout.split("{}")]
+    if len(separators) != rows.shape[1] - 1:
+        raise ValueError(f"int_lines: layout {layout!r} does not have {rows.shape[1]} numbers")
+    stand_ins = {sep: bytes([1 + i]) for i, sep in enumerate(sorted(set(separators))) if len(sep) != 1}
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].replace(b"],[", b"\n")
+    if separators:
+        chars = np.frombuffer(text, dtype=np.uint8).copy()
+        pattern = np.frombuffer(b"".join(stand_ins.get(sep, sep) for sep in separators), np.uint8)
+        chars[chars == ord(",")] = np.tile(pattern, len(rows))
+        text = chars.tobytes()
+    for sep, stand_in in stand_ins.items():
+        text = text.replace(stand_in, sep)
+    return prefix + text.replace(b"\n", suffix + b"\n" + prefix) + suffix + b"\n"
 
 
 def single_mesh(scene: Scene) -> Mesh:
