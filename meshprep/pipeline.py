@@ -7,6 +7,7 @@ picklable values).
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -14,6 +15,7 @@ from pathlib import Path
 
 from meshprep import approx, export, io, shaders
 from meshprep.analysis import check_theta, warnings
+from meshprep.errors import MeshprepError, about
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
 
@@ -48,23 +50,37 @@ class RefineSettings:
 
 
 def refine_file(source: str | Path, target: str | Path, settings: RefineSettings,
-                force: bool = False) -> dict:
+                force: bool = False, keep_staged: bool = False) -> dict:
     """Refine ``source`` to ``settings.theta``, tag it, and write ``target`` (atomically).
+
+    ``target``, its sidecar and its shader snippet are one unit (:func:`meshprep.io.save`):
+    every one is checked before the work, and all are written or none. Every
+    :class:`~meshprep.errors.MeshprepError` names ``source`` (or the output it is about).
+    With ``keep_staged`` the files are left as temporary files for the caller to
+    :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
+    recorded them.
 
     Returns
     -------
     report : dict with ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``,
         ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
         only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
-        polynomial of the loosest mesh), ``tags`` (per mesh) and ``meshes``
+        polynomial of the loosest mesh), ``tags`` (per mesh), ``meshes``,
+        ``normals_repaired`` and ``outputs`` (path -> SHA-256 of every file written)
     """
-    started = time.perf_counter()
     source, target = Path(source), Path(target)
-    io.format_of(target)  # refuse an unknown output format before any work
-    if settings.shader is not None:
-        snippet_path = shader_path(target, settings.shader)
-        if snippet_path.exists() and not force:
-            raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
+    try:
+        return _refine_file(source, target, settings, force, keep_staged)
+    except MeshprepError as error:
+        raise about(source, error, target) from error
+
+
+def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bool,
+                 keep_staged: bool) -> dict:
+    started = time.perf_counter()
+    snippet_path = shader_path(target, settings.shader) if settings.shader else None
+    io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
+                     force=force)  # before any work
     scene = io.load(source)
     meshes, reports = refine_meshes(scene.meshes, settings.theta, position=settings.position,
                                     shape_factor=settings.shape_factor,
@@ -72,9 +88,16 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target))
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
-    io.save(refined, target, force=force)
-    if settings.shader is not None:
-        io.write_atomic(snippet_path, shaders.snippet(chosen, settings.shader).encode())
+    snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
+    files = io.encode(refined, target, snippet)
+    io.check_targets(files, force=force)
+    outputs = {str(path): hashlib.sha256(data).hexdigest() for path, data in files.items()}
+    staged = io.stage(files)
+    if not keep_staged:
+        io.commit(staged)
+    repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
+    notes = [f"{source}: {repaired} vertex normal(s) were zero or not finite and were replaced "
+             "by face normals"] if repaired else []
     return {
         "file": str(source),
         "output": str(target),
@@ -85,8 +108,11 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
-        "shader": str(snippet_path) if settings.shader else None,
-        "warnings": warnings(scene.meshes),
+        "shader": str(snippet_path) if snippet_path else None,
+        "normals_repaired": repaired,
+        "warnings": warnings(scene.meshes) + notes,
+        "outputs": outputs,
+        **({"staged": staged} if keep_staged else {}),
         "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }
@@ -115,11 +141,17 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
-        result, report = refine(joined, theta, **options)
+        name = ", ".join(m.name for m in parts)
+        try:
+            result, report = refine(joined, theta, **options)
+        except MeshprepError as error:
+            if len(meshes) == 1:
+                raise
+            raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece in zip(members, pieces):
             refined[i] = piece
-        reports.append({"name": ", ".join(m.name for m in parts), **report})
+        reports.append({"name": name, **report})
     return refined, reports
 
 

@@ -244,7 +244,7 @@ def test_failed_save_leaves_no_partial_file(tmp_path, monkeypatch):
         raise OSError("disk full")
 
     monkeypatch.setattr(io.os, "replace", exploding_replace)
-    with pytest.raises(OSError):
+    with pytest.raises(MeshprepError, match="out.ply: cannot write: disk full"):
         io.save(Scene([hard_edged_quad_strip()]), path)
     assert list(tmp_path.iterdir()) == []
 

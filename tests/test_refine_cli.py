@@ -76,8 +76,8 @@ def test_face_limit_fails_and_writes_nothing(tmp_path: Path) -> None:
     code, out, err = run(str(MESHES / "spot.obj"), str(target), "--theta", "0.99",
                          "--max-faces", "6000")
     assert code == 1 and out == ""
-    assert err.startswith("meshprep: error: refining to Θ = 0.99 needs more than the limit "
-                          "of 6,000 faces")
+    assert err.startswith(f"meshprep: error: {MESHES / 'spot.obj'}: refining to Θ = 0.99 needs "
+                          "more than the limit of 6,000 faces")
     assert "triangles still fail, worst cos φ = 0.51" in err
     assert not target.exists() and not list(tmp_path.iterdir())
 

@@ -16,16 +16,21 @@ file order. After loading, every mesh's normals are unit length (see
 One module per format (:mod:`.obj`, :mod:`.ply`, :mod:`.stl`, :mod:`.off`, :mod:`.gltf`),
 each with ``read(path, data) -> Scene`` and ``write(scene, path) -> bytes``; this module
 picks one by the file's suffix and imports it only then, so a command pays only for the
-formats it touches. Writes are atomic (a temporary file in the target folder, then a
-rename) and never replace an existing file unless asked to.
+formats it touches. An output and its companions (sidecar, snippet, a glTF's buffers) are
+written as one unit (:func:`write_atomic_group`: temporary files beside the targets, then
+renames, all or none); an existing file is replaced only when asked to, and a file this
+process loaded never is.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import os
+import re
 import tempfile
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +40,9 @@ from meshprep.io.common import SIDECAR_FORMATS, concatenate, file_tags, sidecar_
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
 
-__all__ = ["FORMATS", "load", "save", "format_of", "write_atomic", "sidecar_path", "concatenate"]
+__all__ = ["FORMATS", "load", "save", "encode", "output_paths", "format_of", "write_atomic",
+           "write_atomic_group", "check_targets", "stage", "commit", "discard", "protect",
+           "sidecar_path", "concatenate"]
 
 #: File suffix -> format name.
 FORMATS = {
@@ -71,6 +78,7 @@ def load(path: str | os.PathLike) -> Scene:
         data = path.read_bytes()
     except OSError as error:
         raise MeshprepError(f"{path}: cannot read: {error.strerror or error}") from error
+    protect(path)
     if not data.strip():
         raise MeshprepError(f"{path}: file is empty")
     try:
@@ -78,7 +86,10 @@ def load(path: str | os.PathLike) -> Scene:
     except MeshprepError:
         raise
     except Exception as error:  # a parser's own failure means a malformed file
-        raise MeshprepError(f"{path}: not a readable {fmt.upper()} file ({error})") from error
+        # A lookup or import failure deep in a parser says nothing about the file.
+        detail = ("malformed or truncated data" if isinstance(
+            error, (LookupError, ImportError, AttributeError, TypeError)) else str(error))
+        raise MeshprepError(f"{path}: not a readable {fmt.upper()} file ({detail})") from error
     if not scene.meshes:
         raise MeshprepError(f"{path}: contains no triangle mesh")
     for mesh in scene.meshes:
@@ -87,28 +98,52 @@ def load(path: str | os.PathLike) -> Scene:
     return scene
 
 
-def save(scene: Scene, path: str | os.PathLike, force: bool = False) -> None:
-    """Write ``scene`` in the format ``path``'s suffix names, atomically.
+def save(scene: Scene, path: str | os.PathLike, force: bool = False,
+         companions: Mapping[Path, bytes] | None = None) -> dict[Path, str]:
+    """Write ``scene`` in the format ``path``'s suffix names, with its companions, as one unit.
 
-    An existing ``path`` is replaced only with ``force``; the scene's own source file is
-    never replaced.
+    The unit is the output, its sidecar (OBJ, OFF, STL), any file the format writes
+    beside it, and ``companions`` (e.g. a shader snippet): every target is checked
+    first (:func:`check_targets`), then all are written or none (:func:`write_atomic_group`).
+    An existing target is replaced only with ``force``; a file this process loaded
+    (an input) never is.
+
+    Returns
+    -------
+    the SHA-256 (hex) of every file written, by path
+    """
+    return write_atomic_group(encode(scene, path, companions), force=force)
+
+
+def encode(scene: Scene, path: str | os.PathLike,
+           companions: Mapping[Path, bytes] | None = None) -> dict[Path, bytes]:
+    """Every file :func:`save` would write for ``scene`` at ``path``: path -> bytes.
+
+    A format module's ``write`` returns the output's bytes, or a mapping path -> bytes
+    when it writes companion files (the output's own path among them).
     """
     path = Path(path)
     fmt = format_of(path)
-    if scene.source and path.exists() and Path(scene.source).exists():
-        if os.path.samefile(scene.source, path):
-            raise MeshprepError(f"{path}: is the input file; write the output elsewhere")
-    if path.exists() and not force:
-        raise MeshprepError(f"{path}: already exists (use --force to overwrite)")
-    if not path.parent.is_dir():
-        raise MeshprepError(f"{path}: folder {path.parent} does not exist")
-    sidecar = sidecar_path(path) if fmt in SIDECAR_FORMATS and file_tags(scene) else None
-    if sidecar is not None and sidecar.exists() and not force:
-        raise MeshprepError(f"{sidecar}: already exists (use --force to overwrite)")
-    payload = _module(fmt).write(scene, path)
-    write_atomic(path, payload)
-    if sidecar is not None:
-        write_atomic(sidecar, (json.dumps(file_tags(scene), indent=2) + "\n").encode())
+    check_targets(output_paths(path), force=True)  # no work for an unwritable target
+    written = _module(fmt).write(scene, path)
+    files = dict(written) if isinstance(written, Mapping) else {path: written}
+    tags = file_tags(scene)
+    if fmt in SIDECAR_FORMATS and tags:
+        files[sidecar_path(path)] = (json.dumps(tags, indent=2, allow_nan=False) + "\n").encode()
+    files.update(companions or {})
+    return files
+
+
+def output_paths(path: str | os.PathLike) -> list[Path]:
+    """The files a tagged output at ``path`` consists of: itself and its companions.
+
+    A format module may name its own companions with ``companion_paths(path)``.
+    """
+    path = Path(path)
+    fmt = format_of(path)
+    paths = [path] + ([sidecar_path(path)] if fmt in SIDECAR_FORMATS else [])
+    named = getattr(_module(fmt), "companion_paths", None)
+    return paths + (list(named(path)) if named else [])
 
 
 def format_of(path: str | os.PathLike) -> str:
@@ -122,22 +157,150 @@ def format_of(path: str | os.PathLike) -> str:
     return fmt
 
 
-def write_atomic(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to a temporary file beside ``path``, then rename it over ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+#: How :func:`write_atomic_group` names its temporary files: ``.NAME.XXXXXXXX.tmp`` beside
+#: ``NAME`` (``XXXXXXXX`` as :func:`tempfile.mkstemp` makes it).
+TEMP_PATTERN = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+
+
+def write_atomic(path: str | os.PathLike, payload: bytes) -> str:
+    """Write ``payload`` to ``path`` atomically, replacing it (never an input); its SHA-256."""
+    path = Path(path)
+    return write_atomic_group({path: payload}, force=True)[path]
+
+
+def write_atomic_group(files: Mapping[Path, bytes], force: bool = False) -> dict[Path, str]:
+    """Write several files as one unit: all of them, or none.
+
+    Every target is checked first (:func:`check_targets`); then every payload goes to a
+    temporary file beside its target, and only when all are written are they renamed
+    over their targets. If a rename fails, the targets already renamed get their old
+    content back (or are removed), so a failure leaves every target as it was. An
+    interruption (Ctrl-C, SIGTERM, which the CLI turns into an exception) removes the
+    temporary files; those of a SIGKILL match :data:`TEMP_PATTERN`. OS errors are
+    :class:`MeshprepError` naming the target.
+
+    Returns
+    -------
+    the SHA-256 (hex) of every file, by path
+    """
+    files = {Path(p): data for p, data in files.items()}
+    check_targets(files, force=force)
+    staged = stage(files)
+    commit(staged)
+    return {path: hashlib.sha256(data).hexdigest() for path, data in files.items()}
+
+
+def check_targets(paths: Iterable[Path], force: bool = False) -> None:
+    """Refuse, before any work, a set of targets that cannot all be written.
+
+    A target that is an input (a file this process loaded, compared by device and inode,
+    so links count), a folder, in a folder that is missing or not writable, or that exists
+    (without ``force``) is a :class:`MeshprepError` naming it.
+    """
+    for path in map(Path, paths):
+        if os.path.lexists(path):
+            if _is_input(path):
+                raise MeshprepError(f"{path}: is an input file; write the output elsewhere")
+            if path.is_dir():
+                raise MeshprepError(f"{path}: is a folder; cannot write a file there")
+            if not force:
+                raise MeshprepError(f"{path}: already exists (use --force to overwrite)")
+        folder = path.parent
+        if not folder.is_dir():
+            state = "is not a folder" if folder.exists() else "does not exist"
+            raise MeshprepError(f"{path}: cannot write: {folder} {state}")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise MeshprepError(f"{path}: cannot write: folder {folder} is not writable")
+
+
+def stage(files: Mapping[Path, bytes]) -> dict[Path, Path]:
+    """Write every payload to a temporary file beside its target; target -> temporary file.
+
+    On any failure the temporary files written so far are removed.
+    """
+    staged: dict[Path, Path] = {}
     try:
+        for path, payload in files.items():
+            staged[path] = _temp_beside(path)
+            with open(staged[path], "wb") as handle:
+                handle.write(payload)
+                handle.flush()
+                os.fsync(handle.fileno())
+    except BaseException as error:
+        discard(staged)
+        if isinstance(error, OSError):
+            raise MeshprepError(f"{path}: cannot write: {error.strerror or error}") from error
+        raise
+    return staged
+
+
+def commit(staged: Mapping[Path, Path]) -> None:
+    """Rename staged temporary files over their targets, all or none."""
+    backups: dict[Path, Path] = {}
+    renamed: list[Path] = []
+    try:
+        for path in staged:
+            if os.path.lexists(path):  # a hard link keeps the old content for a rollback
+                backups[path] = _temp_beside(path, create=False)
+                os.link(path, backups[path], follow_symlinks=False)
+        for path, temp in staged.items():
+            os.replace(temp, path)
+            renamed.append(path)
+    except BaseException as error:
+        for path in reversed(renamed):
+            if path in backups:
+                os.replace(backups.pop(path), path)
+            else:
+                path.unlink(missing_ok=True)
+        discard(staged)
+        if isinstance(error, OSError):
+            where = error.filename and Path(error.filename)
+            target = next((p for p, t in staged.items() if where in (p, t)), path)
+            raise MeshprepError(f"{target}: cannot write: {error.strerror or error}") from error
+        raise
+    finally:
+        discard(backups)
+
+
+def discard(staged: Mapping[Path, Path]) -> None:
+    """Remove the temporary files of :func:`stage` (those that exist)."""
+    for temp in staged.values():
+        Path(temp).unlink(missing_ok=True)
+
+
+def _temp_beside(path: Path, create: bool = True) -> Path:
+    """A new temporary file name beside ``path`` matching :data:`TEMP_PATTERN`."""
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    if create:
         # mkstemp makes the file private (0600); give it the mode a plain open() would.
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(payload)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        os.chmod(name, 0o666 & ~umask)
+    else:
+        os.unlink(name)
+    return Path(name)
+
+
+#: (device, inode) of every file :func:`load` read in this process: never a target.
+_INPUTS: set[tuple[int, int]] = set()
+
+
+def protect(path: str | os.PathLike) -> None:
+    """Record ``path`` as an input: :func:`check_targets` refuses to write over it."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return
+    _INPUTS.add((info.st_dev, info.st_ino))
+
+
+def _is_input(path: Path) -> bool:
+    try:
+        info = os.stat(path)
+    except OSError:
+        return False
+    return (info.st_dev, info.st_ino) in _INPUTS
 
 
 def _validate(path: Path, mesh: Mesh) -> None:
