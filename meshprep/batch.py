@@ -2,41 +2,59 @@
 
 Every file is one :func:`meshprep.pipeline.refine_file` job. A file that fails is
 recorded with its error and the others go on. The manifest ``DIR/meshprep-manifest.json``
-is rewritten atomically after every finished file, so a batch killed at any moment
-(even by SIGKILL) keeps what it finished; ``resume`` skips files whose output exists and
-whose manifest entry was made from the same input content (SHA-256) and settings.
+is rewritten atomically after every finished file and records the SHA-256 of every file
+each job wrote, so a batch killed at any moment (even by SIGKILL) keeps what it finished.
+
+What a batch guarantees, checked before any work:
+
+- two inputs never map to one output (the batch is refused, listing them);
+- no output is an input, and no file under ``--out`` or recorded as an output by a
+  manifest (``--out``'s, or one found in an input folder) is ever taken as an input;
+- an existing file is replaced only with ``force``, or with ``resume`` when the manifest
+  recorded it as written by meshprep and its content is unchanged since; any other
+  existing file is left alone and its input reported as failed;
+- an output and its companions appear together or not at all: a worker leaves them as
+  temporary files, this process records their digests, then renames them; temporary
+  files of a killed batch are removed when the next batch into ``--out`` starts.
 """
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import hashlib
 import itertools
 import json
 import os
 import time
-import traceback
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from meshprep import __version__, io
 from meshprep.errors import MeshprepError
-from meshprep.pipeline import RefineSettings, refine_file
+from meshprep.pipeline import RefineSettings, refine_file, shader_path
 
 MANIFEST_NAME = "meshprep-manifest.json"
 
+#: Manifest entries with these statuses have outputs meshprep wrote (``committing``: the
+#: digests were recorded just before the renames; the files say whether they happened).
+WRITTEN = ("ok", "committing")
 
-def collect_inputs(inputs: Sequence[str]) -> list[tuple[Path, Path]]:
+
+def collect_inputs(inputs: Sequence[str], exclude: Path | None = None) -> list[tuple[Path, Path]]:
     """Expand files, folders (recursively) and glob patterns into mesh files.
+
+    Files under ``exclude`` (a batch's ``--out``) are never taken.
 
     Returns
     -------
     list of ``(path, relative)`` pairs, sorted by relative path; ``relative`` is the path
     the output keeps under the output folder (relative to the folder or the pattern's
-    fixed prefix it was found under, or just the file name for a file given directly)
+    fixed prefix it was found under, or just the file name for a file given directly).
+    Several inputs may share a ``relative``: :func:`plan_batch` refuses them.
     """
-    found: dict[Path, Path] = {}
+    found: list[tuple[Path, Path]] = []
     for item in inputs:
         path = Path(item)
         if path.is_dir():
@@ -44,18 +62,26 @@ def collect_inputs(inputs: Sequence[str]) -> list[tuple[Path, Path]]:
                 # Anything with a mesh suffix but a folder: a broken link or an unreadable
                 # file is then reported as a failed file, not silently skipped.
                 if not file.is_dir() and file.suffix.lower() in io.FORMATS:
-                    found.setdefault(file.relative_to(path), file)
+                    found.append((file, file.relative_to(path)))
         elif path.is_file():
-            found.setdefault(Path(path.name), path)
+            found.append((path, Path(path.name)))
         elif glob.has_magic(item):
             root = _fixed_prefix(item)
             for name in sorted(glob.glob(item, recursive=True)):
                 file = Path(name)
                 if not file.is_dir():
-                    found.setdefault(file.relative_to(root) if root else Path(file.name), file)
+                    found.append((file, file.relative_to(root) if root else Path(file.name)))
         else:
             raise MeshprepError(f"{item}: no such file, folder or matching pattern")
-    return sorted(((file, rel) for rel, file in found.items()), key=lambda pair: str(pair[1]))
+    unique: dict[Path, tuple[Path, Path]] = {}
+    for file, relative in found:  # one file reached twice (a folder and a pattern) counts once
+        if exclude is None or not _is_under(file, exclude):
+            unique.setdefault(Path(os.path.abspath(file)), (file, relative))
+    return sorted(unique.values(), key=lambda pair: (str(pair[1]), str(pair[0])))
+
+
+def _is_under(path: Path, folder: Path) -> bool:
+    return Path(os.path.realpath(path)).is_relative_to(os.path.realpath(folder))
 
 
 def _fixed_prefix(pattern: str) -> Path | None:
@@ -81,16 +107,21 @@ def settings_key(settings: RefineSettings, suffix: str) -> str:
 
 
 def run_job(source: str, target: str, settings: RefineSettings, force: bool) -> dict:
-    """One file; never raises: failures come back as ``{"status": "failed", "error": ...}``."""
+    """One file, its outputs left staged; never raises for a file's problem.
+
+    Failures come back as ``{"status": "failed", "error": ...}``; an interruption
+    (KeyboardInterrupt, SystemExit) propagates.
+    """
     started = time.perf_counter()
     try:
-        report = refine_file(source, target, settings, force=force)
+        report = refine_file(source, target, settings, force=force, keep_staged=True)
         return {"status": "ok", **report}
     except MeshprepError as error:
         message = str(error)
+    except OSError as error:
+        message = f"{error.filename or source}: {error.strerror or error}"
     except Exception as error:  # noqa: BLE001 - one bad file must not stop the batch
-        message = f"internal error: {type(error).__name__}: {error}"
-        traceback.print_exc()
+        message = f"{source}: internal error: {type(error).__name__}: {error}"
     return {"status": "failed", "file": source, "output": target, "error": message,
             "seconds_total": time.perf_counter() - started}
 
@@ -105,6 +136,7 @@ def run_batch(
     resume: bool = False,
     force: bool = False,
     progress: Callable[[dict], None] | None = None,
+    start: Callable[[int], None] | None = None,
 ) -> dict:
     """Refine every input into ``out_dir``; returns the manifest (also written there).
 
@@ -113,94 +145,252 @@ def run_batch(
     suffix : output format for every file (e.g. ``".glb"``); None keeps each input's
     workers : local processes (default: CPU count); ignored with ``scheduler``
     scheduler : address of a Dask distributed scheduler (``tcp://host:port``)
-    resume : skip files already done with the same input content and settings
-    force : replace outputs that exist but are not in the manifest as done
+    resume : skip files already done with the same input content and settings, and
+        replace outputs the manifest recorded as meshprep's own, unchanged since
+    force : replace any existing output (never an input)
     progress : called with each finished entry
+    start : called once, before the work, with the number of entries (files) in total
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = collect_inputs(inputs)
-    if not files:
-        raise MeshprepError(f"no mesh files found in {', '.join(inputs)}")
+    _prepare_folder(out_dir)
     manifest_path = out_dir / MANIFEST_NAME
-    previous = _read_manifest(manifest_path) if resume else {}
-    entries: dict[str, dict] = {}
-    jobs = []
-    for source, relative in files:
-        target = out_dir / (relative.with_suffix(suffix) if suffix else relative)
-        try:
-            digest = file_digest(source)
-        except OSError as error:
-            entries[str(target)] = {"input": str(source), "output": str(target),
-                                    "status": "failed", "seconds_total": 0.0,
-                                    "error": f"{source}: cannot read: {error.strerror or error}"}
-            continue
-        key = settings_key(settings, target.suffix)
-        entry = {"input": str(source), "output": str(target), "input_sha256": digest,
-                 "settings_key": key}
-        done = previous.get(str(target))
-        if (done and done.get("status") == "ok" and done.get("input_sha256") == digest
-                and done.get("settings_key") == key and target.exists()):
-            entries[str(target)] = {**done, "skipped": True}
-            continue
-        target.parent.mkdir(parents=True, exist_ok=True)
-        # With resume, an output not recorded as done is a leftover of an earlier run.
-        jobs.append((entry, str(source), str(target), force or resume))
+    previous = _read_manifest(manifest_path)
+    entries, jobs = plan_batch(inputs, out_dir, settings, suffix, previous, resume, force)
+    remove_stale_temps(out_dir)
+    if start is not None:
+        start(len(entries) + len(jobs))
     started = time.perf_counter()
+    # Outputs of earlier batches into this folder that this one does not touch stay known.
+    earlier = [entry for output, entry in sorted(previous.items())
+               if output not in entries and output not in {job[0]["output"] for job in jobs}]
     manifest = {"generator": {"name": "meshprep", "version": __version__},
-                "settings": settings.to_dict(), "files": []}
+                "settings": settings.to_dict(), "files": [], "earlier": earlier}
 
-    def finished(entry: dict, result: dict) -> None:
-        entries[entry["output"]] = {**entry, **result}
+    def record(entry: dict) -> None:
+        entries[entry["output"]] = entry
         manifest["files"] = [entries[k] for k in sorted(entries)]
-        io.write_atomic(manifest_path, json.dumps(manifest, indent=2).encode())
-        if progress is not None:
-            progress(entries[entry["output"]])
+        _write_json(manifest_path, manifest)
 
-    for entry, result in _execute(jobs, settings, workers, scheduler):
-        finished(entry, result)
+    for entry in list(entries.values()):
+        record(entry)
+        if progress is not None:
+            progress(entry)
+    with contextlib.closing(_execute(jobs, settings, workers, scheduler)) as results:
+        for entry, result in results:
+            staged = result.pop("staged", None)
+            done = {**entry, **result}
+            if staged is not None:
+                record({**done, "status": "committing"})  # digests first, then the files
+                try:
+                    io.commit(staged)
+                except MeshprepError as error:
+                    done = {**done, "status": "failed", "error": str(error)}
+                    done.pop("outputs", None)
+            record(done)
+            if progress is not None:
+                progress(done)
     manifest["files"] = [entries[k] for k in sorted(entries)]
     manifest["summary"] = summarize_manifest(manifest["files"], time.perf_counter() - started)
-    io.write_atomic(manifest_path, json.dumps(manifest, indent=2).encode())
+    _write_json(manifest_path, manifest)
     return manifest
+
+
+def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, suffix: str | None,
+               previous: dict[str, dict], resume: bool, force: bool) -> tuple[dict[str, dict], list]:
+    """Decide, before any work, what every input becomes.
+
+    Returns
+    -------
+    entries : manifest entries decided now (skipped, or failed before the work), by output
+    jobs : ``(entry, source, target, force)`` for :func:`run_job`
+
+    Raises :class:`MeshprepError` for a batch that must not start: no inputs, two inputs
+    mapping to one output, an output that is an input.
+    """
+    recorded = {sha for entry in previous.values() for sha in entry.get("outputs", {}).values()}
+    recorded_paths = {os.path.abspath(path) for entry in previous.values()
+                      for path in entry.get("outputs", {})}
+    files = [(source, relative) for source, relative in collect_inputs(inputs, exclude=out_dir)
+             if os.path.abspath(source) not in recorded_paths]
+    targets: dict[Path, list[Path]] = {}
+    for source, relative in files:
+        targets.setdefault(out_dir / (relative.with_suffix(suffix) if suffix else relative),
+                           []).append(source)
+    clashes = {target: sources for target, sources in targets.items() if len(sources) > 1}
+    if clashes:
+        listed = "; ".join(f"{target} <- {', '.join(map(str, sources))}"
+                           for target, sources in sorted(clashes.items()))
+        raise MeshprepError(f"{len(clashes)} output(s) would each be written from several inputs "
+                            f"({listed}); rename them or batch them separately")
+    _refuse_inputs_as_targets(targets, settings)
+    entries: dict[str, dict] = {}
+    jobs = []
+    for target, (source,) in sorted(targets.items()):
+        entry = {"input": str(source), "output": str(target)}
+        try:
+            entry["input_sha256"] = digest = file_digest(source)
+        except OSError as error:
+            entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
+                                    "error": f"{source}: cannot read: {error.strerror or error}"}
+            continue
+        if digest in recorded:  # a manifest's output found again: never refined again
+            continue
+        entry["settings_key"] = key = settings_key(settings, target.suffix)
+        done = previous.get(str(target), {})
+        owned = done.get("outputs", {})
+        planned = _planned(target, settings)
+        existing = [path for path in planned if os.path.lexists(path)]
+        unchanged = all(path.is_file() and owned.get(str(path)) == file_digest(path)
+                        for path in existing)
+        if (resume and done.get("status") in WRITTEN and owned and unchanged
+                and done.get("input_sha256") == digest
+                and done.get("settings_key") == key and all(map(os.path.lexists, owned))):
+            entries[str(target)] = {**done, "status": "ok", "skipped": True}
+            continue
+        if existing and not (force or (resume and unchanged)):
+            hint = "--resume or --force" if owned and unchanged else "--force"
+            entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
+                                    "error": f"{existing[0]}: exists; use {hint}",
+                                    **({"outputs": owned} if owned and unchanged else {})}
+            continue
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
+                                    "error": f"{target}: cannot create folder {target.parent}: "
+                                             f"{error.strerror or error}"}
+            continue
+        jobs.append((entry, str(source), str(target), bool(existing)))
+    if not entries and not jobs:
+        raise MeshprepError(f"no mesh files found in {', '.join(inputs)} (files under {out_dir} "
+                            "and outputs recorded in its manifest are never taken)")
+    return entries, jobs
+
+
+def _planned(target: Path, settings: RefineSettings) -> list[Path]:
+    """Every file the job for ``target`` writes."""
+    snippet = [shader_path(target, settings.shader)] if settings.shader else []
+    return io.output_paths(target) + snippet
+
+
+def _refuse_inputs_as_targets(targets: dict[Path, list[Path]], settings: RefineSettings) -> None:
+    """No output (or companion) may be an input, by path or by link."""
+    inodes = {}
+    for sources in targets.values():
+        for source in sources:
+            with contextlib.suppress(OSError):
+                info = os.stat(source)
+                inodes[(info.st_dev, info.st_ino)] = source
+    for target in targets:
+        for path in _planned(target, settings):
+            with contextlib.suppress(OSError):
+                info = os.stat(path)
+                if (info.st_dev, info.st_ino) in inodes:
+                    raise MeshprepError(f"{path}: is the input {inodes[info.st_dev, info.st_ino]}; "
+                                        "write the outputs to another --out")
+
+
+def _prepare_folder(out_dir: Path) -> None:
+    """Create ``out_dir`` and make sure files can be written in it."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise MeshprepError(f"{out_dir}: cannot create the output folder: "
+                            f"{error.strerror or error}") from error
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        raise MeshprepError(f"{out_dir}: the output folder is not writable")
+
+
+def remove_stale_temps(out_dir: Path) -> list[Path]:
+    """Remove what killed batches left in ``out_dir``: temporary files of outputs and manifests.
+
+    Only names :func:`meshprep.io.write_atomic_group` makes for a mesh output, its
+    companions or the manifest (``.NAME.XXXXXXXX.tmp``) are touched.
+    """
+    removed = []
+    for path in out_dir.rglob(".*.tmp"):
+        name = path.name[1:].rsplit(".", 2)[0]
+        if io.TEMP_PATTERN.match(path.name) and _is_output_name(name) and path.is_file():
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
+
+
+def _is_output_name(name: str) -> bool:
+    if name == MANIFEST_NAME:
+        return True
+    mesh_name = name
+    for companion in (".meshprep.json", ".glsl", ".hlsl", ".wgsl", ".bin"):
+        mesh_name = mesh_name.removesuffix(companion)
+    return Path(mesh_name).suffix.lower() in io.FORMATS
+
+
+def _write_json(path: Path, document: dict) -> None:
+    io.write_atomic(path, json.dumps(document, indent=2, allow_nan=False).encode())
 
 
 def _execute(jobs: list, settings: RefineSettings, workers: int | None,
              scheduler: str | None) -> Iterator[tuple[dict, dict]]:
+    """Run the jobs; yields ``(entry, result)`` as they finish.
+
+    Closed early (an interruption), it waits for running jobs and removes the temporary
+    files of results nobody committed.
+    """
     if not jobs:
         return
     if scheduler:
-        try:
-            from distributed import Client
-            from distributed import as_completed as dask_completed
-        except ImportError as error:
-            raise MeshprepError("--scheduler needs dask.distributed: "
-                                "pip install 'meshprep[cluster]'") from error
-        try:
-            client = Client(scheduler, timeout=10)
-        except OSError as error:
-            raise MeshprepError(f"cannot reach the Dask scheduler at {scheduler} ({error})") from error
-        with client:
-            futures = {client.submit(run_job, source, target, settings, force, pure=False): entry
-                       for entry, source, target, force in jobs}
-            for future in dask_completed(futures):
-                yield futures[future], future.result()
+        yield from _execute_on_dask(jobs, settings, scheduler)
         return
-    with ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        futures = {pool.submit(run_job, source, target, settings, force): entry
-                   for entry, source, target, force in jobs}
+    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    futures = {pool.submit(run_job, source, target, settings, force): entry
+               for entry, source, target, force in jobs}
+    try:
         for future in as_completed(futures):
             yield futures[future], future.result()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        _discard_staged(f.result() for f in futures
+                        if f.done() and not f.cancelled() and f.exception() is None)
+
+
+def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> Iterator[tuple[dict, dict]]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError as error:
+        raise MeshprepError("--scheduler needs dask.distributed: "
+                            "pip install 'meshprep[cluster]'") from error
+    try:
+        client = Client(scheduler, timeout=10)
+    except OSError as error:
+        raise MeshprepError(f"cannot reach the Dask scheduler at {scheduler} ({error})") from error
+    with client:
+        futures = {client.submit(run_job, source, target, settings, force, pure=False): entry
+                   for entry, source, target, force in jobs}
+        try:
+            for future in dask_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            _discard_staged(f.result() for f in futures if f.status == "finished")
+
+
+def _discard_staged(results: Iterable[dict]) -> None:
+    """Remove the temporary files of results (those already committed are gone)."""
+    for result in results:
+        io.discard(result.get("staged") or {})
 
 
 def _read_manifest(path: Path) -> dict[str, dict]:
     if not path.is_file():
         return {}
     try:
-        return {entry["output"]: entry for entry in json.loads(path.read_text())["files"]}
+        document = json.loads(path.read_text())
+        return {entry["output"]: entry for entry in document.get("earlier", []) + document["files"]}
     except (json.JSONDecodeError, KeyError, TypeError) as error:
         raise MeshprepError(f"{path}: unreadable manifest ({error}); remove it to start over") \
             from error
+    except OSError as error:
+        raise MeshprepError(f"{path}: cannot read the manifest: {error.strerror or error}") from error
 
 
 def summarize_manifest(files: list[dict], seconds: float) -> dict:

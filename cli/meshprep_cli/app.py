@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable
@@ -11,10 +13,43 @@ from typing import Any
 import click
 
 from meshprep import __version__
-from meshprep.errors import MeshprepError
+from meshprep.errors import MeshprepError, about
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class OneLineErrors(click.Group):
+    """The command group, with usage errors as one line: ``meshprep: error: ...`` and exit 2.
+
+    Exit status 2 for a usage error (a bad option or argument) is click's convention; 1
+    is for a command that ran and failed.
+    """
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        kwargs["standalone_mode"] = False
+        try:
+            code = super().main(*args, **kwargs)
+        except click.UsageError as error:
+            if type(error).__name__ == "NoArgsIsHelpError":  # no arguments: click shows the help
+                error.show()
+                sys.exit(error.exit_code)
+            command = error.ctx.command_path if error.ctx else "meshprep"
+            click.echo(f"meshprep: error: {' '.join(error.format_message().split())} "
+                       f"(see '{command} --help')", err=True)
+            sys.exit(error.exit_code)
+        except click.ClickException as error:
+            click.echo(f"meshprep: error: {error.format_message()}", err=True)
+            sys.exit(error.exit_code)
+        except click.Abort:
+            click.echo("meshprep: interrupted", err=True)
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
+def _interrupted(signum: int, frame: object) -> None:
+    """SIGTERM unwinds like Ctrl-C, so that every temporary file is removed on the way out."""
+    raise SystemExit(128 + signum)
+
+
+@click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="meshprep")
 @click.option("--debug", is_flag=True, help="Show a traceback when a command fails.")
 @click.pass_context
@@ -26,13 +61,18 @@ def main(ctx: click.Context, debug: bool) -> None:
       meshprep inspect examples/spot.obj --theta 0.96875
     """
     ctx.obj = {"debug": debug}
+    signal.signal(signal.SIGTERM, _interrupted)
+    # Past RLIMIT_FSIZE a write fails with EFBIG (reported like a full disk), not a signal.
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
 def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
     """Turn any failure inside ``command`` into ``meshprep: error: ...`` and exit 1.
 
-    A :class:`MeshprepError` is the user's problem and is printed as it is; anything
-    else is a bug and is printed with its type. ``meshprep --debug`` re-raises.
+    A :class:`MeshprepError` is the user's problem and is printed as it is, prefixed with
+    the command's file argument when it names none of them; an OS error names its file;
+    anything else is a bug and is printed with its type. ``meshprep --debug`` shows the
+    traceback.
     """
 
     @functools.wraps(command)
@@ -45,10 +85,29 @@ def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             ctx = click.get_current_context(silent=True)
             if ctx is not None and (ctx.find_root().obj or {}).get("debug"):
                 traceback.print_exc()
-            message = str(error) if isinstance(error, MeshprepError) else (
-                f"internal error: {type(error).__name__}: {error}"
-            )
+            files = _file_arguments(ctx) if ctx is not None else []
+            if isinstance(error, MeshprepError):
+                message = str(about(files[0], error, *files)) if files else str(error)
+            elif isinstance(error, OSError):
+                name = error.filename or (files[0] if files else "")
+                message = f"{name}: {error.strerror or error}"
+            else:
+                message = f"internal error: {type(error).__name__}: {error}"
+                if files:
+                    message = f"{files[0]}: {message}"
             click.echo(f"meshprep: error: {' '.join(message.split())}", err=True)
             sys.exit(1)
 
     return wrapper
+
+
+def _file_arguments(ctx: click.Context) -> list[str]:
+    """The command's path arguments (IN first), as the user wrote them."""
+    names = []
+    for param in ctx.command.params:
+        if isinstance(param, click.Argument):
+            values = ctx.params.get(param.name)
+            for value in values if isinstance(values, tuple | list) else [values]:
+                if isinstance(value, str | os.PathLike):
+                    names.append(str(value))
+    return names

@@ -26,8 +26,9 @@ from meshprep_cli.options import settings_options
 @click.option("--scheduler", metavar="ADDRESS", default=None,
               help="Run on an existing Dask distributed cluster (tcp://host:port).")
 @click.option("--resume", is_flag=True,
-              help="Skip files already refined from the same content with the same settings.")
-@click.option("--force", is_flag=True, help="Replace existing outputs.")
+              help="Skip files already refined from the same content with the same settings; "
+                   "replace outputs the manifest records as meshprep's, unchanged since.")
+@click.option("--force", is_flag=True, help="Replace existing outputs (never an input).")
 @click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
 def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str | None,
                   workers: int | None, scheduler: str | None, resume: bool, force: bool,
@@ -38,24 +39,32 @@ def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str 
     is 1 when any file failed. The manifest is written to DIR/meshprep-manifest.json after
     every file, so an interrupted batch can be finished with --resume.
 
+    Checked before any work: two inputs that would map to one output (A/m.obj and B/m.obj,
+    or m.obj and m.ply with --format .glb) refuse the batch, listing them; no output is
+    ever an input; files under --out and outputs recorded in a manifest are never taken
+    as inputs. An existing file is replaced only with --force, or with --resume when the
+    manifest records meshprep wrote it and it is unchanged; otherwise its input fails
+    with "exists; use --force". An output and its companions (sidecar, snippet) appear
+    together or not at all; temporary files a killed batch left are removed at start.
+
     \b
     Example:
       meshprep batch assets/ --out refined/ --theta 0.96875 --workers 2
       meshprep batch 'scans/**/*.ply' --out out/ --theta 0.875 --scheduler tcp://10.0.0.5:8786
     """
-    show_bar = not as_json and sys.stdout.isatty()
-    if show_bar:
-        with click.progressbar(length=1, label="refining", show_pos=True) as bar:
-            def progress(entry: dict) -> None:
-                bar.length = max(bar.length, bar.pos + 1)
-                bar.update(1)
-            manifest = run_batch(inputs, out_dir, settings, suffix=suffix, workers=workers,
-                                 scheduler=scheduler, resume=resume, force=force, progress=progress)
+    options = dict(suffix=suffix, workers=workers, scheduler=scheduler, resume=resume, force=force)
+    if not as_json and sys.stdout.isatty():
+        with click.progressbar(length=1, label="refining", show_pos=True, show_eta=True) as bar:
+            def start(total: int) -> None:  # the real total, known before the work
+                bar.length = max(total, 1)
+                bar.render_progress()
+
+            manifest = run_batch(inputs, out_dir, settings, start=start,
+                                 progress=lambda entry: bar.update(1), **options)
     else:
-        manifest = run_batch(inputs, out_dir, settings, suffix=suffix, workers=workers,
-                             scheduler=scheduler, resume=resume, force=force)
+        manifest = run_batch(inputs, out_dir, settings, **options)
     if as_json:
-        click.echo(json.dumps(manifest, indent=2))
+        click.echo(json.dumps(manifest, indent=2, allow_nan=False))
     else:
         click.echo(format_summary(manifest, out_dir / MANIFEST_NAME))
     if manifest["summary"]["failed"]:
