@@ -136,6 +136,9 @@ def summarize(
         [face_cos_phi(m.normals, m.faces)[0] for m in meshes] or [np.empty(0)]
     )
     faces = int(cos_phi.size)
+    if not np.isfinite(cos_phi).all():  # loaded meshes never have such normals; built ones may
+        bad = int(np.count_nonzero(~np.isfinite(cos_phi)))
+        raise MeshprepError(f"{bad} triangle(s) have NaN or infinite vertex normals: no cos φ")
     summary: dict = {
         "faces": faces,
         "vertices": int(sum(m.vertex_count for m in meshes)),
@@ -198,6 +201,9 @@ def warnings(meshes: Sequence[Mesh]) -> list[str]:
     """What a user must know before trusting cos φ (and any tag) for these meshes."""
     found = []
     for mesh in meshes:
+        if mesh.info.get("tag_rejected"):
+            found.append(f"mesh {mesh.name!r}: its meshprep tag is ignored: "
+                         f"{mesh.info['tag_rejected']}")
         nodes = mesh.info.get("nonuniform_scale_nodes")
         if nodes:
             found.append(f"mesh {mesh.name!r} is drawn with a non-uniform scale by "

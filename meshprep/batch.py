@@ -152,11 +152,21 @@ def run_batch(
     start : called once, before the work, with the number of entries (files) in total
     """
     out_dir = Path(out_dir)
-    _prepare_folder(out_dir)
     manifest_path = out_dir / MANIFEST_NAME
     previous = _read_manifest(manifest_path)
     entries, jobs = plan_batch(inputs, out_dir, settings, suffix, previous, resume, force)
+    _prepare_folder(out_dir)
+    io.check_targets([manifest_path], force=True)
     remove_stale_temps(out_dir)
+    for job in list(jobs):  # an output folder that cannot be made fails its file only
+        entry, target = job[0], Path(job[2])
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            jobs.remove(job)
+            entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
+                                    "error": f"{target}: cannot create folder {target.parent}: "
+                                             f"{error.strerror or error}"}
     if start is not None:
         start(len(entries) + len(jobs))
     started = time.perf_counter()
@@ -252,13 +262,6 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
             entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
                                     "error": f"{existing[0]}: exists; use {hint}",
                                     **({"outputs": owned} if owned and unchanged else {})}
-            continue
-        try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
-                                    "error": f"{target}: cannot create folder {target.parent}: "
-                                             f"{error.strerror or error}"}
             continue
         jobs.append((entry, str(source), str(target), bool(existing)))
     if not entries and not jobs:

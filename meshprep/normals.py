@@ -37,6 +37,9 @@ def repair_normals(mesh: Mesh) -> Mesh:
         normals[off_unit] /= length[off_unit, None]
     if broken.any():
         normals[broken] = _area_weighted_normals(mesh.positions, mesh.faces)[broken]
+        # Only zero-area faces are around such a vertex: no normal is defined, any unit one
+        # is as good (the faces cover no pixel), and NaN must not reach cos φ or a tag.
+        normals[~np.isfinite(normals).all(axis=1)] = (0.0, 0.0, 1.0)
     info["normals_renormalized"] = int(off_unit.sum())
     info["normals_repaired"] = int(broken.sum())
     return mesh

@@ -63,6 +63,9 @@ def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str 
                                  progress=lambda entry: bar.update(1), **options)
     else:
         manifest = run_batch(inputs, out_dir, settings, **options)
+    for entry in manifest["files"]:  # each failed file, one line on stderr
+        if entry["status"] == "failed":
+            click.echo(f"meshprep: error: {' '.join(entry['error'].split())}", err=True)
     if as_json:
         click.echo(json.dumps(manifest, indent=2, allow_nan=False))
     else:

@@ -58,7 +58,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
 
         io.write_atomic(plot, histogram_png(report, thetas, title=path.name))
     if as_json:
-        click.echo(json.dumps(report, indent=2))
+        click.echo(json.dumps(report, indent=2, allow_nan=False))
     else:
         click.echo(format_report(report))
 

@@ -39,7 +39,7 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
     for warning in report["warnings"]:
         click.echo(f"meshprep: warning: {warning}", err=True)
     if as_json:
-        click.echo(json.dumps(report, indent=2))
+        click.echo(json.dumps(report, indent=2, allow_nan=False))
     else:
         click.echo(
             f"{target}: {report['faces_in']:,} -> {report['faces_out']:,} faces, "

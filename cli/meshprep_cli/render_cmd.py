@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
+import numpy as np
 
 from meshprep import io
 from meshprep.analysis import face_cos_phi
@@ -79,12 +81,14 @@ def _poly_glsl(meshes: list[Mesh], degree: int) -> tuple[str, str]:
     from meshprep import approx, shaders
 
     tags = [m.tags for m in meshes if m.tags]
-    if tags:  # a tagged mesh: the Θ it is known to meet
+    if tags and all(math.isfinite(t.get("theta", math.nan)) for t in tags):  # Θ it is known to meet
         worst = min(tags, key=lambda t: t["theta"])
         theta, domain = worst["theta"], worst["domain"]
         source = "from the mesh's meshprep tag"
     else:
-        cos_phi = min(float(face_cos_phi(m.normals, m.faces)[0].min()) for m in meshes)
+        # A NaN cos φ bounds nothing: count it as the worst, -1.
+        cos_phi = min(float(np.nan_to_num(face_cos_phi(m.normals, m.faces)[0], nan=-1.0).min())
+                      for m in meshes)
         theta = min(1.0, max(cos_phi, approx.THETA_LIMIT["triangle"] + THETA_MARGIN))
         domain = "triangle"
         source = "its min cos φ" + ("" if theta == cos_phi else f" {cos_phi:.6f}, clamped")

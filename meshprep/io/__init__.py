@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep.errors import MeshprepError
+from meshprep.errors import MeshprepError, about
 from meshprep.io.common import SIDECAR_FORMATS, concatenate, file_tags, sidecar_path
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
@@ -83,8 +83,8 @@ def load(path: str | os.PathLike) -> Scene:
         raise MeshprepError(f"{path}: file is empty")
     try:
         scene = _module(fmt).read(path, data)
-    except MeshprepError:
-        raise
+    except MeshprepError as error:
+        raise about(path, error) from error
     except Exception as error:  # a parser's own failure means a malformed file
         # A lookup or import failure deep in a parser says nothing about the file.
         detail = ("malformed or truncated data" if isinstance(
@@ -95,7 +95,19 @@ def load(path: str | os.PathLike) -> Scene:
     for mesh in scene.meshes:
         _validate(path, mesh)
         repair_normals(mesh)
+        if mesh.tags is not None and not _all_finite(mesh.tags):  # a tag no bound can come from
+            mesh.tags = None
+            mesh.info["tag_rejected"] = "it has NaN or infinite values"
     return scene
+
+
+def _all_finite(value: object) -> bool:
+    """Whether every number in a JSON-like value is finite."""
+    if isinstance(value, dict):
+        return all(map(_all_finite, value.values()))
+    if isinstance(value, list | tuple):
+        return all(map(_all_finite, value))
+    return not isinstance(value, float) or np.isfinite(value)
 
 
 def save(scene: Scene, path: str | os.PathLike, force: bool = False,
