@@ -26,9 +26,10 @@ import hashlib
 import itertools
 import json
 import os
+import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from meshprep import __version__, io
@@ -176,33 +177,48 @@ def run_batch(
     manifest = {"generator": {"name": "meshprep", "version": __version__},
                 "settings": settings.to_dict(), "files": [], "earlier": earlier}
 
-    def record(entry: dict) -> None:
-        entries[entry["output"]] = entry
+    def record(entry: dict | None = None) -> None:
+        if entry is not None:
+            entries[entry["output"]] = entry
         manifest["files"] = [entries[k] for k in sorted(entries)]
         _write_json(manifest_path, manifest)
 
-    for entry in list(entries.values()):
-        record(entry)
-        if progress is not None:
-            progress(entry)
+    record()
+    for entry in list(entries.values()) if progress is not None else []:
+        progress(entry)
+    try:
+        _run_jobs(jobs, settings, workers, scheduler, entries, record, progress)
+    except BaseException:
+        # Interrupted: the workers have stopped; what they staged and nobody committed,
+        # or left half-written, goes (the manifest keeps what was finished).
+        remove_stale_temps(out_dir)
+        raise
+    manifest["files"] = [entries[k] for k in sorted(entries)]
+    manifest["summary"] = summarize_manifest(manifest["files"], time.perf_counter() - started)
+    _write_json(manifest_path, manifest)
+    return manifest
+
+
+def _run_jobs(jobs: list, settings: RefineSettings, workers: int | None, scheduler: str | None,
+              entries: dict[str, dict], record: Callable[[dict], None],
+              progress: Callable[[dict], None] | None) -> None:
+    """Run the jobs, committing each one's staged outputs once its digests are recorded."""
     with contextlib.closing(_execute(jobs, settings, workers, scheduler)) as results:
         for entry, result in results:
             staged = result.pop("staged", None)
             done = {**entry, **result}
             if staged is not None:
-                record({**done, "status": "committing"})  # digests first, then the files
+                # One manifest write per file: this one's digests before its files appear
+                # (with every entry finished before it); the next write records it done.
+                record({**done, "status": "committing"})
                 try:
                     io.commit(staged)
                 except MeshprepError as error:
                     done = {**done, "status": "failed", "error": str(error)}
                     done.pop("outputs", None)
-            record(done)
+            entries[done["output"]] = done
             if progress is not None:
                 progress(done)
-    manifest["files"] = [entries[k] for k in sorted(entries)]
-    manifest["summary"] = summarize_manifest(manifest["files"], time.perf_counter() - started)
-    _write_json(manifest_path, manifest)
-    return manifest
 
 
 def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, suffix: str | None,
@@ -336,24 +352,42 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
              scheduler: str | None) -> Iterator[tuple[dict, dict]]:
     """Run the jobs; yields ``(entry, result)`` as they finish.
 
-    Closed early (an interruption), it waits for running jobs and removes the temporary
-    files of results nobody committed.
+    Closed early (an interruption), it lets the files in progress finish, then removes
+    the temporary files of results nobody committed.
     """
     if not jobs:
         return
     if scheduler:
         yield from _execute_on_dask(jobs, settings, scheduler)
         return
-    pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
-    futures = {pool.submit(run_job, source, target, settings, force): entry
-               for entry, source, target, force in jobs}
+    workers = workers or os.cpu_count() or 1
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_leave_signals_to_the_batch)
+    waiting = iter(jobs)
+    running: dict = {}
+
+    def submit_next() -> None:  # one job per free worker: nothing queued to outlive a Ctrl-C
+        for entry, source, target, force in itertools.islice(waiting, 1):
+            running[pool.submit(run_job, source, target, settings, force)] = entry
+
     try:
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+        for _ in range(workers):
+            submit_next()
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in finished:
+                entry = running.pop(future)
+                submit_next()
+                yield entry, future.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-        _discard_staged(f.result() for f in futures
-                        if f.done() and not f.cancelled() and f.exception() is None)
+        _discard_staged(f.result() for f in running if f.exception() is None)
+
+
+def _leave_signals_to_the_batch() -> None:
+    """In a worker: Ctrl-C and SIGTERM (sent to the whole process group) are the batch's to
+    handle; a worker signalled mid-job could leave the pool's queues locked."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> Iterator[tuple[dict, dict]]:

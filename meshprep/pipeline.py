@@ -92,13 +92,10 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     files = io.encode(refined, target, snippet)
     io.check_targets(files, force=force)
     outputs = {str(path): hashlib.sha256(data).hexdigest() for path, data in files.items()}
-    staged = io.stage(files)
-    if not keep_staged:
-        io.commit(staged)
     repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
     notes = [f"{source}: {repaired} vertex normal(s) were zero or not finite and were replaced "
              "by face normals"] if repaired else []
-    return {
+    report = {
         "file": str(source),
         "output": str(target),
         "theta": settings.theta,
@@ -112,10 +109,13 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         "normals_repaired": repaired,
         "warnings": warnings(scene.meshes) + notes,
         "outputs": outputs,
-        **({"staged": staged} if keep_staged else {}),
-        "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }
+    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
+    if not keep_staged:
+        io.commit(report.pop("staged"))
+    report["seconds_total"] = time.perf_counter() - started
+    return report
 
 
 def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list[Mesh], list[dict]]:

@@ -1,5 +1,11 @@
 """``python -m meshprep_cli``: the same as the ``meshprep`` command."""
 
-from meshprep_cli.commands import main
+import sys
 
-main()
+try:
+    from meshprep_cli.commands import main
+
+    main()
+except KeyboardInterrupt:  # Ctrl-C while starting up: nothing was written yet
+    print("meshprep: interrupted", file=sys.stderr)
+    sys.exit(130)

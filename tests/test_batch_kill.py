@@ -1,0 +1,115 @@
+"""Kill a 40-file batch at random moments (SIGKILL, SIGINT, SIGTERM of its process group),
+resume it each time, and compare with an uninterrupted run.
+
+After every kill the next run is ``--resume`` (itself killed again, until the last of a
+chain finishes). Asserted: every output byte-identical to the uninterrupted run; no
+temporary file of its own left by a SIGINT or SIGTERM, none at all after a finished resume; nothing
+refined twice (an output recorded as done keeps its inode: it is never written again).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from meshprep.batch import MANIFEST_NAME
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{ROOT / 'cli'}", "PYTHONDONTWRITEBYTECODE": "1"}
+FILES = 40
+KILLS, KILLS_PER_CHAIN = 20, 5
+SIGNALS = (signal.SIGKILL, signal.SIGINT, signal.SIGTERM)
+
+
+def octahedron(scale: float) -> bytes:
+    """A small curved mesh (refined in two rounds at Θ = 0.9); ``scale`` makes each distinct."""
+    corners = [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)]
+    faces = [(1, 3, 5), (3, 2, 5), (2, 4, 5), (4, 1, 5), (3, 1, 6), (2, 3, 6), (4, 2, 6), (1, 4, 6)]
+    lines = [f"v {x * scale} {y * scale} {z * scale}" for x, y, z in corners]
+    lines += [f"vn {x} {y} {z}" for x, y, z in corners]
+    lines += [f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in faces]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def command(folder: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "meshprep_cli", "batch", str(folder), "--out", str(out),
+            "--theta", "0.9", "--workers", "2", "--shader", "glsl", "--json", *extra]
+
+
+def outputs(out: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*")
+            if p.is_file() and p.name != MANIFEST_NAME}
+
+
+def temporaries(out: Path) -> list[Path]:
+    return [p for p in out.rglob("*.tmp")]
+
+
+def recorded_done(out: Path) -> dict[str, int]:
+    """Inode of every file the manifest records as written by a finished entry."""
+    path = out / MANIFEST_NAME
+    if not path.exists():
+        return {}
+    inodes = {}
+    for entry in json.loads(path.read_text())["files"]:
+        if entry["status"] == "ok":
+            for name in entry["outputs"]:
+                inodes[name] = os.stat(name).st_ino
+    return inodes
+
+
+def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
+    folder = tmp_path / "in"
+    (folder / "sub").mkdir(parents=True)
+    for i in range(FILES):
+        (folder / ("sub" if i % 3 == 0 else ".") / f"m{i:02d}.obj").write_bytes(octahedron(1 + i / 8))
+    reference_out = tmp_path / "reference"
+    reference = subprocess.run(command(folder, reference_out), env=ENV, capture_output=True,
+                               timeout=300)
+    assert reference.returncode == 0, reference.stderr
+    expected = outputs(reference_out)
+    assert len(expected) == 3 * FILES  # each output, its sidecar and its snippet
+    started = time.monotonic()
+    rng = random.Random(10)
+    kills = chains = 0
+    while kills < KILLS:
+        assert chains < 3 * KILLS // KILLS_PER_CHAIN, "kills must land while the batch runs"
+        out = tmp_path / f"out{chains}"
+        chains += 1
+        done: dict[str, int] = {}
+        for kill in range(KILLS_PER_CHAIN + 1):  # killed runs, then one that finishes
+            stale = set(temporaries(out)) if out.exists() else set()  # a SIGKILL's, if any
+            process = subprocess.Popen(command(folder, out, *(("--resume",) if kill else ())),
+                                       env=ENV, start_new_session=True,
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            sent = rng.choice(SIGNALS)
+            if kill < KILLS_PER_CHAIN:
+                time.sleep(rng.uniform(0.4, 2.0))
+                if process.poll() is None:
+                    os.killpg(process.pid, sent)
+                    kills += 1
+            code = process.wait(timeout=300)
+            error = process.stderr.read().decode()
+            process.stderr.close()
+            assert "Traceback" not in error, error
+            if sent != signal.SIGKILL and out.exists():
+                new = set(temporaries(out)) - stale
+                assert not new, f"{sent!r} left {new}"
+            now = recorded_done(out)
+            for name, inode in done.items():  # done before: never written again
+                assert now.get(name) == inode, f"{name} was written twice"
+            done = now
+            if code == 0:
+                break
+        assert code == 0, error
+        assert outputs(out) == expected
+        assert not temporaries(out)
+        final = json.loads((out / MANIFEST_NAME).read_text())
+        assert final["summary"]["ok"] == FILES and final["summary"]["failed"] == 0
+    print(f"{kills} kills in {chains} chains, {time.monotonic() - started:.1f} s")
