@@ -233,9 +233,11 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
     Raises :class:`MeshprepError` for a batch that must not start: no inputs, two inputs
     mapping to one output, an output that is an input.
     """
-    recorded = {sha for entry in previous.values() for sha in entry.get("outputs", {}).values()}
-    recorded_paths = {os.path.abspath(path) for entry in previous.values()
-                      for path in entry.get("outputs", {})}
+    known = [previous] + [_found_manifest(path) for item in inputs if Path(item).is_dir()
+                          for path in Path(item).rglob(MANIFEST_NAME)]
+    outputs = [entry.get("outputs", {}) for manifest in known for entry in manifest.values()]
+    recorded = {sha for written in outputs for sha in written.values()}
+    recorded_paths = {os.path.abspath(path) for written in outputs for path in written}
     files = [(source, relative) for source, relative in collect_inputs(inputs, exclude=out_dir)
              if os.path.abspath(source) not in recorded_paths]
     targets: dict[Path, list[Path]] = {}
@@ -415,6 +417,14 @@ def _discard_staged(results: Iterable[dict]) -> None:
     """Remove the temporary files of results (those already committed are gone)."""
     for result in results:
         io.discard(result.get("staged") or {})
+
+
+def _found_manifest(path: Path) -> dict[str, dict]:
+    """Another batch's manifest in an input folder: what it records, if it can be read."""
+    try:
+        return _read_manifest(path)
+    except MeshprepError:
+        return {}
 
 
 def _read_manifest(path: Path) -> dict[str, dict]:

@@ -54,7 +54,7 @@ def test_bad_files_are_reported_and_the_rest_complete(assets, tmp_path):
     result = CliRunner().invoke(main, ["batch", str(assets), "--out", str(out), "--theta", "0.875",
                                        "--workers", "2", "--json"])
     assert result.exit_code == 1, result.output
-    manifest = json.loads(result.output)
+    manifest = json.loads(result.stdout)
     status = {Path(f["input"]).name: f["status"] for f in manifest["files"]}
     assert status == {"spot.obj": "ok", "cube.obj": "ok", "duck.glb": "ok", "spot.ply": "ok",
                       "corrupt.glb": "failed", "empty.ply": "failed", "unreadable.obj": "failed"}
@@ -124,3 +124,178 @@ def test_resume_redoes_changed_inputs(shared_meshes, tmp_path):
     assert changed["summary"]["skipped"] == 0 and changed["summary"]["ok"] == 1
     other = run_batch([str(folder)], out, RefineSettings(theta=0.95), workers=1, resume=True)
     assert other["summary"]["skipped"] == 0
+
+
+# ---- issue 10: nothing lost, nothing overwritten, nothing half-written ----
+
+TRI = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n"
+SETTINGS = RefineSettings(theta=0.5)
+
+
+def files_under(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_two_roots_with_one_name_are_refused_before_any_work(tmp_path):
+    for root in ("A", "B"):
+        (tmp_path / root).mkdir()
+        (tmp_path / root / "m.obj").write_bytes(TRI)
+    with pytest.raises(io.MeshprepError, match=r"out/m.obj <- .*A/m.obj, .*B/m.obj"):
+        run_batch([str(tmp_path / "A"), str(tmp_path / "B")], tmp_path / "out", SETTINGS, workers=1)
+    assert not (tmp_path / "out").exists()
+
+
+def test_two_formats_of_one_name_are_refused_with_one_output_format(shared_meshes, tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    shutil.copy(shared_meshes / "spot.obj", folder)
+    shutil.copy(shared_meshes / "spot.ply", folder)
+    with pytest.raises(io.MeshprepError, match=r"spot.glb <- .*spot.obj, .*spot.ply"):
+        run_batch([str(folder)], tmp_path / "out", SETTINGS, suffix=".glb", workers=1)
+    manifest = run_batch([str(folder)], tmp_path / "out", SETTINGS, workers=1)  # kept apart
+    assert manifest["summary"]["ok"] == 2
+
+
+def test_an_input_folder_as_out_is_never_refined_into_itself(tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "spot.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                                      b"property float y\nproperty float z\nelement face 1\n"
+                                      b"property list uchar int vertex_indices\nend_header\n"
+                                      b"0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+    (folder / "spot.obj").write_bytes(TRI)
+    before = files_under(folder)
+    for extra in ([], ["--resume"], ["--force"]):
+        result = CliRunner().invoke(main, ["batch", str(folder), "--out", str(folder), "--format",
+                                           ".obj", "--theta", "0.9", *extra])
+        assert result.exit_code == 1 and "never taken" in result.output
+    assert files_under(folder) == before
+
+
+def test_an_output_linked_to_an_input_is_refused_even_with_force(tmp_path):
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    out.mkdir()
+    (folder / "m.obj").write_bytes(TRI)
+    (out / "m.obj").symlink_to(folder / "m.obj")
+    with pytest.raises(io.MeshprepError, match="is the input"):
+        run_batch([str(folder)], out, SETTINGS, workers=1, force=True)
+    assert (folder / "m.obj").read_bytes() == TRI
+
+
+def test_out_inside_the_input_folder_is_not_refined_again(tmp_path, monkeypatch):
+    assets = tmp_path / "assets"
+    (assets / "sub").mkdir(parents=True)
+    (assets / "a.obj").write_bytes(TRI)
+    (assets / "sub" / "b.obj").write_bytes(TRI.replace(b"v 0 1 0", b"v 0 2 0"))
+    monkeypatch.chdir(assets)
+    first = run_batch(["."], "refined", SETTINGS, workers=1)
+    again = run_batch(["."], "refined", SETTINGS, workers=1, resume=True)
+    assert first["summary"]["ok"] == 2 and again["summary"]["skipped"] == 2
+    assert not (assets / "refined" / "refined").exists()
+    # Outputs moved elsewhere are known by their digest: never taken as inputs either.
+    shutil.copytree(assets / "refined", assets / "copied")
+    other = run_batch(["."], "other", SETTINGS, workers=1)
+    assert sorted(f["input"] for f in other["files"]) == ["a.obj", "sub/b.obj"]
+
+
+def test_resume_replaces_only_unchanged_outputs_it_recorded(tmp_path):
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    out.mkdir()
+    (folder / "cube.obj").write_bytes(TRI)
+    (folder / "mine.obj").write_bytes(TRI)
+    (out / "cube.obj").write_bytes(b"an unrelated file")
+    manifest = run_batch([str(folder)], out, SETTINGS, workers=1, resume=True)
+    status = {Path(f["input"]).name: f for f in manifest["files"]}
+    assert status["cube.obj"]["status"] == "failed"
+    assert status["cube.obj"]["error"] == f"{out / 'cube.obj'}: exists; use --force"
+    assert (out / "cube.obj").read_bytes() == b"an unrelated file"
+    recorded = status["mine.obj"]["outputs"]
+    assert set(recorded) == {str(out / "mine.obj"), str(out / "mine.obj.meshprep.json")}
+    assert all(len(digest) == 64 for digest in recorded.values())
+    # Recorded and unchanged: --resume may redo it (new settings) ...
+    redone = run_batch([str(folder / "mine.obj")], out, RefineSettings(theta=0.6), workers=1,
+                       resume=True)
+    assert redone["summary"]["ok"] == 1 and redone["summary"]["skipped"] == 0
+    # ... but not once someone edited it.
+    (out / "mine.obj").write_bytes(b"edited by hand")
+    edited = run_batch([str(folder / "mine.obj")], out, SETTINGS, workers=1, resume=True)
+    assert edited["files"][0]["error"].endswith("exists; use --force")
+    assert (out / "mine.obj").read_bytes() == b"edited by hand"
+    forced = run_batch([str(folder / "mine.obj")], out, SETTINGS, workers=1, force=True)
+    assert forced["summary"]["ok"] == 1
+
+
+def test_a_batch_removes_its_own_stale_temporaries_only(tmp_path):
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    (out / "sub").mkdir(parents=True)
+    (folder / "a.obj").write_bytes(TRI)
+    stale = [out / ".a.obj.k0gs2mum.tmp", out / "sub" / ".x.glb.glsl.abcd_123.tmp",
+             out / f".{MANIFEST_NAME}.zz9zz9zz.tmp"]
+    kept = [out / ".notes.txt.abcdefgh.tmp", out / "mine.tmp"]
+    for path in stale + kept:
+        path.write_bytes(b"x")
+    run_batch([str(folder)], out, SETTINGS, workers=1)
+    assert not any(path.exists() for path in stale)
+    assert all(path.exists() for path in kept)
+
+
+def test_progress_knows_the_total_before_the_first_file(tmp_path):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for i in range(3):
+        (folder / f"m{i}.obj").write_bytes(TRI)
+    (folder / "bad.obj").write_bytes(b"garbage")
+    events = []
+    run_batch([str(folder)], tmp_path / "out", SETTINGS, workers=1,
+              start=lambda total: events.append(("start", total)),
+              progress=lambda entry: events.append(("file", entry["status"])))
+    assert events[0] == ("start", 4) and len(events) == 5
+
+
+def test_a_folder_in_the_way_of_a_sidecar_fails_that_file_without_a_traceback(tmp_path):
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    (out / "a.obj.meshprep.json").mkdir(parents=True)
+    (folder / "a.obj").write_bytes(TRI)
+    (folder / "b.obj").write_bytes(TRI)
+    result = subprocess.run([sys.executable, "-m", "meshprep_cli", "batch", str(folder), "--out",
+                             str(out), "--theta", "0.5", "--workers", "1", "--force"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert result.stderr.splitlines() == [f"meshprep: error: {out / 'a.obj.meshprep.json'}: is a "
+                                          "folder; cannot write a file there"]
+    assert not (out / "a.obj").exists() and (out / "b.obj").exists()
+
+
+def test_a_unit_whose_second_rename_fails_leaves_every_target_as_it_was(tmp_path, monkeypatch):
+    old, new = tmp_path / "old.obj", tmp_path / "new.obj.meshprep.json"
+    old.write_bytes(b"old content")
+    real_replace = os.replace
+    calls = []
+
+    def failing_second(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device", str(dst))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(io.os, "replace", failing_second)
+    with pytest.raises(io.MeshprepError, match="new.obj.meshprep.json: cannot write: No space left"):
+        io.write_atomic_group({old: b"new content", new: b"{}"}, force=True)
+    monkeypatch.setattr(io.os, "replace", real_replace)
+    assert old.read_bytes() == b"old content" and not new.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.obj"]
+
+
+def test_an_unwritable_companion_leaves_no_output(tmp_path):
+    (tmp_path / "out.glb.glsl").mkdir()
+    source = tmp_path / "in.obj"
+    source.write_bytes(TRI)
+    from meshprep.pipeline import refine_file
+
+    with pytest.raises(io.MeshprepError, match="out.glb.glsl: is a folder"):
+        refine_file(source, tmp_path / "out.glb", RefineSettings(theta=0.5, shader="glsl"), force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.obj", "out.glb.glsl"]
