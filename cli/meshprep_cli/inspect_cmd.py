@@ -10,7 +10,6 @@ import click
 
 from meshprep import io
 from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
-from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
 
 BAR_WIDTH = 40
@@ -47,8 +46,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
         from meshprep.plot import check_png_path
 
         check_png_path(plot)
-        if plot.exists() and not force:
-            raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
+        io.check_targets([plot], force=force)  # before the work
     scene = io.load(path)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
     for entry, mesh in zip(report["meshes"], scene.meshes):

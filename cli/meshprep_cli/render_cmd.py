@@ -60,10 +60,7 @@ def render_command(source: Path, target: Path, method: str, degree: int | None,
     size = render.check_size(parse_size(size))
     if target.suffix.lower() != ".png":
         raise MeshprepError(f"{target}: the output must be a .png file")
-    if target.exists() and not force:
-        raise MeshprepError(f"{target}: already exists (use --force to overwrite)")
-    if not target.parent.is_dir():
-        raise MeshprepError(f"{target}: folder {target.parent} does not exist")
+    io.check_targets([target], force=force)  # before the work
     meshes = io.load(source).meshes
     note = ""
     if method == "poly":
