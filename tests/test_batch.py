@@ -92,7 +92,8 @@ def test_resume_after_sigkill_finishes_the_rest(shared_meshes, tmp_path):
     manifest = out / MANIFEST_NAME
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and process.poll() is None:
-        if manifest.exists() and json.loads(manifest.read_text())["files"]:
+        if manifest.exists() and any(f["status"] == "ok"
+                                     for f in json.loads(manifest.read_text())["files"]):
             break
         time.sleep(0.05)
     os.killpg(process.pid, signal.SIGKILL)

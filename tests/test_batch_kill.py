@@ -64,6 +64,28 @@ def recorded_done(out: Path) -> dict[str, int]:
     return inodes
 
 
+def manifest_inode(out: Path) -> int | None:
+    try:
+        return os.stat(out / MANIFEST_NAME).st_ino
+    except OSError:
+        return None
+
+
+def wait_for_new_entries(out: Path, process: subprocess.Popen, before: int | None, count: int) -> None:
+    """Until the running batch has written its manifest (so it is past Python's start-up,
+    whose own Ctrl-C traceback is not meshprep's) and recorded ``count`` files it worked on."""
+    deadline = time.monotonic() + 120
+    while process.poll() is None and time.monotonic() < deadline:
+        try:
+            files = json.loads((out / MANIFEST_NAME).read_text())["files"]
+        except (OSError, ValueError):
+            files = []
+        if (manifest_inode(out) not in (None, before)
+                and sum(not entry.get("skipped") for entry in files) >= count):
+            return
+        time.sleep(0.01)
+
+
 def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
     folder = tmp_path / "in"
     (folder / "sub").mkdir(parents=True)
@@ -85,12 +107,16 @@ def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
         done: dict[str, int] = {}
         for kill in range(KILLS_PER_CHAIN + 1):  # killed runs, then one that finishes
             stale = set(temporaries(out)) if out.exists() else set()  # a SIGKILL's, if any
+            before = manifest_inode(out)
             process = subprocess.Popen(command(folder, out, *(("--resume",) if kill else ())),
                                        env=ENV, start_new_session=True,
                                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
             sent = rng.choice(SIGNALS)
             if kill < KILLS_PER_CHAIN:
-                time.sleep(rng.uniform(0.4, 2.0))
+                # Anywhere from start-up to half of what is left, whatever the machine's speed.
+                wait_for_new_entries(out, process, before,
+                                     rng.randint(0, (FILES - len(done) // 3) // 2))
+                time.sleep(rng.uniform(0.0, 0.1))
                 if process.poll() is None:
                     os.killpg(process.pid, sent)
                     kills += 1
@@ -100,7 +126,7 @@ def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
             assert "Traceback" not in error, error
             if sent != signal.SIGKILL and out.exists():
                 new = set(temporaries(out)) - stale
-                assert not new, f"{sent!r} left {new}"
+                assert not new, f"{sent!r} left {new} (exit status {code}; {error})"
             now = recorded_done(out)
             for name, inode in done.items():  # done before: never written again
                 assert now.get(name) == inode, f"{name} was written twice"
