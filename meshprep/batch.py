@@ -382,7 +382,7 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
                 yield entry, future.result()
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-        _discard_staged(f.result() for f in running if f.exception() is None)
+        _discard_staged(f.result() for f in running if not f.cancelled() and f.exception() is None)
 
 
 def _leave_signals_to_the_batch() -> None:
