@@ -81,6 +81,9 @@ def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             return command(*args, **kwargs)
         except (click.exceptions.Exit, click.Abort, click.UsageError):
             raise
+        except KeyboardInterrupt:  # temporary files are gone already; say so in one line
+            click.echo("meshprep: interrupted", err=True)
+            sys.exit(130)
         except Exception as error:  # noqa: BLE001 - every failure becomes one line
             ctx = click.get_current_context(silent=True)
             if ctx is not None and (ctx.find_root().obj or {}).get("debug"):
