@@ -30,6 +30,7 @@ import signal
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 from meshprep import __version__, io
@@ -37,6 +38,9 @@ from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings, refine_file, shader_path
 
 MANIFEST_NAME = "meshprep-manifest.json"
+
+#: The signals that stop a batch: the batch handles them, its workers ignore them.
+INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
 
 #: Manifest entries with these statuses have outputs meshprep wrote (``committing``: the
 #: digests were recorded just before the renames; the files say whether they happened).
@@ -372,14 +376,26 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
             running[pool.submit(run_job, source, target, settings, force)] = entry
 
     try:
-        for _ in range(workers):
-            submit_next()
+        # The workers are forked now: a signal there must wait until they ignore it (and
+        # here until the fork is done, not land in a fork hook that swallows it).
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, INTERRUPTS)
+        try:
+            for _ in range(workers):
+                submit_next()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         while running:
             finished, _ = wait(running, return_when=FIRST_COMPLETED)
             for future in finished:
                 entry = running.pop(future)
                 submit_next()
-                yield entry, future.result()
+                try:
+                    result = future.result()
+                except BrokenProcessPool as error:
+                    raise MeshprepError(f"a worker process died while refining {entry['input']} "
+                                        "(out of memory?); the finished files are kept, "
+                                        "--resume does the rest") from error
+                yield entry, result
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
         _discard_staged(f.result() for f in running if not f.cancelled() and f.exception() is None)
@@ -390,6 +406,7 @@ def _leave_signals_to_the_batch() -> None:
     handle; a worker signalled mid-job could leave the pool's queues locked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, INTERRUPTS)
 
 
 def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> Iterator[tuple[dict, dict]]:
