@@ -136,6 +136,9 @@ def summarize(
         [face_cos_phi(m.normals, m.faces)[0] for m in meshes] or [np.empty(0)]
     )
     faces = int(cos_phi.size)
+    if not np.isfinite(cos_phi).all():  # loaded meshes never have such normals; built ones may
+        bad = int(np.count_nonzero(~np.isfinite(cos_phi)))
+        raise MeshprepError(f"{bad} triangle(s) have NaN or infinite vertex normals: no cos φ")
     summary: dict = {
         "faces": faces,
         "vertices": int(sum(m.vertex_count for m in meshes)),
@@ -191,5 +194,12 @@ def scene_report(
 
     report = one(meshes)
     report["meshes"] = [{"name": m.name, **one([m])} for m in meshes]
+    report["warnings"] = warnings(meshes)
     return report
 
+
+def warnings(meshes: Sequence[Mesh]) -> list[str]:
+    """What a user must know before trusting cos φ (and any tag) for these meshes; the
+    poses they are drawn in are :func:`meshprep.poses.scene_summary`'s."""
+    return [f"mesh {mesh.name!r}: its meshprep tag is ignored: {mesh.info['tag_rejected']}"
+            for mesh in meshes if mesh.info.get("tag_rejected")]

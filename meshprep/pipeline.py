@@ -7,6 +7,7 @@ picklable values).
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -15,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from meshprep import approx, export, io, poses, shaders, skin
-from meshprep.analysis import check_theta
-from meshprep.errors import MeshprepError
+from meshprep.analysis import check_theta, warnings
+from meshprep.errors import MeshprepError, about
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
@@ -58,8 +59,15 @@ class RefineSettings:
 
 
 def refine_file(source: str | Path, target: str | Path, settings: RefineSettings,
-                force: bool = False) -> dict:
+                force: bool = False, keep_staged: bool = False) -> dict:
     """Refine ``source`` to ``settings.theta``, tag it, and write ``target`` (atomically).
+
+    ``target``, its sidecar and its shader snippet are one unit (:func:`meshprep.io.save`):
+    every one is checked before the work, and all are written or none. Every
+    :class:`~meshprep.errors.MeshprepError` names ``source`` (or the output it is about).
+    With ``keep_staged`` the files are left as temporary files for the caller to
+    :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
+    recorded them.
 
     Returns
     -------
@@ -67,15 +75,23 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
         only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
         polynomial of the loosest mesh), ``poses`` (what Θ covers: ``mode``, ``count``
-        of normal sets over all meshes, ``animations``), ``tags`` (per mesh) and ``meshes``
+        of normal sets over all meshes, ``animations``), ``tags`` (per mesh), ``meshes``,
+        ``normals_repaired`` and ``outputs`` (path -> SHA-256 of every file written)
     """
-    started = time.perf_counter()
     source, target = Path(source), Path(target)
-    check_target(target)  # refuse before any work
-    if settings.shader is not None:
-        snippet_path = shader_path(target, settings.shader)
-        if snippet_path.exists() and not force:
-            raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
+    try:
+        return _refine_file(source, target, settings, force, keep_staged)
+    except MeshprepError as error:
+        raise about(source, error, target) from error
+
+
+def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bool,
+                 keep_staged: bool) -> dict:
+    started = time.perf_counter()
+    check_target(target)
+    snippet_path = shader_path(target, settings.shader) if settings.shader else None
+    io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
+                     force=force)  # before any work
     scene = io.load(source)
     mesh_poses = poses.scene_poses(scene, settings.poses)
     levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
@@ -87,10 +103,14 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target), mesh_poses)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
-    io.save(refined, target, force=force)
-    if settings.shader is not None:
-        io.write_atomic(snippet_path, shaders.snippet(chosen, settings.shader).encode())
-    return {
+    snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
+    files = io.encode(refined, target, snippet)
+    io.check_targets(files, force=force)
+    outputs = {str(path): hashlib.sha256(data).hexdigest() for path, data in files.items()}
+    repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
+    notes = [f"{source}: {repaired} vertex normal(s) were zero or not finite and were replaced "
+             "by face normals"] if repaired else []
+    report = {
         "file": str(source),
         "output": str(target),
         "theta": settings.theta,
@@ -100,12 +120,19 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
-        "shader": str(snippet_path) if settings.shader else None,
+        "shader": str(snippet_path) if snippet_path else None,
         "poses": poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
                                  for p in found], poses.covered(scene, settings.poses)),
-        "seconds_total": time.perf_counter() - started,
+        "normals_repaired": repaired,
+        "warnings": warnings(scene.meshes) + notes,
+        "outputs": outputs,
         "meshes": reports,
     }
+    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
+    if not keep_staged:
+        io.commit(report.pop("staged"))
+    report["seconds_total"] = time.perf_counter() - started
+    return report
 
 
 def check_target(target: str | Path) -> str:
@@ -161,15 +188,20 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
+        name = ", ".join(m.name for m in parts)
         unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
         levels = weight_levels[members[0]] if weight_levels else None
         hook = _PoseHook(unit_poses, joined.vertex_count, levels) if unit_poses else None
-        result, report = refine(joined, theta, pose_normals=hook, **options)
+        try:
+            result, report = refine(joined, theta, pose_normals=hook, **options)
+        except MeshprepError as error:
+            if len(meshes) == 1:
+                raise
+            raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
             refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
-        reports.append({"name": ", ".join(m.name for m in parts), **report,
-                        "poses": len(unit_poses)})
+        reports.append({"name": name, **report, "poses": len(unit_poses)})
     return refined, reports
 
 

@@ -76,7 +76,7 @@ def test_ascii_face_count_is_checked_against_the_data(tmp_path):
     path.write_bytes(_ascii("face", [[0, 1, 2]], count=5))
     with pytest.raises(MeshprepError) as caught:
         io.load(path)
-    assert str(caught.value) == (f"{path}: truncated: element 'face' announces 5 records, "
+    assert str(caught.value) == (f"{path}: truncated PLY: element 'face' announces 5 records, "
                                  "the file holds 1")
 
 
@@ -96,7 +96,7 @@ def test_truncated_binary_names_the_element(tmp_path, records):
         with pytest.raises(MeshprepError) as caught:
             io.load(path)
         message = str(caught.value)
-        assert message.startswith(f"{path}: truncated: element ")
+        assert message.startswith(f"{path}: truncated PLY: element ")
         assert ("'face'" in message) or ("'vertex'" in message), message
         assert "\n" not in message
 

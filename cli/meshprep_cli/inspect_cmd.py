@@ -10,7 +10,6 @@ import click
 
 from meshprep import io, poses
 from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
-from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import THETA, poses_option
 
@@ -51,11 +50,11 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
         from meshprep.plot import check_png_path
 
         check_png_path(plot)
-        if plot.exists() and not force:
-            raise MeshprepError(f"{plot}: already exists (use --force to overwrite)")
+        io.check_targets([plot], force=force)  # before the work
     scene = io.load(path)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
-    per_mesh, report["poses"], report["warnings"] = poses.scene_summary(scene, pose_mode)
+    per_mesh, report["poses"], drawn = poses.scene_summary(scene, pose_mode)
+    report["warnings"] += drawn
     for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
         entry["tags"] = mesh.tags
         entry["worst_pose"] = worst
@@ -64,7 +63,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
 
         io.write_atomic(plot, histogram_png(report, thetas, title=path.name))
     if as_json:
-        click.echo(json.dumps(report, indent=2))
+        click.echo(json.dumps(report, indent=2, allow_nan=False))
     else:
         click.echo(format_report(report))
 

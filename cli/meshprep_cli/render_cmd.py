@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
+import numpy as np
 
 from meshprep import io
 from meshprep.analysis import face_cos_phi
@@ -58,10 +60,7 @@ def render_command(source: Path, target: Path, method: str, degree: int | None,
     size = render.check_size(parse_size(size))
     if target.suffix.lower() != ".png":
         raise MeshprepError(f"{target}: the output must be a .png file")
-    if target.exists() and not force:
-        raise MeshprepError(f"{target}: already exists (use --force to overwrite)")
-    if not target.parent.is_dir():
-        raise MeshprepError(f"{target}: folder {target.parent} does not exist")
+    io.check_targets([target], force=force)  # before the work
     meshes = io.load(source).meshes
     note = ""
     if method == "poly":
@@ -79,12 +78,14 @@ def _poly_glsl(meshes: list[Mesh], degree: int) -> tuple[str, str]:
     from meshprep import approx, shaders
 
     tags = [m.tags for m in meshes if m.tags]
-    if tags:  # a tagged mesh: the Θ it is known to meet
+    if tags and all(math.isfinite(t.get("theta", math.nan)) for t in tags):  # Θ it is known to meet
         worst = min(tags, key=lambda t: t["theta"])
         theta, domain = worst["theta"], worst["domain"]
         source = "from the mesh's meshprep tag"
     else:
-        cos_phi = min(float(face_cos_phi(m.normals, m.faces)[0].min()) for m in meshes)
+        # A NaN cos φ bounds nothing: count it as the worst, -1.
+        cos_phi = min(float(np.nan_to_num(face_cos_phi(m.normals, m.faces)[0], nan=-1.0).min())
+                      for m in meshes)
         theta = min(1.0, max(cos_phi, approx.THETA_LIMIT["triangle"] + THETA_MARGIN))
         domain = "triangle"
         source = "its min cos φ" + ("" if theta == cos_phi else f" {cos_phi:.6f}, clamped")

@@ -14,7 +14,7 @@ are pruned and every accessor and bufferView reference in the document, extensio
 included, is renumbered by one walk over it (:func:`_references`). So node transforms,
 materials, textures, cameras, skins, animations, extensions and extras survive. A
 ``.glb`` embeds every buffer and image; a ``.gltf`` keeps its binary data in
-``OUT.bin`` beside it (:func:`write_files`).
+``OUT.bin`` beside it (:func:`companion_paths`).
 """
 
 from __future__ import annotations
@@ -348,14 +348,14 @@ def _gltf_triangles(indices: np.ndarray, mode: int) -> tuple[np.ndarray, int]:
 # --- writing ------------------------------------------------------------------------------
 
 
-def write(scene: Scene, path: Path) -> bytes:
-    """The file at ``path`` (a ``.gltf``'s companion ``OUT.bin``: :func:`write_files`)."""
-    return write_files(scene, path)[0][1]
+def companion_paths(path: Path) -> list[Path]:
+    """The files a ``.gltf`` output writes beside it: ``OUT.bin`` (none for a ``.glb``)."""
+    return [] if path.suffix.lower() == ".glb" else [path.with_suffix(".bin")]
 
 
-def write_files(scene: Scene, path: Path) -> list[tuple[Path, bytes]]:
-    """Every file the output ``path`` consists of, the output itself first: a ``.glb``
-    is one file; a ``.gltf`` is its JSON and, with binary data, ``OUT.bin`` beside it."""
+def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
+    """The output ``path``: a ``.glb`` is one file; a ``.gltf`` is its JSON and, with
+    binary data, ``OUT.bin`` beside it (then a mapping path -> bytes of both)."""
     if scene.format in ("gltf", "glb") and scene.document:
         document, writer = _edited_document(scene, path)
     else:
@@ -365,14 +365,15 @@ def write_files(scene: Scene, path: Path) -> list[tuple[Path, bytes]]:
     if not blob:
         document.pop("bufferViews", None)
     if path.suffix.lower() == ".glb":
-        return [(path, _glb_bytes(document, blob))]
-    companions = []
+        return _glb_bytes(document, blob)
+    files = {}
     if blob:
         companion = path.with_suffix(".bin")
         _check_not_an_input(scene, companion)
         document["buffers"][0]["uri"] = quote(companion.name)
-        companions.append((companion, blob))
-    return [(path, (json.dumps(document, indent=1) + "\n").encode("utf-8")), *companions]
+        files[companion] = blob
+    # the companion first: the output names it, so it is renamed into place last
+    return {**files, path: (json.dumps(document, indent=1) + "\n").encode("utf-8")}
 
 
 def _check_not_an_input(scene: Scene, companion: Path) -> None:

@@ -131,7 +131,7 @@ def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[st
 
 
 def _short(path: Path, element: _Element, found: int) -> MeshprepError:
-    return MeshprepError(f"{path}: truncated: element {element.name!r} announces {element.count} "
+    return MeshprepError(f"{path}: truncated PLY: element {element.name!r} announces {element.count} "
                          f"records, the file holds {found}")
 
 
