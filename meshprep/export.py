@@ -35,17 +35,36 @@ def schema() -> dict:
     return json.loads(text)
 
 
-def achieved_theta(meshes: Sequence[Mesh]) -> float:
-    """The convexity level ``meshes`` meet: min cos φ, also over float32-rounded normals.
+#: How far below the measured min cos φ a tag's Θ is put. The measurement is a float64
+#: dot product; summed in another order, by another reader, it can come out a few units in
+#: the last place lower (seen: 1 ulp on spot.obj at 31/32), so the tag states a bound 4 ulps
+#: (of numbers near 1) lower, which any such recomputation meets.
+DOT_ROUNDING = 4 * 2.0**-53
 
-    Shaders receive float32 normals; taking the smaller of the float64 and float32 values
-    keeps the tag true for the data as stored in either precision.
+
+def achieved_theta(meshes: Sequence[Mesh]) -> float:
+    """A safe lower bound of the convexity level ``meshes`` meet: their min cos φ, less
+    :data:`DOT_ROUNDING` (except 1, which only faces of equal normals, or of normals
+    closer than float64 resolves near 1, reach, and which stays 1).
+
+    cos φ is taken over the float64 normals and their float32 rounding (shaders receive
+    float32), each as given and scaled to unit length (a stored normal is unit only to
+    rounding or the loader's tolerance, and a reader may normalize it first), so the tag
+    holds for the data as stored in either precision, read either way.
     """
     low = 1.0
     for mesh in meshes:
-        for normals in (mesh.normals, mesh.normals.astype(np.float32).astype(np.float64)):
+        single = mesh.normals.astype(np.float32).astype(np.float64)
+        for normals in (mesh.normals, single, _unit(mesh.normals), _unit(single)):
             low = min(low, float(face_cos_phi(normals, mesh.faces)[0].min(initial=1.0)))
-    return max(-1.0, low)
+    if low >= 1.0:  # equal normals, or within float64's last place of 1: Θ = 1 (no P needed)
+        return 1.0
+    return max(-1.0, low - DOT_ROUNDING)
+
+
+def _unit(normals: np.ndarray) -> np.ndarray:
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
 
 
 def make_tags(
@@ -73,7 +92,7 @@ def make_tags(
     dict following :func:`schema`
     """
     theta = achieved_theta(meshes)
-    if theta < theta_requested:
+    if theta + DOT_ROUNDING < theta_requested:  # the measurement itself falls short
         raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
                             f"{theta_requested!r}: refine it first")
     if degrees == "auto":

@@ -214,13 +214,16 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         groups.setdefault(key, []).append(index)
     tagged: list[Mesh] = list(scene.meshes)
     mode = poses.covered(scene, settings.poses)
+    levels = (skin.weight_levels(scene.document["gltf"], sources)
+              if sources and scene.document else [None] * len(scene.meshes))
     for members in groups.values():
         views, measured = [], {}
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
-            views += [replace(scene.meshes[i], normals=n)
-                      for n in poses.posed_normals(scene.meshes[i], found)]
+            for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):
+                views += [replace(scene.meshes[i], normals=n)
+                          for n in poses.posed_normals(posing, found)] if found else []
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses=poses.describe(list(measured.values()), mode))
@@ -228,6 +231,16 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
     return scene.with_meshes(tagged)
+
+
+def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
+    """``mesh`` with the float data that posing reads (normals, morph target normals, and
+    weights not on an integer grid) rounded to float32, as a file stores it: a reader poses
+    those, and posed normals can differ from float64 ones by more than their rounding."""
+    single = lambda values: values.astype(np.float32).astype(np.float64)  # noqa: E731
+    posing = {k: single(v) for k, v in mesh.attributes.items()
+              if k.endswith(":NORMAL") or (levels is None and k.startswith("WEIGHTS_"))}
+    return replace(mesh, normals=single(mesh.normals), attributes={**mesh.attributes, **posing})
 
 
 def shader_path(target: Path, language: str) -> Path:

@@ -84,18 +84,22 @@ def scene_poses(scene: Scene, mode: str = "keyframes") -> list[list[Pose]]:
     if scene.format not in ("gltf", "glb") or not scene.document:
         return [[] for _ in scene.meshes]
     by_mesh = document_poses(scene.document["gltf"], scene.document["buffers"], mode,
-                             Path(scene.source))
+                             Path(scene.source), scene.document.get("json"))
     return [by_mesh.get(index, []) for index, _ in scene.document["sources"]]
 
 
-def document_poses(document, buffers: list[bytes], mode: str,
-                   path: Path = Path("")) -> dict[int, list[Pose]]:
+def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(""),
+                   source_json: dict | None = None) -> dict[int, list[Pose]]:
     """glTF mesh index -> its poses that can change cos φ (see the module docstring).
 
     Parameters
     ----------
     document : a pygltflib ``GLTF2``; buffers : its decoded buffers; path : for messages
+    source_json : the file's own JSON, for what pygltflib drops on reading: ``node.weights``
+        (a node's own rest morph weights, which take precedence over its mesh's)
     """
+    json_nodes = (source_json or {}).get("nodes", [])
+    node_weights = {i: node["weights"] for i, node in enumerate(json_nodes) if "weights" in node}
     read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
     samples: list[tuple[str | None, float | None, dict]] = [(None, None, {})]
     if mode == "keyframes":
@@ -117,7 +121,8 @@ def document_poses(document, buffers: list[bytes], mode: str,
         for index, node in enumerate(document.nodes):
             if node.mesh is None:
                 continue
-            weights = overrides.get((index, "weights"), _rest_weights(document, node))
+            weights = overrides.get((index, "weights"),
+                                    _rest_weights(document, node, node_weights.get(index)))
             weights = np.asarray(weights, dtype=float) if morphs_normals[node.mesh] \
                 else np.zeros(0)
             label = {"animation": animation, "time": time,
@@ -272,14 +277,12 @@ def _pose_key(mesh: int, linear: np.ndarray, skinned: bool, weights: np.ndarray)
             np.round(weights, _KEY_DECIMALS).tobytes())
 
 
-def _rest_weights(document, node) -> list[float]:
-    """A node's morph weights as stored: the node's, else its mesh's, else zeros.
-
-    (pygltflib's ``Node`` has no ``weights`` field and drops them on reading.)
-    """
+def _rest_weights(document, node, own: list[float] | None) -> list[float]:
+    """A node's morph weights as stored: its own (``own``, read from the file's JSON:
+    pygltflib's ``Node`` has no ``weights`` field), else its mesh's, else zeros."""
     gltf_mesh = document.meshes[node.mesh]
-    if getattr(node, "weights", None):
-        return list(node.weights)
+    if own:
+        return list(own)
     if gltf_mesh.weights:
         return list(gltf_mesh.weights)
     return [0.0] * max((len(p.targets or []) for p in gltf_mesh.primitives), default=0)

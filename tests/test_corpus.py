@@ -6,23 +6,23 @@ readers that are not meshprep's own:
 - nodes, transforms, materials, textures, images, cameras, animations, skins, morph
   targets, extensions and extras are as in the input (accessor data compared by value);
 - watertight by position in means watertight out;
-- Θ recomputed from the written normals meets the tag, in every pose the check covers
-  (:func:`covered_poses`: the rest pose for now).
+- Θ recomputed from the written file meets the tag exactly (no tolerance), in mesh space
+  and in every pose the tag's ``poses`` names (:func:`pose_cos_phi`, by the independent
+  reader and vertex stage of ``gltf_reference``).
 """
 
 from __future__ import annotations
 
-import base64
 import json
-import struct
+from collections.abc import Iterator
 from pathlib import Path
-from urllib.parse import unquote
 
 import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
 from conftest import SHARED_MESHES
+from gltf_reference import Gltf, drawn_normals, min_cos_phi
 from meshprep_cli.commands import main
 from test_export import validate_gltf
 from trimesh.exchange import obj as trimesh_obj
@@ -37,12 +37,6 @@ FLAT = {"Fox.glb", "SimpleSkin.gltf", "SimpleMorph.gltf", "SimpleSparseAccessor.
 #: Inputs that ``refine`` still refuses, with the one-line error it gives (none today:
 #: the skinned samples need no split at these Θ; see the ``anim`` work for skins).
 EXPECTED_REFUSALS: dict[tuple[str, float], str] = {}
-#: The tag's Θ is a float64 dot product of unit normals; summed in another order (as here)
-#: it can come out a few units in the last place lower (seen: 1 ulp on spot.obj at 31/32).
-DOT_ROUNDING = 4 * 2.0**-53
-_COMPONENT = {5120: "<i1", 5121: "<u1", 5122: "<i2", 5123: "<u2", 5125: "<u4", 5126: "<f4"}
-_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-_SCALE = {"<i1": 127.0, "<u1": 255.0, "<i2": 32767.0, "<u2": 65535.0}
 
 
 def outputs_for(source: Path) -> list[str]:
@@ -51,90 +45,6 @@ def outputs_for(source: Path) -> list[str]:
     if own in (".gltf", ".glb"):
         return [".glb", ".gltf"]
     return [own, ".glb"] if own in (".obj", ".ply") else [".ply", ".glb"]
-
-
-# --- an independent glTF reader (pygltflib-free JSON + numpy) -----------------------------
-
-
-class Gltf:
-    """A glTF or GLB file's JSON, buffers and decoded accessors."""
-
-    def __init__(self, path: Path) -> None:
-        data = path.read_bytes()
-        self.path, chunk = path, None
-        if data[:4] == b"glTF":
-            length = struct.unpack_from("<I", data, 12)[0]
-            self.json = json.loads(data[20:20 + length])
-            rest = 20 + length
-            if rest < len(data):
-                size = struct.unpack_from("<I", data, rest)[0]
-                chunk = data[rest + 8:rest + 8 + size]
-        else:
-            self.json = json.loads(data)
-        self.buffers = []
-        for buffer in self.json.get("buffers", []):
-            uri = buffer.get("uri")
-            if uri is None:
-                self.buffers.append(chunk)
-            elif uri.startswith("data:"):
-                self.buffers.append(base64.b64decode(uri.split(",", 1)[1]))
-            else:
-                self.buffers.append((path.parent / unquote(uri)).read_bytes())
-
-    def view_bytes(self, index: int) -> bytes:
-        view = self.json["bufferViews"][index]
-        start = view.get("byteOffset", 0)
-        return self.buffers[view["buffer"]][start:start + view["byteLength"]]
-
-    def accessor(self, index: int, decode: bool = True) -> np.ndarray:
-        accessor = self.json["accessors"][index]
-        dtype = np.dtype(_COMPONENT[accessor["componentType"]])
-        width, count = _WIDTH[accessor["type"]], accessor["count"]
-        values = np.zeros((count, width), dtype)
-        if "bufferView" in accessor:
-            view = self.json["bufferViews"][accessor["bufferView"]]
-            item = dtype.itemsize * width
-            stride = view.get("byteStride") or item
-            raw = np.frombuffer(self.view_bytes(accessor["bufferView"]), np.uint8,
-                                offset=accessor.get("byteOffset", 0))
-            assert count == 0 or (count - 1) * stride + item <= len(raw), "accessor overruns"
-            rows = np.lib.stride_tricks.as_strided(raw, (count, item), (stride, 1))
-            values = rows.copy().view(dtype).reshape(count, width)
-        if "sparse" in accessor:
-            sparse = accessor["sparse"]
-            idx = np.frombuffer(self.view_bytes(sparse["indices"]["bufferView"]),
-                                _COMPONENT[sparse["indices"]["componentType"]],
-                                sparse["count"], sparse["indices"].get("byteOffset", 0))
-            vals = np.frombuffer(self.view_bytes(sparse["values"]["bufferView"]), dtype,
-                                 sparse["count"] * width, sparse["values"].get("byteOffset", 0))
-            values[idx] = vals.reshape(-1, width)
-        if decode and accessor.get("normalized"):
-            return np.maximum(values / _SCALE[_COMPONENT[accessor["componentType"]]], -1.0)
-        return values.astype(np.float64) if decode else values
-
-    def image_bytes(self, image: dict) -> bytes | None:
-        if "bufferView" in image:
-            return self.view_bytes(image["bufferView"])
-        uri = image["uri"]
-        if uri.startswith("data:"):
-            return base64.b64decode(uri.split(",", 1)[1])
-        file = self.path.parent / unquote(uri)
-        return file.read_bytes() if file.is_file() else None
-
-    def triangles(self, primitive: dict) -> np.ndarray | None:
-        """(F, 3) vertex indices of a triangle primitive, None for points and lines."""
-        mode = primitive.get("mode", 4)
-        if mode not in (4, 5, 6):
-            return None
-        count = self.json["accessors"][primitive["attributes"]["POSITION"]]["count"]
-        indices = (self.accessor(primitive["indices"], decode=False).reshape(-1).astype(np.int64)
-                   if "indices" in primitive else np.arange(count))
-        if mode == 4:
-            return indices.reshape(-1, 3)
-        k = np.arange(len(indices) - 2)
-        if mode == 5:
-            return np.stack([indices[k + k % 2], indices[k + 1 - k % 2], indices[k + 2]], axis=1)
-        return np.stack([np.full_like(k, indices[0]), indices[k + 1], indices[k + 2]], axis=1)
 
 
 def with_data(gltf: Gltf, node):
@@ -195,17 +105,19 @@ def assert_same_structure(source: Gltf, out: Gltf) -> None:
 
 
 def gltf_meshes(gltf: Gltf) -> list[dict]:
-    """Per glTF mesh: positions, faces, per-face corner normals (None: flat), and tag."""
+    """Per glTF mesh with triangles: positions, faces, per-primitive corner normals (None:
+    flat), the tag, and what :func:`pose_cos_phi` needs to pose it."""
     meshes = []
-    for mesh in gltf.json.get("meshes", []):
-        positions, faces, corner_normals, offset = [], [], [], 0
+    for mesh_index, mesh in enumerate(gltf.json.get("meshes", [])):
+        positions, faces, corner_normals, triangles, offset = [], [], [], [], 0
         for primitive in mesh["primitives"]:
-            triangles = gltf.triangles(primitive)
-            if triangles is None:
+            local = gltf.triangles(primitive)
+            triangles.append(local)
+            if local is None:
                 continue
             points = gltf.accessor(primitive["attributes"]["POSITION"])
             positions.append(points)
-            faces.append(triangles + offset)
+            faces.append(local + offset)
             offset += len(points)
             normal = primitive["attributes"].get("NORMAL")
             if normal is None:  # flat: the face normal at every corner, cos φ = 1
@@ -214,11 +126,11 @@ def gltf_meshes(gltf: Gltf) -> list[dict]:
                 normals = gltf.accessor(normal)
                 if gltf.json["accessors"][normal]["componentType"] != 5126:
                     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-                corner_normals.append(normals[triangles])
+                corner_normals.append(normals[local])
         if faces:
             meshes.append({"positions": np.concatenate(positions), "faces": np.concatenate(faces),
-                           "corner_normals": corner_normals,
-                           "tag": mesh.get("extras", {}).get("meshprep")})
+                           "corner_normals": corner_normals, "gltf": gltf, "index": mesh_index,
+                           "triangles": triangles, "tag": mesh.get("extras", {}).get("meshprep")})
     return meshes
 
 
@@ -260,23 +172,23 @@ def watertight(mesh: dict) -> bool:
                            process=False).is_watertight
 
 
-def covered_poses(tag: dict) -> list[str]:
-    """The poses whose normals are checked against the tag. Only the rest pose for now;
-    once tags name poses (skins, morph weights at keyframes), evaluate each of them here
-    and hand them to :func:`worst_cos_phi`."""
-    return ["rest"]
-
-
-def worst_cos_phi(mesh: dict, pose: str) -> float:
-    assert pose == "rest", pose
+def pose_cos_phi(mesh: dict) -> Iterator[tuple[str, float]]:
+    """(pose, min cos φ) of ``mesh`` as written, in every pose its tag covers: mesh space
+    (the stored normals' own dot products), and for glTF the poses of the tag's
+    ``poses.mode`` as :func:`gltf_reference.drawn_normals` evaluates them."""
     low = 1.0
     for corners in mesh["corner_normals"]:
-        if corners is None:
-            continue
-        a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
-        dots = np.stack([(a * b).sum(1), (b * c).sum(1), (c * a).sum(1)])
-        low = min(low, float(dots.min(initial=1.0)))
-    return low
+        if corners is not None:
+            a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+            low = min(low, float(np.stack([(a * b).sum(1), (b * c).sum(1),
+                                           (c * a).sum(1)]).min(initial=1.0)))
+    yield "mesh space", low
+    if "gltf" not in mesh:
+        return
+    mode = (mesh["tag"].get("poses") or {}).get("mode", "rest")
+    for label, normals in drawn_normals(mesh["gltf"], mesh["index"], mode):
+        yield label, min((min_cos_phi(n, t) for n, t in zip(normals, mesh["triangles"])
+                          if n is not None and t is not None), default=1.0)
 
 
 # --- the test ---------------------------------------------------------------------------------
@@ -319,8 +231,8 @@ def test_inspect_and_refine_keep_every_promise(source, tmp_path):
             assert tag is not None and tag["theta"] >= theta, out.name
             if out.suffix in (".obj", ".ply"):
                 assert mesh["corner_normals"][0] is not None, f"{out.name} lost its normals"
-            for pose in covered_poses(tag):
-                assert worst_cos_phi(mesh, pose) >= tag["theta"] - DOT_ROUNDING, (out.name, pose)
+            for pose, low in pose_cos_phi(mesh):
+                assert low >= tag["theta"], (out.name, pose, low, tag["theta"])
     gltf_outputs = [out for _, out in outputs if out.suffix in (".gltf", ".glb")]
     is_gltf = source.suffix in (".gltf", ".glb")
     reports = validate_gltf(*([source] if is_gltf else []), *gltf_outputs)
@@ -332,3 +244,21 @@ def test_inspect_and_refine_keep_every_promise(source, tmp_path):
                                              if m["code"] not in allowed])
         if is_gltf:
             assert_same_structure(Gltf(source), Gltf(out))
+
+
+def test_the_tag_is_below_cos_phi_summed_in_any_order(shared_meshes, tmp_path):
+    """export.achieved_theta is a safe bound: at 31/32 spot.obj's min cos φ, summed as the
+    corpus check sums it, came out 1 ulp below the tag before the tag was rounded down."""
+    out = tmp_path / "spot.obj"
+    result = CliRunner().invoke(main, ["refine", str(shared_meshes / "spot.obj"), str(out),
+                                       "--theta", repr(31 / 32)])
+    assert result.exit_code == 0, result.output
+    (mesh,) = other_meshes(out)
+    corners = mesh["corner_normals"][0]
+    theta = mesh["tag"]["theta"]
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        a, b = corners[:, i], corners[:, j]
+        for dots in ((a * b).sum(1), (a * b)[:, ::-1].sum(1), np.einsum("ij,ij->i", a, b),
+                     a[:, 0] * b[:, 0] + (a[:, 2] * b[:, 2] + a[:, 1] * b[:, 1])):
+            assert dots.min() >= theta
+    assert theta >= 31 / 32

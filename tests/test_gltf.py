@@ -229,7 +229,8 @@ def test_quantized_accessors_are_written_back_in_their_types(tmp_path):
 
 @pytest.mark.parametrize("theta", [0.875, 0.96875])
 def test_refined_quantized_mesh_keeps_its_types_and_a_true_tag(tmp_path, theta):
-    from test_corpus import Gltf, gltf_meshes, worst_cos_phi
+    from gltf_reference import Gltf
+    from test_corpus import gltf_meshes, pose_cos_phi
 
     source = tmp_path / "dome.glb"
     stored = quantized_dome(source)
@@ -251,7 +252,7 @@ def test_refined_quantized_mesh_keeps_its_types_and_a_true_tag(tmp_path, theta):
         written = stored_attribute(document, getattr(attributes, name), values.dtype)
         assert np.array_equal(written[:len(values)], values), f"{name}: old vertices changed"
     (mesh,) = gltf_meshes(Gltf(out))
-    assert worst_cos_phi(mesh, "rest") >= mesh["tag"]["theta"] >= theta
+    assert min(low for _, low in pose_cos_phi(mesh)) >= mesh["tag"]["theta"] >= theta
     before, after = validate_gltf(source, out)
     assert codes(after) <= codes(before), after["messages"]
 

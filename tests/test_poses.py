@@ -1,19 +1,21 @@
 """cos φ of the normals that reach the rasterizer: nodes, GPU instances, skins, morph keyframes.
 
-The expected values come from this file's own small glTF reader and vertex stage
-(:func:`decode`, :func:`min_cos_phi`, scipy's rotations), not from meshprep's.
+The expected values come from the tests' own glTF reader and vertex stage
+(``gltf_reference``: plain JSON, numpy and scipy's rotations), not from meshprep's.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pygltflib
 import pytest
 from click.testing import CliRunner
+from gltf_reference import Gltf, drawn_normals, min_cos_phi
 from meshprep_cli.commands import main
 from scipy.spatial.transform import Rotation
 
@@ -24,31 +26,6 @@ from meshprep.pipeline import RefineSettings, refine_file
 SAMPLES = Path("gltf-samples")
 ALPHA = math.radians(60.0)  # the bend of the built skin and morph: cos φ = 1/2 at t = 1
 _TYPES = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
-_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
-
-
-def decode(document: pygltflib.GLTF2, index: int) -> np.ndarray:
-    """Accessor ``index`` of a GLB document as a (count, width) float64 array (tightly
-    packed or strided views, normalized integers scaled)."""
-    accessor = document.accessors[index]
-    view = document.bufferViews[accessor.bufferView]
-    dtype, width = np.dtype(_TYPES[accessor.componentType]), _WIDTHS[accessor.type]
-    item = dtype.itemsize * width
-    stride = view.byteStride or item
-    start = (view.byteOffset or 0) + (accessor.byteOffset or 0)
-    blob = document.binary_blob()
-    rows = [np.frombuffer(blob, dtype, width, start + i * stride) for i in range(accessor.count)]
-    values = np.array(rows, dtype=np.float64).reshape(accessor.count, width)
-    if accessor.normalized:
-        values /= np.iinfo(dtype).max
-    return values
-
-
-def min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float:
-    unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    corners = unit[faces]
-    return float(min(np.einsum("ij,ij->i", corners[:, i], corners[:, j]).min()
-                     for i, j in ((0, 1), (1, 2), (2, 0))))
 
 
 class Builder:
@@ -143,14 +120,13 @@ def bent_morph_file(path: Path) -> Path:
 
 def written_mesh(path: Path) -> dict[str, np.ndarray]:
     """The first primitive of a written GLB, decoded by this file's reader."""
-    document = pygltflib.GLTF2().load(str(path))
-    primitive = document.meshes[0].primitives[0]
-    out = {key: decode(document, index) for key, index in vars(primitive.attributes).items()
-           if index is not None}
-    out["faces"] = decode(document, primitive.indices).astype(np.int64).reshape(-1, 3)
-    for t, target in enumerate(primitive.targets or []):
-        out[f"target{t}:NORMAL"] = decode(document, target["NORMAL"])
-    out["tag"] = document.meshes[0].extras["meshprep"]
+    gltf = Gltf(path)
+    primitive = gltf.json["meshes"][0]["primitives"][0]
+    out = {key: gltf.accessor(index) for key, index in primitive["attributes"].items()}
+    out["faces"] = gltf.accessor(primitive["indices"]).astype(np.int64).reshape(-1, 3)
+    for t, target in enumerate(primitive.get("targets", [])):
+        out[f"target{t}:NORMAL"] = gltf.accessor(target["NORMAL"])
+    out["tag"] = gltf.json["meshes"][0]["extras"]["meshprep"]
     return out
 
 
@@ -262,10 +238,10 @@ def test_every_gpu_instance_is_measured(shared_meshes):
     path = shared_meshes / SAMPLES / "SimpleInstancing/glTF-Binary/SimpleInstancing.glb"
     scene = io.load(path)
     (found,) = poses.scene_poses(scene)
-    document = pygltflib.GLTF2().load(str(path))
-    attributes = document.nodes[0].extensions["EXT_mesh_gpu_instancing"]["attributes"]
-    rotations = decode(document, attributes["ROTATION"])
-    scales = decode(document, attributes["SCALE"])
+    gltf = Gltf(path)
+    attributes = gltf.json["nodes"][0]["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]
+    rotations = gltf.accessor(attributes["ROTATION"])
+    scales = gltf.accessor(attributes["SCALE"])
     measured = {p.label["instance"] for p in found}
     uniform = {k for k, s in enumerate(scales) if np.ptp(s) == 0}  # rotation · uniform scale
     assert len(found) == len(measured) and measured == set(range(len(scales))) - uniform
@@ -351,3 +327,73 @@ def test_batch_covers_the_keyframes_unless_told_rest(shared_meshes, tmp_path):
     assert entries["keyframes"]["poses"]["mode"] == "keyframes"
     assert entries["rest"]["poses"]["mode"] == "rest"
     assert entries["keyframes"]["faces_out"] > entries["rest"]["faces_out"]
+
+
+def reference_worst(path: Path, mode: str = "keyframes") -> float:
+    """The lowest cos φ of every mesh of ``path`` over the poses of ``mode``, mesh space
+    included, by the tests' own reader and vertex stage."""
+    gltf = Gltf(path)
+    lows = []
+    for index, mesh in enumerate(gltf.json["meshes"]):
+        triangles = [gltf.triangles(p) for p in mesh["primitives"]]
+        stored = [gltf.accessor(p["attributes"]["NORMAL"]) if "NORMAL" in p["attributes"] else None
+                  for p in mesh["primitives"]]
+        for normals in [stored, *(n for _, n in drawn_normals(gltf, index, mode))]:
+            lows += [min_cos_phi(n, t) for n, t in zip(normals, triangles)
+                     if n is not None and t is not None]
+    return min(lows)
+
+
+@pytest.mark.parametrize("sample", ["RiggedSimple/glTF-Binary/RiggedSimple.glb",
+                                    "SimpleInstancing/glTF-Binary/SimpleInstancing.glb"])
+def test_the_reference_vertex_stage_agrees_and_the_corpus_check_bites(shared_meshes, tmp_path,
+                                                                     sample):
+    source = shared_meshes / SAMPLES / sample
+    assert inspect_json(source)["poses"]["worst"]["cos_phi"] == pytest.approx(
+        reference_worst(source), abs=1e-9)
+    theta = 0.96875
+    out, rest = tmp_path / "keyframes.glb", tmp_path / "rest.glb"
+    refine_file(source, out, RefineSettings(theta=theta))
+    assert reference_worst(out) >= written_mesh(out)["tag"]["theta"] >= theta
+    if "Rigged" in sample:  # refined for the rest pose alone, the keyframes break Θ
+        refine_file(source, rest, RefineSettings(theta=theta, poses="rest"))
+        assert reference_worst(rest, "rest") >= theta > reference_worst(rest)
+
+
+def test_node_weights_are_the_rest_morph_weights_and_survive(tmp_path):
+    """glTF node.weights (which pygltflib drops) override the mesh's weights at rest."""
+    built = Gltf(bent_morph_file(tmp_path / "built.glb"))
+    built.json["nodes"][0]["weights"] = [1.0]  # the mesh says 0: the bend is at rest
+    del built.json["animations"]
+    source = built.save_glb(tmp_path / "in.glb")
+    assert reference_worst(source, "rest") == pytest.approx(math.cos(ALPHA), abs=1e-7)
+    worst = inspect_json(source, "--poses", "rest")["poses"]["worst"]
+    assert worst["cos_phi"] == pytest.approx(math.cos(ALPHA), abs=1e-7)
+    out = tmp_path / "out.glb"
+    result = refine_file(source, out, RefineSettings(theta=0.9))
+    assert result["faces_out"] > result["faces_in"]
+    written = Gltf(out).json
+    assert written["nodes"][0]["weights"] == [1.0] and written["meshes"][0]["weights"] == [0.0]
+    assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= 0.9
+
+
+@pytest.mark.parametrize("sample", ["AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb",
+                                    "SimpleMorph/glTF/SimpleMorph.gltf"])
+def test_the_samples_keep_node_and_mesh_weights(shared_meshes, tmp_path, sample):
+    copied = tmp_path / "in"
+    shutil.copytree((shared_meshes / SAMPLES / sample).parent, copied)
+    source = copied / Path(sample).name
+    gltf = Gltf(source)
+    gltf.json["nodes"][0]["weights"] = [0.25, 0.75]
+    source.write_text(json.dumps(gltf.json)) if source.suffix == ".gltf" \
+        else gltf.save_glb(source)
+    (found,) = poses.scene_poses(io.load(source), "rest")
+    if "NORMAL" in gltf.json["meshes"][0]["primitives"][0]["targets"][0]:
+        assert [list(p.morph_weights) for p in found] == [[0.25, 0.75]]
+    for suffix in (".glb", ".gltf"):
+        out = tmp_path / f"out{suffix}"
+        run = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.96875"])
+        assert run.exit_code == 0, run.output
+        written = Gltf(out).json
+        assert written["nodes"][0]["weights"] == [0.25, 0.75]
+        assert written["meshes"][0].get("weights") == gltf.json["meshes"][0].get("weights")
