@@ -397,3 +397,13 @@ def test_the_samples_keep_node_and_mesh_weights(shared_meshes, tmp_path, sample)
         written = Gltf(out).json
         assert written["nodes"][0]["weights"] == [0.25, 0.75]
         assert written["meshes"][0].get("weights") == gltf.json["meshes"][0].get("weights")
+
+
+def test_a_strong_stretch_is_tagged_for_its_float32_normals(shared_meshes, tmp_path):
+    """Posing amplifies the float32 rounding of stored normals by the normal matrix's
+    condition (here 100): the tag must cover the posed stored normals, not only the
+    float32 rounding of posed float64 ones (which missed by 4e-9 here)."""
+    stretched = stretched_spot(tmp_path, shared_meshes, [1.0, 100.0, 1.0])
+    out = tmp_path / "out.glb"
+    refine_file(stretched, out, RefineSettings(theta=0.875))
+    assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= 0.875
