@@ -163,7 +163,9 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         joined, width = join(parts)
         unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
         levels = weight_levels[members[0]] if weight_levels else None
-        hook = _PoseHook(unit_poses, joined.vertex_count, levels) if unit_poses else None
+        flat = np.concatenate([np.full(p.vertex_count, p.info.get("normals_source") == "flat")
+                               for p in parts])
+        hook = _PoseHook(unit_poses, joined.vertex_count, levels, flat) if unit_poses else None
         result, report = refine(joined, theta, pose_normals=hook, **options)
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
@@ -178,11 +180,13 @@ class _PoseHook:
     as they will be stored.
 
     The refiner only appends vertices and never changes one, so each call computes the
-    vertices added since the last call only.
+    vertices added since the last call only. ``flat``: (first_new,) bool, the vertices of
+    flat-shaded parts, whose normals no pose changes (:func:`meshprep.poses.posed_normals`).
     """
 
-    def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None) -> None:
-        self.found, self.first_new, self.levels = found, first_new, levels
+    def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
+                 flat: np.ndarray) -> None:
+        self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
         self.normals = np.empty((len(found), 0, 3))
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
@@ -192,8 +196,10 @@ class _PoseHook:
             tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
                         normals=stored.normals[done:],
                         attributes={k: v[done:] for k, v in stored.attributes.items()})
-            self.normals = np.concatenate([self.normals, poses.posed_normals(tail, self.found)],
-                                          axis=1)
+            posed = poses.posed_normals(tail, self.found)
+            flat = self.flat[done:]
+            posed[:, :len(flat)][:, flat] = tail.normals[:len(flat)][flat]
+            self.normals = np.concatenate([self.normals, posed], axis=1)
         return self.normals
 
 

@@ -148,6 +148,10 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
 def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
     """``mesh``'s unit normals in each pose.
 
+    A flat-shaded mesh (``info["normals_source"] == "flat"``: a glTF primitive without
+    normals) keeps its normals in every pose: the client computes each face's normal from
+    the posed positions, so cos φ stays 1 however the pose moves the corners.
+
     Parameters
     ----------
     mesh : uses ``normals``, ``target{t}:NORMAL`` attributes and the skin sets
@@ -156,6 +160,8 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
     -------
     normals : (P, V, 3) float64, unit length (a normal that the pose cancels stays 0)
     """
+    if mesh.info.get("normals_source") == "flat":
+        return np.broadcast_to(mesh.normals, (len(poses), *mesh.normals.shape)).copy()
     out = np.empty((len(poses), mesh.vertex_count, 3))
     joints, weights = skin.influences(mesh.attributes)
     for p, pose in enumerate(poses):

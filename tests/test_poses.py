@@ -407,3 +407,28 @@ def test_a_strong_stretch_is_tagged_for_its_float32_normals(shared_meshes, tmp_p
     out = tmp_path / "out.glb"
     refine_file(stretched, out, RefineSettings(theta=0.875))
     assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= 0.875
+
+
+@pytest.mark.parametrize("sample", ["Fox/glTF-Binary/Fox.glb", "SimpleSkin/glTF/SimpleSkin.gltf"])
+def test_skinned_flat_primitives_stay_flat_in_every_pose(shared_meshes, tmp_path, sample):
+    """Without NORMAL the client computes flat normals from the posed positions: cos φ is 1
+    in every keyframe, nothing splits, and the skin is written as it was read."""
+    source = shared_meshes / SAMPLES / sample
+    report = inspect_json(source)
+    assert report["poses"]["mode"] == "keyframes" and report["poses"]["count"] > 1
+    assert report["poses"]["worst"]["node"] is None and not report["warnings"]
+    out = tmp_path / "out.glb"
+    result = refine_file(source, out, RefineSettings(theta=0.96875))
+    assert result["faces_out"] == result["faces_in"] and result["rounds"] == 0
+    before, after = Gltf(source), Gltf(out)
+    for mesh_in, mesh_out in zip(before.json["meshes"], after.json["meshes"]):
+        for prim_in, prim_out in zip(mesh_in["primitives"], mesh_out["primitives"]):
+            assert "NORMAL" not in prim_out["attributes"]
+            for name in [k for k in prim_in["attributes"] if k.startswith(("JOINTS_", "WEIGHTS_"))]:
+                a, b = prim_in["attributes"][name], prim_out["attributes"][name]
+                assert np.array_equal(before.accessor(a, decode=False), after.accessor(b, decode=False))
+                kind = ("componentType", "normalized", "type")
+                assert [before.json["accessors"][a].get(k) for k in kind] == \
+                    [after.json["accessors"][b].get(k) for k in kind]
+                if name.startswith("WEIGHTS_"):  # unit sums, to float32 rounding of 4 terms
+                    assert np.abs(after.accessor(b).sum(axis=1) - 1).max() <= 4 * 2.0**-24
