@@ -155,7 +155,8 @@ def other_meshes(path: Path) -> list[dict]:
     offsets = np.cumsum([0] + [len(p["vertices"]) for p in parts[:-1]])
     faces = np.concatenate([np.asarray(p["faces"]) + o for p, o in zip(parts, offsets)])
     stored = all("vertex_normals" in p for p in parts)  # (an input may have none)
-    normals = np.concatenate([np.asarray(p["vertex_normals"]) for p in parts]) if stored else None
+    normals = np.concatenate([np.asarray(p["vertex_normals"], dtype=np.float64) for p in parts]) \
+        if stored else None  # (trimesh keeps float32 data float32: the dots must not round)
     return [{"positions": np.concatenate([np.asarray(p["vertices"]) for p in parts]),
              "faces": faces, "corner_normals": [normals[faces] if stored else None],
              "tag": tag}]
@@ -262,3 +263,18 @@ def test_the_tag_is_below_cos_phi_summed_in_any_order(shared_meshes, tmp_path):
                      a[:, 0] * b[:, 0] + (a[:, 2] * b[:, 2] + a[:, 1] * b[:, 1])):
             assert dots.min() >= theta
     assert theta >= 31 / 32
+
+
+@pytest.mark.parametrize("name", ["MeshPrimitiveModes.gltf", "NegativeScaleTest.glb"])
+@pytest.mark.parametrize("suffix", [".ply", ".obj"])
+def test_a_scene_of_several_meshes_written_as_one_keeps_its_tag(tmp_path, name, suffix):
+    """PLY and OBJ hold one mesh: the glTF meshes become one, and the one tag that covers
+    them all is written with it (PLY lost it)."""
+    (source,) = [p for p in CORPUS if p.name == name]
+    out = tmp_path / f"out{suffix}"
+    result = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.96875"])
+    assert result.exit_code == 0, result.output
+    assert len(Gltf(source).json["meshes"]) > 1
+    (mesh,) = read_meshes(out)
+    assert mesh["tag"] is not None and mesh["tag"]["theta"] >= 0.96875
+    assert min(low for _, low in pose_cos_phi(mesh)) >= mesh["tag"]["theta"]

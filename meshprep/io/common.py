@@ -96,6 +96,8 @@ def concatenate(meshes: Sequence[Mesh]) -> Mesh:
     joined.attributes = {k: v for k, v in joined.attributes.items() if k in common}
     joined.face_groups = joined.face_groups // width
     joined.group_names = [m.name or f"mesh{i}" for i, m in enumerate(meshes)]
+    # one tag covers the whole file (pipeline.tag_scene); meshes tagged apart have none
+    joined.tags = meshes[0].tags if all(m.tags == meshes[0].tags for m in meshes) else None
     return joined
 
 
