@@ -209,7 +209,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
 
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
     mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
-    in mesh space and in every pose of ``mesh_poses`` (per mesh), and its ``poses`` says
+    in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
+    data and from the data as a file stores it (:func:`_as_stored`), and its ``poses`` says
     which.
     """
     gltf_out = target_format in ("gltf", "glb")
@@ -227,9 +228,11 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
+            if not found:
+                continue
             for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):
                 views += [replace(scene.meshes[i], normals=n)
-                          for n in poses.posed_normals(posing, found)] if found else []
+                          for n in poses.posed_normals(posing, found)]
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses=poses.describe(list(measured.values()), mode))
