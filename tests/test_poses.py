@@ -432,3 +432,23 @@ def test_skinned_flat_primitives_stay_flat_in_every_pose(shared_meshes, tmp_path
                     [after.json["accessors"][b].get(k) for k in kind]
                 if name.startswith("WEIGHTS_"):  # unit sums, to float32 rounding of 4 terms
                     assert np.abs(after.accessor(b).sum(axis=1) - 1).max() <= 4 * 2.0**-24
+
+
+@pytest.mark.parametrize(("scale", "theta"), [([1.0, 2.0, 1.0], 0.96875), ([1.0, 3.0, 1.0], 0.875)])
+def test_quantized_normals_under_a_stretch_are_written_as_float(tmp_path, scale, theta):
+    """int8 normals meet Θ in mesh space but, stretched by the node, missed the tag
+    measured on the posed float normals (0.9680 against a tag of 0.9688 at 31/32)."""
+    from test_gltf import quantized_dome
+
+    source = tmp_path / "dome.glb"
+    quantized_dome(source)
+    gltf = Gltf(source)
+    gltf.json["nodes"][0]["scale"] = scale
+    gltf.save_glb(source)
+    out = tmp_path / "out.glb"
+    result = refine_file(source, out, RefineSettings(theta=theta))
+    assert result["faces_out"] > result["faces_in"]
+    written = Gltf(out)
+    normal = written.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]
+    assert written.json["accessors"][normal]["componentType"] == 5126
+    assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= theta

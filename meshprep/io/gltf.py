@@ -9,7 +9,8 @@ every triangle (up to the rounding of ``n · n``) and ``info["normals_source"]``
 Writing works on the document's JSON: only the primitives whose data changed get new
 accessors, in the component type, ``normalized`` flag and type of the accessors they
 replace (integer data of untouched vertices is copied bit for bit; quantized normals that
-would no longer meet the tag's Θ are written as float instead); replaced accessors
+would no longer meet the tag's Θ, or whose mesh is drawn in other poses, are written as
+float instead); replaced accessors
 are pruned and every accessor and bufferView reference in the document, extensions
 included, is renumbered by one walk over it (:func:`_references`). So node transforms,
 materials, textures, cameras, skins, animations, extensions and extras survive. A
@@ -520,9 +521,13 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
 
 def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | None) -> bool:
     """Whether quantized normals ``stored`` still meet the Θ that ``tags`` promise (the
-    client normalizes them); float normals are what the tag was measured on."""
+    client normalizes them); float normals are what the tag was measured on. A tag that
+    covers poses besides mesh space (node transforms, skins, morphs) was measured on the
+    posed float normals, which the quantized ones need not meet: never kept then."""
     if stored.dtype.kind == "f" or not tags:
         return True
+    if (tags.get("poses") or {}).get("count", 1) > 1:
+        return False
     normals = _decoded(stored, bool(kind.get("normalized")))
     normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     low = min(float(face_cos_phi(n, faces)[0].min(initial=1.0))
