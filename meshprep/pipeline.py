@@ -165,7 +165,8 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         levels = weight_levels[members[0]] if weight_levels else None
         flat = np.concatenate([np.full(p.vertex_count, p.info.get("normals_source") == "flat")
                                for p in parts])
-        hook = _PoseHook(unit_poses, joined.vertex_count, levels, flat) if unit_poses else None
+        hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
+                if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
         result, report = refine(joined, theta, pose_normals=hook, **options)
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
