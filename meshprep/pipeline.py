@@ -191,7 +191,10 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         name = ", ".join(m.name for m in parts)
         unit_poses = list(mesh_poses[members[0]]) if mesh_poses else []
         levels = weight_levels[members[0]] if weight_levels else None
-        hook = _PoseHook(unit_poses, joined.vertex_count, levels) if unit_poses else None
+        flat = np.concatenate([np.full(p.vertex_count, p.info.get("normals_source") == "flat")
+                               for p in parts])
+        hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
+                if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
         try:
             result, report = refine(joined, theta, pose_normals=hook, **options)
         except MeshprepError as error:
@@ -210,11 +213,13 @@ class _PoseHook:
     as they will be stored.
 
     The refiner only appends vertices and never changes one, so each call computes the
-    vertices added since the last call only.
+    vertices added since the last call only. ``flat``: (first_new,) bool, the vertices of
+    flat-shaded parts, whose normals no pose changes (:func:`meshprep.poses.posed_normals`).
     """
 
-    def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None) -> None:
-        self.found, self.first_new, self.levels = found, first_new, levels
+    def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
+                 flat: np.ndarray) -> None:
+        self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
         self.normals = np.empty((len(found), 0, 3))
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
@@ -224,8 +229,10 @@ class _PoseHook:
             tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
                         normals=stored.normals[done:],
                         attributes={k: v[done:] for k, v in stored.attributes.items()})
-            self.normals = np.concatenate([self.normals, poses.posed_normals(tail, self.found)],
-                                          axis=1)
+            posed = poses.posed_normals(tail, self.found)
+            flat = self.flat[done:]
+            posed[:, :len(flat)][:, flat] = tail.normals[:len(flat)][flat]
+            self.normals = np.concatenate([self.normals, posed], axis=1)
         return self.normals
 
 
@@ -235,7 +242,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
 
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
     mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
-    in mesh space and in every pose of ``mesh_poses`` (per mesh), and its ``poses`` says
+    in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
+    data and from the data as a file stores it (:func:`_as_stored`), and its ``poses`` says
     which.
     """
     gltf_out = target_format in ("gltf", "glb")
@@ -246,13 +254,18 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         groups.setdefault(key, []).append(index)
     tagged: list[Mesh] = list(scene.meshes)
     mode = poses.covered(scene, settings.poses)
+    levels = (skin.weight_levels(scene.document["gltf"], sources)
+              if sources and scene.document else [None] * len(scene.meshes))
     for members in groups.values():
         views, measured = [], {}
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
-            views += [replace(scene.meshes[i], normals=n)
-                      for n in poses.posed_normals(scene.meshes[i], found)]
+            if not found:
+                continue
+            for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):
+                views += [replace(scene.meshes[i], normals=n)
+                          for n in poses.posed_normals(posing, found)]
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses=poses.describe(list(measured.values()), mode))
@@ -260,6 +273,16 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
     return scene.with_meshes(tagged)
+
+
+def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
+    """``mesh`` with the float data that posing reads (normals, morph target normals, and
+    weights not on an integer grid) rounded to float32, as a file stores it: a reader poses
+    those, and posed normals can differ from float64 ones by more than their rounding."""
+    single = lambda values: values.astype(np.float32).astype(np.float64)  # noqa: E731
+    posing = {k: single(v) for k, v in mesh.attributes.items()
+              if k.endswith(":NORMAL") or (levels is None and k.startswith("WEIGHTS_"))}
+    return replace(mesh, normals=single(mesh.normals), attributes={**mesh.attributes, **posing})
 
 
 def shader_path(target: Path, language: str) -> Path:
