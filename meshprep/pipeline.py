@@ -19,6 +19,12 @@ from meshprep.refine import refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 
+#: Peak bytes per output face of a whole :func:`refine_file` (refine, tag, write) by
+#: output format, for the default face limit (:func:`meshprep.refine.default_max_faces`).
+#: Measured as the rise of the peak resident set on the bunny scan refined to 0.998-0.999
+#: (glb 330, gltf 344, ply 320, stl 596, off 993, obj 1827), with margin.
+BYTES_PER_FACE = {"glb": 480, "gltf": 480, "ply": 480, "stl": 800, "off": 1300, "obj": 2400}
+
 
 @dataclass(frozen=True)
 class RefineSettings:
@@ -60,7 +66,7 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     """
     started = time.perf_counter()
     source, target = Path(source), Path(target)
-    io.format_of(target)  # refuse an unknown output format before any work
+    target_format = io.format_of(target)  # refuse an unknown output format before any work
     if settings.shader is not None:
         snippet_path = shader_path(target, settings.shader)
         if snippet_path.exists() and not force:
@@ -68,8 +74,9 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     scene = io.load(source)
     meshes, reports = refine_meshes(scene.meshes, settings.theta, position=settings.position,
                                     shape_factor=settings.shape_factor,
-                                    max_faces=settings.max_faces)
-    refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target))
+                                    max_faces=settings.max_faces,
+                                    bytes_per_face=BYTES_PER_FACE[target_format])
+    refined = tag_scene(scene.with_meshes(meshes), settings, target_format)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
     io.save(refined, target, force=force)

@@ -15,10 +15,11 @@ Split vertices (seams, hard edges)
 
 New vertex data
     The normal is the normalized sum of the end normals (the arc midpoint: it halves
-    the angle). Tangents (:data:`~meshprep.mesh.TANGENT_KEYS`) get the normalized sum
-    of the end tangents and the handedness ``w`` of the end with the lower vertex index
-    (the xyz of that end where the two tangents cancel); every other attribute, UVs and
-    colours included, the mean of the ends. Original vertices are never changed; a
+    the angle), rounded to float32, the precision glTF stores it in. Tangents
+    (:data:`~meshprep.mesh.TANGENT_KEYS`) get the normalized sum of the end tangents and
+    the handedness ``w`` of the end with the lower vertex index (the xyz of that end
+    where the two tangents cancel); every other attribute, UVs and colours included, the
+    mean of the ends. Original vertices are never changed; a
     child face keeps its parent's group.
 
 Positions
@@ -43,6 +44,11 @@ Rules for degenerate input
     - Skinned meshes (``JOINTS_n`` / ``WEIGHTS_n`` attributes) are refused when an edge
       must be split: joint indices have no midpoint. Ones that already meet Θ pass.
 
+Normals as stored
+    Every triangle meets Θ both in the normals as given and in their float32 rounding
+    (what glTF and float32 PLY store): an edge is split when either dot is below Θ
+    (:func:`edges_failing`), so the tags, which check both, never refuse the result.
+
 Termination
     Every failing edge is split. A child's edges are halves of split edges (half the
     angle), unsplit edges of the parent (which pass) or new edges inside the parent.
@@ -50,8 +56,13 @@ Termination
     an edge from a midpoint to the opposite corner passes when the parent's two other
     edges pass, and of a two-split quadrilateral's diagonals the one taken (the larger
     normal dot) is at most √3/2 of the parent's longest failing edge, so the worst
-    failing angle shrinks geometrically round by round. ``max_rounds`` and
-    ``max_faces`` bound every other case with a :class:`MeshprepError`.
+    failing angle shrinks geometrically round by round. What cannot end is refused
+    before any work: Θ = 1 on a curved mesh, Θ above :data:`MAX_REACHABLE_THETA` (beyond
+    what float32 normals resolve) and input normals shorter than Θ at failing triangles.
+    ``max_rounds`` and ``max_faces`` bound every other case with a
+    :class:`MeshprepError`; the face limit is checked before a round allocates (its face
+    count follows from the split patterns), and its default follows from the memory
+    available (:func:`default_max_faces`).
 
 Order
     New vertices are appended after the originals, round by round, in the order of
@@ -63,7 +74,9 @@ Order
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -80,15 +93,32 @@ POSITION_MODES = ("flat", "phong", "pn")
 DEFAULT_MAX_ROUNDS = 64
 
 #: The default face limit is this many times the input's faces (but at least
-#: :data:`MIN_DEFAULT_MAX_FACES`).
+#: :data:`MIN_DEFAULT_MAX_FACES`), and no more than memory holds (:func:`default_max_faces`).
 DEFAULT_FACE_FACTOR = 16
 MIN_DEFAULT_MAX_FACES = 100_000
+
+#: Peak memory of :func:`refine` per output face, bytes, plus
+#: :data:`BYTES_PER_ATTRIBUTE_COLUMN` for each float column of vertex attributes. Measured
+#: as the rise of the peak resident set (benchmarks/bench_refine.py ``--memory``): about
+#: 220 on the bunny scan at Θ = 0.999; with margin.
+BYTES_PER_OUTPUT_FACE = 320
+BYTES_PER_ATTRIBUTE_COLUMN = 16
+
+#: Share of the memory available at the start that a default face limit may plan for.
+MEMORY_SHARE = 0.5
 
 #: ``|n_a + n_b|`` below this: the end normals (nearly) cancel and have no arc midpoint.
 OPPOSITE_TOLERANCE = 1e-3
 
 #: Largest accepted deviation of an input normal's length from 1.
 UNIT_TOLERANCE = 1e-3
+
+#: Most a dot product of two float32-rounded unit vectors moves by their rounding (2⁻²³).
+FLOAT32_DOT_ERROR = 2.0 ** -23
+
+#: The largest Θ that refinement can reach with float32 normals: dots of new edges
+#: converge to 1 only to within :data:`FLOAT32_DOT_ERROR`.
+MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
 
 #: glTF skinning attributes (JOINTS_n, WEIGHTS_n): joint indices cannot be averaged.
 SKIN_PREFIXES = ("JOINTS_", "WEIGHTS_")
@@ -143,6 +173,7 @@ def refine(
     shape_factor: float = 0.75,
     max_faces: int | None = None,
     max_rounds: int = DEFAULT_MAX_ROUNDS,
+    bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -153,8 +184,10 @@ def refine(
     position : ``"flat"``, ``"phong"`` or ``"pn"``, where new vertices go (module
         docstring)
     shape_factor : Phong tessellation's α in [0, 1]; used by ``"phong"`` only
-    max_faces : most faces the result may have; default ``16 × faces``, at least 100,000
+    max_faces : most faces the result may have; default :func:`default_max_faces`
     max_rounds : most rounds of splitting
+    bytes_per_face : peak bytes per output face that the default face limit plans for
+        (a caller that also writes the result passes what writing costs too)
 
     Returns
     -------
@@ -178,7 +211,9 @@ def refine(
     curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
     _check_mesh(mesh)
     faces_in = mesh.face_count
-    limit = _check_max_faces(max_faces, faces_in)
+    columns = sum(values.shape[1] for values in mesh.attributes.values())
+    limit, limit_hint = _check_max_faces(
+        max_faces, faces_in, bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns)
 
     positions, normals = mesh.positions, mesh.normals
     attributes = dict(mesh.attributes)
@@ -186,6 +221,8 @@ def refine(
     pid_count = int(vertex_pid.max()) + 1 if len(vertex_pid) else 0
     # a vertex "shares" its position with others: its edges may be seam or hard edges
     shares = np.bincount(vertex_pid, minlength=pid_count)[vertex_pid] > 1
+    # The normals as a float32 format stores them, where that differs: both must meet Θ.
+    stored = _float32_rounded(normals)
     active, active_root = mesh.faces, np.arange(faces_in, dtype=np.int64)
     done_faces: list[np.ndarray] = []
     done_roots: list[np.ndarray] = []
@@ -194,13 +231,16 @@ def refine(
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
     while len(active):
-        cos_phi = face_cos_phi(normals, active)[0]
+        normal_sets = [normals] if stored is None else [normals, stored]
+        cos_phi = np.min([face_cos_phi(n, active)[0] for n in normal_sets], axis=0)
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
         if lowest >= theta:
             worst.append(lowest)
             break
+        if rounds == 0:
+            _check_reachable(theta, normal_sets, active[cos_phi < theta], cos_phi)
         if rounds == max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds",
                                cos_phi, theta)
@@ -208,8 +248,8 @@ def refine(
         # hard edge partner of a failing face), can have an edge to split.
         candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
         split = _spread_to_shared_edges(
-            face_edge_dots(normals, active[candidates]) < theta, active[candidates],
-            vertex_pid, pid_count, shares)
+            edges_failing([face_edge_dots(n, active[candidates]) for n in normal_sets], theta),
+            active[candidates], vertex_pid, pid_count, shares)
         touched = np.zeros(len(active), dtype=bool)
         touched[candidates] = split.any(axis=1)
         split = split[touched[candidates]]
@@ -225,7 +265,7 @@ def refine(
         if expected > limit:
             raise _limit_error(
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
-                f"({expected:,} after round {rounds + 1}; raise --max-faces)",
+                f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi[touched], theta)
 
         ends = active[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
@@ -244,7 +284,10 @@ def refine(
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
-        normals = np.concatenate([normals, _normalized(normals[a] + normals[b])])
+        new_normals = _as_float32(_normalized(normals[a] + normals[b]))
+        normals = np.concatenate([normals, new_normals])
+        if stored is not None:
+            stored = np.concatenate([stored, new_normals])
         attributes = {key: np.concatenate([values, _interpolate(key, values, a, b)])
                       for key, values in attributes.items()}
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
@@ -278,6 +321,25 @@ def refine(
         "seconds": time.perf_counter() - start,
     }
     return refined, report
+
+
+def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:
+    """The split decision: an edge fails when its end normals' dot is below Θ in any set.
+
+    Parameters
+    ----------
+    dots : one (F, 3) float64 array per normal set (the normals, their float32 rounding
+        where it differs), column k for edge k of each face
+    theta : Θ
+
+    Returns
+    -------
+    fails : (F, 3) bool
+    """
+    fails = dots[0] < theta
+    for more in dots[1:]:
+        fails |= more < theta
+    return fails
 
 
 def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.ndarray],
@@ -430,6 +492,56 @@ def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> 
     return np.concatenate([xyz, values[a, 3:]], axis=1)
 
 
+def _as_float32(values: np.ndarray) -> np.ndarray:
+    """``values`` (float64) rounded to the nearest float32 values, kept as float64."""
+    return values.astype(np.float32).astype(np.float64)
+
+
+def _float32_rounded(normals: np.ndarray) -> np.ndarray | None:
+    """(V, 3) float64 normals rounded to float32, or None where that changes nothing."""
+    rounded = _as_float32(normals)
+    return None if np.array_equal(rounded, normals) else rounded
+
+
+def _check_reachable(theta: float, normal_sets: list[np.ndarray], failing: np.ndarray,
+                     cos_phi: np.ndarray) -> None:
+    """Refuse at once a Θ that no finite refinement of the ``failing`` faces meets.
+
+    A split halves an edge's angle, so the dots of new edges approach the product of
+    their end normals' lengths: 1 up to float32 rounding (2⁻²³ in a dot) for new
+    vertices, the input's own length at an input vertex.
+
+    Parameters
+    ----------
+    normal_sets : (V, 3) float64 normal arrays the result must meet Θ in
+    failing : (K, 3) int64, the faces failing Θ (K ≥ 1)
+    cos_phi : the current faces' cos φ, for the message
+    """
+    worst = f"{int(np.count_nonzero(cos_phi < theta)):,} triangles fail, worst cos φ = " \
+            f"{float(cos_phi.min()):.9f}"
+    if theta == 1.0:
+        raise MeshprepError(
+            f"Θ = 1 cannot be reached: it needs identical normals at the corners of every "
+            f"triangle, and {worst}; each split only halves an angle, so refinement would "
+            f"never end (use Θ < 1, at most {MAX_REACHABLE_THETA!r})")
+    if theta > MAX_REACHABLE_THETA:
+        raise MeshprepError(
+            f"Θ = {theta!r} cannot be reached: float32 normals resolve dot products only to "
+            f"about 1.2e-7, so refinement might never end ({worst}; use Θ ≤ "
+            f"{MAX_REACHABLE_THETA!r})")
+    corners = np.unique(failing)
+    for normals in normal_sets:
+        length = np.linalg.norm(normals[corners], axis=1)
+        short = np.flatnonzero(length < theta + FLOAT32_DOT_ERROR)
+        if len(short):
+            vertex = int(corners[short[0]])
+            raise MeshprepError(
+                f"Θ = {theta!r} cannot be reached: {len(short)} vertices of failing triangles "
+                f"have normals shorter than Θ (vertex {vertex}, length "
+                f"{float(length[short[0]]):.9f}), and edges at them never reach it; "
+                f"normalize the normals")
+
+
 def _normalized(vectors: np.ndarray) -> np.ndarray:
     """(N, 3) float64 rows scaled to unit length (callers rule out zero rows)."""
     return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
@@ -476,16 +588,48 @@ def _check_options(position: str, shape_factor: float, max_rounds: int) -> float
     return alpha
 
 
-def _check_max_faces(max_faces: int | None, faces_in: int) -> int:
-    """The face limit: ``max_faces``, or the default for ``faces_in`` faces."""
+def available_memory() -> int:
+    """Bytes of memory available now: ``MemAvailable`` of /proc/meminfo, else free pages."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def default_max_faces(faces_in: int, bytes_per_face: int = BYTES_PER_OUTPUT_FACE) -> int:
+    """The default face limit for ``faces_in`` input faces.
+
+    ``16 × faces_in`` (at least 100,000), but no more than :data:`MEMORY_SHARE` of the
+    memory available now holds at ``bytes_per_face`` bytes each (never below
+    ``faces_in``: an input that needs no splitting always passes).
+    """
+    by_count = max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES)
+    by_memory = int(available_memory() * MEMORY_SHARE) // max(int(bytes_per_face), 1)
+    return max(faces_in, min(by_count, by_memory))
+
+
+def _check_max_faces(max_faces: int | None, faces_in: int,
+                     bytes_per_face: int) -> tuple[int, str]:
+    """The face limit (``max_faces``, or the default) and what to do when it is reached."""
     if max_faces is None:
-        return max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES)
+        limit = default_max_faces(faces_in, bytes_per_face)
+        if limit < max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES):
+            return limit, (f"the default limit is what {MEMORY_SHARE:.0%} of the "
+                           f"{available_memory() / 2**30:.2f} GiB of memory available holds at "
+                           f"about {bytes_per_face} bytes per face: free memory, or raise "
+                           "--max-faces if you know it fits")
+        return limit, (f"the default limit is {DEFAULT_FACE_FACTOR} × the input's faces: "
+                       "raise --max-faces")
     if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) \
             or max_faces < 1:
         raise MeshprepError(f"max faces {max_faces!r} is not a whole number ≥ 1")
     if max_faces < faces_in:
         raise MeshprepError(f"max faces {max_faces:,} is below the input's {faces_in:,} faces")
-    return int(max_faces)
+    return int(max_faces), "raise --max-faces"
 
 
 def _check_mesh(mesh: Mesh) -> None:

@@ -412,8 +412,8 @@ def test_max_rounds_stops_with_the_failing_count() -> None:
         refine(sphere_mesh(), 0.999, max_rounds=1)
 
 
-def test_theta_one_on_a_curved_mesh_is_stopped_by_a_limit() -> None:
-    with pytest.raises(MeshprepError, match="still fail"):
+def test_theta_one_on_a_curved_mesh_is_refused_with_the_reason() -> None:
+    with pytest.raises(MeshprepError, match="Θ = 1 cannot be reached: .*would never end"):
         refine(sphere_mesh(), 1.0)
 
 

@@ -87,7 +87,10 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
     # every input face's index holds it or its first descendant (same group)
     np.testing.assert_array_equal(out.face_groups[:mesh.face_count], mesh.face_groups)
     new = slice(mesh.vertex_count, None)
-    np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, atol=2.0 ** -22)
+    np.testing.assert_array_equal(out.normals[new], out.normals[new].astype(np.float32))
+    stored = out.normals.astype(np.float32).astype(np.float64)  # as float32 formats store them
+    assert face_cos_phi(stored, out.faces)[0].min() >= theta
     tangent = out.attributes["tangent"][new]
     np.testing.assert_allclose(np.linalg.norm(tangent[:, :3], axis=1), 1, rtol=1e-12)
     assert np.isin(tangent[:, 3], [-1.0, 1.0]).all()

@@ -50,7 +50,8 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                      show_default=True, help="Phong tessellation's α (with --position phong)."),
         click.option("--max-faces", type=click.IntRange(min=1), default=None,
                      help="Most faces any one mesh may end with.  [default: 16 × its input "
-                          "faces, at least 100,000]"),
+                          "faces, at least 100,000, but no more than half the available "
+                          "memory holds]"),
         click.option("--degree", "degrees", default="auto", show_default=True,
                      help="Polynomial degrees to tag: 'auto' (the lowest whose float32 bound "
                           "meets --max-error) or a list like 1,2."),
