@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from meshprep import approx, export, io, shaders
+from meshprep import approx, export, io, planning, shaders
 from meshprep.analysis import check_theta, warnings
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.refine import refine
@@ -31,10 +31,12 @@ class RefineSettings:
     """Everything that decides a refined, tagged output (recorded in batch manifests).
 
     ``degrees`` is ``"auto"`` or a tuple of degrees to write; ``shader`` a language of
-    :data:`SHADER_LANGUAGES` or None.
+    :data:`SHADER_LANGUAGES` or None. ``theta`` ``"auto"``: the Θ that one of the
+    ``degrees`` (any, with ``"auto"``) needs for ``max_error``, the degree adding the
+    fewest faces (:func:`meshprep.planning.choose`).
     """
 
-    theta: float
+    theta: float | str
     position: str = "flat"
     shape_factor: float = 0.75
     max_faces: int | None = None
@@ -45,7 +47,8 @@ class RefineSettings:
     shader: str | None = None
 
     def __post_init__(self) -> None:
-        approx.check_theta(check_theta(self.theta), self.domain)
+        if self.theta != "auto":
+            approx.check_theta(check_theta(self.theta), self.domain)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -56,6 +59,10 @@ class RefineSettings:
 def refine_file(source: str | Path, target: str | Path, settings: RefineSettings,
                 force: bool = False) -> dict:
     """Refine ``source`` to ``settings.theta``, tag it, and write ``target`` (atomically).
+
+    With ``settings.theta == "auto"`` the Θ and degree come from
+    :func:`meshprep.planning.choose`; the report's ``theta`` is that Θ and ``auto`` the
+    chosen plan row (None otherwise).
 
     Returns
     -------
@@ -72,10 +79,15 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         if snippet_path.exists() and not force:
             raise io.MeshprepError(f"{snippet_path}: already exists (use --force to overwrite)")
     scene = io.load(source)
-    meshes, reports = refine_meshes(scene.meshes, settings.theta, position=settings.position,
-                                    shape_factor=settings.shape_factor,
-                                    max_faces=settings.max_faces,
-                                    bytes_per_face=BYTES_PER_FACE[target_format])
+    refine_scene = scene_refiner(scene.meshes, settings, BYTES_PER_FACE[target_format])
+    choice = None
+    if settings.theta == "auto":
+        allowed = range(approx.MAX_DEGREE + 1) if settings.degrees == "auto" else settings.degrees
+        choice, meshes, reports = planning.choose(refine_scene, settings.max_error, allowed,
+                                                  settings.domain, settings.method)
+        settings = replace(settings, theta=choice["theta"], degrees=(choice["degree"],))
+    else:
+        meshes, reports = refine_scene(settings.theta)
     refined = tag_scene(scene.with_meshes(meshes), settings, target_format)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
@@ -86,6 +98,7 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "file": str(source),
         "output": str(target),
         "theta": settings.theta,
+        "auto": choice,
         "position": settings.position,
         **combined(reports),
         "degree": chosen.degree,
@@ -97,6 +110,30 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "seconds_total": time.perf_counter() - started,
         "meshes": reports,
     }
+
+
+def scene_refiner(meshes: Sequence[Mesh], settings: RefineSettings,
+                  bytes_per_face: int = BYTES_PER_FACE["glb"]) -> planning.RefineScene:
+    """``meshes`` refined to a given Θ with the options of ``settings``, as a function."""
+    def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
+        return refine_meshes(meshes, theta, position=settings.position,
+                             shape_factor=settings.shape_factor, max_faces=settings.max_faces,
+                             bytes_per_face=bytes_per_face)
+    return refine_scene
+
+
+def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[int]) -> dict:
+    """:func:`meshprep.planning.plan` for the file ``source``, refined in memory.
+
+    ``settings`` gives the budget (``max_error``), domain, method and refine options.
+    Returns the plan with ``file``, ``position``, ``faces_in`` and ``vertices_in``.
+    """
+    scene = io.load(source)
+    result = planning.plan(scene_refiner(scene.meshes, settings), settings.max_error, degrees,
+                           settings.domain, settings.method)
+    return {"file": str(source), "position": settings.position,
+            "faces_in": sum(m.face_count for m in scene.meshes),
+            "vertices_in": sum(m.vertex_count for m in scene.meshes), **result}
 
 
 def refine_meshes(meshes: Sequence[Mesh], theta: float, **options) -> tuple[list[Mesh], list[dict]]:

@@ -5,12 +5,15 @@ from __future__ import annotations
 import json
 import math
 from fractions import Fraction
+from pathlib import Path
 
 import click
 
-from meshprep import approx, paper, shaders
+from meshprep import approx, paper, planning, shaders
 from meshprep.errors import MeshprepError
+from meshprep.refine import POSITION_MODES
 from meshprep_cli.app import main, reports_errors
+from meshprep_cli.plan_cmd import echo_scene_plan
 
 _COEFF_FORMATS = ("table", "json", *shaders.LANGUAGES)
 
@@ -121,6 +124,8 @@ def tables(fmt: str) -> None:
 
 
 @main.command("plan")
+@click.argument("source", metavar="[IN]", required=False,
+                type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--max-error", "max_error", required=True,
               help="Relative error budget: 0.04, 4%, or 0.5/255 (half an 8-bit level).")
 @click.option("--domain", default="triangle", show_default=True,
@@ -130,34 +135,40 @@ def tables(fmt: str) -> None:
 @click.option("--max-degree", "max_degree", default="4", show_default=True,
               help="List degrees 0 to this.")
 @click.option("--format", "fmt", default="table", show_default=True, help="table or json.")
+@click.option("--degrees", default=None,
+              help="With IN: the degrees to measure, like 0-4 or 1,2.  [default: 0 to --max-degree]")
+@click.option("--position", type=click.Choice(POSITION_MODES), default="flat", show_default=True,
+              help="With IN: where new vertices go while measuring.")
+@click.option("--max-faces", type=click.IntRange(min=1), default=None,
+              help="With IN: most faces a measuring refinement may reach.  [default: as refine]")
+@click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
 @reports_errors
-def plan(max_error: str, domain: str, method: str, max_degree: str, fmt: str) -> None:
+def plan(source: Path | None, max_error: str, domain: str, method: str, max_degree: str,
+         fmt: str, degrees: str | None, position: str, max_faces: int | None,
+         as_json: bool) -> None:
     """For each degree, the loosest Θ whose float32 error bound stays within the budget.
+
+    With IN, also what the scene pays for each: IN refined in memory to each degree's
+    Θ (faces and vertices after, added %, refine time), the cheapest choice marked;
+    `refine --theta auto` makes that choice.
 
     \b
     Example:
       meshprep plan --max-error 4%
       meshprep plan --max-error 0.5/255 --domain edge
+      meshprep plan spot.obj --max-error 0.5/255 --degrees 1,2
     """
-    fmt = _choice(fmt, ("table", "json"), "format")
+    fmt = "json" if as_json else _choice(fmt, ("table", "json"), "format")
     budget = parse_number(max_error, "max-error")
     if not (math.isfinite(budget) and 0 < budget):
         raise MeshprepError(f"max-error must be a positive number, got {max_error!r}")
     top = _degree(max_degree)
     approx.fit(1.0, top, method, domain)  # validates degree, method and domain up front
-    rows = []
-    for degree in range(top + 1):
-        theta = approx.loosest_theta(budget, degree, domain, method)
-        row = {"degree": degree, "theta": theta}
-        if theta is not None:
-            result = approx.fit(theta, degree, method, domain)
-            row.update(
-                max_angle_deg=math.degrees(math.acos(theta)),
-                d_min=result.d_min,
-                max_rel_error=result.max_rel_error,
-                max_rel_error_f32=result.max_rel_error_f32,
-            )
-        rows.append(row)
+    if source is not None:
+        echo_scene_plan(source, budget, degrees or f"0-{top}", domain, method, position,
+                        max_faces, fmt == "json")
+        return
+    rows = [planning.degree_plan(budget, degree, domain, method) for degree in range(top + 1)]
     if fmt == "json":
         click.echo(json.dumps({"max_error": budget, "domain": domain, "method": method,
                                "degrees": rows}, indent=2))

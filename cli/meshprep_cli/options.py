@@ -13,6 +13,7 @@ from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.refine import POSITION_MODES
+from meshprep_cli.plan_cmd import AutoOr
 
 
 def parse_degrees(text: str) -> tuple[int, ...] | str:
@@ -40,8 +41,10 @@ def parse_size(size: tuple[str, str]) -> tuple[int, int]:
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Add the refine/tag options to ``command`` and pass them as one ``settings``."""
     options = [
-        click.option("--theta", type=float, required=True,
-                     help="Convexity level Θ: every triangle ends with cos φ ≥ Θ."),
+        click.option("--theta", type=AutoOr(float), required=True,
+                     help="Convexity level Θ: every triangle ends with cos φ ≥ Θ; 'auto': the "
+                          "Θ that --degree needs for --max-error (of several degrees, the one "
+                          "adding the fewest triangles)."),
         click.option("--position", type=click.Choice(POSITION_MODES), default="flat",
                      show_default=True,
                      help="Where new vertices go: on the straight edge, by Phong tessellation, "
@@ -54,7 +57,8 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                           "memory holds]"),
         click.option("--degree", "degrees", default="auto", show_default=True,
                      help="Polynomial degrees to tag: 'auto' (the lowest whose float32 bound "
-                          "meets --max-error) or a list like 1,2."),
+                          "meets --max-error) or a list like 1,2; with --theta auto, the "
+                          "degrees to choose from ('auto': all)."),
         click.option("--max-error", type=click.FloatRange(min=0.0, min_open=True),
                      default=VISUAL_THRESHOLD, show_default=True,
                      help="Relative intensity error budget (0.04 is the paper's visual "
@@ -68,7 +72,7 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     ]
 
     @functools.wraps(command)
-    def wrapper(*args: Any, theta: float, position: str, shape_factor: float,
+    def wrapper(*args: Any, theta: float | str, position: str, shape_factor: float,
                 max_faces: int | None, degrees: str, max_error: float, domain: str,
                 shader: str | None, **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,

@@ -34,6 +34,7 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
     Example:
       meshprep refine spot.obj spot-refined.obj --theta 0.96875
       meshprep refine duck.glb duck-pn.glb --theta 0.875 --position pn --shader glsl --json
+      meshprep refine spot.obj spot-d1.obj --theta auto --degree 1 --max-error 0.5/255
     """
     report = refine_file(source, target, settings, force=force)
     for warning in report["warnings"]:
@@ -45,6 +46,7 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
             f"{target}: {report['faces_in']:,} -> {report['faces_out']:,} faces, "
             f"{report['vertices_in']:,} -> {report['vertices_out']:,} vertices in "
             f"{report['rounds']} round(s); min cos φ {report['min_cos_phi_in']:.6f} -> "
-            f"{report['min_cos_phi_out']:.6f} (Θ = {settings.theta!r}); "
+            f"{report['min_cos_phi_out']:.6f} (Θ = {report['theta']!r}"
+            f"{', auto' if report['auto'] else ''}); "
             f"degree {report['degree']} bound {report['max_rel_error_f32']:.3g} (float32); "
             f"{report['seconds']:.3f} s")

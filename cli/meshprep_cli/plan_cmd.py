@@ -1,0 +1,53 @@
+"""``--theta auto`` and ``meshprep plan IN``: Θ chosen from the error budget and the scene."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+
+from meshprep import planning
+from meshprep.pipeline import RefineSettings, plan_file
+
+
+class AutoOr(click.ParamType):
+    """The word ``auto``, or what the wrapped type makes of the text."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = click.types.convert_type(inner)
+        self.name = f"auto|{self.inner.name}"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value.strip().lower() == "auto":
+            return "auto"
+        return self.inner.convert(value, param, ctx)
+
+
+def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, method: str,
+                    position: str, max_faces: int | None, as_json: bool) -> None:
+    """Print :func:`meshprep.pipeline.plan_file` for ``source`` as a table or JSON."""
+    settings = RefineSettings(theta="auto", position=position, max_faces=max_faces,
+                              max_error=max_error, domain=domain, method=method)
+    result = plan_file(source, settings, planning.parse_degrees(degrees))
+    if as_json:
+        click.echo(json.dumps(result, indent=2))
+        return
+    click.echo(f"{source}: {result['faces_in']:,} faces; error budget {max_error:.6g}, "
+               f"domain {domain}, {position} positions")
+    click.echo(f"{'degree':>6} {'loosest theta':>14} {'max angle':>10} {'faces after':>12} "
+               f"{'vertices after':>15} {'added':>8} {'seconds':>8}")
+    for row in result["degrees"]:
+        head = f"{row['degree']:>6} "
+        if row["theta"] is None:
+            click.echo(head + "unreachable (float32 rounding alone exceeds the budget)")
+            continue
+        head += f"{row['theta']:>14.10f} {row['max_angle_deg']:>9.3f}° "
+        if "error" in row:
+            click.echo(head + f"not refined: {row['error']}")
+            continue
+        mark = "  <- cheapest" if row["cheapest"] else ""
+        click.echo(head + f"{row['faces_out']:>12,} {row['vertices_out']:>15,} "
+                   f"{row['added_faces_pct']:>7.1f}% {row['seconds']:>8.3f}{mark}")
