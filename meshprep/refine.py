@@ -221,8 +221,9 @@ def refine(
     pid_count = int(vertex_pid.max()) + 1 if len(vertex_pid) else 0
     # a vertex "shares" its position with others: its edges may be seam or hard edges
     shares = np.bincount(vertex_pid, minlength=pid_count)[vertex_pid] > 1
-    # The normals as a float32 format stores them, where that differs: both must meet Θ.
-    stored = _float32_rounded(normals)
+    # Triangles must meet Θ in the normals as float32 formats store them too; new normals
+    # are float32 values, so only input normals can differ.
+    check_stored = not np.array_equal(_as_float32(normals), normals)
     active, active_root = mesh.faces, np.arange(faces_in, dtype=np.int64)
     done_faces: list[np.ndarray] = []
     done_roots: list[np.ndarray] = []
@@ -231,8 +232,9 @@ def refine(
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
     while len(active):
-        normal_sets = [normals] if stored is None else [normals, stored]
-        cos_phi = np.min([face_cos_phi(n, active)[0] for n in normal_sets], axis=0)
+        cos_phi = face_cos_phi(normals, active)[0]
+        if check_stored:
+            cos_phi = _lowered_to_stored(cos_phi, normals, active, theta)
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
@@ -240,16 +242,18 @@ def refine(
             worst.append(lowest)
             break
         if rounds == 0:
-            _check_reachable(theta, normal_sets, active[cos_phi < theta], cos_phi)
+            _check_reachable(theta, normals, active[cos_phi < theta], cos_phi)
         if rounds == max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds",
                                cos_phi, theta)
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
         candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
-        split = _spread_to_shared_edges(
-            edges_failing([face_edge_dots(n, active[candidates]) for n in normal_sets], theta),
-            active[candidates], vertex_pid, pid_count, shares)
+        dots = face_edge_dots(normals, active[candidates])
+        if check_stored:
+            dots = _lowered_to_stored(dots, normals, active[candidates], theta)
+        split = _spread_to_shared_edges(edges_failing([dots], theta), active[candidates],
+                                        vertex_pid, pid_count, shares)
         touched = np.zeros(len(active), dtype=bool)
         touched[candidates] = split.any(axis=1)
         split = split[touched[candidates]]
@@ -286,8 +290,6 @@ def refine(
         positions = np.concatenate([positions, new_positions])
         new_normals = _as_float32(_normalized(normals[a] + normals[b]))
         normals = np.concatenate([normals, new_normals])
-        if stored is not None:
-            stored = np.concatenate([stored, new_normals])
         attributes = {key: np.concatenate([values, _interpolate(key, values, a, b)])
                       for key, values in attributes.items()}
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
@@ -328,8 +330,8 @@ def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:
 
     Parameters
     ----------
-    dots : one (F, 3) float64 array per normal set (the normals, their float32 rounding
-        where it differs), column k for edge k of each face
+    dots : one (F, 3) float64 array per normal set (so far one: the normals, lowered to
+        their float32 rounding's dots where those are smaller), column k for edge k
     theta : Θ
 
     Returns
@@ -497,13 +499,41 @@ def _as_float32(values: np.ndarray) -> np.ndarray:
     return values.astype(np.float32).astype(np.float64)
 
 
-def _float32_rounded(normals: np.ndarray) -> np.ndarray | None:
-    """(V, 3) float64 normals rounded to float32, or None where that changes nothing."""
-    rounded = _as_float32(normals)
-    return None if np.array_equal(rounded, normals) else rounded
+def _lowered_to_stored(values: np.ndarray, normals: np.ndarray, faces: np.ndarray,
+                       theta: float) -> np.ndarray:
+    """Dots (or cos φ) lowered to those of the float32-rounded normals where that matters.
+
+    Rounding to float32 moves a dot of unit vectors by at most 2⁻²³ (relative rounding
+    2⁻²⁴ per component, Cauchy–Schwarz), so only values in ``[Θ, Θ + 2⁻²²)`` can pass in
+    float64 and fail as stored; only those are recomputed.
+
+    Parameters
+    ----------
+    values : (F, 3) edge dots (:func:`face_edge_dots`) or (F,) cos φ of ``faces``
+    normals : (V, 3) float64
+    faces : (F, 3) int64
+
+    Returns
+    -------
+    values : the same shape, each the smaller of its float64 and float32-rounded value
+    """
+    near = (values >= theta) & (values < theta + 2 * FLOAT32_DOT_ERROR)
+    if not near.any():
+        return values
+    values = values.copy()
+    if values.ndim == 1:
+        values[near] = np.minimum(values[near],
+                                  face_cos_phi(_as_float32(normals), faces[near])[0])
+        return values
+    rows, edges = np.nonzero(near)
+    ends = faces[rows[:, None], EDGE_CORNERS[edges]]  # (K, 2) vertex pairs
+    rounded = _as_float32(normals[ends])  # (K, 2, 3)
+    values[near] = np.minimum(values[near],
+                              np.einsum("ij,ij->i", rounded[:, 0], rounded[:, 1]))
+    return values
 
 
-def _check_reachable(theta: float, normal_sets: list[np.ndarray], failing: np.ndarray,
+def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
                      cos_phi: np.ndarray) -> None:
     """Refuse at once a Θ that no finite refinement of the ``failing`` faces meets.
 
@@ -513,7 +543,7 @@ def _check_reachable(theta: float, normal_sets: list[np.ndarray], failing: np.nd
 
     Parameters
     ----------
-    normal_sets : (V, 3) float64 normal arrays the result must meet Θ in
+    normals : (V, 3) float64; their float32 rounding must meet Θ too
     failing : (K, 3) int64, the faces failing Θ (K ≥ 1)
     cos_phi : the current faces' cos φ, for the message
     """
@@ -529,17 +559,22 @@ def _check_reachable(theta: float, normal_sets: list[np.ndarray], failing: np.nd
             f"Θ = {theta!r} cannot be reached: float32 normals resolve dot products only to "
             f"about 1.2e-7, so refinement might never end ({worst}; use Θ ≤ "
             f"{MAX_REACHABLE_THETA!r})")
-    corners = np.unique(failing)
-    for normals in normal_sets:
-        length = np.linalg.norm(normals[corners], axis=1)
-        short = np.flatnonzero(length < theta + FLOAT32_DOT_ERROR)
-        if len(short):
-            vertex = int(corners[short[0]])
+    bound = theta + FLOAT32_DOT_ERROR
+    if bound <= 0:
+        return
+    for candidate in (normals, _as_float32(normals)):
+        short = np.einsum("ij,ij->i", candidate, candidate) < bound * bound
+        if short.any():  # rare: then only the corners of failing faces count
+            at_failing = np.zeros(len(normals), dtype=bool)
+            at_failing[failing.reshape(-1)] = True
+            short &= at_failing
+        if short.any():
+            vertex = int(np.flatnonzero(short)[0])
             raise MeshprepError(
-                f"Θ = {theta!r} cannot be reached: {len(short)} vertices of failing triangles "
-                f"have normals shorter than Θ (vertex {vertex}, length "
-                f"{float(length[short[0]]):.9f}), and edges at them never reach it; "
-                f"normalize the normals")
+                f"Θ = {theta!r} cannot be reached: {int(short.sum())} vertices of failing "
+                f"triangles have normals shorter than Θ (vertex {vertex}, length "
+                f"{float(np.linalg.norm(candidate[vertex])):.9f}), and edges at them never "
+                f"reach it; normalize the normals")
 
 
 def _normalized(vectors: np.ndarray) -> np.ndarray:
