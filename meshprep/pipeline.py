@@ -15,7 +15,7 @@ from pathlib import Path
 from meshprep import approx, export, io, planning, shaders
 from meshprep.analysis import check_theta, warnings
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.refine import refine
+from meshprep.refine import angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 
@@ -67,7 +67,8 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     Returns
     -------
     report : dict with ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``,
-        ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
+        ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``min_angle_in/out`` and
+        ``p01_min_angle_in/out`` (triangle shape, degrees), ``seconds`` (refinement
         only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
         polynomial of the loosest mesh), ``tags`` (per mesh) and ``meshes``
     """
@@ -101,6 +102,8 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
         "auto": choice,
         "position": settings.position,
         **combined(reports),
+        **angle_report(scene.meshes, "_in"),
+        **angle_report(meshes, "_out"),
         "degree": chosen.degree,
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,

@@ -30,6 +30,13 @@ Positions
     expression with α = 1/2. A geometric edge whose vertex edges disagree on the end
     normals (a hard edge) gets the straight midpoint in every mode.
 
+Triangle shape (flat mode)
+    After the last round, one pass of Lawson flips (:func:`_flip_new_edges`) turns new
+    edges between two descendants of one input face (coplanar, so the surface stays
+    exactly the same) towards the Delaunay triangulation, where the new diagonal's end
+    normals meet Θ; vertices are unchanged. ``flips=False`` leaves the patterns as
+    they are.
+
 Rules for degenerate input
     - An edge to split whose end normals (nearly) cancel (``|n_a + n_b| < 1e-3``, an
       angle above 179.94°) has no arc midpoint: :class:`MeshprepError` naming the
@@ -68,8 +75,8 @@ Order
     New vertices are appended after the originals, round by round, in the order of
     their vertex-index pairs. An untouched input face keeps its index; a refined one
     gives its index to its first descendant, and its other descendants follow the
-    input's faces, input face by input face. The output is a deterministic function of
-    the input.
+    input's faces, input face by input face (a flip keeps both faces' places). The
+    output is a deterministic function of the input.
 """
 
 from __future__ import annotations
@@ -119,6 +126,16 @@ FLOAT32_DOT_ERROR = 2.0 ** -23
 #: The largest Θ that refinement can reach with float32 normals: dots of new edges
 #: converge to 1 only to within :data:`FLOAT32_DOT_ERROR`.
 MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
+
+#: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
+MAX_FLIP_PASSES = 1
+
+#: Descendants per block of edge flips (whole input faces per block).
+FLIP_BLOCK_FACES = 1 << 15
+
+#: A new edge is flipped when the cotangents of its two opposite angles add up below
+#: minus this (strictly non-Delaunay, so cocircular quadrilaterals never flip back).
+FLIP_TOLERANCE = 1e-9
 
 #: glTF skinning attributes (JOINTS_n, WEIGHTS_n): joint indices cannot be averaged.
 SKIN_PREFIXES = ("JOINTS_", "WEIGHTS_")
@@ -174,6 +191,7 @@ def refine(
     max_faces: int | None = None,
     max_rounds: int = DEFAULT_MAX_ROUNDS,
     bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
+    flips: bool = True,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -188,6 +206,8 @@ def refine(
     max_rounds : most rounds of splitting
     bytes_per_face : peak bytes per output face that the default face limit plans for
         (a caller that also writes the result passes what writing costs too)
+    flips : in flat mode, flip new edges inside input faces towards better-shaped
+        triangles where Θ allows (:func:`_flip_new_edges`)
 
     Returns
     -------
@@ -304,8 +324,19 @@ def refine(
     if rounds == 0:
         refined = mesh.copy()
     else:
-        faces, groups = _place_descendants(mesh.faces, mesh.face_groups,
-                                           [*done_faces, active], [*done_roots, active_root])
+        descendants = np.concatenate([*done_faces, active])
+        roots = np.concatenate([*done_roots, active_root])
+        if curve is None and flips:
+            order = np.argsort(roots, kind="stable")
+            descendants, roots = descendants[order], roots[order]
+            # blocks of whole input faces keep the flips' temporaries small
+            starts = np.unique(np.searchsorted(roots, roots[::FLIP_BLOCK_FACES]))
+            for first, stop in zip(starts, [*starts[1:], len(roots)]):
+                descendants[first:stop], flipped_cos_phi = _flip_new_edges(
+                    descendants[first:stop], roots[first:stop], positions, normals, theta,
+                    check_stored)
+                worst.append(flipped_cos_phi)
+        faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
         refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                           attributes=attributes, face_groups=groups,
                           group_names=list(mesh.group_names),
@@ -344,16 +375,52 @@ def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:
     return fails
 
 
-def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.ndarray],
-                       batch_roots: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each triangle's smallest interior angle, degrees.
+
+    Parameters
+    ----------
+    positions : (V, 3) float64
+    faces : (F, 3) int
+
+    Returns
+    -------
+    angles : (F,) float64 in [0, 60]; 0 for a triangle with a zero-length side
+    """
+    corners = positions[faces]  # (F, 3, 3)
+    sides = np.roll(corners, -1, axis=1) - corners  # side k runs corner k → k + 1
+    lengths = np.linalg.norm(sides, axis=2)
+    # the angle at corner k lies between side k and the reversed side k - 1
+    dots = -np.einsum("fkj,fkj->fk", sides, np.roll(sides, 1, axis=1))
+    scale = lengths * np.roll(lengths, 1, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosines = np.where(scale > 0, dots / scale, 1.0)
+    return np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).min(axis=1)
+
+
+def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
+    """``min_angle`` and ``p01_min_angle`` (1st percentile) of the triangles' smallest angles.
+
+    Degrees, over the faces of all ``meshes`` together; None without faces. ``suffix`` is
+    appended to both keys (``"_in"``, ``"_out"``).
+    """
+    angles = np.concatenate([smallest_angles(m.positions, m.faces) for m in meshes]
+                            or [np.empty(0)])
+    empty = not len(angles)
+    return {f"min_angle{suffix}": None if empty else float(angles.min()),
+            f"p01_min_angle{suffix}": None if empty else float(np.percentile(angles, 1))}
+
+
+def _place_descendants(faces: np.ndarray, groups: np.ndarray, descendants: np.ndarray,
+                       roots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The output faces: each refined input face's first descendant takes its index.
 
     Parameters
     ----------
     faces : (F, 3) int64, the input faces
     groups : (F,) int64, their groups
-    batches : (B_i, 3) int64 arrays, the descendants of refined input faces
-    batch_roots : (B_i,) int64 arrays, the input face of each descendant
+    descendants : (D, 3) int64, the descendants of refined input faces
+    roots : (D,) int64, the input face of each descendant
 
     Returns
     -------
@@ -362,8 +429,6 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.n
         face by input face
     groups : (F',) int64, each output face's group (its input face's)
     """
-    descendants = np.concatenate(batches)
-    roots = np.concatenate(batch_roots)
     order = np.argsort(roots, kind="stable")
     descendants, roots = descendants[order], roots[order]
     first = np.ones(len(roots), dtype=bool)
@@ -371,6 +436,100 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.n
     out = np.concatenate([faces, descendants[~first]])
     out[roots[first]] = descendants[first]
     return out, np.concatenate([groups, groups[roots[~first]]])
+
+
+def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
+                    normals: np.ndarray, theta: float, check_stored: bool,
+                    passes: int = MAX_FLIP_PASSES) -> tuple[np.ndarray, float]:
+    """Lawson flips of new edges inside input faces, towards Delaunay, keeping Θ.
+
+    Only an edge between two descendants of one input face is flipped (flat mode: the
+    two lie in that face's plane, so the surface stays exactly the same), when the two
+    angles opposite it add up to more than π (their quadrilateral is then convex and the
+    flip raises the smaller angles) and the new diagonal's end normals meet Θ (as
+    stored too). Each pass flips a set of edges with no face in common, the most
+    non-Delaunay first; vertices, seams, hard edges and face roots are untouched.
+
+    Parameters
+    ----------
+    faces : (D, 3) int64, the descendants of refined input faces
+    roots : (D,) int64, the input face of each
+    positions, normals : (V, 3) float64
+
+    Returns
+    -------
+    faces : (D, 3) int64, same winding
+    cos_phi : the smallest cos φ of a flipped face (``inf`` without flips)
+    """
+    faces = faces.copy()
+    flipped = np.zeros(len(faces), dtype=bool)
+    for _ in range(passes):
+        one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
+        u = faces[one, k_one]
+        v = faces[one, (k_one + 1) % 3]
+        c = faces[one, (k_one + 2) % 3]
+        d = faces[two, (k_two + 2) % 3]
+        dot = np.einsum("ij,ij->i", normals[c], normals[d])
+        if check_stored:
+            dot = np.minimum(dot, np.einsum("ij,ij->i", _as_float32(normals[c]),
+                                            _as_float32(normals[d])))
+        keep = np.flatnonzero((dot >= theta) & (c != d))
+        one, two, u, v, c, d, dot = (x[keep] for x in (one, two, u, v, c, d, dot))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            score = _cot(positions, c, u, v) + _cot(positions, d, v, u)
+        take = np.flatnonzero(score < -FLIP_TOLERANCE)
+        if not len(take):
+            break
+        # one flip per face and pass: a face goes to its most negative score
+        rank = np.empty(len(take), dtype=np.int64)
+        rank[np.lexsort((take, score[take]))] = np.arange(len(take))
+        claim = np.full(len(faces), len(take), dtype=np.int64)
+        np.minimum.at(claim, one[take], rank)
+        np.minimum.at(claim, two[take], rank)
+        take = take[(claim[one[take]] == rank) & (claim[two[take]] == rank)]
+        # quadrilateral u, d, v, c counter-clockwise: (u, d, c) and (d, v, c)
+        faces[one[take]] = np.stack([u[take], d[take], c[take]], axis=1)
+        faces[two[take]] = np.stack([d[take], v[take], c[take]], axis=1)
+        flipped[one[take]] = flipped[two[take]] = True
+    return faces, float(face_cos_phi(normals, faces[flipped])[0].min(initial=np.inf))
+
+
+def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edges shared by exactly two faces of one root, in opposite directions.
+
+    Returns
+    -------
+    one, two : (E,) int64, the two faces (edge ``k_one`` of ``one`` runs u → v, edge
+        ``k_two`` of ``two`` runs v → u)
+    k_one, k_two : (E,) int64
+    """
+    start = faces.reshape(-1)
+    end = faces[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(start, end) * (int(faces.max()) + 1) + np.maximum(start, end)
+    root = np.repeat(roots, 3)
+    order = np.lexsort((root, key))  # stable: the earlier half-edge of a pair first
+    key, root = key[order], root[order]
+    same = (key[1:] == key[:-1]) & (root[1:] == root[:-1])
+    # exactly two half-edges: a match whose neighbours on both sides do not match
+    alone = np.ones(len(same) + 2, dtype=bool)
+    alone[1:-1] = ~same
+    pair = np.flatnonzero(same & alone[:-2] & alone[2:])
+    first, second = order[pair], order[pair + 1]
+    opposite = start[first] == end[second]
+    first, second = first[opposite], second[opposite]
+    return first // 3, second // 3, first % 3, second % 3
+
+
+def _cot(positions: np.ndarray, apex: np.ndarray, left: np.ndarray,
+         right: np.ndarray) -> np.ndarray:
+    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``."""
+    e1 = positions[left] - positions[apex]
+    e2 = positions[right] - positions[apex]
+    dot = np.einsum("ij,ij->i", e1, e2)
+    # |e1 × e2| from Lagrange's identity; NaN or inf (never a flip) where it vanishes
+    cross = np.sqrt(np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2) - dot * dot)
+    return dot / cross
 
 
 def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray, vertex_pid: np.ndarray,

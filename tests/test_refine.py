@@ -15,7 +15,7 @@ import trimesh
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, position_ids
-from meshprep.refine import refine
+from meshprep.refine import angle_report, refine, smallest_angles
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 MESH_FILES = sorted(p for p in MESHES.glob("*.*") if p.suffix != ".md")
@@ -505,3 +505,34 @@ def test_skinned_meshes_are_refused_only_when_they_need_splitting():
                                                     mesh.attributes["JOINTS_0"])
     with pytest.raises(MeshprepError, match="skinned meshes cannot be refined"):
         refine(mesh, 0.99)
+
+
+# -- triangle shape -----------------------------------------------------------------------
+
+def test_smallest_angles() -> None:
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, np.sqrt(3) / 2, 0], [2, 0, 0]])
+    angles = smallest_angles(positions, np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 0, 1]]))
+    np.testing.assert_allclose(angles[:2], [45.0, 60.0])
+    assert angles[2] == 0.0 and angles[3] == 0.0  # collinear, and a zero-length side
+    report = angle_report([Mesh(positions, [[0, 1, 2], [0, 1, 3]], np.tile([0, 0, 1.0], (5, 1)))])
+    assert report["min_angle"] == pytest.approx(45.0)
+    assert angle_report([]) == {"min_angle": None, "p01_min_angle": None}
+
+
+@pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
+def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str) -> None:
+    (mesh,) = load(MESHES / name)
+    plain, _ = refine(mesh, 0.99, flips=False)
+    out, report = refine(mesh, 0.99)
+    assert_same_mesh(Mesh(out.positions, plain.faces, out.normals, attributes=out.attributes,
+                          face_groups=out.face_groups), plain)  # same vertices and groups
+    assert not np.array_equal(out.faces, plain.faces)
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.99
+    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    before, after = angle_report([plain]), angle_report([out])
+    assert after["p01_min_angle"] > 1.1 * before["p01_min_angle"]
+    assert after["min_angle"] >= before["min_angle"]
+    assert total_area(out) == pytest.approx(total_area(plain), rel=1e-12)
+    assert is_watertight(out) == is_watertight(mesh)
+    assert edge_length_by_multiplicity(out) == pytest.approx(edge_length_by_multiplicity(plain),
+                                                             rel=1e-12)

@@ -13,9 +13,11 @@ from test_refine import MESHES, is_watertight, load
 
 from meshprep.analysis import face_cos_phi
 from meshprep.pipeline import combined
+from meshprep.refine import angle_report
 
 REPORT_KEYS = {"faces_in", "faces_out", "vertices_in", "vertices_out", "rounds",
-               "min_cos_phi_in", "min_cos_phi_out", "seconds", "seconds_total"}
+               "min_cos_phi_in", "min_cos_phi_out", "seconds", "seconds_total",
+               "min_angle_in", "p01_min_angle_in", "min_angle_out", "p01_min_angle_out"}
 
 
 def run(*args: str) -> tuple[int, str, str]:
@@ -36,6 +38,9 @@ def test_refine_writes_a_mesh_that_meets_theta(tmp_path: Path, name: str, suffix
     assert 0 <= report["seconds"] <= report["seconds_total"]
     written = load(target)
     assert sum(m.face_count for m in written) == report["faces_out"]
+    assert report["min_angle_in"] == angle_report(load(MESHES / name))["min_angle"]
+    assert report["min_angle_out"] == pytest.approx(angle_report(written)["min_angle"], abs=0.01)
+    assert 0 <= report["min_angle_out"] <= report["p01_min_angle_out"] <= 60
     for mesh in written:
         assert face_cos_phi(mesh.normals, mesh.faces)[0].min() >= 0.96875 - 1e-6
     if suffix == ".glb":  # float32 in the file: originals kept to float32 precision
