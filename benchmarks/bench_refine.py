@@ -9,7 +9,8 @@ Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted):
 
 Contenders, each to Θ (default 31/32):
 
-- ``refine``: :func:`meshprep.refine.refine`, flat positions;
+- ``refine``: :func:`meshprep.refine.refine`, flat positions (with its edge flips);
+- ``refine-noflips``: the same with ``flips=False``, the refiner as it was before flips;
 - ``uniform``: ``trimesh.remesh.subdivide`` on all faces, normals interpolated and
   renormalized, repeated until Θ holds;
 - ``pymeshlab``: ``compute_selection_by_condition_per_face`` (any vertex-normal dot
@@ -27,8 +28,8 @@ rise of the process's peak resident set (``VmHWM``, reset through
 counts everything the run allocates, the output included, and nothing of the input.
 
 Run:  python benchmarks/bench_refine.py [--quick] [--large] [--scaling-only] [--repeat 5]
-      [--theta 0.96875]   (--quick: small inputs, one repeat; --large: the scaling run
-      also at 4M faces)
+      [--theta 0.96875 0.99] [--plot angles.png]
+      (--quick: small inputs, one repeat; --large: the scaling run also at 4M faces)
 """
 
 from __future__ import annotations
@@ -99,35 +100,44 @@ def scanned_torus(faces: int, noise: float = 0.12, seed: int = 1) -> tuple[np.nd
 
 # -- contenders (run inside a worker) -----------------------------------------------------
 
+#: What one timed run returns: faces out, whether Θ was reached, and a function giving
+#: the output's (positions, faces) for the shape statistics (called after the timing).
+Result = tuple[int, bool, Callable[[], tuple[np.ndarray, np.ndarray]]]
+
+
 def run_refine(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-               theta: float) -> Callable[[], tuple[int, bool]]:
+               theta: float, flips: bool = True) -> Callable[[], Result]:
     from meshprep.mesh import Mesh
     from meshprep.refine import refine
 
     mesh = Mesh(positions, faces, normals)
 
-    def run() -> tuple[int, bool]:
-        _, report = refine(mesh, theta)
-        return report["faces_out"], report["min_cos_phi_out"] >= theta
+    def run() -> Result:
+        out, report = refine(mesh, theta, flips=flips)
+        return (report["faces_out"], report["min_cos_phi_out"] >= theta,
+                lambda: (out.positions, out.faces))
 
     return run
 
 
+def run_refine_without_flips(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
+                             theta: float) -> Callable[[], Result]:
+    return run_refine(positions, faces, normals, theta, flips=False)
+
+
 def run_uniform(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-                theta: float) -> Callable[[], tuple[int, bool]]:
+                theta: float) -> Callable[[], Result]:
     from trimesh.remesh import subdivide
 
-    def run() -> tuple[int, bool]:
+    def run() -> Result:
         v, f, n = positions, faces, normals
         for _ in range(PASS_CAP):
-            if face_cos_phi(n, f)[0].min() >= theta:
-                return len(f), True
-            if len(f) * 4 > FACE_CAP * len(faces):
+            if face_cos_phi(n, f)[0].min() >= theta or len(f) * 4 > FACE_CAP * len(faces):
                 break
             v, f, attributes = subdivide(v, f, vertex_attributes={"normals": n})
             n = attributes["normals"]
             n = n / np.linalg.norm(n, axis=1, keepdims=True)
-        return len(f), bool(face_cos_phi(n, f)[0].min() >= theta)
+        return len(f), bool(face_cos_phi(n, f)[0].min() >= theta), lambda: (v, f)
 
     return run
 
@@ -155,8 +165,8 @@ def _meshlab(positions: np.ndarray, faces: np.ndarray, theta: float):
 
 
 def run_pymeshlab(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-                  theta: float) -> Callable[[], tuple[int, bool]]:
-    def run() -> tuple[int, bool]:
+                  theta: float) -> Callable[[], Result]:
+    def run() -> Result:
         meshes, select, subdivide = _meshlab(positions, faces, theta)
         for _ in range(PASS_CAP):
             if not select() or 4 * meshes.current_mesh().face_number() > FACE_CAP * len(faces):
@@ -166,12 +176,33 @@ def run_pymeshlab(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
         n = mesh.vertex_normal_matrix()
         cos_phi = face_cos_phi(n / np.linalg.norm(n, axis=1, keepdims=True),
                                mesh.face_matrix())[0]
-        return mesh.face_number(), bool(cos_phi.min() >= theta)
+        # the MeshSet must stay alive for the mesh's data
+        return (mesh.face_number(), bool(cos_phi.min() >= theta),
+                lambda: _matrices(meshes.current_mesh()))
 
     return run
 
 
-CONTENDERS = {"refine": run_refine, "uniform": run_uniform, "pymeshlab": run_pymeshlab}
+def _matrices(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """A pymeshlab mesh's (positions, faces), after dropping its deleted elements."""
+    mesh.compact()
+    return mesh.vertex_matrix(), mesh.face_matrix()
+
+
+CONTENDERS = {"refine": run_refine, "refine-noflips": run_refine_without_flips,
+              "uniform": run_uniform, "pymeshlab": run_pymeshlab}
+
+#: Bins (degrees) of the smallest-angle histograms.
+ANGLE_BINS = np.arange(0.0, 61.0, 1.0)
+
+
+def shape(positions: np.ndarray, faces: np.ndarray) -> dict:
+    """Smallest-angle statistics of a mesh: min, 1st percentile, histogram (1° bins)."""
+    from meshprep.refine import smallest_angles
+
+    angles = smallest_angles(np.asarray(positions, dtype=np.float64), np.asarray(faces))
+    return {"min_angle": float(angles.min()), "p01_min_angle": float(np.percentile(angles, 1)),
+            "angle_histogram": np.histogram(angles, ANGLE_BINS)[0].tolist()}
 
 
 def worker(contender: str, path: str, theta: float, repeat: int) -> dict:
@@ -179,26 +210,32 @@ def worker(contender: str, path: str, theta: float, repeat: int) -> dict:
     data = np.load(path)
     positions, faces, normals = data["positions"], data["faces"], data["normals"]
     if contender == "pymeshlab-1pass":
-        def prepare() -> Callable[[], tuple[int, bool]]:
+        def prepare() -> Callable[[], Result]:
             meshes, select, subdivide = _meshlab(positions, faces, theta)
             select()
-            return lambda: (subdivide(), (meshes.current_mesh().face_number(), False))[1]
+
+            def one_pass() -> Result:
+                subdivide()
+                mesh = meshes.current_mesh()
+                return mesh.face_number(), False, lambda: _matrices(meshes.current_mesh())
+            return one_pass
     else:
-        def prepare() -> Callable[[], tuple[int, bool]]:
+        def prepare() -> Callable[[], Result]:
             return CONTENDERS[contender](positions, faces, normals, theta)
     seconds, peak = [], 0
     for _ in range(repeat):
         run = prepare()
         before = _reset_peak()
         start = time.perf_counter()
-        faces_out, reached = run()
+        faces_out, reached, output = run()
         seconds.append(time.perf_counter() - start)
         peak = max(peak, _kib("VmHWM") * 1024 - before)
-        del run
+        shape_out = shape(*output())  # while the run's objects are alive
+        del run, output
     return {"contender": contender, "faces_in": len(faces), "faces_out": int(faces_out),
             "seconds": statistics.median(seconds), "best_seconds": min(seconds),
-            "peak_bytes": int(peak),
-            "reached": reached}
+            "peak_bytes": int(peak), "reached": reached, "shape": shape_out,
+            "shape_in": shape(positions, faces)}
 
 
 def _kib(field: str) -> int:
@@ -232,23 +269,59 @@ def measure(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], conten
     return {"input": name, **json.loads(result.stdout)}
 
 
-def comparison(folder: Path, inputs: dict, theta: float, repeat: int) -> None:
+COMPARED = ("refine", "refine-noflips", "pymeshlab-1pass", "pymeshlab", "uniform")
+
+
+def comparison(folder: Path, inputs: dict, theta: float, repeat: int) -> list[dict]:
+    """The contenders on every input at Θ: prints a table, returns the rows."""
     print(f"\n### Θ = {theta!r}: contenders on the same inputs (median of {repeat} runs)\n")
     print("| input | faces in | fail Θ | contender | faces out | × in | seconds | "
-          "peak MiB | Θ reached |")
-    print("|---|---:|---:|---|---:|---:|---:|---:|---|")
+          "peak MiB | Θ reached | min angle ° (× in) | p01 min angle ° (× in) |")
+    print("|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|")
+    rows = []
     for name, mesh in inputs.items():
-        for contender in ("refine", "pymeshlab-1pass", "pymeshlab", "uniform"):
+        for contender in COMPARED:
             row = measure(folder, name, mesh, contender, theta, repeat)
             data = np.load(folder / f"{name}.npz")
             failing = int(np.count_nonzero(face_cos_phi(data["normals"], data["faces"])[0]
                                            < theta))
             reached = "–" if contender == "pymeshlab-1pass" else (
                 "yes" if row["reached"] else "no")
+            out, before = row["shape"], row["shape_in"]
             print(f"| {name} | {row['faces_in']:,} | {failing:,} | {contender} | "
                   f"{row['faces_out']:,} | {row['faces_out'] / row['faces_in']:.3f} | "
-                  f"{row['seconds']:.4f} | {row['peak_bytes'] / 2**20:.1f} | {reached} |",
-                  flush=True)
+                  f"{row['seconds']:.4f} | {row['peak_bytes'] / 2**20:.1f} | {reached} | "
+                  f"{out['min_angle']:.1f} ({out['min_angle'] / before['min_angle']:.2f}) | "
+                  f"{out['p01_min_angle']:.1f} "
+                  f"({out['p01_min_angle'] / before['p01_min_angle']:.2f}) |", flush=True)
+            rows.append({**row, "theta": theta})
+    return rows
+
+
+def plot_angles(rows: list[dict], path: Path) -> None:
+    """Smallest-angle distributions (share of faces per 1° bin), one panel per input and Θ."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = sorted({(row["input"], row["theta"]) for row in rows})
+    figure, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels)), squeeze=False)
+    centres = (ANGLE_BINS[:-1] + ANGLE_BINS[1:]) / 2
+    for axis, (name, theta) in zip(axes[:, 0], panels):
+        chosen = [row for row in rows if (row["input"], row["theta"]) == (name, theta)]
+        counts = np.asarray(chosen[0]["shape_in"]["angle_histogram"], dtype=float)
+        axis.plot(centres, counts / counts.sum(), "k--", label="input")
+        for row in chosen:
+            counts = np.asarray(row["shape"]["angle_histogram"], dtype=float)
+            axis.plot(centres, counts / counts.sum(), label=row["contender"])
+        axis.set_title(f"{name}, Θ = {theta:g}")
+        axis.set_ylabel("share of faces")
+        axis.legend(fontsize=7)
+    axes[-1, 0].set_xlabel("smallest angle of a triangle (degrees)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    print(f"\nangle distributions: {path}")
 
 
 def scaling(folder: Path, sizes: list[int], theta: float, repeat: int) -> None:
@@ -267,7 +340,10 @@ def scaling(folder: Path, sizes: list[int], theta: float, repeat: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--theta", type=float, default=0.96875)
+    parser.add_argument("--theta", type=float, nargs="+", default=[0.96875, 0.99],
+                        help="Θ values of the comparison (the scaling run uses the first)")
+    parser.add_argument("--plot", type=Path, default=None,
+                        help="write the smallest-angle distributions to this PNG")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="small inputs, one repeat")
     parser.add_argument("--large", action="store_true", help="scaling up to 4M faces")
@@ -290,8 +366,11 @@ def main() -> None:
         sizes.append(4_000_000)
     with tempfile.TemporaryDirectory() as folder:
         if not args.scaling_only:
-            comparison(Path(folder), inputs, args.theta, repeat)
-        scaling(Path(folder), sizes, args.theta, repeat)
+            rows = [row for theta in args.theta
+                    for row in comparison(Path(folder), inputs, theta, repeat)]
+            if args.plot is not None:
+                plot_angles(rows, args.plot)
+        scaling(Path(folder), sizes, args.theta[0], repeat)
 
 
 if __name__ == "__main__":

@@ -484,8 +484,13 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         rank = np.empty(len(take), dtype=np.int64)
         rank[np.lexsort((take, score[take]))] = np.arange(len(take))
         claim = np.full(len(faces), len(take), dtype=np.int64)
-        np.minimum.at(claim, one[take], rank)
-        np.minimum.at(claim, two[take], rank)
+        touching = np.concatenate([one[take], two[take]])
+        ranks = np.concatenate([rank, rank])
+        order = np.lexsort((ranks, touching))
+        touching, ranks = touching[order], ranks[order]
+        lowest = np.ones(len(order), dtype=bool)  # the first (lowest rank) of each face
+        np.not_equal(touching[1:], touching[:-1], out=lowest[1:])
+        claim[touching[lowest]] = ranks[lowest]
         take = take[(claim[one[take]] == rank) & (claim[two[take]] == rank)]
         # quadrilateral u, d, v, c counter-clockwise: (u, d, c) and (d, v, c)
         faces[one[take]] = np.stack([u[take], d[take], c[take]], axis=1)
