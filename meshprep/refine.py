@@ -453,7 +453,7 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     Parameters
     ----------
     faces : (D, 3) int64, the descendants of refined input faces
-    roots : (D,) int64, the input face of each
+    roots : (D,) int64, the input face of each, sorted
     positions, normals : (V, 3) float64
 
     Returns
@@ -503,6 +503,8 @@ def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edges shared by exactly two faces of one root, in opposite directions.
 
+    ``faces`` must come sorted by ``roots``.
+
     Returns
     -------
     one, two : (E,) int64, the two faces (edge ``k_one`` of ``one`` runs u → v, edge
@@ -513,7 +515,9 @@ def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
     end = faces[:, [1, 2, 0]].reshape(-1)
     key = np.minimum(start, end) * (int(faces.max()) + 1) + np.maximum(start, end)
     root = np.repeat(roots, 3)
-    order = np.lexsort((root, key))  # stable: the earlier half-edge of a pair first
+    # faces come sorted by root, so a stable sort by edge keeps each edge's half-edges in
+    # root order, the earlier half-edge of a pair first
+    order = np.argsort(key, kind="stable")
     key, root = key[order], root[order]
     same = (key[1:] == key[:-1]) & (root[1:] == root[:-1])
     # exactly two half-edges: a match whose neighbours on both sides do not match
