@@ -32,8 +32,8 @@ class RefineSettings:
 
     ``degrees`` is ``"auto"`` or a tuple of degrees to write; ``shader`` a language of
     :data:`SHADER_LANGUAGES` or None. ``theta`` ``"auto"``: the Θ that one of the
-    ``degrees`` (any, with ``"auto"``) needs for ``max_error``, the degree adding the
-    fewest faces (:func:`meshprep.planning.choose`).
+    ``degrees`` (``"auto"``: :data:`meshprep.planning.DEFAULT_DEGREES`) needs for
+    ``max_error``, the degree adding the fewest faces (:func:`meshprep.planning.choose`).
     """
 
     theta: float | str
@@ -83,7 +83,7 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     refine_scene = scene_refiner(scene.meshes, settings, BYTES_PER_FACE[target_format])
     choice = None
     if settings.theta == "auto":
-        allowed = range(approx.MAX_DEGREE + 1) if settings.degrees == "auto" else settings.degrees
+        allowed = planning.DEFAULT_DEGREES if settings.degrees == "auto" else settings.degrees
         choice, meshes, reports = planning.choose(refine_scene, settings.max_error, allowed,
                                                   settings.domain, settings.method)
         settings = replace(settings, theta=choice["theta"], degrees=(choice["degree"],))

@@ -19,6 +19,9 @@ from meshprep import approx
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 
+#: The degrees ``--theta auto`` chooses from when the user names none (as ``plan``).
+DEFAULT_DEGREES = (0, 1, 2, 3, 4)
+
 #: Refines the scene to Θ: (refined meshes, one refine report per refined unit).
 RefineScene = Callable[[float], tuple[list[Mesh], list[dict]]]
 

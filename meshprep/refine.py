@@ -332,10 +332,14 @@ def refine(
             # blocks of whole input faces keep the flips' temporaries small
             starts = np.unique(np.searchsorted(roots, roots[::FLIP_BLOCK_FACES]))
             for first, stop in zip(starts, [*starts[1:], len(roots)]):
-                descendants[first:stop], flipped_cos_phi = _flip_new_edges(
+                descendants[first:stop] = _flip_new_edges(
                     descendants[first:stop], roots[first:stop], positions, normals, theta,
                     check_stored)
-                worst.append(flipped_cos_phi)
+            # the input faces left as they are, and every descendant as flipped
+            cos_phi = face_cos_phi(normals, descendants)[0]
+            if check_stored:
+                cos_phi = _lowered_to_stored(cos_phi, normals, descendants, theta)
+            worst = [worst[0], float(cos_phi.min())]
         faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
         refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                           attributes=attributes, face_groups=groups,
@@ -440,7 +444,7 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, descendants: np.nd
 
 def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
                     normals: np.ndarray, theta: float, check_stored: bool,
-                    passes: int = MAX_FLIP_PASSES) -> tuple[np.ndarray, float]:
+                    passes: int = MAX_FLIP_PASSES) -> np.ndarray:
     """Lawson flips of new edges inside input faces, towards Delaunay, keeping Θ.
 
     Only an edge between two descendants of one input face is flipped (flat mode: the
@@ -459,10 +463,8 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     Returns
     -------
     faces : (D, 3) int64, same winding
-    cos_phi : the smallest cos φ of a flipped face (``inf`` without flips)
     """
     faces = faces.copy()
-    flipped = np.zeros(len(faces), dtype=bool)
     for _ in range(passes):
         one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
         u = faces[one, k_one]
@@ -495,8 +497,7 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         # quadrilateral u, d, v, c counter-clockwise: (u, d, c) and (d, v, c)
         faces[one[take]] = np.stack([u[take], d[take], c[take]], axis=1)
         faces[two[take]] = np.stack([d[take], v[take], c[take]], axis=1)
-        flipped[one[take]] = flipped[two[take]] = True
-    return faces, float(face_cos_phi(normals, faces[flipped])[0].min(initial=np.inf))
+    return faces
 
 
 def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray

@@ -118,6 +118,23 @@ def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
 
 
 @settings(max_examples=60, deadline=None)
+@given(mesh=meshes, theta=thetas)
+def test_flips_change_only_faces_and_keep_theta(mesh: Mesh, theta: float) -> None:
+    plain, _ = refine(mesh, theta, flips=False)
+    out, report = refine(mesh, theta)
+    np.testing.assert_array_equal(out.positions, plain.positions)
+    np.testing.assert_array_equal(out.normals, plain.normals)
+    np.testing.assert_array_equal(out.face_groups, plain.face_groups)
+    assert out.face_count == plain.face_count
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
+    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    # a flip keeps both faces inside their input face: each group keeps its area
+    for group in np.unique(mesh.face_groups):
+        assert np.isclose(total_area(_group(out, group)), total_area(_group(plain, group)),
+                          rtol=1e-12, atol=1e-15)
+
+
+@settings(max_examples=60, deadline=None)
 @given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
 def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str) -> None:
     one, report_one = refine(mesh, theta, position=position)

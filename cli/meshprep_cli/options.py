@@ -58,7 +58,7 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--degree", "degrees", default="auto", show_default=True,
                      help="Polynomial degrees to tag: 'auto' (the lowest whose float32 bound "
                           "meets --max-error) or a list like 1,2; with --theta auto, the "
-                          "degrees to choose from ('auto': all)."),
+                          "degrees to choose from ('auto': 0-4)."),
         click.option("--max-error", type=click.FloatRange(min=0.0, min_open=True),
                      default=VISUAL_THRESHOLD, show_default=True,
                      help="Relative intensity error budget (0.04 is the paper's visual "
