@@ -1,7 +1,7 @@
 """Conforming adaptive refinement until every triangle meets ``cos φ ≥ Θ``.
 
-Each round splits, at its midpoint, every edge whose end normals have a dot product
-below Θ, and re-triangulates each touched triangle by a fixed pattern (one split edge:
+Each round splits, once (see "Where an edge is cut"), every edge whose end normals have
+a dot product below Θ, and re-triangulates each touched triangle by a fixed pattern (one split edge:
 2 triangles, two: 3, three: 4). Untouched triangles are kept as they are.
 
 Split vertices (seams, hard edges)
@@ -14,17 +14,25 @@ Split vertices (seams, hard edges)
     T-junctions and a mesh that is watertight when merged by position stays watertight.
 
 New vertex data
-    The normal is the normalized sum of the end normals (the arc midpoint: it halves
-    the angle), rounded to float32, the precision glTF stores it in. Tangents
-    (:data:`~meshprep.mesh.TANGENT_KEYS`) get the normalized sum of the end tangents and
-    the handedness ``w`` of the end with the lower vertex index (the xyz of that end
-    where the two tangents cancel); every other attribute, UVs and colours included, the
-    mean of the ends. Original vertices are never changed; a
+    The normal is the normalized blend ``(1 - t)·n_a + t·n_b`` of the end normals (for
+    ``t = 1/2`` the arc midpoint: it halves the angle), rounded to float32, the
+    precision glTF stores it in. Tangents (:data:`~meshprep.mesh.TANGENT_KEYS`) get the
+    normalized blend of the end tangents and the handedness ``w`` of the end with the
+    lower vertex index (the xyz of that end where the two tangents cancel); every other
+    attribute, UVs and colours included, the blend ``(1 - t)·a + t·b`` (the mean for a
+    midpoint). Original vertices are never changed; a
     child face keeps its parent's group.
 
+Where an edge is cut
+    Curved modes and hard edges: at the midpoint (the normal's arc midpoint). Flat mode:
+    an edge of angle ψ that needs an odd number ``k = ⌈ψ / arccos Θ⌉ ≥ 3`` of pieces is
+    cut at ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` equal arcs instead of the
+    next power of two (3 pieces, not 4); the position and the attributes take the same
+    linear parameter ``t`` as the (unnormalized) normal blend, ``(1 - t)·a + t·b``.
+
 Positions
-    ``flat``: the straight midpoint. ``phong``: Phong tessellation (Boubekeur & Alexa
-    2008) at the edge midpoint, ``p* - α/4 · (w_ab n_a + w_ba n_b)`` with
+    ``flat``: the straight point at ``t``. ``phong``: Phong tessellation (Boubekeur &
+    Alexa 2008) at the edge midpoint, ``p* - α/4 · (w_ab n_a + w_ba n_b)`` with
     ``p* = (p_a + p_b)/2`` and ``w_ab = (p_b - p_a)·n_a``. ``pn``: the midpoint of the
     cubic edge curve of PN triangles (Vlachos et al. 2001), which works out to the same
     expression with α = 1/2. A geometric edge whose vertex edges disagree on the end
@@ -44,8 +52,8 @@ Rules for degenerate input
     - Zero-area triangles, duplicate faces, repeated corners and non-manifold edges are
       refined like any other: an edge shared by three or more faces is split on all of
       them, two corners at one position share that position with every new vertex
-      between them. Termination comes from the normals alone (each split halves an
-      angle), never from the geometry.
+      between them. Termination comes from the normals alone (a split leaves at most
+      2/3 of an angle), never from the geometry.
     - Non-finite positions or normals, normals that are not unit length and face indices
       out of range are refused.
     - Skinned meshes (``JOINTS_n`` / ``WEIGHTS_n`` attributes) are refused when an edge
@@ -57,8 +65,9 @@ Normals as stored
     (:func:`edges_failing`), so the tags, which check both, never refuse the result.
 
 Termination
-    Every failing edge is split. A child's edges are halves of split edges (half the
-    angle), unsplit edges of the parent (which pass) or new edges inside the parent.
+    Every failing edge is split. A child's edges are parts of split edges (at most 2/3
+    of the angle: an odd cut leaves ⌊k/2⌋ and ⌈k/2⌉ of k pieces, k ≥ 3), unsplit edges
+    of the parent (which pass) or new edges inside the parent.
     While the normals of a triangle are close enough to behave like points in a plane,
     an edge from a midpoint to the opposite corner passes when the parent's two other
     edges pass, and of a two-split quadrilateral's diagonals the one taken (the larger
@@ -81,6 +90,7 @@ Order
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -192,6 +202,7 @@ def refine(
     max_rounds: int = DEFAULT_MAX_ROUNDS,
     bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
     flips: bool = True,
+    odd_cuts: bool = True,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -208,6 +219,9 @@ def refine(
         (a caller that also writes the result passes what writing costs too)
     flips : in flat mode, flip new edges inside input faces towards better-shaped
         triangles where Θ allows (:func:`_flip_new_edges`)
+    odd_cuts : in flat mode, cut an edge that needs an odd number ``k`` of pieces at
+        ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` pieces (:func:`_edge_points`);
+        ``False`` halves every edge
 
     Returns
     -------
@@ -303,14 +317,14 @@ def refine(
         _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * pid_count
                                  + np.maximum(pid_a, pid_b), return_inverse=True)
         edge_count = int(pair_mark.max()) + 1
-        new_positions = _edge_positions(positions, normals, vertex_pid, a, b, pair_mark,
-                                        edge_count, curve)
+        new_positions, t = _edge_points(positions, normals, vertex_pid, a, b, pair_mark,
+                                        edge_count, curve, theta if odd_cuts else None)
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
-        new_normals = _as_float32(_normalized(normals[a] + normals[b]))
+        new_normals = _as_float32(_normalized((1.0 - t) * normals[a] + t * normals[b]))
         normals = np.concatenate([normals, new_normals])
-        attributes = {key: np.concatenate([values, _interpolate(key, values, a, b)])
+        attributes = {key: np.concatenate([values, _interpolate(key, values, a, b, t)])
                       for key, values in attributes.items()}
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
         pid_count += edge_count
@@ -609,43 +623,80 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
 
 
-def _edge_positions(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
-                    a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray, edge_count: int,
-                    alpha: float | None) -> np.ndarray:
-    """One position per geometric edge, given to each of its vertex edges.
+def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
+                 a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray, edge_count: int,
+                 alpha: float | None, theta: float | None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Where each split edge gets its new vertex: one position per geometric edge.
+
+    Curved modes and hard edges: the midpoint (curved position for the former, straight
+    for the latter). Flat mode: an edge of angle ψ needing ``k = ⌈ψ / arccos Θ⌉``
+    pieces, ``k`` odd, is cut at the arc fraction ``⌊k/2⌋ / k`` (from the end with the
+    lower vertex index of the geometric edge's first vertex edge), so that its two
+    parts need ``⌊k/2⌋`` and ``⌈k/2⌉`` pieces and it ends in ``k`` pieces, not the
+    next power of two; even ``k`` is halved.
 
     Parameters
     ----------
     a, b : (P,) int64, the vertex edges to split
     pair_mark : (P,) int64, the geometric edge (0 .. edge_count-1) of each
     alpha : the curved mode's shape factor (Phong's α; 1/2 gives PN triangles), or
-        ``None`` for straight midpoints
+        ``None`` for flat positions
+    theta : Θ, or None to halve every edge
 
     Returns
     -------
     positions : (P, 3) float64
+    t : (P, 1) float64, the new vertex's linear parameter from ``a`` to ``b``: its
+        position (flat), normal (before normalizing) and attributes are
+        ``(1 - t)·a + t·b``; 0.5 for a midpoint
     """
     # The first vertex edge of each geometric edge represents it (pairs come sorted).
     _, rep = np.unique(pair_mark, return_index=True)
     ra, rb = a[rep], b[rep]
-    edge_positions = (positions[ra] + positions[rb]) * 0.5
-    if alpha is not None:
-        # Hard edge: some vertex edge has other normals at the same two positions.
-        same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
-        at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
-        at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
-        differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
-        hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
-        pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
-        w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]
-        w_ba = np.einsum("ij,ij->i", pa - pb, nb)[:, None]
-        curved = edge_positions - (0.25 * alpha) * (w_ab * na + w_ba * nb)
-        edge_positions = np.where(hard[:, None], edge_positions, curved)
-    return edge_positions[pair_mark]
+    # Hard edge: some vertex edge has other normals at the same two positions.
+    same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
+    at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
+    at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
+    differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
+    hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
+    pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
+    if alpha is None:
+        t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
+            hard, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
+        t = np.where(same_order[:, None], t_rep[pair_mark], 1.0 - t_rep[pair_mark])
+        return ((1.0 - t_rep) * pa + t_rep * pb)[pair_mark], t
+    w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]
+    w_ba = np.einsum("ij,ij->i", pa - pb, nb)[:, None]
+    midpoints = (pa + pb) * 0.5
+    curved = midpoints - (0.25 * alpha) * (w_ab * na + w_ba * nb)
+    return np.where(hard[:, None], midpoints, curved)[pair_mark], np.full((len(a), 1), 0.5)
 
 
-def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Attribute ``key`` of the midpoints of vertex edges ``(a, b)``, ``a < b``.
+def _odd_cut_fraction(na: np.ndarray, nb: np.ndarray, theta: float) -> np.ndarray:
+    """The linear parameter from ``na`` of the cut of each edge (see :func:`_edge_points`).
+
+    Returns
+    -------
+    t : (E,) float64, exactly 0.5 where the edge needs an even number of pieces (or
+        at most two)
+    """
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", na, nb), -1.0, 1.0))
+    pieces = np.ceil(angle / math.acos(theta)) if theta > -1.0 else np.ones(len(angle))
+    odd = (pieces >= 3) & (pieces % 2 == 1)
+    t = np.full(len(angle), 0.5)
+    arc = (pieces[odd] // 2) / pieces[odd] * angle[odd]  # the first part's angle
+    # the linear parameter whose normalized blend of na and nb lies at that arc
+    t[odd] = np.sin(arc) / (np.sin(arc) + np.sin(angle[odd] - arc))
+    return t
+
+
+def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray,
+                t: np.ndarray | float = 0.5) -> np.ndarray:
+    """Attribute ``key`` of the new vertices on vertex edges ``(a, b)``, ``a < b``.
+
+    ``t`` is each new vertex's parameter from ``a`` to ``b`` ((P, 1) or a number; the
+    midpoint by default): the value is ``(1 - t)·values[a] + t·values[b]``.
 
     Returns
     -------
@@ -655,8 +706,8 @@ def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> 
         raise MeshprepError(f"skinned meshes cannot be refined yet: vertex attribute {key!r} "
                             "holds joint indices or weights, which have no midpoint")
     if key not in TANGENT_KEYS or values.shape[1] != 4:
-        return (values[a] + values[b]) * 0.5
-    xyz = values[a, :3] + values[b, :3]
+        return (1.0 - t) * values[a] + t * values[b]
+    xyz = (1.0 - t) * values[a, :3] + t * values[b, :3]
     length = np.linalg.norm(xyz, axis=1, keepdims=True)
     xyz = np.where(length > OPPOSITE_TOLERANCE, xyz / np.maximum(length, 1e-300),
                    values[a, :3])
@@ -706,7 +757,7 @@ def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
                      cos_phi: np.ndarray) -> None:
     """Refuse at once a Θ that no finite refinement of the ``failing`` faces meets.
 
-    A split halves an edge's angle, so the dots of new edges approach the product of
+    A split cuts an edge's angle to at most 2/3, so the dots of new edges approach the product of
     their end normals' lengths: 1 up to float32 rounding (2⁻²³ in a dot) for new
     vertices, the input's own length at an input vertex.
 

@@ -148,6 +148,24 @@ TWO_SPLIT = [tilt(0), tilt(50), tilt(10, 20)]
 THREE_SPLIT = [tilt(-25), tilt(25), tilt(0, 40)]
 
 
+@pytest.mark.parametrize(("degrees", "pieces"), [(50, 3), (70, 5), (62, 4), (30, 2)])
+def test_an_edge_needing_k_pieces_gets_k(degrees: float, pieces: int) -> None:
+    """An edge of ψ ends in ⌈ψ / arccos Θ⌉ equal arcs: 3 pieces, not 4; 5, not 8."""
+    limit = {3: 50 / 3, 5: 70 / 5, 4: 62 / 4, 2: 30 / 2}[pieces] + 0.5
+    mesh = triangle([tilt(-degrees / 2), tilt(degrees / 2), [0, 0, 1]],
+                    uv=np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]))
+    out, _ = refine(mesh, np.cos(np.radians(limit)))
+    on_edge = np.flatnonzero(np.abs(out.positions[:, 1]) < 1e-15)  # the edge y = 0
+    assert len(on_edge) == pieces + 1
+    # equal arcs of the normals, and position and uv at one linear parameter
+    order = on_edge[np.argsort(out.positions[on_edge, 0])]
+    arcs = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out.normals[order[:-1]],
+                                                  out.normals[order[1:]]), -1, 1)))
+    np.testing.assert_allclose(arcs, degrees / pieces, atol=1e-4)
+    np.testing.assert_allclose(out.attributes["uv"][order, 0], out.positions[order, 0] / 2,
+                               atol=1e-15)
+
+
 def test_winding_is_kept_in_every_pattern() -> None:
     cases = {  # number of split edges -> corner normals
         1: [tilt(-20), tilt(20), [0, 0, 1]],
@@ -311,7 +329,10 @@ def test_nearly_opposite_but_resolvable_normals_are_split() -> None:
     mesh = triangle([[1, 0.01, 0], [-1, 0.01, 0], [0, 0, 1]])  # 178.9°
     out, _ = refine(mesh, 0.5)
     assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.5
-    np.testing.assert_allclose(out.normals[3], [0, 1, 0], atol=1e-12)
+    # three pieces of 59.6° (Θ = 0.5 allows 60°): the first cut at a third of the arc
+    angle = np.arccos(mesh.normals[0] @ mesh.normals[1])
+    np.testing.assert_allclose(out.normals[3] @ mesh.normals[0], np.cos(angle / 3), atol=1e-6)
+    np.testing.assert_allclose(out.normals[3, 2], 0, atol=1e-12)
 
 
 def curved_strip() -> tuple[np.ndarray, np.ndarray]:
@@ -476,6 +497,17 @@ def test_real_meshes(path: Path, position: str) -> None:
                     mesh.attributes["tangent"][:, 3]))
             if path.name in FACETED:
                 assert report["rounds"] == 0
+
+
+@pytest.mark.parametrize("path", MESH_FILES, ids=lambda p: p.name)
+def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
+    """Cutting an edge into ⌈ψ / arccos Θ⌉ pieces never costs more faces than halving."""
+    for mesh in load(path):
+        for theta in PAPER_THETAS:
+            halved, _ = refine(mesh, theta, flips=False, odd_cuts=False)
+            out, _ = refine(mesh, theta)
+            assert out.face_count <= halved.face_count
+            assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
 
 
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])

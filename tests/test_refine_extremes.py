@@ -160,5 +160,5 @@ def test_bytes_per_output_face_covers_a_measured_run() -> None:
     sphere = large_sphere(4)
     result, peak = peak_memory(lambda: refine(sphere, 0.9999, max_faces=10**7))
     out, _ = result
-    assert out.face_count >= 64 * sphere.face_count
+    assert out.face_count >= 40 * sphere.face_count
     assert peak <= refine_module.BYTES_PER_OUTPUT_FACE * out.face_count
