@@ -9,8 +9,10 @@ Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted):
 
 Contenders, each to Θ (default 31/32):
 
-- ``refine``: :func:`meshprep.refine.refine`, flat positions (with its edge flips);
-- ``refine-noflips``: the same with ``flips=False``, the refiner as it was before flips;
+- ``refine``: :func:`meshprep.refine.refine`, flat positions (odd cuts, edge flips);
+- ``refine-noflips``: the same with ``flips=False`` (the flips' share of time and shape);
+- ``refine-halving``: ``flips=False, odd_cuts=False``, the refiner before both (every
+  split edge halved);
 - ``uniform``: ``trimesh.remesh.subdivide`` on all faces, normals interpolated and
   renormalized, repeated until Θ holds;
 - ``pymeshlab``: ``compute_selection_by_condition_per_face`` (any vertex-normal dot
@@ -28,20 +30,21 @@ rise of the process's peak resident set (``VmHWM``, reset through
 counts everything the run allocates, the output included, and nothing of the input.
 
 Run:  python benchmarks/bench_refine.py [--quick] [--large] [--scaling-only] [--repeat 5]
-      [--theta 0.96875 0.99] [--plot angles.png]
+      [--rounds 3] [--contenders refine ...] [--theta 0.96875 0.99] [--plot angles.png]
       (--quick: small inputs, one repeat; --large: the scaling run also at 4M faces)
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -106,23 +109,20 @@ Result = tuple[int, bool, Callable[[], tuple[np.ndarray, np.ndarray]]]
 
 
 def run_refine(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-               theta: float, flips: bool = True) -> Callable[[], Result]:
+               theta: float, **options: bool) -> Callable[[], Result]:
     from meshprep.mesh import Mesh
     from meshprep.refine import refine
 
     mesh = Mesh(positions, faces, normals)
 
     def run() -> Result:
-        out, report = refine(mesh, theta, flips=flips)
+        out, report = refine(mesh, theta, **options)
         return (report["faces_out"], report["min_cos_phi_out"] >= theta,
                 lambda: (out.positions, out.faces))
 
     return run
 
 
-def run_refine_without_flips(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-                             theta: float) -> Callable[[], Result]:
-    return run_refine(positions, faces, normals, theta, flips=False)
 
 
 def run_uniform(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
@@ -189,8 +189,13 @@ def _matrices(mesh) -> tuple[np.ndarray, np.ndarray]:
     return mesh.vertex_matrix(), mesh.face_matrix()
 
 
-CONTENDERS = {"refine": run_refine, "refine-noflips": run_refine_without_flips,
-              "uniform": run_uniform, "pymeshlab": run_pymeshlab}
+CONTENDERS = {
+    "refine": run_refine,
+    "refine-noflips": functools.partial(run_refine, flips=False),
+    "refine-halving": functools.partial(run_refine, flips=False, odd_cuts=False),
+    "uniform": run_uniform,
+    "pymeshlab": run_pymeshlab,
+}
 
 #: Bins (degrees) of the smallest-angle histograms.
 ANGLE_BINS = np.arange(0.0, 61.0, 1.0)
@@ -269,19 +274,35 @@ def measure(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], conten
     return {"input": name, **json.loads(result.stdout)}
 
 
-COMPARED = ("refine", "refine-noflips", "pymeshlab-1pass", "pymeshlab", "uniform")
+COMPARED = ("refine", "refine-noflips", "refine-halving", "pymeshlab-1pass", "pymeshlab",
+            "uniform")
 
 
-def comparison(folder: Path, inputs: dict, theta: float, repeat: int) -> list[dict]:
+def interleaved(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], theta: float,
+                repeat: int, rounds: int, contenders: Sequence[str]) -> dict[str, dict]:
+    """Each contender measured ``rounds`` times in turn (A B C A B C ...), so that a change
+    of the machine's load hits all alike; ``seconds`` is the median over the rounds."""
+    runs: dict[str, list[dict]] = {contender: [] for contender in contenders}
+    for _ in range(rounds):
+        for contender in contenders:
+            runs[contender].append(measure(folder, name, mesh, contender, theta, repeat))
+    return {contender: {**rows[0], "seconds": statistics.median(r["seconds"] for r in rows)}
+            for contender, rows in runs.items()}
+
+
+def comparison(folder: Path, inputs: dict, theta: float, repeat: int, rounds: int,
+               contenders: Sequence[str] = COMPARED) -> list[dict]:
     """The contenders on every input at Θ: prints a table, returns the rows."""
-    print(f"\n### Θ = {theta!r}: contenders on the same inputs (median of {repeat} runs)\n")
+    print(f"\n### Θ = {theta!r}: contenders on the same inputs (median of {rounds} "
+          f"interleaved rounds of {repeat} runs)\n")
     print("| input | faces in | fail Θ | contender | faces out | × in | seconds | "
           "peak MiB | Θ reached | min angle ° (× in) | p01 min angle ° (× in) |")
     print("|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|")
     rows = []
     for name, mesh in inputs.items():
-        for contender in COMPARED:
-            row = measure(folder, name, mesh, contender, theta, repeat)
+        measured = interleaved(folder, name, mesh, theta, repeat, rounds, contenders)
+        for contender in contenders:
+            row = measured[contender]
             data = np.load(folder / f"{name}.npz")
             failing = int(np.count_nonzero(face_cos_phi(data["normals"], data["faces"])[0]
                                            < theta))
@@ -342,6 +363,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--theta", type=float, nargs="+", default=[0.96875, 0.99],
                         help="Θ values of the comparison (the scaling run uses the first)")
+    parser.add_argument("--contenders", nargs="+", choices=COMPARED, default=list(COMPARED))
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="interleaved rounds of the comparison (the median is shown)")
     parser.add_argument("--plot", type=Path, default=None,
                         help="write the smallest-angle distributions to this PNG")
     parser.add_argument("--repeat", type=int, default=5)
@@ -367,7 +391,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         if not args.scaling_only:
             rows = [row for theta in args.theta
-                    for row in comparison(Path(folder), inputs, theta, repeat)]
+                    for row in comparison(Path(folder), inputs, theta, repeat,
+                                          1 if args.quick else args.rounds, args.contenders)]
             if args.plot is not None:
                 plot_angles(rows, args.plot)
         scaling(Path(folder), sizes, args.theta[0], repeat)
