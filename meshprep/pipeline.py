@@ -15,16 +15,22 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, export, io, poses, shaders, skin
+from meshprep import approx, export, io, planning, poses, shaders, skin
 from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.refine import refine
+from meshprep.refine import angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
 NORMALS_OUTPUT = ".ply"
+
+#: Peak bytes per output face of a whole :func:`refine_file` (refine, tag, write) by
+#: output format, for the default face limit (:func:`meshprep.refine.default_max_faces`).
+#: Measured as the rise of the peak resident set on the bunny scan refined to 0.998-0.999
+#: (glb 330, gltf 344, ply 320, stl 596, off 993, obj 1827), with margin.
+BYTES_PER_FACE = {"glb": 480, "gltf": 480, "ply": 480, "stl": 800, "off": 1300, "obj": 2400}
 
 
 @dataclass(frozen=True)
@@ -33,10 +39,12 @@ class RefineSettings:
 
     ``degrees`` is ``"auto"`` or a tuple of degrees to write; ``shader`` a language of
     :data:`SHADER_LANGUAGES` or None; ``poses`` which poses Θ must hold in
-    (:data:`meshprep.poses.POSE_MODES`).
+    (:data:`meshprep.poses.POSE_MODES`). ``theta`` ``"auto"``: the Θ that one of the
+    ``degrees`` (``"auto"``: :data:`meshprep.planning.DEFAULT_DEGREES`) needs for
+    ``max_error``, the degree adding the fewest faces (:func:`meshprep.planning.choose`).
     """
 
-    theta: float
+    theta: float | str
     position: str = "flat"
     shape_factor: float = 0.75
     max_faces: int | None = None
@@ -48,7 +56,8 @@ class RefineSettings:
     poses: str = "keyframes"
 
     def __post_init__(self) -> None:
-        approx.check_theta(check_theta(self.theta), self.domain)
+        if self.theta != "auto":
+            approx.check_theta(check_theta(self.theta), self.domain)
         if self.poses not in poses.POSE_MODES:
             raise MeshprepError(f"poses {self.poses!r} is not one of {', '.join(poses.POSE_MODES)}")
 
@@ -67,12 +76,15 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     :class:`~meshprep.errors.MeshprepError` names ``source`` (or the output it is about).
     With ``keep_staged`` the files are left as temporary files for the caller to
     :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
-    recorded them.
+    recorded them. With ``settings.theta == "auto"`` the Θ and degree come from
+    :func:`meshprep.planning.choose`; the report's ``theta`` is that Θ and ``auto`` the
+    chosen plan row (None otherwise).
 
     Returns
     -------
     report : dict with ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``,
-        ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``seconds`` (refinement
+        ``rounds``, ``min_cos_phi_in``, ``min_cos_phi_out``, ``min_angle_in/out`` and
+        ``p01_min_angle_in/out`` (triangle shape, degrees), ``seconds`` (refinement
         only), ``seconds_total``, ``degree`` and ``max_rel_error_f32`` (the recommended
         polynomial of the loosest mesh), ``poses`` (what Θ covers: ``mode``, ``count``
         of normal sets over all meshes, ``animations``), ``tags`` (per mesh), ``meshes``,
@@ -88,19 +100,22 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
 def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bool,
                  keep_staged: bool) -> dict:
     started = time.perf_counter()
-    check_target(target)
+    target_format = check_target(target)
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
     io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
                      force=force)  # before any work
     scene = io.load(source)
     mesh_poses = poses.scene_poses(scene, settings.poses)
-    levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
-              if scene.format in ("gltf", "glb") and scene.document else None)
-    meshes, reports = refine_meshes(scene.meshes, settings.theta, mesh_poses=mesh_poses,
-                                    weight_levels=levels, position=settings.position,
-                                    shape_factor=settings.shape_factor,
-                                    max_faces=settings.max_faces)
-    refined = tag_scene(scene.with_meshes(meshes), settings, io.format_of(target), mesh_poses)
+    refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format])
+    choice = None
+    if settings.theta == "auto":
+        allowed = planning.DEFAULT_DEGREES if settings.degrees == "auto" else settings.degrees
+        choice, meshes, reports = planning.choose(refine_scene, settings.max_error, allowed,
+                                                  settings.domain, settings.method)
+        settings = replace(settings, theta=choice["theta"], degrees=(choice["degree"],))
+    else:
+        meshes, reports = refine_scene(settings.theta)
+    refined = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
     snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
@@ -114,8 +129,11 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         "file": str(source),
         "output": str(target),
         "theta": settings.theta,
+        "auto": choice,
         "position": settings.position,
         **combined(reports),
+        **angle_report(scene.meshes, "_in"),
+        **angle_report(meshes, "_out"),
         "degree": chosen.degree,
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,
@@ -151,6 +169,37 @@ def output_suffix(source: str | Path, suffix: str | None) -> str:
         return suffix
     own = Path(source).suffix
     return NORMALS_OUTPUT if own.lower()[1:] in NO_NORMAL_FORMATS else own
+
+
+def scene_refiner(scene: Scene, settings: RefineSettings,
+                  mesh_poses: Sequence[Sequence[poses.Pose]] | None = None,
+                  bytes_per_face: int = BYTES_PER_FACE["glb"]) -> planning.RefineScene:
+    """``scene``'s meshes refined to a given Θ with the options of ``settings``, in the
+    poses ``mesh_poses`` (:func:`meshprep.poses.scene_poses`), as a function."""
+    levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
+              if scene.format in ("gltf", "glb") and scene.document else None)
+
+    def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
+        return refine_meshes(scene.meshes, theta, mesh_poses=mesh_poses, weight_levels=levels,
+                             position=settings.position, shape_factor=settings.shape_factor,
+                             max_faces=settings.max_faces, bytes_per_face=bytes_per_face)
+    return refine_scene
+
+
+def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[int]) -> dict:
+    """:func:`meshprep.planning.plan` for the file ``source``, refined in memory (in the
+    poses ``settings.poses`` names).
+
+    ``settings`` gives the budget (``max_error``), domain, method and refine options.
+    Returns the plan with ``file``, ``position``, ``faces_in`` and ``vertices_in``.
+    """
+    scene = io.load(source)
+    refine_scene = scene_refiner(scene, settings, poses.scene_poses(scene, settings.poses))
+    result = planning.plan(refine_scene, settings.max_error, degrees, settings.domain,
+                           settings.method)
+    return {"file": str(source), "position": settings.position,
+            "faces_in": sum(m.face_count for m in scene.meshes),
+            "vertices_in": sum(m.vertex_count for m in scene.meshes), **result}
 
 
 def refine_meshes(meshes: Sequence[Mesh], theta: float,

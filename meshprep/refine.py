@@ -1,7 +1,7 @@
 """Conforming adaptive refinement until every triangle meets ``cos φ ≥ Θ``.
 
-Each round splits, at its midpoint, every edge whose end normals have a dot product
-below Θ, and re-triangulates each touched triangle by a fixed pattern (one split edge:
+Each round splits, once (see "Where an edge is cut"), every edge whose end normals have
+a dot product below Θ, and re-triangulates each touched triangle by a fixed pattern (one split edge:
 2 triangles, two: 3, three: 4). Untouched triangles are kept as they are.
 
 Split vertices (seams, hard edges)
@@ -14,24 +14,41 @@ Split vertices (seams, hard edges)
     T-junctions and a mesh that is watertight when merged by position stays watertight.
 
 New vertex data
-    The normal is the normalized sum of the end normals (the arc midpoint: it halves
-    the angle). Tangents (:data:`~meshprep.mesh.TANGENT_KEYS`) get the normalized sum
-    of the end tangents and the handedness ``w`` of the end with the lower vertex index
-    (the xyz of that end where the two tangents cancel). Skins (``JOINTS_n`` /
-    ``WEIGHTS_n``): the union of both ends' joints with their mean weights (a joint
-    missing at one end counts 0 there), the largest that fit the mesh's sets (4 per
-    set), scaled to sum to 1 (:mod:`meshprep.skin`; the caller puts weights stored as
-    normalized integers on their grid with :func:`meshprep.skin.quantize_weights`).
-    Every other attribute, UVs, colours and morph-target deltas included, the mean of
-    the ends. Original vertices are never changed; a child face keeps its parent's group.
+    The normal is the normalized blend ``(1 - t)·n_a + t·n_b`` of the end normals (for
+    ``t = 1/2`` the arc midpoint: it halves the angle), rounded to float32, the
+    precision glTF stores it in. Tangents (:data:`~meshprep.mesh.TANGENT_KEYS`) get the
+    normalized blend of the end tangents and the handedness ``w`` of the end with the
+    lower vertex index (the xyz of that end where the two tangents cancel). Skins
+    (``JOINTS_n`` / ``WEIGHTS_n``): the union of both ends' joints with their blended
+    weights ``(1 - t)·w_a + t·w_b`` (a joint missing at one end counts 0 there), the
+    largest that fit the mesh's sets (4 per set), scaled to sum to 1
+    (:mod:`meshprep.skin`; the caller puts weights stored as normalized integers on
+    their grid with :func:`meshprep.skin.quantize_weights`). Every other attribute, UVs,
+    colours and morph-target deltas included, the blend ``(1 - t)·a + t·b`` (the mean
+    for a midpoint). Original vertices are never changed; a child face keeps its
+    parent's group.
+
+Where an edge is cut
+    Curved modes and hard edges: at the midpoint (the normal's arc midpoint). Flat mode:
+    an edge of angle ψ that needs an odd number ``k = ⌈ψ / arccos Θ⌉ ≥ 3`` of pieces is
+    cut at ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` equal arcs instead of the
+    next power of two (3 pieces, not 4); the position and the attributes take the same
+    linear parameter ``t`` as the (unnormalized) normal blend, ``(1 - t)·a + t·b``.
 
 Positions
-    ``flat``: the straight midpoint. ``phong``: Phong tessellation (Boubekeur & Alexa
-    2008) at the edge midpoint, ``p* - α/4 · (w_ab n_a + w_ba n_b)`` with
+    ``flat``: the straight point at ``t``. ``phong``: Phong tessellation (Boubekeur &
+    Alexa 2008) at the edge midpoint, ``p* - α/4 · (w_ab n_a + w_ba n_b)`` with
     ``p* = (p_a + p_b)/2`` and ``w_ab = (p_b - p_a)·n_a``. ``pn``: the midpoint of the
     cubic edge curve of PN triangles (Vlachos et al. 2001), which works out to the same
     expression with α = 1/2. A geometric edge whose vertex edges disagree on the end
     normals (a hard edge) gets the straight midpoint in every mode.
+
+Triangle shape (flat mode)
+    After the last round, one pass of Lawson flips (:func:`_flip_new_edges`) turns new
+    edges between two descendants of one input face (coplanar, so the surface stays
+    exactly the same) towards the Delaunay triangulation, where the new diagonal's end
+    normals meet Θ; vertices are unchanged. ``flips=False`` leaves the patterns as
+    they are.
 
 Rules for degenerate input
     - An edge to split whose end normals (nearly) cancel (``|n_a + n_b| < 1e-3``, an
@@ -40,33 +57,46 @@ Rules for degenerate input
     - Zero-area triangles, duplicate faces, repeated corners and non-manifold edges are
       refined like any other: an edge shared by three or more faces is split on all of
       them, two corners at one position share that position with every new vertex
-      between them. Termination comes from the normals alone (each split halves an
-      angle), never from the geometry.
+      between them. Termination comes from the normals alone (a split leaves at most
+      2/3 of an angle), never from the geometry.
     - Non-finite positions or normals, normals that are not unit length and face indices
       out of range are refused.
 
+Normals as stored
+    Every triangle meets Θ both in the normals as given and in their float32 rounding
+    (what glTF and float32 PLY store): an edge is split when either dot is below Θ
+    (:func:`edges_failing`), so the tags, which check both, never refuse the result.
+
 Termination
-    Every failing edge is split. A child's edges are halves of split edges (half the
-    angle), unsplit edges of the parent (which pass) or new edges inside the parent.
+    Every failing edge is split. A child's edges are parts of split edges (at most 2/3
+    of the angle: an odd cut leaves ⌊k/2⌋ and ⌈k/2⌉ of k pieces, k ≥ 3), unsplit edges
+    of the parent (which pass) or new edges inside the parent.
     While the normals of a triangle are close enough to behave like points in a plane,
     an edge from a midpoint to the opposite corner passes when the parent's two other
     edges pass, and of a two-split quadrilateral's diagonals the one taken (the larger
     normal dot) is at most √3/2 of the parent's longest failing edge, so the worst
-    failing angle shrinks geometrically round by round. ``max_rounds`` and
-    ``max_faces`` bound every other case with a :class:`MeshprepError`.
+    failing angle shrinks geometrically round by round. What cannot end is refused
+    before any work: Θ = 1 on a curved mesh, Θ above :data:`MAX_REACHABLE_THETA` (beyond
+    what float32 normals resolve) and input normals shorter than Θ at failing triangles.
+    ``max_rounds`` and ``max_faces`` bound every other case with a
+    :class:`MeshprepError`; the face limit is checked before a round allocates (its face
+    count follows from the split patterns), and its default follows from the memory
+    available (:func:`default_max_faces`).
 
 Order
     New vertices are appended after the originals, round by round, in the order of
     their vertex-index pairs. An untouched input face keeps its index; a refined one
     gives its index to its first descendant, and its other descendants follow the
-    input's faces, input face by input face. The output is a deterministic function of
-    the input.
+    input's faces, input face by input face (a flip keeps both faces' places). The
+    output is a deterministic function of the input.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -84,15 +114,42 @@ POSITION_MODES = ("flat", "phong", "pn")
 DEFAULT_MAX_ROUNDS = 64
 
 #: The default face limit is this many times the input's faces (but at least
-#: :data:`MIN_DEFAULT_MAX_FACES`).
+#: :data:`MIN_DEFAULT_MAX_FACES`), and no more than memory holds (:func:`default_max_faces`).
 DEFAULT_FACE_FACTOR = 16
 MIN_DEFAULT_MAX_FACES = 100_000
+
+#: Peak memory of :func:`refine` per output face, bytes, plus
+#: :data:`BYTES_PER_ATTRIBUTE_COLUMN` for each float column of vertex attributes. Measured
+#: as the rise of the peak resident set (benchmarks/bench_refine.py ``--memory``): about
+#: 220 on the bunny scan at Θ = 0.999; with margin.
+BYTES_PER_OUTPUT_FACE = 320
+BYTES_PER_ATTRIBUTE_COLUMN = 16
+
+#: Share of the memory available at the start that a default face limit may plan for.
+MEMORY_SHARE = 0.5
 
 #: ``|n_a + n_b|`` below this: the end normals (nearly) cancel and have no arc midpoint.
 OPPOSITE_TOLERANCE = 1e-3
 
 #: Largest accepted deviation of an input normal's length from 1.
 UNIT_TOLERANCE = 1e-3
+
+#: Most a dot product of two float32-rounded unit vectors moves by their rounding (2⁻²³).
+FLOAT32_DOT_ERROR = 2.0 ** -23
+
+#: The largest Θ that refinement can reach with float32 normals: dots of new edges
+#: converge to 1 only to within :data:`FLOAT32_DOT_ERROR`.
+MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
+
+#: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
+MAX_FLIP_PASSES = 1
+
+#: Descendants per block of edge flips (whole input faces per block).
+FLIP_BLOCK_FACES = 1 << 15
+
+#: A new edge is flipped when the cotangents of its two opposite angles add up below
+#: minus this (strictly non-Delaunay, so cocircular quadrilaterals never flip back).
+FLIP_TOLERANCE = 1e-9
 
 #: The PN-triangle edge midpoint is the Phong tessellation one with this shape factor.
 PN_SHAPE_FACTOR = 0.5
@@ -145,6 +202,9 @@ def refine(
     max_faces: int | None = None,
     max_rounds: int = DEFAULT_MAX_ROUNDS,
     pose_normals: Callable[[Mesh], np.ndarray] | None = None,
+    bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
+    flips: bool = True,
+    odd_cuts: bool = True,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -155,7 +215,7 @@ def refine(
     position : ``"flat"``, ``"phong"`` or ``"pn"``, where new vertices go (module
         docstring)
     shape_factor : Phong tessellation's α in [0, 1]; used by ``"phong"`` only
-    max_faces : most faces the result may have; default ``16 × faces``, at least 100,000
+    max_faces : most faces the result may have; default :func:`default_max_faces`
     max_rounds : most rounds of splitting
     pose_normals : the other normals the mesh is drawn with (node transforms, skins,
         morphs: :func:`meshprep.poses.posed_normals`): called each round with the current
@@ -163,6 +223,13 @@ def refine(
         when its end normals fail Θ in the mesh's own normals or in any of these, and
         cos φ in the report is the lowest over all of them. New vertices get their data
         as without it; their posed normals are the hook's.
+    bytes_per_face : peak bytes per output face that the default face limit plans for
+        (a caller that also writes the result passes what writing costs too)
+    flips : in flat mode, flip new edges inside input faces towards better-shaped
+        triangles where Θ allows (:func:`_flip_new_edges`)
+    odd_cuts : in flat mode, cut an edge that needs an odd number ``k`` of pieces at
+        ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` pieces (:func:`_edge_points`);
+        ``False`` halves every edge
 
     Returns
     -------
@@ -186,7 +253,9 @@ def refine(
     curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
     _check_mesh(mesh)
     faces_in = mesh.face_count
-    limit = _check_max_faces(max_faces, faces_in)
+    columns = sum(values.shape[1] for values in mesh.attributes.values())
+    limit, limit_hint = _check_max_faces(
+        max_faces, faces_in, bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns)
 
     positions, normals = mesh.positions, mesh.normals
     attributes = dict(mesh.attributes)
@@ -194,6 +263,9 @@ def refine(
     pid_count = int(vertex_pid.max()) + 1 if len(vertex_pid) else 0
     # a vertex "shares" its position with others: its edges may be seam or hard edges
     shares = np.bincount(vertex_pid, minlength=pid_count)[vertex_pid] > 1
+    # Triangles must meet Θ in the normals as float32 formats store them too; new normals
+    # are float32 values, so only input normals can differ.
+    check_stored = not np.array_equal(_as_float32(normals), normals)
     active, active_root = mesh.faces, np.arange(faces_in, dtype=np.int64)
     done_faces: list[np.ndarray] = []
     done_roots: list[np.ndarray] = []
@@ -203,21 +275,30 @@ def refine(
 
     while len(active):
         normal_sets = _normal_sets(positions, normals, attributes, pose_normals)
-        cos_phi = np.min([face_cos_phi(n, active)[0] for n in normal_sets], axis=0)
+        cos_phi = face_cos_phi(normals, active)[0]
+        if check_stored:
+            cos_phi = _lowered_to_stored(cos_phi, normals, active, theta)
+        for posed in normal_sets[1:]:
+            cos_phi = np.minimum(cos_phi, face_cos_phi(posed, active)[0])
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
         if lowest >= theta:
             worst.append(lowest)
             break
+        if rounds == 0:
+            _check_reachable(theta, normals, active[cos_phi < theta], cos_phi)
         if rounds == max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds",
                                cos_phi, theta)
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
         candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
-        edge_dots = np.min([face_edge_dots(n, active[candidates]) for n in normal_sets], axis=0)
-        split = _spread_to_shared_edges(edge_dots < theta, active[candidates],
+        dots = face_edge_dots(normals, active[candidates])
+        if check_stored:
+            dots = _lowered_to_stored(dots, normals, active[candidates], theta)
+        posed_dots = [face_edge_dots(posed, active[candidates]) for posed in normal_sets[1:]]
+        split = _spread_to_shared_edges(edges_failing([dots, *posed_dots], theta), active[candidates],
                                         vertex_pid, pid_count, shares)
         touched = np.zeros(len(active), dtype=bool)
         touched[candidates] = split.any(axis=1)
@@ -234,7 +315,7 @@ def refine(
         if expected > limit:
             raise _limit_error(
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
-                f"({expected:,} after round {rounds + 1}; raise --max-faces)",
+                f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi[touched], theta)
 
         ends = active[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
@@ -248,13 +329,14 @@ def refine(
         _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * pid_count
                                  + np.maximum(pid_a, pid_b), return_inverse=True)
         edge_count = int(pair_mark.max()) + 1
-        new_positions = _edge_positions(positions, normals, vertex_pid, a, b, pair_mark,
-                                        edge_count, curve)
+        new_positions, t = _edge_points(positions, normals, vertex_pid, a, b, pair_mark,
+                                        edge_count, curve, theta if odd_cuts else None)
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
-        normals = np.concatenate([normals, _normalized(normals[a] + normals[b])])
-        attributes = _extend_attributes(attributes, a, b)
+        new_normals = _as_float32(_normalized((1.0 - t) * normals[a] + t * normals[b]))
+        normals = np.concatenate([normals, new_normals])
+        attributes = _extend_attributes(attributes, a, b, t)
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
         pid_count += edge_count
         shares = np.concatenate([shares, np.bincount(pair_mark)[pair_mark] > 1])
@@ -267,8 +349,26 @@ def refine(
     if rounds == 0:
         refined = mesh.copy()
     else:
-        faces, groups = _place_descendants(mesh.faces, mesh.face_groups,
-                                           [*done_faces, active], [*done_roots, active_root])
+        descendants = np.concatenate([*done_faces, active])
+        roots = np.concatenate([*done_roots, active_root])
+        if curve is None and flips:
+            order = np.argsort(roots, kind="stable")
+            descendants, roots = descendants[order], roots[order]
+            posed = _normal_sets(positions, normals, attributes, pose_normals)[1:]
+            # blocks of whole input faces keep the flips' temporaries small
+            starts = np.unique(np.searchsorted(roots, roots[::FLIP_BLOCK_FACES]))
+            for first, stop in zip(starts, [*starts[1:], len(roots)]):
+                descendants[first:stop] = _flip_new_edges(
+                    descendants[first:stop], roots[first:stop], positions, normals, theta,
+                    check_stored, posed)
+            # the input faces left as they are, and every descendant as flipped
+            cos_phi = face_cos_phi(normals, descendants)[0]
+            if check_stored:
+                cos_phi = _lowered_to_stored(cos_phi, normals, descendants, theta)
+            for normal_set in posed:
+                cos_phi = np.minimum(cos_phi, face_cos_phi(normal_set, descendants)[0])
+            worst = [worst[0], float(cos_phi.min())]
+        faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
         refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                           attributes=attributes, face_groups=groups,
                           group_names=list(mesh.group_names),
@@ -298,16 +398,71 @@ def _normal_sets(positions: np.ndarray, normals: np.ndarray, attributes: dict[st
     return [normals, *pose_normals(current)]
 
 
-def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.ndarray],
-                       batch_roots: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:
+    """The split decision: an edge fails when its end normals' dot is below Θ in any set.
+
+    Parameters
+    ----------
+    dots : one (F, 3) float64 array per normal set (so far one: the normals, lowered to
+        their float32 rounding's dots where those are smaller), column k for edge k
+    theta : Θ
+
+    Returns
+    -------
+    fails : (F, 3) bool
+    """
+    fails = dots[0] < theta
+    for more in dots[1:]:
+        fails |= more < theta
+    return fails
+
+
+def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each triangle's smallest interior angle, degrees.
+
+    Parameters
+    ----------
+    positions : (V, 3) float64
+    faces : (F, 3) int
+
+    Returns
+    -------
+    angles : (F,) float64 in [0, 60]; 0 for a triangle with a zero-length side
+    """
+    corners = positions[faces]  # (F, 3, 3)
+    sides = np.roll(corners, -1, axis=1) - corners  # side k runs corner k → k + 1
+    lengths = np.linalg.norm(sides, axis=2)
+    # the angle at corner k lies between side k and the reversed side k - 1
+    dots = -np.einsum("fkj,fkj->fk", sides, np.roll(sides, 1, axis=1))
+    scale = lengths * np.roll(lengths, 1, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosines = np.where(scale > 0, dots / scale, 1.0)
+    return np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).min(axis=1)
+
+
+def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
+    """``min_angle`` and ``p01_min_angle`` (1st percentile) of the triangles' smallest angles.
+
+    Degrees, over the faces of all ``meshes`` together; None without faces. ``suffix`` is
+    appended to both keys (``"_in"``, ``"_out"``).
+    """
+    angles = np.concatenate([smallest_angles(m.positions, m.faces) for m in meshes]
+                            or [np.empty(0)])
+    empty = not len(angles)
+    return {f"min_angle{suffix}": None if empty else float(angles.min()),
+            f"p01_min_angle{suffix}": None if empty else float(np.percentile(angles, 1))}
+
+
+def _place_descendants(faces: np.ndarray, groups: np.ndarray, descendants: np.ndarray,
+                       roots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The output faces: each refined input face's first descendant takes its index.
 
     Parameters
     ----------
     faces : (F, 3) int64, the input faces
     groups : (F,) int64, their groups
-    batches : (B_i, 3) int64 arrays, the descendants of refined input faces
-    batch_roots : (B_i,) int64 arrays, the input face of each descendant
+    descendants : (D, 3) int64, the descendants of refined input faces
+    roots : (D,) int64, the input face of each descendant
 
     Returns
     -------
@@ -316,8 +471,6 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.n
         face by input face
     groups : (F',) int64, each output face's group (its input face's)
     """
-    descendants = np.concatenate(batches)
-    roots = np.concatenate(batch_roots)
     order = np.argsort(roots, kind="stable")
     descendants, roots = descendants[order], roots[order]
     first = np.ones(len(roots), dtype=bool)
@@ -325,6 +478,110 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, batches: list[np.n
     out = np.concatenate([faces, descendants[~first]])
     out[roots[first]] = descendants[first]
     return out, np.concatenate([groups, groups[roots[~first]]])
+
+
+def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
+                    normals: np.ndarray, theta: float, check_stored: bool,
+                    posed: Sequence[np.ndarray] = (),
+                    passes: int = MAX_FLIP_PASSES) -> np.ndarray:
+    """Lawson flips of new edges inside input faces, towards Delaunay, keeping Θ.
+
+    Only an edge between two descendants of one input face is flipped (flat mode: the
+    two lie in that face's plane, so the surface stays exactly the same), when the two
+    angles opposite it add up to more than π (their quadrilateral is then convex and the
+    flip raises the smaller angles) and the new diagonal's end normals meet Θ (as
+    stored too). Each pass flips a set of edges with no face in common, the most
+    non-Delaunay first; vertices, seams, hard edges and face roots are untouched.
+
+    Parameters
+    ----------
+    faces : (D, 3) int64, the descendants of refined input faces
+    roots : (D,) int64, the input face of each, sorted
+    positions, normals : (V, 3) float64
+    posed : more (V, 3) normal sets the new diagonal must meet Θ in (poses)
+
+    Returns
+    -------
+    faces : (D, 3) int64, same winding
+    """
+    faces = faces.copy()
+    for _ in range(passes):
+        one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
+        u = faces[one, k_one]
+        v = faces[one, (k_one + 1) % 3]
+        c = faces[one, (k_one + 2) % 3]
+        d = faces[two, (k_two + 2) % 3]
+        dot = np.einsum("ij,ij->i", normals[c], normals[d])
+        if check_stored:
+            for stored_c, stored_d in zip(_stored_forms(normals[c]), _stored_forms(normals[d])):
+                dot = np.minimum(dot, np.einsum("ij,ij->i", stored_c, stored_d))
+        for normal_set in posed:
+            dot = np.minimum(dot, np.einsum("ij,ij->i", normal_set[c], normal_set[d]))
+        keep = np.flatnonzero((dot >= theta) & (c != d))
+        one, two, u, v, c, d, dot = (x[keep] for x in (one, two, u, v, c, d, dot))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            score = _cot(positions, c, u, v) + _cot(positions, d, v, u)
+        take = np.flatnonzero(score < -FLIP_TOLERANCE)
+        if not len(take):
+            break
+        # one flip per face and pass: a face goes to its most negative score
+        rank = np.empty(len(take), dtype=np.int64)
+        rank[np.lexsort((take, score[take]))] = np.arange(len(take))
+        claim = np.full(len(faces), len(take), dtype=np.int64)
+        touching = np.concatenate([one[take], two[take]])
+        ranks = np.concatenate([rank, rank])
+        order = np.lexsort((ranks, touching))
+        touching, ranks = touching[order], ranks[order]
+        lowest = np.ones(len(order), dtype=bool)  # the first (lowest rank) of each face
+        np.not_equal(touching[1:], touching[:-1], out=lowest[1:])
+        claim[touching[lowest]] = ranks[lowest]
+        take = take[(claim[one[take]] == rank) & (claim[two[take]] == rank)]
+        # quadrilateral u, d, v, c counter-clockwise: (u, d, c) and (d, v, c)
+        faces[one[take]] = np.stack([u[take], d[take], c[take]], axis=1)
+        faces[two[take]] = np.stack([d[take], v[take], c[take]], axis=1)
+    return faces
+
+
+def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edges shared by exactly two faces of one root, in opposite directions.
+
+    ``faces`` must come sorted by ``roots``.
+
+    Returns
+    -------
+    one, two : (E,) int64, the two faces (edge ``k_one`` of ``one`` runs u → v, edge
+        ``k_two`` of ``two`` runs v → u)
+    k_one, k_two : (E,) int64
+    """
+    start = faces.reshape(-1)
+    end = faces[:, [1, 2, 0]].reshape(-1)
+    key = np.minimum(start, end) * (int(faces.max()) + 1) + np.maximum(start, end)
+    root = np.repeat(roots, 3)
+    # faces come sorted by root, so a stable sort by edge keeps each edge's half-edges in
+    # root order, the earlier half-edge of a pair first
+    order = np.argsort(key, kind="stable")
+    key, root = key[order], root[order]
+    same = (key[1:] == key[:-1]) & (root[1:] == root[:-1])
+    # exactly two half-edges: a match whose neighbours on both sides do not match
+    alone = np.ones(len(same) + 2, dtype=bool)
+    alone[1:-1] = ~same
+    pair = np.flatnonzero(same & alone[:-2] & alone[2:])
+    first, second = order[pair], order[pair + 1]
+    opposite = start[first] == end[second]
+    first, second = first[opposite], second[opposite]
+    return first // 3, second // 3, first % 3, second % 3
+
+
+def _cot(positions: np.ndarray, apex: np.ndarray, left: np.ndarray,
+         right: np.ndarray) -> np.ndarray:
+    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``."""
+    e1 = positions[left] - positions[apex]
+    e2 = positions[right] - positions[apex]
+    dot = np.einsum("ij,ij->i", e1, e2)
+    # |e1 × e2| from Lagrange's identity; NaN or inf (never a flip) where it vanishes
+    cross = np.sqrt(np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2) - dot * dot)
+    return dot / cross
 
 
 def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray, vertex_pid: np.ndarray,
@@ -394,64 +651,196 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
 
 
-def _edge_positions(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
-                    a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray, edge_count: int,
-                    alpha: float | None) -> np.ndarray:
-    """One position per geometric edge, given to each of its vertex edges.
+def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
+                 a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray, edge_count: int,
+                 alpha: float | None, theta: float | None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Where each split edge gets its new vertex: one position per geometric edge.
+
+    Curved modes and hard edges: the midpoint (curved position for the former, straight
+    for the latter). Flat mode: an edge of angle ψ needing ``k = ⌈ψ / arccos Θ⌉``
+    pieces, ``k`` odd, is cut at the arc fraction ``⌊k/2⌋ / k`` (from the end with the
+    lower vertex index of the geometric edge's first vertex edge), so that its two
+    parts need ``⌊k/2⌋`` and ``⌈k/2⌉`` pieces and it ends in ``k`` pieces, not the
+    next power of two; even ``k`` is halved.
 
     Parameters
     ----------
     a, b : (P,) int64, the vertex edges to split
     pair_mark : (P,) int64, the geometric edge (0 .. edge_count-1) of each
     alpha : the curved mode's shape factor (Phong's α; 1/2 gives PN triangles), or
-        ``None`` for straight midpoints
+        ``None`` for flat positions
+    theta : Θ, or None to halve every edge
 
     Returns
     -------
     positions : (P, 3) float64
+    t : (P, 1) float64, the new vertex's linear parameter from ``a`` to ``b``: its
+        position (flat), normal (before normalizing) and attributes are
+        ``(1 - t)·a + t·b``; 0.5 for a midpoint
     """
     # The first vertex edge of each geometric edge represents it (pairs come sorted).
     _, rep = np.unique(pair_mark, return_index=True)
     ra, rb = a[rep], b[rep]
-    edge_positions = (positions[ra] + positions[rb]) * 0.5
-    if alpha is not None:
-        # Hard edge: some vertex edge has other normals at the same two positions.
-        same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
-        at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
-        at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
-        differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
-        hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
-        pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
-        w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]
-        w_ba = np.einsum("ij,ij->i", pa - pb, nb)[:, None]
-        curved = edge_positions - (0.25 * alpha) * (w_ab * na + w_ba * nb)
-        edge_positions = np.where(hard[:, None], edge_positions, curved)
-    return edge_positions[pair_mark]
+    # Hard edge: some vertex edge has other normals at the same two positions.
+    same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
+    at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
+    at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
+    differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
+    hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
+    pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
+    if alpha is None:
+        t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
+            hard, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
+        t = np.where(same_order[:, None], t_rep[pair_mark], 1.0 - t_rep[pair_mark])
+        return ((1.0 - t_rep) * pa + t_rep * pb)[pair_mark], t
+    w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]
+    w_ba = np.einsum("ij,ij->i", pa - pb, nb)[:, None]
+    midpoints = (pa + pb) * 0.5
+    curved = midpoints - (0.25 * alpha) * (w_ab * na + w_ba * nb)
+    return np.where(hard[:, None], midpoints, curved)[pair_mark], np.full((len(a), 1), 0.5)
 
 
-def _extend_attributes(attributes: dict[str, np.ndarray], a: np.ndarray,
-                       b: np.ndarray) -> dict[str, np.ndarray]:
-    """Every attribute with the midpoints of vertex edges ``(a, b)`` appended."""
-    skinned = skin.midpoint_attributes(attributes, a, b)
+def _extend_attributes(attributes: dict[str, np.ndarray], a: np.ndarray, b: np.ndarray,
+                       t: np.ndarray | float = 0.5) -> dict[str, np.ndarray]:
+    """Every attribute with the new vertices on vertex edges ``(a, b)`` (at ``t``) appended."""
+    skinned = skin.midpoint_attributes(attributes, a, b, t)
     return {key: np.concatenate([values, skinned[key] if key in skinned
-                                 else _interpolate(key, values, a, b)])
+                                 else _interpolate(key, values, a, b, t)])
             for key, values in attributes.items()}
 
 
-def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Attribute ``key`` (not a skin set) of the midpoints of vertex edges ``(a, b)``, ``a < b``.
+def _odd_cut_fraction(na: np.ndarray, nb: np.ndarray, theta: float) -> np.ndarray:
+    """The linear parameter from ``na`` of the cut of each edge (see :func:`_edge_points`).
+
+    Returns
+    -------
+    t : (E,) float64, exactly 0.5 where the edge needs an even number of pieces (or
+        at most two)
+    """
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", na, nb), -1.0, 1.0))
+    pieces = np.ceil(angle / math.acos(theta)) if theta > -1.0 else np.ones(len(angle))
+    odd = (pieces >= 3) & (pieces % 2 == 1)
+    t = np.full(len(angle), 0.5)
+    arc = (pieces[odd] // 2) / pieces[odd] * angle[odd]  # the first part's angle
+    # the linear parameter whose normalized blend of na and nb lies at that arc
+    t[odd] = np.sin(arc) / (np.sin(arc) + np.sin(angle[odd] - arc))
+    return t
+
+
+def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray,
+                t: np.ndarray | float = 0.5) -> np.ndarray:
+    """Attribute ``key`` (not a skin set) of the new vertices on vertex edges ``(a, b)``, ``a < b``.
+
+    ``t`` is each new vertex's parameter from ``a`` to ``b`` ((P, 1) or a number; the
+    midpoint by default): the value is ``(1 - t)·values[a] + t·values[b]``.
 
     Returns
     -------
     values : (P, k) float64; tangents (``(P, 4)``) normalized with ``a``'s handedness
     """
     if key not in TANGENT_KEYS or values.shape[1] != 4:
-        return (values[a] + values[b]) * 0.5
-    xyz = values[a, :3] + values[b, :3]
+        return (1.0 - t) * values[a] + t * values[b]
+    xyz = (1.0 - t) * values[a, :3] + t * values[b, :3]
     length = np.linalg.norm(xyz, axis=1, keepdims=True)
     xyz = np.where(length > OPPOSITE_TOLERANCE, xyz / np.maximum(length, 1e-300),
                    values[a, :3])
     return np.concatenate([xyz, values[a, 3:]], axis=1)
+
+
+def _as_float32(values: np.ndarray) -> np.ndarray:
+    """``values`` (float64) rounded to the nearest float32 values, kept as float64."""
+    return values.astype(np.float32).astype(np.float64)
+
+
+def _lowered_to_stored(values: np.ndarray, normals: np.ndarray, faces: np.ndarray,
+                       theta: float) -> np.ndarray:
+    """Dots (or cos φ) lowered to those of the normals as stored where that matters.
+
+    As stored: rounded to float32, and those rounded normals scaled back to unit length
+    (what a shader that normalizes its inputs sees; the tags check both,
+    :func:`meshprep.export.achieved_theta`). Rounding moves a dot of unit vectors by at
+    most 2⁻²³ (relative rounding 2⁻²⁴ per component, Cauchy–Schwarz) and rescaling by
+    less than 2⁻²² more, so only values in ``[Θ, Θ + 2⁻²¹)`` can pass in float64 and fail
+    as stored; only those are recomputed.
+
+    Parameters
+    ----------
+    values : (F, 3) edge dots (:func:`face_edge_dots`) or (F,) cos φ of ``faces``
+    normals : (V, 3) float64
+    faces : (F, 3) int64
+
+    Returns
+    -------
+    values : the same shape, each the smallest of its float64 and stored values
+    """
+    near = (values >= theta) & (values < theta + 4 * FLOAT32_DOT_ERROR)
+    if not near.any():
+        return values
+    values = values.copy()
+    if values.ndim == 1:
+        rows = faces[near]
+        used, local = np.unique(rows, return_inverse=True)
+        for stored in _stored_forms(normals[used]):
+            values[near] = np.minimum(values[near],
+                                      face_cos_phi(stored, local.reshape(-1, 3))[0])
+        return values
+    rows, edges = np.nonzero(near)
+    ends = faces[rows[:, None], EDGE_CORNERS[edges]]  # (K, 2) vertex pairs
+    for stored in _stored_forms(normals[ends]):  # (K, 2, 3)
+        values[near] = np.minimum(values[near], np.einsum("ij,ij->i", stored[:, 0], stored[:, 1]))
+    return values
+
+
+def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``normals`` (float64, any leading shape, last axis 3) rounded to float32, and those
+    rounded normals scaled to unit length (in float64)."""
+    rounded = _as_float32(normals)
+    return rounded, rounded / np.linalg.norm(rounded, axis=-1, keepdims=True)
+
+
+def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
+                     cos_phi: np.ndarray) -> None:
+    """Refuse at once a Θ that no finite refinement of the ``failing`` faces meets.
+
+    A split cuts an edge's angle to at most 2/3, so the dots of new edges approach the product of
+    their end normals' lengths: 1 up to float32 rounding (2⁻²³ in a dot) for new
+    vertices, the input's own length at an input vertex.
+
+    Parameters
+    ----------
+    normals : (V, 3) float64; their float32 rounding must meet Θ too
+    failing : (K, 3) int64, the faces failing Θ (K ≥ 1)
+    cos_phi : the current faces' cos φ, for the message
+    """
+    worst = f"{int(np.count_nonzero(cos_phi < theta)):,} triangles fail, worst cos φ = " \
+            f"{float(cos_phi.min()):.9f}"
+    if theta == 1.0:
+        raise MeshprepError(
+            f"Θ = 1 cannot be reached: it needs identical normals at the corners of every "
+            f"triangle, and {worst}; each split only halves an angle, so refinement would "
+            f"never end (use Θ < 1, at most {MAX_REACHABLE_THETA!r})")
+    if theta > MAX_REACHABLE_THETA:
+        raise MeshprepError(
+            f"Θ = {theta!r} cannot be reached: float32 normals resolve dot products only to "
+            f"about 1.2e-7, so refinement might never end ({worst}; use Θ ≤ "
+            f"{MAX_REACHABLE_THETA!r})")
+    bound = theta + FLOAT32_DOT_ERROR
+    if bound <= 0:
+        return
+    for candidate in (normals, _as_float32(normals)):
+        short = np.einsum("ij,ij->i", candidate, candidate) < bound * bound
+        if short.any():  # rare: then only the corners of failing faces count
+            at_failing = np.zeros(len(normals), dtype=bool)
+            at_failing[failing.reshape(-1)] = True
+            short &= at_failing
+        if short.any():
+            vertex = int(np.flatnonzero(short)[0])
+            raise MeshprepError(
+                f"Θ = {theta!r} cannot be reached: {int(short.sum())} vertices of failing "
+                f"triangles have normals shorter than Θ (vertex {vertex}, length "
+                f"{float(np.linalg.norm(candidate[vertex])):.9f}), and edges at them never "
+                f"reach it; normalize the normals")
 
 
 def _normalized(vectors: np.ndarray) -> np.ndarray:
@@ -500,16 +889,48 @@ def _check_options(position: str, shape_factor: float, max_rounds: int) -> float
     return alpha
 
 
-def _check_max_faces(max_faces: int | None, faces_in: int) -> int:
-    """The face limit: ``max_faces``, or the default for ``faces_in`` faces."""
+def available_memory() -> int:
+    """Bytes of memory available now: ``MemAvailable`` of /proc/meminfo, else free pages."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def default_max_faces(faces_in: int, bytes_per_face: int = BYTES_PER_OUTPUT_FACE) -> int:
+    """The default face limit for ``faces_in`` input faces.
+
+    ``16 × faces_in`` (at least 100,000), but no more than :data:`MEMORY_SHARE` of the
+    memory available now holds at ``bytes_per_face`` bytes each (never below
+    ``faces_in``: an input that needs no splitting always passes).
+    """
+    by_count = max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES)
+    by_memory = int(available_memory() * MEMORY_SHARE) // max(int(bytes_per_face), 1)
+    return max(faces_in, min(by_count, by_memory))
+
+
+def _check_max_faces(max_faces: int | None, faces_in: int,
+                     bytes_per_face: int) -> tuple[int, str]:
+    """The face limit (``max_faces``, or the default) and what to do when it is reached."""
     if max_faces is None:
-        return max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES)
+        limit = default_max_faces(faces_in, bytes_per_face)
+        if limit < max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES):
+            return limit, (f"the default limit is what {MEMORY_SHARE:.0%} of the "
+                           f"{available_memory() / 2**30:.2f} GiB of memory available holds at "
+                           f"about {bytes_per_face} bytes per face: free memory, or raise "
+                           "--max-faces if you know it fits")
+        return limit, (f"the default limit is {DEFAULT_FACE_FACTOR} × the input's faces: "
+                       "raise --max-faces")
     if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) \
             or max_faces < 1:
         raise MeshprepError(f"max faces {max_faces!r} is not a whole number ≥ 1")
     if max_faces < faces_in:
         raise MeshprepError(f"max faces {max_faces:,} is below the input's {faces_in:,} faces")
-    return int(max_faces)
+    return int(max_faces), "raise --max-faces"
 
 
 def _check_mesh(mesh: Mesh) -> None:

@@ -54,9 +54,11 @@ def influences(attributes: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarra
     return np.rint(joints).astype(np.int64), weights.astype(np.float64)
 
 
-def midpoint_attributes(attributes: dict[str, np.ndarray], a: np.ndarray,
-                        b: np.ndarray) -> dict[str, np.ndarray]:
-    """The skin attributes (every ``JOINTS_n`` / ``WEIGHTS_n``) of the midpoints of ``(a, b)``.
+def midpoint_attributes(attributes: dict[str, np.ndarray], a: np.ndarray, b: np.ndarray,
+                        t: np.ndarray | float = 0.5) -> dict[str, np.ndarray]:
+    """The skin attributes (every ``JOINTS_n`` / ``WEIGHTS_n``) of the new vertices on
+    ``(a, b)``, each at parameter ``t`` from ``a`` ((P, 1) or a number; the midpoint by
+    default).
 
     Returns
     -------
@@ -65,7 +67,7 @@ def midpoint_attributes(attributes: dict[str, np.ndarray], a: np.ndarray,
     sets = skin_sets(attributes)
     if not sets:
         return {}
-    joints, weights = midpoint_influences(*influences(attributes), a, b)
+    joints, weights = midpoint_influences(*influences(attributes), a, b, t)
     out = {}
     for n, (joint_key, weight_key) in enumerate(sets):
         out[joint_key] = joints[:, 4 * n:4 * n + 4].astype(np.float64)
@@ -74,13 +76,15 @@ def midpoint_attributes(attributes: dict[str, np.ndarray], a: np.ndarray,
 
 
 def midpoint_influences(joints: np.ndarray, weights: np.ndarray, a: np.ndarray,
-                        b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                        b: np.ndarray, t: np.ndarray | float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Blend the influences of vertices ``a`` and ``b`` (module rule).
 
     Parameters
     ----------
     joints : (V, K) int64; weights : (V, K) float64
     a, b : (P,) int64, the edge ends
+    t : the new vertices' parameter from ``a`` ((P, 1) or a number): weights blend as
+        ``(1 - t)·w_a + t·w_b`` (the mean at the default midpoint)
 
     Returns
     -------
@@ -89,7 +93,7 @@ def midpoint_influences(joints: np.ndarray, weights: np.ndarray, a: np.ndarray,
     """
     slots = joints.shape[1]
     cand_j = np.concatenate([joints[a], joints[b]], axis=1)  # (P, 2K)
-    cand_w = 0.5 * np.concatenate([weights[a], weights[b]], axis=1)
+    cand_w = np.concatenate([(1.0 - t) * weights[a], t * weights[b]], axis=1)
     cand_w = np.where(cand_w > 0, cand_w, 0.0)
     # Merge equal joints of a row: sort by joint, sum each run of equal ones into its first.
     order = np.argsort(cand_j, axis=1, kind="stable")

@@ -49,7 +49,9 @@ def test_every_theta_and_error_option_uses_the_one_parser():
     seen = set()
     for command, param in all_params():
         if param.name in THETA_PARAMS:
-            assert param.type is options.THETA, (command, param.name)
+            # refine and batch also take 'auto', then the one parser
+            inner = getattr(param.type, "inner", param.type)
+            assert inner is options.THETA, (command, param.name)
             seen.add(command)
         if param.name in ERROR_PARAMS:
             assert param.type is options.ERROR, (command, param.name)

@@ -15,7 +15,7 @@ import trimesh
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, position_ids
-from meshprep.refine import refine
+from meshprep.refine import angle_report, refine, smallest_angles
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 MESH_FILES = sorted(p for p in MESHES.glob("*.*") if p.suffix != ".md")
@@ -146,6 +146,24 @@ def test_one_failing_edge_gives_two_children_with_interpolated_data() -> None:
 TWO_SPLIT = [tilt(0), tilt(50), tilt(10, 20)]
 #: Corner normals whose three edges fail cos 30°.
 THREE_SPLIT = [tilt(-25), tilt(25), tilt(0, 40)]
+
+
+@pytest.mark.parametrize(("degrees", "pieces"), [(50, 3), (70, 5), (62, 4), (30, 2)])
+def test_an_edge_needing_k_pieces_gets_k(degrees: float, pieces: int) -> None:
+    """An edge of ψ ends in ⌈ψ / arccos Θ⌉ equal arcs: 3 pieces, not 4; 5, not 8."""
+    limit = {3: 50 / 3, 5: 70 / 5, 4: 62 / 4, 2: 30 / 2}[pieces] + 0.5
+    mesh = triangle([tilt(-degrees / 2), tilt(degrees / 2), [0, 0, 1]],
+                    uv=np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]))
+    out, _ = refine(mesh, np.cos(np.radians(limit)))
+    on_edge = np.flatnonzero(np.abs(out.positions[:, 1]) < 1e-15)  # the edge y = 0
+    assert len(on_edge) == pieces + 1
+    # equal arcs of the normals, and position and uv at one linear parameter
+    order = on_edge[np.argsort(out.positions[on_edge, 0])]
+    arcs = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", out.normals[order[:-1]],
+                                                  out.normals[order[1:]]), -1, 1)))
+    np.testing.assert_allclose(arcs, degrees / pieces, atol=1e-4)
+    np.testing.assert_allclose(out.attributes["uv"][order, 0], out.positions[order, 0] / 2,
+                               atol=1e-15)
 
 
 def test_winding_is_kept_in_every_pattern() -> None:
@@ -311,7 +329,10 @@ def test_nearly_opposite_but_resolvable_normals_are_split() -> None:
     mesh = triangle([[1, 0.01, 0], [-1, 0.01, 0], [0, 0, 1]])  # 178.9°
     out, _ = refine(mesh, 0.5)
     assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.5
-    np.testing.assert_allclose(out.normals[3], [0, 1, 0], atol=1e-12)
+    # three pieces of 59.6° (Θ = 0.5 allows 60°): the first cut at a third of the arc
+    angle = np.arccos(mesh.normals[0] @ mesh.normals[1])
+    np.testing.assert_allclose(out.normals[3] @ mesh.normals[0], np.cos(angle / 3), atol=1e-6)
+    np.testing.assert_allclose(out.normals[3, 2], 0, atol=1e-12)
 
 
 def curved_strip() -> tuple[np.ndarray, np.ndarray]:
@@ -412,8 +433,8 @@ def test_max_rounds_stops_with_the_failing_count() -> None:
         refine(sphere_mesh(), 0.999, max_rounds=1)
 
 
-def test_theta_one_on_a_curved_mesh_is_stopped_by_a_limit() -> None:
-    with pytest.raises(MeshprepError, match="still fail"):
+def test_theta_one_on_a_curved_mesh_is_refused_with_the_reason() -> None:
+    with pytest.raises(MeshprepError, match="Θ = 1 cannot be reached: .*would never end"):
         refine(sphere_mesh(), 1.0)
 
 
@@ -478,6 +499,17 @@ def test_real_meshes(path: Path, position: str) -> None:
                 assert report["rounds"] == 0
 
 
+@pytest.mark.parametrize("path", MESH_FILES, ids=lambda p: p.name)
+def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
+    """Cutting an edge into ⌈ψ / arccos Θ⌉ pieces never costs more faces than halving."""
+    for mesh in load(path):
+        for theta in PAPER_THETAS:
+            halved, _ = refine(mesh, theta, flips=False, odd_cuts=False)
+            out, _ = refine(mesh, theta)
+            assert out.face_count <= halved.face_count
+            assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
+
+
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
 def test_seamed_real_meshes_stay_watertight_in_curved_modes(name: str) -> None:
     (mesh,) = load(MESHES / name)
@@ -494,3 +526,34 @@ def test_faceted_real_meshes_meet_every_paper_theta_unchanged(name: str) -> None
         out, report = refine(mesh, PAPER_THETAS[-1])
         assert report["rounds"] == 0
         assert_same_mesh(mesh, out)
+
+
+# -- triangle shape -----------------------------------------------------------------------
+
+def test_smallest_angles() -> None:
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.5, np.sqrt(3) / 2, 0], [2, 0, 0]])
+    angles = smallest_angles(positions, np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 0, 1]]))
+    np.testing.assert_allclose(angles[:2], [45.0, 60.0])
+    assert angles[2] == 0.0 and angles[3] == 0.0  # collinear, and a zero-length side
+    report = angle_report([Mesh(positions, [[0, 1, 2], [0, 1, 3]], np.tile([0, 0, 1.0], (5, 1)))])
+    assert report["min_angle"] == pytest.approx(45.0)
+    assert angle_report([]) == {"min_angle": None, "p01_min_angle": None}
+
+
+@pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
+def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str) -> None:
+    (mesh,) = load(MESHES / name)
+    plain, _ = refine(mesh, 0.99, flips=False)
+    out, report = refine(mesh, 0.99)
+    assert_same_mesh(Mesh(out.positions, plain.faces, out.normals, attributes=out.attributes,
+                          face_groups=out.face_groups), plain)  # same vertices and groups
+    assert not np.array_equal(out.faces, plain.faces)
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.99
+    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    before, after = angle_report([plain]), angle_report([out])
+    assert after["p01_min_angle"] > 1.1 * before["p01_min_angle"]
+    assert after["min_angle"] >= before["min_angle"]
+    assert total_area(out) == pytest.approx(total_area(plain), rel=1e-12)
+    assert is_watertight(out) == is_watertight(mesh)
+    assert edge_length_by_multiplicity(out) == pytest.approx(edge_length_by_multiplicity(plain),
+                                                             rel=1e-12)

@@ -87,7 +87,10 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
     # every input face's index holds it or its first descendant (same group)
     np.testing.assert_array_equal(out.face_groups[:mesh.face_count], mesh.face_groups)
     new = slice(mesh.vertex_count, None)
-    np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(out.normals[new], axis=1), 1, atol=2.0 ** -22)
+    np.testing.assert_array_equal(out.normals[new], out.normals[new].astype(np.float32))
+    stored = out.normals.astype(np.float32).astype(np.float64)  # as float32 formats store them
+    assert face_cos_phi(stored, out.faces)[0].min() >= theta
     tangent = out.attributes["tangent"][new]
     np.testing.assert_allclose(np.linalg.norm(tangent[:, :3], axis=1), 1, rtol=1e-12)
     assert np.isin(tangent[:, 3], [-1.0, 1.0]).all()
@@ -111,6 +114,23 @@ def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
     assert edge_length_by_multiplicity(out) == edge_length_by_multiplicity(mesh)
     for group in np.unique(mesh.face_groups):  # faces keep their group
         assert np.isclose(total_area(_group(out, group)), total_area(_group(mesh, group)),
+                          rtol=1e-12, atol=1e-15)
+
+
+@settings(max_examples=60, deadline=None)
+@given(mesh=meshes, theta=thetas)
+def test_flips_change_only_faces_and_keep_theta(mesh: Mesh, theta: float) -> None:
+    plain, _ = refine(mesh, theta, flips=False)
+    out, report = refine(mesh, theta)
+    np.testing.assert_array_equal(out.positions, plain.positions)
+    np.testing.assert_array_equal(out.normals, plain.normals)
+    np.testing.assert_array_equal(out.face_groups, plain.face_groups)
+    assert out.face_count == plain.face_count
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
+    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    # a flip keeps both faces inside their input face: each group keeps its area
+    for group in np.unique(mesh.face_groups):
+        assert np.isclose(total_area(_group(out, group)), total_area(_group(plain, group)),
                           rtol=1e-12, atol=1e-15)
 
 

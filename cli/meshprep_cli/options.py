@@ -56,6 +56,20 @@ class Number(click.ParamType):
         return number
 
 
+class AutoOr(click.ParamType):
+    """The word ``auto``, or what the wrapped type makes of the text."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = click.types.convert_type(inner)
+        self.name = f"auto|{self.inner.name}"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value.strip().lower() == "auto":
+            return "auto"
+        return self.inner.convert(value, param, ctx)
+
+
 #: Θ options: a decimal or a fraction (the library checks the range).
 THETA = Number()
 #: Error-budget options: a decimal, a fraction or a percentage, positive.
@@ -95,8 +109,10 @@ poses_option = click.option(
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Add the refine/tag options to ``command`` and pass them as one ``settings``."""
     options = [
-        click.option("--theta", type=THETA, required=True,
-                     help="Convexity level Θ (0.96875 or 31/32): every triangle ends with cos φ ≥ Θ."),
+        click.option("--theta", type=AutoOr(THETA), required=True,
+                     help="Convexity level Θ (0.96875 or 31/32): every triangle ends with cos φ ≥ Θ; "
+                          "'auto': the Θ that --degree needs for --max-error (of several "
+                          "degrees, the one adding the fewest triangles)."),
         click.option("--position", type=click.Choice(POSITION_MODES), default="flat",
                      show_default=True,
                      help="Where new vertices go: on the straight edge, by Phong tessellation, "
@@ -105,10 +121,12 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                      show_default=True, help="Phong tessellation's α (with --position phong)."),
         click.option("--max-faces", type=click.IntRange(min=1), default=None,
                      help="Most faces any one mesh may end with.  [default: 16 × its input "
-                          "faces, at least 100,000]"),
+                          "faces, at least 100,000, but no more than half the available "
+                          "memory holds]"),
         click.option("--degree", "degrees", default="auto", show_default=True,
                      help="Polynomial degrees to tag: 'auto' (the lowest whose float32 bound "
-                          "meets --max-error) or a list like 1,2."),
+                          "meets --max-error) or a list like 1,2; with --theta auto, the "
+                          "degrees to choose from ('auto': 0-4)."),
         click.option("--max-error", type=ERROR, default=VISUAL_THRESHOLD, show_default=True,
                      help="Relative intensity error budget: 0.04 or 4% (the paper's visual "
                           "threshold), 0.5/255 (half an 8-bit level)."),
@@ -122,7 +140,7 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     ]
 
     @functools.wraps(command)
-    def wrapper(*args: Any, theta: float, position: str, shape_factor: float,
+    def wrapper(*args: Any, theta: float | str, position: str, shape_factor: float,
                 max_faces: int | None, degrees: str, max_error: float, domain: str,
                 shader: str | None, pose_mode: str, **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,
