@@ -130,6 +130,13 @@ print(json.dumps({{"seconds": seconds, "peak": (kib("VmHWM") - before) * 1024,
                    "produced": int(globals().get("produced", 0))}}))
 """
 
+def _file_bytes(path: Path) -> int:
+    """The bytes a read of ``path`` takes in: the file, and a ``.gltf``'s ``.bin`` beside it."""
+    companion = path.with_suffix(".bin")
+    extra = companion.stat().st_size if path.suffix == ".gltf" and companion.exists() else 0
+    return path.stat().st_size + extra
+
+
 ACTIONS = {
     # The format's module is imported beforehand, as trimesh and pymeshlab are.
     ("meshprep", "read"): ("from meshprep import io\nio._module(io.format_of(PATH))",
@@ -138,7 +145,7 @@ ACTIONS = {
                            "produced = sum(a.nbytes for a in (m.positions, m.faces, m.normals,"
                            " m.face_groups, *m.attributes.values()))"),
     ("meshprep", "write"): ("from meshprep import io\nscene = io.load(PATH)\nio._module(io.format_of(OUT))",
-                            "OUT.unlink(missing_ok=True)\nio.save(scene, OUT)"),
+                            "io.save(scene, OUT, force=True)"),
     ("pymeshlab", "read"): ("import pymeshlab\nmeshes = pymeshlab.MeshSet()",
                             "meshes.load_new_mesh(str(PATH))"),
     ("pymeshlab", "write"): ("import pymeshlab\nmeshes = pymeshlab.MeshSet()\n"
@@ -220,7 +227,7 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str) -> lis
         if ours and theirs:
             row["ratio"] = ours["seconds"] / theirs["seconds"]
         if op == "read" and ours:
-            budget = 2 * path.stat().st_size + ours["produced"]
+            budget = 2 * _file_bytes(path) + ours["produced"]
             row["peak_over_budget"] = ours["peak"] / budget
         if op == "read" and name.endswith(".obj"):
             tiny = run_worker("tinyobjloader", "read", path, out, repeat) \
@@ -290,7 +297,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_io_") as tmp:
         folder = Path(tmp)
         paths = make_inputs(folder, faces)
-        sizes = ", ".join(f"{p.name} {p.stat().st_size / 1e6:.0f} MB" for p in paths.values())
+        sizes = ", ".join(f"{p.name} {_file_bytes(p) / 1e6:.0f} MB" for p in paths.values())
         print(f"inputs: {sizes}", flush=True)
         result = {"io": io_rows(paths, folder, repeat, args.only)}
         if not args.no_startup:
