@@ -21,8 +21,8 @@ import trimesh
 from playwright.sync_api import sync_playwright
 from timing import median_seconds
 
-from meshprep.io import computed_normals
 from meshprep.mesh import Mesh, Scene
+from meshprep.normals import computed_normals
 from meshprep.report import build_report
 
 ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
