@@ -34,6 +34,9 @@ Where an edge is cut
     cut at ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` equal arcs instead of the
     next power of two (3 pieces, not 4); the position and the attributes take the same
     linear parameter ``t`` as the (unnormalized) normal blend, ``(1 - t)·a + t·b``.
+    The arc is measured from the end that leaves fewer edges from the cut to the
+    opposite corners of the edge's faces failing Θ, on a tie the one whose one-split
+    children have the larger smallest angle (:func:`_better_end`).
 
 Positions
     ``flat``: the straight point at ``t``. ``phong``: Phong tessellation (Boubekeur &
@@ -329,8 +332,11 @@ def refine(
         _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * pid_count
                                  + np.maximum(pid_a, pid_b), return_inverse=True)
         edge_count = int(pair_mark.max()) + 1
+        rows, sides = np.nonzero(split)  # the order of ``ends``
+        opposite = (pair_mark[slot_vertex.reshape(-1)], active[rows, (sides + 2) % 3])
         new_positions, t = _edge_points(positions, normals, vertex_pid, a, b, pair_mark,
-                                        edge_count, curve, theta if odd_cuts else None)
+                                        edge_count, curve, theta if odd_cuts else None,
+                                        opposite)
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
@@ -651,16 +657,65 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
 
 
+def _better_end(positions: np.ndarray, normals: np.ndarray, pa: np.ndarray, pb: np.ndarray,
+                na: np.ndarray, nb: np.ndarray, theta: float, t: np.ndarray,
+                slot_edge: np.ndarray, corner: np.ndarray) -> np.ndarray:
+    """Off-centre cuts mirrored to ``1 - t`` where that makes fewer or better-shaped faces.
+
+    For each cut edge (representative ends ``pa``, ``pb`` with normals ``na``, ``nb``;
+    (E, 3) float64) whose ``t`` ((E, 1) float64, from ``pa``) is not 1/2: count the
+    edges from the cut to the opposite corners of its faces (``corner``, (S,) int64, on
+    edge ``slot_edge``, (S,) int64) whose end normals fail Θ, for ``t`` and ``1 - t``;
+    take the smaller count, on a tie the cut whose one-split children (cut, end,
+    corner) have the larger smallest angle, on a tie ``t``. A heuristic: later
+    rounds decide the final count.
+
+    Returns
+    -------
+    t : (E, 1) float64
+    """
+    odd = np.flatnonzero(t[:, 0] != 0.5)
+    if not len(odd):
+        return t
+    local = np.full(len(t), -1)
+    local[odd] = np.arange(len(odd))
+    keep = local[slot_edge] >= 0
+    edge, c, nc = local[slot_edge[keep]], positions[corner[keep]], normals[corner[keep]]
+    fails, shape = [], []
+    for cut in (t[odd], 1.0 - t[odd]):
+        q = ((1.0 - cut) * pa[odd] + cut * pb[odd])[edge]
+        nq = _normalized((1.0 - cut) * na[odd] + cut * nb[odd])[edge]
+        fails.append(np.bincount(edge, weights=np.einsum("ij,ij->i", nq, nc) < theta,
+                                 minlength=len(odd)))
+        worst = np.full(len(odd), np.inf)
+        np.minimum.at(worst, edge, np.minimum(_angle_of(pa[odd][edge], q, c),
+                                              _angle_of(q, pb[odd][edge], c)))
+        shape.append(worst)
+    mirror = odd[(fails[1] < fails[0]) | ((fails[1] == fails[0]) & (shape[1] > shape[0]))]
+    t = t.copy()
+    t[mirror] = 1.0 - t[mirror]
+    return t
+
+
+def _angle_of(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Smallest angle (degrees) of triangles with corner positions a, b, c, each (N, 3)."""
+    points = np.concatenate([a, b, c])
+    n = len(a)
+    return smallest_angles(points, np.arange(3 * n).reshape(3, n).T)
+
+
 def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
                  a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray, edge_count: int,
-                 alpha: float | None, theta: float | None
+                 alpha: float | None, theta: float | None,
+                 opposite: tuple[np.ndarray, np.ndarray] | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Where each split edge gets its new vertex: one position per geometric edge.
 
     Curved modes and hard edges: the midpoint (curved position for the former, straight
     for the latter). Flat mode: an edge of angle ψ needing ``k = ⌈ψ / arccos Θ⌉``
-    pieces, ``k`` odd, is cut at the arc fraction ``⌊k/2⌋ / k`` (from the end with the
-    lower vertex index of the geometric edge's first vertex edge), so that its two
+    pieces, ``k`` odd, is cut at the arc fraction ``⌊k/2⌋ / k`` (from the end that
+    :func:`_better_end` picks with ``opposite``, else from the lower vertex index of
+    the geometric edge's first vertex edge), so that its two
     parts need ``⌊k/2⌋`` and ``⌈k/2⌉`` pieces and it ends in ``k`` pieces, not the
     next power of two; even ``k`` is halved.
 
@@ -671,6 +726,8 @@ def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndar
     alpha : the curved mode's shape factor (Phong's α; 1/2 gives PN triangles), or
         ``None`` for flat positions
     theta : Θ, or None to halve every edge
+    opposite : (S,) int64 geometric edge and (S,) int64 opposite corner vertex of each
+        split face edge, or None
 
     Returns
     -------
@@ -692,6 +749,8 @@ def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndar
     if alpha is None:
         t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
             hard, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
+        if opposite is not None:
+            t_rep = _better_end(positions, normals, pa, pb, na, nb, theta, t_rep, *opposite)
         t = np.where(same_order[:, None], t_rep[pair_mark], 1.0 - t_rep[pair_mark])
         return ((1.0 - t_rep) * pa + t_rep * pb)[pair_mark], t
     w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]

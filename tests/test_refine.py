@@ -15,7 +15,7 @@ import trimesh
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, position_ids
-from meshprep.refine import angle_report, refine, smallest_angles
+from meshprep.refine import _better_end, angle_report, refine, smallest_angles
 
 MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 MESH_FILES = sorted(p for p in MESHES.glob("*.*") if p.suffix != ".md")
@@ -510,6 +510,37 @@ def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
             assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
 
 
+def test_odd_cut_end_leaves_fewer_failing_edges_then_better_shapes() -> None:
+    """An edge needing 3 pieces is cut a third of its arc from the end that needs it."""
+    theta = float(np.cos(np.radians(10)))
+    ends = np.array([[0.0, 0, 0], [1, 0, 0]])
+    na, nb = tilt(-12.5), tilt(12.5)  # 25°: 3 pieces of 10°
+    t = np.array([[0.35]])  # from the first end: the cut's normal tilts about -3.8°
+    # A corner with the second end's normal: from the cut at t its edge spans about 16°
+    # and fails; from 1 - t about 9°, and passes (and the other way round).
+    positions = np.array([[0.5, 1.0, 0.0]])
+    for corner_normal, expected in ((nb, 0.65), (na, 0.35)):
+        normals = np.array([corner_normal])
+        out = _better_end(positions, normals, ends[:1], ends[1:], na[None], nb[None], theta, t,
+                          np.array([0]), np.array([0]))
+        assert out[0, 0] == pytest.approx(expected)
+    # Both pass (the normal at the arc midpoint): the cut whose two triangles are fatter.
+    corner = np.array([[0.9, 0.25, 0.0]])
+    middle = np.array([tilt(0)])
+    out = _better_end(corner, middle, ends[:1], ends[1:], na[None], nb[None], theta, t,
+                      np.array([0]), np.array([0]))
+    shapes = {}
+    for cut in (0.35, 0.65):
+        points = np.array([ends[0], [cut, 0, 0], ends[1], corner[0]])
+        shapes[cut] = smallest_angles(points, np.array([[0, 1, 3], [1, 2, 3]])).min()
+    assert out[0, 0] == pytest.approx(max(shapes, key=shapes.get))
+    assert shapes[0.35] != pytest.approx(shapes[0.65])
+    # A midpoint cut stays.
+    half = np.array([[0.5]])
+    assert _better_end(corner, middle, ends[:1], ends[1:], na[None], nb[None], theta, half,
+                       np.array([0]), np.array([0]))[0, 0] == 0.5
+
+
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
 def test_seamed_real_meshes_stay_watertight_in_curved_modes(name: str) -> None:
     (mesh,) = load(MESHES / name)
@@ -551,7 +582,8 @@ def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str)
     assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.99
     assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
     before, after = angle_report([plain]), angle_report([out])
-    assert after["p01_min_angle"] > 1.1 * before["p01_min_angle"]
+    # the gain over the patterns alone (which already take the better end of odd cuts)
+    assert after["p01_min_angle"] > 1.05 * before["p01_min_angle"]
     assert after["min_angle"] >= before["min_angle"]
     assert total_area(out) == pytest.approx(total_area(plain), rel=1e-12)
     assert is_watertight(out) == is_watertight(mesh)
