@@ -35,8 +35,8 @@ Where an edge is cut
     next power of two (3 pieces, not 4); the position and the attributes take the same
     linear parameter ``t`` as the (unnormalized) normal blend, ``(1 - t)·a + t·b``.
     The arc is measured from the end that leaves fewer edges from the cut to the
-    opposite corners of the edge's faces failing Θ, on a tie the one whose one-split
-    children have the larger smallest angle (:func:`_better_end`).
+    opposite corners of the edge's faces failing Θ (:func:`_better_end`; on a tie from
+    the lower vertex index of the geometric edge's first vertex edge).
 
 Positions
     ``flat``: the straight point at ``t``. ``phong``: Phong tessellation (Boubekeur &
@@ -657,18 +657,16 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
 
 
-def _better_end(positions: np.ndarray, normals: np.ndarray, pa: np.ndarray, pb: np.ndarray,
-                na: np.ndarray, nb: np.ndarray, theta: float, t: np.ndarray,
-                slot_edge: np.ndarray, corner: np.ndarray) -> np.ndarray:
-    """Off-centre cuts mirrored to ``1 - t`` where that makes fewer or better-shaped faces.
+def _better_end(normals: np.ndarray, na: np.ndarray, nb: np.ndarray, theta: float,
+                t: np.ndarray, slot_edge: np.ndarray, corner: np.ndarray) -> np.ndarray:
+    """Off-centre cuts mirrored to ``1 - t`` where that leaves fewer new edges failing Θ.
 
-    For each cut edge (representative ends ``pa``, ``pb`` with normals ``na``, ``nb``;
-    (E, 3) float64) whose ``t`` ((E, 1) float64, from ``pa``) is not 1/2: count the
-    edges from the cut to the opposite corners of its faces (``corner``, (S,) int64, on
-    edge ``slot_edge``, (S,) int64) whose end normals fail Θ, for ``t`` and ``1 - t``;
-    take the smaller count, on a tie the cut whose one-split children (cut, end,
-    corner) have the larger smallest angle, on a tie ``t``. A heuristic: later
-    rounds decide the final count.
+    For each cut edge (representative end normals ``na``, ``nb``, (E, 3) float64) whose
+    ``t`` ((E, 1) float64, from ``na``'s end) is not 1/2, count the edges from the cut
+    to the opposite corners of its faces (``corner``, (S,) int64, on edge
+    ``slot_edge``, (S,) int64) whose end normals fail Θ, for ``t`` and ``1 - t``, and
+    take the smaller count (``t`` on a tie). A heuristic for fewer faces: later rounds
+    decide the final count.
 
     Returns
     -------
@@ -680,28 +678,16 @@ def _better_end(positions: np.ndarray, normals: np.ndarray, pa: np.ndarray, pb: 
     local = np.full(len(t), -1)
     local[odd] = np.arange(len(odd))
     keep = local[slot_edge] >= 0
-    edge, c, nc = local[slot_edge[keep]], positions[corner[keep]], normals[corner[keep]]
-    fails, shape = [], []
+    edge, corner_normal = local[slot_edge[keep]], normals[corner[keep]]
+    fails = []
     for cut in (t[odd], 1.0 - t[odd]):
-        q = ((1.0 - cut) * pa[odd] + cut * pb[odd])[edge]
-        nq = _normalized((1.0 - cut) * na[odd] + cut * nb[odd])[edge]
-        fails.append(np.bincount(edge, weights=np.einsum("ij,ij->i", nq, nc) < theta,
-                                 minlength=len(odd)))
-        worst = np.full(len(odd), np.inf)
-        np.minimum.at(worst, edge, np.minimum(_angle_of(pa[odd][edge], q, c),
-                                              _angle_of(q, pb[odd][edge], c)))
-        shape.append(worst)
-    mirror = odd[(fails[1] < fails[0]) | ((fails[1] == fails[0]) & (shape[1] > shape[0]))]
+        cut_normal = _normalized((1.0 - cut) * na[odd] + cut * nb[odd])[edge]
+        fails.append(np.bincount(edge, minlength=len(odd), weights=np.einsum(
+            "ij,ij->i", cut_normal, corner_normal) < theta))
+    mirror = odd[fails[1] < fails[0]]
     t = t.copy()
     t[mirror] = 1.0 - t[mirror]
     return t
-
-
-def _angle_of(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Smallest angle (degrees) of triangles with corner positions a, b, c, each (N, 3)."""
-    points = np.concatenate([a, b, c])
-    n = len(a)
-    return smallest_angles(points, np.arange(3 * n).reshape(3, n).T)
 
 
 def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndarray,
@@ -750,7 +736,7 @@ def _edge_points(positions: np.ndarray, normals: np.ndarray, vertex_pid: np.ndar
         t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
             hard, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
         if opposite is not None:
-            t_rep = _better_end(positions, normals, pa, pb, na, nb, theta, t_rep, *opposite)
+            t_rep = _better_end(normals, na, nb, theta, t_rep, *opposite)
         t = np.where(same_order[:, None], t_rep[pair_mark], 1.0 - t_rep[pair_mark])
         return ((1.0 - t_rep) * pa + t_rep * pb)[pair_mark], t
     w_ab = np.einsum("ij,ij->i", pb - pa, na)[:, None]

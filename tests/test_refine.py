@@ -510,35 +510,27 @@ def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
             assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
 
 
-def test_odd_cut_end_leaves_fewer_failing_edges_then_better_shapes() -> None:
+def test_odd_cut_end_leaves_fewer_failing_edges() -> None:
     """An edge needing 3 pieces is cut a third of its arc from the end that needs it."""
     theta = float(np.cos(np.radians(10)))
-    ends = np.array([[0.0, 0, 0], [1, 0, 0]])
     na, nb = tilt(-12.5), tilt(12.5)  # 25°: 3 pieces of 10°
     t = np.array([[0.35]])  # from the first end: the cut's normal tilts about -3.8°
+    one_edge = (np.array([0]), np.array([0]))
     # A corner with the second end's normal: from the cut at t its edge spans about 16°
     # and fails; from 1 - t about 9°, and passes (and the other way round).
-    positions = np.array([[0.5, 1.0, 0.0]])
     for corner_normal, expected in ((nb, 0.65), (na, 0.35)):
-        normals = np.array([corner_normal])
-        out = _better_end(positions, normals, ends[:1], ends[1:], na[None], nb[None], theta, t,
-                          np.array([0]), np.array([0]))
+        out = _better_end(np.array([corner_normal]), na[None], nb[None], theta, t, *one_edge)
         assert out[0, 0] == pytest.approx(expected)
-    # Both pass (the normal at the arc midpoint): the cut whose two triangles are fatter.
-    corner = np.array([[0.9, 0.25, 0.0]])
+    # Both pass (the normal at the arc midpoint): the cut stays; so does a midpoint cut.
     middle = np.array([tilt(0)])
-    out = _better_end(corner, middle, ends[:1], ends[1:], na[None], nb[None], theta, t,
-                      np.array([0]), np.array([0]))
-    shapes = {}
-    for cut in (0.35, 0.65):
-        points = np.array([ends[0], [cut, 0, 0], ends[1], corner[0]])
-        shapes[cut] = smallest_angles(points, np.array([[0, 1, 3], [1, 2, 3]])).min()
-    assert out[0, 0] == pytest.approx(max(shapes, key=shapes.get))
-    assert shapes[0.35] != pytest.approx(shapes[0.65])
-    # A midpoint cut stays.
+    assert _better_end(middle, na[None], nb[None], theta, t, *one_edge)[0, 0] == 0.35
     half = np.array([[0.5]])
-    assert _better_end(corner, middle, ends[:1], ends[1:], na[None], nb[None], theta, half,
-                       np.array([0]), np.array([0]))[0, 0] == 0.5
+    assert _better_end(np.array([nb]), na[None], nb[None], theta, half, *one_edge)[0, 0] == 0.5
+    # Two faces on the edge: the end with fewer failing corner edges wins.
+    two_faces = (np.array([0, 0]), np.array([0, 1]))
+    corners = np.array([nb, tilt(0)])
+    assert _better_end(corners, na[None], nb[None], theta, t, *two_faces)[0, 0] == \
+        pytest.approx(0.65)
 
 
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
