@@ -20,6 +20,7 @@ from meshprep import __version__, approx
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
+from meshprep.normals import unit_length
 
 SCHEMA_VERSION = 1
 #: The paper's visual threshold: images look identical under 4 % intensity error.
@@ -55,16 +56,11 @@ def achieved_theta(meshes: Sequence[Mesh]) -> float:
     low = 1.0
     for mesh in meshes:
         single = mesh.normals.astype(np.float32).astype(np.float64)
-        for normals in (mesh.normals, single, _unit(mesh.normals), _unit(single)):
+        for normals in (mesh.normals, single, unit_length(mesh.normals), unit_length(single)):
             low = min(low, float(face_cos_phi(normals, mesh.faces)[0].min(initial=1.0)))
     if low >= 1.0:  # equal normals, or within float64's last place of 1: Θ = 1 (no P needed)
         return 1.0
     return max(-1.0, low - DOT_ROUNDING)
-
-
-def _unit(normals: np.ndarray) -> np.ndarray:
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    return np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
 
 
 def make_tags(

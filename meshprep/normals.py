@@ -17,6 +17,12 @@ from meshprep.mesh import Mesh, position_ids
 UNIT_TOLERANCE = 2.0**-22
 
 
+def unit_length(vectors: np.ndarray) -> np.ndarray:
+    """(…, 3) float64 rows scaled to unit length; zero rows stay zero."""
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0)
+
+
 def repair_normals(mesh: Mesh) -> Mesh:
     """Make every normal of ``mesh`` unit length, in place, and record what was done.
 

@@ -45,6 +45,7 @@ import numpy as np
 from meshprep import skin
 from meshprep.analysis import face_cos_phi
 from meshprep.mesh import Mesh, Scene
+from meshprep.normals import unit_length
 
 #: Accepted values of ``mode``.
 POSE_MODES = ("rest", "keyframes")
@@ -178,8 +179,7 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
             normals = np.einsum("vab,vb->va", blended, normals)
         else:
             normals = normals @ np.linalg.inv(pose.linear)  # (M^-T n^T)^T = n M^-1
-        length = np.linalg.norm(normals, axis=1, keepdims=True)
-        out[p] = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+        out[p] = unit_length(normals)
     return out
 
 

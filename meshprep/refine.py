@@ -108,6 +108,7 @@ from meshprep import skin
 from meshprep.analysis import EDGE_CORNERS, check_theta, face_cos_phi, face_edge_dots
 from meshprep.errors import MeshprepError
 from meshprep.mesh import TANGENT_KEYS, Mesh, position_ids
+from meshprep.normals import unit_length
 
 #: Accepted values of ``position``.
 POSITION_MODES = ("flat", "phong", "pn")
@@ -340,7 +341,7 @@ def refine(
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
-        new_normals = _as_float32(_normalized((1.0 - t) * normals[a] + t * normals[b]))
+        new_normals = _as_float32(unit_length((1.0 - t) * normals[a] + t * normals[b]))
         normals = np.concatenate([normals, new_normals])
         attributes = _extend_attributes(attributes, a, b, t)
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
@@ -681,7 +682,7 @@ def _better_end(normals: np.ndarray, na: np.ndarray, nb: np.ndarray, theta: floa
     edge, corner_normal = local[slot_edge[keep]], normals[corner[keep]]
     fails = []
     for cut in (t[odd], 1.0 - t[odd]):
-        cut_normal = _normalized((1.0 - cut) * na[odd] + cut * nb[odd])[edge]
+        cut_normal = unit_length((1.0 - cut) * na[odd] + cut * nb[odd])[edge]
         fails.append(np.bincount(edge, minlength=len(odd), weights=np.einsum(
             "ij,ij->i", cut_normal, corner_normal) < theta))
     mirror = odd[fails[1] < fails[0]]
@@ -841,7 +842,7 @@ def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``normals`` (float64, any leading shape, last axis 3) rounded to float32, and those
     rounded normals scaled to unit length (in float64)."""
     rounded = _as_float32(normals)
-    return rounded, rounded / np.linalg.norm(rounded, axis=-1, keepdims=True)
+    return rounded, unit_length(rounded)
 
 
 def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
@@ -886,11 +887,6 @@ def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
                 f"triangles have normals shorter than Θ (vertex {vertex}, length "
                 f"{float(np.linalg.norm(candidate[vertex])):.9f}), and edges at them never "
                 f"reach it; normalize the normals")
-
-
-def _normalized(vectors: np.ndarray) -> np.ndarray:
-    """(N, 3) float64 rows scaled to unit length (callers rule out zero rows)."""
-    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
 
 
 def _check_opposite(normals: np.ndarray, a: np.ndarray, b: np.ndarray,
