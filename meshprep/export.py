@@ -14,13 +14,11 @@ import json
 from collections.abc import Sequence
 from importlib import resources
 
-import numpy as np
-
 from meshprep import __version__, approx
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
-from meshprep.normals import unit_length
+from meshprep.normals import as_float32, unit_length
 
 SCHEMA_VERSION = 1
 #: The paper's visual threshold: images look identical under 4 % intensity error.
@@ -55,7 +53,7 @@ def achieved_theta(meshes: Sequence[Mesh]) -> float:
     """
     low = 1.0
     for mesh in meshes:
-        single = mesh.normals.astype(np.float32).astype(np.float64)
+        single = as_float32(mesh.normals)
         for normals in (mesh.normals, single, unit_length(mesh.normals), unit_length(single)):
             low = min(low, float(face_cos_phi(normals, mesh.faces)[0].min(initial=1.0)))
     if low >= 1.0:  # equal normals, or within float64's last place of 1: Θ = 1 (no P needed)

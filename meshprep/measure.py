@@ -85,6 +85,7 @@ from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep.io import concatenate
 from meshprep.mesh import Mesh
+from meshprep.normals import as_float32
 from meshprep.pipeline import refine_meshes
 
 #: The paper's thresholds above 0: 1/2, 3/4, 7/8, 15/16, 31/32.
@@ -290,7 +291,7 @@ def reference_image(meshes: Sequence[Mesh], size: Sequence[int]
     l1 = ((px - x0) * (y2 - y0) - (x2 - x0) * (py - y0)) / area
     l2 = ((x1 - x0) * (py - y0) - (px - x0) * (y1 - y0)) / area
     weights = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
-    normals = mesh.normals.astype(np.float32).astype(np.float64)[face]
+    normals = as_float32(mesh.normals)[face]
     n = np.einsum("pk,pkj->pj", weights, normals)
     image = np.zeros((height, width))
     image[mask] = np.maximum(n @ np.array(render.LIGHT_DIRECTION) / np.linalg.norm(n, axis=1),

@@ -17,6 +17,12 @@ from meshprep.mesh import Mesh, position_ids
 UNIT_TOLERANCE = 2.0**-22
 
 
+def as_float32(values: np.ndarray) -> np.ndarray:
+    """``values`` (float64) rounded to the nearest float32 values, kept as float64: the
+    data as a file (glTF, float32 PLY) and a shader hold it."""
+    return values.astype(np.float32).astype(np.float64)
+
+
 def unit_length(vectors: np.ndarray) -> np.ndarray:
     """(…, 3) float64 rows scaled to unit length; zero rows stay zero."""
     length = np.linalg.norm(vectors, axis=-1, keepdims=True)

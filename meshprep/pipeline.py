@@ -7,7 +7,6 @@ picklable values).
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -20,6 +19,7 @@ from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
+from meshprep.normals import as_float32
 from meshprep.refine import angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
@@ -121,7 +121,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
     files = io.encode(refined, target, snippet)
     io.check_targets(files, force=force)
-    outputs = {str(path): hashlib.sha256(data).hexdigest() for path, data in files.items()}
+    outputs = {str(path): digest for path, digest in io.digests(files).items()}
     repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
     notes = [f"{source}: {repaired} vertex normal(s) were zero or not finite and were replaced "
              "by face normals"] if repaired else []
@@ -328,10 +328,9 @@ def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
     """``mesh`` with the float data that posing reads (normals, morph target normals, and
     weights not on an integer grid) rounded to float32, as a file stores it: a reader poses
     those, and posed normals can differ from float64 ones by more than their rounding."""
-    single = lambda values: values.astype(np.float32).astype(np.float64)  # noqa: E731
-    posing = {k: single(v) for k, v in mesh.attributes.items()
+    posing = {k: as_float32(v) for k, v in mesh.attributes.items()
               if k.endswith(":NORMAL") or (levels is None and k.startswith("WEIGHTS_"))}
-    return replace(mesh, normals=single(mesh.normals), attributes={**mesh.attributes, **posing})
+    return replace(mesh, normals=as_float32(mesh.normals), attributes={**mesh.attributes, **posing})
 
 
 def shader_path(target: Path, language: str) -> Path:

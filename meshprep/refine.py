@@ -108,7 +108,7 @@ from meshprep import skin
 from meshprep.analysis import EDGE_CORNERS, check_theta, face_cos_phi, face_edge_dots
 from meshprep.errors import MeshprepError
 from meshprep.mesh import TANGENT_KEYS, Mesh, position_ids
-from meshprep.normals import unit_length
+from meshprep.normals import as_float32, unit_length
 
 #: Accepted values of ``position``.
 POSITION_MODES = ("flat", "phong", "pn")
@@ -269,7 +269,7 @@ def refine(
     shares = np.bincount(vertex_pid, minlength=pid_count)[vertex_pid] > 1
     # Triangles must meet Θ in the normals as float32 formats store them too; new normals
     # are float32 values, so only input normals can differ.
-    check_stored = not np.array_equal(_as_float32(normals), normals)
+    check_stored = not np.array_equal(as_float32(normals), normals)
     active, active_root = mesh.faces, np.arange(faces_in, dtype=np.int64)
     done_faces: list[np.ndarray] = []
     done_roots: list[np.ndarray] = []
@@ -341,7 +341,7 @@ def refine(
 
         first_new = len(positions)
         positions = np.concatenate([positions, new_positions])
-        new_normals = _as_float32(unit_length((1.0 - t) * normals[a] + t * normals[b]))
+        new_normals = as_float32(unit_length((1.0 - t) * normals[a] + t * normals[b]))
         normals = np.concatenate([normals, new_normals])
         attributes = _extend_attributes(attributes, a, b, t)
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
@@ -794,11 +794,6 @@ def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray,
     return np.concatenate([xyz, values[a, 3:]], axis=1)
 
 
-def _as_float32(values: np.ndarray) -> np.ndarray:
-    """``values`` (float64) rounded to the nearest float32 values, kept as float64."""
-    return values.astype(np.float32).astype(np.float64)
-
-
 def _lowered_to_stored(values: np.ndarray, normals: np.ndarray, faces: np.ndarray,
                        theta: float) -> np.ndarray:
     """Dots (or cos φ) lowered to those of the normals as stored where that matters.
@@ -841,7 +836,7 @@ def _lowered_to_stored(values: np.ndarray, normals: np.ndarray, faces: np.ndarra
 def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``normals`` (float64, any leading shape, last axis 3) rounded to float32, and those
     rounded normals scaled to unit length (in float64)."""
-    rounded = _as_float32(normals)
+    rounded = as_float32(normals)
     return rounded, unit_length(rounded)
 
 
@@ -874,7 +869,7 @@ def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
     bound = theta + FLOAT32_DOT_ERROR
     if bound <= 0:
         return
-    for candidate in (normals, _as_float32(normals)):
+    for candidate in (normals, as_float32(normals)):
         short = np.einsum("ij,ij->i", candidate, candidate) < bound * bound
         if short.any():  # rare: then only the corners of failing faces count
             at_failing = np.zeros(len(normals), dtype=bool)

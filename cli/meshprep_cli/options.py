@@ -11,7 +11,7 @@ from typing import Any
 
 import click
 
-from meshprep import approx
+from meshprep import approx, planning
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
@@ -77,16 +77,13 @@ ERROR = Number(budget=True)
 
 
 def parse_degrees(text: str) -> tuple[int, ...] | str:
-    """``"auto"`` or a comma-separated list of degrees (``"1,2"``)."""
+    """``"auto"`` or degrees as :func:`meshprep.planning.parse_degrees` reads them (``1,2``)."""
     if text.strip().lower() == "auto":
         return "auto"
     try:
-        degrees = tuple(sorted({int(part) for part in text.split(",")}))
-    except ValueError:
-        raise click.BadParameter(f"{text!r}: use 'auto' or degrees like 1 or 1,2") from None
-    if not all(0 <= d <= approx.MAX_DEGREE for d in degrees):
-        raise click.BadParameter(f"degrees go from 0 to {approx.MAX_DEGREE}")
-    return degrees
+        return planning.parse_degrees(text)
+    except MeshprepError as error:
+        raise click.BadParameter(f"{error}; or 'auto'") from None
 
 
 def parse_size(size: tuple[str, str]) -> tuple[int, int]:

@@ -42,7 +42,7 @@ from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
 
 __all__ = ["FORMATS", "load", "save", "encode", "output_paths", "format_of", "write_atomic",
-           "write_atomic_group", "check_targets", "stage", "commit", "discard", "protect",
+           "write_atomic_group", "digests", "check_targets", "stage", "commit", "discard", "protect",
            "sidecar_path", "concatenate"]
 
 #: File suffix -> format name.
@@ -200,7 +200,12 @@ def write_atomic_group(files: Mapping[Path, bytes], force: bool = False) -> dict
     check_targets(files, force=force)
     staged = stage(files)
     commit(staged)
-    return {path: hashlib.sha256(data).hexdigest() for path, data in files.items()}
+    return digests(files)
+
+
+def digests(files: Mapping[Path, bytes]) -> dict[Path, str]:
+    """The SHA-256 (hex) of every payload, by path: what a manifest records of an output."""
+    return {Path(path): hashlib.sha256(data).hexdigest() for path, data in files.items()}
 
 
 def check_targets(paths: Iterable[Path], force: bool = False) -> None:

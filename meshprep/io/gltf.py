@@ -36,7 +36,7 @@ from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io.common import relocated
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
-from meshprep.normals import repair_normals
+from meshprep.normals import as_float32, repair_normals
 
 _FLOAT, _BYTE, _UBYTE, _SHORT, _USHORT, _UINT = 5126, 5120, 5121, 5122, 5123, 5125
 _COMPONENT = {_BYTE: np.int8, _UBYTE: np.uint8, _SHORT: np.int16, _USHORT: np.uint16,
@@ -532,7 +532,7 @@ def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | N
     normals = _decoded(stored, bool(kind.get("normalized")))
     normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     low = min(float(face_cos_phi(n, faces)[0].min(initial=1.0))
-              for n in (normals, normals.astype(np.float32).astype(np.float64)))
+              for n in (normals, as_float32(normals)))
     return low >= tags["theta"]
 
 
