@@ -13,6 +13,8 @@ Contenders, each to Θ (default 31/32):
 - ``refine-noflips``: the same with ``flips=False`` (the flips' share of time and shape);
 - ``refine-halving``: ``flips=False, odd_cuts=False``, the refiner before both (every
   split edge halved);
+- ``refine-well-shaped``: ``triangles="well-shaped"`` (longest-edge closure: the shape
+  end of the trade against faces);
 - ``uniform``: ``trimesh.remesh.subdivide`` on all faces, normals interpolated and
   renormalized, repeated until Θ holds;
 - ``pymeshlab``: ``compute_selection_by_condition_per_face`` (any vertex-normal dot
@@ -109,7 +111,7 @@ Result = tuple[int, bool, Callable[[], tuple[np.ndarray, np.ndarray]]]
 
 
 def run_refine(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-               theta: float, **options: bool) -> Callable[[], Result]:
+               theta: float, **options: bool | str) -> Callable[[], Result]:
     from meshprep.mesh import Mesh
     from meshprep.refine import refine
 
@@ -193,6 +195,7 @@ CONTENDERS = {
     "refine": run_refine,
     "refine-noflips": functools.partial(run_refine, flips=False),
     "refine-halving": functools.partial(run_refine, flips=False, odd_cuts=False),
+    "refine-well-shaped": functools.partial(run_refine, triangles="well-shaped"),
     "uniform": run_uniform,
     "pymeshlab": run_pymeshlab,
 }
@@ -274,8 +277,8 @@ def measure(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], conten
     return {"input": name, **json.loads(result.stdout)}
 
 
-COMPARED = ("refine", "refine-noflips", "refine-halving", "pymeshlab-1pass", "pymeshlab",
-            "uniform")
+COMPARED = ("refine", "refine-noflips", "refine-halving", "refine-well-shaped",
+            "pymeshlab-1pass", "pymeshlab", "uniform")
 
 
 def interleaved(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], theta: float,

@@ -47,6 +47,7 @@ class RefineSettings:
     theta: float | str
     position: str = "flat"
     shape_factor: float = 0.75
+    triangles: str = "fewest"
     max_faces: int | None = None
     degrees: tuple[int, ...] | str = "auto"
     max_error: float = export.VISUAL_THRESHOLD
@@ -131,6 +132,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         "theta": settings.theta,
         "auto": choice,
         "position": settings.position,
+        "triangles": settings.triangles,
         **combined(reports),
         **angle_report(scene.meshes, "_in"),
         **angle_report(meshes, "_out"),
@@ -182,6 +184,7 @@ def scene_refiner(scene: Scene, settings: RefineSettings,
     def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
         return refine_meshes(scene.meshes, theta, mesh_poses=mesh_poses, weight_levels=levels,
                              position=settings.position, shape_factor=settings.shape_factor,
+                             triangles=settings.triangles,
                              max_faces=settings.max_faces, bytes_per_face=bytes_per_face)
     return refine_scene
 
@@ -198,6 +201,7 @@ def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[in
     result = planning.plan(refine_scene, settings.max_error, degrees, settings.domain,
                            settings.method)
     return {"file": str(source), "position": settings.position,
+            "triangles": settings.triangles,
             "faces_in": sum(m.face_count for m in scene.meshes),
             "vertices_in": sum(m.vertex_count for m in scene.meshes), **result}
 

@@ -46,8 +46,26 @@ Positions
     expression with α = 1/2. A geometric edge whose vertex edges disagree on the end
     normals (a hard edge) gets the straight midpoint in every mode.
 
-Triangle shape (flat mode)
-    After the last round, one pass of Lawson flips (:func:`_flip_new_edges`) turns new
+Triangles: fewest or well-shaped
+    Fewer faces and better-shaped ones pull apart: a face whose edge needs 3 pieces
+    either becomes a fan of thin triangles or gets more vertices. ``triangles`` picks
+    the end.
+
+    - ``"fewest"`` (the default) splits only the edges that fail Θ. Flat mode, after the
+      last round, each refined input face whose rounds added vertices inside it is
+      triangulated anew from the points on its edges alone (:func:`_retriangulate`):
+      the triangulation with the largest smallest angle among those whose edges all
+      meet Θ, with the fewest faces possible; the inside vertices it no longer uses are
+      dropped. The points on an input edge are then what Θ needs, ⌈ψ / arccos Θ⌉
+      pieces, so the face count nears its lower bound (the bunny scan at Θ = 31/32:
+      1.27× its faces; the bound is 1.26×). Smallest angles fall to about 0.4× the
+      input's.
+    - ``"well-shaped"`` also splits every refined triangle through its longest edge
+      (Rivara's longest-edge closure, :func:`_longest_edge_closure`, at midpoints):
+      smallest angles stay at least half the input's, in practice near the input's
+      (0.98× on the bunny), at more faces (1.64× the bunny's at 31/32).
+
+    Then (flat mode, both) one pass of Lawson flips (:func:`_flip_new_edges`) turns new
     edges between two descendants of one input face (coplanar, so the surface stays
     exactly the same) towards the Delaunay triangulation, where the new diagonal's end
     normals meet Θ; vertices are unchanged. ``flips=False`` leaves the patterns as
@@ -88,7 +106,7 @@ Termination
 
 Order
     New vertices are appended after the originals, round by round, in the order of
-    their vertex-index pairs. An untouched input face keeps its index; a refined one
+    their vertex-index pairs (less those a re-triangulation drops). An untouched input face keeps its index; a refined one
     gives its index to its first descendant, and its other descendants follow the
     input's faces, input face by input face (a flip keeps both faces' places). The
     output is a deterministic function of the input.
@@ -112,6 +130,9 @@ from meshprep.normals import as_float32, unit_length
 
 #: Accepted values of ``position``.
 POSITION_MODES = ("flat", "phong", "pn")
+
+#: Accepted values of ``triangles``: fewest faces, or longest-edge closure for shape.
+TRIANGLE_MODES = ("fewest", "well-shaped")
 
 #: Rounds before :func:`refine` gives up. The worst failing angle roughly halves per
 #: round, so real inputs need a handful; 64 only stops inputs that can never meet Θ.
@@ -144,6 +165,13 @@ FLOAT32_DOT_ERROR = 2.0 ** -23
 #: The largest Θ that refinement can reach with float32 normals: dots of new edges
 #: converge to 1 only to within :data:`FLOAT32_DOT_ERROR`.
 MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
+
+#: Largest boundary polygon (corners and the points on the edges) of a refined input face
+#: that :func:`_retriangulate` triangulates anew (its work grows as n³ per face).
+MAX_POLYGON = 16
+
+#: Triples (faces × n³) per block of :func:`_best_triangulations` (bounds its memory).
+POLYGON_BLOCK = 1 << 21
 
 #: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
 MAX_FLIP_PASSES = 1
@@ -209,6 +237,7 @@ def refine(
     bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
     flips: bool = True,
     odd_cuts: bool = True,
+    triangles: str = "fewest",
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -234,6 +263,11 @@ def refine(
     odd_cuts : in flat mode, cut an edge that needs an odd number ``k`` of pieces at
         ``⌊k/2⌋ / k`` of its arc, so that it ends in ``k`` pieces (:func:`_edge_points`);
         ``False`` halves every edge
+    triangles : ``"fewest"`` splits only what fails Θ and (flat) re-triangulates
+        refined input faces with the fewest faces; ``"well-shaped"`` splits every refined
+        triangle through its longest edge too (midpoints only, ``odd_cuts`` ignored):
+        smallest angles stay near the input's, at more faces (module docstring,
+        "Triangles: fewest or well-shaped")
 
     Returns
     -------
@@ -253,7 +287,9 @@ def refine(
     """
     start = time.perf_counter()
     theta = check_theta(theta)
-    alpha = _check_options(position, shape_factor, max_rounds)
+    alpha = _check_options(position, shape_factor, max_rounds, triangles)
+    well_shaped = triangles == "well-shaped"
+    odd_cuts = odd_cuts and not well_shaped
     curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
     _check_mesh(mesh)
     faces_in = mesh.face_count
@@ -271,19 +307,20 @@ def refine(
     # are float32 values, so only input normals can differ.
     check_stored = not np.array_equal(as_float32(normals), normals)
     active, active_root = mesh.faces, np.arange(faces_in, dtype=np.int64)
+    # well-shaped: every face stays active (a neighbour's closure may split it); only
+    # the fresh ones, new since the last round, can fail Θ
+    fresh = np.ones(faces_in, dtype=bool)
+    longest = _longest_edges(positions, active) if well_shaped else None
     done_faces: list[np.ndarray] = []
     done_roots: list[np.ndarray] = []
     done_count = rounds = 0
     worst_in: float | None = None
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
-    while len(active):
+    while fresh.any():
         normal_sets = _normal_sets(positions, normals, attributes, pose_normals)
-        cos_phi = face_cos_phi(normals, active)[0]
-        if check_stored:
-            cos_phi = _lowered_to_stored(cos_phi, normals, active, theta)
-        for posed in normal_sets[1:]:
-            cos_phi = np.minimum(cos_phi, face_cos_phi(posed, active)[0])
+        checked = active[fresh]
+        cos_phi = _cos_phi(normal_sets, checked, theta, check_stored)
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
@@ -291,36 +328,43 @@ def refine(
             worst.append(lowest)
             break
         if rounds == 0:
-            _check_reachable(theta, normals, active[cos_phi < theta], cos_phi)
+            _check_reachable(theta, normals, checked[cos_phi < theta], cos_phi)
         if rounds == max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {max_rounds} rounds",
                                cos_phi, theta)
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
-        candidates = np.flatnonzero((cos_phi < theta) | shares[active].any(axis=1))
+        candidates = np.flatnonzero(fresh)[(cos_phi < theta) | shares[checked].any(axis=1)]
         dots = face_edge_dots(normals, active[candidates])
         if check_stored:
             dots = _lowered_to_stored(dots, normals, active[candidates], theta)
         posed_dots = [face_edge_dots(posed, active[candidates]) for posed in normal_sets[1:]]
-        split = _spread_to_shared_edges(edges_failing([dots, *posed_dots], theta), active[candidates],
-                                        vertex_pid, pid_count, shares)
-        touched = np.zeros(len(active), dtype=bool)
-        touched[candidates] = split.any(axis=1)
-        split = split[touched[candidates]]
-        done_count += len(touched) - int(np.count_nonzero(touched))
-        worst.append(float(np.min(cos_phi, where=~touched, initial=np.inf)))
-        if rounds:  # untouched input faces stay where they are in ``mesh.faces``
-            done_faces.append(active[~touched])
-            done_roots.append(active_root[~touched])
+        split = np.zeros(active.shape, dtype=bool)
+        split[candidates] = _spread_to_shared_edges(
+            edges_failing([dots, *posed_dots], theta), active[candidates], vertex_pid,
+            pid_count, shares)
+        if well_shaped:
+            split = _longest_edge_closure(active, split, longest, vertex_pid, pid_count)
+        touched = split.any(axis=1)
+        split = split[touched]
+        if well_shaped:  # the untouched stay active, not fresh
+            kept, kept_root, kept_longest = active[~touched], active_root[~touched], longest[~touched]
+            longest = longest[touched]
+        else:
+            done_count += len(touched) - int(np.count_nonzero(touched))
+            worst.append(float(np.min(cos_phi, where=~touched[fresh], initial=np.inf)))
+            if rounds:  # untouched input faces stay where they are in ``mesh.faces``
+                done_faces.append(active[~touched])
+                done_roots.append(active_root[~touched])
         active, active_root = active[touched], active_root[touched]
 
         pattern = split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]
-        expected = done_count + int(_COUNTS[pattern].sum())
+        expected = done_count + int(_COUNTS[pattern].sum()) + (len(kept) if well_shaped else 0)
         if expected > limit:
             raise _limit_error(
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
-                cos_phi[touched], theta)
+                cos_phi, theta)
 
         ends = active[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
         low, high = ends.min(axis=1), ends.max(axis=1)
@@ -350,7 +394,14 @@ def refine(
 
         midpoints = np.full(split.shape, -1, dtype=np.int64)
         midpoints[split] = first_new + slot_vertex.reshape(-1)
-        active, active_root = _children(active, active_root, midpoints, pattern, normals)
+        active, active_root = _children(active, active_root, midpoints, pattern, normals,
+                                        longest)
+        fresh = np.ones(len(active), dtype=bool)
+        if well_shaped:
+            longest = np.concatenate([kept_longest, _longest_edges(positions, active)])
+            active = np.concatenate([kept, active])
+            active_root = np.concatenate([kept_root, active_root])
+            fresh = np.concatenate([np.zeros(len(kept), dtype=bool), fresh])
         rounds += 1
 
     if rounds == 0:
@@ -358,23 +409,35 @@ def refine(
     else:
         descendants = np.concatenate([*done_faces, active])
         roots = np.concatenate([*done_roots, active_root])
-        if curve is None and flips:
-            order = np.argsort(roots, kind="stable")
-            descendants, roots = descendants[order], roots[order]
-            posed = _normal_sets(positions, normals, attributes, pose_normals)[1:]
+        posed = _normal_sets(positions, normals, attributes, pose_normals)[1:]
+        flip = curve is None and flips
+        retriangulate = curve is None and not well_shaped
+        order = np.argsort(roots, kind="stable")
+        descendants, roots = descendants[order], roots[order]
+        if retriangulate:
+            descendants, roots = _retriangulate(descendants, roots, mesh.faces, positions,
+                                                [normals, *posed], theta, check_stored)
+            keep = np.zeros(len(positions), dtype=bool)
+            keep[: mesh.vertex_count] = True
+            keep[descendants.reshape(-1)] = True
+            if not keep.all():  # interior vertices of re-triangulated faces
+                descendants = (np.cumsum(keep) - 1)[descendants]
+                positions, normals = positions[keep], normals[keep]
+                attributes = {key: values[keep] for key, values in attributes.items()}
+                posed = [normal_set[keep] for normal_set in posed]
+        if flip:
             # blocks of whole input faces keep the flips' temporaries small
             starts = np.unique(np.searchsorted(roots, roots[::FLIP_BLOCK_FACES]))
             for first, stop in zip(starts, [*starts[1:], len(roots)]):
                 descendants[first:stop] = _flip_new_edges(
                     descendants[first:stop], roots[first:stop], positions, normals, theta,
                     check_stored, posed)
-            # the input faces left as they are, and every descendant as flipped
-            cos_phi = face_cos_phi(normals, descendants)[0]
-            if check_stored:
-                cos_phi = _lowered_to_stored(cos_phi, normals, descendants, theta)
-            for normal_set in posed:
-                cos_phi = np.minimum(cos_phi, face_cos_phi(normal_set, descendants)[0])
-            worst = [worst[0], float(cos_phi.min())]
+        if flip or well_shaped or retriangulate:
+            # every descendant as flipped or re-triangulated; well-shaped: every face (the
+            # last round checked only the fresh ones); the input faces left as they are:
+            # worst[0]
+            lowest = float(_cos_phi([normals, *posed], descendants, theta, check_stored).min())
+            worst = [lowest] if well_shaped else [worst[0], lowest]
         faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
         refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                           attributes=attributes, face_groups=groups,
@@ -393,6 +456,18 @@ def refine(
         "seconds": time.perf_counter() - start,
     }
     return refined, report
+
+
+def _cos_phi(normal_sets: Sequence[np.ndarray], faces: np.ndarray, theta: float,
+             check_stored: bool) -> np.ndarray:
+    """(F,) cos φ of ``faces``: the smallest over every normal set, the first (the mesh's
+    own) as stored too (:func:`_lowered_to_stored`)."""
+    cos_phi = face_cos_phi(normal_sets[0], faces)[0]
+    if check_stored:
+        cos_phi = _lowered_to_stored(cos_phi, normal_sets[0], faces, theta)
+    for normal_set in normal_sets[1:]:
+        cos_phi = np.minimum(cos_phi, face_cos_phi(normal_set, faces)[0])
+    return cos_phi
 
 
 def _normal_sets(positions: np.ndarray, normals: np.ndarray, attributes: dict[str, np.ndarray],
@@ -549,6 +624,192 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     return faces
 
 
+def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
+                   positions: np.ndarray, normal_sets: Sequence[np.ndarray], theta: float,
+                   check_stored: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Each refined input face re-triangulated from the points on its edges alone, best shaped.
+
+    The points the rounds put on an input face's edges (shared with its neighbours, so
+    nothing changes across the edge) form a convex polygon. Of its triangulations whose
+    edges all meet Θ (in every normal set, as stored too) and with no triangle on one
+    edge alone, :func:`_best_triangulations` finds the one with the largest smallest
+    angle. It has the fewest faces possible (corners plus points, less 2), so the
+    interior vertices the rounds added there are no longer needed. A face with no such
+    triangulation, a polygon above :data:`MAX_POLYGON` points, or a degenerate input
+    face keeps its descendants.
+
+    Parameters
+    ----------
+    faces : (D, 3) int64, the descendants of refined input faces, sorted by ``roots``
+    roots : (D,) int64
+    input_faces : (F, 3) int64, the input's faces
+    positions : (V, 3) float64
+    normal_sets : (V, 3) normal sets Θ must hold in, the mesh's own first
+
+    Returns
+    -------
+    faces, roots : the same, sorted by roots (a re-triangulated face's new triangles in
+        its place)
+    """
+    replaced, new_faces, new_roots = [], [], []
+    for size, (members, polygon, masks) in _boundary_polygons(faces, roots, input_faces).items():
+        block = max(1, POLYGON_BLOCK // size ** 3)
+        for first in range(0, len(members), block):
+            part = slice(first, first + block)
+            triangles, found = _best_triangulations(polygon[part], masks[part], positions,
+                                                    normal_sets, theta, check_stored)
+            local = triangles[found].reshape(-1, 3 * (size - 2))
+            chosen = np.take_along_axis(polygon[part][found], local, axis=1).reshape(-1, 3)
+            # checked as the result will be, so that rounding never lets a face below Θ
+            meets = (_cos_phi(normal_sets, chosen, theta, check_stored) >= theta).reshape(
+                -1, size - 2).all(axis=1)
+            replaced.append(members[part][found][meets])
+            new_faces.append(chosen.reshape(-1, size - 2, 3)[meets].reshape(-1, 3))
+            new_roots.append(np.repeat(members[part][found][meets], size - 2))
+    if not replaced:
+        return faces, roots
+    keep = ~np.isin(roots, np.concatenate(replaced))
+    faces = np.concatenate([faces[keep], *new_faces])
+    roots = np.concatenate([roots[keep], *new_roots])
+    order = np.argsort(roots, kind="stable")
+    return faces[order], roots[order]
+
+
+def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
+                       ) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The boundary of each refined input face's descendants, as a polygon from corner 0.
+
+    Returns
+    -------
+    polygons : by polygon size n (5 .. :data:`MAX_POLYGON`): (R,) int64 input faces,
+        (R, n) int64 vertices counter-clockwise from the face's corner 0, and (R, n)
+        int64 bit masks of the input face's edges each vertex lies on (edge k: bit k;
+        corners lie on two). Faces whose boundary is not a simple cycle through three
+        distinct corners are left out.
+    """
+    one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
+    inner = np.zeros(faces.shape, dtype=bool)
+    inner[one, k_one] = True
+    inner[two, k_two] = True
+    rows, sides = np.nonzero(~inner)
+    root = roots[rows]
+    span = int(max(faces.max(), input_faces.max())) + 1
+    key = root * span + faces[rows, sides]  # boundary half-edges by (root, start)
+    order = np.argsort(key)
+    key, end = key[order], faces[rows, (sides + 1) % 3][order]
+    count = np.bincount(root, minlength=len(input_faces))
+    corners = input_faces
+    distinct = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) \
+        & (corners[:, 2] != corners[:, 0])
+    # a face with as many descendants as its polygon has corners less 2 has no interior
+    # vertices to save
+    descendants = np.bincount(roots, minlength=len(input_faces))
+    candidates = np.flatnonzero((count >= 5) & (count <= MAX_POLYGON) & distinct
+                                & (descendants > count - 2))
+    polygons = {}
+    for size in np.unique(count[candidates]):
+        members = candidates[count[candidates] == size]
+        corner = input_faces[members]
+        walk = np.empty((len(members), size + 1), dtype=np.int64)
+        walk[:, 0] = corner[:, 0]
+        simple = np.ones(len(members), dtype=bool)
+        for step in range(1, size + 1):  # follow the boundary; back at corner 0 after n
+            wanted = members * span + walk[:, step - 1]
+            at = np.minimum(np.searchsorted(key, wanted), len(key) - 1)
+            simple &= key[at] == wanted
+            walk[:, step] = end[at]
+        simple &= walk[:, size] == walk[:, 0]
+        walk = walk[:, :size]
+        simple &= (np.diff(np.sort(walk, axis=1), axis=1) != 0).all(axis=1)
+        at_one, at_two = walk == corner[:, 1:2], walk == corner[:, 2:3]
+        simple &= at_one.any(axis=1) & at_two.any(axis=1)
+        one_index, two_index = np.argmax(at_one, axis=1)[:, None], np.argmax(at_two, axis=1)[:, None]
+        simple &= (one_index < two_index)[:, 0]
+        local = np.arange(size)[None, :]
+        edge = (local >= one_index).astype(np.int64) + (local >= two_index)
+        is_corner = (local == 0) | (local == one_index) | (local == two_index)
+        masks = (1 << edge) | np.where(is_corner, 1 << ((edge + 2) % 3), 0)
+        if simple.any():
+            polygons[int(size)] = (members[simple], walk[simple], masks[simple])
+    return polygons
+
+
+def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.ndarray,
+                         normal_sets: Sequence[np.ndarray], theta: float, check_stored: bool
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """The triangulation of each convex polygon that maximizes the smallest angle, within Θ.
+
+    Dynamic programming over the polygon's chords (Klincsek 1980): the best triangulation
+    of the sub-polygon ``i .. j`` is, over the apex ``k``, the worst of the two
+    sub-polygons' and of triangle ``(i, k, j)``. A triangle counts when its three edges
+    meet Θ in every normal set (and as stored) and its corners do not all lie on one
+    edge of the input face.
+
+    Parameters
+    ----------
+    polygon : (R, n) int64 vertices, counter-clockwise
+    masks : (R, n) int64, the input face's edges each vertex lies on, as bits
+    positions : (V, 3) float64
+    normal_sets : (V, 3) float64 normal sets; the first is checked as stored too
+
+    Returns
+    -------
+    triangles : (R, n - 2, 3) int64, polygon-local corners, counter-clockwise
+    found : (R,) bool, a triangulation within Θ exists
+    """
+    count, size = polygon.shape
+    passes = np.ones((count, size, size), dtype=bool)
+    for index, normal_set in enumerate(normal_sets):
+        corners = normal_set[polygon]
+        forms = (corners, *_stored_forms(corners)) if check_stored and index == 0 else (corners,)
+        for form in forms:
+            passes &= (form[:, :, None] * form[:, None]).sum(axis=3) >= theta
+    i, k, j = (axis.reshape(-1) for axis in np.meshgrid(
+        np.arange(size), np.arange(size), np.arange(size), indexing="ij"))
+    ordered = (i < k) & (k < j)
+    i, k, j = i[ordered], k[ordered], j[ordered]
+    points = positions[polygon]
+    sides = points[:, :, None] - points[:, None]
+    squared = (sides * sides).sum(axis=3)
+    a, b, c = squared[:, i, k], squared[:, k, j], squared[:, i, j]
+    # sin² of the smallest angle (≤ 60°, so it orders like the angle): 4·area² over the
+    # product of the two longer sides², with 16·area² by Heron from the squared sides
+    area16 = 2 * (a * b + b * c + c * a) - (a * a + b * b + c * c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sine = area16 * np.minimum(np.minimum(a, b), c) / (4 * a * b * c)
+    valid = passes[:, i, k] & passes[:, k, j] & passes[:, i, j] \
+        & ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
+    quality = np.full((count, size, size, size), -np.inf)
+    quality[:, i, k, j] = np.where(valid, sine, -np.inf)
+    best = np.full((count, size, size), -np.inf)
+    apex = np.zeros((count, size, size), dtype=np.int64)
+    side = np.arange(size - 1)
+    best[:, side, side + 1] = np.inf  # a polygon side: nothing to triangulate
+    for gap in range(2, size):
+        low = np.arange(size - gap)[:, None]
+        high = low + gap
+        middle = low + np.arange(1, gap)[None, :]
+        candidate = np.minimum(np.minimum(best[:, low, middle], best[:, middle, high]),
+                               quality[:, low, middle, high])  # (R, n - gap, gap - 1)
+        pick = np.argmax(candidate, axis=2)
+        best[:, low[:, 0], high[:, 0]] = np.take_along_axis(candidate, pick[..., None], 2)[..., 0]
+        apex[:, low[:, 0], high[:, 0]] = middle[np.arange(size - gap)[None, :], pick]
+    found = best[:, 0, size - 1] > -np.inf
+    # unfold the chosen apexes from the chord (0, n - 1), sub-polygon by sub-polygon
+    row, low, high = np.arange(count), np.zeros(count, np.int64), np.full(count, size - 1)
+    rows, triangles = [], []
+    while len(row):
+        top = apex[row, low, high]
+        rows.append(row)
+        triangles.append(np.stack([low, top, high], axis=1))
+        left, right = top - low >= 2, high - top >= 2
+        row, low, high = (np.concatenate([row[left], row[right]]),
+                          np.concatenate([low[left], top[right]]),
+                          np.concatenate([top[left], high[right]]))
+    order = np.argsort(np.concatenate(rows), kind="stable")
+    return np.concatenate(triangles)[order].reshape(count, size - 2, 3), found
+
+
 def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edges shared by exactly two faces of one root, in opposite directions.
@@ -620,7 +881,8 @@ def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray, vertex_pid: np
 
 
 def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
-              pattern: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              pattern: np.ndarray, normals: np.ndarray, longest: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Re-triangulate split faces by :data:`_TABLE`, children in their parent's place.
 
     Parameters
@@ -630,6 +892,9 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     midpoints : (S, 3) int64, new vertex on edge k, -1 where edge k is not split
     pattern : (S,) int64, bit mask of split edges
     normals : (V, 3) float64, all vertex normals, new vertices included
+    longest : (S,) int64, each face's longest edge (split whenever the face is), or None:
+        then a two-split quadrilateral takes the diagonal from the longest edge's
+        midpoint (longest-edge bisection), else the one with the larger normal dot
 
     Returns
     -------
@@ -639,23 +904,74 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     slots = np.concatenate([faces, midpoints], axis=1)  # (S, 6)
     two = (pattern == 3) | (pattern == 5) | (pattern == 6)
     if two.any():
-        # Of the quadrilateral's two diagonals take the one with the larger normal dot,
-        # so that the worse child edge is as good as it can be.
         rows = np.flatnonzero(two)
         rotation = np.select([pattern[rows] == 3, pattern[rows] == 6], [0, 1], 2)
-        corner_first = slots[rows, rotation]
-        mid_second = slots[rows, 3 + (rotation + 1) % 3]
-        mid_first = slots[rows, 3 + rotation]
-        corner_last = slots[rows, (rotation + 2) % 3]
-        dot_first = np.einsum("ij,ij->i", normals[corner_first], normals[mid_second])
-        dot_second = np.einsum("ij,ij->i", normals[mid_first], normals[corner_last])
+        if longest is None:
+            # Of the quadrilateral's two diagonals take the one with the larger normal
+            # dot, so that the worse child edge is as good as it can be.
+            corner_first = slots[rows, rotation]
+            mid_second = slots[rows, 3 + (rotation + 1) % 3]
+            mid_first = slots[rows, 3 + rotation]
+            corner_last = slots[rows, (rotation + 2) % 3]
+            dot_first = np.einsum("ij,ij->i", normals[corner_first], normals[mid_second])
+            dot_second = np.einsum("ij,ij->i", normals[mid_first], normals[corner_last])
+            second = dot_second > dot_first
+        else:  # the diagonal from the midpoint of the longest edge (edge ``rotation``)
+            second = longest[rows] == rotation
         pattern = pattern.copy()
-        pattern[rows] += 8 * (dot_second > dot_first)
+        pattern[rows] += 8 * second
     counts = _COUNTS[pattern]
     keep = np.arange(4) < counts[:, None]
     local = _TABLE[pattern][keep]  # (C, 3) slots
     parent = np.repeat(np.arange(len(faces)), counts)
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
+
+
+def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) int64: each face's longest edge (edge k runs corner k → k + 1; ties: the
+    lowest k)."""
+    sides = positions[faces[:, [1, 2, 0]]] - positions[faces]
+    return np.argmax(np.einsum("fkj,fkj->fk", sides, sides), axis=1)
+
+
+def _longest_edge_closure(faces: np.ndarray, split: np.ndarray, longest: np.ndarray,
+                          vertex_pid: np.ndarray, pid_count: int) -> np.ndarray:
+    """Split marks closed under "a face that is split, is split through its longest edge".
+
+    Rivara's longest-edge propagation: a face with a marked edge gets its longest edge
+    marked, on every face that has that geometric edge (seams and hard edges included),
+    until every marked face has its longest edge marked. Splitting the longest edge
+    first keeps the smallest angles bounded below by half the input's (Rosenberg and
+    Stenger 1975 for longest-edge bisection); chains end where two faces share their
+    longest edge, or at a boundary.
+
+    Parameters
+    ----------
+    faces : (F, 3) int64
+    split : (F, 3) bool, edge k of face f is split (closed under shared positions)
+    longest : (F,) int64, each face's longest edge (:func:`_longest_edges`)
+    vertex_pid : (V,) int64, position id of each vertex; ``pid_count`` ids
+
+    Returns
+    -------
+    split : (F, 3) bool
+    """
+    ends = vertex_pid[faces[:, EDGE_CORNERS]]  # (F, 3, 2)
+    keys = (ends.min(axis=2) * pid_count + ends.max(axis=2)).reshape(-1)
+    order = np.argsort(keys)
+    sorted_keys = keys[order]
+    longest = longest + 3 * np.arange(len(faces))  # as half-edge indices
+    marked = split.reshape(-1).copy()
+    new_keys = np.unique(keys[marked])  # first on every face: finished ones too
+    while len(new_keys):
+        low = np.searchsorted(sorted_keys, new_keys, side="left")
+        count = np.searchsorted(sorted_keys, new_keys, side="right") - low
+        half_edges = order[np.repeat(low + count - count.cumsum(), count)
+                           + np.arange(int(count.sum()))]
+        marked[half_edges] = True
+        rows = np.unique(half_edges // 3)
+        new_keys = np.unique(keys[longest[rows[~marked[longest[rows]]]]])
+    return marked.reshape(split.shape)
 
 
 def _better_end(normals: np.ndarray, na: np.ndarray, nb: np.ndarray, theta: float,
@@ -909,10 +1225,13 @@ def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepErro
                          f"{float(cos_phi.min()):.6f}")
 
 
-def _check_options(position: str, shape_factor: float, max_rounds: int) -> float:
+def _check_options(position: str, shape_factor: float, max_rounds: int,
+                   triangles: str = "fewest") -> float:
     """Validate the options; returns the shape factor as a float."""
     if position not in POSITION_MODES:
         raise MeshprepError(f"position {position!r} is not one of {', '.join(POSITION_MODES)}")
+    if triangles not in TRIANGLE_MODES:
+        raise MeshprepError(f"triangles {triangles!r} is not one of {', '.join(TRIANGLE_MODES)}")
     try:
         alpha = float(shape_factor)
     except (TypeError, ValueError):

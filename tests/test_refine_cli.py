@@ -54,6 +54,28 @@ def test_refine_writes_a_mesh_that_meets_theta(tmp_path: Path, name: str, suffix
         assert is_watertight(refined)
 
 
+def test_well_shaped_triangles_from_the_command_line(tmp_path: Path) -> None:
+    """``--triangles well-shaped`` trades faces for angles, and the report says which."""
+    reports = {}
+    for mode in ("fewest", "well-shaped"):
+        target = tmp_path / f"{mode}.glb"
+        code, out, err = run(str(MESHES / "spot.obj"), str(target), "--theta", "0.99",
+                             "--triangles", mode, "--json")
+        assert code == 0, err
+        reports[mode] = json.loads(out)
+        assert reports[mode]["triangles"] == mode
+        (written,) = load(target)
+        assert written.face_count == reports[mode]["faces_out"]
+        assert face_cos_phi(written.normals, written.faces)[0].min() >= 0.99
+    fewest, well = reports["fewest"], reports["well-shaped"]
+    assert well["faces_out"] > fewest["faces_out"]
+    assert well["min_angle_out"] >= 0.5 * well["min_angle_in"] > fewest["min_angle_out"]
+    assert well["p01_min_angle_out"] >= 0.6 * well["p01_min_angle_in"]
+    code, _, err = run(str(MESHES / "spot.obj"), str(tmp_path / "x.glb"), "--theta", "0.99",
+                       "--triangles", "pretty")
+    assert code == 2 and "'pretty' is not one of 'fewest', 'well-shaped'" in err
+
+
 def test_text_report_and_positions(tmp_path: Path) -> None:
     for position in ("phong", "pn"):
         target = tmp_path / f"{position}.obj"

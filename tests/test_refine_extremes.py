@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-from test_refine import MESHES, load
+from test_refine import MESHES, bunny_scan, load
 
 from meshprep import export, io
 from meshprep import refine as refine_module
@@ -58,15 +58,7 @@ def test_refined_mesh_meets_theta_as_stored_in_float32(tmp_path: Path, name: str
 
 def test_scan_refined_to_0_999_can_be_tagged() -> None:
     """The issue's case: the bunny scan at Θ = 0.999 was refined, then refused as stored."""
-    import pymeshlab
-
-    from meshprep.normals import computed_normals
-
-    scan = trimesh.load(Path(pymeshlab.__file__).parent / "tests" / "sample_meshes" / "bunny.obj",
-                        process=False, force="mesh")
-    positions, faces = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
-    mesh = Mesh(positions, faces, computed_normals(positions, faces))
-    out, _ = refine(mesh, 0.999, max_faces=2_000_000)
+    out, _ = refine(bunny_scan(), 0.999, max_faces=2_000_000)
     assert export.make_tags([out], 0.999)["theta"] >= 0.999
 
 

@@ -25,7 +25,7 @@ from test_refine import (
 
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.mesh import Mesh
-from meshprep.refine import refine
+from meshprep.refine import TRIANGLE_MODES, angle_report, refine
 
 BASES = {
     "tetrahedron": lambda: trimesh.Trimesh(
@@ -70,14 +70,16 @@ meshes = st.builds(
     noise=st.floats(0.0, 0.6),
 )
 thetas = st.sampled_from(PAPER_THETAS) | st.floats(-0.9, 0.97)
+modes = st.sampled_from(TRIANGLE_MODES)
 
 
 @settings(max_examples=200, deadline=None)
-@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]),
+       triangles=modes)
 def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
-                                                   position: str) -> None:
+                                                   position: str, triangles: str) -> None:
     assert is_watertight(mesh)
-    out, report = refine(mesh, theta, position=position)
+    out, report = refine(mesh, theta, position=position, triangles=triangles)
     cos_phi = face_cos_phi(out.normals, out.faces)[0]
     assert cos_phi.min() >= theta
     assert report["faces_out"] == out.face_count and report["min_cos_phi_out"] >= theta
@@ -103,9 +105,9 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
 
 
 @settings(max_examples=120, deadline=None)
-@given(mesh=meshes, theta=thetas)
-def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float) -> None:
-    out, _ = refine(mesh, theta)
+@given(mesh=meshes, theta=thetas, triangles=modes)
+def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float, triangles: str) -> None:
+    out, _ = refine(mesh, theta, triangles=triangles)
     assert np.isclose(total_area(out), total_area(mesh), rtol=1e-12)
     scale = np.abs(mesh.positions).max()
     distance = surface_distance(out.positions[mesh.vertex_count:], mesh)
@@ -135,23 +137,42 @@ def test_flips_change_only_faces_and_keep_theta(mesh: Mesh, theta: float) -> Non
 
 
 @settings(max_examples=60, deadline=None)
-@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
-def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str) -> None:
-    one, report_one = refine(mesh, theta, position=position)
-    two, report_two = refine(mesh.copy(), theta, position=position)
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]),
+       triangles=modes)
+def test_refinement_is_deterministic(mesh: Mesh, theta: float, position: str,
+                                     triangles: str) -> None:
+    one, report_one = refine(mesh, theta, position=position, triangles=triangles)
+    two, report_two = refine(mesh.copy(), theta, position=position, triangles=triangles)
     assert_same_mesh(one, two)
     assert {k: v for k, v in report_one.items() if k != "seconds"} == {
         k: v for k, v in report_two.items() if k != "seconds"}
 
 
 @settings(max_examples=60, deadline=None)
-@given(mesh=meshes, theta=st.floats(-0.9, 0.9), step=st.floats(0.01, 0.07))
+@given(mesh=meshes, theta=st.floats(-0.9, 0.9), step=st.floats(0.01, 0.07), triangles=modes)
 def test_refined_mesh_meeting_theta_is_a_fixed_point(mesh: Mesh, theta: float,
-                                                     step: float) -> None:
-    out, _ = refine(mesh, theta + step)
-    again, report = refine(out, theta)
+                                                     step: float, triangles: str) -> None:
+    out, _ = refine(mesh, theta + step, triangles=triangles)
+    again, report = refine(out, theta, triangles=triangles)
     assert report["rounds"] == 0
     assert_same_mesh(out, again)
+
+
+@settings(max_examples=120, deadline=None)
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]))
+def test_well_shaped_splits_through_longest_edges_and_keeps_angles(mesh: Mesh, theta: float,
+                                                                   position: str) -> None:
+    """Longest-edge closure: flat, the smallest angle stays at least half the input's
+    (Rosenberg-Stenger; an equilateral triangle's bisection reaches exactly half)."""
+    out, report = refine(mesh, theta, position=position, triangles="well-shaped")
+    lowest = face_cos_phi(out.normals, out.faces)[0].min()
+    assert theta <= report["min_cos_phi_out"] <= lowest  # the report counts stored normals too
+    assert_originals_kept(mesh, out)
+    if report["rounds"] == 0:
+        assert_same_mesh(mesh, out)
+    elif position == "flat":
+        half = 0.5 * angle_report([mesh])["min_angle"]
+        assert angle_report([out])["min_angle"] >= half * (1 - 1e-12)
 
 
 def _group(mesh: Mesh, group: int) -> Mesh:

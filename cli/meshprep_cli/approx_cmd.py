@@ -10,7 +10,7 @@ import click
 from meshprep import approx, paper, planning, shaders
 from meshprep.refine import POSITION_MODES
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import ERROR, THETA
+from meshprep_cli.options import ERROR, THETA, triangles_option
 from meshprep_cli.plan_cmd import echo_scene_plan
 
 _COEFF_FORMATS = ("table", "json", *shaders.LANGUAGES)
@@ -105,12 +105,13 @@ def tables(fmt: str) -> None:
               help="With IN: the degrees to measure, like 0-4 or 1,2.  [default: 0 to --max-degree]")
 @click.option("--position", type=click.Choice(POSITION_MODES), default="flat", show_default=True,
               help="With IN: where new vertices go while measuring.")
+@triangles_option
 @click.option("--max-faces", type=click.IntRange(min=1), default=None,
               help="With IN: most faces a measuring refinement may reach.  [default: as refine]")
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
 @reports_errors
 def plan(source: Path | None, max_error: float, domain: str, method: str, max_degree: int,
-         fmt: str, degrees: str | None, position: str, max_faces: int | None,
+         fmt: str, degrees: str | None, position: str, triangles: str, max_faces: int | None,
          as_json: bool) -> None:
     """For each degree, the loosest Θ whose float32 error bound stays within the budget.
 
@@ -128,7 +129,7 @@ def plan(source: Path | None, max_error: float, domain: str, method: str, max_de
     budget = max_error
     if source is not None:
         echo_scene_plan(source, budget, degrees or f"0-{max_degree}", domain, method, position,
-                        max_faces, fmt == "json")
+                        triangles, max_faces, fmt == "json")
         return
     rows = [planning.degree_plan(budget, degree, domain, method) for degree in range(max_degree + 1)]
     if fmt == "json":

@@ -16,7 +16,7 @@ from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.poses import POSE_MODES
-from meshprep.refine import POSITION_MODES
+from meshprep.refine import POSITION_MODES, TRIANGLE_MODES
 
 
 def parse_number(text: str, percent: bool = False) -> float:
@@ -103,6 +103,15 @@ poses_option = click.option(
          "weights, node motion; 'keyframes', the same as 'rest' without animations).")
 
 
+triangles_option = click.option(
+    "--triangles", type=click.Choice(TRIANGLE_MODES), default="fewest", show_default=True,
+    help="'fewest': split only the edges failing Θ, fewest faces (but thinner triangles: "
+         "on a scan the smallest angle falls to about 0.4× the input's); 'well-shaped': "
+         "split every refined triangle through its longest edge too (smallest angles stay "
+         "at least 0.5× the input's, on a scan 0.98×, at 1.3-1.8× the faces of 'fewest'). "
+         "See the README's Refiner table.")
+
+
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
     """Add the refine/tag options to ``command`` and pass them as one ``settings``."""
     options = [
@@ -116,6 +125,7 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                           "or on the PN-triangle edge curve (hard edges stay straight)."),
         click.option("--shape-factor", type=click.FloatRange(0.0, 1.0), default=0.75,
                      show_default=True, help="Phong tessellation's α (with --position phong)."),
+        triangles_option,
         click.option("--max-faces", type=click.IntRange(min=1), default=None,
                      help="Most faces any one mesh may end with.  [default: 16 × its input "
                           "faces, at least 100,000, but no more than half the available "
@@ -138,10 +148,10 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(command)
     def wrapper(*args: Any, theta: float | str, position: str, shape_factor: float,
-                max_faces: int | None, degrees: str, max_error: float, domain: str,
+                triangles: str, max_faces: int | None, degrees: str, max_error: float, domain: str,
                 shader: str | None, pose_mode: str, **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,
-                                  max_faces=max_faces, degrees=parse_degrees(degrees),
+                                  triangles=triangles, max_faces=max_faces, degrees=parse_degrees(degrees),
                                   max_error=max_error, domain=domain, shader=shader,
                                   poses=pose_mode)
         return command(*args, settings=settings, **kwargs)

@@ -12,16 +12,18 @@ from meshprep.pipeline import RefineSettings, plan_file
 
 
 def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, method: str,
-                    position: str, max_faces: int | None, as_json: bool) -> None:
+                    position: str, triangles: str, max_faces: int | None,
+                    as_json: bool) -> None:
     """Print :func:`meshprep.pipeline.plan_file` for ``source`` as a table or JSON."""
-    settings = RefineSettings(theta="auto", position=position, max_faces=max_faces,
+    settings = RefineSettings(theta="auto", position=position, triangles=triangles,
+                              max_faces=max_faces,
                               max_error=max_error, domain=domain, method=method)
     result = plan_file(source, settings, planning.parse_degrees(degrees))
     if as_json:
         click.echo(json.dumps(result, indent=2))
         return
     click.echo(f"{source}: {result['faces_in']:,} faces; error budget {max_error:.6g}, "
-               f"domain {domain}, {position} positions")
+               f"domain {domain}, {position} positions, {triangles} triangles")
     click.echo(f"{'degree':>6} {'loosest theta':>14} {'max angle':>10} {'faces after':>12} "
                f"{'vertices after':>15} {'added':>8} {'seconds':>8}")
     for row in result["degrees"]:
