@@ -109,15 +109,19 @@ def settings_key(settings: RefineSettings, suffix: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def run_job(source: str, target: str, settings: RefineSettings, force: bool) -> dict:
+def run_job(source: str, target: str, settings: RefineSettings, force: bool,
+            memory_share: float = 1.0) -> dict:
     """One file, its outputs left staged; never raises for a file's problem.
+
+    ``memory_share``: this job's part of the machine's memory (:func:`refine_file`).
 
     Failures come back as ``{"status": "failed", "error": ...}``; an interruption
     (KeyboardInterrupt, SystemExit) propagates.
     """
     started = time.perf_counter()
     try:
-        report = refine_file(source, target, settings, force=force, keep_staged=True)
+        report = refine_file(source, target, settings, force=force, keep_staged=True,
+                             memory_share=memory_share)
         return {"status": "ok", **report}
     except MeshprepError as error:
         message = str(error)
@@ -366,6 +370,7 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
         yield from _execute_on_dask(jobs, settings, scheduler)
         return
     workers = workers or os.cpu_count() or 1
+    share = 1 / min(workers, len(jobs))  # of the memory, for each file refined side by side
     # Imported here: multiprocessing costs every command's start-up ~40 ms otherwise.
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -376,7 +381,7 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
 
     def submit_next() -> None:  # one job per free worker: nothing queued to outlive a Ctrl-C
         for entry, source, target, force in itertools.islice(waiting, 1):
-            running[pool.submit(run_job, source, target, settings, force)] = entry
+            running[pool.submit(run_job, source, target, settings, force, share)] = entry
 
     try:
         # The workers are forked now: a signal there must wait until they ignore it (and

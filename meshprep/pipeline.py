@@ -69,7 +69,8 @@ class RefineSettings:
 
 
 def refine_file(source: str | Path, target: str | Path, settings: RefineSettings,
-                force: bool = False, keep_staged: bool = False) -> dict:
+                force: bool = False, keep_staged: bool = False,
+                memory_share: float = 1.0) -> dict:
     """Refine ``source`` to ``settings.theta``, tag it, and write ``target`` (atomically).
 
     ``target``, its sidecar and its shader snippet are one unit (:func:`meshprep.io.save`):
@@ -77,7 +78,9 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     :class:`~meshprep.errors.MeshprepError` names ``source`` (or the output it is about).
     With ``keep_staged`` the files are left as temporary files for the caller to
     :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
-    recorded them. With ``settings.theta == "auto"`` the Θ and degree come from
+    recorded them. ``memory_share``: the part of the machine's memory this call may plan
+    its default face limit for (``1 / workers`` in a batch, whose workers refine side by
+    side). With ``settings.theta == "auto"`` the Θ and degree come from
     :func:`meshprep.planning.choose`; the report's ``theta`` is that Θ and ``auto`` the
     chosen plan row (None otherwise).
 
@@ -93,13 +96,13 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     """
     source, target = Path(source), Path(target)
     try:
-        return _refine_file(source, target, settings, force, keep_staged)
+        return _refine_file(source, target, settings, force, keep_staged, memory_share)
     except MeshprepError as error:
         raise about(source, error, target) from error
 
 
 def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bool,
-                 keep_staged: bool) -> dict:
+                 keep_staged: bool, memory_share: float) -> dict:
     started = time.perf_counter()
     target_format = check_target(target)
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
@@ -107,7 +110,9 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
                      force=force)  # before any work
     scene = io.load(source)
     mesh_poses = poses.scene_poses(scene, settings.poses)
-    refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format])
+    # planning for a share of the memory is planning for the whole at more bytes per face
+    refine_scene = scene_refiner(scene, settings, mesh_poses,
+                                 round(BYTES_PER_FACE[target_format] / memory_share))
     choice = None
     if settings.theta == "auto":
         allowed = planning.DEFAULT_DEGREES if settings.degrees == "auto" else settings.degrees

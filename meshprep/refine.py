@@ -106,7 +106,8 @@ Termination
 
 Order
     New vertices are appended after the originals, round by round, in the order of
-    their vertex-index pairs (less those a re-triangulation drops). An untouched input face keeps its index; a refined one
+    their vertex-index pairs (less those a re-triangulation drops). An untouched input
+    face keeps its index; a refined one
     gives its index to its first descendant, and its other descendants follow the
     input's faces, input face by input face (a flip keeps both faces' places). The
     output is a deterministic function of the input.
@@ -176,8 +177,8 @@ POLYGON_BLOCK = 1 << 21
 #: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
 MAX_FLIP_PASSES = 1
 
-#: Descendants per block of edge flips (whole input faces per block).
-FLIP_BLOCK_FACES = 1 << 15
+#: Descendants per block of edge flips and re-triangulation (whole input faces per block).
+BLOCK_FACES = 1 << 15
 
 #: A new edge is flipped when the cotangents of its two opposite angles add up below
 #: minus this (strictly non-Delaunay, so cocircular quadrilaterals never flip back).
@@ -303,6 +304,9 @@ def refine(
     pid_count = int(vertex_pid.max()) + 1 if len(vertex_pid) else 0
     # a vertex "shares" its position with others: its edges may be seam or hard edges
     shares = np.bincount(vertex_pid, minlength=pid_count)[vertex_pid] > 1
+    # the input edge (a vertex edge of the input) each vertex lies on: -1 inside a face;
+    # an input vertex is its own (both ends)
+    on_edge = np.tile(np.arange(len(positions), dtype=np.int64)[:, None], (1, 2))
     # Triangles must meet Θ in the normals as float32 formats store them too; new normals
     # are float32 values, so only input normals can differ.
     check_stored = not np.array_equal(as_float32(normals), normals)
@@ -391,6 +395,7 @@ def refine(
         vertex_pid = np.concatenate([vertex_pid, pid_count + pair_mark])
         pid_count += edge_count
         shares = np.concatenate([shares, np.bincount(pair_mark)[pair_mark] > 1])
+        on_edge = np.concatenate([on_edge, _edge_of_new(on_edge, a, b, mesh.vertex_count)])
 
         midpoints = np.full(split.shape, -1, dtype=np.int64)
         midpoints[split] = first_new + slot_vertex.reshape(-1)
@@ -415,8 +420,9 @@ def refine(
         order = np.argsort(roots, kind="stable")
         descendants, roots = descendants[order], roots[order]
         if retriangulate:
-            descendants, roots = _retriangulate(descendants, roots, mesh.faces, positions,
-                                                [normals, *posed], theta, check_stored)
+            descendants, roots = _retriangulate_blocks(
+                descendants, roots, on_edge[:, 0] < 0, mesh.faces, positions,
+                [normals, *posed], theta, check_stored)
             keep = np.zeros(len(positions), dtype=bool)
             keep[: mesh.vertex_count] = True
             keep[descendants.reshape(-1)] = True
@@ -426,9 +432,7 @@ def refine(
                 attributes = {key: values[keep] for key, values in attributes.items()}
                 posed = [normal_set[keep] for normal_set in posed]
         if flip:
-            # blocks of whole input faces keep the flips' temporaries small
-            starts = np.unique(np.searchsorted(roots, roots[::FLIP_BLOCK_FACES]))
-            for first, stop in zip(starts, [*starts[1:], len(roots)]):
+            for first, stop in _blocks(roots):
                 descendants[first:stop] = _flip_new_edges(
                     descendants[first:stop], roots[first:stop], positions, normals, theta,
                     check_stored, posed)
@@ -624,6 +628,37 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     return faces
 
 
+def _blocks(roots: np.ndarray) -> list[tuple[int, int]]:
+    """(first, stop) slices of about :data:`BLOCK_FACES` faces, of whole input faces
+    (``roots`` sorted): they keep the temporaries of the passes after the rounds small."""
+    starts = np.unique(np.searchsorted(roots, roots[::BLOCK_FACES]))
+    return list(zip(starts.tolist(), [*starts[1:].tolist(), len(roots)]))
+
+
+def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, inside: np.ndarray,
+                          input_faces: np.ndarray, positions: np.ndarray,
+                          normal_sets: Sequence[np.ndarray], theta: float,
+                          check_stored: bool) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_retriangulate` on the input faces with vertices inside (``inside``: (V,)
+    bool), block by block (:func:`_blocks`); ``faces`` sorted by ``roots``, and so
+    returned."""
+    pieces = []
+    for first, stop in _blocks(roots):
+        block, block_roots = faces[first:stop], roots[first:stop]
+        chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
+        if chosen.any():
+            redone, redone_roots = _retriangulate(block[chosen], block_roots[chosen],
+                                                  input_faces, positions, normal_sets, theta,
+                                                  check_stored)
+            block = np.concatenate([block[~chosen], redone])
+            block_roots = np.concatenate([block_roots[~chosen], redone_roots])
+            order = np.argsort(block_roots, kind="stable")
+            block, block_roots = block[order], block_roots[order]
+        pieces.append((block, block_roots))
+    return (np.concatenate([block for block, _ in pieces]),
+            np.concatenate([block_roots for _, block_roots in pieces]))
+
+
 def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
                    positions: np.ndarray, normal_sets: Sequence[np.ndarray], theta: float,
                    check_stored: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -701,11 +736,7 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
     corners = input_faces
     distinct = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) \
         & (corners[:, 2] != corners[:, 0])
-    # a face with as many descendants as its polygon has corners less 2 has no interior
-    # vertices to save
-    descendants = np.bincount(roots, minlength=len(input_faces))
-    candidates = np.flatnonzero((count >= 5) & (count <= MAX_POLYGON) & distinct
-                                & (descendants > count - 2))
+    candidates = np.flatnonzero((count >= 5) & (count <= MAX_POLYGON) & distinct)
     polygons = {}
     for size in np.unique(count[candidates]):
         members = candidates[count[candidates] == size]
@@ -925,6 +956,30 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     local = _TABLE[pattern][keep]  # (C, 3) slots
     parent = np.repeat(np.arange(len(faces)), counts)
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
+
+
+def _edge_of_new(on_edge: np.ndarray, a: np.ndarray, b: np.ndarray,
+                 input_vertices: int) -> np.ndarray:
+    """The input edge each new vertex on vertex edge ``(a, b)`` (``a < b``) lies on.
+
+    ``on_edge`` : (V, 2) int64, each vertex's input edge as its two input vertices, -1
+    inside an input face (an input vertex ``v``: ``(v, v)``). A new vertex lies on an
+    input edge when its two ends do: two input vertices (an edge between them is an
+    input edge: new edges always end at a new vertex), an input vertex and a point of
+    an edge it ends, or two points of one edge.
+
+    Returns
+    -------
+    on_edge : (P, 2) int64
+    """
+    ends_a, ends_b = on_edge[a], on_edge[b]
+    both_input = b < input_vertices  # then a is one too (a < b)
+    a_input = a < input_vertices
+    a_ends_b = (ends_b == a[:, None]).any(axis=1)
+    same_edge = (ends_a == ends_b).all(axis=1) & (ends_a[:, 0] >= 0)
+    edge = np.where(both_input[:, None], np.stack([a, b], axis=1), ends_b)
+    inside = ~both_input & ~np.where(a_input, a_ends_b, same_edge)
+    return np.where(inside[:, None], -1, edge)
 
 
 def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -300,3 +300,28 @@ def test_an_unwritable_companion_leaves_no_output(tmp_path):
     with pytest.raises(io.MeshprepError, match="out.glb.glsl: is a folder"):
         refine_file(source, tmp_path / "out.glb", RefineSettings(theta=0.5, shader="glsl"), force=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.obj", "out.glb.glsl"]
+
+
+def test_workers_side_by_side_share_the_memory_for_their_face_limits(shared_meshes, tmp_path,
+                                                                      monkeypatch):
+    """Each of N workers plans its default face limit for 1/N of the available memory:
+    a file that fits alone fails, saying why, when two are refined side by side."""
+    from meshprep import refine as refine_module
+    from meshprep.pipeline import BYTES_PER_FACE
+
+    (spot,) = io.load(shared_meshes / "spot.obj").meshes
+    needed = refine_module.refine(spot, 0.99)[0].face_count
+    columns = sum(values.shape[1] for values in spot.attributes.values())
+    per_face = BYTES_PER_FACE["ply"] + refine_module.BYTES_PER_ATTRIBUTE_COLUMN * columns
+    available = int(1.4 * needed * per_face / refine_module.MEMORY_SHARE)
+    monkeypatch.setattr(refine_module, "available_memory", lambda: available)  # forked along
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    for index in range(2):
+        shutil.copy(shared_meshes / "spot.obj", inputs / f"spot{index}.obj")
+    settings = RefineSettings(theta=0.99)
+    alone = run_batch([str(inputs)], tmp_path / "alone", settings, suffix=".ply", workers=1)
+    assert alone["summary"]["failed"] == 0
+    paired = run_batch([str(inputs)], tmp_path / "paired", settings, suffix=".ply", workers=2)
+    assert paired["summary"]["failed"] == 2
+    assert all("of memory available" in entry["error"] for entry in paired["files"])

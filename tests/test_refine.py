@@ -607,6 +607,24 @@ def test_well_shaped_keeps_angles_at_more_faces(name: str, theta: float,
     assert is_watertight(out) == is_watertight(mesh)
 
 
+def test_scan_at_31_32_meets_the_face_target_near_the_lower_bound() -> None:
+    """The issue's face target: the bunny scan at Θ = 31/32 within 1.30× its faces, above
+    the lower bound (each failing edge of angle ψ needs ⌈ψ / arccos Θ⌉ pieces; on a
+    closed mesh every new vertex adds two faces)."""
+    theta = 0.96875
+    mesh = bunny_scan()
+    out, report = refine(mesh, theta)
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
+    edges = np.unique(np.sort(mesh.faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2)), axis=0)
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", mesh.normals[edges[:, 0]],
+                                        mesh.normals[edges[:, 1]]), -1, 1))
+    pieces = np.maximum(np.ceil(angle / np.arccos(theta)), 1)
+    assert out.face_count >= mesh.face_count + 2 * (pieces - 1).sum()
+    assert out.face_count <= 1.30 * mesh.face_count
+    assert report["vertices_out"] - mesh.vertex_count == (out.face_count - mesh.face_count) // 2
+    assert is_watertight(out)
+
+
 def _triangulations(low: int, high: int) -> list[list[tuple[int, int, int]]]:
     """Every triangulation of the convex polygon low .. high (brute force, for the test)."""
     if high - low < 2:
