@@ -9,10 +9,11 @@ Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted):
 
 Contenders, each to Θ (default 31/32):
 
-- ``refine``: :func:`meshprep.refine.refine`, flat positions (odd cuts, edge flips);
+- ``refine``: :func:`meshprep.refine.refine`, flat positions (odd cuts, re-triangulation
+  of refined input faces, edge flips);
 - ``refine-noflips``: the same with ``flips=False`` (the flips' share of time and shape);
-- ``refine-halving``: ``flips=False, odd_cuts=False``, the refiner before both (every
-  split edge halved);
+- ``refine-halving``: ``flips=False, odd_cuts=False, retriangulate=False``, the refiner
+  before all three (every split edge halved, the split patterns kept);
 - ``refine-well-shaped``: ``triangles="well-shaped"`` (longest-edge closure: the shape
   end of the trade against faces);
 - ``uniform``: ``trimesh.remesh.subdivide`` on all faces, normals interpolated and
@@ -194,7 +195,8 @@ def _matrices(mesh) -> tuple[np.ndarray, np.ndarray]:
 CONTENDERS = {
     "refine": run_refine,
     "refine-noflips": functools.partial(run_refine, flips=False),
-    "refine-halving": functools.partial(run_refine, flips=False, odd_cuts=False),
+    "refine-halving": functools.partial(run_refine, flips=False, odd_cuts=False,
+                                        retriangulate=False),
     "refine-well-shaped": functools.partial(run_refine, triangles="well-shaped"),
     "uniform": run_uniform,
     "pymeshlab": run_pymeshlab,

@@ -239,6 +239,7 @@ def refine(
     flips: bool = True,
     odd_cuts: bool = True,
     triangles: str = "fewest",
+    retriangulate: bool = True,
 ) -> tuple[Mesh, dict]:
     """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
 
@@ -269,6 +270,9 @@ def refine(
         triangle through its longest edge too (midpoints only, ``odd_cuts`` ignored):
         smallest angles stay near the input's, at more faces (module docstring,
         "Triangles: fewest or well-shaped")
+    retriangulate : with ``triangles="fewest"``, flat: triangulate refined input faces
+        anew from their edge points (:func:`_retriangulate`); ``False`` keeps the rounds'
+        patterns
 
     Returns
     -------
@@ -416,7 +420,7 @@ def refine(
         roots = np.concatenate([*done_roots, active_root])
         posed = _normal_sets(positions, normals, attributes, pose_normals)[1:]
         flip = curve is None and flips
-        retriangulate = curve is None and not well_shaped
+        retriangulate = retriangulate and curve is None and not well_shaped
         order = np.argsort(roots, kind="stable")
         descendants, roots = descendants[order], roots[order]
         if retriangulate:

@@ -521,12 +521,15 @@ def test_real_meshes(path: Path, position: str) -> None:
 
 @pytest.mark.parametrize("path", MESH_FILES, ids=lambda p: p.name)
 def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
-    """Cutting an edge into ⌈ψ / arccos Θ⌉ pieces never costs more faces than halving."""
+    """Cutting an edge into ⌈ψ / arccos Θ⌉ pieces, and re-triangulating refined input
+    faces, never cost more faces than halving with the split patterns (the refiner the
+    issue measured)."""
     for mesh in load(path):
         for theta in PAPER_THETAS:
-            halved, _ = refine(mesh, theta, flips=False, odd_cuts=False)
+            halved, _ = refine(mesh, theta, flips=False, odd_cuts=False, retriangulate=False)
+            patterns, _ = refine(mesh, theta, retriangulate=False)
             out, _ = refine(mesh, theta)
-            assert out.face_count <= halved.face_count
+            assert out.face_count <= patterns.face_count <= halved.face_count
             assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
 
 

@@ -105,9 +105,12 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
 
 
 @settings(max_examples=120, deadline=None)
-@given(mesh=meshes, theta=thetas, triangles=modes)
-def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float, triangles: str) -> None:
-    out, _ = refine(mesh, theta, triangles=triangles)
+@given(mesh=meshes, theta=thetas, triangles=modes, retriangulate=st.booleans())
+def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float, triangles: str,
+                                           retriangulate: bool) -> None:
+    out, _ = refine(mesh, theta, triangles=triangles, retriangulate=retriangulate)
+    assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
+    assert is_watertight(out)
     assert np.isclose(total_area(out), total_area(mesh), rtol=1e-12)
     scale = np.abs(mesh.positions).max()
     distance = surface_distance(out.positions[mesh.vertex_count:], mesh)
