@@ -115,6 +115,7 @@ Order
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -166,6 +167,10 @@ FLOAT32_DOT_ERROR = 2.0 ** -23
 #: The largest Θ that refinement can reach with float32 normals: dots of new edges
 #: converge to 1 only to within :data:`FLOAT32_DOT_ERROR`.
 MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
+
+#: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
+#: and fewer blocks mean fewer calls).
+RETRIANGULATE_BLOCK_FACES = 1 << 17
 
 #: Largest boundary polygon (corners and the points on the edges) of a refined input face
 #: that :func:`_retriangulate` triangulates anew (its work grows as n³ per face).
@@ -436,10 +441,15 @@ def refine(
                 attributes = {key: values[keep] for key, values in attributes.items()}
                 posed = [normal_set[keep] for normal_set in posed]
         if flip:
-            for first, stop in _blocks(roots):
-                descendants[first:stop] = _flip_new_edges(
-                    descendants[first:stop], roots[first:stop], positions, normals, theta,
+            # a face split in two has one new edge, from a corner to a point on the
+            # opposite side: its flip would be degenerate
+            several = np.flatnonzero(np.bincount(roots)[roots] > 2)
+            flipped, flipped_roots = descendants[several], roots[several]
+            for first, stop in _blocks(flipped_roots):
+                flipped[first:stop] = _flip_new_edges(
+                    flipped[first:stop], flipped_roots[first:stop], positions, normals, theta,
                     check_stored, posed)
+            descendants[several] = flipped
         if flip or well_shaped or retriangulate:
             # every descendant as flipped or re-triangulated; well-shaped: every face (the
             # last round checked only the fresh ones); the input faces left as they are:
@@ -632,10 +642,10 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     return faces
 
 
-def _blocks(roots: np.ndarray) -> list[tuple[int, int]]:
-    """(first, stop) slices of about :data:`BLOCK_FACES` faces, of whole input faces
-    (``roots`` sorted): they keep the temporaries of the passes after the rounds small."""
-    starts = np.unique(np.searchsorted(roots, roots[::BLOCK_FACES]))
+def _blocks(roots: np.ndarray, size: int = BLOCK_FACES) -> list[tuple[int, int]]:
+    """(first, stop) slices of about ``size`` faces, of whole input faces (``roots``
+    sorted): they keep the temporaries of the passes after the rounds small."""
+    starts = np.unique(np.searchsorted(roots, roots[::size]))
     return list(zip(starts.tolist(), [*starts[1:].tolist(), len(roots)]))
 
 
@@ -647,7 +657,7 @@ def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, inside: np.ndarr
     bool), block by block (:func:`_blocks`); ``faces`` sorted by ``roots``, and so
     returned."""
     pieces = []
-    for first, stop in _blocks(roots):
+    for first, stop in _blocks(roots, RETRIANGULATE_BLOCK_FACES):
         block, block_roots = faces[first:stop], roots[first:stop]
         chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
         if chosen.any():
@@ -736,14 +746,16 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
     key = root * span + faces[rows, sides]  # boundary half-edges by (root, start)
     order = np.argsort(key)
     key, end = key[order], faces[rows, (sides + 1) % 3][order]
-    count = np.bincount(root, minlength=len(input_faces))
-    corners = input_faces
+    present = np.unique(root)  # the work stays in proportion to the faces given
+    count = np.bincount(np.searchsorted(present, root))
+    corners = input_faces[present]
     distinct = (corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2]) \
         & (corners[:, 2] != corners[:, 0])
-    candidates = np.flatnonzero((count >= 5) & (count <= MAX_POLYGON) & distinct)
+    usable = (count >= 5) & (count <= MAX_POLYGON) & distinct
+    candidates, count = present[usable], count[usable]
     polygons = {}
-    for size in np.unique(count[candidates]):
-        members = candidates[count[candidates] == size]
+    for size in np.unique(count):
+        members = candidates[count == size]
         corner = input_faces[members]
         walk = np.empty((len(members), size + 1), dtype=np.int64)
         walk[:, 0] = corner[:, 0]
@@ -799,10 +811,7 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
         forms = (corners, *_stored_forms(corners)) if check_stored and index == 0 else (corners,)
         for form in forms:
             passes &= (form[:, :, None] * form[:, None]).sum(axis=3) >= theta
-    i, k, j = (axis.reshape(-1) for axis in np.meshgrid(
-        np.arange(size), np.arange(size), np.arange(size), indexing="ij"))
-    ordered = (i < k) & (k < j)
-    i, k, j = i[ordered], k[ordered], j[ordered]
+    i, k, j, triple = _triples(size)
     points = positions[polygon]
     sides = points[:, :, None] - points[:, None]
     squared = (sides * sides).sum(axis=3)
@@ -814,8 +823,7 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
         sine = area16 * np.minimum(np.minimum(a, b), c) / (4 * a * b * c)
     valid = passes[:, i, k] & passes[:, k, j] & passes[:, i, j] \
         & ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
-    quality = np.full((count, size, size, size), -np.inf)
-    quality[:, i, k, j] = np.where(valid, sine, -np.inf)
+    quality = np.where(valid, sine, -np.inf)  # (R, T), triple t = (i[t], k[t], j[t])
     best = np.full((count, size, size), -np.inf)
     apex = np.zeros((count, size, size), dtype=np.int64)
     side = np.arange(size - 1)
@@ -825,7 +833,7 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
         high = low + gap
         middle = low + np.arange(1, gap)[None, :]
         candidate = np.minimum(np.minimum(best[:, low, middle], best[:, middle, high]),
-                               quality[:, low, middle, high])  # (R, n - gap, gap - 1)
+                               quality[:, triple[low, middle, high]])  # (R, n - gap, gap - 1)
         pick = np.argmax(candidate, axis=2)
         best[:, low[:, 0], high[:, 0]] = np.take_along_axis(candidate, pick[..., None], 2)[..., 0]
         apex[:, low[:, 0], high[:, 0]] = middle[np.arange(size - gap)[None, :], pick]
@@ -843,6 +851,19 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
                           np.concatenate([top[left], high[right]]))
     order = np.argsort(np.concatenate(rows), kind="stable")
     return np.concatenate(triangles)[order].reshape(count, size - 2, 3), found
+
+
+@functools.cache
+def _triples(size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every corner triple ``i < k < j`` of an n-gon as (T,) int64 arrays ``i, k, j``, and
+    (n, n, n) int64 the index of each triple (-1 where not ordered)."""
+    i, k, j = (axis.reshape(-1) for axis in np.meshgrid(
+        np.arange(size), np.arange(size), np.arange(size), indexing="ij"))
+    ordered = (i < k) & (k < j)
+    i, k, j = i[ordered], k[ordered], j[ordered]
+    triple = np.full((size, size, size), -1, dtype=np.int64)
+    triple[i, k, j] = np.arange(len(i))
+    return i, k, j, triple
 
 
 def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray

@@ -711,7 +711,8 @@ def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str)
                           face_groups=out.face_groups), plain)  # same vertices and groups
     assert not np.array_equal(out.faces, plain.faces)
     assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.99
-    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    # the report's cos φ counts the normals as stored too
+    assert 0.99 <= report["min_cos_phi_out"] <= face_cos_phi(out.normals, out.faces)[0].min()
     before, after = angle_report([plain]), angle_report([out])
     # the gain over the patterns alone (which already take the better end of odd cuts, and
     # where interior vertices were saved, the best triangulation): 1.03× on spot, 1.06× duck

@@ -132,7 +132,8 @@ def test_flips_change_only_faces_and_keep_theta(mesh: Mesh, theta: float) -> Non
     np.testing.assert_array_equal(out.face_groups, plain.face_groups)
     assert out.face_count == plain.face_count
     assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
-    assert report["min_cos_phi_out"] == face_cos_phi(out.normals, out.faces)[0].min()
+    # the report's cos φ counts the normals as stored too
+    assert theta <= report["min_cos_phi_out"] <= face_cos_phi(out.normals, out.faces)[0].min()
     # a flip keeps both faces inside their input face: each group keeps its area
     for group in np.unique(mesh.face_groups):
         assert np.isclose(total_area(_group(out, group)), total_area(_group(plain, group)),

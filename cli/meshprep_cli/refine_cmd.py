@@ -35,6 +35,7 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
       meshprep refine spot.obj spot-refined.obj --theta 0.96875
       meshprep refine duck.glb duck-pn.glb --theta 0.875 --position pn --shader glsl --json
       meshprep refine spot.obj spot-d1.obj --theta auto --degree 1 --max-error 0.5/255
+      meshprep refine spot.obj spot-shaped.glb --theta 0.99 --triangles well-shaped
     """
     report = refine_file(source, target, settings, force=force)
     for warning in report["warnings"]:
