@@ -805,24 +805,25 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     found : (R,) bool, a triangulation within Θ exists
     """
     count, size = polygon.shape
-    passes = np.ones((count, size, size), dtype=bool)
-    for index, normal_set in enumerate(normal_sets):
-        corners = normal_set[polygon]
-        forms = (corners, *_stored_forms(corners)) if check_stored and index == 0 else (corners,)
-        for form in forms:
-            passes &= (form[:, :, None] * form[:, None]).sum(axis=3) >= theta
+    dots = _pairwise(normal_sets[0][polygon], np.multiply)
+    passes = dots >= theta
+    # as stored: only dots within float32 rounding of Θ can change (:func:`_lowered_to_stored`)
+    if check_stored and (passes & (dots < theta + 4 * FLOAT32_DOT_ERROR)).any():
+        for form in _stored_forms(normal_sets[0][polygon]):
+            passes &= _pairwise(form, np.multiply) >= theta
+    for normal_set in normal_sets[1:]:
+        passes &= _pairwise(normal_set[polygon], np.multiply) >= theta
     i, k, j, triple = _triples(size)
     points = positions[polygon]
-    sides = points[:, :, None] - points[:, None]
-    squared = (sides * sides).sum(axis=3)
+    squared = _pairwise(points, lambda u, v: (u - v) ** 2)
     a, b, c = squared[:, i, k], squared[:, k, j], squared[:, i, j]
     # sin² of the smallest angle (≤ 60°, so it orders like the angle): 4·area² over the
     # product of the two longer sides², with 16·area² by Heron from the squared sides
     area16 = 2 * (a * b + b * c + c * a) - (a * a + b * b + c * c)
     with np.errstate(divide="ignore", invalid="ignore"):
         sine = area16 * np.minimum(np.minimum(a, b), c) / (4 * a * b * c)
-    valid = passes[:, i, k] & passes[:, k, j] & passes[:, i, j] \
-        & ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
+    # (a chord failing Θ is barred in the programme itself, below)
+    valid = ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
     quality = np.where(valid, sine, -np.inf)  # (R, T), triple t = (i[t], k[t], j[t])
     best = np.full((count, size, size), -np.inf)
     apex = np.zeros((count, size, size), dtype=np.int64)
@@ -835,7 +836,9 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
         candidate = np.minimum(np.minimum(best[:, low, middle], best[:, middle, high]),
                                quality[:, triple[low, middle, high]])  # (R, n - gap, gap - 1)
         pick = np.argmax(candidate, axis=2)
-        best[:, low[:, 0], high[:, 0]] = np.take_along_axis(candidate, pick[..., None], 2)[..., 0]
+        best[:, low[:, 0], high[:, 0]] = np.where(  # a chord failing Θ takes no triangle
+            passes[:, low[:, 0], high[:, 0]],
+            np.take_along_axis(candidate, pick[..., None], 2)[..., 0], -np.inf)
         apex[:, low[:, 0], high[:, 0]] = middle[np.arange(size - gap)[None, :], pick]
     found = best[:, 0, size - 1] > -np.inf
     # unfold the chosen apexes from the chord (0, n - 1), sub-polygon by sub-polygon
@@ -851,6 +854,16 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
                           np.concatenate([top[left], high[right]]))
     order = np.argsort(np.concatenate(rows), kind="stable")
     return np.concatenate(triangles)[order].reshape(count, size - 2, 3), found
+
+
+def _pairwise(vectors: np.ndarray, term: Callable[[np.ndarray, np.ndarray], np.ndarray]
+              ) -> np.ndarray:
+    """(R, n, n): the sum over the 3 coordinates of ``term(u_i, v_j)`` for the (R, n, 3)
+    ``vectors`` (a coordinate at a time: numpy sums a length-3 axis slowly)."""
+    total = term(vectors[:, :, None, 0], vectors[:, None, :, 0])
+    for axis in (1, 2):
+        total += term(vectors[:, :, None, axis], vectors[:, None, :, axis])
+    return total
 
 
 @functools.cache
