@@ -48,7 +48,7 @@ HISTOGRAM_BINS = 40
 def write_report(source: str | os.PathLike, target: str | os.PathLike,
                  thetas: Sequence[float] = (), refine_theta: float | None = None,
                  max_error: float = export.VISUAL_THRESHOLD, preview_faces: int = PREVIEW_FACES,
-                 force: bool = False) -> dict:
+                 force: bool = False, triangles: str = "fewest") -> dict:
     """Load ``source``, build its report and write it to ``target`` (atomically).
 
     Returns
@@ -63,7 +63,7 @@ def write_report(source: str | os.PathLike, target: str | os.PathLike,
         raise MeshprepError(f"{target}: already exists (use --force to overwrite)")
     scene = io.load(source)
     page, facts = build_report(scene, thetas, refine_theta, max_error, preview_faces,
-                               title=os.path.basename(os.fspath(source)))
+                               title=os.path.basename(os.fspath(source)), triangles=triangles)
     payload = page.encode()
     io.write_atomic(Path(target), payload)
     return {**facts, "bytes": len(payload)}
@@ -71,7 +71,7 @@ def write_report(source: str | os.PathLike, target: str | os.PathLike,
 
 def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float | None = None,
                  max_error: float = export.VISUAL_THRESHOLD, preview_faces: int = PREVIEW_FACES,
-                 title: str = "") -> tuple[str, dict]:
+                 title: str = "", triangles: str = "fewest") -> tuple[str, dict]:
     """The report page of ``scene`` as one HTML string, and facts about it.
 
     Parameters
@@ -82,14 +82,15 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
         refined view, the refine report and the ``plan`` trade table
     max_error : the error budget of the tags and of the trade table
     preview_faces : most faces the 3D view draws before it shows every k-th face
+    triangles : how the refinements split (:data:`meshprep.refine.TRIANGLE_MODES`)
     """
     extra = () if refine_theta is None else (refine_theta,)
     thetas = sorted({check_theta(t) for t in (*(thetas or DEFAULT_THETAS), *extra)})
     meshes = scene.meshes
     refined = refine_report = refined_tags = None
     if refine_theta is not None:
-        settings = RefineSettings(theta=refine_theta, max_error=max_error)
-        refined, reports = refine_meshes(meshes, settings.theta)
+        settings = RefineSettings(theta=refine_theta, max_error=max_error, triangles=triangles)
+        refined, reports = refine_meshes(meshes, settings.theta, triangles=triangles)
         refined = tag_scene(scene.with_meshes(refined), settings, scene.format).meshes
         refine_report = {**combined(reports), "meshes": reports}
         refined_tags = [m.tags for m in refined]
@@ -131,7 +132,7 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
             "<h3>Its tags</h3>",
             _tags_html(meshes, refined_tags),
             f"<h2>Plan: the loosest Θ per degree within {max_error:.3g} (float32 bound)</h2>",
-            plan_table(plan_rows(meshes, max_error)),
+            plan_table(plan_rows(meshes, max_error, triangles=triangles)),
         ]
     page = _page(title or "meshprep report", data, "\n".join(s for s in sections if s))
     facts = {
@@ -205,7 +206,7 @@ def _b64(values: np.ndarray, dtype: type) -> str:
 
 
 def plan_rows(meshes: Sequence[Mesh], max_error: float,
-              degrees: Sequence[int] = PLAN_DEGREES) -> list[dict]:
+              degrees: Sequence[int] = PLAN_DEGREES, triangles: str = "fewest") -> list[dict]:
     """``meshprep plan``'s trade table for these meshes: per degree, Θ, bound and faces.
 
     Returns
@@ -224,7 +225,8 @@ def plan_rows(meshes: Sequence[Mesh], max_error: float,
         else:
             row["max_rel_error_f32"] = approx.fit(theta, degree).max_rel_error_f32
             try:
-                row["faces"] = combined(refine_meshes(meshes, theta)[1])["faces_out"]
+                row["faces"] = combined(refine_meshes(meshes, theta, triangles=triangles)[1]
+                                        )["faces_out"]
             except MeshprepError as error:
                 row["note"] = str(error)
         rows.append(row)

@@ -31,6 +31,8 @@ from trimesh.exchange import ply as trimesh_ply
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".gltf", ".glb")
 CORPUS = sorted(p for p in SHARED_MESHES.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
 THETAS = (7 / 8, 31 / 32)
+#: Each Θ with the default triangles, and the last with longest-edge closure too.
+RUNS = [*((theta, "fewest") for theta in THETAS), (THETAS[-1], "well-shaped")]
 #: Inputs whose every triangle primitive lacks NORMAL: flat-shaded by the glTF spec.
 FLAT = {"Fox.glb", "SimpleSkin.gltf", "SimpleMorph.gltf", "SimpleSparseAccessor.gltf",
         "MeshPrimitiveModes.gltf"}
@@ -210,10 +212,11 @@ def test_inspect_and_refine_keep_every_promise(source, tmp_path):
     if source.name in FLAT:
         assert report["normals_source"] == "flat"
     outputs = []
-    for theta in THETAS:
+    for theta, triangles in RUNS:
         for suffix in outputs_for(source):
-            out = tmp_path / f"{source.stem}-{theta}{suffix}"
-            result = runner.invoke(main, ["refine", str(source), str(out), "--theta", repr(theta)])
+            out = tmp_path / f"{source.stem}-{theta}-{triangles}{suffix}"
+            result = runner.invoke(main, ["refine", str(source), str(out), "--theta", repr(theta),
+                                          "--triangles", triangles])
             expected = EXPECTED_REFUSALS.get((source.name, theta))
             if expected is not None:
                 assert result.exit_code == 1 and result.output.strip() == expected

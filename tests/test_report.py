@@ -93,6 +93,18 @@ def test_scene_report_lists_every_mesh(shared_meshes):
     assert page.count("<details") == 2 * len(scene.meshes)  # tags read back, and refined tags
 
 
+def test_well_shaped_report_refines_with_more_faces(spot):
+    """``--triangles`` reaches the report's refinement and its plan table."""
+    _, fewest = build_report(spot, [0.99], refine_theta=0.99)
+    page, well = build_report(spot, [0.99], refine_theta=0.99, triangles="well-shaped")
+    assert well["refine"]["faces_out"] > fewest["refine"]["faces_out"]
+    assert well["refine"]["min_cos_phi_out"] >= 0.99
+    faces = [row["faces"] for row in plan_rows(spot.meshes, 0.04, (0, 1))]
+    shaped = [row["faces"] for row in plan_rows(spot.meshes, 0.04, (0, 1), "well-shaped")]
+    assert shaped[0] > faces[0] and shaped[1] >= faces[1]
+    assert f"{well['refine']['faces_out']:,}" in page
+
+
 def test_cli_writes_a_self_contained_page(tmp_path, spot):
     target = tmp_path / "spot.html"
     result = CliRunner().invoke(main, ["report", SPOT, str(target), "--refine", "0.875"])

@@ -9,7 +9,7 @@ import click
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.report import PREVIEW_FACES, write_report
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import ERROR, THETA
+from meshprep_cli.options import ERROR, THETA, triangles_option
 
 
 @main.command("report")
@@ -26,11 +26,12 @@ from meshprep_cli.options import ERROR, THETA
 @click.option("--preview-faces", type=click.IntRange(min=1), default=PREVIEW_FACES,
               show_default=True,
               help="Most faces the 3D view draws; past it, every k-th face (numbers stay exact).")
+@triangles_option
 @click.option("--force", is_flag=True, help="Overwrite OUT.html if it exists.")
 @reports_errors
 def report_command(source: Path, target: Path, thetas: tuple[float, ...],
                    refine_theta: float | None, max_error: float, preview_faces: int,
-                   force: bool) -> None:
+                   triangles: str, force: bool) -> None:
     """Write OUT.html: IN in 3D coloured by cos φ, failing triangles, tables and tags.
 
     The page is one file that works offline (three.js is inside it); open it in any
@@ -41,7 +42,7 @@ def report_command(source: Path, target: Path, thetas: tuple[float, ...],
       meshprep report examples/spot.obj spot.html --refine 0.875
     """
     facts = write_report(source, target, thetas, refine_theta, max_error, preview_faces,
-                         force=force)
+                         force=force, triangles=triangles)
     shown = ("" if facts["faces_shown"] >= facts["faces"] + (facts["refine"] or {}).get("faces_out", 0)
              else f", preview of {facts['faces_shown']:,} faces")
     click.echo(f"{target}: report of {facts['faces']:,} faces ({facts['bytes'] / 1e6:.1f} MB{shown})")
