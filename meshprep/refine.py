@@ -428,22 +428,18 @@ def refine(
         retriangulate = retriangulate and curve is None and not well_shaped
         order = np.argsort(roots, kind="stable")
         descendants, roots = descendants[order], roots[order]
+        optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape
         if retriangulate:
-            descendants, roots = _retriangulate_blocks(
-                descendants, roots, on_edge[:, 0] < 0, mesh.faces, positions,
-                [normals, *posed], theta, check_stored)
-            keep = np.zeros(len(positions), dtype=bool)
-            keep[: mesh.vertex_count] = True
-            keep[descendants.reshape(-1)] = True
-            if not keep.all():  # interior vertices of re-triangulated faces
-                descendants = (np.cumsum(keep) - 1)[descendants]
-                positions, normals = positions[keep], normals[keep]
-                attributes = {key: values[keep] for key, values in attributes.items()}
-                posed = [normal_set[keep] for normal_set in posed]
+            descendants, roots, optimal = _retriangulate_blocks(
+                descendants, roots, on_edge, mesh.faces, positions, [normals, *posed], theta,
+                check_stored)
+            descendants, (positions, normals, *posed), attributes = _drop_unused_new(
+                descendants, mesh.vertex_count, [positions, normals, *posed], attributes)
         if flip:
             # a face split in two has one new edge, from a corner to a point on the
-            # opposite side: its flip would be degenerate
-            several = np.flatnonzero(np.bincount(roots)[roots] > 2)
+            # opposite side: its flip would be degenerate; a re-triangulated face has the
+            # largest smallest angle its points allow
+            several = np.flatnonzero((np.bincount(roots)[roots] > 2) & ~np.isin(roots, optimal))
             flipped, flipped_roots = descendants[several], roots[several]
             for first, stop in _blocks(flipped_roots):
                 flipped[first:stop] = _flip_new_edges(
@@ -642,6 +638,23 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     return faces
 
 
+def _drop_unused_new(faces: np.ndarray, input_vertices: int, arrays: list[np.ndarray],
+                     attributes: dict[str, np.ndarray]
+                     ) -> tuple[np.ndarray, list[np.ndarray], dict[str, np.ndarray]]:
+    """Drop the new vertices no face uses (inside re-triangulated faces), keeping order.
+
+    ``faces`` (D, 3) int64 hold every face that uses a new vertex; ``arrays`` and
+    ``attributes`` are per-vertex. Returns them renumbered and filtered.
+    """
+    keep = np.zeros(len(arrays[0]), dtype=bool)
+    keep[:input_vertices] = True
+    keep[faces.reshape(-1)] = True
+    if keep.all():
+        return faces, arrays, attributes
+    return ((np.cumsum(keep) - 1)[faces], [values[keep] for values in arrays],
+            {key: values[keep] for key, values in attributes.items()})
+
+
 def _blocks(roots: np.ndarray, size: int = BLOCK_FACES) -> list[tuple[int, int]]:
     """(first, stop) slices of about ``size`` faces, of whole input faces (``roots``
     sorted): they keep the temporaries of the passes after the rounds small."""
@@ -649,33 +662,38 @@ def _blocks(roots: np.ndarray, size: int = BLOCK_FACES) -> list[tuple[int, int]]
     return list(zip(starts.tolist(), [*starts[1:].tolist(), len(roots)]))
 
 
-def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, inside: np.ndarray,
+def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, on_edge: np.ndarray,
                           input_faces: np.ndarray, positions: np.ndarray,
                           normal_sets: Sequence[np.ndarray], theta: float,
-                          check_stored: bool) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_retriangulate` on the input faces with vertices inside (``inside``: (V,)
-    bool), block by block (:func:`_blocks`); ``faces`` sorted by ``roots``, and so
-    returned."""
-    pieces = []
+                          check_stored: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_retriangulate` on the input faces with vertices inside (``on_edge``: (V, 2)
+    int64, -1 inside, :func:`_edge_of_new`), block by block (:func:`_blocks`); ``faces``
+    sorted by ``roots``, and so returned, with the input faces re-triangulated ((K,)
+    int64)."""
+    inside = on_edge[:, 0] < 0
+    pieces, replaced = [], []
     for first, stop in _blocks(roots, RETRIANGULATE_BLOCK_FACES):
         block, block_roots = faces[first:stop], roots[first:stop]
         chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
         if chosen.any():
-            redone, redone_roots = _retriangulate(block[chosen], block_roots[chosen],
-                                                  input_faces, positions, normal_sets, theta,
-                                                  check_stored)
+            redone, redone_roots, done = _retriangulate(block[chosen], block_roots[chosen],
+                                                        input_faces, on_edge, positions,
+                                                        normal_sets, theta, check_stored)
+            replaced.append(done)
             block = np.concatenate([block[~chosen], redone])
             block_roots = np.concatenate([block_roots[~chosen], redone_roots])
             order = np.argsort(block_roots, kind="stable")
             block, block_roots = block[order], block_roots[order]
         pieces.append((block, block_roots))
     return (np.concatenate([block for block, _ in pieces]),
-            np.concatenate([block_roots for _, block_roots in pieces]))
+            np.concatenate([block_roots for _, block_roots in pieces]),
+            np.concatenate(replaced or [np.empty(0, dtype=np.int64)]))
 
 
 def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
-                   positions: np.ndarray, normal_sets: Sequence[np.ndarray], theta: float,
-                   check_stored: bool) -> tuple[np.ndarray, np.ndarray]:
+                   on_edge: np.ndarray, positions: np.ndarray,
+                   normal_sets: Sequence[np.ndarray], theta: float,
+                   check_stored: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each refined input face re-triangulated from the points on its edges alone, best shaped.
 
     The points the rounds put on an input face's edges (shared with its neighbours, so
@@ -692,6 +710,7 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
     faces : (D, 3) int64, the descendants of refined input faces, sorted by ``roots``
     roots : (D,) int64
     input_faces : (F, 3) int64, the input's faces
+    on_edge : (V, 2) int64, the input edge each vertex lies on (:func:`_edge_of_new`)
     positions : (V, 3) float64
     normal_sets : (V, 3) normal sets Θ must hold in, the mesh's own first
 
@@ -699,9 +718,11 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
     -------
     faces, roots : the same, sorted by roots (a re-triangulated face's new triangles in
         its place)
+    replaced : (K,) int64, the input faces re-triangulated
     """
     replaced, new_faces, new_roots = [], [], []
-    for size, (members, polygon, masks) in _boundary_polygons(faces, roots, input_faces).items():
+    polygons = _boundary_polygons(faces, roots, input_faces, on_edge)
+    for size, (members, polygon, masks) in polygons.items():
         block = max(1, POLYGON_BLOCK // size ** 3)
         for first in range(0, len(members), block):
             part = slice(first, first + block)
@@ -715,18 +736,21 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
             replaced.append(members[part][found][meets])
             new_faces.append(chosen.reshape(-1, size - 2, 3)[meets].reshape(-1, 3))
             new_roots.append(np.repeat(members[part][found][meets], size - 2))
-    if not replaced:
-        return faces, roots
-    keep = ~np.isin(roots, np.concatenate(replaced))
+    replaced = np.concatenate(replaced or [np.empty(0, dtype=np.int64)])
+    if not len(replaced):
+        return faces, roots, replaced
+    keep = ~np.isin(roots, replaced)
     faces = np.concatenate([faces[keep], *new_faces])
     roots = np.concatenate([roots[keep], *new_roots])
     order = np.argsort(roots, kind="stable")
-    return faces[order], roots[order]
+    return faces[order], roots[order], replaced
 
 
-def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
-                       ) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
+                       on_edge: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The boundary of each refined input face's descendants, as a polygon from corner 0.
+
+    ``on_edge`` : (V, 2) int64, the input edge each vertex lies on (:func:`_edge_of_new`).
 
     Returns
     -------
@@ -736,11 +760,17 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
         corners lie on two). Faces whose boundary is not a simple cycle through three
         distinct corners are left out.
     """
-    one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
-    inner = np.zeros(faces.shape, dtype=bool)
-    inner[one, k_one] = True
-    inner[two, k_two] = True
-    rows, sides = np.nonzero(~inner)
+    # a side lies on the input face's boundary when both its ends lie on one input edge
+    # (two corners; a corner and a point of an edge it ends; two points of one edge)
+    ends = faces[:, [1, 2, 0]]
+    start_low, start_high = on_edge[faces, 0], on_edge[faces, 1]  # (D, 3) each
+    end_low, end_high = on_edge[ends, 0], on_edge[ends, 1]
+    start_corner = start_low == faces  # an input vertex is its own edge's both ends
+    end_corner = end_low == ends
+    on_boundary = (start_corner & (end_corner | (end_low == faces) | (end_high == faces))) \
+        | (end_corner & ((start_low == ends) | (start_high == ends))) \
+        | ((start_low == end_low) & (start_high == end_high) & (start_low >= 0))
+    rows, sides = np.nonzero(on_boundary)
     root = roots[rows]
     span = int(max(faces.max(), input_faces.max())) + 1
     key = root * span + faces[rows, sides]  # boundary half-edges by (root, start)
