@@ -27,6 +27,7 @@ import itertools
 import json
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -36,6 +37,9 @@ from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings, output_suffix, refine_file, shader_path
 
 MANIFEST_NAME = "meshprep-manifest.json"
+
+#: prctl(2) option: the signal a process gets when its parent dies (Linux).
+PR_SET_PDEATHSIG = 1
 
 #: The signals that stop a batch: the batch handles them, its workers ignore them.
 INTERRUPTS = {signal.SIGINT, signal.SIGTERM}
@@ -375,7 +379,8 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_leave_signals_to_the_batch)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_leave_signals_to_the_batch,
+                               initargs=(os.getpid(),))
     waiting = iter(jobs)
     running: dict = {}
 
@@ -409,12 +414,20 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
         _discard_staged(f.result() for f in running if not f.cancelled() and f.exception() is None)
 
 
-def _leave_signals_to_the_batch() -> None:
+def _leave_signals_to_the_batch(batch: int) -> None:
     """In a worker: Ctrl-C and SIGTERM (sent to the whole process group) are the batch's to
-    handle; a worker signalled mid-job could leave the pool's queues locked."""
+    handle; a worker signalled mid-job could leave the pool's queues locked. And it dies
+    with the batch (process ``batch``): orphaned, it would wait for work for ever, holding
+    the batch's standard streams open (what it staged is removed by the next batch)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, INTERRUPTS)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != batch:  # the batch was gone before that took effect
+        os._exit(1)
 
 
 def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> Iterator[tuple[dict, dict]]:

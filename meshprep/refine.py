@@ -608,9 +608,11 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         c = faces[one, (k_one + 2) % 3]
         d = faces[two, (k_two + 2) % 3]
         dot = np.einsum("ij,ij->i", normals[c], normals[d])
-        if check_stored:
-            for stored_c, stored_d in zip(_stored_forms(normals[c]), _stored_forms(normals[d])):
-                dot = np.minimum(dot, np.einsum("ij,ij->i", stored_c, stored_d))
+        near = np.flatnonzero((dot >= theta) & (dot < theta + 4 * FLOAT32_DOT_ERROR))
+        if check_stored and len(near):  # only there can the stored normals fail Θ
+            for stored_c, stored_d in zip(_stored_forms(normals[c[near]]),
+                                          _stored_forms(normals[d[near]])):
+                dot[near] = np.minimum(dot[near], np.einsum("ij,ij->i", stored_c, stored_d))
         for normal_set in posed:
             dot = np.minimum(dot, np.einsum("ij,ij->i", normal_set[c], normal_set[d]))
         keep = np.flatnonzero((dot >= theta) & (c != d))

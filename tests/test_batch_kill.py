@@ -120,9 +120,9 @@ def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
                 if process.poll() is None:
                     os.killpg(process.pid, sent)
                     kills += 1
-            code = process.wait(timeout=300)
-            error = process.stderr.read().decode()
-            process.stderr.close()
+            # a worker outliving its batch would hold stderr open: a failure, not a hang
+            error = process.communicate(timeout=300)[1].decode()
+            code = process.returncode
             assert "Traceback" not in error, error
             if sent != signal.SIGKILL and out.exists():
                 new = set(temporaries(out)) - stale
@@ -139,3 +139,27 @@ def test_random_kills_then_resume_match_an_uninterrupted_run(tmp_path):
         final = json.loads((out / MANIFEST_NAME).read_text())
         assert final["summary"]["ok"] == FILES and final["summary"]["failed"] == 0
     print(f"{kills} kills in {chains} chains, {time.monotonic() - started:.1f} s")
+
+
+def test_workers_die_with_a_killed_batch(tmp_path):
+    """SIGKILL of the batch alone (not its group): its workers follow it at once rather
+    than wait for work for ever, holding its standard streams open."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for i in range(FILES):
+        (folder / f"m{i:02d}.obj").write_bytes(octahedron(1 + i / 8))
+    out = tmp_path / "out"
+    process = subprocess.Popen(command(folder, out), env=ENV, start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wait_for_new_entries(out, process, None, 2)
+    assert process.poll() is None, "the batch must still run"
+    os.kill(process.pid, signal.SIGKILL)
+    process.communicate(timeout=60)  # EOF on stderr: no worker holds it any more
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(process.pid, 0)  # anyone left in the batch's process group?
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    raise AssertionError("a worker outlived its batch")
