@@ -85,6 +85,12 @@ def test_text_report_and_positions(tmp_path: Path) -> None:
         assert "5,856 ->" in out and "Θ = 0.875" in out
         (mesh,) = load(target)
         assert is_watertight(mesh)
+        report = json.loads(run(str(MESHES / "spot.obj"), str(tmp_path / f"{position}.ply"),
+                                "--theta", "0.875", "--position", position, "--json")[1])
+        assert (f"smallest angle {report['min_angle_in']:.1f}° -> "
+                f"{report['min_angle_out']:.1f}°, 1st percentile "
+                f"{report['p01_min_angle_in']:.1f}° -> {report['p01_min_angle_out']:.1f}° "
+                "(fewest triangles)") in out
 
 
 def test_existing_output_needs_force(tmp_path: Path) -> None:

@@ -51,4 +51,13 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
             f"{', auto' if report['auto'] else ''}); "
             f"degree {report['degree']} bound {report['max_rel_error_f32']:.3g} (float32); "
             f"{report['seconds']:.3f} s; Θ holds in {report['poses']['count']} pose(s) "
-            f"({report['poses']['mode']})")
+            f"({report['poses']['mode']}){_angles(report)}")
+
+
+def _angles(report: dict) -> str:
+    """The smallest angles, in and out (none without faces), as the text report shows them."""
+    if report["min_angle_in"] is None or report["min_angle_out"] is None:
+        return ""
+    return (f"; smallest angle {report['min_angle_in']:.1f}° -> {report['min_angle_out']:.1f}°, "
+            f"1st percentile {report['p01_min_angle_in']:.1f}° -> "
+            f"{report['p01_min_angle_out']:.1f}° ({report['triangles']} triangles)")
