@@ -20,7 +20,7 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import as_float32
-from meshprep.refine import angle_report, refine
+from meshprep.refine import MEMORY_SHARE, angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -78,9 +78,9 @@ def refine_file(source: str | Path, target: str | Path, settings: RefineSettings
     :class:`~meshprep.errors.MeshprepError` names ``source`` (or the output it is about).
     With ``keep_staged`` the files are left as temporary files for the caller to
     :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
-    recorded them. ``memory_share``: the part of the machine's memory this call may plan
-    its default face limit for (``1 / workers`` in a batch, whose workers refine side by
-    side). With ``settings.theta == "auto"`` the Θ and degree come from
+    recorded them. ``memory_share``: this call's part of the memory the default face
+    limit plans for (``1 / workers`` in a batch, whose workers refine side by side).
+    With ``settings.theta == "auto"`` the Θ and degree come from
     :func:`meshprep.planning.choose`; the report's ``theta`` is that Θ and ``auto`` the
     chosen plan row (None otherwise).
 
@@ -110,9 +110,8 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
                      force=force)  # before any work
     scene = io.load(source)
     mesh_poses = poses.scene_poses(scene, settings.poses)
-    # planning for a share of the memory is planning for the whole at more bytes per face
-    refine_scene = scene_refiner(scene, settings, mesh_poses,
-                                 round(BYTES_PER_FACE[target_format] / memory_share))
+    refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format],
+                                 memory_share)
     choice = None
     if settings.theta == "auto":
         allowed = planning.DEFAULT_DEGREES if settings.degrees == "auto" else settings.degrees
@@ -180,9 +179,12 @@ def output_suffix(source: str | Path, suffix: str | None) -> str:
 
 def scene_refiner(scene: Scene, settings: RefineSettings,
                   mesh_poses: Sequence[Sequence[poses.Pose]] | None = None,
-                  bytes_per_face: int = BYTES_PER_FACE["glb"]) -> planning.RefineScene:
+                  bytes_per_face: int = BYTES_PER_FACE["glb"],
+                  memory_share: float = 1.0) -> planning.RefineScene:
     """``scene``'s meshes refined to a given Θ with the options of ``settings``, in the
-    poses ``mesh_poses`` (:func:`meshprep.poses.scene_poses`), as a function."""
+    poses ``mesh_poses`` (:func:`meshprep.poses.scene_poses`), as a function; the default
+    face limit plans for ``memory_share`` of the refiner's share of memory
+    (:data:`meshprep.refine.MEMORY_SHARE`)."""
     levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
               if scene.format in ("gltf", "glb") and scene.document else None)
 
@@ -190,7 +192,8 @@ def scene_refiner(scene: Scene, settings: RefineSettings,
         return refine_meshes(scene.meshes, theta, mesh_poses=mesh_poses, weight_levels=levels,
                              position=settings.position, shape_factor=settings.shape_factor,
                              triangles=settings.triangles,
-                             max_faces=settings.max_faces, bytes_per_face=bytes_per_face)
+                             max_faces=settings.max_faces, bytes_per_face=bytes_per_face,
+                             memory_share=MEMORY_SHARE * memory_share)
     return refine_scene
 
 

@@ -241,6 +241,7 @@ def refine(
     max_rounds: int = DEFAULT_MAX_ROUNDS,
     pose_normals: Callable[[Mesh], np.ndarray] | None = None,
     bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
+    memory_share: float = MEMORY_SHARE,
     flips: bool = True,
     odd_cuts: bool = True,
     triangles: str = "fewest",
@@ -265,6 +266,8 @@ def refine(
         as without it; their posed normals are the hook's.
     bytes_per_face : peak bytes per output face that the default face limit plans for
         (a caller that also writes the result passes what writing costs too)
+    memory_share : the part of the memory available that the default face limit plans
+        for (a batch divides it among the workers that refine side by side)
     flips : in flat mode, flip new edges inside input faces towards better-shaped
         triangles where Θ allows (:func:`_flip_new_edges`)
     odd_cuts : in flat mode, cut an edge that needs an odd number ``k`` of pieces at
@@ -305,7 +308,8 @@ def refine(
     faces_in = mesh.face_count
     columns = sum(values.shape[1] for values in mesh.attributes.values())
     limit, limit_hint = _check_max_faces(
-        max_faces, faces_in, bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns)
+        max_faces, faces_in, bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns,
+        memory_share)
 
     positions, normals = mesh.positions, mesh.normals
     attributes = dict(mesh.attributes)
@@ -525,8 +529,7 @@ def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     angles : (F,) float64 in [0, 60]; 0 for a triangle with a zero-length side
     """
-    corners = positions[faces]  # (F, 3, 3)
-    sides = np.roll(corners, -1, axis=1) - corners  # side k runs corner k → k + 1
+    sides = _sides(positions, faces)
     lengths = np.linalg.norm(sides, axis=2)
     # the angle at corner k lies between side k and the reversed side k - 1
     dots = -np.einsum("fkj,fkj->fk", sides, np.roll(sides, 1, axis=1))
@@ -534,6 +537,11 @@ def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         cosines = np.where(scale > 0, dots / scale, 1.0)
     return np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0))).min(axis=1)
+
+
+def _sides(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) float64: side k of each face runs from corner k to corner k + 1."""
+    return positions[faces[:, [1, 2, 0]]] - positions[faces]
 
 
 def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
@@ -608,11 +616,8 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         c = faces[one, (k_one + 2) % 3]
         d = faces[two, (k_two + 2) % 3]
         dot = np.einsum("ij,ij->i", normals[c], normals[d])
-        near = np.flatnonzero((dot >= theta) & (dot < theta + 4 * FLOAT32_DOT_ERROR))
-        if check_stored and len(near):  # only there can the stored normals fail Θ
-            for stored_c, stored_d in zip(_stored_forms(normals[c[near]]),
-                                          _stored_forms(normals[d[near]])):
-                dot[near] = np.minimum(dot[near], np.einsum("ij,ij->i", stored_c, stored_d))
+        if check_stored:
+            dot = _lowered_pairs(dot, theta, normals, c, d)
         for normal_set in posed:
             dot = np.minimum(dot, np.einsum("ij,ij->i", normal_set[c], normal_set[d]))
         keep = np.flatnonzero((dot >= theta) & (c != d))
@@ -838,11 +843,10 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     """
     count, size = polygon.shape
     dots = _pairwise(normal_sets[0][polygon], np.multiply)
+    if check_stored:
+        dots = _lowered_pairs(dots, theta, normal_sets[0],
+                              *np.broadcast_arrays(polygon[:, :, None], polygon[:, None, :]))
     passes = dots >= theta
-    # as stored: only dots within float32 rounding of Θ can change (:func:`_lowered_to_stored`)
-    if check_stored and (passes & (dots < theta + 4 * FLOAT32_DOT_ERROR)).any():
-        for form in _stored_forms(normal_sets[0][polygon]):
-            passes &= _pairwise(form, np.multiply) >= theta
     for normal_set in normal_sets[1:]:
         passes &= _pairwise(normal_set[polygon], np.multiply) >= theta
     i, k, j, triple = _triples(size)
@@ -1055,7 +1059,7 @@ def _edge_of_new(on_edge: np.ndarray, a: np.ndarray, b: np.ndarray,
 def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) int64: each face's longest edge (edge k runs corner k → k + 1; ties: the
     lowest k)."""
-    sides = positions[faces[:, [1, 2, 0]]] - positions[faces]
+    sides = _sides(positions, faces)
     return np.argmax(np.einsum("fkj,fkj->fk", sides, sides), axis=1)
 
 
@@ -1256,22 +1260,34 @@ def _lowered_to_stored(values: np.ndarray, normals: np.ndarray, faces: np.ndarra
     -------
     values : the same shape, each the smallest of its float64 and stored values
     """
-    near = (values >= theta) & (values < theta + 4 * FLOAT32_DOT_ERROR)
-    if not near.any():
-        return values
-    values = values.copy()
     if values.ndim == 1:
+        near = (values >= theta) & (values < theta + 4 * FLOAT32_DOT_ERROR)
+        if not near.any():
+            return values
+        values = values.copy()
         rows = faces[near]
         used, local = np.unique(rows, return_inverse=True)
         for stored in _stored_forms(normals[used]):
             values[near] = np.minimum(values[near],
                                       face_cos_phi(stored, local.reshape(-1, 3))[0])
         return values
-    rows, edges = np.nonzero(near)
-    ends = faces[rows[:, None], EDGE_CORNERS[edges]]  # (K, 2) vertex pairs
+    return _lowered_pairs(values, theta, normals, faces[:, EDGE_CORNERS[:, 0]],
+                          faces[:, EDGE_CORNERS[:, 1]])
+
+
+def _lowered_pairs(dots: np.ndarray, theta: float, normals: np.ndarray, first: np.ndarray,
+                   second: np.ndarray) -> np.ndarray:
+    """Dots of the vertex pairs ``first``, ``second`` (int arrays shaped like ``dots``)
+    lowered to those of their normals as stored, where that can matter: only dots in
+    ``[Θ, Θ + 4·2⁻²³)`` (:func:`_lowered_to_stored`)."""
+    near = np.nonzero((dots >= theta) & (dots < theta + 4 * FLOAT32_DOT_ERROR))
+    if not len(near[0]):
+        return dots
+    dots = dots.copy()
+    ends = np.stack([first[near], second[near]], axis=1)  # (K, 2) vertex pairs
     for stored in _stored_forms(normals[ends]):  # (K, 2, 3)
-        values[near] = np.minimum(values[near], np.einsum("ij,ij->i", stored[:, 0], stored[:, 1]))
-    return values
+        dots[near] = np.minimum(dots[near], np.einsum("ij,ij->i", stored[:, 0], stored[:, 1]))
+    return dots
 
 
 def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1351,7 +1367,7 @@ def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepErro
 
 
 def _check_options(position: str, shape_factor: float, max_rounds: int,
-                   triangles: str = "fewest") -> float:
+                   triangles: str) -> float:
     """Validate the options; returns the shape factor as a float."""
     if position not in POSITION_MODES:
         raise MeshprepError(f"position {position!r} is not one of {', '.join(POSITION_MODES)}")
@@ -1381,25 +1397,26 @@ def available_memory() -> int:
     return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
 
 
-def default_max_faces(faces_in: int, bytes_per_face: int = BYTES_PER_OUTPUT_FACE) -> int:
+def default_max_faces(faces_in: int, bytes_per_face: int = BYTES_PER_OUTPUT_FACE,
+                      memory_share: float = MEMORY_SHARE) -> int:
     """The default face limit for ``faces_in`` input faces.
 
-    ``16 × faces_in`` (at least 100,000), but no more than :data:`MEMORY_SHARE` of the
+    ``16 × faces_in`` (at least 100,000), but no more than ``memory_share`` of the
     memory available now holds at ``bytes_per_face`` bytes each (never below
     ``faces_in``: an input that needs no splitting always passes).
     """
     by_count = max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES)
-    by_memory = int(available_memory() * MEMORY_SHARE) // max(int(bytes_per_face), 1)
+    by_memory = int(available_memory() * memory_share) // max(int(bytes_per_face), 1)
     return max(faces_in, min(by_count, by_memory))
 
 
-def _check_max_faces(max_faces: int | None, faces_in: int,
-                     bytes_per_face: int) -> tuple[int, str]:
+def _check_max_faces(max_faces: int | None, faces_in: int, bytes_per_face: int,
+                     memory_share: float) -> tuple[int, str]:
     """The face limit (``max_faces``, or the default) and what to do when it is reached."""
     if max_faces is None:
-        limit = default_max_faces(faces_in, bytes_per_face)
+        limit = default_max_faces(faces_in, bytes_per_face, memory_share)
         if limit < max(DEFAULT_FACE_FACTOR * faces_in, MIN_DEFAULT_MAX_FACES):
-            return limit, (f"the default limit is what {MEMORY_SHARE:.0%} of the "
+            return limit, (f"the default limit is what {memory_share:.0%} of the "
                            f"{available_memory() / 2**30:.2f} GiB of memory available holds at "
                            f"about {bytes_per_face} bytes per face: free memory, or raise "
                            "--max-faces if you know it fits")
