@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 from click.testing import CliRunner
@@ -103,15 +102,12 @@ def test_bad_option_values_are_usage_errors_naming_the_option(args, option, mess
 
 
 def test_tables_text():
-    start = time.perf_counter()
     result = run("tables")
-    elapsed = time.perf_counter() - start
     assert result.exit_code == 0
     out = result.output
     for needle in ("Table 1", "Table 2", "Table 3", "Table 4", "Findings",
                    "minimax", "triangle", "truncated Chebyshev series"):
         assert needle in out
-    assert elapsed < 10  # the benchmark measures the real figure (well under 2 s)
 
 
 def test_tables_json():

@@ -163,3 +163,32 @@ def test_workers_die_with_a_killed_batch(tmp_path):
             return
         time.sleep(0.05)
     raise AssertionError("a worker outlived its batch")
+
+
+# Registered first, so it runs last: after the batch's pool and every other exit handler.
+LATE_SIGNAL = """
+import atexit, os, runpy, sys, time
+signum = int(sys.argv.pop(1))
+def late_signal():
+    os.kill(os.getpid(), signum)
+    time.sleep(1)
+atexit.register(late_signal)
+runpy.run_module("meshprep_cli", run_name="__main__")
+"""
+
+
+def test_a_signal_while_python_exits_after_a_batch_prints_no_traceback(tmp_path):
+    """CI caught a SIGTERM landing in the pool's exit handler: ``SystemExit: 143`` and a traceback."""
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for i in range(4):
+        (folder / f"m{i}.obj").write_bytes(octahedron(1 + i / 8))
+    for sent in (signal.SIGTERM, signal.SIGINT):
+        out = tmp_path / f"out-{sent.name}"
+        finished = subprocess.run([sys.executable, "-c", LATE_SIGNAL, str(int(sent)),
+                                   *command(folder, out)[3:]],
+                                  env=ENV, capture_output=True, timeout=300)
+        assert finished.stderr.decode() == ""
+        assert finished.returncode == -sent  # ended by the signal's default action
+        assert json.loads((out / MANIFEST_NAME).read_text())["summary"]["ok"] == 4
+        assert not temporaries(out)

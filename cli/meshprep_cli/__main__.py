@@ -3,9 +3,9 @@
 import sys
 
 try:
-    from meshprep_cli.commands import main
+    from meshprep_cli.commands import run
 
-    main()
+    run()
 except KeyboardInterrupt:  # Ctrl-C while starting up: nothing was written yet
     print("meshprep: interrupted", file=sys.stderr)
     sys.exit(130)

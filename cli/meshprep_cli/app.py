@@ -44,6 +44,20 @@ class OneLineErrors(click.Group):
         sys.exit(code if isinstance(code, int) else 0)
 
 
+def run() -> None:
+    """The ``meshprep`` command: :func:`main`, then a quiet way out.
+
+    Once the command has returned its temporaries are gone, but Python still shuts down
+    (a batch's pool, ``atexit``). A SIGINT or SIGTERM landing there would print a traceback
+    from wherever it landed; it now ends the process as the signal's default does.
+    """
+    try:
+        main()
+    finally:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_DFL)
+
+
 def _interrupted(signum: int, frame: object) -> None:
     """SIGTERM unwinds like Ctrl-C, so that every temporary file is removed on the way out."""
     raise SystemExit(128 + signum)

@@ -9,6 +9,6 @@ from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     render_cmd,
     report_cmd,
 )
-from meshprep_cli.app import main
+from meshprep_cli.app import main, run
 
-__all__ = ["main"]
+__all__ = ["main", "run"]
