@@ -9,6 +9,7 @@ normal (hard edges). Normals are the shape's normals plus random noise.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -24,6 +25,7 @@ from test_refine import (
 )
 
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.refine import TRIANGLE_MODES, angle_report, refine
 
@@ -61,6 +63,17 @@ def generated_mesh(base: str, seed: int, charts: int, hard: bool, noise: float) 
     )
 
 
+def has_nearly_opposite_normals(mesh: Mesh) -> bool:
+    """Whether an edge's end normals are within 2° of opposite: the refiner refuses an edge
+    past 179.94° (``test_opposite_normals_are_refused_naming_the_vertices``), and near it
+    an edge the refiner creates can cross that."""
+    normals = mesh.normals[mesh.faces]
+    return bool((normals[:, [0, 1, 2]] * normals[:, [1, 2, 0]]).sum(axis=2).min() < -np.cos(np.radians(2)))
+
+
+# Heavy noise on hard edges now and then (about one mesh in 500) turns an edge's normals
+# round to face each other: bad input, refused with its own message, not what these test
+# (CI-style runs found icosphere seed 360, hard, noise 0.54: an edge at 179.96°).
 meshes = st.builds(
     generated_mesh,
     base=st.sampled_from(sorted(BASES)),
@@ -68,7 +81,7 @@ meshes = st.builds(
     charts=st.integers(1, 3),
     hard=st.booleans(),
     noise=st.floats(0.0, 0.6),
-)
+).filter(lambda mesh: not has_nearly_opposite_normals(mesh))
 thetas = st.sampled_from(PAPER_THETAS) | st.floats(-0.9, 0.97)
 modes = st.sampled_from(TRIANGLE_MODES)
 
@@ -182,3 +195,10 @@ def test_well_shaped_splits_through_longest_edges_and_keeps_angles(mesh: Mesh, t
 def _group(mesh: Mesh, group: int) -> Mesh:
     keep = mesh.face_groups == group
     return Mesh(mesh.positions, mesh.faces[keep], mesh.normals)
+
+
+def test_the_generator_leaves_out_meshes_the_refiner_rightly_refuses() -> None:
+    mesh = generated_mesh("icosphere", seed=360, charts=1, hard=True, noise=0.5415933738918427)
+    assert has_nearly_opposite_normals(mesh)
+    with pytest.raises(MeshprepError, match="opposite end normals.*vertices 33-41"):
+        refine(mesh, 0.0625)
