@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, export, io, poses
+from meshprep import export, io, planning, poses
 from meshprep.analysis import check_theta, face_cos_phi, summarize, theta_key
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
@@ -34,8 +34,6 @@ from meshprep.pipeline import RefineSettings, combined, refine_meshes, tag_scene
 PREVIEW_FACES = 1_000_000
 #: Θ the report counts failing triangles for when none is asked: the paper's 1/2 … 31/32.
 DEFAULT_THETAS: tuple[float, ...] = (0.5, 0.75, 0.875, 0.9375, 0.96875)
-#: Degrees of the ``plan`` trade table.
-PLAN_DEGREES = range(5)
 #: The cos φ colour scale (viridis, sRGB 8-bit stops at equal steps from its low end to 1).
 COLORMAP: tuple[tuple[int, int, int], ...] = (
     (68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37),
@@ -206,8 +204,10 @@ def _b64(values: np.ndarray, dtype: type) -> str:
 
 
 def plan_rows(meshes: Sequence[Mesh], max_error: float,
-              degrees: Sequence[int] = PLAN_DEGREES, triangles: str = "fewest") -> list[dict]:
-    """``meshprep plan``'s trade table for these meshes: per degree, Θ, bound and faces.
+              degrees: Sequence[int] = planning.DEFAULT_DEGREES,
+              triangles: str = "fewest") -> list[dict]:
+    """``meshprep plan``'s trade table for these meshes (:func:`meshprep.planning.plan`):
+    per degree, Θ, bound and faces.
 
     Returns
     -------
@@ -215,22 +215,11 @@ def plan_rows(meshes: Sequence[Mesh], max_error: float,
     unreachable), ``max_rel_error_f32``, ``faces`` (after refining every mesh to that Θ,
     None when refinement stops at a limit) and ``note`` (why, or "")
     """
-    rows = []
-    for degree in degrees:
-        theta = approx.loosest_theta(max_error, degree)
-        row = {"degree": degree, "theta": theta, "max_rel_error_f32": None, "faces": None,
-               "note": ""}
-        if theta is None:
-            row["note"] = "float32 rounding alone exceeds the budget"
-        else:
-            row["max_rel_error_f32"] = approx.fit(theta, degree).max_rel_error_f32
-            try:
-                row["faces"] = combined(refine_meshes(meshes, theta, triangles=triangles)[1]
-                                        )["faces_out"]
-            except MeshprepError as error:
-                row["note"] = str(error)
-        rows.append(row)
-    return rows
+    result = planning.plan(lambda theta: refine_meshes(meshes, theta, triangles=triangles),
+                           max_error, degrees)
+    return [{"degree": row["degree"], "theta": row["theta"],
+             "max_rel_error_f32": row.get("max_rel_error_f32"), "faces": row.get("faces_out"),
+             "note": row.get("error", "")} for row in result["degrees"]]
 
 
 # ----------------------------------------------------------------------------- HTML parts

@@ -28,12 +28,11 @@ def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, m
                f"{'vertices after':>15} {'added':>8} {'seconds':>8}")
     for row in result["degrees"]:
         head = f"{row['degree']:>6} "
-        if row["theta"] is None:
-            click.echo(head + "unreachable (float32 rounding alone exceeds the budget)")
-            continue
-        head += f"{row['theta']:>14.10f} {row['max_angle_deg']:>9.3f}° "
-        if "error" in row:
-            click.echo(head + f"not refined: {row['error']}")
+        if row["theta"] is not None:
+            head += f"{row['theta']:>14.10f} {row['max_angle_deg']:>9.3f}° "
+        if "error" in row:  # unreachable, or refining to its Θ failed
+            click.echo(head + (f"not refined: {row['error']}" if row["theta"] is not None
+                               else row["error"]))
             continue
         mark = "  <- cheapest" if row["cheapest"] else ""
         click.echo(head + f"{row['faces_out']:>12,} {row['vertices_out']:>15,} "
