@@ -146,9 +146,19 @@ def test_write_is_shortest_round_trip_and_reads_back(tmp_path):
     mesh.positions[0] = [0.1, 1e-300, -2.5e17]
     out = tmp_path / "out.obj"
     io.save(io.Scene([mesh]), out)
-    text = out.read_text()
-    assert "v 0.1 1e-300 -2.5e17\n" in text
+    tokens = next(line for line in out.read_text().splitlines() if line.startswith("v ")).split()[1:]
+    # Exact round trip in the fewest significant digits (repr's), whatever the exponent's
+    # spelling (orjson 3.13 writes -2.5e+17, older releases -2.5e17).
+    assert [float(t) for t in tokens] == [0.1, 1e-300, -2.5e17]
+    assert [_significant_digits(t) for t in tokens] == [_significant_digits(repr(v))
+                                                        for v in (0.1, 1e-300, -2.5e17)]
     back = io.load(out).meshes[0]
     assert np.array_equal(corner_records(back), corner_records(mesh))
     assert back.group_names == mesh.group_names
     assert back.face_groups.tolist() == mesh.face_groups.tolist()
+
+
+def _significant_digits(text: str) -> int:
+    """How many significant decimal digits a number's text spells."""
+    mantissa = text.lstrip("+-").lower().split("e")[0].replace(".", "")
+    return len(mantissa.strip("0")) or 1
