@@ -112,14 +112,15 @@ Result = tuple[int, bool, Callable[[], tuple[np.ndarray, np.ndarray]]]
 
 
 def run_refine(positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-               theta: float, **options: bool | str) -> Callable[[], Result]:
+               theta: float, triangles: str = "fewest", **knobs: bool) -> Callable[[], Result]:
+    """The refiner in ``triangles`` mode, with ``knobs`` (:class:`meshprep.refine.Knobs`)."""
     from meshprep.mesh import Mesh
-    from meshprep.refine import refine
+    from meshprep.refine import Knobs, refine
 
     mesh = Mesh(positions, faces, normals)
 
     def run() -> Result:
-        out, report = refine(mesh, theta, **options)
+        out, report = refine(mesh, theta, triangles=triangles, knobs=Knobs(**knobs))
         return (report["faces_out"], report["min_cos_phi_out"] >= theta,
                 lambda: (out.positions, out.faces))
 

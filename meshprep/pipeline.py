@@ -20,7 +20,7 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import as_float32
-from meshprep.refine import MEMORY_SHARE, angle_report, refine
+from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -192,8 +192,9 @@ def scene_refiner(scene: Scene, settings: RefineSettings,
         return refine_meshes(scene.meshes, theta, mesh_poses=mesh_poses, weight_levels=levels,
                              position=settings.position, shape_factor=settings.shape_factor,
                              triangles=settings.triangles,
-                             max_faces=settings.max_faces, bytes_per_face=bytes_per_face,
-                             memory_share=MEMORY_SHARE * memory_share)
+                             max_faces=settings.max_faces,
+                             knobs=Knobs(bytes_per_face=bytes_per_face,
+                                         memory_share=MEMORY_SHARE * memory_share))
     return refine_scene
 
 

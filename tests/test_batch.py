@@ -306,15 +306,15 @@ def test_workers_side_by_side_share_the_memory_for_their_face_limits(shared_mesh
                                                                       monkeypatch):
     """Each of N workers plans its default face limit for 1/N of the available memory:
     a file that fits alone fails, saying why, when two are refined side by side."""
-    from meshprep import refine as refine_module
     from meshprep.pipeline import BYTES_PER_FACE
+    from meshprep.refine import limits, refine
 
     (spot,) = io.load(shared_meshes / "spot.obj").meshes
-    needed = refine_module.refine(spot, 0.99)[0].face_count
+    needed = refine(spot, 0.99)[0].face_count
     columns = sum(values.shape[1] for values in spot.attributes.values())
-    per_face = BYTES_PER_FACE["ply"] + refine_module.BYTES_PER_ATTRIBUTE_COLUMN * columns
-    available = int(1.4 * needed * per_face / refine_module.MEMORY_SHARE)
-    monkeypatch.setattr(refine_module, "available_memory", lambda: available)  # forked along
+    per_face = BYTES_PER_FACE["ply"] + limits.BYTES_PER_ATTRIBUTE_COLUMN * columns
+    available = int(1.4 * needed * per_face / limits.MEMORY_SHARE)
+    monkeypatch.setattr(limits, "available_memory", lambda: available)  # forked along
     inputs = tmp_path / "in"
     inputs.mkdir()
     for index in range(2):

@@ -16,6 +16,8 @@ from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, position_ids
 from meshprep.refine import (
+    Criterion,
+    Knobs,
     _best_triangulations,
     _better_end,
     _longest_edge_closure,
@@ -202,13 +204,13 @@ def test_winding_is_kept_in_every_pattern() -> None:
 def test_counts_per_pattern_in_one_round() -> None:
     for normals, faces in (([tilt(-20), tilt(20), [0, 0, 1]], 2),
                            (TWO_SPLIT, 3), (THREE_SPLIT, 4)):
-        out, report = refine(triangle(normals), np.cos(np.radians(30)), max_rounds=1)
+        out, report = refine(triangle(normals), np.cos(np.radians(30)), knobs=Knobs(max_rounds=1))
         assert (report["rounds"], report["faces_out"]) == (1, faces)
 
 
 def test_two_split_diagonal_takes_the_larger_normal_dot() -> None:
     # mid(0-1) is 25° from corner 2, mid(1-2) 32° from corner 0
-    out, _ = refine(triangle(TWO_SPLIT), np.cos(np.radians(30)), max_rounds=1)
+    out, _ = refine(triangle(TWO_SPLIT), np.cos(np.radians(30)), knobs=Knobs(max_rounds=1))
     edges = {tuple(sorted(e)) for f in out.faces for e in ((f[0], f[1]), (f[1], f[2]),
                                                            (f[2], f[0]))}
     middle_01, middle_12 = 3, 4  # new vertices come sorted by their vertex pair
@@ -450,7 +452,7 @@ def test_max_faces_stops_with_the_failing_count_and_worst_cos_phi() -> None:
 
 def test_max_rounds_stops_with_the_failing_count() -> None:
     with pytest.raises(MeshprepError, match=r"not reached after 1 rounds: [\d,]+ triangles"):
-        refine(sphere_mesh(), 0.999, max_rounds=1)
+        refine(sphere_mesh(), 0.999, knobs=Knobs(max_rounds=1))
 
 
 def test_theta_one_on_a_curved_mesh_is_refused_with_the_reason() -> None:
@@ -471,11 +473,16 @@ def test_bad_theta_is_refused(theta: object) -> None:
     ({"max_faces": 10}, "below the input"),
     ({"max_faces": 0}, "max faces"),
     ({"max_faces": 1e6}, "max faces"),
-    ({"max_rounds": -1}, "max rounds"),
 ])
 def test_bad_options_are_refused(options: dict, message: str) -> None:
     with pytest.raises(MeshprepError, match=message):
         refine(sphere_mesh(), 0.9, **options)
+
+
+@pytest.mark.parametrize("rounds", [-1, 1.5, True, "3"])
+def test_bad_max_rounds_are_refused(rounds: object) -> None:
+    with pytest.raises(MeshprepError, match="max rounds"):
+        Knobs(max_rounds=rounds)  # type: ignore[arg-type]
 
 
 def test_bad_mesh_data_is_refused() -> None:
@@ -526,8 +533,8 @@ def test_odd_cuts_never_add_faces_over_halving(path: Path) -> None:
     issue measured)."""
     for mesh in load(path):
         for theta in PAPER_THETAS:
-            halved, _ = refine(mesh, theta, flips=False, odd_cuts=False, retriangulate=False)
-            patterns, _ = refine(mesh, theta, retriangulate=False)
+            halved, _ = refine(mesh, theta, knobs=Knobs(flips=False, odd_cuts=False, retriangulate=False))
+            patterns, _ = refine(mesh, theta, knobs=Knobs(retriangulate=False))
             out, _ = refine(mesh, theta)
             assert out.face_count <= patterns.face_count <= halved.face_count
             assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
@@ -662,7 +669,7 @@ def test_best_triangulation_is_the_brute_force_optimum(seed: int) -> None:
     dots = normals @ normals.T
     theta = float(min(dots[m, (m + 1) % size] for m in range(size))) - 1e-12
     polygon, mask = np.arange(size)[None], np.array(masks)[None]
-    triangles, found = _best_triangulations(polygon, mask, positions, [normals], theta, False)
+    triangles, found = _best_triangulations(polygon, mask, positions, Criterion([normals], theta, False))
 
     def allowed(triangle: tuple[int, int, int]) -> bool:
         i, k, j = triangle
@@ -705,7 +712,7 @@ def test_longest_edge_closure_propagates_to_finished_faces() -> None:
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
 def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str) -> None:
     (mesh,) = load(MESHES / name)
-    plain, _ = refine(mesh, 0.99, flips=False)
+    plain, _ = refine(mesh, 0.99, knobs=Knobs(flips=False))
     out, report = refine(mesh, 0.99)
     assert_same_mesh(Mesh(out.positions, plain.faces, out.normals, attributes=out.attributes,
                           face_groups=out.face_groups), plain)  # same vertices and groups

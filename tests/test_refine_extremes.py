@@ -13,11 +13,10 @@ import trimesh
 from test_refine import MESHES, bunny_scan, load
 
 from meshprep import export, io
-from meshprep import refine as refine_module
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
-from meshprep.refine import MAX_REACHABLE_THETA, refine
+from meshprep.refine import MAX_REACHABLE_THETA, limits, refine
 
 EXTREME_THETAS = (0.999, 0.9999, 0.99999, 1 - 1e-6)
 
@@ -131,20 +130,20 @@ def test_normals_too_short_for_theta_are_refused_at_once() -> None:
 def test_default_face_limit_follows_available_memory(monkeypatch: pytest.MonkeyPatch) -> None:
     """With little memory available a default run stops before using it, saying why."""
     available = 40 * 2**20
-    monkeypatch.setattr(refine_module, "available_memory", lambda: available)
+    monkeypatch.setattr(limits, "available_memory", lambda: available)
     sphere = large_sphere(3)
-    limit = refine_module.default_max_faces(sphere.face_count)
-    assert limit == available // 2 // refine_module.BYTES_PER_OUTPUT_FACE
+    limit = limits.default_max_faces(sphere.face_count)
+    assert limit == available // 2 // limits.BYTES_PER_OUTPUT_FACE
     error, peak = peak_memory(lambda: refine(sphere, 0.99999))
     assert isinstance(error, MeshprepError)
     assert re.search(rf"limit of {limit:,} faces .*of the 0\.04 GiB of memory available "
                      r".*--max-faces", str(error))
     assert peak < available
     # the count rule still caps it where memory is plentiful, and the input always fits
-    monkeypatch.setattr(refine_module, "available_memory", lambda: 2**50)
-    assert refine_module.default_max_faces(10**6) == 16 * 10**6
-    monkeypatch.setattr(refine_module, "available_memory", lambda: 0)
-    assert refine_module.default_max_faces(1234) == 1234
+    monkeypatch.setattr(limits, "available_memory", lambda: 2**50)
+    assert limits.default_max_faces(10**6) == 16 * 10**6
+    monkeypatch.setattr(limits, "available_memory", lambda: 0)
+    assert limits.default_max_faces(1234) == 1234
 
 
 def test_bytes_per_output_face_covers_a_measured_run() -> None:
@@ -153,4 +152,4 @@ def test_bytes_per_output_face_covers_a_measured_run() -> None:
     result, peak = peak_memory(lambda: refine(sphere, 0.9999, max_faces=10**7))
     out, _ = result
     assert out.face_count >= 40 * sphere.face_count
-    assert peak <= refine_module.BYTES_PER_OUTPUT_FACE * out.face_count
+    assert peak <= limits.BYTES_PER_OUTPUT_FACE * out.face_count

@@ -27,7 +27,7 @@ from test_refine import (
 from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
-from meshprep.refine import TRIANGLE_MODES, angle_report, refine
+from meshprep.refine import TRIANGLE_MODES, Knobs, angle_report, refine
 
 BASES = {
     "tetrahedron": lambda: trimesh.Trimesh(
@@ -121,7 +121,7 @@ def test_refined_mesh_meets_theta_and_stays_closed(mesh: Mesh, theta: float,
 @given(mesh=meshes, theta=thetas, triangles=modes, retriangulate=st.booleans())
 def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float, triangles: str,
                                            retriangulate: bool) -> None:
-    out, _ = refine(mesh, theta, triangles=triangles, retriangulate=retriangulate)
+    out, _ = refine(mesh, theta, triangles=triangles, knobs=Knobs(retriangulate=retriangulate))
     assert face_cos_phi(out.normals, out.faces)[0].min() >= theta
     assert is_watertight(out)
     assert np.isclose(total_area(out), total_area(mesh), rtol=1e-12)
@@ -138,7 +138,7 @@ def test_flat_refinement_keeps_the_surface(mesh: Mesh, theta: float, triangles: 
 @settings(max_examples=60, deadline=None)
 @given(mesh=meshes, theta=thetas)
 def test_flips_change_only_faces_and_keep_theta(mesh: Mesh, theta: float) -> None:
-    plain, _ = refine(mesh, theta, flips=False)
+    plain, _ = refine(mesh, theta, knobs=Knobs(flips=False))
     out, report = refine(mesh, theta)
     np.testing.assert_array_equal(out.positions, plain.positions)
     np.testing.assert_array_equal(out.normals, plain.normals)

@@ -1,0 +1,134 @@
+"""The split patterns: how a face with 1, 2 or 3 split edges becomes 2, 3 or 4 children,
+and (well-shaped) which more edges a split face must split (longest-edge closure).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from meshprep.analysis import EDGE_CORNERS
+
+
+def _pattern_table() -> tuple[np.ndarray, np.ndarray]:
+    """Children of a face, as local slots, for every split pattern.
+
+    Slots 0-2 are the face's corners, slot 3 + k the midpoint of edge k. The pattern
+    index is the bit mask of split edges (bit k: edge k), plus 8 for two split edges
+    when the quadrilateral left beside the corner triangle takes its second diagonal.
+
+    Returns
+    -------
+    table : (16, 4, 3) int64, child triangles in slots (rows past ``counts`` unused)
+    counts : (16,) int64, children per pattern
+    """
+    # Canonical patterns (rotation 0); all keep the parent's counter-clockwise winding.
+    one = [(0, 3, 2), (3, 1, 2)]  # edge 0 split
+    two = ([(3, 1, 4), (0, 3, 4), (0, 4, 2)],  # edges 0 and 1, diagonal corner 0 - mid 1
+           [(3, 1, 4), (0, 3, 2), (3, 4, 2)])  # diagonal mid 0 - corner 2
+    three = [(0, 3, 5), (3, 1, 4), (5, 4, 2), (3, 4, 5)]
+    table = np.zeros((16, 4, 3), dtype=np.int64)
+    counts = np.ones(16, dtype=np.int64)
+    table[:, 0] = (0, 1, 2)
+
+    def place(pattern: int, triangles: list[tuple[int, int, int]], rotation: int) -> None:
+        rotated = [[(s + rotation) % 3 if s < 3 else 3 + (s - 3 + rotation) % 3 for s in t]
+                   for t in triangles]
+        table[pattern, : len(rotated)] = rotated
+        counts[pattern] = len(rotated)
+
+    for rotation in range(3):
+        place(1 << rotation, one, rotation)
+        for flip, triangles in enumerate(two):
+            mask = (1 << rotation) | (1 << ((rotation + 1) % 3))
+            place(mask + 8 * flip, triangles, rotation)
+    place(7, three, 0)
+    return table, counts
+
+_TABLE, _COUNTS = _pattern_table()
+
+
+def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
+              pattern: np.ndarray, normals: np.ndarray, longest: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Re-triangulate split faces by :data:`_TABLE`, children in their parent's place.
+
+    Parameters
+    ----------
+    faces : (S, 3) int64, the faces to split
+    roots : (S,) int64, the input face each descends from
+    midpoints : (S, 3) int64, new vertex on edge k, -1 where edge k is not split
+    pattern : (S,) int64, bit mask of split edges
+    normals : (V, 3) float64, all vertex normals, new vertices included
+    longest : (S,) int64, each face's longest edge (split whenever the face is), or None:
+        then a two-split quadrilateral takes the diagonal from the longest edge's
+        midpoint (longest-edge bisection), else the one with the larger normal dot
+
+    Returns
+    -------
+    children : (C, 3) int64, parent by parent
+    child_roots : (C,) int64
+    """
+    slots = np.concatenate([faces, midpoints], axis=1)  # (S, 6)
+    two = (pattern == 3) | (pattern == 5) | (pattern == 6)
+    if two.any():
+        rows = np.flatnonzero(two)
+        rotation = np.select([pattern[rows] == 3, pattern[rows] == 6], [0, 1], 2)
+        if longest is None:
+            # Of the quadrilateral's two diagonals take the one with the larger normal
+            # dot, so that the worse child edge is as good as it can be.
+            corner_first = slots[rows, rotation]
+            mid_second = slots[rows, 3 + (rotation + 1) % 3]
+            mid_first = slots[rows, 3 + rotation]
+            corner_last = slots[rows, (rotation + 2) % 3]
+            dot_first = np.einsum("ij,ij->i", normals[corner_first], normals[mid_second])
+            dot_second = np.einsum("ij,ij->i", normals[mid_first], normals[corner_last])
+            second = dot_second > dot_first
+        else:  # the diagonal from the midpoint of the longest edge (edge ``rotation``)
+            second = longest[rows] == rotation
+        pattern = pattern.copy()
+        pattern[rows] += 8 * second
+    counts = _COUNTS[pattern]
+    keep = np.arange(4) < counts[:, None]
+    local = _TABLE[pattern][keep]  # (C, 3) slots
+    parent = np.repeat(np.arange(len(faces)), counts)
+    return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
+
+
+def _longest_edge_closure(faces: np.ndarray, split: np.ndarray, longest: np.ndarray,
+                          vertex_pid: np.ndarray, pid_count: int) -> np.ndarray:
+    """Split marks closed under "a face that is split, is split through its longest edge".
+
+    Rivara's longest-edge propagation: a face with a marked edge gets its longest edge
+    marked, on every face that has that geometric edge (seams and hard edges included),
+    until every marked face has its longest edge marked. Splitting the longest edge
+    first keeps the smallest angles bounded below by half the input's (Rosenberg and
+    Stenger 1975 for longest-edge bisection); chains end where two faces share their
+    longest edge, or at a boundary.
+
+    Parameters
+    ----------
+    faces : (F, 3) int64
+    split : (F, 3) bool, edge k of face f is split (closed under shared positions)
+    longest : (F,) int64, each face's longest edge (:func:`~meshprep.refine.shape._longest_edges`)
+    vertex_pid : (V,) int64, position id of each vertex; ``pid_count`` ids
+
+    Returns
+    -------
+    split : (F, 3) bool
+    """
+    ends = vertex_pid[faces[:, EDGE_CORNERS]]  # (F, 3, 2)
+    keys = (ends.min(axis=2) * pid_count + ends.max(axis=2)).reshape(-1)
+    order = np.argsort(keys)
+    sorted_keys = keys[order]
+    longest = longest + 3 * np.arange(len(faces))  # as half-edge indices
+    marked = split.reshape(-1).copy()
+    new_keys = np.unique(keys[marked])  # first on every face: finished ones too
+    while len(new_keys):
+        low = np.searchsorted(sorted_keys, new_keys, side="left")
+        count = np.searchsorted(sorted_keys, new_keys, side="right") - low
+        half_edges = order[np.repeat(low + count - count.cumsum(), count)
+                           + np.arange(int(count.sum()))]
+        marked[half_edges] = True
+        rows = np.unique(half_edges // 3)
+        new_keys = np.unique(keys[longest[rows[~marked[longest[rows]]]]])
+    return marked.reshape(split.shape)

@@ -1,0 +1,268 @@
+"""The round loop of :func:`refine`, and the passes after the last round.
+
+Each round measures the faces new since the last round, splits the edges that fail Θ
+(and, well-shaped, the longest edges their closure needs), checks the face limit against
+the round's predicted size before it allocates, cuts the edges and replaces each split
+face by its pattern's children. After the last round (flat mode) re-triangulation and
+flips reshape the descendants of each refined input face, and the descendants take
+their places in the output (:mod:`meshprep.refine`, "Order").
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from meshprep.analysis import check_theta
+from meshprep.mesh import Mesh
+from meshprep.normals import as_float32
+from meshprep.refine.criterion import Criterion, _normal_sets
+from meshprep.refine.descendants import _blocks, _drop_unused_new, _place_descendants
+from meshprep.refine.edges import _cut_edges, _spread_to_shared_edges
+from meshprep.refine.flips import _flip_new_edges
+from meshprep.refine.limits import (
+    BYTES_PER_ATTRIBUTE_COLUMN,
+    _check_max_faces,
+    _check_reachable,
+    _limit_error,
+)
+from meshprep.refine.options import (
+    DEFAULT_KNOBS,
+    PN_SHAPE_FACTOR,
+    Knobs,
+    _check_mesh,
+    _check_options,
+)
+from meshprep.refine.patterns import _COUNTS, _children, _longest_edge_closure
+from meshprep.refine.retriangulate import _retriangulate_blocks
+from meshprep.refine.shape import _longest_edges
+from meshprep.refine.vertices import Vertices
+
+
+@dataclass
+class Front:
+    """The faces still being refined, A of them, and what travels with each.
+
+    Attributes
+    ----------
+    faces : (A, 3) int64
+    roots : (A,) int64, the input face each descends from
+    fresh : (A,) bool, new since the last round (only these can fail Θ: well-shaped
+        keeps every face in the front, since a neighbour's closure may split it)
+    longest : (A,) int64, each face's longest edge (well-shaped), or None
+    """
+
+    faces: np.ndarray
+    roots: np.ndarray
+    fresh: np.ndarray
+    longest: np.ndarray | None
+
+    def take(self, rows: np.ndarray) -> Front:
+        """The faces ``rows`` ((A,) bool) selects, with their data."""
+        return Front(self.faces[rows], self.roots[rows], self.fresh[rows],
+                     None if self.longest is None else self.longest[rows])
+
+
+def refine(
+    mesh: Mesh,
+    theta: float,
+    position: str = "flat",
+    shape_factor: float = 0.75,
+    max_faces: int | None = None,
+    pose_normals: Callable[[Mesh], np.ndarray] | None = None,
+    triangles: str = "fewest",
+    knobs: Knobs = DEFAULT_KNOBS,
+) -> tuple[Mesh, dict]:
+    """Split the edges that fail Θ until every triangle meets ``cos φ ≥ Θ``.
+
+    Parameters
+    ----------
+    mesh : the input; it is not modified
+    theta : Θ, a finite number in [-1, 1]
+    position : ``"flat"``, ``"phong"`` or ``"pn"``, where new vertices go
+        (:mod:`meshprep.refine`)
+    shape_factor : Phong tessellation's α in [0, 1]; used by ``"phong"`` only
+    max_faces : most faces the result may have; default
+        :func:`~meshprep.refine.limits.default_max_faces`
+    pose_normals : the other normals the mesh is drawn with (node transforms, skins,
+        morphs: :func:`meshprep.poses.posed_normals`): called each round with the current
+        mesh (its faces left empty), it returns (P, V, 3) unit normals. An edge is split
+        when its end normals fail Θ in the mesh's own normals or in any of these, and
+        cos φ in the report is the lowest over all of them. New vertices get their data
+        as without it; their posed normals are the hook's
+        (:mod:`meshprep.refine.criterion`, "Seams").
+    triangles : ``"fewest"`` splits only what fails Θ and (flat) re-triangulates
+        refined input faces with the fewest faces; ``"well-shaped"`` splits every refined
+        triangle through its longest edge too (midpoints only, ``knobs.odd_cuts``
+        ignored): smallest angles stay near the input's, at more faces
+        (:mod:`meshprep.refine`, "Triangles: fewest or well-shaped")
+    knobs : rounds, the memory the default face limit plans for, and the flat-mode
+        passes (:class:`~meshprep.refine.options.Knobs`)
+
+    Returns
+    -------
+    refined : a new :class:`Mesh`. Its first ``V`` vertices are the input's, unchanged
+        (every attribute); new vertices follow. Faces: (F', 3) int64, face_groups:
+        (F',) int64 inherited from the parent face. ``info`` is the input's plus
+        ``refine``: ``{"theta", "position"}``. An input that already meets Θ comes back
+        as an equal copy.
+    report : ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``rounds``,
+        ``min_cos_phi_in``, ``min_cos_phi_out`` (``None`` without faces), ``seconds``
+
+    Raises
+    ------
+    MeshprepError
+        bad Θ or options, bad mesh data, an edge with opposite end normals, or a limit
+        reached (with the count of triangles still failing and the worst cos φ).
+    """
+    start = time.perf_counter()
+    theta = check_theta(theta)
+    alpha = _check_options(position, shape_factor, triangles)
+    well_shaped = triangles == "well-shaped"
+    odd_cuts = knobs.odd_cuts and not well_shaped
+    curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
+    _check_mesh(mesh)
+    faces_in = mesh.face_count
+    columns = sum(values.shape[1] for values in mesh.attributes.values())
+    limit, limit_hint = _check_max_faces(
+        max_faces, faces_in, knobs.bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns,
+        knobs.memory_share)
+
+    vertices = Vertices.of(mesh)
+    # Triangles must meet Θ in the normals as float32 formats store them too; new normals
+    # are float32 values, so only input normals can differ.
+    check_stored = not np.array_equal(as_float32(mesh.normals), mesh.normals)
+    front = Front(mesh.faces, np.arange(faces_in, dtype=np.int64),
+                  np.ones(faces_in, dtype=bool),
+                  _longest_edges(mesh.positions, mesh.faces) if well_shaped else None)
+    done: list[Front] = []  # faces no round touches any more (fewest)
+    done_count = rounds = 0
+    worst_in: float | None = None
+    worst: list[float] = []  # the smallest cos φ of each batch of finished faces
+
+    while front.fresh.any():
+        criterion = Criterion(_normal_sets(vertices, pose_normals), theta, check_stored)
+        checked = front.faces[front.fresh]
+        cos_phi = criterion.cos_phi(checked)
+        lowest = float(cos_phi.min())
+        if worst_in is None:
+            worst_in = lowest
+        if lowest >= theta:
+            worst.append(lowest)
+            break
+        if rounds == 0:
+            _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
+        if rounds == knobs.max_rounds:
+            raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
+                               cos_phi, theta)
+        # Only a failing face, or one with a vertex that shares its position (a seam or
+        # hard edge partner of a failing face), can have an edge to split.
+        candidates = np.flatnonzero(front.fresh)[(cos_phi < theta)
+                                                 | vertices.shares[checked].any(axis=1)]
+        split = np.zeros(front.faces.shape, dtype=bool)
+        split[candidates] = _spread_to_shared_edges(
+            criterion.edges_failing(front.faces[candidates]), front.faces[candidates],
+            vertices)
+        if well_shaped:
+            split = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
+                                          vertices.pid_count)
+        touched = split.any(axis=1)
+        split = split[touched]
+        kept = front.take(~touched)
+        if not well_shaped:  # the untouched are finished; well-shaped: they stay
+            done_count += len(kept.faces)
+            worst.append(float(np.min(cos_phi, where=~touched[front.fresh], initial=np.inf)))
+            if rounds:  # untouched input faces stay where they are in ``mesh.faces``
+                done.append(kept)
+        front = front.take(touched)
+
+        pattern = split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]
+        expected = done_count + int(_COUNTS[pattern].sum()) + (len(kept.faces) if well_shaped else 0)
+        if expected > limit:
+            raise _limit_error(
+                f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
+                f"({expected:,} after round {rounds + 1}; {limit_hint})",
+                cos_phi, theta)
+
+        midpoints = _cut_edges(front.faces, split, vertices, curve, theta if odd_cuts else None)
+        faces, roots = _children(front.faces, front.roots, midpoints, pattern,
+                                 vertices.normals, front.longest)
+        fresh = np.ones(len(faces), dtype=bool)
+        if well_shaped:
+            front = Front(np.concatenate([kept.faces, faces]),
+                          np.concatenate([kept.roots, roots]),
+                          np.concatenate([np.zeros(len(kept.faces), dtype=bool), fresh]),
+                          np.concatenate([kept.longest,
+                                          _longest_edges(vertices.positions, faces)]))
+        else:
+            front = Front(faces, roots, fresh, None)
+        rounds += 1
+
+    if rounds == 0:
+        refined = mesh.copy()
+    else:
+        refined, worst = _finish(mesh, vertices, [*done, front], worst, theta, check_stored,
+                                 pose_normals, curve is None, well_shaped, knobs)
+    refined.info["refine"] = {"theta": theta, "position": position}
+    report = {
+        "faces_in": faces_in,
+        "faces_out": refined.face_count,
+        "vertices_in": mesh.vertex_count,
+        "vertices_out": refined.vertex_count,
+        "rounds": rounds,
+        "min_cos_phi_in": worst_in,
+        "min_cos_phi_out": min(worst) if worst else None,
+        "seconds": time.perf_counter() - start,
+    }
+    return refined, report
+
+
+def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[float],
+            theta: float, check_stored: bool,
+            pose_normals: Callable[[Mesh], np.ndarray] | None, flat: bool, well_shaped: bool,
+            knobs: Knobs) -> tuple[Mesh, list[float]]:
+    """The refined mesh from the descendants of the refined input faces (``parts``),
+    after re-triangulation and flips (flat mode), and the worst cos φ of its batches of
+    faces (``worst`` updated where those passes changed faces)."""
+    descendants = np.concatenate([part.faces for part in parts])
+    roots = np.concatenate([part.roots for part in parts])
+    positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
+    posed = _normal_sets(vertices, pose_normals)[1:]
+    flip = flat and knobs.flips
+    retriangulate = knobs.retriangulate and flat and not well_shaped
+    order = np.argsort(roots, kind="stable")
+    descendants, roots = descendants[order], roots[order]
+    optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape
+    if retriangulate:
+        descendants, roots, optimal = _retriangulate_blocks(
+            descendants, roots, vertices.on_edge, mesh.faces, positions,
+            Criterion([normals, *posed], theta, check_stored))
+        descendants, (positions, normals, *posed), attributes = _drop_unused_new(
+            descendants, mesh.vertex_count, [positions, normals, *posed], attributes)
+    criterion = Criterion([normals, *posed], theta, check_stored)
+    if flip:
+        # a face split in two has one new edge, from a corner to a point on the
+        # opposite side: its flip would be degenerate; a re-triangulated face has the
+        # largest smallest angle its points allow
+        several = np.flatnonzero((np.bincount(roots)[roots] > 2) & ~np.isin(roots, optimal))
+        flipped, flipped_roots = descendants[several], roots[several]
+        for first, stop in _blocks(flipped_roots):
+            flipped[first:stop] = _flip_new_edges(
+                flipped[first:stop], flipped_roots[first:stop], positions, criterion)
+        descendants[several] = flipped
+    if flip or well_shaped or retriangulate:
+        # every descendant as flipped or re-triangulated; well-shaped: every face (the
+        # last round checked only the fresh ones); the input faces left as they are:
+        # worst[0]
+        lowest = float(criterion.cos_phi(descendants).min())
+        worst = [lowest] if well_shaped else [worst[0], lowest]
+    faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
+    refined = replace(mesh, positions=positions, faces=faces, normals=normals,
+                      attributes=attributes, face_groups=groups,
+                      group_names=list(mesh.group_names),
+                      tags=None if mesh.tags is None else dict(mesh.tags),
+                      info=dict(mesh.info))
+    return refined, worst
