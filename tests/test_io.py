@@ -333,15 +333,6 @@ def test_position_only_formats_round_trip_their_geometry(shared_meshes, tmp_path
     assert np.allclose(back.normals[back.faces], mesh.normals[mesh.faces], atol=1e-6)
 
 
-def test_compressed_gltf_is_refused(shared_meshes, tmp_path):
-    document = pygltflib.GLTF2().load(str(shared_meshes / "boxtextured.glb"))
-    document.extensionsUsed = ["KHR_draco_mesh_compression"]
-    path = tmp_path / "draco.glb"
-    document.save(str(path))
-    with pytest.raises(MeshprepError, match="compressed glTF"):
-        io.load(path)
-
-
 def test_obj_material_library_stays_found_from_another_folder(tmp_path):
     source = tmp_path / "assets" / "two.obj"
     source.parent.mkdir()

@@ -34,6 +34,7 @@ import pygltflib
 
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
+from meshprep.io import gltf_codecs
 from meshprep.io.common import relocated
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import as_float32, repair_normals
@@ -52,9 +53,6 @@ _MESH_ATTRIBUTE_NAMES = {v: k for k, v in _GLTF_ATTRIBUTE_KEYS.items()}
 _STANDARD = ("POSITION", "NORMAL", "TANGENT", "TEXCOORD_", "COLOR_", "JOINTS_", "WEIGHTS_")
 _TRIANGLES, _STRIP, _FAN = 4, 5, 6
 _ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
-#: Extensions whose geometry lives in compressed blobs this reader does not decode.
-_COMPRESSION_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression",
-                           "KHR_meshopt_compression"}
 _QUANTIZATION = "KHR_mesh_quantization"
 
 _F, _N, _I = (_FLOAT, False), True, False  # float; then "normalized" flags for integers
@@ -101,15 +99,18 @@ def read(path: Path, data: bytes) -> Scene:
     else:
         text = data
         document = pygltflib.GLTF2.gltf_from_json(data.decode("utf-8"))
-    compressed = sorted(set(document.extensionsUsed or []) & _COMPRESSION_EXTENSIONS)
-    if compressed:
-        raise MeshprepError(f"{path}: compressed glTF ({', '.join(compressed)}) is not "
-                            "supported; decompress it first (e.g. gltf-transform copy)")
-    buffers = [_buffer_bytes(path, document, i) for i in range(len(document.buffers))]
+    source_json = json.loads(text)
+    # a meshopt fallback buffer may hold no data (its bufferViews are decoded instead)
+    empty = [gltf_codecs.is_fallback(b) and "uri" not in b for b in source_json.get("buffers", [])]
+    buffers = [b"" if empty[i] else _buffer_bytes(path, document, i)
+               for i in range(len(document.buffers))]
     for index, (buffer, blob) in enumerate(zip(document.buffers, buffers)):
-        if len(blob) < buffer.byteLength:
+        if len(blob) < buffer.byteLength and not empty[index]:
             raise MeshprepError(f"{path}: buffer {index} holds {len(blob)} bytes, "
                                 f"{buffer.byteLength} declared (truncated file?)")
+    codecs = gltf_codecs.decompress(path, source_json, buffers)
+    if codecs is not None:  # the reader and writer see the decoded document
+        document = pygltflib.GLTF2.gltf_from_json(json.dumps(source_json))
     meshes, sources = [], []
     for mesh_index, gltf_mesh in enumerate(document.meshes):
         for prim_index, primitive in enumerate(gltf_mesh.primitives):
@@ -126,8 +127,8 @@ def read(path: Path, data: bytes) -> Scene:
             sources.append((mesh_index, prim_index))
     originals = [m.copy() for m in meshes]
     return Scene(meshes, source=str(path), format=path.suffix.lower()[1:],
-                 document={"gltf": document, "json": json.loads(text), "buffers": buffers,
-                           "sources": sources, "originals": originals})
+                 document={"gltf": document, "json": source_json, "buffers": buffers,
+                           "sources": sources, "originals": originals, "codecs": codecs})
 
 
 def _buffer_bytes(path: Path, document: pygltflib.GLTF2, index: int) -> bytes:

@@ -1,0 +1,229 @@
+"""Compressed glTF read as its clients decode it (tests/data/compressed/README.md).
+
+Each fixture was compressed by glTF-Transform or gltfpack; its ``.copy.glb`` twin is the
+same file decoded by glTF-Transform (meshoptimizer's WebAssembly decoder, Google's Draco)
+and written plain. meshprep's decoding must give the twin's data bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from gltf_reference import Gltf
+from meshprep_cli.commands import main as cli
+from test_export import error_codes, validate_gltf
+
+from meshprep import io
+from meshprep.errors import MeshprepError
+from meshprep.io import gltf, gltf_codecs
+
+DATA = Path(__file__).parent / "data" / "compressed"
+COMPRESSED = ["spot_meshopt", "spot_draco", "spot_gltfpack_cc", "spot_gltfpack_cf",
+              "rigged_gltfpack_cc", "rigged_draco"]
+
+
+def _stored(scene, index: int) -> np.ndarray:
+    """Accessor ``index`` of a loaded scene as stored (component type, unscaled)."""
+    state = scene.document
+    return gltf._stored_values(Path(""), state["gltf"], state["buffers"], index)
+
+
+def _accessor_pairs(scene, twin) -> list[tuple[int, int]]:
+    """(accessor in ``scene``, the same one in ``twin``): every primitive attribute,
+    index, skin and animation accessor, matched by where the documents use them."""
+    a, b = scene.document["gltf"], twin.document["gltf"]
+    pairs = []
+    for ma, mb in zip(a.meshes, b.meshes):
+        for pa, pb in zip(ma.primitives, mb.primitives):
+            for key, index in vars(pa.attributes).items():
+                if index is not None:
+                    pairs.append((index, getattr(pb.attributes, key)))
+            pairs.append((pa.indices, pb.indices))
+    for sa, sb in zip(a.skins, b.skins):
+        pairs.append((sa.inverseBindMatrices, sb.inverseBindMatrices))
+    for aa, ab in zip(a.animations, b.animations):
+        for ca, cb in zip(aa.samplers, ab.samplers):
+            pairs += [(ca.input, cb.input), (ca.output, cb.output)]
+    return pairs
+
+
+@pytest.mark.parametrize("name", COMPRESSED)
+def test_decoded_data_is_what_gltf_transform_decodes(name):
+    scene, twin = io.load(DATA / f"{name}.glb"), io.load(DATA / f"{name}.copy.glb")
+    pairs = _accessor_pairs(scene, twin)
+    assert len(pairs) >= 3
+    for mine, theirs in pairs:
+        a, b = _stored(scene, mine), _stored(twin, theirs)
+        if scene.document["gltf"].meshes[0].primitives[0].indices == mine and "draco" in name:
+            continue  # indices: compared below through the faces (Draco's order is its own)
+        assert a.dtype == b.dtype and np.array_equal(a, b), (name, mine)
+    for m, t in zip(scene.meshes, twin.meshes):
+        assert np.array_equal(m.positions[m.faces], t.positions[t.faces])
+        assert np.array_equal(m.normals[m.faces], t.normals[t.faces])
+
+
+def test_decoded_files_say_nothing_of_compression():
+    scene = io.load(DATA / "spot_meshopt.glb")
+    document = scene.document["json"]
+    assert "EXT_meshopt_compression" not in document.get("extensionsUsed", [])
+    assert not any("extensions" in view for view in document["bufferViews"])
+    assert scene.document["codecs"] == {"meshopt": "EXT_meshopt_compression", "draco": False}
+    assert io.load(DATA / "spot.glb").document["codecs"] is None
+
+
+def test_octahedral_filter_is_the_clients_decoder():
+    """A unit vector's octahedral code decodes to it within the integer grid, and the
+    decoding is the WebAssembly decoder's (the fixtures above compare it bit for bit)."""
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(2000, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for dtype, bits in ((np.int8, 8), (np.int16, 16)):
+        limit = (1 << (bits - 1)) - 1
+        p = v[:, :2] / np.abs(v).sum(axis=1, keepdims=True)
+        under = v[:, 2] < 0
+        p[under] = (1 - np.abs(p[under][:, ::-1])) * np.where(p[under] >= 0, 1, -1)
+        code = np.zeros((len(v), 4), dtype)
+        code[:, :2] = np.rint(p * limit)
+        code[:, 2] = limit
+        decoded = gltf_codecs.octahedral(code)[:, :3] / limit
+        assert np.abs(decoded - v).max() < 4.0 / limit
+        assert np.array_equal(gltf_codecs.octahedral(code)[:, 3], code[:, 3])
+
+
+def test_indices_mode_decodes(tmp_path):
+    """The INDICES mode (an index sequence), made with meshoptimizer's own encoder from
+    the TRIANGLES fixture: the same faces come back."""
+    import meshopt
+    source = Gltf(DATA / "spot_meshopt.copy.glb")
+    faces = source.accessor(source.json["meshes"][0]["primitives"][0]["indices"]).reshape(-1)
+    encoded = meshopt.encode_gltf_buffer(faces.astype(np.uint32), "INDICES")
+    path = _rewritten(DATA / "spot_meshopt.glb", tmp_path / "indices.glb",
+                      lambda d, blob: _replace_triangles(d, blob, encoded, len(faces)))
+    scene, twin = io.load(path), io.load(DATA / "spot_meshopt.copy.glb")
+    assert np.array_equal(scene.meshes[0].faces, twin.meshes[0].faces)
+
+
+def _glb_parts(path: Path) -> tuple[dict, bytes]:
+    data = path.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    document = json.loads(data[20:20 + length])
+    rest = 20 + length
+    blob = data[rest + 8:rest + 8 + struct.unpack_from("<I", data, rest)[0]] if rest < len(data) else b""
+    return document, blob
+
+
+def _rewritten(source: Path, target: Path, edit) -> Path:
+    """``source`` GLB with ``edit(document, blob) -> blob`` applied, written to ``target``."""
+    document, blob = _glb_parts(source)
+    blob = edit(document, bytearray(blob))
+    document["buffers"][0]["byteLength"] = len(blob)
+    target.write_bytes(gltf._glb_bytes(document, bytes(blob)))
+    return target
+
+
+def _replace_triangles(document: dict, blob: bytearray, encoded: bytes, count: int) -> bytearray:
+    for view in document["bufferViews"]:
+        spec = view.get("extensions", {}).get("EXT_meshopt_compression")
+        if spec and spec["mode"] == "TRIANGLES":
+            spec.update({"mode": "INDICES", "byteOffset": len(blob), "byteLength": len(encoded),
+                         "byteStride": 4, "count": count})
+            view["byteLength"] = 4 * count
+    for accessor in document["accessors"]:  # the sequence was encoded as 32-bit indices
+        if accessor["componentType"] == 5123 and accessor["type"] == "SCALAR":
+            accessor["componentType"] = 5125
+    return blob + encoded + b"\0" * ((-len(encoded)) % 4)
+
+
+def _hide(monkeypatch, module: str) -> None:
+    monkeypatch.setitem(sys.modules, module, None)  # import raises ImportError
+
+
+def test_optional_meshopt_reads_the_fallback_without_the_decoder(monkeypatch, tmp_path):
+    """Issue 22: EXT_meshopt_compression not required, the fallback buffer holding the
+    plain data: read, from the fallback when meshopt is not installed."""
+    _hide(monkeypatch, "meshopt")
+    scene, twin = io.load(DATA / "spot_gltfpack_cf.glb"), io.load(DATA / "spot_gltfpack_cf.copy.glb")
+    pairs = _accessor_pairs(scene, twin)
+    for mine, theirs in pairs[:-1]:
+        assert np.array_equal(_stored(scene, mine), _stored(twin, theirs))
+    # the fallback keeps the authored corner order; the TRIANGLES codec may rotate a face
+    assert np.array_equal(_rotated(scene.meshes[0].faces), _rotated(twin.meshes[0].faces))
+
+
+def _rotated(faces: np.ndarray) -> np.ndarray:
+    """Each face rotated to start at its smallest index (orientation kept)."""
+    shift = np.argmin(faces, axis=1)[:, None]
+    return np.take_along_axis(faces, (np.arange(3) + shift) % 3, axis=1)
+
+
+@pytest.mark.parametrize("name, module, extension", [
+    ("spot_meshopt", "meshopt", "EXT_meshopt_compression"),
+    ("spot_draco", "DracoPy", "KHR_draco_mesh_compression")])
+def test_a_missing_decoder_is_one_line_naming_extension_and_extra(monkeypatch, name, module,
+                                                                   extension):
+    _hide(monkeypatch, module)
+    with pytest.raises(MeshprepError) as error:
+        io.load(DATA / f"{name}.glb")
+    message = str(error.value)
+    assert extension in message and "meshprep[compressed]" in message and "\n" not in message
+
+
+def _corrupt_meshopt(document: dict, blob: bytearray) -> bytearray:
+    for view in document["bufferViews"]:
+        spec = view.get("extensions", {}).get("EXT_meshopt_compression")
+        if spec and spec.get("filter") == "OCTAHEDRAL":
+            blob[spec.get("byteOffset", 0)] = 0x55  # not a vertex codec header
+    return blob
+
+
+def _corrupt_draco(document: dict, blob: bytearray) -> bytearray:
+    view = document["bufferViews"][document["meshes"][0]["primitives"][0]["extensions"][
+        "KHR_draco_mesh_compression"]["bufferView"]]
+    start = view.get("byteOffset", 0)
+    blob[start + 8:start + view["byteLength"]] = b"\xff" * (view["byteLength"] - 8)
+    return blob
+
+
+@pytest.mark.parametrize("name, corrupt, extension", [
+    ("spot_meshopt", _corrupt_meshopt, "EXT_meshopt_compression"),
+    ("spot_draco", _corrupt_draco, "KHR_draco_mesh_compression")])
+def test_a_corrupt_buffer_is_one_line_exit_1_nothing_written(tmp_path, name, corrupt, extension):
+    path = _rewritten(DATA / f"{name}.glb", tmp_path / "bad.glb", corrupt)
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(cli, ["refine", str(path), str(out), "--theta", "0.9"])
+    assert result.exit_code == 1
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and "'spot'" in lines[0] and extension in lines[0]
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bad.glb"]
+
+
+def test_a_view_whose_size_disagrees_with_its_count_is_refused(tmp_path):
+    def edit(document, blob):
+        for view in document["bufferViews"]:
+            if "extensions" in view:
+                view["byteLength"] += 4
+                break
+        return blob
+    path = _rewritten(DATA / "spot_meshopt.glb", tmp_path / "bad.glb", edit)
+    with pytest.raises(MeshprepError, match="EXT_meshopt_compression.*declares"):
+        io.load(path)
+
+
+@pytest.mark.parametrize("name", ["spot_meshopt", "spot_draco", "rigged_gltfpack_cc"])
+def test_refining_a_compressed_input_writes_a_valid_file(tmp_path, name):
+    source = tmp_path / f"{name}.glb"
+    shutil.copy(DATA / f"{name}.glb", source)
+    before = source.read_bytes()
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(cli, ["refine", str(source), str(out), "--theta", "0.9"])
+    assert result.exit_code == 0, result.output
+    assert source.read_bytes() == before
+    issues = validate_gltf(out)[0]
+    assert not error_codes(issues), issues["messages"][:5]
