@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, export, io, planning, poses, shaders, skin
+from meshprep import approx, export, io, planning, poses, quantize, shaders, skin
 from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
+from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.normals import as_float32
+from meshprep.normals import as_float32, unit_length
 from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
@@ -42,6 +43,9 @@ class RefineSettings:
     (:data:`meshprep.poses.POSE_MODES`). ``theta`` ``"auto"``: the Θ that one of the
     ``degrees`` (``"auto"``: :data:`meshprep.planning.DEFAULT_DEGREES`) needs for
     ``max_error``, the degree adding the fewest faces (:func:`meshprep.planning.choose`).
+    ``compress`` (:data:`meshprep.io.gltf_codecs.COMPRESSIONS`) and ``normal_bits``
+    (:data:`meshprep.quantize.NORMAL_BITS`): how a glTF output stores its data; None: as
+    the input does. Θ holds for the normals as stored.
     """
 
     theta: float | str
@@ -55,12 +59,19 @@ class RefineSettings:
     domain: str = "triangle"
     shader: str | None = None
     poses: str = "keyframes"
+    compress: str | None = None
+    normal_bits: int | None = None
 
     def __post_init__(self) -> None:
         if self.theta != "auto":
             approx.check_theta(check_theta(self.theta), self.domain)
         if self.poses not in poses.POSE_MODES:
             raise MeshprepError(f"poses {self.poses!r} is not one of {', '.join(poses.POSE_MODES)}")
+        if self.compress is not None and self.compress not in gltf_codecs.COMPRESSIONS:
+            raise MeshprepError(f"compress {self.compress!r} is not one of "
+                                f"{', '.join(gltf_codecs.COMPRESSIONS)}")
+        if self.normal_bits is not None:
+            quantize.for_bits(self.normal_bits, False)  # one line for a bad value
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -110,6 +121,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
                      force=force)  # before any work
     scene = io.load(source)
     mesh_poses = poses.scene_poses(scene, settings.poses)
+    scene = with_encodings(scene, settings, target_format)
     refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format],
                                  memory_share)
     choice = None
@@ -157,6 +169,47 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         io.commit(report.pop("staged"))
     report["seconds_total"] = time.perf_counter() - started
     return report
+
+
+def with_encodings(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:
+    """``scene`` with each mesh's output encoding in ``info["write"]``: ``compress`` and
+    ``normal_bits`` as chosen (the writer's), ``normals`` the resolved
+    :class:`~meshprep.quantize.NormalEncoding` and ``own`` the input's (what refinement
+    and tags measure). Outputs other than glTF store float normals uncompressed."""
+    if target_format not in ("gltf", "glb"):
+        if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
+            raise MeshprepError(f"--compress and --normal-bits need a .glb or .gltf output, "
+                                f"not .{target_format}")
+        encodings = own = [quantize.FLOAT] * len(scene.meshes)
+    else:
+        compress = gltf_codecs.output_compression(scene, settings.compress)
+        encodings = gltf_codecs.normal_encodings(scene, compress, settings.normal_bits)
+        own = gltf_codecs.normal_encodings(scene, compress, None)
+    meshes = []
+    for mesh, encoding, input_encoding in zip(scene.meshes, encodings, own):
+        mesh = mesh.copy()
+        mesh.info["write"] = {"compress": settings.compress, "normal_bits": settings.normal_bits,
+                              "normals": encoding, "own": input_encoding}
+        meshes.append(mesh)
+    return scene.with_meshes(meshes)
+
+
+def seen_normals(mesh: Mesh, first_new: int, start: int = 0) -> np.ndarray | None:
+    """The unit normals a reader of the output sees for ``mesh``'s vertices from ``start``
+    on, as its ``info["write"]`` encoding stores them (:mod:`meshprep.quantize`); the
+    first ``first_new`` vertices keep their stored values where the encoding is the
+    input's own (:func:`meshprep.quantize.keeps_stored`). None for float normals (which
+    the refiner and tags check as float32 themselves)."""
+    write = mesh.info.get("write") or {}
+    encoding = write.get("normals", quantize.FLOAT)
+    if not encoding.quantized:
+        return None
+    normals = mesh.normals[start:]
+    seen = quantize.seen(normals, encoding)
+    if quantize.keeps_stored(encoding, write.get("own")):
+        kept = max(0, first_new - start)
+        seen[:kept] = unit_length(normals[:kept])
+    return seen
 
 
 def check_target(target: str | Path) -> str:
@@ -257,6 +310,9 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
                                for p in parts])
         hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
                 if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
+        write = parts[0].info.get("write") or {}
+        if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
+            hook = _StoredHook(write, joined.vertex_count, hook)
         try:
             result, report = refine(joined, theta, pose_normals=hook, **options)
         except MeshprepError as error:
@@ -298,6 +354,27 @@ class _PoseHook:
         return self.normals
 
 
+class _StoredHook:
+    """The refiner's ``pose_normals`` for a mesh written with quantized normals: the unit
+    normals its reader sees (:func:`seen_normals`), as float64, float32 and float32
+    scaled to unit length (the forms a tag checks, :func:`meshprep.export.achieved_theta`),
+    then the sets of ``inner`` (poses), if any. New vertices only are encoded each call
+    (the refiner only appends vertices)."""
+
+    def __init__(self, write: dict, first_new: int, inner: _PoseHook | None) -> None:
+        self.write, self.first_new, self.inner = write, first_new, inner
+        self.seen = np.empty((0, 3))
+
+    def __call__(self, mesh: Mesh) -> np.ndarray:
+        done = len(self.seen)
+        if mesh.vertex_count > done:
+            current = replace(mesh, info={**mesh.info, "write": self.write})
+            self.seen = np.concatenate([self.seen, seen_normals(current, self.first_new, done)])
+        single = as_float32(self.seen)
+        sets = np.stack([self.seen, single, unit_length(single)])
+        return sets if self.inner is None else np.concatenate([sets, self.inner(mesh)])
+
+
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
               mesh_poses: Sequence[Sequence[poses.Pose]] | None = None) -> Scene:
     """``scene`` with every mesh tagged for writing as ``target_format``.
@@ -318,11 +395,16 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     mode = poses.covered(scene, settings.poses)
     levels = (skin.weight_levels(scene.document["gltf"], sources)
               if sources and scene.document else [None] * len(scene.meshes))
+    originals = (scene.document or {}).get("originals") if sources else None
+    first_new = [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
     for members in groups.values():
         views, measured = [], {}
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
+            seen = seen_normals(scene.meshes[i], first_new[i])
+            if seen is not None:  # the tag is about the normals as stored
+                views.append(replace(scene.meshes[i], normals=seen))
             if not found:
                 continue
             for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):

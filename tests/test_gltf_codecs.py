@@ -74,7 +74,10 @@ def test_decoded_files_say_nothing_of_compression():
     document = scene.document["json"]
     assert "EXT_meshopt_compression" not in document.get("extensionsUsed", [])
     assert not any("extensions" in view for view in document["bufferViews"])
-    assert scene.document["codecs"] == {"meshopt": "EXT_meshopt_compression", "draco": False}
+    normal_view = scene.document["gltf"].accessors[
+        scene.document["gltf"].meshes[0].primitives[0].attributes.NORMAL].bufferView
+    assert scene.document["codecs"] == {"meshopt": "EXT_meshopt_compression", "draco": False,
+                                        "filters": {normal_view: ("OCTAHEDRAL", 8)}}
     assert io.load(DATA / "spot.glb").document["codecs"] is None
 
 
@@ -227,3 +230,84 @@ def test_refining_a_compressed_input_writes_a_valid_file(tmp_path, name):
     assert source.read_bytes() == before
     issues = validate_gltf(out)[0]
     assert not error_codes(issues), issues["messages"][:5]
+
+
+# --- writing: what ships, true ----------------------------------------------------------
+
+
+def _refined(tmp_path, name: str, *options: str, theta: str = "0.9") -> Path:
+    out = tmp_path / f"{name}-{'-'.join(o.strip('-') for o in options) or 'default'}.glb"
+    result = CliRunner().invoke(cli, ["refine", str(DATA / f"{name}.glb"), str(out),
+                                      "--theta", theta, *options])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def _normal_view(path: Path) -> tuple[dict, dict]:
+    document, _ = _glb_parts(path)
+    accessor = document["accessors"][document["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]]
+    return accessor, document["bufferViews"][accessor["bufferView"]]
+
+
+def _stored_min_cos_phi(path: Path) -> float:
+    """min cos φ of the file's normals as its reader sees them: decoded (meshprep's
+    decoder, compared with the clients' above), dequantized, scaled to unit length."""
+    from gltf_reference import min_cos_phi
+    scene = io.load(path)
+    document = scene.document["gltf"]
+    primitive = document.meshes[0].primitives[0]
+    normals = gltf.read_accessor(path, document, scene.document["buffers"],
+                                 primitive.attributes.NORMAL)
+    faces = gltf.read_accessor(path, document, scene.document["buffers"],
+                               primitive.indices).reshape(-1, 3)
+    return min_cos_phi(normals, faces)
+
+
+def test_a_meshopt_input_with_octahedral_8_bit_normals_ships_the_same_encoding(tmp_path):
+    out = _refined(tmp_path, "spot_meshopt")
+    document, _ = _glb_parts(out)
+    assert "EXT_meshopt_compression" in document["extensionsRequired"]
+    accessor, view = _normal_view(out)
+    extension = view["extensions"]["EXT_meshopt_compression"]
+    assert (accessor["componentType"], extension["filter"], extension["byteStride"]) == \
+        (5120, "OCTAHEDRAL", 4)
+    tags = io.load(out).meshes[0].tags
+    assert _stored_min_cos_phi(out) >= tags["theta"] >= 0.9  # true for the stored integers
+    assert not error_codes(validate_gltf(out)[0])
+
+
+@pytest.mark.parametrize("compress", ["none", "meshopt"])
+@pytest.mark.parametrize("bits", ["8", "10", "12", "16", "32"])
+def test_normal_bits_choose_the_stored_normals_and_the_tag_holds_for_them(tmp_path, compress, bits):
+    out = _refined(tmp_path, "spot", "--compress", compress, "--normal-bits", bits)
+    accessor, view = _normal_view(out)
+    assert accessor["componentType"] == {"8": 5120, "32": 5126}.get(bits, 5122)
+    filtered = view.get("extensions", {}).get("EXT_meshopt_compression", {}).get("filter")
+    assert filtered == ("OCTAHEDRAL" if compress == "meshopt" and bits != "32" else None)
+    tags = io.load(out).meshes[0].tags
+    assert _stored_min_cos_phi(out) >= tags["theta"] >= 0.9
+    assert not error_codes(validate_gltf(out)[0])
+
+
+def test_a_draco_input_ships_draco(tmp_path):
+    out = _refined(tmp_path, "spot_draco")
+    document, _ = _glb_parts(out)
+    assert document["extensionsRequired"] == ["KHR_draco_mesh_compression"]
+    tags = io.load(out).meshes[0].tags
+    assert _stored_min_cos_phi(out) >= tags["theta"] >= 0.9
+    assert not error_codes(validate_gltf(out)[0])
+
+
+def test_compress_none_writes_plain_data(tmp_path):
+    out = _refined(tmp_path, "spot_meshopt", "--compress", "none")
+    document, _ = _glb_parts(out)
+    assert "EXT_meshopt_compression" not in document.get("extensionsUsed", [])
+    assert not any("extensions" in view for view in document["bufferViews"])
+
+
+def test_compression_settings_are_in_the_batch_key():
+    from meshprep.batch import settings_key
+    from meshprep.pipeline import RefineSettings
+    keys = {settings_key(RefineSettings(theta=0.9, compress=c, normal_bits=b), ".glb")
+            for c in (None, "none", "meshopt") for b in (None, 8, 32)}
+    assert len(keys) == 9

@@ -14,8 +14,10 @@ import click
 from meshprep import approx, planning
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
+from meshprep.io.gltf_codecs import COMPRESSIONS
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.poses import POSE_MODES
+from meshprep.quantize import NORMAL_BITS
 from meshprep.refine import POSITION_MODES, TRIANGLE_MODES
 
 
@@ -144,16 +146,26 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--shader", type=click.Choice(SHADER_LANGUAGES), default=None,
                      help="Also write the ready fastNormalize snippet as OUT.<language>."),
         poses_option,
+        click.option("--compress", type=click.Choice(COMPRESSIONS), default=None,
+                     help="glTF outputs: EXT_meshopt_compression, KHR_draco_mesh_compression "
+                          "or none.  [default: the input's own]"),
+        click.option("--normal-bits", type=click.Choice([str(b) for b in NORMAL_BITS]),
+                     default=None,
+                     help="glTF outputs: bits per stored normal component (32: float; with "
+                          "meshopt, octahedral). Θ holds for the normals as stored.  "
+                          "[default: the input's own encoding]"),
     ]
 
     @functools.wraps(command)
     def wrapper(*args: Any, theta: float | str, position: str, shape_factor: float,
                 triangles: str, max_faces: int | None, degrees: str, max_error: float, domain: str,
-                shader: str | None, pose_mode: str, **kwargs: Any) -> Any:
+                shader: str | None, pose_mode: str, compress: str | None, normal_bits: str | None,
+                **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,
                                   triangles=triangles, max_faces=max_faces, degrees=parse_degrees(degrees),
                                   max_error=max_error, domain=domain, shader=shader,
-                                  poses=pose_mode)
+                                  poses=pose_mode, compress=compress,
+                                  normal_bits=int(normal_bits) if normal_bits else None)
         return command(*args, settings=settings, **kwargs)
 
     for option in reversed(options):

@@ -32,6 +32,7 @@ from urllib.parse import quote, unquote
 import numpy as np
 import pygltflib
 
+from meshprep import quantize
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io import gltf_codecs
@@ -358,12 +359,22 @@ def companion_paths(path: Path) -> list[Path]:
 def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
     """The output ``path``: a ``.glb`` is one file; a ``.gltf`` is its JSON and, with
     binary data, ``OUT.bin`` beside it (then a mapping path -> bytes of both)."""
+    choice = scene.meshes[0].info.get("write", {}) if scene.meshes else {}
+    compress = gltf_codecs.output_compression(scene, choice.get("compress"))
+    encodings = gltf_codecs.normal_encodings(scene, compress, choice.get("normal_bits"))
     if scene.format in ("gltf", "glb") and scene.document:
-        document, writer = _edited_document(scene, path)
+        document, writer = _edited_document(scene, path, encodings,
+                                            gltf_codecs.normal_encodings(scene, compress, None))
     else:
-        document, writer = _new_document(scene)
+        document, writer = _new_document(scene, encodings)
+    _require_quantization(document)
     blob = writer.blob()
-    document["buffers"] = [{"byteLength": len(blob)}] if blob else []
+    if compress == "meshopt" and blob:
+        blob, document["buffers"] = gltf_codecs.compress_meshopt(document, blob, writer.filtered)
+    else:
+        if compress == "draco" and blob:
+            blob = gltf_codecs.compress_draco(document, blob, _json_reader(document, blob))
+        document["buffers"] = [{"byteLength": len(blob)}] if blob else []
     if not blob:
         document.pop("bufferViews", None)
     if path.suffix.lower() == ".glb":
@@ -410,6 +421,9 @@ class _BlobWriter:
         self.document = document
         self.parts: list[bytes] = []
         self.size = 0
+        #: id(bufferView JSON) -> the rows its meshopt OCTAHEDRAL filter encodes (when
+        #: compressed; by identity, as pruning renumbers the views)
+        self.filtered: dict[int, bytes] = {}
 
     def view(self, payload: bytes, extra: dict | None = None) -> int:
         pad = (-self.size) % 4
@@ -471,13 +485,17 @@ def _quantized(values: np.ndarray, kind: dict) -> np.ndarray:
 
 def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primitive: dict,
                       kinds: dict[str, dict] | None = None,
-                      kept: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+                      kept: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                      normals: quantize.NormalEncoding = quantize.FLOAT,
+                      keep_normals: bool = False) -> None:
     """Point ``primitive`` (JSON) at new accessors holding ``mesh``'s data for ``faces``.
 
     ``kinds``: glTF attribute name (``target0:POSITION`` for targets) -> the accessor kind
     to keep (componentType, normalized, type); float otherwise. ``kept``: name -> (rows,
     stored values) of untouched vertices, copied as they are. A flat mesh (no normals in
-    the file) is welded back by its data and written without ``NORMAL``.
+    the file) is welded back by its data and written without ``NORMAL``. ``normals``:
+    how NORMAL is stored (:mod:`meshprep.quantize`); ``keep_normals``: the untouched
+    vertices' stored normals are copied (the input's own encoding, per component).
     """
     kinds, kept = kinds or {}, kept or {}
     flat = mesh.info.get("normals_source") == "flat"
@@ -496,15 +514,28 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
     targets: dict[int, dict[str, int]] = {}
     for name, values in columns.items():
         kind = kinds.get(name, _float_kind(values.shape[1]))
-        stored = _quantized(values[used], kind)
-        if name in kept:
+        code = None
+        if name == "NORMAL":
+            kind = {**kind, **_normal_kind(normals)}
+            if normals.scheme == "octahedral":
+                code = quantize.octahedral_code(values[used], normals)
+                code[:, 3] = 0  # the padding the plain view holds
+                stored = gltf_codecs.octahedral(code)[:, :3]
+            else:
+                stored = quantize.encode(values[used], normals)
+        else:
+            stored = _quantized(values[used], kind)
+        if name in kept and (name != "NORMAL" or keep_normals):
             rows, original = kept[name]
             where = np.flatnonzero(np.isin(used, rows))
             stored[where] = original[used[where]]
         if name == "NORMAL" and not _keeps_tag(stored, kind, local, mesh.tags):
-            kind, stored = _float_kind(3), values[used].astype(np.float32)
+            kind, stored, code = _float_kind(3), values[used].astype(np.float32), None
         semantic = name.split(":", 1)[-1]
         index = writer.accessor(stored, kind, _ARRAY_BUFFER, bounds=semantic == "POSITION")
+        if code is not None:
+            view = writer.document["bufferViews"][writer.document["accessors"][index]["bufferView"]]
+            writer.filtered[id(view)] = code.tobytes()
         if name.startswith("target"):
             targets.setdefault(int(name[len("target"):].split(":")[0]), {})[semantic] = index
         else:
@@ -519,6 +550,33 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
         local.reshape(-1, 1).astype(_COMPONENT[component]),
         {"componentType": component, "type": "SCALAR"}, _ELEMENT_ARRAY_BUFFER)
     primitive["mode"] = _TRIANGLES
+
+
+def _json_reader(document: dict, blob: bytes):
+    """``read(accessor index)``: an accessor of a document being written (JSON, one
+    buffer ``blob``) as stored, for the codecs."""
+    gltf = pygltflib.GLTF2.gltf_from_json(json.dumps(document))
+    return lambda index: _stored_values(Path(""), gltf, [blob], index)
+
+
+def _normal_kind(encoding: quantize.NormalEncoding) -> dict:
+    """The NORMAL accessor's componentType and normalized flag for ``encoding``."""
+    if not encoding.quantized:
+        return {"componentType": _FLOAT, "normalized": False}
+    return {"componentType": _BYTE if encoding.dtype == np.int8 else _SHORT, "normalized": True}
+
+
+def _require_quantization(document: dict) -> None:
+    """List KHR_mesh_quantization as used and required when an attribute the core
+    specification has as float (POSITION, NORMAL, TANGENT) is stored as integers."""
+    accessors = document.get("accessors", [])
+    quantized = any(accessors[i]["componentType"] != _FLOAT
+                    for mesh in document.get("meshes", []) for p in mesh.get("primitives", [])
+                    for k, i in p.get("attributes", {}).items()
+                    if k in ("POSITION", "NORMAL", "TANGENT") and isinstance(i, int))
+    for key in ("extensionsUsed", "extensionsRequired"):
+        if quantized and _QUANTIZATION not in document.get(key, []):
+            document[key] = [*document.get(key, []), _QUANTIZATION]
 
 
 def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | None) -> bool:
@@ -564,8 +622,11 @@ def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primiti
     return kinds, kept
 
 
-def _edited_document(scene: Scene, path: Path) -> tuple[dict, _BlobWriter]:
-    """The source document (JSON) with changed primitives re-encoded and one buffer."""
+def _edited_document(scene: Scene, path: Path, encodings: list[quantize.NormalEncoding],
+                     own: list[quantize.NormalEncoding]) -> tuple[dict, _BlobWriter]:
+    """The source document (JSON) with changed primitives re-encoded and one buffer;
+    ``encodings``: each mesh's normal encoding, ``own`` the input's (a primitive whose
+    encoding changes is re-encoded too)."""
     state = scene.document
     source: pygltflib.GLTF2 = state["gltf"]
     document = copy.deepcopy(state["json"])  # the input's own JSON, as it was written
@@ -573,14 +634,15 @@ def _edited_document(scene: Scene, path: Path) -> tuple[dict, _BlobWriter]:
     _repack_views(document, state["buffers"], writer)
     _place_images(document, writer, Path(scene.source).parent, path)
     replaced: set[int] = set()
-    for mesh, original, (mesh_index, prim_index) in zip(
-            scene.meshes, state["originals"], state["sources"]):
+    for mesh, original, (mesh_index, prim_index), encoding, input_encoding in zip(
+            scene.meshes, state["originals"], state["sources"], encodings, own):
         primitive = document["meshes"][mesh_index]["primitives"][prim_index]
-        if not _same_mesh(mesh, original):
+        if not _same_mesh(mesh, original) or encoding != input_encoding:
             replaced.update(c[k] for c, k in _references(primitive, "accessor"))
             kinds, kept = _kept_data(state, source, source.meshes[mesh_index].primitives[prim_index],
                                      mesh, original)
-            _encode_primitive(writer, mesh, mesh.faces, primitive, kinds, kept)
+            _encode_primitive(writer, mesh, mesh.faces, primitive, kinds, kept, encoding,
+                              quantize.keeps_stored(encoding, input_encoding))
     for mesh, (mesh_index, _) in zip(scene.meshes, state["sources"]):
         _set_tags(document["meshes"][mesh_index], mesh.tags)
     _prune(document, replaced)
@@ -690,12 +752,12 @@ def _place_images(document: dict, writer: _BlobWriter, source_dir: Path, path: P
                 image["uri"] = quote(relocated(unquote(uri), source_dir, path.parent))
 
 
-def _new_document(scene: Scene) -> tuple[dict, _BlobWriter]:
+def _new_document(scene: Scene, encodings: list[quantize.NormalEncoding]) -> tuple[dict, _BlobWriter]:
     """A fresh glTF document (JSON) for a scene loaded from another format."""
     document: dict = {"asset": {"generator": "meshprep", "version": "2.0"},
                       "meshes": [], "nodes": [], "materials": []}
     writer = _BlobWriter(document)
-    for mesh in scene.meshes:
+    for mesh, encoding in zip(scene.meshes, encodings):
         gltf_mesh: dict = {"primitives": []}
         if mesh.name:
             gltf_mesh["name"] = mesh.name
@@ -706,7 +768,8 @@ def _new_document(scene: Scene) -> tuple[dict, _BlobWriter]:
             if name is not None:
                 primitive["material"] = len(document["materials"])
                 document["materials"].append({"name": name})
-            _encode_primitive(writer, mesh, mesh.faces[mesh.face_groups == group], primitive)
+            _encode_primitive(writer, mesh, mesh.faces[mesh.face_groups == group], primitive,
+                              normals=encoding)
             gltf_mesh["primitives"].append(primitive)
         node = {"mesh": len(document["meshes"])}
         if mesh.name:

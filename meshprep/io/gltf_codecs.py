@@ -34,6 +34,16 @@ _COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 51
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 
 
+def require_meshopt():
+    """The ``meshopt`` module, or a one-line error naming the extra that installs it."""
+    try:
+        import meshopt
+    except ImportError:
+        raise MeshprepError(f"EXT_meshopt_compression needs the meshopt package: {_EXTRA}") \
+            from None
+    return meshopt
+
+
 def is_fallback(buffer: dict) -> bool:
     """Whether glTF ``buffer`` (JSON) is a meshopt fallback buffer, which may hold no data."""
     extensions = buffer.get("extensions") or {}
@@ -43,16 +53,17 @@ def is_fallback(buffer: dict) -> bool:
 def decompress(path: Path, document: dict, buffers: list[bytes]) -> dict | None:
     """Decode every compressed bufferView and primitive of ``document`` (the file's JSON,
     edited in place; ``buffers`` gets the decoded buffers appended). Returns what was
-    decoded, ``{"meshopt": extension name or None, "draco": bool}``, or None for a file
-    without compression."""
+    decoded, ``{"meshopt": extension name or None, "draco": bool, "filters": {bufferView:
+    (filter, storage bits)}}`` (8 or 16 for an OCTAHEDRAL view), or None for a file without compression."""
     used = set(document.get("extensionsUsed") or [])
     meshopt_name = next((name for name in MESHOPT if name in used), None)
     draco = DRACO in used
     if meshopt_name is None and not draco:
         return None
     users = _view_users(document)
+    filters = {}
     if meshopt_name is not None:
-        _decode_meshopt(path, document, buffers, meshopt_name, users)
+        filters = _decode_meshopt(path, document, buffers, meshopt_name, users)
     if draco:
         _decode_draco(path, document, buffers)
     for key in ("extensionsUsed", "extensionsRequired"):
@@ -61,7 +72,7 @@ def decompress(path: Path, document: dict, buffers: list[bytes]) -> dict | None:
             document[key] = left
         else:
             document.pop(key, None)
-    return {"meshopt": meshopt_name, "draco": draco}
+    return {"meshopt": meshopt_name, "draco": draco, "filters": filters}
 
 
 def _view_users(document: dict) -> dict[int, str]:
@@ -107,20 +118,23 @@ class _Packer:
 
 
 def _decode_meshopt(path: Path, document: dict, buffers: list[bytes], name: str,
-                    users: dict[int, str]) -> None:
-    """Replace each compressed bufferView by its decoded bytes in one new buffer."""
+                    users: dict[int, str]) -> dict[int, tuple[str, int]]:
+    """Replace each compressed bufferView by its decoded bytes in one new buffer; the
+    filter of each filtered view."""
     required = name in (document.get("extensionsRequired") or [])
     try:
-        import meshopt
-    except ImportError:
+        meshopt = require_meshopt()
+    except MeshprepError:
+        if required or not _fallbacks_hold_data(document, buffers, name):
+            raise MeshprepError(f"{path}: {name} needs the meshopt package: {_EXTRA}") from None
         meshopt = None
-    if meshopt is None and (required or not _fallbacks_hold_data(document, buffers, name)):
-        raise MeshprepError(f"{path}: {name} needs the meshopt package: {_EXTRA}")
-    packer = _Packer()
+    packer, filters = _Packer(), {}
     for index, view in enumerate(document.get("bufferViews") or []):
         spec = (view.get("extensions") or {}).get(name)
         if spec is None:
             continue
+        if spec.get("filter", "NONE") != "NONE":
+            filters[index] = (spec["filter"], 8 * (spec.get("byteStride") or 0) // 4)
         view["extensions"].pop(name)
         if not view["extensions"]:
             view.pop("extensions")
@@ -129,6 +143,7 @@ def _decode_meshopt(path: Path, document: dict, buffers: list[bytes], name: str,
         where = f"{path}: {users.get(index, f'bufferView {index}')}: {name}"
         packer.place(view, _meshopt_view(meshopt, spec, buffers, view, name, where))
     packer.append(document, buffers)
+    return filters
 
 
 def _fallbacks_hold_data(document: dict, buffers: list[bytes], name: str) -> bool:
@@ -271,3 +286,240 @@ def _accessor_values(data, accessor: dict, semantic: str, where: str) -> np.ndar
         raise MeshprepError(f"{where}: {semantic!r} decodes to values outside its accessor's "
                             f"{np.dtype(dtype).name}")
     return cast
+
+
+# --- writing ------------------------------------------------------------------------------
+
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+_ITEM = {5120: 1, 5121: 1, 5122: 2, 5123: 2, 5125: 4, 5126: 4}
+
+
+def compress_meshopt(document: dict, blob: bytes, filtered: dict[int, bytes]) -> tuple[bytes, list]:
+    """``document``'s bufferViews (all in ``blob``, buffer 0) compressed with
+    ``EXT_meshopt_compression`` where the codec applies: vertex attributes and data of
+    4-byte multiples (ATTRIBUTES), triangle indices (TRIANGLES), other 16- and 32-bit
+    indices (INDICES). ``filtered``: ``id`` of a bufferView (JSON) -> the rows its
+    OCTAHEDRAL filter encodes (the view holds what the filter decodes them to). Returns the new buffer 0
+    and the document's buffers: buffer 0, then the fallback buffer (no data) that the
+    compressed views' plain layout refers to. The document is edited in place."""
+    meshopt = require_meshopt()
+    strides = _view_strides(document)
+    parts, size, fallback = [], 0, 0
+
+    def put(payload: bytes) -> int:
+        nonlocal size
+        pad = (-size) % 4
+        parts.append(b"\0" * pad + payload)
+        size += pad + len(payload)
+        return size - len(payload)
+
+    for index, view in enumerate(document.get("bufferViews") or []):
+        start, length = view.get("byteOffset", 0), view["byteLength"]
+        payload = blob[start:start + length]
+        mode_stride = strides.get(index)
+        if mode_stride is None or length == 0 or length % mode_stride[1]:
+            view["buffer"], view["byteOffset"] = 0, put(payload)
+            continue
+        mode, stride = mode_stride
+        count = length // stride
+        extension = {"buffer": 0, "byteLength": 0, "byteStride": stride, "count": count,
+                     "mode": mode}
+        if id(view) in filtered:
+            data = np.frombuffer(filtered[id(view)], np.uint8).reshape(count, stride)
+            extension["filter"] = "OCTAHEDRAL"
+        elif mode == "ATTRIBUTES":
+            data = np.frombuffer(payload, np.uint8).reshape(count, stride)
+        else:
+            data = np.frombuffer(payload, np.uint16 if stride == 2 else np.uint32)
+        encoded = meshopt.encode_gltf_buffer(data.astype(np.uint32) if mode != "ATTRIBUTES"
+                                             else data, mode)
+        extension["byteOffset"], extension["byteLength"] = put(encoded), len(encoded)
+        fallback += (-fallback) % 4
+        view.update({"buffer": 1, "byteOffset": fallback,
+                     "extensions": {**view.get("extensions", {}), MESHOPT[0]: extension}})
+        fallback += length
+    buffers = [{"byteLength": size}]
+    if fallback:
+        buffers.append({"byteLength": fallback, "extensions": {MESHOPT[0]: {"fallback": True}}})
+        for key in ("extensionsUsed", "extensionsRequired"):
+            document[key] = [*(document.get(key) or []), MESHOPT[0]]
+    return b"".join(parts), buffers
+
+
+def _view_strides(document: dict) -> dict[int, tuple[str, int]]:
+    """bufferView -> (mode, element stride) for each view the meshopt codec can hold."""
+    accessors = document.get("accessors") or []
+    views = document.get("bufferViews") or []
+    modes = {}  # index accessor -> whether every primitive using it draws triangles
+    for mesh in document.get("meshes") or []:
+        for primitive in mesh.get("primitives") or []:
+            if isinstance(primitive.get("indices"), int):
+                index = primitive["indices"]
+                modes[index] = modes.get(index, True) and primitive.get("mode", 4) == 4
+    users: dict[int, set] = {}
+    for a, accessor in enumerate(accessors):
+        view = accessor.get("bufferView")
+        if isinstance(view, int) and "sparse" not in accessor:
+            item = _ITEM.get(accessor.get("componentType"), 0) * _WIDTH.get(accessor.get("type"), 0)
+            users.setdefault(view, set()).add((a, item, accessor.get("byteOffset", 0)))
+    strides = {}
+    for index, view in enumerate(views):
+        used = users.get(index)
+        if not used or "extensions" in view:
+            continue
+        if view.get("target") == _ELEMENT_ARRAY_BUFFER or any(a in modes for a, _, _ in used):
+            if len(used) != 1:
+                continue
+            (a, item, offset), = used
+            if item in (2, 4) and offset == 0:
+                triangles = modes.get(a, False) and accessors[a]["count"] % 3 == 0
+                strides[index] = ("TRIANGLES" if triangles else "INDICES", item)
+            continue
+        stride = view.get("byteStride") or (used.pop()[1] if len({u[1] for u in used}) == 1
+                                            and all(o == 0 for _, _, o in used) else 0)
+        if stride and stride % 4 == 0 and stride <= 256:
+            strides[index] = ("ATTRIBUTES", stride)
+    return strides
+
+
+#: ``--compress`` choices.
+COMPRESSIONS = ("none", "meshopt", "draco")
+
+
+def output_compression(scene, compress: str | None) -> str:
+    """``compress`` if chosen, else the input's own (``meshopt``, ``draco`` or ``none``)."""
+    if compress is not None:
+        if compress not in COMPRESSIONS:
+            raise MeshprepError(f"compress {compress!r} is not one of {', '.join(COMPRESSIONS)}")
+        return compress
+    codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
+    if not codecs:
+        return "none"
+    return "meshopt" if codecs["meshopt"] else "draco"
+
+
+def normal_encodings(scene, compress: str, normal_bits: int | None) -> list:
+    """Each mesh's :class:`~meshprep.quantize.NormalEncoding` in an output compressed
+    with ``compress``: ``normal_bits``' (:func:`meshprep.quantize.for_bits`) if chosen,
+    else the input's own: its NORMAL accessor's component type, octahedral where its
+    bufferView was OCTAHEDRAL-filtered and the output is meshopt-compressed; float for
+    meshes from other formats and flat ones."""
+    from meshprep import quantize
+    flat = [m.info.get("normals_source") == "flat" for m in scene.meshes]
+    if normal_bits is not None:
+        if compress == "draco" and normal_bits != 32:
+            raise MeshprepError(f"--compress draco stores normals losslessly as float32: "
+                                f"--normal-bits {normal_bits} is not available with it (32 is)")
+        encoding = quantize.for_bits(normal_bits, compress == "meshopt")
+        return [quantize.FLOAT if f else encoding for f in flat]
+    state = scene.document if scene.format in ("gltf", "glb") and scene.document else None
+    if state is None:
+        return [quantize.FLOAT] * len(scene.meshes)
+    document, filters = state["gltf"], (state.get("codecs") or {}).get("filters", {})
+    encodings = []
+    for is_flat, (m, p) in zip(flat, state["sources"]):
+        index = document.meshes[m].primitives[p].attributes.NORMAL
+        accessor = document.accessors[index] if index is not None and not is_flat else None
+        if accessor is None or accessor.componentType == 5126:
+            encodings.append(quantize.FLOAT)
+            continue
+        bits = 8 if accessor.componentType == 5120 else 16
+        octahedral = filters.get(accessor.bufferView, ("NONE",))[0] == "OCTAHEDRAL"
+        encodings.append(quantize.NormalEncoding(
+            "octahedral" if octahedral and compress == "meshopt" else "snorm", bits))
+    return encodings
+
+
+#: Draco position and texture coordinate quantization (glTF-Transform's defaults);
+#: normals and every other attribute are stored losslessly (float32 as written), so the
+#: tag measured on them holds for what a Draco decoder returns.
+DRACO_POSITION_BITS, DRACO_TEXCOORD_BITS = 14, 12
+_GENERIC = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+
+
+def compress_draco(document: dict, blob: bytes, read) -> bytes:
+    """``document``'s triangle primitives (float positions, no morph targets) compressed
+    with ``KHR_draco_mesh_compression``; their plain bufferViews are dropped and the
+    other views repacked. ``read(accessor index) -> (count, width)`` stored values.
+    Returns the new buffer 0 (the document is edited in place)."""
+    try:
+        import DracoPy
+    except ImportError:
+        raise MeshprepError(f"{DRACO} needs the DracoPy package: {_EXTRA}") from None
+    accessors = document.get("accessors") or []
+    compressed: list[tuple[dict, bytes]] = []
+    for mesh in document.get("meshes") or []:
+        for primitive in mesh.get("primitives") or []:
+            attributes = primitive.get("attributes") or {}
+            kinds = {k: accessors[i].get("componentType") for k, i in attributes.items()}
+            if primitive.get("mode", 4) != 4 or primitive.get("targets") or \
+                    "indices" not in primitive or kinds.get("POSITION") != 5126 or \
+                    kinds.get("NORMAL", 5126) != 5126 or \
+                    any(c not in _GENERIC or accessors[attributes[k]].get("normalized")
+                        and c == 5126 for k, c in kinds.items()):
+                continue  # left plain: the attributes Draco cannot hold as written
+            faces = read(primitive["indices"]).reshape(-1, 3).astype(np.uint32)
+            named = {"points": "POSITION", "normals": "NORMAL", "tex_coord": "TEXCOORD_0"}
+            arguments = {key: read(attributes[name]).astype(np.float64)
+                         for key, name in named.items() if name in attributes}
+            others = [k for k in sorted(attributes) if k not in named.values()]
+            generic = {i: read(attributes[k]).astype(_GENERIC[kinds[k]])
+                       for i, k in enumerate(others)}
+            encoded = DracoPy.encode(
+                arguments.pop("points"), faces, quantization_bits=DRACO_POSITION_BITS,
+                preserve_order=True, tex_coord_quantization_bits=DRACO_TEXCOORD_BITS,
+                generic_attributes=generic or None, **arguments)
+            ids = {i: k for i, k in enumerate(others)}
+            types = {0: "POSITION", 1: "NORMAL", 3: "TEXCOORD_0"}
+            mapping = {}
+            for attribute in DracoPy.decode(encoded).attributes:
+                unique = attribute["unique_id"]
+                mapping[types.get(attribute["attribute_type"]) if attribute["attribute_type"] != 4
+                        else ids[unique]] = unique
+            for index in [*attributes.values(), primitive["indices"]]:
+                accessors[index].pop("bufferView", None)
+                accessors[index].pop("byteOffset", None)
+            extension = {"attributes": mapping}
+            primitive.setdefault("extensions", {})[DRACO] = extension
+            compressed.append((extension, encoded))
+    if not compressed:
+        return blob
+    # repack the views still referenced, then the Draco blobs
+    views = document.get("bufferViews") or []
+    referenced = {a["bufferView"] for a in accessors if "bufferView" in a}
+    referenced |= {a["sparse"][k]["bufferView"] for a in accessors if "sparse" in a
+                   for k in ("indices", "values")}
+    referenced |= {i["bufferView"] for i in document.get("images") or [] if "bufferView" in i}
+    parts, size, remap, kept = [], 0, {}, []
+    for index, view in enumerate(views):
+        if index not in referenced:
+            continue
+        start = view.get("byteOffset", 0)
+        size += (-size) % 4
+        parts.append((size, blob[start:start + view["byteLength"]]))
+        view["byteOffset"], view["buffer"] = size, 0
+        size += view["byteLength"]
+        remap[index] = len(kept)
+        kept.append(view)
+    for extension, encoded in compressed:
+        size += (-size) % 4
+        parts.append((size, encoded))
+        kept.append({"buffer": 0, "byteOffset": size, "byteLength": len(encoded)})
+        extension["bufferView"] = len(kept) - 1
+        size += len(encoded)
+    for accessor in accessors:
+        if "bufferView" in accessor:
+            accessor["bufferView"] = remap[accessor["bufferView"]]
+        for key in ("indices", "values"):
+            if key in accessor.get("sparse", {}):
+                accessor["sparse"][key]["bufferView"] = remap[accessor["sparse"][key]["bufferView"]]
+    for image in document.get("images") or []:
+        if "bufferView" in image:
+            image["bufferView"] = remap[image["bufferView"]]
+    document["bufferViews"] = kept
+    for key in ("extensionsUsed", "extensionsRequired"):
+        document[key] = [*(document.get(key) or []), DRACO]
+    merged = bytearray(size)
+    for offset, payload in parts:
+        merged[offset:offset + len(payload)] = payload
+    return bytes(merged)
