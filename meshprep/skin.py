@@ -168,8 +168,10 @@ def weight_levels(document: object, sources: list[tuple[int, int]]) -> list[int 
 def snap_new_weights(mesh: Mesh, first_new: int, levels: int | None) -> Mesh:
     """``mesh`` with the weights of vertices ``first_new`` on put on the ``levels`` grid.
 
-    The weights of all sets together are quantized by :func:`quantize_weights`; without
-    a grid (float weights) or skin, ``mesh`` itself is returned.
+    The weights of all sets together are quantized by :func:`quantize_weights`; a joint
+    whose weight rounds to zero becomes joint 0, as the input's unused slots are (the
+    glTF-Validator warns of a joint used with zero weight, ACCESSOR_JOINTS_USED_ZERO_WEIGHT).
+    Without a grid (float weights) or skin, ``mesh`` itself is returned.
     """
     sets = skin_sets(mesh.attributes)
     if levels is None or not sets or first_new >= mesh.vertex_count:
@@ -177,7 +179,10 @@ def snap_new_weights(mesh: Mesh, first_new: int, levels: int | None) -> Mesh:
     weights = np.concatenate([mesh.attributes[w][first_new:] for _, w in sets], axis=1)
     snapped = quantize_weights(weights, levels)
     attributes = dict(mesh.attributes)
-    for n, (_, weight_key) in enumerate(sets):
-        attributes[weight_key] = np.concatenate([mesh.attributes[weight_key][:first_new],
-                                                 snapped[:, 4 * n:4 * n + 4]])
+    for n, (joint_key, weight_key) in enumerate(sets):
+        part = snapped[:, 4 * n:4 * n + 4]
+        attributes[weight_key] = np.concatenate([mesh.attributes[weight_key][:first_new], part])
+        joints = mesh.attributes[joint_key][first_new:]
+        attributes[joint_key] = np.concatenate([mesh.attributes[joint_key][:first_new],
+                                                np.where(part == 0, 0, joints)])
     return replace(mesh, attributes=attributes)

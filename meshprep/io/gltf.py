@@ -529,6 +529,12 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
             rows, original = kept[name]
             where = np.flatnonzero(np.isin(used, rows))
             stored[where] = original[used[where]]
+        if name.split(":")[-1] == "POSITION" and stored.dtype.kind != "f" and not np.array_equal(
+                _decoded(stored, bool(kind.get("normalized"))), values[used]):
+            # new vertices off the integer grid: snapped, they would leave the surface
+            # (and open seams); float32 holds the grid's values exactly and theirs closely
+            kind, stored = {**kind, **_float_kind(3)}, values[used].astype(np.float32)
+            kind.pop("normalized", None)
         if name == "NORMAL" and not _keeps_tag(stored, kind, local, mesh.tags):
             kind, stored, code = _float_kind(3), values[used].astype(np.float32), None
         semantic = name.split(":", 1)[-1]
