@@ -311,3 +311,12 @@ def test_compression_settings_are_in_the_batch_key():
     keys = {settings_key(RefineSettings(theta=0.9, compress=c, normal_bits=b), ".glb")
             for c in (None, "none", "meshopt") for b in (None, 8, 32)}
     assert len(keys) == 9
+
+
+def test_khr_meshopt_compression_decodes_as_its_ext_twin():
+    """gltfpack's KHR_meshopt_compression file (``-ce khr``) holds the data of its
+    EXT_meshopt_compression file of the same options (checked against glTF-Transform)."""
+    scene, twin = io.load(DATA / "spot_gltfpack_khr.glb"), io.load(DATA / "spot_gltfpack_cc.copy.glb")
+    assert scene.document["codecs"]["meshopt"] == "KHR_meshopt_compression"
+    for mine, theirs in _accessor_pairs(scene, twin):
+        assert np.array_equal(_stored(scene, mine), _stored(twin, theirs))

@@ -20,6 +20,9 @@ gltf-transform meshopt spot.glb spot_meshopt.glb
 gltf-transform draco spot.glb spot_draco.glb
 gltfpack -i spot.glb -o spot_gltfpack_cc.glb -cc -vn 12 -vpf
 gltfpack -i spot.glb -o spot_gltfpack_cf.glb -cf
+# KHR_meshopt_compression: glTF-Transform 4.5 cannot read it; the test compares it with
+# the EXT_meshopt_compression file of the same options
+gltfpack -i spot.glb -o spot_gltfpack_khr.glb -cc -ce khr -vn 12 -vpf
 gltfpack -i "$RIGGED" -o rigged_gltfpack_cc.glb -cc
 gltf-transform draco "$RIGGED" rigged_draco.glb
 for f in spot_meshopt spot_draco spot_gltfpack_cc spot_gltfpack_cf rigged_gltfpack_cc rigged_draco; do
