@@ -37,7 +37,7 @@ def seconds(command: list[str]) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--mesh", type=Path, default=SHARED / "spot.obj")
-    parser.add_argument("--theta", type=float, default=0.998, help="refined first, for size")
+    parser.add_argument("--theta", type=float, default=0.99, help="refined first, for size")
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     for tool in ("gltf-transform", "gltfpack"):
@@ -45,7 +45,8 @@ def main() -> None:
             sys.exit(f"{tool} is not on PATH (npm install @gltf-transform/cli gltfpack)")
     with tempfile.TemporaryDirectory(prefix="meshprep-bench-") as folder:
         plain = Path(folder) / "plain.glb"
-        report = refine_file(args.mesh, plain, RefineSettings(theta=args.theta, poses="rest"))
+        report = refine_file(args.mesh, plain, RefineSettings(theta=args.theta, poses="rest",
+                                                                max_faces=10**7))
         files = {"gltfpack -cc": Path(folder) / "gltfpack.glb",
                  "gltf-transform meshopt": Path(folder) / "meshopt.glb",
                  "gltf-transform draco": Path(folder) / "draco.glb"}
