@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import signal
 import sys
 import traceback
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -66,8 +68,11 @@ def _interrupted(signum: int, frame: object) -> None:
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="meshprep")
 @click.option("--debug", is_flag=True, help="Show a traceback when a command fails.")
+@click.option("--allow-outside-uris", is_flag=True,
+              help="Let an input read buffers and images outside its own folder tree "
+                   "(refused by default: a hostile file could name any file).")
 @click.pass_context
-def main(ctx: click.Context, debug: bool) -> None:
+def main(ctx: click.Context, debug: bool, allow_outside_uris: bool) -> None:
     """Make cheap polynomial normalization of interpolated normals safe.
 
     \b
@@ -75,6 +80,12 @@ def main(ctx: click.Context, debug: bool) -> None:
       meshprep inspect examples/spot.obj --theta 0.96875
     """
     ctx.obj = {"debug": debug}
+    from meshprep.io.common import allow_outside_uris as allow
+
+    allow(allow_outside_uris)
+    if not debug:  # a library's own warnings and log lines are not meshprep's one line
+        warnings.simplefilter("ignore")
+        logging.getLogger("trimesh").disabled = True
     signal.signal(signal.SIGTERM, _interrupted)
     # Past RLIMIT_FSIZE a write fails with EFBIG (reported like a full disk), not a signal.
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -37,13 +37,21 @@ from pathlib import Path
 import numpy as np
 
 from meshprep.errors import MeshprepError, about
-from meshprep.io.common import SIDECAR_FORMATS, concatenate, file_tags, sidecar_path
+from meshprep.io.common import (
+    SIDECAR_FORMATS,
+    allow_outside_uris,
+    concatenate,
+    file_tags,
+    is_input,
+    protect,
+    sidecar_path,
+)
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
 
 __all__ = ["FORMATS", "load", "save", "encode", "output_paths", "format_of", "write_atomic",
            "write_atomic_group", "digests", "check_targets", "stage", "commit", "discard", "protect",
-           "sidecar_path", "concatenate"]
+           "sidecar_path", "concatenate", "allow_outside_uris"]
 
 #: File suffix -> format name.
 FORMATS = {
@@ -217,7 +225,7 @@ def check_targets(paths: Iterable[Path], force: bool = False) -> None:
     """
     for path in map(Path, paths):
         if os.path.lexists(path):
-            if _is_input(path):
+            if is_input(path):
                 raise MeshprepError(f"{path}: is an input file; write the output elsewhere")
             if path.is_dir():
                 raise MeshprepError(f"{path}: is a folder; cannot write a file there")
@@ -298,27 +306,6 @@ def _temp_beside(path: Path, create: bool = True) -> Path:
     else:
         os.unlink(name)
     return Path(name)
-
-
-#: (device, inode) of every file :func:`load` read in this process: never a target.
-_INPUTS: set[tuple[int, int]] = set()
-
-
-def protect(path: str | os.PathLike) -> None:
-    """Record ``path`` as an input: :func:`check_targets` refuses to write over it."""
-    try:
-        info = os.stat(path)
-    except OSError:
-        return
-    _INPUTS.add((info.st_dev, info.st_ino))
-
-
-def _is_input(path: Path) -> bool:
-    try:
-        info = os.stat(path)
-    except OSError:
-        return False
-    return (info.st_dev, info.st_ino) in _INPUTS
 
 
 def _validate(path: Path, mesh: Mesh) -> None:

@@ -1,10 +1,12 @@
-"""What the format modules share: tags in comments and sidecars, fan triangulation,
-joining a scene into one mesh for one-mesh formats, and relocating relative references."""
+"""What the format modules share: the files an input reads (:func:`input_file`,
+:func:`read_input`), tags in comments and sidecars, fan triangulation, joining a scene into
+one mesh for one-mesh formats, and relocating relative references."""
 
 from __future__ import annotations
 
 import json
 import os
+import stat
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -31,6 +33,64 @@ def no_normals_error(path: str | os.PathLike) -> MeshprepError:
                          f"refined normals or their tag; write {NORMAL_FORMATS} instead")
 
 
+#: (device, inode) of every file this process read as (part of) an input: never a target.
+_INPUTS: set[tuple[int, int]] = set()
+#: Whether a file may name files outside its own folder tree (``--allow-outside-uris``).
+_OUTSIDE_ALLOWED = [False]
+
+
+def protect(path: str | os.PathLike) -> None:
+    """Record ``path`` as an input: :func:`meshprep.io.check_targets` refuses to write over
+    it, with or without ``force`` (compared by device and inode, so links count)."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return
+    _INPUTS.add((info.st_dev, info.st_ino))
+
+
+def is_input(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a file recorded by :func:`protect`."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return False
+    return (info.st_dev, info.st_ino) in _INPUTS
+
+
+def allow_outside_uris(allowed: bool) -> None:
+    """Let (or stop) files name buffers, images and materials outside their folder tree."""
+    _OUTSIDE_ALLOWED[0] = bool(allowed)
+
+
+def input_file(source: Path, reference: str) -> Path:
+    """The file that ``source`` names by the relative reference ``reference`` (a URI's
+    decoded path, an ``mtllib`` name), recorded as an input (:func:`protect`).
+
+    The one way a reader reaches a file besides the one it was given: the file must lie in
+    ``source``'s folder tree (links resolved), unless :func:`allow_outside_uris`; otherwise
+    a :class:`MeshprepError` naming ``source`` and the reference.
+    """
+    target = source.parent / reference
+    if not _OUTSIDE_ALLOWED[0]:
+        root = Path(os.path.realpath(source.parent))
+        if Path(reference).is_absolute() or not Path(os.path.realpath(target)).is_relative_to(root):
+            raise MeshprepError(f"{source}: refers to {reference!r}, outside the input's folder "
+                                f"{source.parent}; refused (--allow-outside-uris reads it)")
+    protect(target)
+    return target
+
+
+def read_input(path: Path, size: int | None = None) -> bytes:
+    """The bytes of a file an input reads (from :func:`input_file`): the first ``size``
+    bytes when given (a declared length: a larger file is not read further), else all."""
+    with open(path, "rb") as handle:
+        if not stat.S_ISREG(os.fstat(handle.fileno()).st_mode):  # a FIFO or device would block
+            raise MeshprepError(f"{path}: not a regular file")
+        protect(path)
+        return handle.read(-1 if size is None else size)
+
+
 def sidecar_path(path: str | os.PathLike) -> Path:
     """Where OBJ outputs also keep their tags as JSON: ``OUT.meshprep.json``."""
     path = Path(path)
@@ -49,7 +109,7 @@ def read_tags(path: Path, comment_lines: Sequence[str]) -> dict | None:
         if tags is None and path.suffix.lower()[1:] in SIDECAR_FORMATS:
             sidecar = sidecar_path(path)
             if sidecar.is_file():
-                tags = json.loads(sidecar.read_text())
+                tags = json.loads(read_input(sidecar))
     except (MeshprepError, json.JSONDecodeError) as error:
         raise MeshprepError(f"{path}: unreadable meshprep tags ({error})") from error
     return tags

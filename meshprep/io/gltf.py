@@ -23,7 +23,6 @@ from __future__ import annotations
 import base64
 import copy
 import json
-import os
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -36,7 +35,7 @@ from meshprep import quantize
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io import gltf_codecs
-from meshprep.io.common import relocated
+from meshprep.io.common import input_file, read_input, relocated
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import as_float32, repair_normals
 
@@ -112,6 +111,9 @@ def read(path: Path, data: bytes) -> Scene:
     codecs = gltf_codecs.decompress(path, source_json, buffers)
     if codecs is not None:  # the reader and writer see the decoded document
         document = pygltflib.GLTF2.gltf_from_json(json.dumps(source_json))
+    for image in document.images:  # files the output may embed or point at: inputs too
+        if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
+            input_file(path, unquote(image.uri))
     meshes, sources = [], []
     for mesh_index, gltf_mesh in enumerate(document.meshes):
         for prim_index, primitive in enumerate(gltf_mesh.primitives):
@@ -141,10 +143,10 @@ def _buffer_bytes(path: Path, document: pygltflib.GLTF2, index: int) -> bytes:
         return blob
     if buffer.uri.startswith("data:"):
         return base64.b64decode(buffer.uri.split(",", 1)[1])
-    target = path.parent / unquote(buffer.uri)
+    target = input_file(path, unquote(buffer.uri))
     if not target.is_file():
         raise MeshprepError(f"{path}: buffer file {buffer.uri!r} is missing")
-    return target.read_bytes()
+    return read_input(target, buffer.byteLength)  # the declared bytes, not a huge file's rest
 
 
 def _stored_values(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
@@ -382,25 +384,10 @@ def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
     files = {}
     if blob:
         companion = path.with_suffix(".bin")
-        _check_not_an_input(scene, companion)
         document["buffers"][0]["uri"] = quote(companion.name)
         files[companion] = blob
     # the companion first: the output names it, so it is renamed into place last
     return {**files, path: (json.dumps(document, indent=1) + "\n").encode("utf-8")}
-
-
-def _check_not_an_input(scene: Scene, companion: Path) -> None:
-    """Refuse to replace a file the input reads (its buffer or image files)."""
-    if not companion.exists() or not scene.source:
-        return
-    source = Path(scene.source)
-    document = (scene.document or {}).get("gltf")
-    uris = [b.uri for b in document.buffers] + [i.uri for i in document.images] if document else []
-    for uri in uris:
-        used = source.parent / unquote(uri) if uri and not uri.startswith("data:") else None
-        if used is not None and used.exists() and os.path.samefile(used, companion):
-            raise MeshprepError(f"{companion}: is a file of the input {source}; write the "
-                                "output elsewhere")
 
 
 def _glb_bytes(document: dict, blob: bytes) -> bytes:
@@ -638,7 +625,7 @@ def _edited_document(scene: Scene, path: Path, encodings: list[quantize.NormalEn
     document = copy.deepcopy(state["json"])  # the input's own JSON, as it was written
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
-    _place_images(document, writer, Path(scene.source).parent, path)
+    _place_images(document, writer, Path(scene.source), path)
     replaced: set[int] = set()
     for mesh, original, (mesh_index, prim_index), encoding, input_encoding in zip(
             scene.meshes, state["originals"], state["sources"], encodings, own):
@@ -733,10 +720,11 @@ def _repack_views(document: dict, buffers: list[bytes], writer: _BlobWriter) -> 
                               if k not in ("buffer", "byteOffset", "byteLength")})
 
 
-def _place_images(document: dict, writer: _BlobWriter, source_dir: Path, path: Path) -> None:
+def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path) -> None:
     """Images of a ``.glb`` go into its buffer; a ``.gltf``'s relative image URIs are
     pointed at the same files from the output's folder."""
     binary = path.suffix.lower() == ".glb"
+    source_dir = source.parent
     for image in document.get("images", []):
         uri = image.get("uri")
         if not uri:
@@ -748,12 +736,12 @@ def _place_images(document: dict, writer: _BlobWriter, source_dir: Path, path: P
                 image["mimeType"] = image.get("mimeType") or header[5:].split(";")[0]
                 image["bufferView"] = writer.view(base64.b64decode(payload))
         elif "://" not in uri:
-            file = source_dir / unquote(uri)
+            file = input_file(source, unquote(uri))
             if binary and file.is_file():
                 image.pop("uri")
                 image["mimeType"] = image.get("mimeType") or _MIME.get(file.suffix.lower(),
                                                                        "image/png")
-                image["bufferView"] = writer.view(file.read_bytes())
+                image["bufferView"] = writer.view(read_input(file))
             else:  # a missing file stays referenced, as in the input
                 image["uri"] = quote(relocated(unquote(uri), source_dir, path.parent))
 
