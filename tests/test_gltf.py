@@ -399,7 +399,7 @@ def test_bin_companion_never_replaces_a_file_of_the_input(shared_meshes, tmp_pat
     shutil.copytree(sample(shared_meshes, "Suzanne").parent, folder)
     (folder / "Suzanne.gltf").rename(folder / "source.gltf")  # still reads Suzanne.bin
     before = (folder / "Suzanne.bin").read_bytes()
-    with pytest.raises(io.MeshprepError, match="Suzanne.bin: is a file of the input"):
+    with pytest.raises(io.MeshprepError, match="Suzanne.bin: is an input file"):
         refine_file(folder / "source.gltf", folder / "Suzanne.gltf", RefineSettings(theta=0.875),
                     force=True)
     assert (folder / "Suzanne.bin").read_bytes() == before

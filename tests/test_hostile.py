@@ -18,7 +18,7 @@ from meshprep.io import common
 
 def cli(*args: str) -> tuple[int, str]:
     """``meshprep ARGS`` in this process: (exit status, stderr)."""
-    common._INPUTS.clear()  # a fresh process's state: no file loaded yet
+    getattr(common, "_INPUTS", set()).clear()  # a fresh process's state: no file loaded yet
     result = CliRunner().invoke(main, list(args))
     return result.exit_code, result.stderr
 
@@ -121,3 +121,79 @@ def test_a_fifo_as_a_buffer_is_refused_not_waited_on(tmp_path: Path) -> None:
 def test_glb_fixture_reads(tmp_path: Path) -> None:
     (tmp_path / "t.glb").write_bytes(glb_bytes(tri_document(None)))
     assert io.load(tmp_path / "t.glb").meshes[0].face_count == 1
+
+
+# --- every number from a glTF is checked against the bytes that exist ----------------------
+
+def _edit(path: str, value: object):
+    """A change to the one-triangle document: set the field at ``path`` (``a.0.b``)."""
+    def apply(document: dict) -> dict:
+        *parents, last = path.split(".")
+        node = document
+        for key in parents:
+            node = node[int(key)] if isinstance(node, list) else node[key]
+        node[int(last) if isinstance(node, list) else last] = value
+        return document
+    return apply
+
+
+def _nested(depth: int) -> dict:
+    value: dict = {}
+    for _ in range(depth):
+        value = {"a": value}
+    return value
+
+
+BAD_DOCUMENTS = {  # name -> (edit, what the one line says)
+    "stride_int_min": (_edit("bufferViews.0.byteStride", -2147483648), "byteStride"),
+    "stride_negative": (_edit("bufferViews.0.byteStride", -12), "byteStride"),
+    "stride_true": (_edit("bufferViews.0.byteStride", True), "byteStride"),
+    "stride_short": (_edit("bufferViews.0.byteStride", 8), "byteStride 8 is less"),
+    "view_3_bytes": (_edit("bufferViews.0.byteLength", 3), "bufferView 0"),
+    "view_length_true": (_edit("bufferViews.0.byteLength", True), "byteLength"),
+    "view_no_length": (lambda d: d["bufferViews"][0].pop("byteLength") and d, "byteLength"),
+    "view_past_buffer": (_edit("bufferViews.1.byteOffset", 76), "runs past the end of buffer"),
+    "buffer_5_bytes": (_edit("buffers.0.byteLength", 5), "runs past the end of buffer"),
+    "buffer_length_true": (_edit("buffers.0.byteLength", True), "byteLength"),
+    "count_huge": (_edit("accessors.0.count", 2**63), "accessor 0 needs"),
+    "count_float": (_edit("accessors.0.count", 3.0), "count"),
+    "offset_negative": (_edit("accessors.1.byteOffset", -36), "byteOffset"),
+    "view_index_string": (_edit("accessors.0.bufferView", "0"), "bufferView"),
+    "attribute_missing": (_edit("meshes.0.primitives.0.attributes.NORMAL", 7), "NORMAL"),
+    "self_parent": (_edit("nodes.0.children", [0]), "parent"),
+    "cycle": (lambda d: {**d, "nodes": [{"mesh": 0, "children": [1]}, {"children": [0]}]},
+              "ancestor"),
+    "two_parents": (lambda d: {**d, "nodes": [{"mesh": 0}, {"children": [0]}, {"children": [0]}]},
+                    "parent"),
+    "scale_nan": (_edit("nodes.0.scale", [float("nan"), 1, 1]), "scale"),
+    "matrix_short": (_edit("nodes.0.matrix", [1, 0, 0]), "matrix"),
+    "extras_500_deep": (_edit("meshes.0.extras", _nested(500)), "nested deeper"),
+    "mode_99": (_edit("meshes.0.primitives.0.mode", 99), "mode"),
+    "skin_joint_missing": (lambda d: {**d, "skins": [{"joints": [5]}]}, "joint"),
+    "not_an_object": (lambda d: [d], "not an object"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_DOCUMENTS))
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_a_bad_number_is_one_line_never_a_crash(tmp_path: Path, name: str, suffix: str) -> None:
+    edit, message = BAD_DOCUMENTS[name]
+    if suffix == ".glb":
+        document = edit(tri_document(None))
+        (tmp_path / "m.glb").write_bytes(glb_bytes(document))
+    else:
+        write_gltf(tmp_path, "m.gltf", edit(tri_document("m.bin")), buffer="m.bin")
+    for command in (["inspect", str(tmp_path / f"m{suffix}")],
+                    ["refine", str(tmp_path / f"m{suffix}"), str(tmp_path / "o.glb")]):
+        code, err = cli(*command, "--theta", "0.5")
+        assert code == 1 and one_line_naming(err, f"m{suffix}") and message in err, err
+    assert not (tmp_path / "o.glb").exists()
+
+
+@pytest.mark.parametrize("chunk_length", [0xFFFFFFFF, 2**31, 7])
+def test_a_glb_chunk_longer_than_the_file_is_refused(tmp_path: Path, chunk_length: int) -> None:
+    data = bytearray(glb_bytes(tri_document(None)))
+    data[12:16] = chunk_length.to_bytes(4, "little")
+    (tmp_path / "m.glb").write_bytes(bytes(data))
+    code, err = cli("inspect", str(tmp_path / "m.glb"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "m.glb"), err

@@ -35,7 +35,8 @@ from meshprep import quantize
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io import gltf_codecs
-from meshprep.io.common import input_file, read_input, relocated
+from meshprep.io.common import input_file, protect, read_input, relocated
+from meshprep.io.gltf_checks import check_document, check_glb
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import as_float32, repair_normals
 
@@ -87,17 +88,14 @@ def read(path: Path, data: bytes) -> Scene:
     needs: ``gltf`` (the pygltflib document), ``json`` (the file's own JSON, which the
     writer edits), ``buffers`` (bytes of each buffer), ``sources`` ((mesh, primitive) of
     each mesh) and ``originals`` (the meshes as read, to tell which changed)."""
+    text = check_glb(data) if path.suffix.lower() == ".glb" else data
+    try:
+        check_document(json.loads(text))  # before pygltflib or any view sees a number of it
+    except (ValueError, RecursionError) as error:
+        raise MeshprepError(f"{path}: not valid glTF JSON ({error})") from None
     if path.suffix.lower() == ".glb":
-        if data[:4] != b"glTF":
-            raise MeshprepError(f"{path}: not a GLB file (no 'glTF' magic)")
-        declared = int.from_bytes(data[8:12], "little") if len(data) >= 12 else -1
-        if declared != len(data):
-            raise MeshprepError(f"{path}: truncated or padded GLB: header says {declared} bytes, "
-                                f"file has {len(data)}")
         document = pygltflib.GLTF2.load_from_bytes(data)
-        text = data[20:20 + int.from_bytes(data[12:16], "little")]
     else:
-        text = data
         document = pygltflib.GLTF2.gltf_from_json(data.decode("utf-8"))
     source_json = json.loads(text)
     # a meshopt fallback buffer may hold no data (its bufferViews are decoded instead)
@@ -111,9 +109,9 @@ def read(path: Path, data: bytes) -> Scene:
     codecs = gltf_codecs.decompress(path, source_json, buffers)
     if codecs is not None:  # the reader and writer see the decoded document
         document = pygltflib.GLTF2.gltf_from_json(json.dumps(source_json))
-    for image in document.images:  # files the output may embed or point at: inputs too
+    for image in document.images:  # files an output may embed or point at: inputs too
         if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
-            input_file(path, unquote(image.uri))
+            protect(path.parent / unquote(image.uri))  # read (inside the tree) only to embed
     meshes, sources = [], []
     for mesh_index, gltf_mesh in enumerate(document.meshes):
         for prim_index, primitive in enumerate(gltf_mesh.primitives):
