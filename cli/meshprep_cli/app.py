@@ -85,7 +85,7 @@ def main(ctx: click.Context, debug: bool, allow_outside_uris: bool) -> None:
     allow(allow_outside_uris)
     if not debug:  # a library's own warnings and log lines are not meshprep's one line
         warnings.simplefilter("ignore")
-        logging.getLogger("trimesh").disabled = True
+        logging.getLogger("trimesh").setLevel(logging.CRITICAL + 1)
     signal.signal(signal.SIGTERM, _interrupted)
     # Past RLIMIT_FSIZE a write fails with EFBIG (reported like a full disk), not a signal.
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -107,7 +107,7 @@ def check_document(document: object) -> None:
             if key in skin:
                 index(skin[key], kind, f"skin {i} {key}")
     for i, animation in enumerate(items["animations"]):
-        _check_animation(animation, f"animation {i}", index)
+        _check_animation(animation, f"animation {i}", index, items["accessors"])
     for i, image in enumerate(items["images"]):
         _optional(image, "uri", str, f"image {i}")
         if "bufferView" in image:
@@ -226,7 +226,12 @@ def _check_nodes(nodes: list[dict], index) -> None:
             seen.add(node)
 
 
-def _check_animation(animation: dict, where: str, index) -> None:
+#: Animated node property -> the accessor type of its keyframe values.
+_CHANNEL_TYPES = {"translation": "VEC3", "rotation": "VEC4", "scale": "VEC3", "weights": "SCALAR"}
+_INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")
+
+
+def _check_animation(animation: dict, where: str, index, accessors: list[dict]) -> None:
     samplers = animation.get("samplers", [])
     channels = animation.get("channels", [])
     if not isinstance(samplers, list) or not all(isinstance(s, dict) for s in samplers):
@@ -236,7 +241,9 @@ def _check_animation(animation: dict, where: str, index) -> None:
     for s, sampler in enumerate(samplers):
         for key in ("input", "output"):
             index(sampler.get(key), "accessors", f"{where} sampler {s} {key}")
-        _optional(sampler, "interpolation", str, f"{where} sampler {s}")
+        if sampler.get("interpolation", "LINEAR") not in _INTERPOLATIONS:
+            raise MeshprepError(f"{where} sampler {s}: interpolation "
+                                f"{sampler['interpolation']!r} is not one of {_INTERPOLATIONS}")
     for c, channel in enumerate(channels):
         label = f"{where} channel {c}"
         sampler = channel.get("sampler")
@@ -247,6 +254,24 @@ def _check_animation(animation: dict, where: str, index) -> None:
             raise MeshprepError(f"{label}: target is not an object with a path")
         if "node" in target:
             index(target["node"], "nodes", f"{label} target node")
+        if target["path"] in _CHANNEL_TYPES:
+            _check_keyframes(samplers[sampler], target["path"], accessors, label)
+
+
+def _check_keyframes(sampler: dict, path: str, accessors: list[dict], where: str) -> None:
+    """A node channel's times are float scalars, one value (three, cubic) per time each."""
+    times, values = accessors[sampler["input"]], accessors[sampler["output"]]
+    if times["type"] != "SCALAR" or times["componentType"] != 5126:
+        raise MeshprepError(f"{where}: its keyframe times (accessor {sampler['input']}) are "
+                            "not float scalars")
+    if values["type"] != _CHANNEL_TYPES[path]:
+        raise MeshprepError(f"{where}: its {path} values (accessor {sampler['output']}) are "
+                            f"{values['type']}, not {_CHANNEL_TYPES[path]}")
+    per_time = 3 if sampler.get("interpolation") == "CUBICSPLINE" else 1
+    step = times["count"] * per_time
+    if values["count"] % step if path == "weights" else values["count"] != step:
+        raise MeshprepError(f"{where}: {values['count']} {path} values for {times['count']} "
+                            "keyframe times")
 
 
 def _items(document: dict, name: str) -> list[dict]:
