@@ -44,6 +44,7 @@ import numpy as np
 
 from meshprep import skin
 from meshprep.analysis import face_cos_phi
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import unit_length
 
@@ -174,11 +175,14 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
                 normals += w * delta
         if pose.skinned:
             # Σ w_k · J_k^-T: the weight-blended normal matrices of the joints
-            joint_normal = np.linalg.inv(pose.linear).transpose(0, 2, 1)
+            if joints.size and int(joints.max()) >= len(pose.linear):
+                raise MeshprepError(f"mesh {mesh.name!r}: a vertex names joint "
+                                    f"{int(joints.max())}, its skin has {len(pose.linear)}")
+            joint_normal = _inverse(pose.linear).transpose(0, 2, 1)
             blended = np.einsum("vk,vkab->vab", weights, joint_normal[joints])
             normals = np.einsum("vab,vb->va", blended, normals)
         else:
-            normals = normals @ np.linalg.inv(pose.linear)  # (M^-T n^T)^T = n M^-1
+            normals = normals @ _inverse(pose.linear)  # (M^-T n^T)^T = n M^-1
         out[p] = unit_length(normals)
     return out
 
@@ -265,6 +269,16 @@ def format_pose(worst: dict) -> str:
     return where
 
 
+def _inverse(linear: np.ndarray) -> np.ndarray:
+    """The inverse of (..., 3, 3) transforms; one line where a transform is singular (a
+    scale of 0: its normals are undefined, so no Θ can be promised there)."""
+    try:
+        return np.linalg.inv(linear)
+    except np.linalg.LinAlgError:
+        raise MeshprepError("a node, instance or joint transform is singular (a scale of 0?): "
+                            "its normals are undefined") from None
+
+
 def _min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float | None:
     return float(face_cos_phi(normals, faces)[0].min()) if len(faces) else None
 
@@ -275,7 +289,7 @@ def _pose_key(mesh: int, linear: np.ndarray, skinned: bool, weights: np.ndarray)
         shape = linear
     else:
         # Normalized dot products of N n depend on N^T N up to scale only (N = M^-T).
-        normal_map = np.linalg.inv(linear).T
+        normal_map = _inverse(linear).T
         gram = normal_map.T @ normal_map
         shape = gram * (3.0 / np.trace(gram))
         if not weights.any() and np.allclose(shape, np.eye(3), rtol=0, atol=1e-12):

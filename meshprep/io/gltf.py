@@ -92,7 +92,8 @@ def read(path: Path, data: bytes) -> Scene:
     try:
         check_document(json.loads(text))  # before pygltflib or any view sees a number of it
     except (ValueError, RecursionError) as error:
-        raise MeshprepError(f"{path}: not valid glTF JSON ({error})") from None
+        raise MeshprepError(f"{path}: not a readable {path.suffix[1:].upper()} file (its JSON: "
+                            f"{error})") from None
     if path.suffix.lower() == ".glb":
         document = pygltflib.GLTF2.load_from_bytes(data)
     else:

@@ -91,7 +91,7 @@ def check_document(document: object) -> None:
             raise MeshprepError(f"mesh {i}: primitives is not a non-empty list")
         for p, primitive in enumerate(primitives):
             _check_primitive(primitive, f"mesh {i} primitive {p}", index)
-    _check_nodes(items["nodes"], index)
+    _check_nodes(items["nodes"], index, items["accessors"])
     for i, scene in enumerate(items["scenes"]):
         for node in _int_list(scene, "nodes", f"scene {i}"):
             index(node, "nodes", f"scene {i} node")
@@ -103,9 +103,16 @@ def check_document(document: object) -> None:
             raise MeshprepError(f"skin {i}: joints is not a non-empty list")
         for joint in joints:
             index(joint, "nodes", f"skin {i} joint")
-        for key, kind in (("inverseBindMatrices", "accessors"), ("skeleton", "nodes")):
-            if key in skin:
-                index(skin[key], kind, f"skin {i} {key}")
+        if "skeleton" in skin:
+            index(skin["skeleton"], "nodes", f"skin {i} skeleton")
+        if "inverseBindMatrices" in skin:
+            matrices = items["accessors"][index(skin["inverseBindMatrices"], "accessors",
+                                                f"skin {i} inverseBindMatrices")]
+            if (matrices["type"], matrices["componentType"]) != ("MAT4", 5126) or \
+                    matrices["count"] < len(joints):
+                raise MeshprepError(f"skin {i}: inverseBindMatrices (accessor "
+                                    f"{skin['inverseBindMatrices']}) is not {len(joints)} "
+                                    "float MAT4")
     for i, animation in enumerate(items["animations"]):
         _check_animation(animation, f"animation {i}", index, items["accessors"])
     for i, image in enumerate(items["images"]):
@@ -191,7 +198,11 @@ def _check_primitive(primitive: object, where: str, index) -> None:
             index(value, "accessors", f"{where} target {t} {name!r}")
 
 
-def _check_nodes(nodes: list[dict], index) -> None:
+#: EXT_mesh_gpu_instancing attribute -> its accessor type.
+_INSTANCE_TYPES = {"TRANSLATION": "VEC3", "ROTATION": "VEC4", "SCALE": "VEC3"}
+
+
+def _check_nodes(nodes: list[dict], index, accessors: list[dict]) -> None:
     """References, finite transforms, and a hierarchy that is a forest."""
     parent: dict[int, int] = {}
     for i, node in enumerate(nodes):
@@ -217,6 +228,11 @@ def _check_nodes(nodes: list[dict], index) -> None:
                 raise MeshprepError(f"{where}: EXT_mesh_gpu_instancing has no attributes object")
             for name, value in attributes.items():
                 index(value, "accessors", f"{where} instancing attribute {name!r}")
+                if accessors[value]["type"] != _INSTANCE_TYPES.get(name, accessors[value]["type"]):
+                    raise MeshprepError(f"{where}: instancing {name} (accessor {value}) is "
+                                        f"{accessors[value]['type']}, not {_INSTANCE_TYPES[name]}")
+            if len({accessors[value]["count"] for value in attributes.values()}) > 1:
+                raise MeshprepError(f"{where}: its instancing attributes differ in count")
     for start in parent:  # with one parent each, a cycle is a walk up that comes back
         seen, node = {start}, start
         while node in parent:

@@ -25,12 +25,10 @@ def read(path: Path, data: bytes) -> Scene:
     counts = lines[0][1:] or (body.pop(0) if body else [])
     try:
         vertex_count, face_count = int(counts[0]), int(counts[1])
+        _check_counts(path, vertex_count, face_count, len(body))
         vertex_rows, face_rows = body[:vertex_count], body[vertex_count:vertex_count + face_count]
-        if len(vertex_rows) < vertex_count or len(face_rows) < face_count:
-            raise MeshprepError(f"{path}: truncated: header promises {vertex_count} vertices "
-                                f"and {face_count} faces")
         positions = np.array([row[:3] for row in vertex_rows], dtype=np.float64)
-        polygons = [row[1:1 + int(row[0])] for row in face_rows]
+        polygons = [_corners(path, row) for row in face_rows]
         polygons = [np.array(p, dtype=np.int64) for p in polygons]
     except (ValueError, IndexError) as error:
         raise MeshprepError(f"{path}: malformed OFF data ({error})") from error
@@ -39,6 +37,25 @@ def read(path: Path, data: bytes) -> Scene:
                 tags=read_tags(path, re.findall(r"^#\s?(meshprep .*)$", text, flags=re.M)),
                 info={"polygons_triangulated": triangulated})
     return Scene([mesh], source=str(path), format="off")
+
+
+def _check_counts(path: Path, vertices: int, faces: int, rows: int) -> None:
+    """The header's counts must be those of the data lines, no fewer and no more."""
+    if vertices < 0 or faces < 0:
+        raise MeshprepError(f"{path}: negative counts in the header ({vertices} vertices, "
+                            f"{faces} faces)")
+    if rows != vertices + faces:
+        state = "truncated" if rows < vertices + faces else "more data lines than announced"
+        raise MeshprepError(f"{path}: {state}: header promises {vertices} vertices and {faces} "
+                            f"faces, the file has {rows} data lines")
+
+
+def _corners(path: Path, row: list[str]) -> list[str]:
+    """A face line's corner indices (colour values may follow them)."""
+    count = int(row[0])
+    if count < 3 or len(row) < 1 + count:
+        raise MeshprepError(f"{path}: a face of {count} corners lists {len(row) - 1} numbers")
+    return row[1:1 + count]
 
 
 def write(scene: Scene, path: Path) -> bytes:

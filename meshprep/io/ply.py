@@ -263,22 +263,37 @@ def _split_ascii(path: Path, element: _Element, values: np.ndarray, widths: np.n
                                 f"{len(props)} numbers each")
         table = values.reshape(element.count, len(props)) if props else values
         for i, prop in enumerate(props):
-            element.data[prop.name] = table[:, i].astype(prop.dtype)
+            element.data[prop.name] = _fitting(path, element, table[:, i], prop.dtype)
         return
     if len(_lists(element)) != 1 or props[-1].count_dtype is None:
         raise MeshprepError(f"{path}: element {element.name!r}: ASCII lists other than one "
                             "last list are not supported")
     scalars = len(props) - 1
     starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
-    lengths = values[starts + scalars].astype(np.int64) if len(values) else np.zeros(0, np.int64)
+    lengths = (_fitting(path, element, values[starts + scalars], props[-1].count_dtype)
+               .astype(np.int64) if len(values) else np.zeros(0, np.int64))
     if (widths != scalars + 1 + lengths).any():
         raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
                             "not match its numbers")
     for i, prop in enumerate(props[:-1]):
-        element.data[prop.name] = values[starts + i].astype(prop.dtype)
+        element.data[prop.name] = _fitting(path, element, values[starts + i], prop.dtype)
     keep = np.ones(len(values), dtype=bool)
     keep[starts[:, None] + np.arange(scalars + 1)] = False
-    element.data[props[-1].name] = (values[keep].astype(props[-1].dtype), lengths)
+    element.data[props[-1].name] = (_fitting(path, element, values[keep], props[-1].dtype), lengths)
+
+
+def _fitting(path: Path, element: _Element, values: np.ndarray, dtype: str) -> np.ndarray:
+    """ASCII numbers as their declared integer type, refused where one does not fit (a cast
+    would wrap 4294967296 of an ``int`` to 0); floats are cast (overflow is then infinite,
+    which loading refuses)."""
+    target = np.dtype(dtype)
+    if target.kind in "iu" and len(values):
+        limits = np.iinfo(target)
+        bad = (values < limits.min) | (values > limits.max) | (values != np.trunc(values))
+        if bad.any():
+            raise MeshprepError(f"{path}: element {element.name!r}: {values[bad][0]!r} is not "
+                                f"a {target.name} value")
+    return values.astype(target)
 
 
 def _faces(path: Path, elements: dict[str, _Element]) -> tuple[np.ndarray, int]:

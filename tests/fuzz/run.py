@@ -19,6 +19,7 @@ import argparse
 import builtins
 import contextlib
 import hashlib
+import io
 import json
 import os
 import random
@@ -93,8 +94,9 @@ def _judge(code: int | None, err: str, source: Path, target: Path | None, folder
         problems.append(f"ran {seconds:.0f} s")
     left = sorted(p.name for p in (folder / "out").rglob("*"))
     if code == 0:
-        if lines:
-            problems.append(f"exit 0 with stderr: {lines[:3]}")
+        noise = [line for line in lines if not line.startswith("meshprep: warning: ")]
+        if noise:
+            problems.append(f"exit 0 with stderr: {noise[:3]}")
         if target is not None:
             problems += _reread(target)
             expected = {target.name, target.name + ".meshprep.json", target.stem + ".bin",
@@ -160,7 +162,7 @@ def _run_in_process(args: list[str], folder: Path) -> tuple[int | None, str, set
     previous = signal.signal(signal.SIGALRM, hang)
     signal.alarm(HANG_SECONDS)
     started = time.perf_counter()
-    builtins.open = watching_open
+    builtins.open = io.open = watching_open  # pathlib opens through io.open
     try:
         result = CliRunner().invoke(main, args)
         code, err = result.exit_code, result.stderr
@@ -169,7 +171,7 @@ def _run_in_process(args: list[str], folder: Path) -> tuple[int | None, str, set
     except Hang:
         code, err = None, f"hung over {HANG_SECONDS} s"
     finally:
-        builtins.open = real_open
+        builtins.open = io.open = real_open
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
     return code, err, opened, time.perf_counter() - started
