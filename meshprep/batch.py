@@ -27,6 +27,7 @@ import itertools
 import json
 import os
 import signal
+import stat
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -168,6 +169,34 @@ def run_batch(
     previous = _read_manifest(manifest_path)
     entries, jobs = plan_batch(inputs, out_dir, settings, suffix, previous, resume, force)
     _prepare_folder(out_dir)
+    with _only_batch(out_dir):
+        return _run_planned(out_dir, manifest_path, previous, entries, jobs, settings,
+                            workers, scheduler, progress, start)
+
+
+@contextlib.contextmanager
+def _only_batch(out_dir: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``out_dir`` (flock(2) on the folder itself: nothing is
+    left behind): a second batch into it at once is refused, not interleaved."""
+    import fcntl
+
+    handle = os.open(out_dir, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as error:
+            raise MeshprepError(f"{out_dir}: another batch is writing into this folder; "
+                                "wait for it to finish") from error
+        yield
+    finally:
+        os.close(handle)
+
+
+def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: dict, jobs: list,
+                 settings: RefineSettings, workers: int | None, scheduler: str | None,
+                 progress: Callable[[dict], None] | None,
+                 start: Callable[[int], None] | None) -> dict:
+    """:func:`run_batch` once it is planned and holds ``out_dir``."""
     io.check_targets([manifest_path], force=True)
     remove_stale_temps(out_dir)
     for job in list(jobs):  # an output folder that cannot be made fails its file only
@@ -255,18 +284,17 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
     for source, relative in files:
         targets.setdefault(out_dir / relative.with_suffix(output_suffix(relative, suffix)),
                            []).append(source)
-    clashes = {target: sources for target, sources in targets.items() if len(sources) > 1}
-    if clashes:
-        listed = "; ".join(f"{target} <- {', '.join(map(str, sources))}"
-                           for target, sources in sorted(clashes.items()))
-        raise MeshprepError(f"{len(clashes)} output(s) would each be written from several inputs "
-                            f"({listed}); rename them or batch them separately")
+    _refuse_clashes(targets, settings)
     _refuse_inputs_as_targets(targets, settings)
     entries: dict[str, dict] = {}
     jobs = []
     for target, (source,) in sorted(targets.items()):
         entry = {"input": str(source), "output": str(target)}
         try:
+            if not stat.S_ISREG(os.stat(source).st_mode):  # a FIFO would block the digest
+                entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
+                                        "error": f"{source}: not a regular file"}
+                continue
             entry["input_sha256"] = digest = file_digest(source)
         except OSError as error:
             entries[str(target)] = {**entry, "status": "failed", "seconds_total": 0.0,
@@ -297,6 +325,22 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
         raise MeshprepError(f"no mesh files found in {', '.join(inputs)} (files under {out_dir} "
                             "and outputs recorded in its manifest are never taken)")
     return entries, jobs
+
+
+def _refuse_clashes(targets: dict[Path, list[Path]], settings: RefineSettings) -> None:
+    """No file may be written from two inputs: not one output, and not two outputs or
+    companions whose names differ only in case (``m.gltf`` and ``m.GLTF`` both write
+    ``m.bin``; on a case-insensitive file system ``M.obj`` is ``m.obj``)."""
+    writers: dict[str, set[Path]] = {}
+    for target, sources in targets.items():
+        for path in _planned(target, settings):
+            writers.setdefault(str(path).casefold(), set()).update(sources)
+    clashes = {name: sources for name, sources in writers.items() if len(sources) > 1}
+    if clashes:
+        listed = "; ".join(f"{name} <- {', '.join(sorted(map(str, sources)))}"
+                           for name, sources in sorted(clashes.items()))
+        raise MeshprepError(f"{len(clashes)} output file(s) would each be written from several "
+                            f"inputs ({listed}); rename them or batch them separately")
 
 
 def _planned(target: Path, settings: RefineSettings) -> list[Path]:
@@ -439,7 +483,7 @@ def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> It
                             "pip install 'meshprep[cluster]'") from error
     try:
         client = Client(scheduler, timeout=10)
-    except OSError as error:
+    except (OSError, ValueError, TypeError) as error:  # unreachable, or not an address
         raise MeshprepError(f"cannot reach the Dask scheduler at {scheduler} ({error})") from error
     with client:
         futures = {client.submit(run_job, source, target, settings, force, pure=False): entry
@@ -470,8 +514,12 @@ def _read_manifest(path: Path) -> dict[str, dict]:
         return {}
     try:
         document = json.loads(path.read_text())
-        return {entry["output"]: entry for entry in document.get("earlier", []) + document["files"]}
-    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        entries = document.get("earlier", []) + document["files"]
+        if not all(isinstance(entry, dict) and isinstance(entry.get("output"), str)
+                   and isinstance(entry.get("outputs", {}), dict) for entry in entries):
+            raise TypeError("an entry is not an object with an output")
+        return {entry["output"]: entry for entry in entries}
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
         raise MeshprepError(f"{path}: unreadable manifest ({error}); remove it to start over") \
             from error
     except OSError as error:

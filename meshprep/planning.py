@@ -32,10 +32,13 @@ def parse_degrees(text: str) -> tuple[int, ...]:
     try:
         for part in text.split(","):
             low, dash, high = part.partition("-")
-            degrees.update(range(int(low), int(high) + 1) if dash else [int(low)])
+            ends = (int(low), int(high)) if dash else (int(low), int(low))
+            if not 0 <= ends[0] <= ends[1] <= approx.MAX_DEGREE:  # before a range is built
+                raise MeshprepError(f"degrees {text!r}: degrees go from 0 to {approx.MAX_DEGREE}")
+            degrees.update(range(ends[0], ends[1] + 1))
     except ValueError:
         raise MeshprepError(f"degrees {text!r}: use degrees like 2, 1,2 or 0-4") from None
-    if not degrees or not all(0 <= d <= approx.MAX_DEGREE for d in degrees):
+    if not degrees:
         raise MeshprepError(f"degrees {text!r}: degrees go from 0 to {approx.MAX_DEGREE}")
     return tuple(sorted(degrees))
 

@@ -57,18 +57,18 @@ def test_coeffs_shader_formats(language, head):
 
 
 @pytest.mark.parametrize(
-    "args, message",
+    "args, message, code",
     [
-        (["coeffs", "--theta", "nan"], "finite"),
-        (["coeffs", "--theta", "inf"], "finite"),
-        (["coeffs", "--theta", "1.5"], "[-1, 1]"),
-        (["coeffs", "--theta", "-0.5"], "limit -0.5"),
-        (["coeffs", "--theta", "-1", "--domain", "edge"], "limit -1.0"),
+        (["coeffs", "--theta", "nan"], "finite", 2),  # out of range: a usage error
+        (["coeffs", "--theta", "inf"], "finite", 2),
+        (["coeffs", "--theta", "1.5"], "[-1, 1]", 2),
+        (["coeffs", "--theta", "-0.5"], "limit -0.5", 1),
+        (["coeffs", "--theta", "-1", "--domain", "edge"], "limit -1.0", 1),
     ],
 )
-def test_errors_are_one_line_exit_1(args, message):
+def test_errors_are_one_line(args, message, code):
     result = run(*args)
-    assert result.exit_code == 1
+    assert result.exit_code == code
     lines = result.output.strip().splitlines()
     assert len(lines) == 1, result.output
     assert lines[0].startswith("meshprep: error: ") and message in lines[0]

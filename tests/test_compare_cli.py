@@ -87,6 +87,11 @@ def test_report_writes_tables_and_figures(shared_meshes: Path, tmp_path: Path) -
     assert code == 0, err
 
 
+def test_theta_out_of_range_is_a_usage_error(shared_meshes: Path) -> None:
+    code, out, err = run(str(shared_meshes / "spot.obj"), "--theta", "2")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--theta" in err
+
+
 def test_help_has_an_example() -> None:
     result = CliRunner().invoke(main, ["compare", "--help"])
     assert result.exit_code == 0 and "Example:" in result.output and "--report" in result.output
@@ -94,7 +99,6 @@ def test_help_has_an_example() -> None:
 
 @pytest.mark.parametrize(("args", "message"), [
     (("missing.obj",), "missing.obj"),
-    (("{spot}", "--theta", "2"), "theta"),
     (("{spot}", "--theta", "0.5", "--render-theta", "0.75"), "--render-theta"),
     (("{spot}", "--size", "0", "10"), "size"),
     (("{spot}", "--size", "a", "10"), "--size"),

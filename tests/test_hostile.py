@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from hostile_files import TRI_BLOB, glb_bytes, tri_document, write_gltf
+from hostile_files import TRI_BLOB, data_uri, glb_bytes, tri_document, write_gltf
 from meshprep_cli.commands import main
 
 from meshprep import io
@@ -197,3 +197,88 @@ def test_a_glb_chunk_longer_than_the_file_is_refused(tmp_path: Path, chunk_lengt
     (tmp_path / "m.glb").write_bytes(bytes(data))
     code, err = cli("inspect", str(tmp_path / "m.glb"), "--theta", "0.5")
     assert code == 1 and one_line_naming(err, "m.glb"), err
+
+
+# --- batch -----------------------------------------------------------------------------------
+
+def _two_triangles(folder: Path, *names: str) -> None:
+    folder.mkdir(exist_ok=True)
+    for number, name in enumerate(names):
+        document = tri_document(None)
+        document["meshes"][0]["name"] = f"mesh {number}"
+        document["buffers"][0]["uri"] = data_uri()
+        (folder / name).write_text(json.dumps(document))
+
+
+def test_batch_refuses_outputs_that_differ_only_in_case(tmp_path: Path) -> None:
+    _two_triangles(tmp_path / "in", "m.gltf", "m.GLTF")
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--force", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "m.bin"), err
+    assert not (tmp_path / "out" / "m.bin").exists()
+
+
+def test_a_fifo_among_the_batch_inputs_fails_alone(tmp_path: Path) -> None:
+    import os
+
+    _two_triangles(tmp_path / "in", "a.gltf")
+    os.mkfifo(tmp_path / "in" / "b.obj")
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "b.obj: not a regular file"), err
+    assert io.load(tmp_path / "out" / "a.gltf").meshes[0].tags is not None
+
+
+@pytest.mark.parametrize("manifest", ["[]", "null", "NaN", '{"files": [1]}',
+                                      '{"files": [{"output": 3}]}', '{"files": {}}',
+                                      '{"files": [], "earlier": null}'])
+def test_a_manifest_of_the_wrong_shape_is_one_line(tmp_path: Path, manifest: str) -> None:
+    _two_triangles(tmp_path / "in", "a.gltf")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "meshprep-manifest.json").write_text(manifest)
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "unreadable manifest"), err
+
+
+def test_a_second_batch_into_one_folder_at_once_is_refused(tmp_path: Path) -> None:
+    import fcntl
+    import os
+
+    _two_triangles(tmp_path / "in", "a.gltf")
+    (tmp_path / "out").mkdir()
+    handle = os.open(tmp_path / "out", os.O_RDONLY)  # as a running batch holds it
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    try:
+        code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"),
+                        "--theta", "0.5", "--workers", "1")
+    finally:
+        os.close(handle)
+    assert code == 1 and one_line_naming(err, "another batch"), err
+    assert list((tmp_path / "out").iterdir()) == []
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 0, err
+
+
+# --- options: one line at once, exit 2 -------------------------------------------------------
+
+CUBE = "../shared/meshes/cube.obj"
+
+
+@pytest.mark.parametrize("args", [
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "2"],
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "nan"],
+    ["inspect", CUBE, "--theta", "inf"],
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "1e999999999/2"],  # hung: an exact 10**999999999
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "0.9", "--degree", "0-99999999"],  # 8.6 GB
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--scheduler", "garbage"],
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--scheduler", "tcp://h:99999"],
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--workers", str(10**20)],
+])
+def test_a_bad_option_value_is_a_usage_error_at_once(tmp_path: Path, args: list[str]) -> None:
+    root = Path(__file__).resolve().parents[1]
+    code, err = cli(*[a.format(dir=tmp_path).replace("../shared", str(root.parent / "shared"))
+                      for a in args])
+    assert code == 2 and one_line_naming(err, "Invalid value"), err
+    assert list(tmp_path.iterdir()) == []

@@ -74,7 +74,7 @@ def test_bad_input_is_one_line_without_traceback(tmp_path, content, name, messag
 
 def test_bad_theta_and_plot_name_are_refused(shared_meshes, tmp_path):
     result = run("inspect", shared_meshes / "cube.obj", "--theta", "2")
-    assert result.exit_code == 1 and "[-1, 1]" in result.output
+    assert result.exit_code == 2 and "[-1, 1]" in result.output  # a usage error
     result = run("inspect", shared_meshes / "cube.obj", "--plot", tmp_path / "x.jpg")
     assert result.exit_code == 1 and "PNG" in result.output
 

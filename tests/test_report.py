@@ -123,14 +123,15 @@ def test_cli_writes_a_self_contained_page(tmp_path, spot):
     ([SPOT, "{out}"], "already exists (use --force to overwrite)"),
     ([SPOT, "{tmp}/spot.png"], "the report is HTML"),
     (["{tmp}/missing.obj", "{tmp}/new.html"], "missing.obj"),
-    ([SPOT, "{tmp}/new.html", "--theta", "2"], "theta 2.0 is not a number in [-1, 1]"),
+    ([SPOT, "{tmp}/new.html", "--theta", "2"], "'2' is not a number in [-1, 1]"),
 ])
 def test_cli_errors_are_one_line(tmp_path, args, message):
     out = tmp_path / "exists.html"
     out.write_text("keep me")
     args = [a.format(out=out, tmp=tmp_path) for a in args]
     result = CliRunner().invoke(main, ["report", *args])
-    assert result.exit_code == 1 and "Traceback" not in result.output
+    usage = "--theta" in args  # a value out of range: exit 2
+    assert result.exit_code == (2 if usage else 1) and "Traceback" not in result.output
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("meshprep: error: ") and message in lines[0]
     assert out.read_text() == "keep me" and not (tmp_path / "new.html").exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -11,6 +12,14 @@ import click
 from meshprep.batch import MANIFEST_NAME, run_batch
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import settings_options
+
+
+def _scheduler_address(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    """A Dask scheduler address: ``[PROTOCOL://]HOST:PORT``, checked before any work."""
+    match = re.fullmatch(r"(?:[a-z]+://)?(\[[0-9a-fA-F:]+\]|[^\s:/\[\]]+):(\d{1,5})", value or "")
+    if value is not None and not (match and 0 < int(match.group(2)) < 65536):
+        raise click.BadParameter(f"{value!r} is not an address like tcp://host:8786", ctx, param)
+    return value
 
 
 @main.command("batch")
@@ -23,9 +32,9 @@ from meshprep_cli.options import settings_options
               default=None,
               help="Write every output in this format.  [default: the input's; STL and OFF "
                    "inputs, which store no vertex normals, are written as .ply]")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Local worker processes.  [default: CPU count]")
-@click.option("--scheduler", metavar="ADDRESS", default=None,
+@click.option("--workers", type=click.IntRange(min=1, max=1024), default=None,
+              help="Local worker processes, 1 to 1024.  [default: CPU count]")
+@click.option("--scheduler", metavar="ADDRESS", default=None, callback=_scheduler_address,
               help="Run on an existing Dask distributed cluster (tcp://host:port).")
 @click.option("--resume", is_flag=True,
               help="Skip files already refined from the same content with the same settings; "

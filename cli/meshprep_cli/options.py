@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from collections.abc import Callable
 from fractions import Fraction
 from typing import Any
@@ -33,8 +34,14 @@ def parse_number(text: str, percent: bool = False) -> float:
         raw, scale = raw[:-1].strip(), 100
     if "/" in raw:
         numerator, denominator = raw.split("/")
+        if _HUGE_EXPONENT.search(raw):  # Fraction would build 10**999999999 exactly (hangs)
+            return float(numerator) / float(denominator) / scale
         return float(Fraction(numerator.strip()) / Fraction(denominator.strip()) / scale)
     return float(raw) / scale
+
+
+#: An exponent beyond any float's (e.g. ``1e999999999``): no exact fraction is worth it.
+_HUGE_EXPONENT = re.compile(r"[eE][+-]?0*\d{4,}")
 
 
 class Number(click.ParamType):
@@ -55,6 +62,8 @@ class Number(click.ParamType):
             self.fail(f"{value!r} is not a number (write it like {examples})", param, ctx)
         if self.budget and not (math.isfinite(number) and number > 0):
             self.fail(f"{value!r}: an error budget must be a positive number", param, ctx)
+        if not self.budget and not (math.isfinite(number) and -1 <= number <= 1):
+            self.fail(f"{value!r} is not a number in [-1, 1] (Θ must be finite)", param, ctx)
         return number
 
 

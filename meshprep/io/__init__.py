@@ -82,7 +82,7 @@ def load(path: str | os.PathLike) -> Scene:
     if path.is_symlink() and not path.exists():
         raise MeshprepError(f"{path}: cannot read: broken symbolic link to {os.readlink(path)}")
     if not path.is_file():
-        raise MeshprepError(f"{path}: no such file")
+        raise MeshprepError(f"{path}: " + ("not a regular file" if path.exists() else "no such file"))
     try:
         data = path.read_bytes()
     except OSError as error:
