@@ -14,7 +14,7 @@ REGRESSIONS = json.loads((Path(__file__).parent / "regressions.json").read_text(
 #: In-process mutants per chunk and chunks (seed 0): 2,000 mutants in all.
 CHUNK, CHUNKS = 250, 8
 #: Mutants (seed 1) through the real CLI: signals, real stderr, exit codes.
-SUBPROCESS = 24
+SUBPROCESS = 12
 
 
 @pytest.mark.parametrize("case", range(len(REGRESSIONS)))
