@@ -28,8 +28,7 @@ from pathlib import Path
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "meshes"
 SEEDS_DIR = Path(__file__).resolve().parent / "seeds"
 
-#: Seed files (relative to ../shared/meshes, or ``seeds/...`` for the suite's own): small
-#: ones, so that thousands of mutants run in minutes.
+#: Seed files (:func:`seed_path`): small ones, so that thousands of mutants run in minutes.
 SEEDS = [
     "cube.obj",
     "boxtextured.glb",
@@ -46,6 +45,8 @@ SEEDS = [
     "seeds/tetra_binary.ply",
     "seeds/tetra_ascii.stl",
     "seeds/tetra_binary.stl",
+    "compressed/rigged_draco.glb",
+    "compressed/rigged_gltfpack_cc.glb",
 ]
 
 #: Integers at the limits a reader might overflow or wrap at.
@@ -65,7 +66,13 @@ TEXT_SUFFIXES = {".obj", ".off", ".ply", ".stl"}
 
 
 def seed_path(seed: str) -> Path:
-    return SEEDS_DIR / seed.removeprefix("seeds/") if seed.startswith("seeds/") else SHARED / seed
+    """A seed's file: ``seeds/…`` the suite's own, ``compressed/…`` the codec fixtures
+    (tests/data/compressed), else a shared mesh."""
+    if seed.startswith("seeds/"):
+        return SEEDS_DIR / seed.removeprefix("seeds/")
+    if seed.startswith("compressed/"):
+        return SEEDS_DIR.parents[1] / "data" / seed
+    return SHARED / seed
 
 
 def is_text(path: Path) -> bool:
