@@ -1,0 +1,284 @@
+"""Hostile and unlucky input (issue 19): files the input reads are never written over,
+nothing outside the input's folder tree is read, every number from a file is checked
+against the bytes that exist, and every failure is one line naming the file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from hostile_files import TRI_BLOB, data_uri, glb_bytes, tri_document, write_gltf
+from meshprep_cli.commands import main
+
+from meshprep import io
+from meshprep.io import common
+
+
+def cli(*args: str) -> tuple[int, str]:
+    """``meshprep ARGS`` in this process: (exit status, stderr)."""
+    getattr(common, "_INPUTS", set()).clear()  # a fresh process's state: no file loaded yet
+    result = CliRunner().invoke(main, list(args))
+    return result.exit_code, result.stderr
+
+
+def one_line_naming(err: str, name: str) -> bool:
+    lines = err.strip().splitlines()
+    return len(lines) == 1 and lines[0].startswith("meshprep: error: ") and name in lines[0]
+
+
+# --- files the input reads are inputs ------------------------------------------------------
+
+@pytest.mark.parametrize(("buffer", "command"), [
+    ("o.obj.meshprep.json", ["refine", "{in}", "{dir}/o.obj", "--theta", "0.5", "--force"]),
+    ("o.glb.glsl", ["refine", "{in}", "{dir}/o.glb", "--theta", "0.5", "--shader", "glsl",
+                    "--force"]),
+    ("o.bin", ["refine", "{in}", "{dir}/o.gltf", "--theta", "0.5", "--force"]),
+    ("plot.png", ["inspect", "{in}", "--theta", "0.5", "--plot", "{dir}/plot.png", "--force"]),
+    ("r.html", ["report", "{in}", "{dir}/r.html", "--theta", "0.5", "--force"]),
+])
+def test_a_file_the_input_reads_is_never_overwritten(tmp_path: Path, buffer: str,
+                                                     command: list[str]) -> None:
+    source = write_gltf(tmp_path, "in.gltf", buffer=buffer)
+    args = [a.format(**{"in": source, "dir": tmp_path}) for a in command]
+    code, err = cli(*args)
+    assert code == 1 and one_line_naming(err, buffer), err
+    assert (tmp_path / buffer).read_bytes() == TRI_BLOB
+    assert io.load(source).meshes[0].face_count == 1
+
+
+def test_batch_never_overwrites_a_buffer_of_its_input(tmp_path: Path) -> None:
+    (tmp_path / "in").mkdir()
+    write_gltf(tmp_path / "in", "m.gltf", buffer="out/m.gltf.glsl")
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "in" / "out"),
+                    "--theta", "0.5", "--shader", "glsl", "--force", "--workers", "1")
+    assert (tmp_path / "in" / "out" / "m.gltf.glsl").read_bytes() == TRI_BLOB
+    assert code == 1 and "m.gltf.glsl" in err
+
+
+def test_the_sidecar_the_input_reads_is_an_input(tmp_path: Path) -> None:
+    source = tmp_path / "a.obj"
+    source.write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    (tmp_path / "a.obj.meshprep.json").write_text("{}")
+    common._INPUTS.clear()
+    io.load(source)
+    assert common.is_input(tmp_path / "a.obj.meshprep.json")
+
+
+# --- nothing outside the input's folder tree ------------------------------------------------
+
+@pytest.mark.parametrize("where", ["../secret.bin", "{abs}", "sub/../../secret.bin"])
+def test_a_buffer_outside_the_input_folder_is_refused(tmp_path: Path, where: str) -> None:
+    (tmp_path / "secret.bin").write_bytes(TRI_BLOB)
+    (tmp_path / "in" / "sub").mkdir(parents=True)
+    uri = where.format(abs=tmp_path / "secret.bin")
+    (tmp_path / "in" / "m.gltf").write_text(json.dumps(tri_document(uri)))
+    code, err = cli("inspect", str(tmp_path / "in" / "m.gltf"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "outside the input's folder"), err
+    code, err = cli("--allow-outside-uris", "inspect", str(tmp_path / "in" / "m.gltf"),
+                    "--theta", "0.5")
+    assert code == 0, err
+
+
+def test_an_image_outside_the_input_folder_is_never_embedded(tmp_path: Path) -> None:
+    (tmp_path / "in").mkdir()
+    secret = tmp_path / "passwd"
+    secret.write_bytes(b"root:x:0:0:root:/root:/bin/sh\n")
+    document = tri_document("m.bin")
+    document["images"] = [{"uri": "../passwd"}]
+    source = write_gltf(tmp_path / "in", "m.gltf", document, buffer="m.bin")
+    code, err = cli("refine", str(source), str(tmp_path / "o.glb"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "../passwd"), err
+    assert not (tmp_path / "o.glb").exists()
+
+
+def test_a_link_inside_the_tree_to_a_file_outside_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "in").mkdir()
+    (tmp_path / "secret.bin").write_bytes(TRI_BLOB)
+    (tmp_path / "in" / "m.bin").symlink_to(tmp_path / "secret.bin")
+    (tmp_path / "in" / "m.gltf").write_text(json.dumps(tri_document("m.bin")))
+    code, err = cli("inspect", str(tmp_path / "in" / "m.gltf"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "outside"), err
+
+
+def test_only_the_declared_bytes_of_a_buffer_are_read(tmp_path: Path) -> None:
+    source = write_gltf(tmp_path, "m.gltf", buffer="m.bin")
+    with open(tmp_path / "m.bin", "r+b") as handle:  # 3 GiB, sparse: reading it all is a blow-up
+        handle.truncate(3 << 30)
+    assert io.load(source).document["buffers"][0] == TRI_BLOB
+
+
+def test_a_fifo_as_a_buffer_is_refused_not_waited_on(tmp_path: Path) -> None:
+    import os
+
+    os.mkfifo(tmp_path / "m.bin")
+    (tmp_path / "m.gltf").write_text(json.dumps(tri_document("m.bin")))
+    code, err = cli("inspect", str(tmp_path / "m.gltf"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "m.bin"), err
+
+
+def test_glb_fixture_reads(tmp_path: Path) -> None:
+    (tmp_path / "t.glb").write_bytes(glb_bytes(tri_document(None)))
+    assert io.load(tmp_path / "t.glb").meshes[0].face_count == 1
+
+
+# --- every number from a glTF is checked against the bytes that exist ----------------------
+
+def _edit(path: str, value: object):
+    """A change to the one-triangle document: set the field at ``path`` (``a.0.b``)."""
+    def apply(document: dict) -> dict:
+        *parents, last = path.split(".")
+        node = document
+        for key in parents:
+            node = node[int(key)] if isinstance(node, list) else node[key]
+        node[int(last) if isinstance(node, list) else last] = value
+        return document
+    return apply
+
+
+def _nested(depth: int) -> dict:
+    value: dict = {}
+    for _ in range(depth):
+        value = {"a": value}
+    return value
+
+
+BAD_DOCUMENTS = {  # name -> (edit, what the one line says)
+    "stride_int_min": (_edit("bufferViews.0.byteStride", -2147483648), "byteStride"),
+    "stride_negative": (_edit("bufferViews.0.byteStride", -12), "byteStride"),
+    "stride_true": (_edit("bufferViews.0.byteStride", True), "byteStride"),
+    "stride_short": (_edit("bufferViews.0.byteStride", 8), "byteStride 8 is less"),
+    "view_3_bytes": (_edit("bufferViews.0.byteLength", 3), "bufferView 0"),
+    "view_length_true": (_edit("bufferViews.0.byteLength", True), "byteLength"),
+    "view_no_length": (lambda d: d["bufferViews"][0].pop("byteLength") and d, "byteLength"),
+    "view_past_buffer": (_edit("bufferViews.1.byteOffset", 76), "runs past the end of buffer"),
+    "buffer_5_bytes": (_edit("buffers.0.byteLength", 5), "runs past the end of buffer"),
+    "buffer_length_true": (_edit("buffers.0.byteLength", True), "byteLength"),
+    "count_huge": (_edit("accessors.0.count", 2**63), "accessor 0 needs"),
+    "count_float": (_edit("accessors.0.count", 3.0), "count"),
+    "offset_negative": (_edit("accessors.1.byteOffset", -36), "byteOffset"),
+    "view_index_string": (_edit("accessors.0.bufferView", "0"), "bufferView"),
+    "attribute_missing": (_edit("meshes.0.primitives.0.attributes.NORMAL", 7), "NORMAL"),
+    "self_parent": (_edit("nodes.0.children", [0]), "parent"),
+    "cycle": (lambda d: {**d, "nodes": [{"mesh": 0, "children": [1]}, {"children": [0]}]},
+              "ancestor"),
+    "two_parents": (lambda d: {**d, "nodes": [{"mesh": 0}, {"children": [0]}, {"children": [0]}]},
+                    "parent"),
+    "scale_nan": (_edit("nodes.0.scale", [float("nan"), 1, 1]), "scale"),
+    "matrix_short": (_edit("nodes.0.matrix", [1, 0, 0]), "matrix"),
+    "extras_500_deep": (_edit("meshes.0.extras", _nested(500)), "nested deeper"),
+    "mode_99": (_edit("meshes.0.primitives.0.mode", 99), "mode"),
+    "skin_joint_missing": (lambda d: {**d, "skins": [{"joints": [5]}]}, "joint"),
+    "not_an_object": (lambda d: [d], "not an object"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_DOCUMENTS))
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_a_bad_number_is_one_line_never_a_crash(tmp_path: Path, name: str, suffix: str) -> None:
+    edit, message = BAD_DOCUMENTS[name]
+    if suffix == ".glb":
+        document = edit(tri_document(None))
+        (tmp_path / "m.glb").write_bytes(glb_bytes(document))
+    else:
+        write_gltf(tmp_path, "m.gltf", edit(tri_document("m.bin")), buffer="m.bin")
+    for command in (["inspect", str(tmp_path / f"m{suffix}")],
+                    ["refine", str(tmp_path / f"m{suffix}"), str(tmp_path / "o.glb")]):
+        code, err = cli(*command, "--theta", "0.5")
+        assert code == 1 and one_line_naming(err, f"m{suffix}") and message in err, err
+    assert not (tmp_path / "o.glb").exists()
+
+
+@pytest.mark.parametrize("chunk_length", [0xFFFFFFFF, 2**31, 7])
+def test_a_glb_chunk_longer_than_the_file_is_refused(tmp_path: Path, chunk_length: int) -> None:
+    data = bytearray(glb_bytes(tri_document(None)))
+    data[12:16] = chunk_length.to_bytes(4, "little")
+    (tmp_path / "m.glb").write_bytes(bytes(data))
+    code, err = cli("inspect", str(tmp_path / "m.glb"), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "m.glb"), err
+
+
+# --- batch -----------------------------------------------------------------------------------
+
+def _two_triangles(folder: Path, *names: str) -> None:
+    folder.mkdir(exist_ok=True)
+    for number, name in enumerate(names):
+        document = tri_document(None)
+        document["meshes"][0]["name"] = f"mesh {number}"
+        document["buffers"][0]["uri"] = data_uri()
+        (folder / name).write_text(json.dumps(document))
+
+
+def test_batch_refuses_outputs_that_differ_only_in_case(tmp_path: Path) -> None:
+    _two_triangles(tmp_path / "in", "m.gltf", "m.GLTF")
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--force", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "m.bin"), err
+    assert not (tmp_path / "out" / "m.bin").exists()
+
+
+def test_a_fifo_among_the_batch_inputs_fails_alone(tmp_path: Path) -> None:
+    import os
+
+    _two_triangles(tmp_path / "in", "a.gltf")
+    os.mkfifo(tmp_path / "in" / "b.obj")
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "b.obj: not a regular file"), err
+    assert io.load(tmp_path / "out" / "a.gltf").meshes[0].tags is not None
+
+
+@pytest.mark.parametrize("manifest", ["[]", "null", "NaN", '{"files": [1]}',
+                                      '{"files": [{"output": 3}]}', '{"files": {}}',
+                                      '{"files": [], "earlier": null}'])
+def test_a_manifest_of_the_wrong_shape_is_one_line(tmp_path: Path, manifest: str) -> None:
+    _two_triangles(tmp_path / "in", "a.gltf")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "meshprep-manifest.json").write_text(manifest)
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 1 and one_line_naming(err, "unreadable manifest"), err
+
+
+def test_a_second_batch_into_one_folder_at_once_is_refused(tmp_path: Path) -> None:
+    import fcntl
+    import os
+
+    _two_triangles(tmp_path / "in", "a.gltf")
+    (tmp_path / "out").mkdir()
+    handle = os.open(tmp_path / "out", os.O_RDONLY)  # as a running batch holds it
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    try:
+        code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"),
+                        "--theta", "0.5", "--workers", "1")
+    finally:
+        os.close(handle)
+    assert code == 1 and one_line_naming(err, "another batch"), err
+    assert list((tmp_path / "out").iterdir()) == []
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 0, err
+
+
+# --- options: one line at once, exit 2 -------------------------------------------------------
+
+CUBE = "../shared/meshes/cube.obj"
+
+
+@pytest.mark.parametrize("args", [
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "2"],
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "nan"],
+    ["inspect", CUBE, "--theta", "inf"],
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "1e999999999/2"],  # hung: an exact 10**999999999
+    ["refine", CUBE, "{dir}/o.ply", "--theta", "0.9", "--degree", "0-99999999"],  # 8.6 GB
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--scheduler", "garbage"],
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--scheduler", "tcp://h:99999"],
+    ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--workers", str(10**20)],
+])
+def test_a_bad_option_value_is_a_usage_error_at_once(tmp_path: Path, args: list[str]) -> None:
+    root = Path(__file__).resolve().parents[1]
+    code, err = cli(*[a.format(dir=tmp_path).replace("../shared", str(root.parent / "shared"))
+                      for a in args])
+    assert code == 2 and one_line_naming(err, "Invalid value"), err
+    assert list(tmp_path.iterdir()) == []
