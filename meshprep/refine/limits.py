@@ -7,13 +7,21 @@ the input's faces, but no more than a share of the memory available holds.
 
 from __future__ import annotations
 
+import math
 import os
+from pathlib import Path
 
 import numpy as np
 
+from meshprep.analysis import face_edge_dots
 from meshprep.errors import MeshprepError
 from meshprep.normals import as_float32
 from meshprep.refine.criterion import FLOAT32_DOT_ERROR
+
+try:
+    import resource
+except ImportError:  # not on Windows: no RLIMIT_AS there
+    resource = None  # type: ignore[assignment]
 
 #: The default face limit is this many times the input's faces (but at least
 #: :data:`MIN_DEFAULT_MAX_FACES`), and no more than memory holds (:func:`default_max_faces`).
@@ -33,6 +41,19 @@ MEMORY_SHARE = 0.5
 #: The largest Θ that refinement can reach with float32 normals: dots of new edges
 #: converge to 1 only to within :data:`~meshprep.refine.criterion.FLOAT32_DOT_ERROR`.
 MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
+
+#: How far :func:`_least_faces` lowers Θ (normals of length 1 ± 2⁻²² and float32 dot
+#: rounding move a dot by less than 2⁻²⁰), and what it adds to a midpoint piece's angle
+#: (the float32 rounding of each cut's normal, about 1e-7 rad, over up to 64 rounds).
+LEAST_FACES_MARGIN = 2.0 ** -20
+LEAST_FACES_SLACK = 1e-5
+
+#: Where the cgroup file systems and /proc are mounted (:func:`available_memory`).
+CGROUP_ROOT = Path("/sys/fs/cgroup")
+PROC = Path("/proc")
+
+#: A cgroup v1 memory limit at or above this is "no limit" (v1 writes 2⁶³ less a page).
+NO_CGROUP_LIMIT = 2**62
 
 
 def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
@@ -79,6 +100,47 @@ def _check_reachable(theta: float, normals: np.ndarray, failing: np.ndarray,
                 f"reach it; normalize the normals")
 
 
+def _least_faces(normals: np.ndarray, faces: np.ndarray, theta: float, dyadic: bool) -> int:
+    """A lower bound of the faces that ``faces`` become, refined until they meet Θ.
+
+    Each edge of angle ψ between its end normals ends in pieces that each meet Θ, so of
+    angle at most ``arccos Θ``, and whose angles add up to at least ψ (the triangle
+    inequality of angles): at least ``k = ⌈ψ / arccos Θ⌉`` pieces; ``dyadic`` (every cut
+    a midpoint: well-shaped, curved positions, no odd cuts) ``2^⌈log₂ k⌉``, since each
+    piece is then a ``2^-d`` part of the arc. A face whose edges end in ``m`` pieces in
+    all becomes at least ``m - 2`` triangles, whatever happens inside it. Θ is lowered
+    by a margin that covers normals of any accepted length and float32 rounding, so the
+    bound never exceeds what refinement reaches.
+
+    Parameters
+    ----------
+    normals : (V, 3) float64
+    faces : (F, 3) int64
+
+    Returns
+    -------
+    faces : at least ``F``; ``F`` for Θ ≤ 0, where no bound is taken
+    """
+    if theta <= 0.0 or not len(faces):
+        return len(faces)
+    lengths = np.linalg.norm(normals, axis=1)
+    longest = max(float(lengths.max()), 1.0 + FLOAT32_DOT_ERROR)
+    lowered = theta / (longest * longest) - LEAST_FACES_MARGIN
+    if lowered <= 0.0:
+        return len(faces)
+    unit = normals / np.maximum(lengths, 1e-300)[:, None]
+    angles = np.arccos(np.clip(face_edge_dots(unit, faces), -1.0, 1.0))
+    if dyadic:
+        # a midpoint of normals of lengths 1 ± ε parts the arc within a factor 1 ± ε;
+        # later cuts (float32 unit normals) add their rounding only
+        skew = 1.0 - float(np.abs(lengths - 1.0).max()) - FLOAT32_DOT_ERROR
+        ratio = angles * skew / (math.acos(lowered) + LEAST_FACES_SLACK)
+        pieces = np.exp2(np.ceil(np.log2(np.maximum(ratio, 1.0)) - 1e-9))
+    else:
+        pieces = np.maximum(np.ceil(angles / math.acos(lowered) - 1e-9), 1.0)
+    return int(np.maximum(pieces.sum(axis=1) - 2, 1).sum())
+
+
 def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepError:
     """The error for a reached limit: how many triangles still fail, and the worst.
 
@@ -89,16 +151,108 @@ def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepErro
                          f"{float(cos_phi.min()):.6f}")
 
 
-def available_memory() -> int:
-    """Bytes of memory available now: ``MemAvailable`` of /proc/meminfo, else free pages."""
+def available_memory(cgroup_root: Path = CGROUP_ROOT, proc: Path = PROC) -> int:
+    """Bytes of memory this process can still allocate: the smallest of what the host has
+    available (``MemAvailable``), what its memory cgroup leaves (:func:`cgroup_available`)
+    and what its address-space limit ``RLIMIT_AS`` leaves (:func:`rlimit_available`).
+
+    ``cgroup_root`` and ``proc`` are where the cgroup file systems and /proc are mounted
+    (parameters for tests).
+    """
+    bounds = [_host_available(proc / "meminfo"),
+              cgroup_available(cgroup_root, proc / "self" / "cgroup"),
+              rlimit_available(proc / "self" / "statm")]
+    return max(0, min(bound for bound in bounds if bound is not None))
+
+
+def _host_available(meminfo: Path) -> int:
+    """``MemAvailable`` of ``meminfo`` (/proc/meminfo), else the free pages."""
     try:
-        with open("/proc/meminfo", encoding="ascii") as meminfo:
-            for line in meminfo:
+        with open(meminfo, encoding="ascii") as lines:
+            for line in lines:
                 if line.startswith("MemAvailable:"):
                     return int(line.split()[1]) * 1024
-    except OSError:
+    except (OSError, ValueError, IndexError):
         pass
     return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def cgroup_available(root: Path, membership: Path) -> int | None:
+    """Bytes the memory cgroups of this process leave, or None without a limit.
+
+    ``membership`` (/proc/self/cgroup) names the process's cgroup: ``0::/path`` in the
+    unified hierarchy (v2: ``memory.max`` and ``memory.current`` under ``root/path``),
+    ``N:...memory...:/path`` in v1 (``memory.limit_in_bytes`` and
+    ``memory.usage_in_bytes`` under ``root/memory/path``). Every level from there up to
+    the mount's root limits it; at each, what is left is the limit less the usage, the
+    inactive page cache (which the kernel reclaims before it kills) not counted as used.
+    A path the mount does not show (a container without its own cgroup namespace) is
+    read at the mount's root.
+    """
+    try:
+        lines = membership.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    levels = []
+    for line in lines:
+        _, controllers, path = (line.split(":", 2) + ["", ""])[:3]
+        if controllers == "" and (root / "cgroup.controllers").exists():
+            levels.append((root, path, "memory.max", "memory.current", "inactive_file"))
+        elif "memory" in controllers.split(","):
+            levels.append((root / "memory", path, "memory.limit_in_bytes",
+                           "memory.usage_in_bytes", "total_inactive_file"))
+    left = None
+    for base, path, limit_name, usage_name, cache_name in levels:
+        folder = base / path.strip("/")
+        if not folder.is_dir():
+            folder = base
+        while True:
+            free = _cgroup_level(folder, limit_name, usage_name, cache_name)
+            if free is not None:
+                left = free if left is None else min(left, free)
+            if folder == base or base not in folder.parents:
+                break
+            folder = folder.parent
+    return left
+
+
+def _cgroup_level(folder: Path, limit_name: str, usage_name: str, cache_name: str
+                  ) -> int | None:
+    """What one cgroup's memory limit leaves (None: no limit, or unreadable)."""
+    try:
+        limit_text = (folder / limit_name).read_text(encoding="ascii").strip()
+        if limit_text == "max":
+            return None
+        limit = int(limit_text)
+        usage = int((folder / usage_name).read_text(encoding="ascii").strip())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if limit >= NO_CGROUP_LIMIT:  # v1 writes "no limit" as a number near 2⁶³
+        return None
+    cache = 0
+    try:
+        for line in (folder / "memory.stat").read_text(encoding="ascii").splitlines():
+            key, _, value = line.partition(" ")
+            if key == cache_name:
+                cache = int(value)
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    return limit - max(usage - cache, 0)
+
+
+def rlimit_available(statm: Path) -> int | None:
+    """Bytes of address space ``RLIMIT_AS`` leaves this process (its soft limit less the
+    size mapped now, from ``statm``: /proc/self/statm), or None without a limit."""
+    if resource is None:
+        return None
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft == resource.RLIM_INFINITY:
+        return None
+    try:
+        mapped = int(statm.read_text(encoding="ascii").split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        mapped = 0
+    return soft - mapped
 
 
 def default_max_faces(faces_in: int, bytes_per_face: int = BYTES_PER_OUTPUT_FACE,

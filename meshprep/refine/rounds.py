@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from meshprep.analysis import check_theta
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.normals import as_float32
 from meshprep.refine.criterion import Criterion, _normal_sets
@@ -27,7 +28,9 @@ from meshprep.refine.limits import (
     BYTES_PER_ATTRIBUTE_COLUMN,
     _check_max_faces,
     _check_reachable,
+    _least_faces,
     _limit_error,
+    available_memory,
 )
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
@@ -115,15 +118,31 @@ def refine(
     Raises
     ------
     MeshprepError
-        bad Θ or options, bad mesh data, an edge with opposite end normals, or a limit
-        reached (with the count of triangles still failing and the worst cos φ).
+        bad Θ or options, bad mesh data, an edge with opposite end normals, a limit
+        reached (with the count of triangles still failing and the worst cos φ), or an
+        allocation refused (a memory limit the face limit did not foresee).
     """
+    try:
+        return _refine(mesh, theta, position, shape_factor, max_faces, pose_normals,
+                       triangles, knobs)
+    except MemoryError:
+        raise MeshprepError(
+            f"refining to Θ = {theta!r} ran out of memory ({available_memory() / 2**30:.2f} "
+            "GiB available now): lower Θ or --max-faces, or free memory") from None
+
+
+def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
+            max_faces: int | None, pose_normals: Callable[[Mesh], np.ndarray] | None,
+            triangles: str, knobs: Knobs) -> tuple[Mesh, dict]:
+    """:func:`refine`, its arguments as given."""
     start = time.perf_counter()
     theta = check_theta(theta)
     alpha = _check_options(position, shape_factor, triangles)
     well_shaped = triangles == "well-shaped"
     odd_cuts = knobs.odd_cuts and not well_shaped
     curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
+    dyadic = curve is not None or not odd_cuts  # every cut at a midpoint
+    retriangulates = knobs.retriangulate and curve is None and not well_shaped
     _check_mesh(mesh)
     faces_in = mesh.face_count
     columns = sum(values.shape[1] for values in mesh.attributes.values())
@@ -155,6 +174,13 @@ def refine(
             break
         if rounds == 0:
             _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
+        if rounds == 0 or not retriangulates:  # (re-triangulation can drop inner points)
+            least = done_count + _least_faces(vertices.normals, front.faces, theta, dyadic)
+            if least > limit:
+                raise _limit_error(
+                    f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
+                    f"(at least {least:,}: the angles between the normals along the edges "
+                    f"need that many pieces; {limit_hint})", cos_phi, theta)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
@@ -205,7 +231,8 @@ def refine(
         refined = mesh.copy()
     else:
         refined, worst = _finish(mesh, vertices, [*done, front], worst, theta, check_stored,
-                                 pose_normals, curve is None, well_shaped, knobs)
+                                 pose_normals, curve is None and knobs.flips, well_shaped,
+                                 retriangulates)
     refined.info["refine"] = {"theta": theta, "position": position}
     report = {
         "faces_in": faces_in,
@@ -222,8 +249,8 @@ def refine(
 
 def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[float],
             theta: float, check_stored: bool,
-            pose_normals: Callable[[Mesh], np.ndarray] | None, flat: bool, well_shaped: bool,
-            knobs: Knobs) -> tuple[Mesh, list[float]]:
+            pose_normals: Callable[[Mesh], np.ndarray] | None, flip: bool, well_shaped: bool,
+            retriangulate: bool) -> tuple[Mesh, list[float]]:
     """The refined mesh from the descendants of the refined input faces (``parts``),
     after re-triangulation and flips (flat mode), and the worst cos φ of its batches of
     faces (``worst`` updated where those passes changed faces)."""
@@ -231,8 +258,6 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
     roots = np.concatenate([part.roots for part in parts])
     positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
     posed = _normal_sets(vertices, pose_normals)[1:]
-    flip = flat and knobs.flips
-    retriangulate = knobs.retriangulate and flat and not well_shaped
     order = np.argsort(roots, kind="stable")
     descendants, roots = descendants[order], roots[order]
     optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape

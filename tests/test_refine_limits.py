@@ -1,0 +1,181 @@
+"""The refiner's limits: faces refused before the work, memory as a container or an
+address-space limit has it (issue 19: a 327k-face sphere at Θ = 0.999999)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_refine_properties import meshes, modes, thetas
+
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Mesh
+from meshprep.refine import Knobs, limits, refine, rounds
+
+MIB = 2**20
+#: The memory limit of the issue's reproduction.
+LIMIT = 700 * MIB
+
+
+def sphere(subdivisions: int) -> Mesh:
+    shape = trimesh.creation.icosphere(subdivisions)
+    return Mesh(shape.vertices, shape.faces, shape.vertex_normals)
+
+
+def no_rounds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make any round's cutting of edges fail the test."""
+    def cut(*_: object) -> None:
+        raise AssertionError("a round ran")
+    monkeypatch.setattr(rounds, "_cut_edges", cut)
+
+
+@settings(max_examples=150, deadline=None)
+@given(mesh=meshes, theta=thetas, position=st.sampled_from(["flat", "phong", "pn"]),
+       triangles=modes, odd_cuts=st.booleans(), retriangulate=st.booleans())
+def test_least_faces_never_exceeds_a_refinement(mesh: Mesh, theta: float, position: str,
+                                                triangles: str, odd_cuts: bool,
+                                                retriangulate: bool) -> None:
+    """The lower bound that refuses work at once is below what refinement really gives."""
+    knobs = Knobs(odd_cuts=odd_cuts, retriangulate=retriangulate)
+    out, _ = refine(mesh, theta, position=position, triangles=triangles, knobs=knobs)
+    dyadic = position != "flat" or triangles == "well-shaped" or not odd_cuts
+    assert limits._least_faces(mesh.normals, mesh.faces, theta, dyadic) <= out.face_count
+
+
+@pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
+def test_least_faces_is_close_on_a_sphere(triangles: str) -> None:
+    """The bound is not vacuous: within 2× of the faces a sphere really ends with."""
+    mesh = sphere(3)
+    out, _ = refine(mesh, 0.999, triangles=triangles)
+    least = limits._least_faces(mesh.normals, mesh.faces, 0.999, triangles == "well-shaped")
+    assert out.face_count / 2 <= least <= out.face_count
+
+
+@pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
+def test_what_cannot_fit_is_refused_before_any_round(monkeypatch: pytest.MonkeyPatch,
+                                                     triangles: str) -> None:
+    mesh = sphere(3)
+    least = limits._least_faces(mesh.normals, mesh.faces, 0.9999, triangles == "well-shaped")
+    no_rounds(monkeypatch)
+    with pytest.raises(MeshprepError, match=rf"limit of {least - 1:,} faces \(at least "
+                                            rf"{least:,}: .* triangles still fail"):
+        refine(mesh, 0.9999, triangles=triangles, max_faces=least - 1)
+
+
+def test_the_issues_sphere_is_refused_at_once_well_shaped(monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    """Issue 19: 327,680 faces, Θ = 0.999999, well-shaped ran 127 s to 2.8 GB before
+    refusing; the default face limit (16 × the input's) is now refused before a round."""
+    mesh = sphere(7)
+    no_rounds(monkeypatch)
+    monkeypatch.setattr(limits, "available_memory", lambda: 2**40)
+    with pytest.raises(MeshprepError, match=r"limit of 5,242,880 faces \(at least 7,"):
+        refine(mesh, 0.999999, triangles="well-shaped")
+
+
+def test_an_allocation_refused_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    def cut(*_: object) -> None:
+        raise MemoryError
+    monkeypatch.setattr(rounds, "_cut_edges", cut)
+    with pytest.raises(MeshprepError, match=r"ran out of memory \(.* GiB available now\)"):
+        refine(sphere(1), 0.99)
+
+
+# -- the memory available ---------------------------------------------------------------
+
+def fake_proc(tmp_path: Path, membership: str, host: int = 64 * 2**30) -> Path:
+    proc = tmp_path / "proc"
+    (proc / "self").mkdir(parents=True)
+    (proc / "meminfo").write_text(f"MemTotal: 1 kB\nMemAvailable: {host // 1024} kB\n")
+    (proc / "self" / "cgroup").write_text(membership)
+    (proc / "self" / "statm").write_text("1000 10 0 0 0 0 0\n")
+    return proc
+
+
+def write(folder: Path, **files: str) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        (folder / name.replace("_", ".", 1)).write_text(text)
+
+
+def test_cgroup_v2_limit_less_usage_bounds_the_memory(tmp_path: Path) -> None:
+    root = tmp_path / "cgroup"
+    write(root, cgroup_controllers="memory cpu\n")
+    write(root / "jobs", memory_max="max\n", memory_current=f"{3 * 2**30}\n")
+    write(root / "jobs" / "one", memory_max=f"{LIMIT}\n", memory_current=f"{100 * MIB}\n",
+          memory_stat=f"anon 1\ninactive_file {20 * MIB}\nactive_file 5\n")
+    proc = fake_proc(tmp_path, "0::/jobs/one\n")
+    # the inactive page cache is reclaimed before the kernel kills: not counted as used
+    assert limits.cgroup_available(root, proc / "self" / "cgroup") == LIMIT - 80 * MIB
+    assert limits.available_memory(root, proc) == LIMIT - 80 * MIB
+    # a parent's tighter limit holds for its children
+    write(root / "jobs", memory_max=f"{400 * MIB}\n", memory_current=f"{300 * MIB}\n")
+    assert limits.available_memory(root, proc) == 100 * MIB
+    # no limit anywhere: the host's
+    write(root / "jobs", memory_max="max\n")
+    write(root / "jobs" / "one", memory_max="max\n")
+    assert limits.cgroup_available(root, proc / "self" / "cgroup") is None
+    assert limits.available_memory(root, fake_proc(tmp_path / "b", "0::/jobs/one\n",
+                                                   host=5 * 2**30)) == 5 * 2**30
+
+
+def test_cgroup_v1_limit_less_usage_bounds_the_memory(tmp_path: Path) -> None:
+    root = tmp_path / "cgroup"
+    write(root / "memory", memory_limit_in_bytes="9223372036854771712\n",
+          memory_usage_in_bytes=f"{2**30}\n")
+    write(root / "memory" / "job", memory_limit_in_bytes=f"{LIMIT}\n",
+          memory_usage_in_bytes=f"{200 * MIB}\n",
+          memory_stat=f"cache 7\ninactive_file {MIB}\ntotal_inactive_file {50 * MIB}\n")
+    proc = fake_proc(tmp_path, "9:name=systemd:/\n4:cpu,memory:/job\n1:cpu:/\n0::/\n")
+    assert limits.available_memory(root, proc) == LIMIT - 150 * MIB
+    # a path the mount does not show (no cgroup namespace) is read at the mount's root
+    write(root / "memory", memory_limit_in_bytes=f"{LIMIT}\n",
+          memory_usage_in_bytes=f"{300 * MIB}\n")
+    hidden = fake_proc(tmp_path / "b", "4:memory:/elsewhere/job\n")
+    assert limits.available_memory(root, hidden) == LIMIT - 300 * MIB
+    # usage above the limit: nothing left
+    write(root / "memory", memory_usage_in_bytes=f"{2**30}\n")
+    assert limits.available_memory(root, hidden) == 0
+
+
+def test_no_cgroup_files_leaves_the_host_figure(tmp_path: Path) -> None:
+    proc = fake_proc(tmp_path, "garbage\n\n0::/\n", host=3 * 2**30)
+    assert limits.available_memory(tmp_path / "nothing", proc) == 3 * 2**30
+
+
+def run_limited(code: str, *args: str) -> subprocess.CompletedProcess:
+    """``python -c code args`` with its address space limited to :data:`LIMIT`."""
+    import resource
+
+    def limit() -> None:
+        _, hard = resource.getrlimit(resource.RLIMIT_AS)
+        resource.setrlimit(resource.RLIMIT_AS, (LIMIT, hard))
+
+    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                          text=True, preexec_fn=limit, timeout=300)
+
+
+def test_rlimit_as_bounds_the_memory() -> None:
+    done = run_limited("from meshprep.refine import available_memory; print(available_memory())")
+    assert done.returncode == 0, done.stderr
+    assert 0 < int(done.stdout) < LIMIT
+
+
+def test_the_issues_sphere_in_700_mib_is_refused_with_one_line(tmp_path: Path) -> None:
+    """Issue 19: Θ = 0.999999 on a 327k-face sphere in 700 MiB was killed (or, under
+    RLIMIT_AS, ended in an internal MemoryError); now one line naming the memory."""
+    shape = trimesh.creation.icosphere(7)
+    source, target = tmp_path / "sphere.ply", tmp_path / "out.ply"
+    source.write_bytes(trimesh.exchange.ply.export_ply(shape, vertex_normal=True))
+    done = run_limited("from meshprep_cli.commands import run; run()", "refine", str(source),
+                       str(target), "--theta", "0.999999")
+    assert done.returncode == 1
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"meshprep: error: {source}: ")
+    assert "GiB of memory available" in lines[0] and "--max-faces" in lines[0]
+    assert not target.exists()
