@@ -351,9 +351,11 @@ def test_nearly_opposite_but_resolvable_normals_are_split() -> None:
     mesh = triangle([[1, 0.01, 0], [-1, 0.01, 0], [0, 0, 1]])  # 178.9°
     out, _ = refine(mesh, 0.5)
     assert face_cos_phi(out.normals, out.faces)[0].min() >= 0.5
-    # three pieces of 59.6° (Θ = 0.5 allows 60°): the first cut at a third of the arc
+    # a wide face (cos φ < 0) is cut at its midpoints, not at a third of the arc (where
+    # three pieces of 59.6° would do): an off-centre cut of a wide face can lower the
+    # worst cos φ (meshprep.refine.wide)
     angle = np.arccos(mesh.normals[0] @ mesh.normals[1])
-    np.testing.assert_allclose(out.normals[3] @ mesh.normals[0], np.cos(angle / 3), atol=1e-6)
+    np.testing.assert_allclose(out.normals[3] @ mesh.normals[0], np.cos(angle / 2), atol=1e-6)
     np.testing.assert_allclose(out.normals[3, 2], 0, atol=1e-12)
 
 

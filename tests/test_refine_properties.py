@@ -28,6 +28,7 @@ from meshprep.analysis import PAPER_THETAS, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.refine import TRIANGLE_MODES, Knobs, angle_report, refine
+from meshprep.refine.wide import _blend_distance
 
 BASES = {
     "tetrahedron": lambda: trimesh.Trimesh(
@@ -71,6 +72,13 @@ def has_nearly_opposite_normals(mesh: Mesh) -> bool:
     return bool((normals[:, [0, 1, 2]] * normals[:, [1, 2, 0]]).sum(axis=2).min() < -np.cos(np.radians(2)))
 
 
+def has_cancelling_normals(mesh: Mesh) -> bool:
+    """Whether a face's normals come within 2° of cancelling inside it (some blend of
+    them shorter than sin 2°): no refinement reaches Θ there, and the refiner refuses it
+    (``test_joined_tetrahedra_are_refused_at_once_saying_why``)."""
+    return bool(_blend_distance(mesh.normals, mesh.faces).min() < np.sin(np.radians(2)))
+
+
 # Heavy noise on hard edges now and then (about one mesh in 500) turns an edge's normals
 # round to face each other: bad input, refused with its own message, not what these test
 # (CI-style runs found icosphere seed 360, hard, noise 0.54: an edge at 179.96°).
@@ -81,7 +89,7 @@ meshes = st.builds(
     charts=st.integers(1, 3),
     hard=st.booleans(),
     noise=st.floats(0.0, 0.6),
-).filter(lambda mesh: not has_nearly_opposite_normals(mesh))
+).filter(lambda mesh: not has_nearly_opposite_normals(mesh) and not has_cancelling_normals(mesh))
 thetas = st.sampled_from(PAPER_THETAS) | st.floats(-0.9, 0.97)
 modes = st.sampled_from(TRIANGLE_MODES)
 

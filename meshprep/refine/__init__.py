@@ -75,6 +75,12 @@ Rules for degenerate input
     - An edge to split whose end normals (nearly) cancel (``|n_a + n_b| < 1e-3``, an
       angle above 179.94°) has no arc midpoint: :class:`MeshprepError` naming the
       vertices.
+    - A triangle whose normals' blend vanishes inside it (three normals in a plane
+      around it, as computed normals give two tetrahedra sharing a face) can never meet
+      Θ: :class:`MeshprepError` naming the vertices, in the round that would split it.
+    - A wide triangle (normals more than 90° apart, cos φ < 0) that is split at all is
+      split on all three edges at their midpoints, so that no round lowers the worst
+      cos φ (:mod:`~meshprep.refine.wide`).
     - Zero-area triangles, duplicate faces, repeated corners and non-manifold edges are
       refined like any other: an edge shared by three or more faces is split on all of
       them, two corners at one position share that position with every new vertex
@@ -119,6 +125,7 @@ The package
     per-vertex arrays that travel together, new vertex data),
     :mod:`~meshprep.refine.edges` (which edges split, where they are cut),
     :mod:`~meshprep.refine.patterns` (split patterns, longest-edge closure),
+    :mod:`~meshprep.refine.wide` (faces whose normals span more than 90°),
     :mod:`~meshprep.refine.retriangulate`, :mod:`~meshprep.refine.flips`,
     :mod:`~meshprep.refine.descendants` (the output's face order),
     :mod:`~meshprep.refine.limits` (faces, memory, what cannot be reached),

@@ -18,7 +18,8 @@ from meshprep.refine.vertices import OPPOSITE_TOLERANCE, Vertices
 
 
 def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
-               curve: float | None, theta: float | None) -> np.ndarray:
+               curve: float | None, theta: float | None,
+               halve: np.ndarray | None = None) -> np.ndarray:
     """Cut the marked edges of ``faces``, appending their new vertices to ``vertices``.
 
     Parameters
@@ -27,6 +28,8 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     split : (S, 3) bool, edge k of each is split (closed under shared positions)
     curve : the curved mode's shape factor, or None for flat positions
     theta : Θ for odd cuts (flat mode), or None to halve every edge
+    halve : (S,) bool, faces whose split edges are cut at their midpoints whatever
+        ``theta`` (:mod:`meshprep.refine.wide`), or None
 
     Returns
     -------
@@ -45,8 +48,11 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     edge_count = int(pair_mark.max()) + 1
     rows, sides = np.nonzero(split)  # the order of ``ends``
     opposite = (pair_mark[slot_vertex.reshape(-1)], faces[rows, (sides + 2) % 3])
+    midpoint = None
+    if halve is not None and halve.any():
+        midpoint = np.bincount(opposite[0], weights=halve[rows], minlength=edge_count) > 0
     new_positions, t = _edge_points(vertices, a, b, pair_mark, edge_count, curve, theta,
-                                    opposite)
+                                    opposite, midpoint)
     first_new = len(vertices)
     vertices.append(new_positions, a, b, t, pair_mark, edge_count)
     midpoints = np.full(split.shape, -1, dtype=np.int64)
@@ -97,8 +103,8 @@ def _check_opposite(normals: np.ndarray, a: np.ndarray, b: np.ndarray,
 
 def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np.ndarray,
                  edge_count: int, alpha: float | None, theta: float | None,
-                 opposite: tuple[np.ndarray, np.ndarray] | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 opposite: tuple[np.ndarray, np.ndarray] | None = None,
+                 midpoint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Where each split edge gets its new vertex: one position per geometric edge.
 
     Curved modes and hard edges: the midpoint (curved position for the former, straight
@@ -118,6 +124,8 @@ def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np
     theta : Θ, or None to halve every edge
     opposite : (S,) int64 geometric edge and (S,) int64 opposite corner vertex of each
         split face edge, or None
+    midpoint : (edge_count,) bool, geometric edges cut at their midpoints in any mode
+        (edges of wide faces), or None
 
     Returns
     -------
@@ -136,10 +144,11 @@ def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np
     at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
     differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
     hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
+    halved = hard if midpoint is None else hard | midpoint
     pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
     if alpha is None:
         t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
-            hard, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
+            halved, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
         if opposite is not None:
             t_rep = _better_end(normals, na, nb, theta, t_rep, *opposite)
         t = np.where(same_order[:, None], t_rep[pair_mark], 1.0 - t_rep[pair_mark])

@@ -43,6 +43,7 @@ from meshprep.refine.patterns import _COUNTS, _children, _longest_edge_closure
 from meshprep.refine.retriangulate import _retriangulate_blocks
 from meshprep.refine.shape import _longest_edges
 from meshprep.refine.vertices import Vertices
+from meshprep.refine.wide import _check_cancelling, _edge_keys, _split_wide
 
 
 @dataclass
@@ -56,17 +57,29 @@ class Front:
     fresh : (A,) bool, new since the last round (only these can fail Θ: well-shaped
         keeps every face in the front, since a neighbour's closure may split it)
     longest : (A,) int64, each face's longest edge (well-shaped), or None
+    wide : (A,) bool, the cos φ measured when the face was fresh is negative
+        (:mod:`meshprep.refine.wide`)
     """
 
     faces: np.ndarray
     roots: np.ndarray
     fresh: np.ndarray
     longest: np.ndarray | None
+    wide: np.ndarray
 
     def take(self, rows: np.ndarray) -> Front:
         """The faces ``rows`` ((A,) bool) selects, with their data."""
         return Front(self.faces[rows], self.roots[rows], self.fresh[rows],
-                     None if self.longest is None else self.longest[rows])
+                     None if self.longest is None else self.longest[rows], self.wide[rows])
+
+    @staticmethod
+    def join(parts: list[Front]) -> Front:
+        """The faces of ``parts`` in order (all with ``longest`` or none)."""
+        longest = [part.longest for part in parts]
+        return Front(*(np.concatenate([getattr(part, name) for part in parts])
+                       for name in ("faces", "roots", "fresh")),
+                     None if longest[0] is None else np.concatenate(longest),
+                     np.concatenate([part.wide for part in parts]))
 
 
 def refine(
@@ -156,9 +169,12 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
     check_stored = not np.array_equal(as_float32(mesh.normals), mesh.normals)
     front = Front(mesh.faces, np.arange(faces_in, dtype=np.int64),
                   np.ones(faces_in, dtype=bool),
-                  _longest_edges(mesh.positions, mesh.faces) if well_shaped else None)
+                  _longest_edges(mesh.positions, mesh.faces) if well_shaped else None,
+                  np.zeros(faces_in, dtype=bool))
     done: list[Front] = []  # faces no round touches any more (fewest)
+    untouched = np.ones(faces_in, dtype=bool)  # input faces no round has split
     done_count = rounds = 0
+    widened = False  # faces left finished were split after all (wide neighbours)
     worst_in: float | None = None
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
@@ -166,6 +182,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         criterion = Criterion(_normal_sets(vertices, pose_normals), theta, check_stored)
         checked = front.faces[front.fresh]
         cos_phi = criterion.cos_phi(checked)
+        front.wide[front.fresh] = cos_phi < 0
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
@@ -175,7 +192,10 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         if rounds == 0:
             _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
         if rounds == 0 or not retriangulates:  # (re-triangulation can drop inner points)
-            least = done_count + _least_faces(vertices.normals, front.faces, theta, dyadic)
+            # faces meeting Θ stay one face each; only the failing (all fresh) can grow
+            failing = cos_phi < theta
+            least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \
+                + _least_faces(vertices.normals, checked[failing], theta, dyadic)
             if least > limit:
                 raise _limit_error(
                     f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
@@ -195,7 +215,13 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         if well_shaped:
             split = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
                                           vertices.pid_count)
+        if (front.wide & split.any(axis=1) & ~split.all(axis=1)).any():
+            front, split, pulled = _widen(front, split, done, untouched, mesh.faces,
+                                          vertices, criterion, rounds)
+            done_count -= pulled
+            widened |= pulled > 0
         touched = split.any(axis=1)
+        untouched[front.roots[touched]] = False
         split = split[touched]
         kept = front.take(~touched)
         if not well_shaped:  # the untouched are finished; well-shaped: they stay
@@ -213,18 +239,19 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi, theta)
 
-        midpoints = _cut_edges(front.faces, split, vertices, curve, theta if odd_cuts else None)
+        midpoints = _cut_edges(front.faces, split, vertices, curve,
+                               theta if odd_cuts else None, front.wide)
+        _check_cancelling(vertices.normals, front.faces[front.wide])  # after edges' own check
         faces, roots = _children(front.faces, front.roots, midpoints, pattern,
                                  vertices.normals, front.longest)
-        fresh = np.ones(len(faces), dtype=bool)
+        children = Front(faces, roots, np.ones(len(faces), dtype=bool),
+                         _longest_edges(vertices.positions, faces) if well_shaped else None,
+                         np.zeros(len(faces), dtype=bool))
         if well_shaped:
-            front = Front(np.concatenate([kept.faces, faces]),
-                          np.concatenate([kept.roots, roots]),
-                          np.concatenate([np.zeros(len(kept.faces), dtype=bool), fresh]),
-                          np.concatenate([kept.longest,
-                                          _longest_edges(vertices.positions, faces)]))
+            kept.fresh = np.zeros(len(kept.faces), dtype=bool)
+            front = Front.join([kept, children])
         else:
-            front = Front(faces, roots, fresh, None)
+            front = children
         rounds += 1
 
     if rounds == 0:
@@ -232,7 +259,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
     else:
         refined, worst = _finish(mesh, vertices, [*done, front], worst, theta, check_stored,
                                  pose_normals, curve is None and knobs.flips, well_shaped,
-                                 retriangulates)
+                                 retriangulates, widened)
     refined.info["refine"] = {"theta": theta, "position": position}
     report = {
         "faces_in": faces_in,
@@ -250,10 +277,11 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
 def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[float],
             theta: float, check_stored: bool,
             pose_normals: Callable[[Mesh], np.ndarray] | None, flip: bool, well_shaped: bool,
-            retriangulate: bool) -> tuple[Mesh, list[float]]:
+            retriangulate: bool, widened: bool) -> tuple[Mesh, list[float]]:
     """The refined mesh from the descendants of the refined input faces (``parts``),
     after re-triangulation and flips (flat mode), and the worst cos φ of its batches of
-    faces (``worst`` updated where those passes changed faces)."""
+    faces (``worst`` updated where those passes changed faces; measured anew over every
+    face where ``widened``: faces counted as finished were split after all)."""
     descendants = np.concatenate([part.faces for part in parts])
     roots = np.concatenate([part.roots for part in parts])
     positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
@@ -285,9 +313,63 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
         lowest = float(criterion.cos_phi(descendants).min())
         worst = [lowest] if well_shaped else [worst[0], lowest]
     faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
+    if widened:
+        worst = [float(criterion.cos_phi(faces).min())]
     refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                       attributes=attributes, face_groups=groups,
                       group_names=list(mesh.group_names),
                       tags=None if mesh.tags is None else dict(mesh.tags),
                       info=dict(mesh.info))
     return refined, worst
+
+
+def _widen(front: Front, split: np.ndarray, done: list[Front], untouched: np.ndarray,
+           input_faces: np.ndarray, vertices: Vertices, criterion: Criterion,
+           rounds: int) -> tuple[Front, np.ndarray, int]:
+    """The round's marks with every wide face that is split at all split on all three
+    edges (:func:`meshprep.refine.wide._split_wide`; well-shaped: closed under the
+    longest-edge rule too), and the faces outside the front that share an edge so
+    marked brought back into it (from ``done``, which it edits, and the ``untouched``
+    input faces, (F,) bool, which it clears).
+
+    Returns
+    -------
+    front : the front with the faces brought back appended (their ``wide`` measured)
+    split : (A', 3) bool
+    pulled : how many faces were brought back
+    """
+    pulled = 0
+    while True:
+        split, keys = _split_wide(split, front.faces, front.wide, vertices)
+        if front.longest is not None:  # well-shaped: every face is in the front
+            closed = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
+                                           vertices.pid_count)
+            if (closed == split).all():
+                return front, split, pulled
+            split = closed
+            continue
+        back, marks = [], []
+        for index, part in enumerate(done):
+            has = np.isin(_edge_keys(part.faces, vertices), keys)
+            rows = has.any(axis=1)
+            if rows.any():
+                back.append(part.take(rows))
+                marks.append(has[rows])
+                done[index] = part.take(~rows)
+        if rounds:  # (in the first round every input face is in the front)
+            rest = np.flatnonzero(untouched)
+            has = np.isin(_edge_keys(input_faces[rest], vertices), keys)
+            rows = has.any(axis=1)
+            if rows.any():
+                rest = rest[rows]
+                untouched[rest] = False
+                back.append(Front(input_faces[rest], rest, np.zeros(len(rest), dtype=bool),
+                                  None, np.zeros(len(rest), dtype=bool)))
+                marks.append(has[rows])
+        if not back:
+            return front, split, pulled
+        for part in back:
+            part.wide = criterion.cos_phi(part.faces) < 0
+            pulled += len(part.faces)
+        front = Front.join([front, *back])
+        split = np.concatenate([split, *marks])
