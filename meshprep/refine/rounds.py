@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from meshprep.analysis import check_theta
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.normals import as_float32
 from meshprep.refine.criterion import Criterion, _normal_sets
@@ -27,7 +28,9 @@ from meshprep.refine.limits import (
     BYTES_PER_ATTRIBUTE_COLUMN,
     _check_max_faces,
     _check_reachable,
+    _least_faces,
     _limit_error,
+    available_memory,
 )
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
@@ -40,6 +43,7 @@ from meshprep.refine.patterns import _COUNTS, _children, _longest_edge_closure
 from meshprep.refine.retriangulate import _retriangulate_blocks
 from meshprep.refine.shape import _longest_edges
 from meshprep.refine.vertices import Vertices
+from meshprep.refine.wide import _check_cancelling, _edge_keys, _split_wide
 
 
 @dataclass
@@ -53,17 +57,29 @@ class Front:
     fresh : (A,) bool, new since the last round (only these can fail Θ: well-shaped
         keeps every face in the front, since a neighbour's closure may split it)
     longest : (A,) int64, each face's longest edge (well-shaped), or None
+    wide : (A,) bool, the cos φ measured when the face was fresh is negative
+        (:mod:`meshprep.refine.wide`)
     """
 
     faces: np.ndarray
     roots: np.ndarray
     fresh: np.ndarray
     longest: np.ndarray | None
+    wide: np.ndarray
 
     def take(self, rows: np.ndarray) -> Front:
         """The faces ``rows`` ((A,) bool) selects, with their data."""
         return Front(self.faces[rows], self.roots[rows], self.fresh[rows],
-                     None if self.longest is None else self.longest[rows])
+                     None if self.longest is None else self.longest[rows], self.wide[rows])
+
+    @staticmethod
+    def join(parts: list[Front]) -> Front:
+        """The faces of ``parts`` in order (all with ``longest`` or none)."""
+        longest = [part.longest for part in parts]
+        return Front(*(np.concatenate([getattr(part, name) for part in parts])
+                       for name in ("faces", "roots", "fresh")),
+                     None if longest[0] is None else np.concatenate(longest),
+                     np.concatenate([part.wide for part in parts]))
 
 
 def refine(
@@ -115,15 +131,31 @@ def refine(
     Raises
     ------
     MeshprepError
-        bad Θ or options, bad mesh data, an edge with opposite end normals, or a limit
-        reached (with the count of triangles still failing and the worst cos φ).
+        bad Θ or options, bad mesh data, an edge with opposite end normals, a limit
+        reached (with the count of triangles still failing and the worst cos φ), or an
+        allocation refused (a memory limit the face limit did not foresee).
     """
+    try:
+        return _refine(mesh, theta, position, shape_factor, max_faces, pose_normals,
+                       triangles, knobs)
+    except MemoryError:
+        raise MeshprepError(
+            f"refining to Θ = {theta!r} ran out of memory ({available_memory() / 2**30:.2f} "
+            "GiB available now): lower Θ or --max-faces, or free memory") from None
+
+
+def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
+            max_faces: int | None, pose_normals: Callable[[Mesh], np.ndarray] | None,
+            triangles: str, knobs: Knobs) -> tuple[Mesh, dict]:
+    """:func:`refine`, its arguments as given."""
     start = time.perf_counter()
     theta = check_theta(theta)
     alpha = _check_options(position, shape_factor, triangles)
     well_shaped = triangles == "well-shaped"
     odd_cuts = knobs.odd_cuts and not well_shaped
     curve = {"flat": None, "phong": alpha, "pn": PN_SHAPE_FACTOR}[position]
+    dyadic = curve is not None or not odd_cuts  # every cut at a midpoint
+    retriangulates = knobs.retriangulate and curve is None and not well_shaped
     _check_mesh(mesh)
     faces_in = mesh.face_count
     columns = sum(values.shape[1] for values in mesh.attributes.values())
@@ -137,9 +169,12 @@ def refine(
     check_stored = not np.array_equal(as_float32(mesh.normals), mesh.normals)
     front = Front(mesh.faces, np.arange(faces_in, dtype=np.int64),
                   np.ones(faces_in, dtype=bool),
-                  _longest_edges(mesh.positions, mesh.faces) if well_shaped else None)
+                  _longest_edges(mesh.positions, mesh.faces) if well_shaped else None,
+                  np.zeros(faces_in, dtype=bool))
     done: list[Front] = []  # faces no round touches any more (fewest)
+    untouched = np.ones(faces_in, dtype=bool)  # input faces no round has split
     done_count = rounds = 0
+    widened = False  # faces left finished were split after all (wide neighbours)
     worst_in: float | None = None
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
@@ -147,6 +182,7 @@ def refine(
         criterion = Criterion(_normal_sets(vertices, pose_normals), theta, check_stored)
         checked = front.faces[front.fresh]
         cos_phi = criterion.cos_phi(checked)
+        front.wide[front.fresh] = cos_phi < 0
         lowest = float(cos_phi.min())
         if worst_in is None:
             worst_in = lowest
@@ -155,6 +191,16 @@ def refine(
             break
         if rounds == 0:
             _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
+        if rounds == 0 or not retriangulates:  # (re-triangulation can drop inner points)
+            # faces meeting Θ stay one face each; only the failing (all fresh) can grow
+            failing = cos_phi < theta
+            least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \
+                + _least_faces(vertices.normals, checked[failing], theta, dyadic)
+            if least > limit:
+                raise _limit_error(
+                    f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
+                    f"(at least {least:,}: the angles between the normals along the edges "
+                    f"need that many pieces; {limit_hint})", cos_phi, theta)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
@@ -169,7 +215,13 @@ def refine(
         if well_shaped:
             split = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
                                           vertices.pid_count)
+        if (front.wide & split.any(axis=1) & ~split.all(axis=1)).any():
+            front, split, pulled = _widen(front, split, done, untouched, mesh.faces,
+                                          vertices, criterion, rounds)
+            done_count -= pulled
+            widened |= pulled > 0
         touched = split.any(axis=1)
+        untouched[front.roots[touched]] = False
         split = split[touched]
         kept = front.take(~touched)
         if not well_shaped:  # the untouched are finished; well-shaped: they stay
@@ -187,25 +239,27 @@ def refine(
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi, theta)
 
-        midpoints = _cut_edges(front.faces, split, vertices, curve, theta if odd_cuts else None)
+        midpoints = _cut_edges(front.faces, split, vertices, curve,
+                               theta if odd_cuts else None, front.wide)
+        _check_cancelling(vertices.normals, front.faces[front.wide])  # after edges' own check
         faces, roots = _children(front.faces, front.roots, midpoints, pattern,
                                  vertices.normals, front.longest)
-        fresh = np.ones(len(faces), dtype=bool)
+        children = Front(faces, roots, np.ones(len(faces), dtype=bool),
+                         _longest_edges(vertices.positions, faces) if well_shaped else None,
+                         np.zeros(len(faces), dtype=bool))
         if well_shaped:
-            front = Front(np.concatenate([kept.faces, faces]),
-                          np.concatenate([kept.roots, roots]),
-                          np.concatenate([np.zeros(len(kept.faces), dtype=bool), fresh]),
-                          np.concatenate([kept.longest,
-                                          _longest_edges(vertices.positions, faces)]))
+            kept.fresh = np.zeros(len(kept.faces), dtype=bool)
+            front = Front.join([kept, children])
         else:
-            front = Front(faces, roots, fresh, None)
+            front = children
         rounds += 1
 
     if rounds == 0:
         refined = mesh.copy()
     else:
         refined, worst = _finish(mesh, vertices, [*done, front], worst, theta, check_stored,
-                                 pose_normals, curve is None, well_shaped, knobs)
+                                 pose_normals, curve is None and knobs.flips, well_shaped,
+                                 retriangulates, widened)
     refined.info["refine"] = {"theta": theta, "position": position}
     report = {
         "faces_in": faces_in,
@@ -222,17 +276,16 @@ def refine(
 
 def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[float],
             theta: float, check_stored: bool,
-            pose_normals: Callable[[Mesh], np.ndarray] | None, flat: bool, well_shaped: bool,
-            knobs: Knobs) -> tuple[Mesh, list[float]]:
+            pose_normals: Callable[[Mesh], np.ndarray] | None, flip: bool, well_shaped: bool,
+            retriangulate: bool, widened: bool) -> tuple[Mesh, list[float]]:
     """The refined mesh from the descendants of the refined input faces (``parts``),
     after re-triangulation and flips (flat mode), and the worst cos φ of its batches of
-    faces (``worst`` updated where those passes changed faces)."""
+    faces (``worst`` updated where those passes changed faces; measured anew over every
+    face where ``widened``: faces counted as finished were split after all)."""
     descendants = np.concatenate([part.faces for part in parts])
     roots = np.concatenate([part.roots for part in parts])
     positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
     posed = _normal_sets(vertices, pose_normals)[1:]
-    flip = flat and knobs.flips
-    retriangulate = knobs.retriangulate and flat and not well_shaped
     order = np.argsort(roots, kind="stable")
     descendants, roots = descendants[order], roots[order]
     optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape
@@ -260,9 +313,63 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
         lowest = float(criterion.cos_phi(descendants).min())
         worst = [lowest] if well_shaped else [worst[0], lowest]
     faces, groups = _place_descendants(mesh.faces, mesh.face_groups, descendants, roots)
+    if widened:
+        worst = [float(criterion.cos_phi(faces).min())]
     refined = replace(mesh, positions=positions, faces=faces, normals=normals,
                       attributes=attributes, face_groups=groups,
                       group_names=list(mesh.group_names),
                       tags=None if mesh.tags is None else dict(mesh.tags),
                       info=dict(mesh.info))
     return refined, worst
+
+
+def _widen(front: Front, split: np.ndarray, done: list[Front], untouched: np.ndarray,
+           input_faces: np.ndarray, vertices: Vertices, criterion: Criterion,
+           rounds: int) -> tuple[Front, np.ndarray, int]:
+    """The round's marks with every wide face that is split at all split on all three
+    edges (:func:`meshprep.refine.wide._split_wide`; well-shaped: closed under the
+    longest-edge rule too), and the faces outside the front that share an edge so
+    marked brought back into it (from ``done``, which it edits, and the ``untouched``
+    input faces, (F,) bool, which it clears).
+
+    Returns
+    -------
+    front : the front with the faces brought back appended (their ``wide`` measured)
+    split : (A', 3) bool
+    pulled : how many faces were brought back
+    """
+    pulled = 0
+    while True:
+        split, keys = _split_wide(split, front.faces, front.wide, vertices)
+        if front.longest is not None:  # well-shaped: every face is in the front
+            closed = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
+                                           vertices.pid_count)
+            if (closed == split).all():
+                return front, split, pulled
+            split = closed
+            continue
+        back, marks = [], []
+        for index, part in enumerate(done):
+            has = np.isin(_edge_keys(part.faces, vertices), keys)
+            rows = has.any(axis=1)
+            if rows.any():
+                back.append(part.take(rows))
+                marks.append(has[rows])
+                done[index] = part.take(~rows)
+        if rounds:  # (in the first round every input face is in the front)
+            rest = np.flatnonzero(untouched)
+            has = np.isin(_edge_keys(input_faces[rest], vertices), keys)
+            rows = has.any(axis=1)
+            if rows.any():
+                rest = rest[rows]
+                untouched[rest] = False
+                back.append(Front(input_faces[rest], rest, np.zeros(len(rest), dtype=bool),
+                                  None, np.zeros(len(rest), dtype=bool)))
+                marks.append(has[rows])
+        if not back:
+            return front, split, pulled
+        for part in back:
+            part.wide = criterion.cos_phi(part.faces) < 0
+            pulled += len(part.faces)
+        front = Front.join([front, *back])
+        split = np.concatenate([split, *marks])
