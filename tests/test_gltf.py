@@ -247,6 +247,11 @@ def test_refined_quantized_mesh_keeps_its_types_and_a_true_tag(tmp_path, theta):
             unit = values / np.linalg.norm(values.astype(float), axis=1, keepdims=True)
             assert np.allclose(written, unit, atol=1e-6)
             continue
+        if name == "POSITION" and accessor.componentType == 5126:
+            # new vertices off the integer grid: float32, holding the old ones exactly
+            written = stored_attribute(document, attributes.POSITION, np.float32)[:len(values)]
+            assert np.array_equal(written, values.astype(np.float32))
+            continue
         assert accessor.componentType == COMPONENTS[values.dtype.type], name
         assert bool(accessor.normalized) == normalized, name
         written = stored_attribute(document, getattr(attributes, name), values.dtype)
