@@ -194,21 +194,23 @@ def with_encodings(scene: Scene, settings: RefineSettings, target_format: str) -
     return scene.with_meshes(meshes)
 
 
-def seen_normals(mesh: Mesh, first_new: int, start: int = 0) -> np.ndarray | None:
-    """The unit normals a reader of the output sees for ``mesh``'s vertices from ``start``
-    on, as its ``info["write"]`` encoding stores them (:mod:`meshprep.quantize`); the
-    first ``first_new`` vertices keep their stored values where the encoding is the
-    input's own (:func:`meshprep.quantize.keeps_stored`). None for float normals (which
-    the refiner and tags check as float32 themselves)."""
+def seen_normals(mesh: Mesh, first_new: int, start: int = 0) -> list[np.ndarray]:
+    """The unit normals the readers of the output see for ``mesh``'s vertices from
+    ``start`` on, one (V - start, 3) array per reader model, as its ``info["write"]``
+    encoding stores them (:func:`meshprep.quantize.readers`); the first ``first_new``
+    vertices keep their stored values where the encoding is the input's own
+    (:func:`meshprep.quantize.keeps_stored`). Empty for float normals (which the refiner
+    and tags check as float32 themselves)."""
     write = mesh.info.get("write") or {}
     encoding = write.get("normals", quantize.FLOAT)
     if not encoding.quantized:
-        return None
+        return []
     normals = mesh.normals[start:]
-    seen = quantize.seen(normals, encoding)
+    seen = quantize.readers(normals, encoding)
     if quantize.keeps_stored(encoding, write.get("own")):
         kept = max(0, first_new - start)
-        seen[:kept] = unit_length(normals[:kept])
+        for reader in seen:
+            reader[:kept] = unit_length(normals[:kept])
     return seen
 
 
@@ -363,15 +365,16 @@ class _StoredHook:
 
     def __init__(self, write: dict, first_new: int, inner: _PoseHook | None) -> None:
         self.write, self.first_new, self.inner = write, first_new, inner
-        self.seen = np.empty((0, 3))
+        self.seen = np.empty((0, 0, 3))  # (readers, V, 3)
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
-        done = len(self.seen)
+        done = self.seen.shape[1]
         if mesh.vertex_count > done:
             current = replace(mesh, info={**mesh.info, "write": self.write})
-            self.seen = np.concatenate([self.seen, seen_normals(current, self.first_new, done)])
+            tail = np.stack(seen_normals(current, self.first_new, done))
+            self.seen = tail if not done else np.concatenate([self.seen, tail], axis=1)
         single = as_float32(self.seen)
-        sets = np.stack([self.seen, single, unit_length(single)])
+        sets = np.concatenate([self.seen, single, unit_length(single)])
         return sets if self.inner is None else np.concatenate([sets, self.inner(mesh)])
 
 
@@ -402,9 +405,9 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
-            seen = seen_normals(scene.meshes[i], first_new[i])
-            if seen is not None:  # the tag is about the normals as stored
-                views.append(replace(scene.meshes[i], normals=seen))
+            # the tag is about the normals as stored, as each reader decodes them
+            views += [replace(scene.meshes[i], normals=seen)
+                      for seen in seen_normals(scene.meshes[i], first_new[i])]
             if not found:
                 continue
             for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):

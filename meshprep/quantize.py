@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from meshprep.errors import MeshprepError
-from meshprep.normals import as_float32, unit_length
+from meshprep.normals import unit_length
 
 SCHEMES = ("float", "snorm", "octahedral")
 #: The ``--normal-bits`` choices; 32 is float.
@@ -113,7 +113,19 @@ def seen(normals: np.ndarray, encoding: NormalEncoding) -> np.ndarray:
     return unit_length(decode(encode(normals, encoding), encoding))
 
 
-def seen_forms(normals: np.ndarray, encoding: NormalEncoding) -> list[np.ndarray]:
-    """The reader's normals and their float32 rounding (a shader holds float32)."""
-    unit = seen(normals, encoding)
-    return [unit, as_float32(unit)]
+def readers(normals: np.ndarray, encoding: NormalEncoding) -> list[np.ndarray]:
+    """The unit normals (n, 3) float64 each modelled reader sees of ``normals`` written
+    with ``encoding``: :func:`seen`; for octahedral normals also what meshoptimizer's
+    native decoder (the ``meshopt`` package's, as native engines link it) makes of the
+    same stream, which differs from the WebAssembly one on some normals."""
+    if encoding.scheme != "octahedral":
+        return [seen(normals, encoding)]
+    from meshprep.io.gltf_codecs import require_meshopt
+    meshopt = require_meshopt()
+    code = octahedral_code(normals, encoding)
+    stride = 4 * encoding.dtype.itemsize
+    rows = np.ascontiguousarray(code).view(np.uint8).reshape(len(code), stride)
+    native = meshopt.decode_gltf_buffer(meshopt.encode_gltf_buffer(rows, "ATTRIBUTES"),
+                                        len(code), stride, "ATTRIBUTES", "OCTAHEDRAL")
+    native = np.ascontiguousarray(native).view(encoding.dtype).reshape(len(code), 4)[:, :3]
+    return [seen(normals, encoding), unit_length(decode(native, encoding))]

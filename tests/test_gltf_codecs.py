@@ -263,6 +263,23 @@ def _stored_min_cos_phi(path: Path) -> float:
     return min_cos_phi(normals, faces)
 
 
+def _native_min_cos_phi(path: Path) -> float:
+    """min cos φ of the NORMAL stream decoded by meshoptimizer's native decoder (the
+    ``meshopt`` package's, which differs from the clients' WebAssembly one on some
+    octahedral normals): a native engine's reader."""
+    import meshopt
+    from gltf_reference import min_cos_phi
+    document, blob = _glb_parts(path)
+    accessor, view = _normal_view(path)
+    spec = view["extensions"]["EXT_meshopt_compression"]
+    data = blob[spec.get("byteOffset", 0):spec.get("byteOffset", 0) + spec["byteLength"]]
+    rows = meshopt.decode_gltf_buffer(data, spec["count"], spec["byteStride"], spec["mode"],
+                                      spec.get("filter"))
+    dtype = np.int8 if accessor["componentType"] == 5120 else np.int16
+    normals = np.ascontiguousarray(rows).view(dtype).reshape(spec["count"], -1)[:, :3]
+    return min_cos_phi(normals.astype(float), io.load(path).meshes[0].faces)
+
+
 def test_a_meshopt_input_with_octahedral_8_bit_normals_ships_the_same_encoding(tmp_path):
     out = _refined(tmp_path, "spot_meshopt")
     document, _ = _glb_parts(out)
@@ -273,6 +290,7 @@ def test_a_meshopt_input_with_octahedral_8_bit_normals_ships_the_same_encoding(t
         (5120, "OCTAHEDRAL", 4)
     tags = io.load(out).meshes[0].tags
     assert _stored_min_cos_phi(out) >= tags["theta"] >= 0.9  # true for the stored integers
+    assert _native_min_cos_phi(out) >= tags["theta"]  # and for a native decoder's
     assert not error_codes(validate_gltf(out)[0])
 
 
@@ -286,6 +304,8 @@ def test_normal_bits_choose_the_stored_normals_and_the_tag_holds_for_them(tmp_pa
     assert filtered == ("OCTAHEDRAL" if compress == "meshopt" and bits != "32" else None)
     tags = io.load(out).meshes[0].tags
     assert _stored_min_cos_phi(out) >= tags["theta"] >= 0.9
+    if filtered:
+        assert _native_min_cos_phi(out) >= tags["theta"]
     assert not error_codes(validate_gltf(out)[0])
 
 
@@ -320,3 +340,16 @@ def test_khr_meshopt_compression_decodes_as_its_ext_twin():
     assert scene.document["codecs"]["meshopt"] == "KHR_meshopt_compression"
     for mine, theirs in _accessor_pairs(scene, twin):
         assert np.array_equal(_stored(scene, mine), _stored(twin, theirs))
+
+
+def test_octahedral_tags_hold_for_the_native_decoder_too(shared_meshes, tmp_path):
+    """spot at 31/32 with 8-bit octahedral normals: measured on the WebAssembly decoder's
+    integers only, the tag (0.96876) was false for meshoptimizer's native decoder
+    (0.96755 on some triangle); both readers are modelled."""
+    out = tmp_path / "spot.glb"
+    result = CliRunner().invoke(cli, ["refine", str(shared_meshes / "spot.obj"), str(out),
+                                      "--theta", "0.96875", "--compress", "meshopt",
+                                      "--normal-bits", "8"])
+    assert result.exit_code == 0, result.output
+    tags = io.load(out).meshes[0].tags
+    assert min(_native_min_cos_phi(out), _stored_min_cos_phi(out)) >= tags["theta"] >= 0.96875

@@ -566,9 +566,8 @@ def _require_quantization(document: dict) -> None:
                     for mesh in document.get("meshes", []) for p in mesh.get("primitives", [])
                     for k, i in p.get("attributes", {}).items()
                     if k in ("POSITION", "NORMAL", "TANGENT") and isinstance(i, int))
-    for key in ("extensionsUsed", "extensionsRequired"):
-        if quantized and _QUANTIZATION not in document.get(key, []):
-            document[key] = [*document.get(key, []), _QUANTIZATION]
+    if quantized:
+        gltf_codecs.list_extension(document, _QUANTIZATION)
 
 
 def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | None) -> bool:

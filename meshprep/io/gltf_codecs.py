@@ -341,9 +341,15 @@ def compress_meshopt(document: dict, blob: bytes, filtered: dict[int, bytes]) ->
     buffers = [{"byteLength": size}]
     if fallback:
         buffers.append({"byteLength": fallback, "extensions": {MESHOPT[0]: {"fallback": True}}})
-        for key in ("extensionsUsed", "extensionsRequired"):
-            document[key] = [*(document.get(key) or []), MESHOPT[0]]
+        list_extension(document, MESHOPT[0])
     return b"".join(parts), buffers
+
+
+def list_extension(document: dict, name: str) -> None:
+    """List extension ``name`` as used and required (once)."""
+    for key in ("extensionsUsed", "extensionsRequired"):
+        if name not in (document.get(key) or []):
+            document[key] = [*(document.get(key) or []), name]
 
 
 def _view_strides(document: dict) -> dict[int, tuple[str, int]]:
@@ -517,8 +523,7 @@ def compress_draco(document: dict, blob: bytes, read) -> bytes:
         if "bufferView" in image:
             image["bufferView"] = remap[image["bufferView"]]
     document["bufferViews"] = kept
-    for key in ("extensionsUsed", "extensionsRequired"):
-        document[key] = [*(document.get(key) or []), DRACO]
+    list_extension(document, DRACO)
     merged = bytearray(size)
     for offset, payload in parts:
         merged[offset:offset + len(payload)] = payload
