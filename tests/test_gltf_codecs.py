@@ -353,3 +353,18 @@ def test_octahedral_tags_hold_for_the_native_decoder_too(shared_meshes, tmp_path
     assert result.exit_code == 0, result.output
     tags = io.load(out).meshes[0].tags
     assert min(_native_min_cos_phi(out), _stored_min_cos_phi(out)) >= tags["theta"] >= 0.96875
+
+
+def test_keeping_meshopt_without_the_encoder_is_refused_before_the_work(monkeypatch, tmp_path):
+    """The optional-extension file reads without meshopt; keeping its compression needs
+    the encoder: one line naming the extension and the extra, nothing written."""
+    _hide(monkeypatch, "meshopt")
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(cli, ["refine", str(DATA / "spot_gltfpack_cf.glb"), str(out),
+                                      "--theta", "0.9"])
+    assert result.exit_code == 1
+    assert "EXT_meshopt_compression" in result.output and "meshprep[compressed]" in result.output
+    assert not out.exists()
+    result = CliRunner().invoke(cli, ["refine", str(DATA / "spot_gltfpack_cf.glb"), str(out),
+                                      "--theta", "0.9", "--compress", "none"])
+    assert result.exit_code == 0, result.output

@@ -215,9 +215,9 @@ def octahedral(encoded: np.ndarray) -> np.ndarray:
 def _decode_draco(path: Path, document: dict, buffers: list[bytes]) -> None:
     """Give every accessor of each Draco primitive a bufferView of its decoded data."""
     try:
-        import DracoPy
-    except ImportError:
-        raise MeshprepError(f"{path}: {DRACO} needs the DracoPy package: {_EXTRA}") from None
+        DracoPy = require_draco()
+    except MeshprepError as error:
+        raise MeshprepError(f"{path}: {error}") from None
     accessors = document.get("accessors") or []
     views = document.setdefault("bufferViews", [])
     packer = _Packer()
@@ -393,15 +393,27 @@ COMPRESSIONS = ("none", "meshopt", "draco")
 
 
 def output_compression(scene, compress: str | None) -> str:
-    """``compress`` if chosen, else the input's own (``meshopt``, ``draco`` or ``none``)."""
-    if compress is not None:
-        if compress not in COMPRESSIONS:
-            raise MeshprepError(f"compress {compress!r} is not one of {', '.join(COMPRESSIONS)}")
-        return compress
-    codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
-    if not codecs:
-        return "none"
-    return "meshopt" if codecs["meshopt"] else "draco"
+    """``compress`` if chosen, else the input's own (``meshopt``, ``draco`` or ``none``);
+    a one-line error at once if its encoder is not installed."""
+    if compress is not None and compress not in COMPRESSIONS:
+        raise MeshprepError(f"compress {compress!r} is not one of {', '.join(COMPRESSIONS)}")
+    if compress is None:
+        codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
+        compress = "none" if not codecs else "meshopt" if codecs["meshopt"] else "draco"
+    if compress == "meshopt":
+        require_meshopt()
+    elif compress == "draco":
+        require_draco()
+    return compress
+
+
+def require_draco():
+    """The ``DracoPy`` module, or a one-line error naming the extra that installs it."""
+    try:
+        import DracoPy
+    except ImportError:
+        raise MeshprepError(f"{DRACO} needs the DracoPy package: {_EXTRA}") from None
+    return DracoPy
 
 
 def normal_encodings(scene, compress: str, normal_bits: int | None) -> list:
@@ -448,10 +460,7 @@ def compress_draco(document: dict, blob: bytes, read) -> bytes:
     with ``KHR_draco_mesh_compression``; their plain bufferViews are dropped and the
     other views repacked. ``read(accessor index) -> (count, width)`` stored values.
     Returns the new buffer 0 (the document is edited in place)."""
-    try:
-        import DracoPy
-    except ImportError:
-        raise MeshprepError(f"{DRACO} needs the DracoPy package: {_EXTRA}") from None
+    DracoPy = require_draco()
     accessors = document.get("accessors") or []
     compressed: list[tuple[dict, bytes]] = []
     for mesh in document.get("meshes") or []:
