@@ -88,7 +88,7 @@ def load(path: str | os.PathLike) -> Scene:
     except OSError as error:
         raise MeshprepError(f"{path}: cannot read: {error.strerror or error}") from error
     protect(path)
-    if not data.strip():
+    if data.isspace() or not data:  # (isspace stops at the first byte that is not)
         raise MeshprepError(f"{path}: file is empty")
     try:
         scene = _module(fmt).read(path, data)

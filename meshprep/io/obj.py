@@ -81,6 +81,7 @@ class _Parsed:
     rest_per_chunk: float = 0.0  # bytes after the current chunk over the chunk's bytes
     rows: dict[str, _Growing] = field(default_factory=lambda: {k: _Growing() for k in KINDS})
     widths: dict[str, int] = field(default_factory=dict)
+    colors: _Growing = field(default_factory=_Growing)  # (V, 3) of v lines, NaN: none
     corners: _Growing = field(default_factory=_Growing)  # (C, 3) int32 one-based, 0 absent
     lengths: _Growing = field(default_factory=_Growing)  # corners per face line
     groups: _Growing = field(default_factory=_Growing)   # group per face line
@@ -105,6 +106,7 @@ def read(path: Path, data: bytes) -> Scene:
     if not parsed.corners.size:
         raise MeshprepError(f"{path}: contains no faces")
     v, vt, vn = (parsed.rows[kind].array(np.empty((0, WIDTHS[kind][0]))) for kind in KINDS)
+    colors = parsed.colors.array(None)
     triples = parsed.corners.array(np.empty((0, 3), np.int32))
     triples -= 1  # zero-based, -1 where absent
     lengths = parsed.lengths.array(np.empty(0, np.int64))
@@ -116,8 +118,8 @@ def read(path: Path, data: bytes) -> Scene:
     faces, triangulated = fan_triangulate_flat(corner_vertex, lengths)
     del corner_vertex
     attributes = {}
-    if v.shape[1] >= 6:
-        attributes["color"] = v[keys[:, 0], -3:]
+    if colors is not None:  # (white where a v line of the file has no colour)
+        attributes["color"] = np.nan_to_num(colors[keys[:, 0]], nan=1.0)
     if len(vt) and (keys[:, 1] >= 0).all():
         attributes["uv"] = vt[keys[:, 1], :2] if vt.shape[1] > 1 else np.c_[vt[keys[:, 1]], 0]
     with_normal = keys[:, 2] >= 0
@@ -125,7 +127,7 @@ def read(path: Path, data: bytes) -> Scene:
     if len(vn) and with_normal.any():
         normals = vn[np.maximum(keys[:, 2], 0)]
     mesh = Mesh(
-        positions=v[keys[:, 0], :3],
+        positions=v[keys[:, 0]],
         faces=faces,
         normals=normals,
         attributes=attributes,
@@ -141,7 +143,9 @@ def read(path: Path, data: bytes) -> Scene:
 
 
 def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
-    """Parse the whole lines of ``chunk`` into ``parsed``, a run of same-kind lines at once."""
+    """Parse the whole lines of ``chunk`` into ``parsed``: the lines are classified once,
+    then all lines of each kind are gathered and converted together (one numpy pass per
+    kind, however the kinds interleave: MeshLab writes ``vn`` and ``v`` lines in turn)."""
     buf = np.frombuffer(chunk, dtype=np.uint8)
     ends = np.flatnonzero(buf == _NL)
     if not len(ends) or ends[-1] != len(buf) - 1:
@@ -163,45 +167,61 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     context = _Context(path, chunk, starts, ends, parsed.lines)
     parsed.lines += len(starts)
     text = buf.copy()  # heads become spaces, and '/' in faces
-    change = np.flatnonzero(kind[1:] != kind[:-1]) + 1
-    for first, last in zip(np.r_[0, change].tolist(), np.r_[change, len(kind)].tolist()):
-        code = int(kind[first])
-        if not code:
+    text[starts[kind > 0]] = _SPACE
+    text[starts[(kind == _VT) | (kind == _VN)] + 1] = _SPACE
+    owned = np.diff(np.append(starts, len(buf)))  # bytes of each line with its line end
+    counts_before = parsed.counts.copy()
+    for code in (_V, _VT, _VN, _F):
+        lines = np.flatnonzero(kind == code)
+        if not len(lines):
             continue
-        low = starts[first]
-        run = text[low:ends[last - 1]]
-        line_starts = starts[first:last] - low
-        run[line_starts] = _SPACE
-        if code != _V and code != _F:
-            run[line_starts + 1] = _SPACE
-        if code == _F:
-            _parse_faces(context.at(low), run, line_starts, parsed)
-            # The group of a face line: that of the last usemtl line before it.
-            last_group = np.searchsorted(group_lines, np.arange(first, last)) - 1
-            parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1], parsed.rest_per_chunk)
+        if lines[-1] - lines[0] + 1 == len(lines):  # one run: a slice, no gathering
+            run = text[starts[lines[0]]:ends[lines[-1]]]
         else:
-            _parse_vertex_data(context.at(low), KINDS[code - 1], run, line_starts, parsed)
+            run = text[np.repeat(kind == code, owned)]
+            run = run[:ends[lines[-1]] - starts[lines[-1]] + len(run) - owned[lines[-1]]]
+        line_starts = np.cumsum(owned[lines]) - owned[lines]
+        at = context.at(lines, line_starts)
+        if code == _F:
+            before = _counts_before(kind, lines, counts_before)
+            _parse_faces(at, run, line_starts, before, parsed)
+            # The group of a face line: that of the last usemtl line before it.
+            last_group = np.searchsorted(group_lines, lines)
+            parsed.groups.append(np.append(parsed.group, group_ids)[last_group], parsed.rest_per_chunk)
+        else:
+            _parse_vertex_data(at, KINDS[code - 1], run, line_starts, parsed)
     if len(group_ids):
         parsed.group = int(group_ids[-1])
 
 
+def _counts_before(kind: np.ndarray, lines: np.ndarray, counts: np.ndarray):
+    """A function giving the (L, 3) counts of ``v``, ``vt`` and ``vn`` lines before each of
+    the chunk's ``lines`` (``counts``: those before the chunk): what relative face indices
+    count back from. Computed only when a file has relative indices."""
+    def before() -> np.ndarray:
+        seen = np.stack([np.cumsum(kind == code) for code in (_V, _VT, _VN)], axis=1)
+        return seen[lines] + counts
+    return before
+
+
 @dataclass
 class _Context:
-    """Where a run of lines is in the file, for naming a bad line."""
+    """Where gathered lines of one kind are in the file, for naming a bad line."""
 
     path: Path
     chunk: bytes
     starts: np.ndarray
     ends: np.ndarray
     line_base: int
-    offset: int = 0  # of the run in the chunk
+    lines: np.ndarray | None = None        # the chunk's line numbers of the gathered lines
+    line_starts: np.ndarray | None = None  # where each begins in the gathered bytes
 
-    def at(self, offset: int) -> _Context:
-        return replace(self, offset=offset)
+    def at(self, lines: np.ndarray, line_starts: np.ndarray) -> _Context:
+        return replace(self, lines=lines, line_starts=line_starts)
 
     def fail(self, position: int, problem: str) -> MeshprepError:
-        """An error naming the line holding byte ``position`` of the run."""
-        line = int(np.searchsorted(self.starts, self.offset + position, side="right")) - 1
+        """An error naming the line holding byte ``position`` of the gathered bytes."""
+        line = int(self.lines[np.searchsorted(self.line_starts, position, side="right") - 1])
         text = self.chunk[self.starts[line]:self.ends[line]].decode("utf-8", "replace").strip()
         if len(text) > 60:
             text = text[:57] + "..."
@@ -210,20 +230,53 @@ class _Context:
 
 def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_starts: np.ndarray,
                        parsed: _Parsed) -> None:
-    """The numbers of a run of ``name`` lines (``run``: their bytes, heads blanked)."""
+    """The numbers of the ``name`` lines of a chunk (``run``: their bytes, heads blanked).
+
+    ``v`` lines with and without a colour may mix (3 and 6, or 4 and 7 numbers): the
+    positions go to ``parsed.rows["v"]``, the colours (the last three numbers) to
+    ``parsed.colors``, NaN for vertices without one."""
     field_starts = run_starts(run > _SPACE)
     fields = np.flatnonzero(field_starts)
     width = parsed.widths.setdefault(name, int(np.searchsorted(fields, line_starts[1:2], "left")[0])
                                      if len(line_starts) > 1 else len(fields))
+    allowed = (width,)
+    if name == "v" and width in WIDTHS["v"]:
+        allowed = (width, width + 3) if width < 6 else (width - 3, width)
+    per_line = None
     if width not in WIDTHS[name] or not _grouped(fields, line_starts, len(run), width):
         per_line = per_segment(field_starts, line_starts)
-        wrong = per_line != width
-        line = int(np.argmax(wrong)) if wrong.any() else 0
-        raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} numbers "
-                           f"(expected {width if wrong.any() else WIDTHS[name]})")
+        wrong = ~np.isin(per_line, allowed) if width in WIDTHS[name] else per_line >= 0
+        if wrong.any():
+            line = int(np.argmax(wrong))
+            expected = " or ".join(map(str, allowed)) if width in WIDTHS[name] else WIDTHS[name]
+            raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} "
+                               f"numbers (expected {expected})")
     values = _numbers(context, run, np.float64, field_starts)
-    parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
+    if name != "v":
+        parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
+    else:
+        if per_line is None:  # all lines alike
+            rows = values.reshape(-1, width)
+            positions, colors = rows[:, :3], rows[:, -3:] if width >= 6 else None
+        else:
+            first = np.cumsum(per_line) - per_line
+            positions = values[first[:, None] + np.arange(3)]
+            colors = values[(first + per_line - 3)[:, None] + np.arange(3)]
+            colors[per_line < 6] = np.nan
+        _append_colors(parsed, colors, len(positions))
+        parsed.rows["v"].append(positions, parsed.rest_per_chunk)
     parsed.counts[KINDS.index(name)] += len(line_starts)
+
+
+def _append_colors(parsed: _Parsed, colors: np.ndarray | None, count: int) -> None:
+    """Keep ``parsed.colors`` beside the positions: started (NaN for the vertices before)
+    at the first colour, NaN rows for ``v`` lines without one after that."""
+    if colors is None and parsed.colors.data is None:
+        return
+    if parsed.colors.data is None:
+        parsed.colors.append(np.full((parsed.counts[0], 3), np.nan), parsed.rest_per_chunk)
+    parsed.colors.append(np.full((count, 3), np.nan) if colors is None else colors,
+                         parsed.rest_per_chunk)
 
 
 #: Face corner layouts by (numbers, slashes, double slashes) -> the (v, vt, vn) slots of
@@ -232,8 +285,9 @@ _LAYOUTS = {(1, 0, 0): (0,), (2, 1, 0): (0, 1), (2, 2, 1): (0, 2), (3, 2, 0): (0
 
 
 def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
-                 parsed: _Parsed) -> None:
-    """A run of face lines as one-based (v, vt, vn) corner triples, 0 where absent."""
+                 counts_before, parsed: _Parsed) -> None:
+    """Face lines as one-based (v, vt, vn) corner triples, 0 where absent;
+    ``counts_before()``: the (L, 3) counts of vertex data before each line."""
     solid = run > _SPACE
     slash = run == _SLASH
     corner_starts = run_starts(solid)
@@ -272,7 +326,8 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
                            "face index 0")
     negative = triples < 0
     if negative.any():  # relative indices count back from the data defined so far
-        triples[negative] += np.broadcast_to(parsed.counts, triples.shape)[negative] + 1
+        before = np.repeat(counts_before(), lengths, axis=0)
+        triples[negative] += before[negative] + 1
         if (triples[negative] <= 0).any():
             bad = corners[np.argmax((negative & (triples <= 0)).any(axis=1))]
             raise context.fail(int(bad), "relative face index before the first vertex")
