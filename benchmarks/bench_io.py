@@ -79,11 +79,80 @@ def write_obj(path: Path, data: dict[str, np.ndarray], kinds: tuple[str, ...]) -
             out.write(f"{kind} ".encode() + text.replace(b"],[", f"\n{kind} ".encode())
                       .replace(b",", b" ") + b"\n")
         f = data["f"]
-        layout = "/".join("{}" if k in kinds else "" for k in ("v", "vt", "vn"))
-        refs = np.repeat(f[:, :, None], 3 if "vt" in kinds else 2, axis=2)
+        layout = "/".join("{}" if k in kinds else "" for k in ("v", "vt", "vn")).rstrip("/")
+        refs = np.repeat(f[:, :, None], layout.count("{}"), axis=2)
         from meshprep.io.common import int_lines
 
         out.write(int_lines("f " + " ".join([layout] * 3), refs.reshape(len(f), -1)))
+
+
+def write_pymeshlab_obj(path: Path, data: dict[str, np.ndarray], texture: bool) -> None:
+    """An OBJ as MeshLab writes it (pymeshlab's own writer): a ``vn`` (and ``vt``) line
+    before each ``v`` line, 16 decimals, a colour on every ``v`` line."""
+    import pymeshlab
+
+    extra = {"v_tex_coords_matrix": data["vt"].astype(np.float64)} if texture else {}
+    meshes = pymeshlab.MeshSet()
+    meshes.add_mesh(pymeshlab.Mesh(data["v"].astype(np.float64), data["f"] - 1,
+                                   v_normals_matrix=data["vn"].astype(np.float64), **extra))
+    meshes.save_current_mesh(str(path), save_vertex_coord=texture, save_wedge_texcoord=False)
+
+
+def write_trimesh_obj(path: Path, data: dict[str, np.ndarray]) -> None:
+    """An OBJ as trimesh exports it (``v``, ``vt``, ``vn`` blocks, ``f a/a/a``)."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(data["v"], data["f"] - 1, vertex_normals=data["vn"], process=False,
+                           visual=trimesh.visual.TextureVisuals(uv=data["vt"]))
+    path.write_bytes(trimesh.exchange.obj.export_obj(mesh, include_texture=False).encode())
+
+
+def write_blender_obj(path: Path, data: dict[str, np.ndarray]) -> None:
+    """An OBJ laid out as Blender's exporter writes one: ``o``, ``v`` with 6 decimals,
+    ``vn`` with 4 (one per distinct normal), ``vt`` with 6, ``s``, ``usemtl``, then
+    ``f v/vt/vn`` corners whose three indices differ."""
+    def block(kind: str, rows: np.ndarray, decimals: int) -> str:
+        line = f"{kind} " + " ".join([f"%.{decimals}f"] * rows.shape[1]) + "\n"
+        return (line * len(rows)) % tuple(rows.ravel().tolist())
+
+    normals, normal_ids = np.unique(np.round(data["vn"], 4), axis=0, return_inverse=True)
+    uv, uv_ids = np.unique(np.round(data["vt"], 6), axis=0, return_inverse=True)
+    f = data["f"] - 1
+    refs = np.stack([f + 1, uv_ids.ravel()[f] + 1, normal_ids.ravel()[f] + 1], axis=2)
+    from meshprep.io.common import int_lines
+
+    with path.open("wb") as out:
+        out.write(b"# Blender 4.2.0\n# www.blender.org\nmtllib blender.mtl\no Sphere\n")
+        out.write(block("v", data["v"], 6).encode() + block("vn", normals, 4).encode()
+                  + block("vt", uv, 6).encode() + b"s 1\nusemtl Material\n")
+        out.write(int_lines("f " + " ".join(["{}/{}/{}"] * 3), refs.reshape(len(f), -1)))
+
+
+def write_switching_obj(path: Path, data: dict[str, np.ndarray], every: int = 40) -> None:
+    """An OBJ as 3ds Max or Maya write many-part files: ``v``/``vt``/``vn`` blocks, then a
+    ``g``, ``usemtl`` and ``s`` line before every ``every`` faces (20 materials in turn)."""
+    write_obj(path, data, ("v", "vt", "vn"))
+    text = path.read_bytes()
+    head = text.index(b"\nf ") + 1
+    lines = text[head:].splitlines(keepends=True)
+    parts = [text[:head]]
+    for start in range(0, len(lines), every):
+        part = start // every
+        parts.append(f"g part{part}\nusemtl material{part % 20}\ns {part % 2 + 1}\n".encode())
+        parts.append(b"".join(lines[start:start + every]))
+    path.write_bytes(b"".join(parts))
+
+
+def write_colored_obj(path: Path, data: dict[str, np.ndarray]) -> None:
+    """An OBJ with a colour on each ``v`` line and ``f a b c`` faces (no normals: the
+    reader computes them)."""
+    colored = {"v": np.c_[data["v"], (data["v"] + 1) / 2].astype(np.float32), "f": data["f"]}
+    write_obj(path, colored, ("v",))
+
+
+#: The OBJ layouts of other writers, one read and one write row each.
+OBJ_LAYOUTS = ("meshlab.obj", "meshlab-vt.obj", "trimesh.obj", "blender.obj", "switches.obj",
+               "colors.obj")
 
 
 def make_inputs(folder: Path, faces: int) -> dict[str, Path]:
@@ -91,11 +160,17 @@ def make_inputs(folder: Path, faces: int) -> dict[str, Path]:
 
     big, small = sphere(faces), sphere(50_000, uv_sphere=True)
     paths = {name: folder / name for name in
-             ("big-vtn.obj", "big-vn.obj", "small.obj", "big.ply", "big-ascii.ply", "big.glb",
-              "big.gltf")}
+             ("big-vtn.obj", "big-vn.obj", "small.obj", *OBJ_LAYOUTS, "big.ply", "big-ascii.ply",
+              "big-positions.ply", "big-colors.ply", "big.glb", "big.gltf")}
     write_obj(paths["big-vtn.obj"], big, ("v", "vt", "vn"))
     write_obj(paths["big-vn.obj"], big, ("v", "vn"))
     write_obj(paths["small.obj"], small, ("v", "vt", "vn"))
+    write_pymeshlab_obj(paths["meshlab.obj"], big, texture=False)
+    write_pymeshlab_obj(paths["meshlab-vt.obj"], big, texture=True)
+    write_trimesh_obj(paths["trimesh.obj"], big)
+    write_blender_obj(paths["blender.obj"], big)
+    write_switching_obj(paths["switches.obj"], big)
+    write_colored_obj(paths["colors.obj"], big)
     scene = io.load(paths["big-vtn.obj"])
     for name in ("big.ply", "big.glb", "big.gltf"):
         io.save(scene, paths[name])
@@ -104,6 +179,10 @@ def make_inputs(folder: Path, faces: int) -> dict[str, Path]:
     meshes = pymeshlab.MeshSet()
     meshes.load_new_mesh(str(paths["big.ply"]))
     meshes.save_current_mesh(str(paths["big-ascii.ply"]), binary=False)
+    meshes.save_current_mesh(str(paths["big-positions.ply"]), save_vertex_normal=False,
+                             save_wedge_texcoord=False, save_vertex_color=False)
+    meshes.load_new_mesh(str(paths["colors.obj"]))
+    meshes.save_current_mesh(str(paths["big-colors.ply"]), save_vertex_normal=False)
     return paths
 
 
@@ -210,6 +289,9 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str) -> lis
         ("big-vtn.obj", "read", "pymeshlab"), ("big-vtn.obj", "write", "pymeshlab"),
         ("big-vn.obj", "read", "pymeshlab"), ("big-vn.obj", "write", "pymeshlab"),
         ("small.obj", "read", "pymeshlab"), ("small.obj", "write", "pymeshlab"),
+        *((name, op, "pymeshlab") for name in OBJ_LAYOUTS for op in ("read", "write")),
+        ("big-positions.ply", "read", "pymeshlab"), ("big-colors.ply", "read", "pymeshlab"),
+        ("big-colors.ply", "write", "pymeshlab"),
         ("big.ply", "read", "trimesh"), ("big.ply", "write", "pymeshlab"),
         ("big-ascii.ply", "read", "trimesh"),
         ("big.glb", "read", "trimesh"), ("big.glb", "write", "trimesh"),
@@ -248,7 +330,7 @@ def _format(row: dict) -> str:
     def seconds(value: float | None) -> str:
         return "–" if value is None else f"{value:.3f} s"
 
-    text = (f"{row['file']:<14} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
+    text = (f"{row['file']:<18} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
             f"{row['other']} {seconds(row['other_s'])}  ratio {row.get('ratio', float('nan')):.2f}")
     if "peak_over_budget" in row:
         text += f"  peak/(2×file+arrays) {row['peak_over_budget']:.2f}"

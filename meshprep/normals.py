@@ -75,46 +75,70 @@ def fill_missing_normals(mesh: Mesh, missing: np.ndarray) -> Mesh:
 
 
 def computed_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Angle-weighted vertex normals, shared by all vertices at one position.
+    """Angle-weighted vertex normals, shared by all vertices at one position (Thürrner &
+    Wüthrich 1998: each face's unit normal weighted by its angle at the corner).
+
+    Plain numpy over the face corners (one ``bincount`` per axis), at memory speed.
 
     Returns
     -------
     normals : (V, 3) float64, unit length (area-weighted where angles give nothing)
     """
-    import trimesh  # only where normals must be computed: it is slow to import
-
     ids = position_ids(positions)
-    merged = trimesh.Trimesh(
-        vertices=np.zeros((ids.max() + 1, 3)), faces=ids[faces], process=False
-    )
-    merged.vertices[ids] = positions
-    with np.errstate(invalid="ignore", divide="ignore"):
-        normals = trimesh.geometry.weighted_vertex_normals(
-            len(merged.vertices), merged.faces, merged.face_normals, merged.face_angles
-        )[ids]
-    return _fill_degenerate(normals, positions, faces)
+    corners = ids[faces]
+    cross, unit, angles = _face_geometry(positions, faces)
+    normals = unit_length(_corner_sums(corners, unit[:, None, :] * angles[:, :, None],
+                                       int(ids.max()) + 1))[ids]
+    return _fill_degenerate(normals, positions, faces, ids, cross)
 
 
-def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Sum of the (area-scaled) face normals around each position, normalized; (V, 3)."""
-    ids = position_ids(positions)
-    cross = np.cross(
-        positions[faces[:, 1]] - positions[faces[:, 0]],
-        positions[faces[:, 2]] - positions[faces[:, 0]],
-    )
-    sums = np.zeros((ids.max() + 1, 3))
-    np.add.at(sums, ids[faces].ravel(), np.repeat(cross, 3, axis=0))
+def _face_geometry(positions: np.ndarray, faces: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each face's cross product (F, 3) (twice its area along its normal), unit normal
+    (F, 3) (zero for a degenerate face) and corner angles (F, 3) in radians.
+
+    Every corner's angle is ``atan2(|cross|, dot of its two edges)``: accurate for thin
+    triangles too, and zero for all corners of a degenerate face."""
+    # Plain (F,) arrays, axis by axis: edge k runs from corner k to corner k + 1.
+    corner = [[np.ascontiguousarray(positions[faces[:, k], axis]) for axis in range(3)]
+              for k in range(3)]
+    edge = [[b - a for a, b in zip(corner[k], corner[(k + 1) % 3])] for k in range(3)]
+    (ax, ay, az), (bx, by, bz) = edge[0], [-c for c in edge[2]]  # corner 0's two edges
+    cross = np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=1)
+    length = np.sqrt(np.einsum("fx,fx->f", cross, cross))
+    unit = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
+    # corner k: its edge out (k) against its edge in reversed (-(k - 1))
+    dots = np.stack([-sum(u * w for u, w in zip(edge[k], edge[k - 1])) for k in range(3)], axis=1)
+    return cross, unit, np.arctan2(np.broadcast_to(length[:, None], dots.shape), dots)
+
+
+def _corner_sums(corners: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
+    """Sum (count, 3) of the (F, 3, 3) per-corner ``values`` by the (F, 3) ids ``corners``."""
+    flat, rows = corners.ravel(), values.reshape(-1, 3)
+    return np.stack([np.bincount(flat, weights=rows[:, axis], minlength=count)
+                     for axis in range(3)], axis=1)
+
+
+def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray,
+                           ids: np.ndarray | None = None, cross: np.ndarray | None = None
+                           ) -> np.ndarray:
+    """Sum of the (area-scaled) face normals around each position, normalized, NaN where
+    the sum is zero; (V, 3). ``ids`` and ``cross`` where already computed."""
+    ids = position_ids(positions) if ids is None else ids
+    cross = _face_geometry(positions, faces)[0] if cross is None else cross
+    sums = _corner_sums(ids[faces], np.repeat(cross[:, None, :], 3, axis=1), int(ids.max()) + 1)
     length = np.linalg.norm(sums, axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         unit = np.where(length > 0, sums / length, np.nan)
     return unit[ids]
 
 
-def _fill_degenerate(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def _fill_degenerate(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray,
+                     ids: np.ndarray | None = None, cross: np.ndarray | None = None) -> np.ndarray:
     """Replace non-unit rows by area-weighted normals, then by +Z where nothing is defined."""
     bad = ~np.isfinite(normals).all(axis=1) | (np.abs(np.linalg.norm(normals, axis=1) - 1) > 1e-6)
     if bad.any():
-        normals[bad] = _area_weighted_normals(positions, faces)[bad]
+        normals[bad] = _area_weighted_normals(positions, faces, ids, cross)[bad]
         still = ~np.isfinite(normals).all(axis=1)
         normals[still] = (0.0, 0.0, 1.0)
     return normals
