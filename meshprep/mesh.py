@@ -156,6 +156,10 @@ def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         keys = _mix64(bits[:, 0])
         for column in range(1, bits.shape[1]):
             keys = _mix64(keys ^ bits[:, column])
+        ordered = np.sort(keys)
+        if not (ordered[1:] == ordered[:-1]).any():  # all distinct (most indexed meshes)
+            every = np.arange(len(keys), dtype=np.int64)
+            return every, every.copy()
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         if np.array_equal(bits[first[inverse.ravel()]], bits):
             return _in_order(first, inverse.ravel())

@@ -85,11 +85,11 @@ def computed_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     normals : (V, 3) float64, unit length (area-weighted where angles give nothing)
     """
     ids = position_ids(positions)
-    corners = ids[faces]
+    count = int(ids.max()) + 1
+    identity = count == len(ids)  # every position distinct: ids are 0, 1, 2 … (no gathers)
     cross, unit, angles = _face_geometry(positions, faces)
-    normals = unit_length(_corner_sums(corners, unit[:, None, :] * angles[:, :, None],
-                                       int(ids.max()) + 1))[ids]
-    return _fill_degenerate(normals, positions, faces, ids, cross)
+    normals = unit_length(_corner_sums(faces if identity else ids[faces], unit, angles, count))
+    return _fill_degenerate(normals if identity else normals[ids], positions, faces, ids, cross)
 
 
 def _face_geometry(positions: np.ndarray, faces: np.ndarray
@@ -97,26 +97,37 @@ def _face_geometry(positions: np.ndarray, faces: np.ndarray
     """Each face's cross product (F, 3) (twice its area along its normal), unit normal
     (F, 3) (zero for a degenerate face) and corner angles (F, 3) in radians.
 
-    Every corner's angle is ``atan2(|cross|, dot of its two edges)``: accurate for thin
-    triangles too, and zero for all corners of a degenerate face."""
+    Two corners' angles are ``atan2(|cross|, dot of their two edges)`` (accurate for thin
+    triangles too), the third is what they leave of π."""
     # Plain (F,) arrays, axis by axis: edge k runs from corner k to corner k + 1.
-    corner = [[np.ascontiguousarray(positions[faces[:, k], axis]) for axis in range(3)]
-              for k in range(3)]
+    columns, corner_ids = np.ascontiguousarray(positions.T), np.ascontiguousarray(faces.T)
+    corner = [[columns[axis][corner_ids[k]] for axis in range(3)] for k in range(3)]
     edge = [[b - a for a, b in zip(corner[k], corner[(k + 1) % 3])] for k in range(3)]
-    (ax, ay, az), (bx, by, bz) = edge[0], [-c for c in edge[2]]  # corner 0's two edges
-    cross = np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=1)
+    (ax, ay, az), (bx, by, bz) = edge[0], edge[2]  # corner 0's edge out, and in
+    cross = np.stack([az * by - ay * bz, ax * bz - az * bx, ay * bx - ax * by], axis=1)
     length = np.sqrt(np.einsum("fx,fx->f", cross, cross))
-    unit = np.divide(cross, length[:, None], out=np.zeros_like(cross), where=length[:, None] > 0)
-    # corner k: its edge out (k) against its edge in reversed (-(k - 1))
-    dots = np.stack([-sum(u * w for u, w in zip(edge[k], edge[k - 1])) for k in range(3)], axis=1)
-    return cross, unit, np.arctan2(np.broadcast_to(length[:, None], dots.shape), dots)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = cross / length[:, None]
+    if not (length > 0).all():
+        unit[~(length > 0)] = 0.0
+    angles = np.empty((len(faces), 3))
+    for k in (0, 1):  # the angle between corner k's edge out and its edge in, reversed
+        np.arctan2(length, -sum(u * w for u, w in zip(edge[k], edge[k - 1])), out=angles[:, k])
+    np.subtract(np.pi - angles[:, 0], angles[:, 1], out=angles[:, 2])
+    return cross, unit, angles
 
 
-def _corner_sums(corners: np.ndarray, values: np.ndarray, count: int) -> np.ndarray:
-    """Sum (count, 3) of the (F, 3, 3) per-corner ``values`` by the (F, 3) ids ``corners``."""
-    flat, rows = corners.ravel(), values.reshape(-1, 3)
-    return np.stack([np.bincount(flat, weights=rows[:, axis], minlength=count)
-                     for axis in range(3)], axis=1)
+def _corner_sums(corners: np.ndarray, vectors: np.ndarray, weights: np.ndarray | None,
+                 count: int) -> np.ndarray:
+    """(count, 3): the sum of each face's vector (``vectors``, (F, 3)) times its corner's
+    weight (``weights``, (F, 3), or 1), over the corners with each id (``corners``, (F, 3))."""
+    flat = corners.ravel()
+    sums = np.empty((count, 3))
+    for axis in range(3):
+        values = vectors[:, axis, None] * (1.0 if weights is None else weights)
+        sums[:, axis] = np.bincount(flat, weights=np.broadcast_to(values, corners.shape).ravel(),
+                                    minlength=count)
+    return sums
 
 
 def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray,
@@ -126,7 +137,7 @@ def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray,
     the sum is zero; (V, 3). ``ids`` and ``cross`` where already computed."""
     ids = position_ids(positions) if ids is None else ids
     cross = _face_geometry(positions, faces)[0] if cross is None else cross
-    sums = _corner_sums(ids[faces], np.repeat(cross[:, None, :], 3, axis=1), int(ids.max()) + 1)
+    sums = _corner_sums(ids[faces], cross, None, int(ids.max()) + 1)
     length = np.linalg.norm(sums, axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         unit = np.where(length > 0, sums / length, np.nan)

@@ -107,3 +107,18 @@ def test_malformed_ascii_number_names_the_element(tmp_path):
     path.write_bytes(data)
     with pytest.raises(MeshprepError, match=f"{path}: element 'vertex': malformed number"):
         io.load(path)
+
+
+def test_uchar_colours_are_written_back_as_uchar(tmp_path):
+    colors = [(255, 0, 7), (1, 128, 254), (0, 0, 0), (9, 9, 9), (10, 20, 30), (40, 50, 60), (7, 8, 9)]
+    header = _header("ascii", "face", 1).replace(
+        b"property float z\n", b"property float z\nproperty uchar red\nproperty uchar green\n"
+        b"property uchar blue\n")
+    body = "".join(f"{x} {y} {z} {r} {g} {b}\n" for (x, y, z), (r, g, b) in zip(VERTICES, colors))
+    mesh = _load(tmp_path, header + (body + "3 0 1 2\n").encode())
+    out = tmp_path / "out.ply"
+    io.save(io.load(tmp_path / "m.ply"), out)
+    text = out.read_bytes()
+    assert b"property uchar red" in text and b"double red" not in text
+    assert np.array_equal(io.load(out).meshes[0].attributes["color"], mesh.attributes["color"])
+    assert np.array_equal(np.rint(mesh.attributes["color"] * 255), colors)

@@ -94,8 +94,12 @@ class _Parsed:
 
 
 def read(path: Path, data: bytes) -> Scene:
+    data = _utf8(path, data)
     if b"\n" not in data:  # old Mac line ends (CR only)
         data = data.replace(b"\r", b"\n")
+    if b"\\\n" in data or b"\\\r\n" in data:  # lines continued with '\\' are joined (error line
+        # numbers after a continuation count the joined lines as one)
+        data = re.sub(rb"\\\r?\n", b" ", data)
     parsed = _Parsed()
     start = 0
     while start < len(data):
@@ -140,6 +144,27 @@ def read(path: Path, data: bytes) -> Scene:
         fill_missing_normals(mesh, ~with_normal)
     mesh.tags = read_tags(path, parsed.comments)
     return Scene([mesh], source=str(path), format="obj", document={"mtllib": parsed.mtllib})
+
+
+#: Byte order marks of the Unicode encodings an OBJ may come in (UTF-32 before UTF-16:
+#: its little-endian mark starts with UTF-16's).
+_BOMS = ((b"\xef\xbb\xbf", "utf-8"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+         (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+
+
+def _utf8(path: Path, data: bytes) -> bytes:
+    """The file as UTF-8 (the bytes this reader parses): a UTF-16 or UTF-32 file (with its
+    byte order mark, as Windows tools write them) re-encoded, a UTF-8 mark dropped."""
+    for mark, encoding in _BOMS:
+        if data.startswith(mark):
+            if encoding == "utf-8":
+                return data[len(mark):]
+            try:
+                return data.decode(encoding).encode("utf-8")
+            except UnicodeDecodeError as error:
+                raise MeshprepError(f"{path}: not valid {encoding.upper()} text "
+                                    f"(byte {error.start})") from None
+    return data
 
 
 def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:

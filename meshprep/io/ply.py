@@ -55,12 +55,14 @@ class _Element:
 def read(path: Path, data: bytes) -> Scene:
     if not data.startswith(b"ply"):
         raise MeshprepError(f"{path}: not a PLY file (no 'ply' magic line)")
-    end = re.search(rb"end_header[ \t]*\r?\n", data)
+    end = re.search(rb"end_header[ \t]*(\r\n|\n|\r)", data)  # (CR only: old Mac tools)
     if end is None:
         raise MeshprepError(f"{path}: PLY header has no end_header line")
     header = data[:end.start()].decode("ascii", errors="replace")
     fmt, elements, comments = _parse_header(path, header)
     if fmt == "ascii":
+        if b"\n" not in data:
+            data = data.replace(b"\r", b"\n")
         _read_ascii(path, data, end.end(), elements)
     else:
         _read_binary(path, data, end.end(), elements, "<" if fmt == "binary_little_endian" else ">")
@@ -265,21 +267,30 @@ def _split_ascii(path: Path, element: _Element, values: np.ndarray, widths: np.n
         for i, prop in enumerate(props):
             element.data[prop.name] = _fitting(path, element, table[:, i], prop.dtype)
         return
-    if len(_lists(element)) != 1 or props[-1].count_dtype is None:
-        raise MeshprepError(f"{path}: element {element.name!r}: ASCII lists other than one "
-                            "last list are not supported")
-    scalars = len(props) - 1
-    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
-    lengths = (_fitting(path, element, values[starts + scalars], props[-1].count_dtype)
-               .astype(np.int64) if len(values) else np.zeros(0, np.int64))
-    if (widths != scalars + 1 + lengths).any():
+    # Record by record in step: each property read at every record's cursor, which a
+    # list moves on by its length (any number of lists, anywhere in the record).
+    ends = np.cumsum(widths)
+    cursor = ends - widths
+    for prop in props:
+        if np.any(cursor >= ends):
+            raise MeshprepError(f"{path}: element {element.name!r}: a record has fewer "
+                                "numbers than its properties")
+        head = values[cursor]
+        if prop.count_dtype is None:
+            element.data[prop.name] = _fitting(path, element, head, prop.dtype)
+            cursor = cursor + 1
+            continue
+        lengths = _fitting(path, element, head, prop.count_dtype).astype(np.int64)
+        if (lengths < 0).any() or (cursor + 1 + lengths > ends).any():
+            raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
+                                "not match its numbers")
+        within = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        items = values[np.repeat(cursor + 1, lengths) + within]
+        element.data[prop.name] = (_fitting(path, element, items, prop.dtype), lengths)
+        cursor = cursor + 1 + lengths
+    if (cursor != ends).any():
         raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
                             "not match its numbers")
-    for i, prop in enumerate(props[:-1]):
-        element.data[prop.name] = _fitting(path, element, values[starts + i], prop.dtype)
-    keep = np.ones(len(values), dtype=bool)
-    keep[starts[:, None] + np.arange(scalars + 1)] = False
-    element.data[props[-1].name] = (_fitting(path, element, values[keep], props[-1].dtype), lengths)
 
 
 def _fitting(path: Path, element: _Element, values: np.ndarray, dtype: str) -> np.ndarray:
@@ -352,10 +363,11 @@ def write(scene: Scene, path: Path) -> bytes:
         else:
             names = [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
             columns += [(n, values[:, i]) for i, n in enumerate(names)]
-    dtype = [(name, _float_type(values)) for name, values in columns]
+    color = set(_PLY_COLOR) if _is_8bit(mesh.attributes.get("color")) else set()
+    dtype = [(name, "u1" if name in color else _float_type(values)) for name, values in columns]
     vertices = np.empty(mesh.vertex_count, dtype=dtype)
     for name, values in columns:
-        vertices[name] = values
+        vertices[name] = np.rint(values * 255) if name in color else values
     index_type = "<i4"
     faces = np.empty(mesh.face_count, dtype=[("n", "u1"), ("v", index_type, (3,))])
     faces["n"] = 3
@@ -364,11 +376,21 @@ def write(scene: Scene, path: Path) -> bytes:
     if mesh.tags:
         header += [f"comment {line}" for line in export.tag_lines(mesh.tags)]
     header.append(f"element vertex {mesh.vertex_count}")
-    ply_names = {"<f4": "float", "<f8": "double"}
+    ply_names = {"<f4": "float", "<f8": "double", "u1": "uchar"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
     header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
                "end_header"]
     return ("\n".join(header) + "\n").encode("ascii") + vertices.tobytes() + faces.tobytes()
+
+
+def _is_8bit(color: np.ndarray | None) -> bool:
+    """Whether every colour value is one of 0/255 … 255/255 as read from a ``uchar`` colour
+    (written back as ``uchar``, as it came: a quarter of the bytes, the same values)."""
+    if color is None:
+        return False
+    scaled = color * 255
+    return bool(np.array_equal(np.rint(scaled) / 255, color) and (scaled >= 0).all()
+                and (scaled <= 255).all())
 
 
 def _float_type(values: np.ndarray) -> str:
