@@ -14,6 +14,7 @@ import numpy as np
 
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
+from meshprep.normals import normals_source
 
 #: The paper's six thresholds: 0, 1/2, 3/4, 7/8, 15/16, 31/32.
 PAPER_THETAS: tuple[float, ...] = (0.0, 0.5, 0.75, 0.875, 0.9375, 0.96875)
@@ -177,7 +178,7 @@ def scene_report(
 ) -> dict:
     """The :func:`summarize` dict for a whole scene plus how its normals were obtained.
 
-    Adds ``normals_source`` (``"file"``, ``"computed"`` or ``"mixed"``),
+    Adds ``normals_source`` (:func:`meshprep.normals.normals_source`, or ``"mixed"``),
     ``normals_renormalized``, ``normals_repaired`` and ``polygons_triangulated`` (counts
     from ``Mesh.info``), and ``meshes``: one such report per mesh (with its ``name``).
     """
@@ -185,7 +186,7 @@ def scene_report(
 
     def one(group: Sequence[Mesh]) -> dict:
         report = summarize(group, thetas, bins)
-        sources = {m.info.get("normals_source", "file") for m in group}
+        sources = {normals_source(m.info) for m in group}
         report["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
         for key in ("normals_computed", "normals_renormalized", "normals_repaired",
                     "polygons_triangulated"):

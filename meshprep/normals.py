@@ -8,9 +8,12 @@ vertices only keeps those and gets the rest computed (:func:`fill_missing_normal
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from meshprep.mesh import Mesh, position_ids
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Mesh, position_ids, unique_rows_in_order
 
 #: A normal whose length differs from 1 by more than float32 rounding explains (4 units
 #: of 2**-24) is renormalized.
@@ -29,19 +32,18 @@ def unit_length(vectors: np.ndarray) -> np.ndarray:
     return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0)
 
 
-def repair_normals(mesh: Mesh) -> Mesh:
+def repair_normals(mesh: Mesh, normals: str | None = None) -> Mesh:
     """Make every normal of ``mesh`` unit length, in place, and record what was done.
 
-    A mesh without normals (``normals`` empty) gets angle-weighted vertex normals,
-    computed over vertices merged by position. Non-unit normals are normalized; zero or
-    non-finite ones are replaced by the area-weighted normal of the faces at that position.
+    A mesh without normals (``normals`` empty) gets them computed as the mode ``normals``
+    says (:func:`with_computed_normals`; :data:`DEFAULT_NORMALS` where None): the mesh
+    returned is then a new one where vertices were split. Non-unit normals are normalized;
+    zero or non-finite ones are replaced by the area-weighted normal of the faces at that
+    position.
     """
     info = mesh.info
     if len(mesh.normals) != mesh.vertex_count:
-        mesh.normals = computed_normals(mesh.positions, mesh.faces)
-        info.update(normals_source="computed", normals_computed=mesh.vertex_count,
-                    normals_renormalized=0, normals_repaired=0)
-        return mesh
+        return with_computed_normals(mesh, normals or DEFAULT_NORMALS)
     info.setdefault("normals_source", "file")
     info.setdefault("normals_computed", 0)
     normals = mesh.normals
@@ -152,4 +154,170 @@ def _fill_degenerate(normals: np.ndarray, positions: np.ndarray, faces: np.ndarr
         normals[bad] = _area_weighted_normals(positions, faces, ids, cross)[bad]
         still = ~np.isfinite(normals).all(axis=1)
         normals[still] = (0.0, 0.0, 1.0)
+    return normals
+
+
+#: What ``--normals`` offers for a file without normals: ``smooth`` (one normal per
+#: position, over every edge), ``flat`` (each face its own normal) or ``angle:DEGREES``
+#: (smooth across edges whose faces meet within DEGREES, split where they do not).
+NORMALS_CHOICES = ("smooth", "flat", "angle:DEGREES")
+#: The default: Blender's auto-smooth angle. Every computed corner normal then lies within
+#: 30° of its face's normal, so an edge's two end normals are at most 60° apart: never
+#: near opposite, which the refiner must refuse (smooth normals of a thin sheet or a
+#: two-sided surface can be), and a cube keeps its 12 flat faces.
+DEFAULT_NORMALS = "angle:30"
+
+
+def normals_source(info: dict) -> str:
+    """Where a loaded mesh's normals came from, as reports and tags say it: ``file``,
+    ``file+computed``, ``flat`` (a glTF without normals) or ``computed (MODE)``."""
+    source = info.get("normals_source", "file")
+    mode = info.get("normals_mode")
+    return f"{source} ({mode})" if mode else source
+
+
+def crease_angle(mode: str) -> float | None:
+    """The crease angle in degrees of a ``--normals`` mode (``flat``: 0), None for
+    ``smooth``; a one-line :class:`MeshprepError` naming the choices for anything else."""
+    if mode == "smooth":
+        return None
+    if mode == "flat":
+        return 0.0
+    head, _, degrees = mode.partition(":")
+    try:
+        angle = float(degrees)
+    except ValueError:
+        angle = float("nan")
+    if head != "angle" or not 0.0 <= angle < 180.0:
+        raise MeshprepError(f"--normals {mode!r}: expected one of smooth, flat, angle:DEGREES "
+                         "(0 <= DEGREES < 180)")
+    return angle
+
+
+def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
+    """``mesh`` (without normals) with normals computed as ``mode`` says (see
+    :data:`NORMALS_CHOICES`), and ``info`` saying so (``normals_source: "computed"``,
+    ``normals_mode``). Where every vertex gets the smooth normal, ``mesh`` is filled in
+    place; otherwise a new mesh is returned whose vertices are split where their corners'
+    normals differ (every attribute copied to the split vertices, faces and groups as
+    they were)."""
+    angle = crease_angle(mode)
+    ids = position_ids(mesh.positions)
+    cross, unit, angles = _face_geometry(mesh.positions, mesh.faces)
+    smooth = _smooth_normals(ids, mesh.faces, cross, unit, angles, mesh.positions)
+    corner = None if angle is None else _corner_normals(ids[mesh.faces], unit, angles,
+                                                        smooth[mesh.faces], angle)
+    if corner is None:
+        mesh.normals = smooth
+        result = mesh
+    else:
+        result = _split_by_corner_normal(mesh, corner)
+    result.info.update(normals_source="computed", normals_mode=mode,
+                       normals_computed=result.vertex_count, normals_renormalized=0,
+                       normals_repaired=0)
+    return result
+
+
+def _corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,
+                    smooth: np.ndarray, angle: float) -> np.ndarray | None:
+    """(F, 3, 3) corner normals for the crease ``angle`` (0: flat), or None where every
+    corner keeps its position's ``smooth`` normal ((F, 3, 3)); ``corners``: (F, 3)
+    position ids; ``unit``, ``angles``: from :func:`_face_geometry`.
+
+    Corners whose faces all lie within ``angle / 2`` of their position's smooth normal
+    keep it (no two of those faces are more than ``angle`` apart); at the other positions
+    the faces are grouped across the edges within the angle
+    (:func:`_creased_corner_normals`). A degenerate face's corners keep the smooth normal."""
+    own = np.broadcast_to(unit[:, None, :], smooth.shape)
+    has_own = (unit != 0).any(axis=1)
+    corner = np.array(smooth)
+    if angle == 0:
+        corner[has_own] = own[has_own]
+        return corner
+    off = (np.einsum("fkx,fkx->fk", smooth, own) < np.cos(np.radians(angle / 2))) & has_own[:, None]
+    touched = np.zeros(int(corners.max()) + 1, dtype=bool)
+    touched[corners[off]] = True
+    at = touched[corners]
+    subset = np.flatnonzero(at.any(axis=1))
+    if not len(subset):  # smooth everywhere (a finely tessellated smooth surface)
+        return None
+    creased = _creased_corner_normals(corners[subset], unit[subset], angles[subset], angle)
+    replace_at = at[subset] & np.isfinite(creased).all(axis=2)
+    corner[subset[:, None], np.arange(3)] = np.where(replace_at[..., None], creased, corner[subset])
+    return corner
+
+
+def _smooth_normals(ids: np.ndarray, faces: np.ndarray, cross: np.ndarray, unit: np.ndarray,
+                    angles: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """:func:`computed_normals` from what :func:`_face_geometry` gave."""
+    count = int(ids.max()) + 1
+    identity = count == len(ids)  # every position distinct: ids are 0, 1, 2 … (no gathers)
+    normals = unit_length(_corner_sums(faces if identity else ids[faces], unit, angles, count))
+    return _fill_degenerate(normals if identity else normals[ids], positions, faces, ids, cross)
+
+
+def _split_by_corner_normal(mesh: Mesh, corner: np.ndarray) -> Mesh:
+    """``mesh`` with the (F, 3, 3) corner normals ``corner``: a vertex takes the normal of
+    its first corner, every other corner with another normal a new vertex per distinct
+    (vertex, normal), placed after the old ones."""
+    vertex_count, corner_vertex = mesh.vertex_count, mesh.faces.reshape(-1)
+    normals = corner.reshape(-1, 3)
+    bits = np.ascontiguousarray(normals + 0.0).view(np.uint64)
+    first = np.full(vertex_count, len(corner_vertex), dtype=np.int64)
+    np.minimum.at(first, corner_vertex, np.arange(len(corner_vertex)))
+    used = np.flatnonzero(first < len(corner_vertex))
+    moved = np.flatnonzero((bits != bits[first[corner_vertex]]).any(axis=1))
+    number, new_first = unique_rows_in_order(np.concatenate(
+        [corner_vertex[moved, None].astype(np.uint64), bits[moved]], axis=1)) \
+        if len(moved) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    renumber = np.full(vertex_count, -1, dtype=np.int64)
+    renumber[used] = np.arange(len(used))  # (a vertex no face uses is dropped)
+    faces = renumber[corner_vertex]
+    faces[moved] = len(used) + number
+    origin = np.concatenate([used, corner_vertex[moved[new_first]]])
+    return replace(mesh, positions=mesh.positions[origin], faces=faces.reshape(-1, 3),
+                   normals=np.concatenate([normals[first[used]], normals[moved[new_first]]]),
+                   attributes={k: v[origin] for k, v in mesh.attributes.items()},
+                   info=dict(mesh.info))
+
+
+def _creased_corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,
+                            angle: float) -> np.ndarray:
+    """(F, 3, 3) unit normals of the corners of faces (position ids ``corners`` (F, 3),
+    unit normals and corner angles (F, 3) from :func:`_face_geometry`): the
+    angle-weighted normal of the faces around the corner's position reached across edges
+    whose two faces' normals are within ``angle`` degrees — or the face's own normal where
+    that would lie more than ``angle`` from it, so no corner normal is further than
+    ``angle`` from its face's normal. NaN where no face around has a normal."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    count = len(corners)
+    limit = np.cos(np.radians(angle))
+    # Every face edge as (lower, higher) position id; faces sharing one meet there.
+    start, end = corners.ravel(), np.roll(corners, -1, axis=1).ravel()
+    keys = np.minimum(start, end) * (int(corners.max()) + 1) + np.maximum(start, end)
+    order = np.argsort(keys, kind="stable")
+    pair = np.flatnonzero(keys[order][1:] == keys[order][:-1])
+    a, b = order[pair], order[pair + 1]  # edge records (3 f + k) of two faces at one edge
+    fa, fb = a // 3, b // 3
+    smooth = (np.einsum("ex,ex->e", unit[fa], unit[fb]) >= limit) & (fa != fb)
+    a, b = a[smooth], b[smooth]
+    # The corners at the edge's ends: record 3 f + k runs from corner k to corner k + 1.
+    a_next, b_next = a - a % 3 + (a % 3 + 1) % 3, b - b % 3 + (b % 3 + 1) % 3
+    same = start[a] == start[b]  # both edges run the same way (faces turned apart)
+    join_a = np.concatenate([a, a_next])
+    join_b = np.concatenate([np.where(same, b, b_next), np.where(same, b_next, b)])
+    graph = coo_matrix((np.ones(len(join_a), np.int8), (join_a, join_b)), shape=(3 * count,) * 2)
+    groups, labels = connected_components(graph, directed=False)
+    weighted = (unit[:, None, :] * angles[:, :, None]).reshape(-1, 3)
+    sums = np.stack([np.bincount(labels, weights=weighted[:, axis], minlength=groups)
+                     for axis in range(3)], axis=1)
+    length = np.linalg.norm(sums, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normals = (sums / length)[labels].reshape(count, 3, 3)
+    own = np.broadcast_to(unit[:, None, :], normals.shape)
+    has_own = (unit != 0).any(axis=1)[:, None]
+    too_far = ~(np.einsum("fkx,fkx->fk", normals, own) >= limit - 1e-12) & has_own
+    normals[too_far] = own[too_far]
     return normals

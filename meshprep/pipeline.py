@@ -20,7 +20,7 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.normals import as_float32, unit_length
+from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
 from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
@@ -46,6 +46,8 @@ class RefineSettings:
     ``compress`` (:data:`meshprep.io.gltf_codecs.COMPRESSIONS`) and ``normal_bits``
     (:data:`meshprep.quantize.NORMAL_BITS`): how a glTF output stores its data; None: as
     the input does. Θ holds for the normals as stored.
+    ``normals``: how normals are computed for an input without them
+    (:func:`meshprep.normals.with_computed_normals`).
     """
 
     theta: float | str
@@ -61,8 +63,10 @@ class RefineSettings:
     poses: str = "keyframes"
     compress: str | None = None
     normal_bits: int | None = None
+    normals: str = DEFAULT_NORMALS
 
     def __post_init__(self) -> None:
+        crease_angle(self.normals)
         if self.theta != "auto":
             approx.check_theta(check_theta(self.theta), self.domain)
         if self.poses not in poses.POSE_MODES:
@@ -119,7 +123,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
     io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
                      force=force)  # before any work
-    scene = io.load(source)
+    scene = io.load(source, normals=settings.normals)
     mesh_poses = poses.scene_poses(scene, settings.poses)
     scene = with_encodings(scene, settings, target_format)
     refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format],
@@ -258,7 +262,7 @@ def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[in
     ``settings`` gives the budget (``max_error``), domain, method and refine options.
     Returns the plan with ``file``, ``position``, ``faces_in`` and ``vertices_in``.
     """
-    scene = io.load(source)
+    scene = io.load(source, normals=settings.normals)
     refine_scene = scene_refiner(scene, settings, poses.scene_poses(scene, settings.poses))
     result = planning.plan(refine_scene, settings.max_error, degrees, settings.domain,
                            settings.method)
@@ -413,6 +417,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses=poses.describe(list(measured.values()), mode))
+        sources = {normals_source(scene.meshes[i].info) for i in members}
+        tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags

@@ -80,7 +80,10 @@ def test_custom_ply_properties_get_application_specific_gltf_names(tmp_path):
     (issues,) = validate_gltf(glb)
     assert issues["numErrors"] == 0, issues["messages"]
     back = io.load(glb).meshes[0]
-    assert np.allclose(back.attributes["confidence"][:, 0], confidence.astype(np.float32))
+    loaded = io.load(source).meshes[0]  # (the cube's corners split by its crease normals)
+    assert loaded.vertex_count == 24
+    assert set(loaded.attributes["confidence"][:, 0]) == set(confidence.astype(np.float32))
+    assert np.allclose(back.attributes["confidence"], loaded.attributes["confidence"].astype(np.float32))
     ply = tmp_path / "back.ply"
     io.save(io.load(glb), ply)
     assert b"property float confidence" in ply.read_bytes()[:400]

@@ -25,7 +25,7 @@ def test_json_report_has_the_documented_keys(shared_meshes):
     assert set(report["cos_phi"]) == {"min", "mean", "p01", "p05", "p50"}
     assert set(report["failing"]) == {"0.875", "0.96875"}
     assert set(report["failing"]["0.875"]) >= {"count", "fraction"}
-    assert report["normals_source"] == "computed"
+    assert report["normals_source"] == "computed (angle:30)"  # the default --normals
     assert report["faces"] == 5856 and len(report["meshes"]) == 1
     assert JSON_KEYS - {"meshes"} <= set(report["meshes"][0])
 

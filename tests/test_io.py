@@ -150,7 +150,7 @@ def test_zero_and_nan_normals_are_replaced_by_face_normals(tmp_path):
 
 
 def test_missing_normals_are_computed_and_shared_across_uv_seams(shared_meshes):
-    mesh = io.load(shared_meshes / "spot.obj").meshes[0]
+    mesh = io.load(shared_meshes / "spot.obj", normals="smooth").meshes[0]
     assert mesh.info["normals_source"] == "computed"
     ids = position_ids(mesh.positions)
     assert len(np.unique(ids)) < mesh.vertex_count  # the seams split vertices
@@ -158,7 +158,7 @@ def test_missing_normals_are_computed_and_shared_across_uv_seams(shared_meshes):
     first[ids[::-1]] = np.arange(mesh.vertex_count)[::-1]
     assert np.array_equal(mesh.normals, mesh.normals[first[ids]])
     assert np.allclose(np.linalg.norm(mesh.normals, axis=1), 1.0)
-    welded = io.load(shared_meshes / "spot.ply").meshes[0]
+    welded = io.load(shared_meshes / "spot.ply", normals="smooth").meshes[0]
     assert np.allclose(np.sort(welded.normals, axis=0), np.sort(
         mesh.normals[np.unique(ids, return_index=True)[1]], axis=0), atol=1e-4)
 
@@ -170,7 +170,7 @@ def test_computed_normals_are_angle_weighted(tmp_path):
     path = tmp_path / "corner.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 1 0\n"
                     "f 1 3 5\nf 1 5 2\nf 1 2 4\nf 1 4 3\n")
-    mesh = io.load(path).meshes[0]
+    mesh = io.load(path, normals="smooth").meshes[0]
     assert np.allclose(mesh.normals[0], -np.ones(3) / np.sqrt(3))
 
 
@@ -212,9 +212,11 @@ def test_stl_is_welded_and_gets_computed_normals(tmp_path):
     mesh = hard_edged_quad_strip()
     path = tmp_path / "strip.stl"
     io.save(Scene([mesh]), path)
-    back = io.load(path).meshes[0]
+    back = io.load(path, normals="smooth").meshes[0]
     assert back.vertex_count == 6  # the crease is welded: STL has no normals to keep apart
     assert back.info["normals_source"] == "computed"
+    creased = io.load(path).meshes[0]  # the default, angle:30, splits the 90° crease again
+    assert creased.vertex_count == 8 and creased.info["normals_mode"] == "angle:30"
 
 
 def test_save_refuses_to_overwrite_without_force(tmp_path):

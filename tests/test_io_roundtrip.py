@@ -44,7 +44,7 @@ def _round_trip(mesh: Mesh, suffix: str) -> Mesh:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"m{suffix}"
         io.save(Scene([mesh]), path)
-        return io.load(path).meshes[0]
+        return io.load(path, normals="smooth").meshes[0]  # (no vertex split where none are stored)
 
 
 def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:

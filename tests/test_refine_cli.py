@@ -107,7 +107,7 @@ def test_existing_output_needs_force(tmp_path: Path) -> None:
 def test_face_limit_fails_and_writes_nothing(tmp_path: Path) -> None:
     target = tmp_path / "out.obj"
     code, out, err = run(str(MESHES / "spot.obj"), str(target), "--theta", "0.99",
-                         "--max-faces", "6000")
+                         "--max-faces", "6000", "--normals", "smooth")
     assert code == 1 and out == ""
     assert err.startswith(f"meshprep: error: {MESHES / 'spot.obj'}: refining to Θ = 0.99 needs "
                           "more than the limit of 6,000 faces")

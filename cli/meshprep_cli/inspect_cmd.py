@@ -11,7 +11,7 @@ import click
 from meshprep import io, poses
 from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import THETA, poses_option
+from meshprep_cli.options import THETA, normals_option, poses_option
 
 BAR_WIDTH = 40
 
@@ -28,9 +28,10 @@ BAR_WIDTH = 40
               help="Histogram bins over [-1, 1].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
 @poses_option
+@normals_option
 @reports_errors
 def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: Path | None,
-                    bins: int, force: bool, pose_mode: str) -> None:
+                    bins: int, force: bool, pose_mode: str, normals: str) -> None:
     """Report the convexity cos φ of every triangle of PATH.
 
     cos φ is the smallest pairwise dot product of a triangle's unit vertex normals; a
@@ -51,7 +52,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
 
         check_png_path(plot)
         io.check_targets([plot], force=force)  # before the work
-    scene = io.load(path)
+    scene = io.load(path, normals=normals)
     report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
     per_mesh, report["poses"], drawn = poses.scene_summary(scene, pose_mode)
     report["warnings"] += drawn

@@ -16,6 +16,7 @@ from meshprep import approx, planning
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.io.gltf_codecs import COMPRESSIONS
+from meshprep.normals import DEFAULT_NORMALS, crease_angle
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.poses import POSE_MODES
 from meshprep.quantize import NORMAL_BITS
@@ -114,6 +115,26 @@ poses_option = click.option(
          "weights, node motion; 'keyframes', the same as 'rest' without animations).")
 
 
+def _normals_mode(value: str) -> str:
+    """``--normals`` checked as it is parsed (a usage error naming the choices)."""
+    try:
+        crease_angle(value)
+    except MeshprepError as error:
+        raise click.BadParameter(str(error).partition(": ")[2]) from None
+    return value
+
+
+#: ``--normals``, shared by ``refine``, ``batch``, ``plan`` and ``inspect``.
+normals_option = click.option(
+    "--normals", default=DEFAULT_NORMALS, show_default=True, metavar="smooth|flat|angle:DEG",
+    callback=lambda context, option, value: _normals_mode(value),
+    help="How normals are computed for an input without them (STL, OFF, a PLY or OBJ "
+         "without normals): 'smooth' over every edge, 'flat' per face, or 'angle:DEG' smooth "
+         "across edges whose faces meet within DEG degrees and split at sharper ones (as "
+         "Blender's auto smooth). The default keeps every computed normal within 30° of its "
+         "face's, so a cube stays 12 flat faces and no edge gets opposite end normals.")
+
+
 triangles_option = click.option(
     "--triangles", type=click.Choice(TRIANGLE_MODES), default="fewest", show_default=True,
     help="'fewest': split only the edges failing Θ, fewest faces (but thinner triangles: "
@@ -163,18 +184,20 @@ def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
                      help="glTF outputs: bits per stored normal component (32: float; with "
                           "meshopt, octahedral). Θ holds for the normals as stored.  "
                           "[default: the input's own encoding]"),
+        normals_option,
     ]
 
     @functools.wraps(command)
     def wrapper(*args: Any, theta: float | str, position: str, shape_factor: float,
                 triangles: str, max_faces: int | None, degrees: str, max_error: float, domain: str,
                 shader: str | None, pose_mode: str, compress: str | None, normal_bits: str | None,
-                **kwargs: Any) -> Any:
+                normals: str, **kwargs: Any) -> Any:
         settings = RefineSettings(theta=theta, position=position, shape_factor=shape_factor,
                                   triangles=triangles, max_faces=max_faces, degrees=parse_degrees(degrees),
                                   max_error=max_error, domain=domain, shader=shader,
                                   poses=pose_mode, compress=compress,
-                                  normal_bits=int(normal_bits) if normal_bits else None)
+                                  normal_bits=int(normal_bits) if normal_bits else None,
+                                  normals=normals)
         return command(*args, settings=settings, **kwargs)
 
     for option in reversed(options):

@@ -7,7 +7,8 @@ file order. After loading, every mesh's normals are unit length (see
 :func:`meshprep.normals.repair_normals`) and ``Mesh.info`` says what was done:
 
 - ``normals_source``: ``"file"`` or ``"computed"`` (angle-weighted, over vertices merged
-  by position so that UV seams do not crease the shading)
+  by position so that UV seams do not crease the shading), with ``normals_mode`` saying
+  how (``smooth``, ``flat``, ``angle:30``: :func:`meshprep.normals.with_computed_normals`)
 - ``normals_renormalized``: normals present but not unit length, now normalized
 - ``normals_repaired``: zero-length or non-finite normals, replaced by the area-weighted
   face normal of the faces around that position
@@ -71,8 +72,12 @@ def _module(fmt: str):
     return importlib.import_module(f"meshprep.io.{_MODULES[fmt]}")
 
 
-def load(path: str | os.PathLike) -> Scene:
+def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
     """Load a mesh file into a :class:`~meshprep.mesh.Scene`.
+
+    ``normals``: how a mesh without normals gets them (``smooth``, ``flat`` or
+    ``angle:DEGREES``; :data:`meshprep.normals.DEFAULT_NORMALS` where None), see
+    :func:`meshprep.normals.with_computed_normals`.
 
     Raises :class:`MeshprepError` naming the file for every problem: missing, unreadable,
     truncated, unknown format, no faces, non-finite positions, indices out of range.
@@ -101,9 +106,9 @@ def load(path: str | os.PathLike) -> Scene:
         raise MeshprepError(f"{path}: not a readable {fmt.upper()} file ({detail})") from error
     if not scene.meshes:
         raise MeshprepError(f"{path}: contains no triangle mesh")
-    for mesh in scene.meshes:
+    for index, mesh in enumerate(scene.meshes):
         _validate(path, mesh)
-        repair_normals(mesh)
+        scene.meshes[index] = mesh = repair_normals(mesh, normals)
         if mesh.tags is not None and not _all_finite(mesh.tags):  # a tag no bound can come from
             mesh.tags = None
             mesh.info["tag_rejected"] = "it has NaN or infinite values"
