@@ -69,6 +69,13 @@ def test_real_meshes_round_trip(shared_meshes, tmp_path, name, suffix):
         loaded = loaded.copy()
         loaded.attributes = {k: v for k, v in loaded.attributes.items() if k in OBJ_ATTRIBUTES}
     assert sorted(again.attributes) == sorted(loaded.attributes)
+    if (scene.format in ("gltf", "glb")) != (suffix in (".glb", ".gltf")) and "uv" in again.attributes:
+        # glTF's v runs down from the image's top, OBJ's and PLY's up from its bottom: the
+        # turned v, 1 - v, is as exact as float32 holds it
+        again, loaded = again.copy(), loaded.copy()
+        uv, flipped = again.attributes.pop("uv"), loaded.attributes.pop("uv")
+        flipped[:, 1] = 1 - flipped[:, 1]
+        assert np.allclose(uv[again.faces.ravel()], flipped[loaded.faces.ravel()], rtol=0, atol=2.0**-23)
     records, expected = corner_records(again), corner_records(loaded)
     if suffix in (".glb", ".gltf"):
         # glTF stores float32: normals renormalized in float64 are rounded, and a normal at
@@ -335,7 +342,7 @@ def test_position_only_formats_round_trip_their_geometry(shared_meshes, tmp_path
     assert np.allclose(back.normals[back.faces], mesh.normals[mesh.faces], atol=1e-6)
 
 
-def test_obj_material_library_stays_found_from_another_folder(tmp_path):
+def test_obj_material_library_is_written_beside_the_output(tmp_path):
     source = tmp_path / "assets" / "two.obj"
     source.parent.mkdir()
     (source.parent / "two.mtl").write_text("newmtl red\nKd 1 0 0\n")
@@ -343,10 +350,12 @@ def test_obj_material_library_stays_found_from_another_folder(tmp_path):
     out = tmp_path / "out" / "two.obj"
     out.parent.mkdir()
     io.save(io.load(source), out)
-    assert "mtllib ../assets/two.mtl" in out.read_text()
+    assert "mtllib two.mtl" in out.read_text()  # self-contained: no ../assets/
+    assert "newmtl red\nKd 1 0 0" in (out.parent / "two.mtl").read_text()
     same_folder = source.parent / "copy.obj"
     io.save(io.load(source), same_folder)
-    assert "mtllib two.mtl" in same_folder.read_text()
+    assert "mtllib copy.mtl" in same_folder.read_text()
+    assert (source.parent / "two.mtl").read_text() == "newmtl red\nKd 1 0 0\n"  # input kept
 
 
 def test_concatenate_keeps_common_attributes_and_leaves_inputs_alone():

@@ -215,6 +215,15 @@ def int_lines(layout: str, rows: np.ndarray) -> bytes:
     return prefix + text.replace(b"\n", suffix + b"\n" + prefix) + suffix + b"\n"
 
 
+def flipped_uv(attributes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``attributes`` with every texture coordinate set (``uv``, ``uv1`` …) turned between
+    glTF's convention (v down from the image's top) and OBJ's and PLY's (v up from its
+    bottom): ``v -> 1 - v``; the same turn either way."""
+    return {key: np.c_[values[:, 0], 1.0 - values[:, 1], values[:, 2:]]
+            if key == "uv" or (key.startswith("uv") and key[2:].isdigit()) else values
+            for key, values in attributes.items()}
+
+
 def single_mesh(scene: Scene) -> Mesh:
     """The scene as one mesh, for formats that hold one (faces grouped by source mesh)."""
     if len(scene.meshes) == 1:

@@ -25,6 +25,7 @@ import copy
 import json
 import struct
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from urllib.parse import quote, unquote
 
@@ -34,8 +35,8 @@ import pygltflib
 from meshprep import quantize
 from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
-from meshprep.io import gltf_codecs
-from meshprep.io.common import input_file, protect, read_input, relocated
+from meshprep.io import gltf_codecs, materials
+from meshprep.io.common import flipped_uv, input_file, protect, read_input
 from meshprep.io.gltf_checks import check_document, check_glb
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
 from meshprep.normals import as_float32, repair_normals
@@ -78,10 +79,6 @@ _TARGET_ALLOWED = {
     "TANGENT": ({"VEC3"}, {_F}, _SIGNED_N),
 }
 _INDEX_COMPONENTS = {_UBYTE, _USHORT, _UINT}
-#: Image MIME types by file suffix, for images embedded into a GLB.
-_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
-         ".webp": "image/webp", ".ktx2": "image/ktx2"}
-
 
 def read(path: Path, data: bytes) -> Scene:
     """The file's triangle primitives as meshes; ``Scene.document`` holds what writing
@@ -360,14 +357,15 @@ def companion_paths(path: Path) -> list[Path]:
 def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
     """The output ``path``: a ``.glb`` is one file; a ``.gltf`` is its JSON and, with
     binary data, ``OUT.bin`` beside it (then a mapping path -> bytes of both)."""
+    images: dict[Path, bytes] = {}  # the .gltf's image files beside it
     choice = scene.meshes[0].info.get("write", {}) if scene.meshes else {}
     compress = gltf_codecs.output_compression(scene, choice.get("compress"))
     encodings = gltf_codecs.normal_encodings(scene, compress, choice.get("normal_bits"))
     if scene.format in ("gltf", "glb") and scene.document:
-        document, writer = _edited_document(scene, path, encodings,
+        document, writer = _edited_document(scene, path, images, encodings,
                                             gltf_codecs.normal_encodings(scene, compress, None))
     else:
-        document, writer = _new_document(scene, encodings)
+        document, writer = _new_document(scene, path, images, encodings)
     _require_quantization(document)
     blob = writer.blob()
     if compress == "meshopt" and blob:
@@ -380,7 +378,7 @@ def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
         document.pop("bufferViews", None)
     if path.suffix.lower() == ".glb":
         return _glb_bytes(document, blob)
-    files = {}
+    files = dict(images)
     if blob:
         companion = path.with_suffix(".bin")
         document["buffers"][0]["uri"] = quote(companion.name)
@@ -614,17 +612,19 @@ def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primiti
     return kinds, kept
 
 
-def _edited_document(scene: Scene, path: Path, encodings: list[quantize.NormalEncoding],
+def _edited_document(scene: Scene, path: Path, images: dict[Path, bytes],
+                     encodings: list[quantize.NormalEncoding],
                      own: list[quantize.NormalEncoding]) -> tuple[dict, _BlobWriter]:
     """The source document (JSON) with changed primitives re-encoded and one buffer;
     ``encodings``: each mesh's normal encoding, ``own`` the input's (a primitive whose
-    encoding changes is re-encoded too)."""
+    encoding changes is re-encoded too); ``images`` gets the image files a ``.gltf``
+    output writes beside it."""
     state = scene.document
     source: pygltflib.GLTF2 = state["gltf"]
     document = copy.deepcopy(state["json"])  # the input's own JSON, as it was written
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
-    _place_images(document, writer, Path(scene.source), path)
+    _place_images(document, writer, Path(scene.source), path, images)
     replaced: set[int] = set()
     for mesh, original, (mesh_index, prim_index), encoding, input_encoding in zip(
             scene.meshes, state["originals"], state["sources"], encodings, own):
@@ -719,12 +719,15 @@ def _repack_views(document: dict, buffers: list[bytes], writer: _BlobWriter) -> 
                               if k not in ("buffer", "byteOffset", "byteLength")})
 
 
-def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path) -> None:
-    """Images of a ``.glb`` go into its buffer; a ``.gltf``'s relative image URIs are
-    pointed at the same files from the output's folder."""
+def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path,
+                  images: dict[Path, bytes]) -> None:
+    """Images of a ``.glb`` go into its buffer; a ``.gltf``'s image files outside the
+    output's folder are copied beside it (into ``images``), so that the output never
+    refers back into the input's folder."""
     binary = path.suffix.lower() == ".glb"
     source_dir = source.parent
-    for image in document.get("images", []):
+    library = materials.Library(folders={})
+    for index, image in enumerate(document.get("images", [])):
         uri = image.get("uri")
         if not uri:
             continue
@@ -738,19 +741,67 @@ def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path)
             file = input_file(source, unquote(uri))
             if binary and file.is_file():
                 image.pop("uri")
-                image["mimeType"] = image.get("mimeType") or _MIME.get(file.suffix.lower(),
+                image["mimeType"] = image.get("mimeType") or materials.MIME.get(file.suffix.lower(),
                                                                        "image/png")
                 image["bufferView"] = writer.view(read_input(file))
-            else:  # a missing file stays referenced, as in the input
-                image["uri"] = quote(relocated(unquote(uri), source_dir, path.parent))
+            elif file.is_file():
+                library.materials[str(index)] = [("map_Kd", unquote(uri))]
+                library.folders[str(index)] = source_dir
+            # (a missing file stays referenced, as in the input)
+    names, files = materials.placed_textures(library, path)
+    images.update(files)
+    for index, image in enumerate(document.get("images", [])):
+        if str(index) in library.materials:
+            image["uri"] = quote(names[unquote(image["uri"]).replace("\\", "/")])
 
 
-def _new_document(scene: Scene, encodings: list[quantize.NormalEncoding]) -> tuple[dict, _BlobWriter]:
-    """A fresh glTF document (JSON) for a scene loaded from another format."""
+def _texture_maker(document: dict, writer: _BlobWriter, library: materials.Library | None,
+                   path: Path, images: dict[Path, bytes]):
+    """A function giving the glTF texture index for a ``.mtl`` texture reference (None
+    where it names no file), adding its image and texture once."""
+    if library is None:
+        return lambda reference: None
+    names, files = materials.placed_textures(library, path)
+    found = materials.texture_files(library)
+    made: dict[str, int] = {}
+
+    def texture(reference: str | None) -> int | None:
+        if reference not in found:
+            return None
+        if reference not in made:
+            file = found[reference]
+            image: dict = {"name": file.stem}
+            if path.suffix.lower() == ".glb":
+                image["mimeType"] = materials.MIME.get(file.suffix.lower(), "image/png")
+                image["bufferView"] = writer.view(read_input(file))
+            else:
+                image["uri"] = quote(names[reference])
+                placed = path.parent / names[reference]
+                if placed in files:
+                    images[placed] = files[placed]
+            document.setdefault("images", []).append(image)
+            document.setdefault("textures", []).append({"source": len(document["images"]) - 1})
+            made[reference] = len(document["textures"]) - 1
+        return made[reference]
+    return texture
+
+
+def _new_document(scene: Scene, path: Path, images: dict[Path, bytes],
+                  encodings: list[quantize.NormalEncoding]) -> tuple[dict, _BlobWriter]:
+    """A fresh glTF document (JSON) for a scene loaded from another format: an OBJ's
+    ``.mtl`` materials become PBR materials (:mod:`meshprep.io.materials`), their images
+    embedded in a ``.glb`` or written beside a ``.gltf`` (into ``images``); texture
+    coordinates of an OBJ or PLY are turned to glTF's (v down from the image's top, theirs
+    up)."""
     document: dict = {"asset": {"generator": "meshprep", "version": "2.0"},
                       "meshes": [], "nodes": [], "materials": []}
     writer = _BlobWriter(document)
+    library = (scene.document or {}).get("library") if scene.format == "obj" else None
+    made: dict[str, int] = {}
+    texture = _texture_maker(document, writer, library, path, images)
     for mesh, encoding in zip(scene.meshes, encodings):
+        if scene.format in ("obj", "ply"):
+            mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
         gltf_mesh: dict = {"primitives": []}
         if mesh.name:
             gltf_mesh["name"] = mesh.name
@@ -759,8 +810,13 @@ def _new_document(scene: Scene, encodings: list[quantize.NormalEncoding]) -> tup
             primitive: dict = {}
             name = mesh.group_names[group] if group < len(mesh.group_names) else None
             if name is not None:
-                primitive["material"] = len(document["materials"])
-                document["materials"].append({"name": name})
+                if name not in made:
+                    made[name] = len(document["materials"])
+                    statements = library.materials.get(name) if library else None
+                    document["materials"].append(
+                        {"name": name} if statements is None else
+                        materials.gltf_material(name, statements, texture))
+                primitive["material"] = made[name]
             _encode_primitive(writer, mesh, mesh.faces[mesh.face_groups == group], primitive,
                               normals=encoding)
             gltf_mesh["primitives"].append(primitive)

@@ -22,9 +22,11 @@ import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
+from meshprep.io import materials
 from meshprep.io.common import (
     fan_triangulate_flat,
     file_tags,
+    flipped_uv,
     float_lines,
     int_lines,
     per_segment,
@@ -143,7 +145,10 @@ def read(path: Path, data: bytes) -> Scene:
     if len(normals) and not with_normal.all():  # keep the authored normals, compute the rest
         fill_missing_normals(mesh, ~with_normal)
     mesh.tags = read_tags(path, parsed.comments)
-    return Scene([mesh], source=str(path), format="obj", document={"mtllib": parsed.mtllib})
+    library = materials.read_library(path, parsed.mtllib)
+    materials.texture_files(library)  # (the textures are inputs too: never overwritten)
+    return Scene([mesh], source=str(path), format="obj",
+                 document={"mtllib": parsed.mtllib, "library": library})
 
 
 #: Byte order marks of the Unicode encodings an OBJ may come in (UTF-32 before UTF-16:
@@ -469,16 +474,35 @@ def _number_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return number[owner].astype(np.int64), np.flatnonzero(is_first)
 
 
-def write(scene: Scene, path: Path) -> bytes:
+def companion_paths(path: Path) -> list[Path]:
+    """The material library an OBJ output may write beside it: ``OUT.mtl``."""
+    return [path.with_suffix(".mtl")]
+
+
+def write(scene: Scene, path: Path) -> dict[Path, bytes]:
+    """The OBJ, and where the input's ``.mtl`` was found, ``OUT.mtl`` beside it with the
+    materials used and their textures (copied beside it where they lie elsewhere:
+    :func:`meshprep.io.materials.placed_textures`)."""
     parts = [b"# written by meshprep\n"]
+    files: dict[Path, bytes] = {}
     tags = file_tags(scene)
     if tags:
         parts.append("".join(f"# {line}\n" for line in export.tag_lines(tags)).encode())
-    for name in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
-        parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
+    document = (scene.document or {}) if scene.format == "obj" else {}
+    library = document.get("library")
+    if library is not None and library.materials:
+        used = list(dict.fromkeys(name for mesh in scene.meshes for name in mesh.group_names))
+        names, files = materials.placed_textures(library, path)
+        files[path.with_suffix(".mtl")] = materials.mtl_text(library, names, used).encode()
+        parts.append(f"mtllib {path.with_suffix('.mtl').name}\n".encode())
+    else:  # a library that was not found stays referenced, as in the input
+        for name in document.get("mtllib", []):
+            parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
     offset = np.zeros(3, dtype=np.int64)
     for index, mesh in enumerate(scene.meshes):
         parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
+        if scene.format in ("gltf", "glb"):
+            mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
         color = mesh.attributes.get("color")
         vrows = mesh.positions if color is None else np.c_[mesh.positions, color[:, :3]]
         uv = mesh.attributes.get("uv")
@@ -496,7 +520,8 @@ def write(scene: Scene, path: Path) -> bytes:
                 parts.append(f"usemtl {names[group]}\n".encode())
             faces = corner[mesh.faces[mesh.face_groups == group]]  # (F, 3, k)
             parts.append(int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1)))
-    return b"".join(parts)
+    # the companions first: the output names them, so it is renamed into place last
+    return {**files, path: b"".join(parts)}
 
 
 def _unique_values(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -15,14 +15,21 @@ from __future__ import annotations
 import re
 import struct
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.io.common import fan_triangulate_flat, per_segment, read_tags, run_starts, single_mesh
+from meshprep.io.common import (
+    fan_triangulate_flat,
+    flipped_uv,
+    per_segment,
+    read_tags,
+    run_starts,
+    single_mesh,
+)
 from meshprep.mesh import Mesh, Scene
 
 _PLY_POSITION = ("x", "y", "z")
@@ -353,6 +360,8 @@ def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def write(scene: Scene, path: Path) -> bytes:
     mesh = single_mesh(scene)
+    if scene.format in ("gltf", "glb"):  # v up from the image's bottom, as OBJ
+        mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
     columns = [(name, mesh.positions[:, i]) for i, name in enumerate(_PLY_POSITION)]
     columns += [(name, mesh.normals[:, i]) for i, name in enumerate(_PLY_NORMAL)]
     for key, values in mesh.attributes.items():
