@@ -224,11 +224,40 @@ def test_inspect_and_refine_keep_every_promise(source, tmp_path):
             assert result.exit_code == 0, result.output
             outputs.append((theta, out))
             assert runner.invoke(main, ["inspect", str(out), "--json"]).exit_code == 0
+    check_outputs(source, outputs)
+
+
+#: Every (input, output format) pair that :func:`outputs_for` leaves to this test.
+OTHER_PAIRS = [(source, suffix) for source in CORPUS for suffix in MESH_SUFFIXES
+               if suffix not in outputs_for(source)]
+
+
+@pytest.mark.parametrize("source, suffix", OTHER_PAIRS,
+                         ids=[f"{p.name}-{s[1:]}" for p, s in OTHER_PAIRS])
+def test_every_format_pair(source, suffix, tmp_path):
+    """Every input written as every other format at Θ = 7/8: the promises as above, or,
+    for STL and OFF (no vertex normals to carry the tag), a one-line refusal and no file."""
+    out = tmp_path / f"{source.stem}{suffix}"
+    result = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.875"])
+    if suffix in (".stl", ".off"):
+        assert result.exit_code == 1 and result.output.count("\n") == 1, result.output
+        assert "stores no vertex normals" in result.output and not list(tmp_path.iterdir())
+        return
+    assert result.exit_code == 0, result.output
+    assert "../" not in (out.read_bytes()[:100_000].decode("latin-1") if suffix != ".ply" else "")
+    check_outputs(source, [(THETAS[0], out)])
+
+
+def check_outputs(source: Path, outputs: list[tuple[float, Path]]) -> None:
+    """The promises of every ``(Θ, output)`` of ``source``, by readers not meshprep's."""
     inputs_closed = [watertight(m) for m in read_meshes(source)]
     for theta, out in outputs:
         meshes = read_meshes(out)
-        assert len(meshes) == len(inputs_closed)
-        for mesh, closed in zip(meshes, inputs_closed):
+        closed_in = inputs_closed
+        if out.suffix in (".obj", ".ply") and len(inputs_closed) > 1:  # one mesh of them all
+            closed_in = [all(inputs_closed)]
+        assert len(meshes) == len(closed_in)
+        for mesh, closed in zip(meshes, closed_in):
             assert watertight(mesh) or not closed, f"{out.name} cracked"
         for mesh in meshes:
             tag = mesh["tag"]
