@@ -162,7 +162,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         "theta_achieved": worst["theta"],
         "shader": str(snippet_path) if snippet_path else None,
         "poses": poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
-                                 for p in found], poses.covered(scene, settings.poses)),
+                                 for p in found], worst["poses"]["mode"]),
         "normals_repaired": repaired,
         "warnings": warnings(scene.meshes) + notes,
         "outputs": outputs,
@@ -396,7 +396,9 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         key = (sources[index][0] if sources else index) if gltf_out else 0
         groups.setdefault(key, []).append(index)
     tagged: list[Mesh] = list(scene.meshes)
-    mode = poses.covered(scene, settings.poses)
+    # A reader of another format poses nothing (a PLY keeps joints and weights as plain
+    # properties, no skeleton or animation): the tag says rest, what that reader draws.
+    mode = poses.covered(scene, settings.poses) if gltf_out else "rest"
     levels = (skin.weight_levels(scene.document["gltf"], sources)
               if sources and scene.document else [None] * len(scene.meshes))
     originals = (scene.document or {}).get("originals") if sources else None
@@ -416,7 +418,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
                           for n in poses.posed_normals(posing, found)]
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
-                                settings.domain, poses=poses.describe(list(measured.values()), mode))
+                                settings.domain, poses={**poses.describe(list(measured.values()), mode),
+                                                        **({} if gltf_out else {"animations": []})})
         sources = {normals_source(scene.meshes[i].info) for i in members}
         tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
         for i in members:

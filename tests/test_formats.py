@@ -89,3 +89,18 @@ def test_custom_ply_properties_get_application_specific_gltf_names(tmp_path):
     assert b"property float confidence" in ply.read_bytes()[:400]
     report = json.loads(CliRunner().invoke(main, ["inspect", str(glb), "--json"]).output)
     assert report["normals_source"] == "file"  # the glTF carries the computed normals
+
+
+def test_a_skinned_gltf_written_as_ply_is_tagged_for_its_rest_pose(tmp_path, shared_meshes):
+    """A PLY keeps a skin's joints and weights as plain properties, but no reader of it
+    poses them: its tag says rest (issue 22), a glTF output's says keyframes."""
+    source = next((shared_meshes / "gltf-samples" / "RiggedSimple").rglob("*.glb"))
+    modes = {}
+    for suffix in (".ply", ".glb"):
+        out = tmp_path / f"rigged{suffix}"
+        result = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.875"])
+        assert result.exit_code == 0, result.output
+        modes[suffix] = io.load(out).meshes[0].tags["poses"]
+        assert f"({modes[suffix]['mode']})" in result.output
+    assert modes[".ply"]["mode"] == "rest" and modes[".ply"]["animations"] == []
+    assert modes[".glb"]["mode"] == "keyframes" and modes[".glb"]["animations"]
