@@ -230,17 +230,18 @@ def _corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,
     (:func:`_creased_corner_normals`). A degenerate face's corners keep the smooth normal."""
     own = np.broadcast_to(unit[:, None, :], smooth.shape)
     has_own = (unit != 0).any(axis=1)
-    corner = np.array(smooth)
     if angle == 0:
+        corner = np.array(smooth)
         corner[has_own] = own[has_own]
         return corner
-    off = (np.einsum("fkx,fkx->fk", smooth, own) < np.cos(np.radians(angle / 2))) & has_own[:, None]
+    off = (np.einsum("fkx,fx->fk", smooth, unit) < np.cos(np.radians(angle / 2))) & has_own[:, None]
+    if not off.any():  # smooth everywhere (a finely tessellated smooth surface)
+        return None
     touched = np.zeros(int(corners.max()) + 1, dtype=bool)
     touched[corners[off]] = True
     at = touched[corners]
     subset = np.flatnonzero(at.any(axis=1))
-    if not len(subset):  # smooth everywhere (a finely tessellated smooth surface)
-        return None
+    corner = np.array(smooth)
     creased = _creased_corner_normals(corners[subset], unit[subset], angles[subset], angle)
     replace_at = at[subset] & np.isfinite(creased).all(axis=2)
     corner[subset[:, None], np.arange(3)] = np.where(replace_at[..., None], creased, corner[subset])
