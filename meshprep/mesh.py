@@ -133,6 +133,37 @@ def position_ids(positions: np.ndarray) -> np.ndarray:
     return unique_rows_in_order(bits)[0]
 
 
+def split_by_corner(mesh: Mesh, key: str, corner: np.ndarray) -> Mesh:
+    """``mesh`` with per-corner data: ``corner`` (F, 3, k) float64 becomes its ``normals``
+    (``key`` ``"normals"``) or attribute ``key``. A vertex takes the value of its first
+    corner; every other corner with another value gets a new vertex per distinct (vertex,
+    value), placed after the old ones (all other data copied); unused vertices are dropped."""
+    vertex_count, corner_vertex = mesh.vertex_count, mesh.faces.reshape(-1)
+    values = corner.reshape(len(corner_vertex), -1)
+    bits = np.ascontiguousarray(values + 0.0).view(np.uint64)
+    first = np.full(vertex_count, len(corner_vertex), dtype=np.int64)
+    np.minimum.at(first, corner_vertex, np.arange(len(corner_vertex)))
+    used = np.flatnonzero(first < len(corner_vertex))
+    moved = np.flatnonzero((bits != bits[first[corner_vertex]]).any(axis=1))
+    number, new_first = unique_rows_in_order(np.concatenate(
+        [corner_vertex[moved, None].astype(np.uint64), bits[moved]], axis=1)) \
+        if len(moved) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    renumber = np.full(vertex_count, -1, dtype=np.int64)
+    renumber[used] = np.arange(len(used))
+    faces = renumber[corner_vertex]
+    faces[moved] = len(used) + number
+    origin = np.concatenate([used, corner_vertex[moved[new_first]]])
+    value = np.concatenate([values[first[used]], values[moved[new_first]]])
+    attributes = {k: v[origin] for k, v in mesh.attributes.items()}
+    normals = mesh.normals[origin] if len(mesh.normals) == vertex_count else mesh.normals
+    if key == "normals":
+        normals = value
+    else:
+        attributes[key] = value
+    return replace(mesh, positions=mesh.positions[origin], faces=faces.reshape(-1, 3),
+                   normals=normals, attributes=attributes, info=dict(mesh.info))
+
+
 def unique_rows_in_order(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Number the distinct rows of ``rows`` in order of first occurrence.
 

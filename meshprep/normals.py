@@ -8,12 +8,10 @@ vertices only keeps those and gets the rest computed (:func:`fill_missing_normal
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from meshprep.errors import MeshprepError
-from meshprep.mesh import Mesh, position_ids, unique_rows_in_order
+from meshprep.mesh import Mesh, position_ids, split_by_corner
 
 #: A normal whose length differs from 1 by more than float32 rounding explains (4 units
 #: of 2**-24) is renormalized.
@@ -211,7 +209,7 @@ def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
         mesh.normals = smooth
         result = mesh
     else:
-        result = _split_by_corner_normal(mesh, corner)
+        result = split_by_corner(mesh, "normals", corner)
     result.info.update(normals_source="computed", normals_mode=mode,
                        normals_computed=result.vertex_count, normals_renormalized=0,
                        normals_repaired=0)
@@ -255,31 +253,6 @@ def _smooth_normals(ids: np.ndarray, faces: np.ndarray, cross: np.ndarray, unit:
     identity = count == len(ids)  # every position distinct: ids are 0, 1, 2 … (no gathers)
     normals = unit_length(_corner_sums(faces if identity else ids[faces], unit, angles, count))
     return _fill_degenerate(normals if identity else normals[ids], positions, faces, ids, cross)
-
-
-def _split_by_corner_normal(mesh: Mesh, corner: np.ndarray) -> Mesh:
-    """``mesh`` with the (F, 3, 3) corner normals ``corner``: a vertex takes the normal of
-    its first corner, every other corner with another normal a new vertex per distinct
-    (vertex, normal), placed after the old ones."""
-    vertex_count, corner_vertex = mesh.vertex_count, mesh.faces.reshape(-1)
-    normals = corner.reshape(-1, 3)
-    bits = np.ascontiguousarray(normals + 0.0).view(np.uint64)
-    first = np.full(vertex_count, len(corner_vertex), dtype=np.int64)
-    np.minimum.at(first, corner_vertex, np.arange(len(corner_vertex)))
-    used = np.flatnonzero(first < len(corner_vertex))
-    moved = np.flatnonzero((bits != bits[first[corner_vertex]]).any(axis=1))
-    number, new_first = unique_rows_in_order(np.concatenate(
-        [corner_vertex[moved, None].astype(np.uint64), bits[moved]], axis=1)) \
-        if len(moved) else (np.zeros(0, np.int64), np.zeros(0, np.int64))
-    renumber = np.full(vertex_count, -1, dtype=np.int64)
-    renumber[used] = np.arange(len(used))  # (a vertex no face uses is dropped)
-    faces = renumber[corner_vertex]
-    faces[moved] = len(used) + number
-    origin = np.concatenate([used, corner_vertex[moved[new_first]]])
-    return replace(mesh, positions=mesh.positions[origin], faces=faces.reshape(-1, 3),
-                   normals=np.concatenate([normals[first[used]], normals[moved[new_first]]]),
-                   attributes={k: v[origin] for k, v in mesh.attributes.items()},
-                   info=dict(mesh.info))
 
 
 def _creased_corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,

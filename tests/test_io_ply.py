@@ -122,3 +122,34 @@ def test_uchar_colours_are_written_back_as_uchar(tmp_path):
     assert b"property uchar red" in text and b"double red" not in text
     assert np.array_equal(io.load(out).meshes[0].attributes["color"], mesh.attributes["color"])
     assert np.array_equal(np.rint(mesh.attributes["color"] * 255), colors)
+
+
+def test_meshlab_texture_mapping_and_comments_survive(tmp_path):
+    """A MeshLab PLY keeps its texture in a ``comment TextureFile`` line and its mapping in
+    a face ``texcoord`` list: both survive (the corners split where their UVs differ), the
+    texture is written beside an output elsewhere, and other comments stay."""
+    from PIL import Image
+
+    folder = tmp_path / "scan"
+    folder.mkdir()
+    Image.new("RGB", (2, 2), (9, 99, 199)).save(folder / "skin.png")
+    header = (b"ply\nformat ascii 1.0\ncomment VCGLIB generated\ncomment TextureFile skin.png\n"
+              b"obj_info scanner 7\nelement vertex 4\nproperty float x\nproperty float y\n"
+              b"property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+              b"property list uchar float texcoord\nend_header\n")
+    body = (b"0 0 0\n1 0 0\n1 1 0\n0 1 0\n"
+            b"3 0 1 2 6 0 0 1 0 1 1\n3 0 2 3 6 0.5 0.5 1 1 0 1\n")
+    (folder / "scan.ply").write_bytes(header + body)
+    mesh = io.load(folder / "scan.ply").meshes[0]
+    expected = [[[0, 0], [1, 0], [1, 1]], [[0.5, 0.5], [1, 1], [0, 1]]]
+    assert np.array_equal(mesh.attributes["uv"][mesh.faces], expected)
+    assert mesh.vertex_count == 5  # vertex 0 has two UVs
+    out = tmp_path / "out" / "copy.ply"
+    out.parent.mkdir()
+    io.save(io.load(folder / "scan.ply"), out)
+    text = out.read_bytes().split(b"end_header")[0]
+    assert b"comment TextureFile skin.png" in text and b"comment VCGLIB generated" in text
+    assert b"obj_info scanner 7" in text
+    assert (out.parent / "skin.png").read_bytes() == (folder / "skin.png").read_bytes()
+    back = io.load(out).meshes[0]
+    assert np.allclose(back.attributes["uv"][back.faces], expected)

@@ -22,6 +22,7 @@ import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
+from meshprep.io import materials
 from meshprep.io.common import (
     fan_triangulate_flat,
     flipped_uv,
@@ -30,7 +31,7 @@ from meshprep.io.common import (
     run_starts,
     single_mesh,
 )
-from meshprep.mesh import Mesh, Scene
+from meshprep.mesh import Mesh, Scene, split_by_corner
 
 _PLY_POSITION = ("x", "y", "z")
 _PLY_NORMAL = ("nx", "ny", "nz")
@@ -100,6 +101,7 @@ def read(path: Path, data: bytes) -> Scene:
         used.update(color)
     attributes.update(_grouped_columns({k: v for k, v in columns.items() if k not in used}))
     faces, triangulated = _faces(path, by_name)
+    corner_uv = _corner_texcoords(by_name, len(faces), triangulated)
     mesh = Mesh(
         positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
         faces=faces,
@@ -109,7 +111,31 @@ def read(path: Path, data: bytes) -> Scene:
         tags=read_tags(path, [c for c in comments if c.startswith("meshprep ")]),
         info={"polygons_triangulated": triangulated},
     )
-    return Scene([mesh], source=str(path), format="ply")
+    if corner_uv is not None:  # MeshLab's wedge texture coordinates: split where they differ
+        mesh = split_by_corner(mesh, "uv", corner_uv)
+    kept = [c for c in comments if not c.startswith(("meshprep ", "written by meshprep"))]
+    library = materials.Library()
+    for line in kept:
+        if line.startswith("TextureFile "):  # MeshLab's texture: an input, carried along
+            library.materials[line] = [("map_Kd", line[len("TextureFile "):].strip())]
+            library.folders[line] = path.parent
+    materials.texture_files(library)
+    return Scene([mesh], source=str(path), format="ply",
+                 document={"comments": kept, "library": library})
+
+
+def _corner_texcoords(elements: dict[str, _Element], faces: int, triangulated: int
+                      ) -> np.ndarray | None:
+    """(F, 3, 2) texture coordinates of the face corners from a ``face`` element's
+    ``texcoord`` list (two numbers per corner, as MeshLab writes them), or None."""
+    face = elements.get("face")
+    data = face.data.get("texcoord") if face is not None else None
+    if not isinstance(data, tuple) or triangulated:
+        return None
+    values, lengths = data
+    if len(lengths) != faces or (lengths != 6).any():
+        return None
+    return values.astype(np.float64).reshape(faces, 3, 2)
 
 
 def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[str]]:
@@ -121,8 +147,9 @@ def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[st
         try:
             if words[0] == "format":
                 fmt = words[1]
-            elif words[0] == "comment":
-                comments.append(line.partition("comment")[2].strip())
+            elif words[0] in ("comment", "obj_info"):
+                comments.append(line.strip() if words[0] == "obj_info"
+                                else line.partition("comment")[2].strip())
             elif words[0] == "element":
                 elements.append(_Element(words[1], int(words[2])))
             elif words[0] == "property" and words[1] == "list":
@@ -382,6 +409,13 @@ def write(scene: Scene, path: Path) -> bytes:
     faces["n"] = 3
     faces["v"] = mesh.faces
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
+    document = (scene.document or {}) if scene.format == "ply" else {}
+    names, files = materials.placed_textures(document.get("library") or materials.Library(), path)
+    for line in document.get("comments", []):  # the input's comments, its texture beside us
+        if line.startswith("TextureFile "):
+            reference = line[len("TextureFile "):].strip().replace("\\", "/")
+            line = f"TextureFile {names.get(reference, reference)}"
+        header.append(line if line.startswith("obj_info") else f"comment {line}")
     if mesh.tags:
         header += [f"comment {line}" for line in export.tag_lines(mesh.tags)]
     header.append(f"element vertex {mesh.vertex_count}")
@@ -389,7 +423,8 @@ def write(scene: Scene, path: Path) -> bytes:
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
     header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
                "end_header"]
-    return ("\n".join(header) + "\n").encode("ascii") + vertices.tobytes() + faces.tobytes()
+    data = ("\n".join(header) + "\n").encode("ascii", "replace") + vertices.tobytes() + faces.tobytes()
+    return {**files, path: data} if files else data
 
 
 def _is_8bit(color: np.ndarray | None) -> bool:
