@@ -162,3 +162,17 @@ def _significant_digits(text: str) -> int:
     """How many significant decimal digits a number's text spells."""
     mantissa = text.lstrip("+-").lower().split("e")[0].replace(".", "")
     return len(mantissa.strip("0")) or 1
+
+
+def test_objects_and_groups_survive_obj_to_obj(tmp_path):
+    text = ("o table\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\ng top\nusemtl wood\nf 1 2 3\n"
+            "g leg\nf 1 3 4\no chair\ng seat\nusemtl wood\nf 2 3 4\n")
+    mesh = io.load(_write(tmp_path, text)).meshes[0]
+    assert mesh.group_names == ["wood", "wood", "wood"] and mesh.face_groups.tolist() == [0, 1, 2]
+    out = tmp_path / "copy.obj"
+    io.save(io.load(tmp_path / "m.obj"), out)
+    heads = [line for line in out.read_text().splitlines() if line[:2] in ("o ", "g ", "us")]
+    assert heads == ["o table", "g top", "usemtl wood", "g leg", "usemtl wood", "o chair",
+                     "g seat", "usemtl wood"]
+    again = io.load(out)
+    assert again.document["objects"] == io.load(tmp_path / "m.obj").document["objects"]

@@ -809,7 +809,7 @@ def _new_document(scene: Scene, path: Path, images: dict[Path, bytes],
         for group in np.unique(mesh.face_groups):
             primitive: dict = {}
             name = mesh.group_names[group] if group < len(mesh.group_names) else None
-            if name is not None:
+            if name:  # (an OBJ group without usemtl has no material)
                 if name not in made:
                     made[name] = len(document["materials"])
                     statements = library.materials.get(name) if library else None

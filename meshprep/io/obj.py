@@ -87,8 +87,8 @@ class _Parsed:
     corners: _Growing = field(default_factory=_Growing)  # (C, 3) int32 one-based, 0 absent
     lengths: _Growing = field(default_factory=_Growing)  # corners per face line
     groups: _Growing = field(default_factory=_Growing)   # group per face line
-    group_names: dict[str, int] = field(default_factory=dict)
-    group: int = 0
+    group_names: dict[tuple, int] = field(default_factory=dict)  # (o, g, usemtl) -> group
+    state: list = field(default_factory=lambda: [None, None, None])  # the current o, g, usemtl
     counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
     lines: int = 0
     comments: list[str] = field(default_factory=list)
@@ -138,7 +138,8 @@ def read(path: Path, data: bytes) -> Scene:
         normals=normals,
         attributes=attributes,
         face_groups=np.repeat(parsed.groups.array(np.empty(0, np.int64)), lengths - 2),
-        group_names=list(parsed.group_names),
+        group_names=[material or "" for _, _, material in parsed.group_names]
+        if any(any(key) for key in parsed.group_names) else [],
         name=path.stem,
         info={"polygons_triangulated": triangulated},
     )
@@ -148,7 +149,8 @@ def read(path: Path, data: bytes) -> Scene:
     library = materials.read_library(path, parsed.mtllib)
     materials.texture_files(library)  # (the textures are inputs too: never overwritten)
     return Scene([mesh], source=str(path), format="obj",
-                 document={"mtllib": parsed.mtllib, "library": library})
+                 document={"mtllib": parsed.mtllib, "library": library,
+                           "objects": [key[:2] for key in parsed.group_names]})
 
 
 #: Byte order marks of the Unicode encodings an OBJ may come in (UTF-32 before UTF-16:
@@ -192,8 +194,9 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     kind[vertex_like & (b1 == ord("t")) & (b2 <= _SPACE)] = _VT
     kind[vertex_like & (b1 == ord("n")) & (b2 <= _SPACE)] = _VN
     kind[(b0 == ord("f")) & (b1 <= _SPACE)] = _F
-    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#", np.uint8)))
-    group_lines, group_ids = _special_lines(chunk, starts, ends, special, parsed)
+    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#go", np.uint8)))
+    states = [tuple(parsed.state)]  # the (o, g, usemtl) before the chunk, then at each change
+    group_lines = _special_lines(chunk, starts, ends, special, parsed, states)
     context = _Context(path, chunk, starts, ends, parsed.lines)
     parsed.lines += len(starts)
     text = buf.copy()  # heads become spaces, and '/' in faces
@@ -215,13 +218,16 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
         if code == _F:
             before = _counts_before(kind, lines, counts_before)
             _parse_faces(at, run, line_starts, before, parsed)
-            # The group of a face line: that of the last usemtl line before it.
-            last_group = np.searchsorted(group_lines, lines)
-            parsed.groups.append(np.append(parsed.group, group_ids)[last_group], parsed.rest_per_chunk)
+            # The group of a face line: the (o, g, usemtl) of the last such line before it,
+            # numbered in the order faces first use it.
+            state = np.searchsorted(group_lines, lines)
+            used, first = np.unique(state, return_index=True)
+            ids = np.zeros(len(states), dtype=np.int64)
+            for index in used[np.argsort(first)].tolist():
+                ids[index] = parsed.group_names.setdefault(states[index], len(parsed.group_names))
+            parsed.groups.append(ids[state], parsed.rest_per_chunk)
         else:
             _parse_vertex_data(at, KINDS[code - 1], run, line_starts, parsed)
-    if len(group_ids):
-        parsed.group = int(group_ids[-1])
 
 
 def _counts_before(kind: np.ndarray, lines: np.ndarray, counts: np.ndarray):
@@ -395,22 +401,27 @@ def _uniform_layout(corners: np.ndarray, fields: np.ndarray, slashes: np.ndarray
     return np.broadcast_to(np.array(key), (len(corners), 3))
 
 
+#: The lines that set part of a face's group: its object, group and material.
+_STATE = {"o": 0, "g": 1, "usemtl": 2}
+
+
 def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray,
-                   parsed: _Parsed) -> tuple[np.ndarray, np.ndarray]:
-    """Handle ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the chunk's usemtl
-    line numbers and their group ids."""
-    group_lines, group_ids = [], []
+                   parsed: _Parsed, states: list[tuple]) -> np.ndarray:
+    """Handle ``o``, ``g``, ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the
+    chunk's ``o``/``g``/``usemtl`` line numbers, appending the state each sets to ``states``."""
+    group_lines = []
     for line in lines.tolist():
         text = chunk[starts[line]:ends[line]].decode("utf-8", "replace").strip()
         head, _, rest = text.partition(" ")
-        if head == "usemtl":
+        if head in _STATE:  # a new (o, g, usemtl): the group of the faces after it
+            parsed.state[_STATE[head]] = rest.strip() or None
             group_lines.append(line)
-            group_ids.append(parsed.group_names.setdefault(rest.strip(), len(parsed.group_names)))
+            states.append(tuple(parsed.state))
         elif head == "mtllib":
             parsed.mtllib.append(rest.strip())
         elif (match := re.match(r"#\s?(meshprep .*)$", text)) is not None:
             parsed.comments.append(match.group(1))
-    return np.array(group_lines, dtype=np.int64), np.array(group_ids, dtype=np.int64)
+    return np.array(group_lines, dtype=np.int64)
 
 
 def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.ndarray) -> np.ndarray:
@@ -500,7 +511,9 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
             parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
     offset = np.zeros(3, dtype=np.int64)
     for index, mesh in enumerate(scene.meshes):
-        parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
+        objects = document.get("objects") or []  # each group's (o, g) names, as read
+        if not any(o for o, _ in objects):
+            parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
         if scene.format in ("gltf", "glb"):
             mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
         color = mesh.attributes.get("color")
@@ -514,9 +527,14 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
         corner = np.stack([c[0] + 1 + o for c, o in zip(columns, offset) if c is not None], axis=1)
         offset += [len(c[1]) if c is not None else 0 for c in columns]
         layout = "/".join(["{}", "{}", "{}"] if uv is not None else ["{}", "", "{}"])
-        names = mesh.group_names
+        names, now = mesh.group_names, (None, None)
         for group in np.unique(mesh.face_groups):
-            if names:
+            named = objects[group] if group < len(objects) else (None, None)
+            for head, name, before in zip(("o", "g"), named, now):
+                if name is not None and name != before:
+                    parts.append(f"{head} {name}\n".encode())
+            now = named
+            if names and names[group]:
                 parts.append(f"usemtl {names[group]}\n".encode())
             faces = corner[mesh.faces[mesh.face_groups == group]]  # (F, 3, k)
             parts.append(int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1)))
