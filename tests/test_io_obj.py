@@ -176,3 +176,28 @@ def test_objects_and_groups_survive_obj_to_obj(tmp_path):
                      "g seat", "usemtl wood"]
     again = io.load(out)
     assert again.document["objects"] == io.load(tmp_path / "m.obj").document["objects"]
+
+
+def test_interleaved_kinds_read_as_line_by_line(tmp_path):
+    """Kinds gathered over a chunk (MeshLab's ``vn``/``v`` in turn, faces between vertex
+    blocks) give what reading line by line gives: relative indices count back from the
+    lines before each face, not from the end of the chunk."""
+    text = ("vn 0 0 1\nv 0 0 0\nvn 0 1 0\nv 1 0 0\nvn 1 0 0\nv 0 1 0\nf -3//-3 -2//-2 -1//-1\n"
+            "v 5 0 0\nvn 0 0 -1\nv 6 0 0\nv 5 1 0\nf -3//-1 -2//-1 -1//-1\nf 1//1 4//4 2//2\n")
+    for size in (7, 64, 1 << 20):
+        mesh = obj_load_with_chunk(tmp_path, text, size)
+        assert np.array_equal(mesh.positions[mesh.faces[1]], [[5, 0, 0], [6, 0, 0], [5, 1, 0]])
+        assert np.array_equal(mesh.normals[mesh.faces[0]], [[0, 0, 1], [0, 1, 0], [1, 0, 0]])
+        assert np.array_equal(mesh.normals[mesh.faces[1]], [[0, 0, -1]] * 3)
+        assert np.array_equal(mesh.positions[mesh.faces[2]], [[0, 0, 0], [5, 0, 0], [1, 0, 0]])
+    with pytest.raises(MeshprepError, match=r"line 10: 'v' line with 2 numbers"):
+        obj_load_with_chunk(tmp_path, text.replace("v 6 0 0", "v 6 0"), 1 << 20)
+
+
+def obj_load_with_chunk(tmp_path, text, size):
+    original = obj.CHUNK_BYTES
+    obj.CHUNK_BYTES = size
+    try:
+        return io.load(_write(tmp_path, text)).meshes[0]
+    finally:
+        obj.CHUNK_BYTES = original
