@@ -69,6 +69,13 @@ def test_real_meshes_round_trip(shared_meshes, tmp_path, name, suffix):
         loaded = loaded.copy()
         loaded.attributes = {k: v for k, v in loaded.attributes.items() if k in OBJ_ATTRIBUTES}
     assert sorted(again.attributes) == sorted(loaded.attributes)
+    if (scene.format in ("gltf", "glb")) != (suffix in (".glb", ".gltf")) and "uv" in again.attributes:
+        # glTF's v runs down from the image's top, OBJ's and PLY's up from its bottom: the
+        # turned v, 1 - v, is as exact as float32 holds it
+        again, loaded = again.copy(), loaded.copy()
+        uv, flipped = again.attributes.pop("uv"), loaded.attributes.pop("uv")
+        flipped[:, 1] = 1 - flipped[:, 1]
+        assert np.allclose(uv[again.faces.ravel()], flipped[loaded.faces.ravel()], rtol=0, atol=2.0**-23)
     records, expected = corner_records(again), corner_records(loaded)
     if suffix in (".glb", ".gltf"):
         # glTF stores float32: normals renormalized in float64 are rounded, and a normal at
@@ -150,7 +157,7 @@ def test_zero_and_nan_normals_are_replaced_by_face_normals(tmp_path):
 
 
 def test_missing_normals_are_computed_and_shared_across_uv_seams(shared_meshes):
-    mesh = io.load(shared_meshes / "spot.obj").meshes[0]
+    mesh = io.load(shared_meshes / "spot.obj", normals="smooth").meshes[0]
     assert mesh.info["normals_source"] == "computed"
     ids = position_ids(mesh.positions)
     assert len(np.unique(ids)) < mesh.vertex_count  # the seams split vertices
@@ -158,7 +165,7 @@ def test_missing_normals_are_computed_and_shared_across_uv_seams(shared_meshes):
     first[ids[::-1]] = np.arange(mesh.vertex_count)[::-1]
     assert np.array_equal(mesh.normals, mesh.normals[first[ids]])
     assert np.allclose(np.linalg.norm(mesh.normals, axis=1), 1.0)
-    welded = io.load(shared_meshes / "spot.ply").meshes[0]
+    welded = io.load(shared_meshes / "spot.ply", normals="smooth").meshes[0]
     assert np.allclose(np.sort(welded.normals, axis=0), np.sort(
         mesh.normals[np.unique(ids, return_index=True)[1]], axis=0), atol=1e-4)
 
@@ -170,7 +177,7 @@ def test_computed_normals_are_angle_weighted(tmp_path):
     path = tmp_path / "corner.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nv 1 1 0\n"
                     "f 1 3 5\nf 1 5 2\nf 1 2 4\nf 1 4 3\n")
-    mesh = io.load(path).meshes[0]
+    mesh = io.load(path, normals="smooth").meshes[0]
     assert np.allclose(mesh.normals[0], -np.ones(3) / np.sqrt(3))
 
 
@@ -212,9 +219,11 @@ def test_stl_is_welded_and_gets_computed_normals(tmp_path):
     mesh = hard_edged_quad_strip()
     path = tmp_path / "strip.stl"
     io.save(Scene([mesh]), path)
-    back = io.load(path).meshes[0]
+    back = io.load(path, normals="smooth").meshes[0]
     assert back.vertex_count == 6  # the crease is welded: STL has no normals to keep apart
     assert back.info["normals_source"] == "computed"
+    creased = io.load(path).meshes[0]  # the default, angle:30, splits the 90° crease again
+    assert creased.vertex_count == 8 and creased.info["normals_mode"] == "angle:30"
 
 
 def test_save_refuses_to_overwrite_without_force(tmp_path):
@@ -333,7 +342,7 @@ def test_position_only_formats_round_trip_their_geometry(shared_meshes, tmp_path
     assert np.allclose(back.normals[back.faces], mesh.normals[mesh.faces], atol=1e-6)
 
 
-def test_obj_material_library_stays_found_from_another_folder(tmp_path):
+def test_obj_material_library_is_written_beside_the_output(tmp_path):
     source = tmp_path / "assets" / "two.obj"
     source.parent.mkdir()
     (source.parent / "two.mtl").write_text("newmtl red\nKd 1 0 0\n")
@@ -341,10 +350,12 @@ def test_obj_material_library_stays_found_from_another_folder(tmp_path):
     out = tmp_path / "out" / "two.obj"
     out.parent.mkdir()
     io.save(io.load(source), out)
-    assert "mtllib ../assets/two.mtl" in out.read_text()
+    assert "mtllib two.mtl" in out.read_text()  # self-contained: no ../assets/
+    assert "newmtl red\nKd 1 0 0" in (out.parent / "two.mtl").read_text()
     same_folder = source.parent / "copy.obj"
     io.save(io.load(source), same_folder)
-    assert "mtllib two.mtl" in same_folder.read_text()
+    assert "mtllib copy.mtl" in same_folder.read_text()
+    assert (source.parent / "two.mtl").read_text() == "newmtl red\nKd 1 0 0\n"  # input kept
 
 
 def test_concatenate_keeps_common_attributes_and_leaves_inputs_alone():

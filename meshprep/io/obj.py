@@ -1,12 +1,14 @@
-"""OBJ: one vertex per distinct ``v/vt/vn`` corner triple; groups (``usemtl``) and
-``mtllib`` survive a round trip; tags in ``# meshprep`` comments and a sidecar.
+"""OBJ: one vertex per distinct ``v/vt/vn`` corner triple; a face group per (``o``, ``g``,
+``usemtl``) survives a round trip, and the ``.mtl`` with its textures is written beside
+the output (:mod:`meshprep.io.materials`); tags in ``# meshprep`` comments and a sidecar.
 
 trimesh's OBJ loader is not used: it drops normals and UVs when the material library is
 missing and keeps quads untriangulated with ``maintain_order``. tinyobjloader reads a
 malformed number as a silent value. This reader is numpy over the file's bytes, a chunk
-of lines at a time: every line is classified by its first bytes, the numbers of all ``v``,
-``vt`` and ``vn`` lines are converted in one :func:`numpy.fromstring` call (correctly
-rounded, as ``float()``) and the face indices in another, and every line's count of
+of lines at a time: every line is classified by its first bytes, then the lines of each
+kind are gathered (however the kinds interleave: MeshLab writes ``vn`` and ``v`` in turn)
+and converted in one :func:`numpy.fromstring` call per kind (correctly rounded, as
+``float()``), the face indices in another, and every line's count of
 numbers and every face corner's ``/`` layout is checked against what was converted, so
 that a malformed line is an error naming its line number, never a silent zero.
 """
@@ -22,9 +24,11 @@ import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
+from meshprep.io import materials
 from meshprep.io.common import (
     fan_triangulate_flat,
     file_tags,
+    flipped_uv,
     float_lines,
     int_lines,
     per_segment,
@@ -81,11 +85,12 @@ class _Parsed:
     rest_per_chunk: float = 0.0  # bytes after the current chunk over the chunk's bytes
     rows: dict[str, _Growing] = field(default_factory=lambda: {k: _Growing() for k in KINDS})
     widths: dict[str, int] = field(default_factory=dict)
+    colors: _Growing = field(default_factory=_Growing)  # (V, 3) of v lines, NaN: none
     corners: _Growing = field(default_factory=_Growing)  # (C, 3) int32 one-based, 0 absent
     lengths: _Growing = field(default_factory=_Growing)  # corners per face line
     groups: _Growing = field(default_factory=_Growing)   # group per face line
-    group_names: dict[str, int] = field(default_factory=dict)
-    group: int = 0
+    group_names: dict[tuple, int] = field(default_factory=dict)  # (o, g, usemtl) -> group
+    state: list = field(default_factory=lambda: [None, None, None])  # the current o, g, usemtl
     counts: np.ndarray = field(default_factory=lambda: np.zeros(3, dtype=np.int64))
     lines: int = 0
     comments: list[str] = field(default_factory=list)
@@ -93,8 +98,12 @@ class _Parsed:
 
 
 def read(path: Path, data: bytes) -> Scene:
+    data = _utf8(path, data)
     if b"\n" not in data:  # old Mac line ends (CR only)
         data = data.replace(b"\r", b"\n")
+    if b"\\\n" in data or b"\\\r\n" in data:  # lines continued with '\\' are joined (error line
+        # numbers after a continuation count the joined lines as one)
+        data = re.sub(rb"\\\r?\n", b" ", data)
     parsed = _Parsed()
     start = 0
     while start < len(data):
@@ -105,6 +114,7 @@ def read(path: Path, data: bytes) -> Scene:
     if not parsed.corners.size:
         raise MeshprepError(f"{path}: contains no faces")
     v, vt, vn = (parsed.rows[kind].array(np.empty((0, WIDTHS[kind][0]))) for kind in KINDS)
+    colors = parsed.colors.array(None)
     triples = parsed.corners.array(np.empty((0, 3), np.int32))
     triples -= 1  # zero-based, -1 where absent
     lengths = parsed.lengths.array(np.empty(0, np.int64))
@@ -116,8 +126,8 @@ def read(path: Path, data: bytes) -> Scene:
     faces, triangulated = fan_triangulate_flat(corner_vertex, lengths)
     del corner_vertex
     attributes = {}
-    if v.shape[1] >= 6:
-        attributes["color"] = v[keys[:, 0], -3:]
+    if colors is not None:  # (white where a v line of the file has no colour)
+        attributes["color"] = np.nan_to_num(colors[keys[:, 0]], nan=1.0)
     if len(vt) and (keys[:, 1] >= 0).all():
         attributes["uv"] = vt[keys[:, 1], :2] if vt.shape[1] > 1 else np.c_[vt[keys[:, 1]], 0]
     with_normal = keys[:, 2] >= 0
@@ -125,23 +135,51 @@ def read(path: Path, data: bytes) -> Scene:
     if len(vn) and with_normal.any():
         normals = vn[np.maximum(keys[:, 2], 0)]
     mesh = Mesh(
-        positions=v[keys[:, 0], :3],
+        positions=v[keys[:, 0]],
         faces=faces,
         normals=normals,
         attributes=attributes,
         face_groups=np.repeat(parsed.groups.array(np.empty(0, np.int64)), lengths - 2),
-        group_names=list(parsed.group_names),
+        group_names=[material or "" for _, _, material in parsed.group_names]
+        if any(any(key) for key in parsed.group_names) else [],
         name=path.stem,
         info={"polygons_triangulated": triangulated},
     )
     if len(normals) and not with_normal.all():  # keep the authored normals, compute the rest
         fill_missing_normals(mesh, ~with_normal)
     mesh.tags = read_tags(path, parsed.comments)
-    return Scene([mesh], source=str(path), format="obj", document={"mtllib": parsed.mtllib})
+    library = materials.read_library(path, parsed.mtllib)
+    materials.texture_files(library)  # (the textures are inputs too: never overwritten)
+    return Scene([mesh], source=str(path), format="obj",
+                 document={"mtllib": parsed.mtllib, "library": library,
+                           "objects": [key[:2] for key in parsed.group_names]})
+
+
+#: Byte order marks of the Unicode encodings an OBJ may come in (UTF-32 before UTF-16:
+#: its little-endian mark starts with UTF-16's).
+_BOMS = ((b"\xef\xbb\xbf", "utf-8"), (b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+         (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+
+
+def _utf8(path: Path, data: bytes) -> bytes:
+    """The file as UTF-8 (the bytes this reader parses): a UTF-16 or UTF-32 file (with its
+    byte order mark, as Windows tools write them) re-encoded, a UTF-8 mark dropped."""
+    for mark, encoding in _BOMS:
+        if data.startswith(mark):
+            if encoding == "utf-8":
+                return data[len(mark):]
+            try:
+                return data.decode(encoding).encode("utf-8")
+            except UnicodeDecodeError as error:
+                raise MeshprepError(f"{path}: not valid {encoding.upper()} text "
+                                    f"(byte {error.start})") from None
+    return data
 
 
 def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
-    """Parse the whole lines of ``chunk`` into ``parsed``, a run of same-kind lines at once."""
+    """Parse the whole lines of ``chunk`` into ``parsed``: the lines are classified once,
+    then all lines of each kind are gathered and converted together (one numpy pass per
+    kind, however the kinds interleave: MeshLab writes ``vn`` and ``v`` lines in turn)."""
     buf = np.frombuffer(chunk, dtype=np.uint8)
     ends = np.flatnonzero(buf == _NL)
     if not len(ends) or ends[-1] != len(buf) - 1:
@@ -158,50 +196,70 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     kind[vertex_like & (b1 == ord("t")) & (b2 <= _SPACE)] = _VT
     kind[vertex_like & (b1 == ord("n")) & (b2 <= _SPACE)] = _VN
     kind[(b0 == ord("f")) & (b1 <= _SPACE)] = _F
-    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#", np.uint8)))
-    group_lines, group_ids = _special_lines(chunk, starts, ends, special, parsed)
+    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#go", np.uint8)))
+    states = [tuple(parsed.state)]  # the (o, g, usemtl) before the chunk, then at each change
+    group_lines = _special_lines(chunk, starts, ends, special, parsed, states)
     context = _Context(path, chunk, starts, ends, parsed.lines)
     parsed.lines += len(starts)
     text = buf.copy()  # heads become spaces, and '/' in faces
-    change = np.flatnonzero(kind[1:] != kind[:-1]) + 1
-    for first, last in zip(np.r_[0, change].tolist(), np.r_[change, len(kind)].tolist()):
-        code = int(kind[first])
-        if not code:
+    text[starts[kind > 0]] = _SPACE
+    text[starts[(kind == _VT) | (kind == _VN)] + 1] = _SPACE
+    owned = np.diff(np.append(starts, len(buf)))  # bytes of each line with its line end
+    counts_before = parsed.counts.copy()
+    for code in (_V, _VT, _VN, _F):
+        lines = np.flatnonzero(kind == code)
+        if not len(lines):
             continue
-        low = starts[first]
-        run = text[low:ends[last - 1]]
-        line_starts = starts[first:last] - low
-        run[line_starts] = _SPACE
-        if code != _V and code != _F:
-            run[line_starts + 1] = _SPACE
-        if code == _F:
-            _parse_faces(context.at(low), run, line_starts, parsed)
-            # The group of a face line: that of the last usemtl line before it.
-            last_group = np.searchsorted(group_lines, np.arange(first, last)) - 1
-            parsed.groups.append(np.append(parsed.group, group_ids)[last_group + 1], parsed.rest_per_chunk)
+        if lines[-1] - lines[0] + 1 == len(lines):  # one run: a slice, no gathering
+            run = text[starts[lines[0]]:ends[lines[-1]]]
         else:
-            _parse_vertex_data(context.at(low), KINDS[code - 1], run, line_starts, parsed)
-    if len(group_ids):
-        parsed.group = int(group_ids[-1])
+            run = text[np.repeat(kind == code, owned)]
+            run = run[:ends[lines[-1]] - starts[lines[-1]] + len(run) - owned[lines[-1]]]
+        line_starts = np.cumsum(owned[lines]) - owned[lines]
+        at = context.at(lines, line_starts)
+        if code == _F:
+            before = _counts_before(kind, lines, counts_before)
+            _parse_faces(at, run, line_starts, before, parsed)
+            # The group of a face line: the (o, g, usemtl) of the last such line before it,
+            # numbered in the order faces first use it.
+            state = np.searchsorted(group_lines, lines)
+            used, first = np.unique(state, return_index=True)
+            ids = np.zeros(len(states), dtype=np.int64)
+            for index in used[np.argsort(first)].tolist():
+                ids[index] = parsed.group_names.setdefault(states[index], len(parsed.group_names))
+            parsed.groups.append(ids[state], parsed.rest_per_chunk)
+        else:
+            _parse_vertex_data(at, KINDS[code - 1], run, line_starts, parsed)
+
+
+def _counts_before(kind: np.ndarray, lines: np.ndarray, counts: np.ndarray):
+    """A function giving the (L, 3) counts of ``v``, ``vt`` and ``vn`` lines before each of
+    the chunk's ``lines`` (``counts``: those before the chunk): what relative face indices
+    count back from. Computed only when a file has relative indices."""
+    def before() -> np.ndarray:
+        seen = np.stack([np.cumsum(kind == code) for code in (_V, _VT, _VN)], axis=1)
+        return seen[lines] + counts
+    return before
 
 
 @dataclass
 class _Context:
-    """Where a run of lines is in the file, for naming a bad line."""
+    """Where gathered lines of one kind are in the file, for naming a bad line."""
 
     path: Path
     chunk: bytes
     starts: np.ndarray
     ends: np.ndarray
     line_base: int
-    offset: int = 0  # of the run in the chunk
+    lines: np.ndarray | None = None        # the chunk's line numbers of the gathered lines
+    line_starts: np.ndarray | None = None  # where each begins in the gathered bytes
 
-    def at(self, offset: int) -> _Context:
-        return replace(self, offset=offset)
+    def at(self, lines: np.ndarray, line_starts: np.ndarray) -> _Context:
+        return replace(self, lines=lines, line_starts=line_starts)
 
     def fail(self, position: int, problem: str) -> MeshprepError:
-        """An error naming the line holding byte ``position`` of the run."""
-        line = int(np.searchsorted(self.starts, self.offset + position, side="right")) - 1
+        """An error naming the line holding byte ``position`` of the gathered bytes."""
+        line = int(self.lines[np.searchsorted(self.line_starts, position, side="right") - 1])
         text = self.chunk[self.starts[line]:self.ends[line]].decode("utf-8", "replace").strip()
         if len(text) > 60:
             text = text[:57] + "..."
@@ -210,20 +268,53 @@ class _Context:
 
 def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_starts: np.ndarray,
                        parsed: _Parsed) -> None:
-    """The numbers of a run of ``name`` lines (``run``: their bytes, heads blanked)."""
+    """The numbers of the ``name`` lines of a chunk (``run``: their bytes, heads blanked).
+
+    ``v`` lines with and without a colour may mix (3 and 6, or 4 and 7 numbers): the
+    positions go to ``parsed.rows["v"]``, the colours (the last three numbers) to
+    ``parsed.colors``, NaN for vertices without one."""
     field_starts = run_starts(run > _SPACE)
     fields = np.flatnonzero(field_starts)
     width = parsed.widths.setdefault(name, int(np.searchsorted(fields, line_starts[1:2], "left")[0])
                                      if len(line_starts) > 1 else len(fields))
+    allowed = (width,)
+    if name == "v" and width in WIDTHS["v"]:
+        allowed = (width, width + 3) if width < 6 else (width - 3, width)
+    per_line = None
     if width not in WIDTHS[name] or not _grouped(fields, line_starts, len(run), width):
         per_line = per_segment(field_starts, line_starts)
-        wrong = per_line != width
-        line = int(np.argmax(wrong)) if wrong.any() else 0
-        raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} numbers "
-                           f"(expected {width if wrong.any() else WIDTHS[name]})")
+        wrong = ~np.isin(per_line, allowed) if width in WIDTHS[name] else per_line >= 0
+        if wrong.any():
+            line = int(np.argmax(wrong))
+            expected = " or ".join(map(str, allowed)) if width in WIDTHS[name] else WIDTHS[name]
+            raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} "
+                               f"numbers (expected {expected})")
     values = _numbers(context, run, np.float64, field_starts)
-    parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
+    if name != "v":
+        parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
+    else:
+        if per_line is None:  # all lines alike
+            rows = values.reshape(-1, width)
+            positions, colors = rows[:, :3], rows[:, -3:] if width >= 6 else None
+        else:
+            first = np.cumsum(per_line) - per_line
+            positions = values[first[:, None] + np.arange(3)]
+            colors = values[(first + per_line - 3)[:, None] + np.arange(3)]
+            colors[per_line < 6] = np.nan
+        _append_colors(parsed, colors, len(positions))
+        parsed.rows["v"].append(positions, parsed.rest_per_chunk)
     parsed.counts[KINDS.index(name)] += len(line_starts)
+
+
+def _append_colors(parsed: _Parsed, colors: np.ndarray | None, count: int) -> None:
+    """Keep ``parsed.colors`` beside the positions: started (NaN for the vertices before)
+    at the first colour, NaN rows for ``v`` lines without one after that."""
+    if colors is None and parsed.colors.data is None:
+        return
+    if parsed.colors.data is None:
+        parsed.colors.append(np.full((parsed.counts[0], 3), np.nan), parsed.rest_per_chunk)
+    parsed.colors.append(np.full((count, 3), np.nan) if colors is None else colors,
+                         parsed.rest_per_chunk)
 
 
 #: Face corner layouts by (numbers, slashes, double slashes) -> the (v, vt, vn) slots of
@@ -232,8 +323,9 @@ _LAYOUTS = {(1, 0, 0): (0,), (2, 1, 0): (0, 1), (2, 2, 1): (0, 2), (3, 2, 0): (0
 
 
 def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
-                 parsed: _Parsed) -> None:
-    """A run of face lines as one-based (v, vt, vn) corner triples, 0 where absent."""
+                 counts_before, parsed: _Parsed) -> None:
+    """Face lines as one-based (v, vt, vn) corner triples, 0 where absent;
+    ``counts_before()``: the (L, 3) counts of vertex data before each line."""
     solid = run > _SPACE
     slash = run == _SLASH
     corner_starts = run_starts(solid)
@@ -272,7 +364,8 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
                            "face index 0")
     negative = triples < 0
     if negative.any():  # relative indices count back from the data defined so far
-        triples[negative] += np.broadcast_to(parsed.counts, triples.shape)[negative] + 1
+        before = np.repeat(counts_before(), lengths, axis=0)
+        triples[negative] += before[negative] + 1
         if (triples[negative] <= 0).any():
             bad = corners[np.argmax((negative & (triples <= 0)).any(axis=1))]
             raise context.fail(int(bad), "relative face index before the first vertex")
@@ -310,22 +403,27 @@ def _uniform_layout(corners: np.ndarray, fields: np.ndarray, slashes: np.ndarray
     return np.broadcast_to(np.array(key), (len(corners), 3))
 
 
+#: The lines that set part of a face's group: its object, group and material.
+_STATE = {"o": 0, "g": 1, "usemtl": 2}
+
+
 def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray,
-                   parsed: _Parsed) -> tuple[np.ndarray, np.ndarray]:
-    """Handle ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the chunk's usemtl
-    line numbers and their group ids."""
-    group_lines, group_ids = [], []
+                   parsed: _Parsed, states: list[tuple]) -> np.ndarray:
+    """Handle ``o``, ``g``, ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the
+    chunk's ``o``/``g``/``usemtl`` line numbers, appending the state each sets to ``states``."""
+    group_lines = []
     for line in lines.tolist():
         text = chunk[starts[line]:ends[line]].decode("utf-8", "replace").strip()
         head, _, rest = text.partition(" ")
-        if head == "usemtl":
+        if head in _STATE:  # a new (o, g, usemtl): the group of the faces after it
+            parsed.state[_STATE[head]] = rest.strip() or None
             group_lines.append(line)
-            group_ids.append(parsed.group_names.setdefault(rest.strip(), len(parsed.group_names)))
+            states.append(tuple(parsed.state))
         elif head == "mtllib":
             parsed.mtllib.append(rest.strip())
         elif (match := re.match(r"#\s?(meshprep .*)$", text)) is not None:
             parsed.comments.append(match.group(1))
-    return np.array(group_lines, dtype=np.int64), np.array(group_ids, dtype=np.int64)
+    return np.array(group_lines, dtype=np.int64)
 
 
 def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.ndarray) -> np.ndarray:
@@ -389,16 +487,37 @@ def _number_triples(triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return number[owner].astype(np.int64), np.flatnonzero(is_first)
 
 
-def write(scene: Scene, path: Path) -> bytes:
+def companion_paths(path: Path) -> list[Path]:
+    """The material library an OBJ output may write beside it: ``OUT.mtl``."""
+    return [path.with_suffix(".mtl")]
+
+
+def write(scene: Scene, path: Path) -> dict[Path, bytes]:
+    """The OBJ, and where the input's ``.mtl`` was found, ``OUT.mtl`` beside it with the
+    materials used and their textures (copied beside it where they lie elsewhere:
+    :func:`meshprep.io.materials.placed_textures`)."""
     parts = [b"# written by meshprep\n"]
+    files: dict[Path, bytes] = {}
     tags = file_tags(scene)
     if tags:
         parts.append("".join(f"# {line}\n" for line in export.tag_lines(tags)).encode())
-    for name in (scene.document or {}).get("mtllib", []) if scene.format == "obj" else []:
-        parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
+    document = (scene.document or {}) if scene.format == "obj" else {}
+    library = document.get("library")
+    if library is not None and library.materials:
+        used = list(dict.fromkeys(name for mesh in scene.meshes for name in mesh.group_names))
+        names, files = materials.placed_textures(library, path)
+        files[path.with_suffix(".mtl")] = materials.mtl_text(library, names, used).encode()
+        parts.append(f"mtllib {path.with_suffix('.mtl').name}\n".encode())
+    else:  # a library that was not found stays referenced, as in the input
+        for name in document.get("mtllib", []):
+            parts.append(f"mtllib {relocated(name, Path(scene.source).parent, path.parent)}\n".encode())
     offset = np.zeros(3, dtype=np.int64)
     for index, mesh in enumerate(scene.meshes):
-        parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
+        objects = document.get("objects") or []  # each group's (o, g) names, as read
+        if not any(o for o, _ in objects):
+            parts.append(f"o {mesh.name or f'mesh{index}'}\n".encode())
+        if scene.format in ("gltf", "glb"):
+            mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
         color = mesh.attributes.get("color")
         vrows = mesh.positions if color is None else np.c_[mesh.positions, color[:, :3]]
         uv = mesh.attributes.get("uv")
@@ -410,13 +529,19 @@ def write(scene: Scene, path: Path) -> bytes:
         corner = np.stack([c[0] + 1 + o for c, o in zip(columns, offset) if c is not None], axis=1)
         offset += [len(c[1]) if c is not None else 0 for c in columns]
         layout = "/".join(["{}", "{}", "{}"] if uv is not None else ["{}", "", "{}"])
-        names = mesh.group_names
+        names, now = mesh.group_names, (None, None)
         for group in np.unique(mesh.face_groups):
-            if names:
+            named = objects[group] if group < len(objects) else (None, None)
+            for head, name, before in zip(("o", "g"), named, now):
+                if name is not None and name != before:
+                    parts.append(f"{head} {name}\n".encode())
+            now = named
+            if names and names[group]:
                 parts.append(f"usemtl {names[group]}\n".encode())
             faces = corner[mesh.faces[mesh.face_groups == group]]  # (F, 3, k)
             parts.append(int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1)))
-    return b"".join(parts)
+    # the companions first: the output names them, so it is renamed into place last
+    return {**files, path: b"".join(parts)}
 
 
 def _unique_values(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -15,15 +15,23 @@ from __future__ import annotations
 import re
 import struct
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from meshprep import export
 from meshprep.errors import MeshprepError
-from meshprep.io.common import fan_triangulate_flat, per_segment, read_tags, run_starts, single_mesh
-from meshprep.mesh import Mesh, Scene
+from meshprep.io import materials
+from meshprep.io.common import (
+    fan_triangulate_flat,
+    flipped_uv,
+    per_segment,
+    read_tags,
+    run_starts,
+    single_mesh,
+)
+from meshprep.mesh import Mesh, Scene, split_by_corner
 
 _PLY_POSITION = ("x", "y", "z")
 _PLY_NORMAL = ("nx", "ny", "nz")
@@ -55,12 +63,14 @@ class _Element:
 def read(path: Path, data: bytes) -> Scene:
     if not data.startswith(b"ply"):
         raise MeshprepError(f"{path}: not a PLY file (no 'ply' magic line)")
-    end = re.search(rb"end_header[ \t]*\r?\n", data)
+    end = re.search(rb"end_header[ \t]*(\r\n|\n|\r)", data)  # (CR only: old Mac tools)
     if end is None:
         raise MeshprepError(f"{path}: PLY header has no end_header line")
     header = data[:end.start()].decode("ascii", errors="replace")
     fmt, elements, comments = _parse_header(path, header)
     if fmt == "ascii":
+        if b"\n" not in data:
+            data = data.replace(b"\r", b"\n")
         _read_ascii(path, data, end.end(), elements)
     else:
         _read_binary(path, data, end.end(), elements, "<" if fmt == "binary_little_endian" else ">")
@@ -91,6 +101,7 @@ def read(path: Path, data: bytes) -> Scene:
         used.update(color)
     attributes.update(_grouped_columns({k: v for k, v in columns.items() if k not in used}))
     faces, triangulated = _faces(path, by_name)
+    corner_uv = _corner_texcoords(by_name, len(faces), triangulated)
     mesh = Mesh(
         positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
         faces=faces,
@@ -100,7 +111,31 @@ def read(path: Path, data: bytes) -> Scene:
         tags=read_tags(path, [c for c in comments if c.startswith("meshprep ")]),
         info={"polygons_triangulated": triangulated},
     )
-    return Scene([mesh], source=str(path), format="ply")
+    if corner_uv is not None:  # MeshLab's wedge texture coordinates: split where they differ
+        mesh = split_by_corner(mesh, "uv", corner_uv)
+    kept = [c for c in comments if not c.startswith(("meshprep ", "written by meshprep"))]
+    library = materials.Library()
+    for line in kept:
+        if line.startswith("TextureFile "):  # MeshLab's texture: an input, carried along
+            library.materials[line] = [("map_Kd", line[len("TextureFile "):].strip())]
+            library.folders[line] = path.parent
+    materials.texture_files(library)
+    return Scene([mesh], source=str(path), format="ply",
+                 document={"comments": kept, "library": library})
+
+
+def _corner_texcoords(elements: dict[str, _Element], faces: int, triangulated: int
+                      ) -> np.ndarray | None:
+    """(F, 3, 2) texture coordinates of the face corners from a ``face`` element's
+    ``texcoord`` list (two numbers per corner, as MeshLab writes them), or None."""
+    face = elements.get("face")
+    data = face.data.get("texcoord") if face is not None else None
+    if not isinstance(data, tuple) or triangulated:
+        return None
+    values, lengths = data
+    if len(lengths) != faces or (lengths != 6).any():
+        return None
+    return values.astype(np.float64).reshape(faces, 3, 2)
 
 
 def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[str]]:
@@ -112,8 +147,9 @@ def _parse_header(path: Path, header: str) -> tuple[str, list[_Element], list[st
         try:
             if words[0] == "format":
                 fmt = words[1]
-            elif words[0] == "comment":
-                comments.append(line.partition("comment")[2].strip())
+            elif words[0] in ("comment", "obj_info"):
+                comments.append(line.strip() if words[0] == "obj_info"
+                                else line.partition("comment")[2].strip())
             elif words[0] == "element":
                 elements.append(_Element(words[1], int(words[2])))
             elif words[0] == "property" and words[1] == "list":
@@ -265,21 +301,30 @@ def _split_ascii(path: Path, element: _Element, values: np.ndarray, widths: np.n
         for i, prop in enumerate(props):
             element.data[prop.name] = _fitting(path, element, table[:, i], prop.dtype)
         return
-    if len(_lists(element)) != 1 or props[-1].count_dtype is None:
-        raise MeshprepError(f"{path}: element {element.name!r}: ASCII lists other than one "
-                            "last list are not supported")
-    scalars = len(props) - 1
-    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
-    lengths = (_fitting(path, element, values[starts + scalars], props[-1].count_dtype)
-               .astype(np.int64) if len(values) else np.zeros(0, np.int64))
-    if (widths != scalars + 1 + lengths).any():
+    # Record by record in step: each property read at every record's cursor, which a
+    # list moves on by its length (any number of lists, anywhere in the record).
+    ends = np.cumsum(widths)
+    cursor = ends - widths
+    for prop in props:
+        if np.any(cursor >= ends):
+            raise MeshprepError(f"{path}: element {element.name!r}: a record has fewer "
+                                "numbers than its properties")
+        head = values[cursor]
+        if prop.count_dtype is None:
+            element.data[prop.name] = _fitting(path, element, head, prop.dtype)
+            cursor = cursor + 1
+            continue
+        lengths = _fitting(path, element, head, prop.count_dtype).astype(np.int64)
+        if (lengths < 0).any() or (cursor + 1 + lengths > ends).any():
+            raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
+                                "not match its numbers")
+        within = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        items = values[np.repeat(cursor + 1, lengths) + within]
+        element.data[prop.name] = (_fitting(path, element, items, prop.dtype), lengths)
+        cursor = cursor + 1 + lengths
+    if (cursor != ends).any():
         raise MeshprepError(f"{path}: element {element.name!r}: a record's list length does "
                             "not match its numbers")
-    for i, prop in enumerate(props[:-1]):
-        element.data[prop.name] = _fitting(path, element, values[starts + i], prop.dtype)
-    keep = np.ones(len(values), dtype=bool)
-    keep[starts[:, None] + np.arange(scalars + 1)] = False
-    element.data[props[-1].name] = (_fitting(path, element, values[keep], props[-1].dtype), lengths)
 
 
 def _fitting(path: Path, element: _Element, values: np.ndarray, dtype: str) -> np.ndarray:
@@ -342,6 +387,8 @@ def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 def write(scene: Scene, path: Path) -> bytes:
     mesh = single_mesh(scene)
+    if scene.format in ("gltf", "glb"):  # v up from the image's bottom, as OBJ
+        mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
     columns = [(name, mesh.positions[:, i]) for i, name in enumerate(_PLY_POSITION)]
     columns += [(name, mesh.normals[:, i]) for i, name in enumerate(_PLY_NORMAL)]
     for key, values in mesh.attributes.items():
@@ -352,23 +399,42 @@ def write(scene: Scene, path: Path) -> bytes:
         else:
             names = [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
             columns += [(n, values[:, i]) for i, n in enumerate(names)]
-    dtype = [(name, _float_type(values)) for name, values in columns]
+    color = set(_PLY_COLOR) if _is_8bit(mesh.attributes.get("color")) else set()
+    dtype = [(name, "u1" if name in color else _float_type(values)) for name, values in columns]
     vertices = np.empty(mesh.vertex_count, dtype=dtype)
     for name, values in columns:
-        vertices[name] = values
+        vertices[name] = np.rint(values * 255) if name in color else values
     index_type = "<i4"
     faces = np.empty(mesh.face_count, dtype=[("n", "u1"), ("v", index_type, (3,))])
     faces["n"] = 3
     faces["v"] = mesh.faces
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
+    document = (scene.document or {}) if scene.format == "ply" else {}
+    names, files = materials.placed_textures(document.get("library") or materials.Library(), path)
+    for line in document.get("comments", []):  # the input's comments, its texture beside us
+        if line.startswith("TextureFile "):
+            reference = line[len("TextureFile "):].strip().replace("\\", "/")
+            line = f"TextureFile {names.get(reference, reference)}"
+        header.append(line if line.startswith("obj_info") else f"comment {line}")
     if mesh.tags:
         header += [f"comment {line}" for line in export.tag_lines(mesh.tags)]
     header.append(f"element vertex {mesh.vertex_count}")
-    ply_names = {"<f4": "float", "<f8": "double"}
+    ply_names = {"<f4": "float", "<f8": "double", "u1": "uchar"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
     header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
                "end_header"]
-    return ("\n".join(header) + "\n").encode("ascii") + vertices.tobytes() + faces.tobytes()
+    data = ("\n".join(header) + "\n").encode("ascii", "replace") + vertices.tobytes() + faces.tobytes()
+    return {**files, path: data} if files else data
+
+
+def _is_8bit(color: np.ndarray | None) -> bool:
+    """Whether every colour value is one of 0/255 … 255/255 as read from a ``uchar`` colour
+    (written back as ``uchar``, as it came: a quarter of the bytes, the same values)."""
+    if color is None:
+        return False
+    scaled = color * 255
+    return bool(np.array_equal(np.rint(scaled) / 255, color) and (scaled >= 0).all()
+                and (scaled <= 255).all())
 
 
 def _float_type(values: np.ndarray) -> str:
