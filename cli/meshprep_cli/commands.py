@@ -8,6 +8,7 @@ from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     refine_cmd,
     render_cmd,
     report_cmd,
+    simplify_cmd,
 )
 from meshprep_cli.app import main, run
 

@@ -1,0 +1,60 @@
+"""``meshprep simplify``: the fewest triangles meeting Θ within a distance budget, tagged."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from meshprep.pipeline import RefineSettings
+from meshprep.simplify import simplify_file
+from meshprep_cli.app import main, reports_errors
+from meshprep_cli.options import settings_options
+
+
+@main.command("simplify")
+@reports_errors
+@click.argument("source", metavar="IN", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("target", metavar="OUT", type=click.Path(dir_okay=False, path_type=Path))
+@settings_options
+@click.option("--max-distance", required=True,
+              help="Two-sided distance budget E: a length (0.002) or a share of the bounding-box "
+                   "diagonal (0.1%). 0 keeps the surface exactly (only flat regions coarsen).")
+@click.option("--target-faces", type=click.IntRange(min=1), default=None,
+              help="Stop at this many faces (a cap: Θ and E may stop it earlier).")
+@click.option("--ratio", type=click.FloatRange(0.0, 1.0, min_open=True), default=None,
+              help="Stop at this share of the input's faces (a cap, like --target-faces).")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
+@click.option("--force", is_flag=True, help="Overwrite OUT (and its sidecar) if they exist.")
+def simplify_command(source: Path, target: Path, settings: RefineSettings, max_distance: str,
+                     target_faces: int | None, ratio: float | None, as_json: bool,
+                     force: bool) -> None:
+    """Remove triangles from IN while every one keeps cos φ ≥ Θ (as stored, in every pose)
+    and the surface stays within --max-distance of IN; tag it and write it to OUT.
+
+    Faces failing Θ are refined first. Vertices on seams, hard edges, borders, material
+    boundaries and non-manifold spots are never removed, and kept vertices keep every
+    attribute (UVs, colours, skin weights, morph targets) exactly; a watertight input
+    stays watertight. The two-sided Hausdorff distance is proven (distance bound) and
+    measured; the report says per mesh whether Θ or the distance stopped it. Nothing is
+    written on failure; IN is never modified.
+
+    \b
+    Example:
+      meshprep simplify wuson.ply wuson-s.ply --theta 31/32 --max-distance 0.1%
+      meshprep simplify spot.obj spot-s.glb --theta 0.875 --max-distance 0.5% --ratio 0.25
+    """
+    report = simplify_file(source, target, settings, max_distance, target_faces, ratio,
+                           force=force)
+    if as_json:
+        click.echo(json.dumps(report, indent=2, allow_nan=False))
+        return
+    binds = ", ".join(f"{m['name'] or 'mesh'}: {m['binds']}" for m in report["meshes"])
+    click.echo(
+        f"{target}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
+        f"({report['refined']:,} after refining to Θ), {report['vertices_in']:,} -> "
+        f"{report['vertices_out']:,} vertices; Θ = {report['theta']!r} holds "
+        f"(min cos φ ≥ {report['theta_achieved']:.6f}); distance {report['hausdorff']:.4g} "
+        f"measured, ≤ {report['distance_bound']:.4g} proven, budget {report['max_distance']:.4g}; "
+        f"stopped by {binds}; {report['seconds']:.2f} s")

@@ -1,0 +1,607 @@
+"""Θ-aware simplification: take triangles away where the mesh is finer than Θ and a distance
+budget need, never letting a triangle fall below ``cos φ ≥ Θ``.
+
+The method is a batched half-edge collapse ordered by Garland–Heckbert quadrics: a vertex
+``u`` is removed by moving it onto a neighbour ``v`` (``u``'s faces then use ``v``; the two
+faces on the edge vanish). No vertex is created or changed, so every kept vertex keeps its
+position, normal, UVs, colours, skin weights and morph targets exactly, and its normals in
+every pose are the input's: Θ is checked on the new faces in every normal set the caller
+names (mesh space, float32 as stored, each pose) with the refiner's check
+(:func:`meshprep.refine._cos_phi`).
+
+Which vertices may go (:func:`removable`): a vertex alone at its position (not on a seam
+or hard edge, whose split copies share the position), inside a closed manifold fan (not on
+a border, not on a non-manifold edge or vertex) of faces of one group. Seams, UV islands,
+hard edges, borders and material boundaries therefore stay exactly as they are. A collapse
+is rejected when it breaks the link condition (topology; a watertight mesh stays watertight),
+when a new face is degenerate or turns by more than :data:`MAX_TURN_COS` from the face it
+replaces, when a new face fails Θ, or when it could leave the distance budget.
+
+Distance: each face carries a bound ``e`` on its two-sided distance to the input. Collapsing
+``u`` onto ``v`` maps each old face ``(u, a, b)`` affinely onto ``(v, a, b)``; the distance of
+a point of one to the other triangle is convex on the first, so it is largest at a corner:
+``dist(v, (u, a, b))`` and ``dist(u, (v, a, b))`` bound the local two-sided Hausdorff distance
+``D`` (the faces on the edge fold onto its neighbours, covered by the same ``dist(u, ·)``).
+The new faces get ``max(e of u's faces) + D``, which the triangle inequality makes a true
+bound; a collapse is kept only if that is ``≤ E``.
+
+Batches: each pass removes a set of vertices no two of which lie within two rings of each
+other (each the cheapest among its 2-ring), so their fans, links and quadrics are disjoint
+and all of them are checked and applied at once, vectorized.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from meshprep import io, poses, skin
+from meshprep.errors import MeshprepError, about
+from meshprep.mesh import Mesh, Scene, position_ids
+from meshprep.normals import unit_length
+from meshprep.pipeline import (BYTES_PER_FACE, RefineSettings, _as_stored, check_target,
+                               scene_refiner, tag_scene)
+from meshprep.refine import _cos_phi, _stored_forms
+
+#: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
+#: and no folds that shading would show.
+MAX_TURN_COS = 0.25
+#: A new face whose doubled area is below this share of its longest side squared is
+#: degenerate and rejected.
+MIN_AREA_RATIO = 1e-6
+#: Reasons a candidate collapse is rejected, as counted in the report.
+REASONS = ("theta", "distance", "topology", "shape")
+
+
+def stored_normal_sets(normals: np.ndarray, posed: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
+    """The (V, 3) normal sets whose cos φ a tag states (:func:`meshprep.export.achieved_theta`):
+    the mesh's own first (:func:`meshprep.refine._cos_phi` lowers it to its float32 forms),
+    its unit-length scaling, and each posed set with its float32 rounding and that rounding
+    rescaled to unit length.
+
+    Parameters
+    ----------
+    normals : (V, 3) float64, the mesh's normals
+    posed : (V, 3) float64 arrays, the normals in each pose (as posed from the data in
+        float64 and as stored, :func:`meshprep.poses.posed_normals`)
+    """
+    sets = [normals, unit_length(normals)]
+    for one in posed:
+        sets += [one, *_stored_forms(one)]
+    return sets
+
+
+def removable(mesh: Mesh) -> np.ndarray:
+    """(V,) bool: the vertices a collapse may remove (module docstring).
+
+    A vertex qualifies when it is the only vertex at its position, every edge around it
+    has exactly two faces, its faces form a single fan (as many faces as distinct
+    neighbours, one cycle) and all have one face group.
+    """
+    faces, count = mesh.faces, mesh.vertex_count
+    pids = position_ids(mesh.positions)
+    ok = np.bincount(pids, minlength=count)[pids] == 1
+    if not len(faces):
+        return np.zeros(count, dtype=bool)
+    # each edge around u twice, in opposite directions: count of (u -> w) == count of (w -> u)
+    tails, heads = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    directed = tails * count + heads
+    keys, times = np.unique(directed, return_counts=True)
+    reverse = np.searchsorted(keys, heads * count + tails)
+    reverse = np.minimum(reverse, len(keys) - 1)
+    paired = (keys[reverse] == heads * count + tails) & (times[np.searchsorted(keys, directed)] == 1)
+    paired &= times[reverse] == 1
+    bad = np.zeros(count, dtype=bool)
+    bad[tails[~paired]] = True
+    bad[heads[~paired]] = True
+    ok &= ~bad
+    ok &= _single_fan(faces, count)
+    # as many distinct neighbouring positions as faces: the fan meets no position twice
+    distinct = np.unique(tails * (count + 1) + pids[heads])
+    ok &= np.bincount(distinct // (count + 1), minlength=count) == np.bincount(tails, minlength=count)
+    groups = mesh.face_groups
+    low = np.full(count, np.iinfo(np.int64).max)
+    high = np.full(count, np.iinfo(np.int64).min)
+    np.minimum.at(low, faces.ravel(), np.repeat(groups, 3))
+    np.maximum.at(high, faces.ravel(), np.repeat(groups, 3))
+    ok &= low == high  # one group; also False for vertices without faces
+    return ok
+
+
+def _single_fan(faces: np.ndarray, count: int) -> np.ndarray:
+    """(V,) bool: the faces around each vertex form one connected fan (joined through the
+    edges at the vertex), found as connected components of the corners."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    corners = np.arange(3 * len(faces)).reshape(-1, 3)
+    # corner (f, k) of vertex u and the corner of u in the face across edge (u, next)
+    tails, heads = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    key = tails * count + heads
+    back = heads * count + tails
+    order = np.argsort(key)
+    found = np.searchsorted(key[order], back)
+    found = np.minimum(found, len(key) - 1)
+    match = key[order][found] == back
+    other = order[found[match]]  # the half-edge (w -> u) in the neighbouring face
+    # that face's corner at u is the half-edge's head corner: next corner of `other`
+    other_face, other_k = other // 3, other % 3
+    mine = np.flatnonzero(match)
+    theirs = corners[other_face, (other_k + 1) % 3]
+    graph = coo_matrix((np.ones(len(mine)), (mine, theirs)), shape=(3 * len(faces),) * 2)
+    _, labels = connected_components(graph, directed=False)
+    fans = np.unique(np.stack([faces.ravel(), labels], axis=1), axis=0)[:, 0]
+    return np.bincount(fans, minlength=count) == 1
+
+
+def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
+             normal_sets: Sequence[np.ndarray] | None = None) -> tuple[Mesh, dict]:
+    """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
+    stays within ``max_distance`` of the input (module docstring).
+
+    Parameters
+    ----------
+    mesh : every face should already meet Θ (faces that do not are kept as they are)
+    theta : Θ in [-1, 1]
+    max_distance : E, the two-sided distance budget, absolute, finite, ≥ 0
+    target_faces : stop once at most this many faces are left (None: as few as possible)
+    normal_sets : (V, 3) float64 arrays Θ must hold in (:func:`stored_normal_sets`); the
+        first is the mesh's own. Default: the mesh's normals, as stored
+
+    Returns
+    -------
+    simplified : a new :class:`Mesh` with the kept vertices in their order (every attribute
+        unchanged), faces (F', 3) int64 and their face groups
+    report : ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``passes``,
+        ``distance_bound`` (the proven bound on the two-sided distance to the input),
+        ``rejected`` (candidate collapses rejected, per reason of :data:`REASONS`),
+        ``blocked`` (removable vertices left, by the reason keeping each: a collapse
+        failing only Θ, only the distance, or neither), ``binds`` (``"faces"``: the
+        target; ``"theta"`` or ``"distance"``: what kept more vertices; ``"topology"``:
+        neither), ``seconds``
+    """
+    if not np.isfinite(max_distance) or max_distance < 0:
+        raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {max_distance!r}")
+    start = time.perf_counter()
+    sets = list(normal_sets) if normal_sets is not None else stored_normal_sets(mesh.normals)
+    positions, count = mesh.positions, mesh.vertex_count
+    faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
+    error = np.zeros(len(faces))
+    pid = position_ids(positions)
+    quadric = _quadrics(positions, faces, pid)
+    alive = removable(mesh)
+    stuck = np.zeros(count, dtype=bool)
+    removed = np.zeros(count, dtype=bool)
+    blocked = np.zeros((count, 2), dtype=bool)  # (theta only, distance only) per stuck vertex
+    rejected = dict.fromkeys(REASONS, 0)
+    cap = 0 if target_faces is None else target_faces
+    passes = 0
+    while len(faces) > cap:
+        chosen = _pass(positions, faces, error, pid, quadric, alive & ~stuck, sets, theta,
+                       max_distance, len(faces) - cap, rejected)
+        if chosen is None:
+            break
+        passes += 1
+        u, v, bound, failed, why = chosen
+        stuck[failed] = True
+        blocked[failed] = why
+        if not len(u):
+            continue
+        faces, groups, error = _collapse(faces, groups, error, u, v, bound, count)
+        quadric[pid[v]] += quadric[pid[u]]
+        alive[u] = False
+        removed[u] = True
+        touched = np.zeros(count, dtype=bool)
+        touched[v] = True
+        near = touched[faces].any(axis=1)  # v's new fan: the faces that changed, and more
+        dirty = np.zeros(count, dtype=bool)
+        dirty[faces[near].ravel()] = True
+        near = dirty[faces].any(axis=1)  # one ring further: the vertices whose links changed
+        dirty[faces[near].ravel()] = True
+        stuck &= ~dirty
+    keep = np.flatnonzero(~removed)
+    remap = np.full(count, -1, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    simplified = Mesh(positions=positions[keep], faces=remap[faces], normals=mesh.normals[keep],
+                      attributes={k: a[keep] for k, a in mesh.attributes.items()},
+                      face_groups=groups, group_names=list(mesh.group_names), name=mesh.name,
+                      info=dict(mesh.info))
+    left = alive & stuck
+    blocked_by = {"theta": int((blocked[left, 0]).sum()), "distance": int((blocked[left, 1]).sum())}
+    if target_faces is not None and len(faces) <= target_faces:
+        binds = "faces"
+    elif blocked_by["theta"] or blocked_by["distance"]:
+        binds = "theta" if blocked_by["theta"] > blocked_by["distance"] else "distance"
+    else:
+        binds = "topology"
+    return simplified, {
+        "faces_in": mesh.face_count, "faces_out": len(faces),
+        "vertices_in": count, "vertices_out": len(keep), "passes": passes,
+        "distance_bound": float(error.max(initial=0.0)),
+        "rejected": rejected, "blocked": blocked_by, "binds": binds,
+        "seconds": time.perf_counter() - start,
+    }
+
+
+def _quadrics(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray) -> np.ndarray:
+    """(P, 4, 4) float64: per position, the area-weighted sum of its faces' plane quadrics."""
+    cross = np.cross(positions[faces[:, 1]] - positions[faces[:, 0]],
+                     positions[faces[:, 2]] - positions[faces[:, 0]])
+    area = np.linalg.norm(cross, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.where(area[:, None] > 0, cross / area[:, None], 0.0)
+    plane = np.concatenate([unit, -np.einsum("ij,ij->i", unit, positions[faces[:, 0]])[:, None]],
+                           axis=1)
+    outer = (0.5 * area)[:, None, None] * plane[:, :, None] * plane[:, None, :]
+    out = np.zeros((int(pid.max(initial=-1)) + 1, 4, 4))
+    for k in range(3):
+        np.add.at(out, pid[faces[:, k]], outer)
+    return out
+
+
+def _fans(faces: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The corners grouped by vertex: ``order`` (3F,) corner ids sorted by vertex, and per
+    vertex ``starts`` and ``counts`` (V,) into it (corner ``c`` is face ``c // 3``, slot
+    ``c % 3``)."""
+    corner_vertex = faces.ravel()
+    order = np.argsort(corner_vertex, kind="stable")
+    counts = np.bincount(corner_vertex, minlength=count)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return order, starts, counts
+
+
+def _ring_min(values: np.ndarray, faces: np.ndarray, order: np.ndarray, starts: np.ndarray,
+              counts: np.ndarray) -> np.ndarray:
+    """(V,) the smallest of ``values`` over each vertex's closed 1-ring."""
+    per_face = values[faces].min(axis=1)
+    used = counts > 0
+    out = values.copy()
+    out[used] = np.minimum(out[used],
+                           np.minimum.reduceat(per_face[order // 3], starts[used]))
+    return out
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Concatenated ``arange(s, s + n)`` for each (s, n), and the owner of each entry."""
+    owner = np.repeat(np.arange(len(lengths)), lengths)
+    first = np.cumsum(lengths) - lengths
+    return starts[owner] + np.arange(len(owner)) - first[owner], owner
+
+
+def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_distance,
+          budget_faces, rejected):
+    """One batch: choose the independent vertices to remove, check all their collapses,
+    and pick each one's cheapest valid collapse. None when no vertex is a candidate.
+
+    Returns ``(u, v, bound, failed, why)``: the collapses (u onto v, new faces' bound), the
+    candidates with no valid collapse and, per failed one, (only Θ failed, only the
+    distance failed) for some collapse.
+    """
+    count = len(positions)
+    order, starts, counts = _fans(faces, count)
+    corner_u = faces.ravel()
+    corner_v = faces[:, [1, 2, 0]].ravel()
+    head = np.concatenate([positions[corner_v], np.ones((len(corner_v), 1))], axis=1)
+    cost = np.einsum("ci,cij,cj->c", head, quadric[pid[corner_u]] + quadric[pid[corner_v]], head)
+    cost = np.where(candidates[corner_u], cost, np.inf)
+    used = counts > 0
+    best = np.full(count, np.inf)
+    best[used] = np.minimum.reduceat(cost[order], starts[used])
+    live = np.isfinite(best)
+    if not live.any():
+        return None
+    rank = np.full(count, float(count))
+    live_ids = np.flatnonzero(live)
+    rank[live_ids[np.lexsort((live_ids, best[live_ids]))]] = np.arange(len(live_ids))
+    near = _ring_min(_ring_min(rank, faces, order, starts, counts), faces, order, starts, counts)
+    chosen = np.flatnonzero(live & (near == rank))
+    chosen = chosen[np.argsort(rank[chosen])]
+    # candidates: each half-edge u -> v of a chosen u; pairs: each candidate with each face of u
+    cand_corner, cand_owner = _ranges(starts[chosen], counts[chosen])
+    cand_corner = order[cand_corner]
+    u, v = corner_u[cand_corner], corner_v[cand_corner]
+    fan = counts[chosen][cand_owner]
+    pair_at, pair_cand = _ranges(starts[chosen][cand_owner], fan)
+    pair_corner = order[pair_at]
+    old = faces[pair_corner // 3]
+    slot = pair_corner % 3
+    pu, pv = u[pair_cand], v[pair_cand]
+    on_edge = (old == pv[:, None]).any(axis=1)
+    new = old.copy()
+    new[np.arange(len(new)), slot] = pv
+    # topology: u and v share exactly the two neighbours across the edge (link condition)
+    neighbour = corner_v[pair_corner]
+    edges = np.unique(np.minimum(pid[corner_u], pid[corner_v]) * (count + 1)
+                      + np.maximum(pid[corner_u], pid[corner_v]))
+    probe = (np.minimum(pid[pv], pid[neighbour]) * (count + 1)
+             + np.maximum(pid[pv], pid[neighbour]))
+    found = np.searchsorted(edges, probe)
+    shared = (edges[np.minimum(found, len(edges) - 1)] == probe) & (neighbour != pv)
+    group_starts = np.cumsum(fan) - fan
+    topology_ok = ((np.add.reduceat(shared.astype(np.int64), group_starts) == 2)
+                   & (np.add.reduceat(on_edge.astype(np.int64), group_starts) == 2) & (fan >= 4))
+    # shape, Θ and distance, on the faces that stay (replaced u by v)
+    stay = ~on_edge
+    old_normal = np.cross(positions[old[:, 1]] - positions[old[:, 0]],
+                          positions[old[:, 2]] - positions[old[:, 0]])
+    new_normal = np.cross(positions[new[:, 1]] - positions[new[:, 0]],
+                          positions[new[:, 2]] - positions[new[:, 0]])
+    new_size = np.linalg.norm(new_normal, axis=1)
+    longest = (np.linalg.norm(positions[new] - positions[np.roll(new, 1, axis=1)], axis=2)
+               .max(axis=1))
+    turn = np.einsum("ij,ij->i", old_normal, new_normal)
+    shape_ok = ~stay | ((new_size > MIN_AREA_RATIO * longest**2)
+                        & (turn >= MAX_TURN_COS * new_size * np.linalg.norm(old_normal, axis=1)))
+    theta_ok = np.ones(len(new), dtype=bool)
+    theta_ok[stay] = _cos_phi(sets, new[stay], theta, True) >= theta
+    shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
+    theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
+    rejected["topology"] += int((~topology_ok).sum())
+    rejected["shape"] += int((topology_ok & ~shape_ok).sum())
+    rejected["theta"] += int((shape_ok & ~theta_ok).sum())
+    owner_starts = np.cumsum(counts[chosen]) - counts[chosen]  # candidates grouped by owner
+    # each chosen u's cheapest candidate meeting all but the distance, then its distance
+    key = np.where(shape_ok & theta_ok, cost[cand_corner], np.inf)
+    pick = np.lexsort((key, cand_owner))
+    pick = pick[np.flatnonzero(np.diff(np.concatenate([[-1], cand_owner[pick]])))]
+    pick = pick[np.isfinite(key[pick])]
+    slots = np.arange(fan.max(initial=0))
+    rows = group_starts[pick][:, None] + slots
+    inside = slots < fan[pick][:, None]
+    rows = np.where(inside, rows, 0)
+    rotated = np.take_along_axis(old[rows], (slot[rows][..., None] + np.arange(3)) % 3, axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):  # degenerate projections: inf
+        local = _fan_distance(positions[rotated], inside, inside & stay[rows], positions[v[pick]])
+    fan_error = np.maximum.reduceat(error[cand_corner // 3], owner_starts)
+    bound = fan_error[cand_owner[pick]] + local
+    near_enough = bound <= max_distance
+    rejected["distance"] += int((~near_enough).sum())
+    failed = np.ones(len(chosen), dtype=bool)
+    failed[cand_owner[pick[near_enough]]] = False
+    why = np.zeros((len(chosen), 2), dtype=bool)
+    why[:, 0] = np.logical_or.reduceat(shape_ok & ~theta_ok, owner_starts)
+    why[cand_owner[pick[~near_enough]], 1] = True
+    bound, pick = bound[near_enough], pick[near_enough]
+    pick = pick[: max(0, budget_faces) // 2 + (budget_faces % 2)]  # 2 faces per collapse
+    return u[pick], v[pick], bound[: len(pick)], chosen[failed], why[failed]
+
+
+def _fan_distance(old: np.ndarray, inside: np.ndarray, stay: np.ndarray, target: np.ndarray
+                  ) -> np.ndarray:
+    """(M,) a bound on the two-sided Hausdorff distance between fans before and after
+    collapses u -> v; ``inf`` where none is proven.
+
+    Both fans are projected along the old fan's area-weighted normal. When every triangle
+    of both projects with positive area and the old fan winds once around ``u``, both are
+    graphs over the same polygon (the ring), so each point of one lies straight above or
+    below a point of the other: the vertical gap bounds the distance both ways. The gap
+    is linear on each cell of the two triangulations' overlay, so it is largest at an
+    overlay vertex: a ring vertex or ``v`` (gap 0), ``u``, or where an old edge (u, a)
+    crosses a new edge (v, b).
+
+    Parameters
+    ----------
+    old : (M, K, 3, 3) float64, each fan's old triangles (padded), corner 0 being ``u``
+    inside : (M, K) bool, which triangles exist
+    stay : (M, K) bool, those not on the edge (they become (v, a, b))
+    target : (M, 3) float64, the position of ``v``
+    """
+    u = old[:, 0, 0]
+    sides = np.cross(old[:, :, 1] - old[:, :, 0], old[:, :, 2] - old[:, :, 0])
+    up = unit_length(np.where(inside[..., None], sides, 0.0).sum(axis=1))
+    first = unit_length(np.cross(up, np.where(np.abs(up[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])))
+    frame = np.stack([first, np.cross(up, first), up], axis=1)  # (M, 3, 3) rows: x, y, height
+    local = np.einsum("mij,mk...j->mk...i", frame, old - u[:, None, None])  # u at the origin
+    flat_v = np.einsum("mij,mj->mi", frame, target - u)
+    a, b = local[:, :, 1], local[:, :, 2]
+    old_area = _cross2(a, b)
+    new_area = _cross2(a - flat_v[:, None], b - flat_v[:, None])
+    winding = np.where(inside, np.arctan2(old_area, np.einsum("mki,mki->mk", a[..., :2], b[..., :2])),
+                       0.0).sum(axis=1)
+    graphs = (np.all(~inside | (old_area > 0), axis=1) & np.all(~stay | (new_area > 0), axis=1)
+              & (np.abs(winding - 2 * np.pi) < 1e-6))
+    # u (the origin) in the new triangle (v, a, b) it projects into
+    weight_v = old_area / new_area
+    weight_a = _cross2(-flat_v[:, None], b - flat_v[:, None]) / new_area
+    weight_b = 1 - weight_v - weight_a
+    within = stay & (np.minimum(np.minimum(weight_v, weight_a), weight_b) >= -1e-9)
+    height = weight_v * flat_v[:, None, 2] + weight_a * a[..., 2] + weight_b * b[..., 2]
+    gap_u = np.where(within, np.abs(height), -np.inf).max(axis=1)  # u's own height is 0
+    graphs &= np.isfinite(gap_u)
+    # old edges s·a_j (from u) against new edges v + t·(a_i - v): every new edge from v
+    # ends at the a of some new triangle
+    along = a[:, None, :, :] - flat_v[:, None, None, :]  # (M, 1, K, 3) new edge directions
+    old_edge = a[:, :, None, :]  # (M, K, 1, 3)
+    det = _cross2(old_edge, along)
+    s_old = _cross2(flat_v[:, None, None], along) / det
+    t_new = _cross2(flat_v[:, None, None], old_edge) / det
+    crossing = ((s_old >= 0) & (s_old <= 1) & (t_new >= 0) & (t_new <= 1)
+                & inside[:, :, None] & stay[:, None, :])
+    gap = np.abs(s_old * old_edge[..., 2] - flat_v[:, None, None, 2] - t_new * along[..., 2])
+    gap_cross = np.where(crossing, gap, 0.0).max(axis=(1, 2), initial=0.0)
+    return np.where(graphs, np.maximum(gap_u, gap_cross), np.inf)
+
+
+def _cross2(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The z component of the cross product of the first two components of ``p`` and ``q``."""
+    return p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]
+
+
+def _collapse(faces: np.ndarray, groups: np.ndarray, error: np.ndarray, u: np.ndarray,
+              v: np.ndarray, bound: np.ndarray, count: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Apply independent collapses ``u -> v``: ``u``'s faces use ``v`` and get ``bound``,
+    the two on the edge are dropped."""
+    target = np.full(count, -1, dtype=np.int64)
+    target[u] = v
+    limit = np.zeros(count)
+    limit[u] = bound
+    moved = target[faces]  # (F, 3): where a corner's vertex goes, -1 if it stays
+    error = np.where((moved >= 0).any(axis=1),
+                     np.where(moved >= 0, limit[faces], 0.0).max(axis=1), error)
+    faces = np.where(moved >= 0, moved, faces)
+    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
+    return faces[keep], groups[keep], error[keep]
+
+
+#: Sample points per face (at least :data:`MIN_SAMPLES` in all) of each side of the
+#: measured Hausdorff distance (pymeshlab's ``get_hausdorff_distance``).
+SAMPLES_PER_FACE = 4
+MIN_SAMPLES = 100_000
+
+
+def hausdorff(a: Mesh, b: Mesh, samples: int | None = None) -> float:
+    """The two-sided Hausdorff distance between the surfaces of ``a`` and ``b``, measured:
+    the largest distance from the vertices, edge samples and face samples of each to the
+    other surface (pymeshlab's ``get_hausdorff_distance``, exact point-to-surface
+    distances of ``samples`` points per side; default :data:`SAMPLES_PER_FACE` per face).
+    A lower estimate of the true distance; :func:`simplify`'s ``distance_bound`` is an
+    upper one."""
+    import pymeshlab
+
+    if not len(a.faces) or not len(b.faces):
+        return 0.0 if len(a.faces) == len(b.faces) else math.inf
+    meshes = pymeshlab.MeshSet()
+    for mesh in (a, b):
+        meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.positions, face_matrix=mesh.faces))
+    count = samples or max(MIN_SAMPLES, SAMPLES_PER_FACE * max(len(a.faces), len(b.faces)))
+    far = pymeshlab.PercentageValue(100)  # the whole diagonal: no distance is left out
+    return max(float(meshes.get_hausdorff_distance(
+        sampledmesh=i, targetmesh=1 - i, samplevert=True, sampleedge=True, sampleface=True,
+        samplenum=count, maxdist=far)["max"]) for i in (0, 1))
+
+
+def distance_budget(value: float | str, meshes: Sequence[Mesh]) -> float:
+    """E as a length: ``value`` itself, or ``"0.1%"`` of the bounding-box diagonal of all
+    ``meshes`` together. A one-line :class:`MeshprepError` for a negative, NaN or infinite
+    budget, or a malformed one."""
+    relative = isinstance(value, str) and value.strip().endswith("%")
+    try:
+        number = float(value.strip()[:-1]) / 100 if relative else float(value)
+    except ValueError as error:
+        raise MeshprepError(f"the distance budget {value!r} is not a number or a percentage "
+                            "like 0.1%") from error
+    if not math.isfinite(number) or number < 0:
+        raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {value!r}")
+    if not relative:
+        return number
+    points = np.concatenate([m.positions for m in meshes] or [np.zeros((1, 3))])
+    return number * float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+
+
+def uv_stretch(mesh: Mesh, key: str = "uv") -> float | None:
+    """The UV stretch of ``mesh``: the 99th percentile over faces of ``max(r, 1/r)``, ``r``
+    a face's UV area per unit of surface area relative to the whole mesh's (1: every face
+    keeps the mesh's texel density). None without ``key`` or faces."""
+    uv = mesh.attributes.get(key)
+    if uv is None or not len(mesh.faces):
+        return None
+    corners = uv[mesh.faces]
+    uv_area = np.abs(_cross2(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]))
+    area = np.linalg.norm(np.cross(mesh.positions[mesh.faces[:, 1]] - mesh.positions[mesh.faces[:, 0]],
+                                   mesh.positions[mesh.faces[:, 2]] - mesh.positions[mesh.faces[:, 0]]),
+                          axis=1)
+    used = (area > 0) & (uv_area > 0)
+    if not used.any():
+        return None
+    ratio = (uv_area[used] / area[used]) / (uv_area[used].sum() / area[used].sum())
+    return float(np.percentile(np.maximum(ratio, 1 / ratio), 99))
+
+
+def simplify_file(source: str | Path, target: str | Path, settings: RefineSettings,
+                  max_distance: float | str, target_faces: int | None = None,
+                  ratio: float | None = None, force: bool = False) -> dict:
+    """Simplify ``source`` to the fewest faces meeting ``settings.theta`` in every pose within
+    ``max_distance`` (:func:`distance_budget`), tag it and write ``target`` atomically.
+
+    Faces failing Θ are refined first (:func:`meshprep.pipeline.scene_refiner`, flat), then
+    each mesh is simplified (:func:`simplify`, capped at its share of ``target_faces`` or
+    ``ratio`` × the input's faces), its two-sided Hausdorff distance to the input measured
+    (:func:`hausdorff`), and the scene tagged (:func:`meshprep.pipeline.tag_scene`, which
+    checks Θ again as stored in every pose). Nothing is written when any step fails.
+
+    Returns
+    -------
+    report : ``file``, ``output``, ``theta``, ``max_distance`` (E as a length),
+        ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``refined``
+        (faces after refining, before simplifying), ``hausdorff`` (measured, largest over
+        the meshes), ``distance_bound``, ``theta_achieved``, ``poses``, ``seconds``,
+        ``outputs`` and ``meshes``: per mesh its :func:`simplify` report with ``name``,
+        ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``
+    """
+    source, target = Path(source), Path(target)
+    try:
+        return _simplify_file(source, target, settings, max_distance, target_faces, ratio, force)
+    except MeshprepError as error:
+        raise about(source, error, target) from error
+
+
+def _simplify_file(source: Path, target: Path, settings: RefineSettings,
+                   max_distance: float | str, target_faces: int | None, ratio: float | None,
+                   force: bool) -> dict:
+    started = time.perf_counter()
+    if settings.theta == "auto" or settings.position != "flat":
+        raise MeshprepError("simplify needs a number for Θ and flat positions")
+    if ratio is not None and not 0 < ratio <= 1:
+        raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
+    target_format = check_target(target)
+    io.check_targets(io.output_paths(target), force=force)  # before any work
+    scene = io.load(source)
+    budget = distance_budget(max_distance, scene.meshes)
+    mesh_poses = poses.scene_poses(scene, settings.poses)
+    refined, _ = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format])(
+        settings.theta)
+    faces_in = sum(m.face_count for m in scene.meshes)
+    cap = target_faces if ratio is None else max(1, math.ceil(ratio * faces_in))
+    if target_faces is not None and ratio is not None:
+        cap = min(target_faces, cap)
+    total = max(1, sum(m.face_count for m in refined))
+    levels = _weight_levels(scene)
+    meshes, reports = [], []
+    for index, (mesh, before) in enumerate(zip(refined, scene.meshes)):
+        found = list(mesh_poses[index]) if mesh_poses else []
+        posed = [n for posing in (mesh, _as_stored(mesh, levels[index]))
+                 for n in poses.posed_normals(posing, found)] if found else []
+        share = None if cap is None else max(1, round(cap * mesh.face_count / total))
+        result, report = simplify(mesh, float(settings.theta), budget, share,
+                                  stored_normal_sets(mesh.normals, posed))
+        measured = hausdorff(before, result)
+        if measured > budget:  # the bound is proven: this would be a bug, never shipped
+            raise MeshprepError(f"mesh {mesh.name!r}: measured distance {measured:.6g} exceeds the "
+                                f"budget {budget:.6g}")
+        meshes.append(result)
+        reports.append({"name": mesh.name, **report, "faces_in": before.face_count,
+                        "refined": mesh.face_count, "hausdorff": measured,
+                        "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
+    tagged = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
+    files = io.encode(tagged, target, {})
+    io.check_targets(files, force=force)
+    worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
+    report = {
+        "file": str(source), "output": str(target), "theta": settings.theta,
+        "max_distance": budget, "faces_in": faces_in,
+        "faces_out": sum(m.face_count for m in meshes),
+        "vertices_in": sum(m.vertex_count for m in scene.meshes),
+        "vertices_out": sum(m.vertex_count for m in meshes),
+        "refined": sum(m.face_count for m in refined),
+        "hausdorff": max((r["hausdorff"] for r in reports), default=0.0),
+        "distance_bound": max((r["distance_bound"] for r in reports), default=0.0),
+        "theta_achieved": worst["theta"],
+        "poses": worst.get("poses"),
+        "outputs": {str(path): digest for path, digest in io.digests(files).items()},
+        "meshes": reports,
+    }
+    io.commit(io.stage(files))
+    report["seconds"] = time.perf_counter() - started
+    return report
+
+
+def _weight_levels(scene: Scene) -> list[int | None]:
+    """Per mesh, the grid of its stored skin weights (:func:`meshprep.skin.weight_levels`)."""
+    if scene.format in ("gltf", "glb") and scene.document:
+        return skin.weight_levels(scene.document["gltf"], scene.document["sources"])
+    return [None] * len(scene.meshes)
