@@ -53,6 +53,11 @@ MAX_TURN_COS = 0.25
 #: A new face whose doubled area is below this share of its longest side squared is
 #: degenerate and rejected.
 MIN_AREA_RATIO = 1e-6
+#: The distance bound's allowance for float64 rounding, relative to the fan's size.
+ROUNDING = 2.0**-40
+#: Rounds of choosing independent vertices per pass (each adds local minima among the
+#: candidates not within two rings of one chosen).
+MIS_ROUNDS = 3
 #: Reasons a candidate collapse is rejected, as counted in the report.
 REASONS = ("theta", "distance", "topology", "shape")
 
@@ -156,7 +161,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     -------
     simplified : a new :class:`Mesh` with the kept vertices in their order (every attribute
         unchanged), faces (F', 3) int64 and their face groups
-    report : ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``passes``,
+    report : ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``removable``
+        (vertices a collapse may remove, :func:`removable`), ``passes``,
         ``distance_bound`` (the proven bound on the two-sided distance to the input),
         ``rejected`` (candidate collapses rejected, per reason of :data:`REASONS`),
         ``blocked`` (removable vertices left, by the reason keeping each: a collapse
@@ -174,6 +180,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     pid = position_ids(positions)
     quadric = _quadrics(positions, faces, pid)
     alive = removable(mesh)
+    movable = int(alive.sum())
     stuck = np.zeros(count, dtype=bool)
     removed = np.zeros(count, dtype=bool)
     blocked = np.zeros((count, 2), dtype=bool)  # (theta only, distance only) per stuck vertex
@@ -197,11 +204,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         removed[u] = True
         touched = np.zeros(count, dtype=bool)
         touched[v] = True
-        near = touched[faces].any(axis=1)  # v's new fan: the faces that changed, and more
         dirty = np.zeros(count, dtype=bool)
-        dirty[faces[near].ravel()] = True
-        near = dirty[faces].any(axis=1)  # one ring further: the vertices whose links changed
-        dirty[faces[near].ravel()] = True
+        dirty[faces[touched[faces].any(axis=1)].ravel()] = True  # their fans changed
         stuck &= ~dirty
     keep = np.flatnonzero(~removed)
     remap = np.full(count, -1, dtype=np.int64)
@@ -220,7 +224,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         binds = "topology"
     return simplified, {
         "faces_in": mesh.face_count, "faces_out": len(faces),
-        "vertices_in": count, "vertices_out": len(keep), "passes": passes,
+        "vertices_in": count, "vertices_out": len(keep), "removable": movable, "passes": passes,
         "distance_bound": float(error.max(initial=0.0)),
         "rejected": rejected, "blocked": blocked_by, "binds": binds,
         "seconds": time.perf_counter() - start,
@@ -285,9 +289,11 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     order, starts, counts = _fans(faces, count)
     corner_u = faces.ravel()
     corner_v = faces[:, [1, 2, 0]].ravel()
-    head = np.concatenate([positions[corner_v], np.ones((len(corner_v), 1))], axis=1)
-    cost = np.einsum("ci,cij,cj->c", head, quadric[pid[corner_u]] + quadric[pid[corner_v]], head)
-    cost = np.where(candidates[corner_u], cost, np.inf)
+    cost = np.full(len(corner_u), np.inf)
+    open_ = np.flatnonzero(candidates[corner_u])
+    head = np.concatenate([positions[corner_v[open_]], np.ones((len(open_), 1))], axis=1)
+    cost[open_] = np.einsum("ci,cij,cj->c", head,
+                            quadric[pid[corner_u[open_]]] + quadric[pid[corner_v[open_]]], head)
     used = counts > 0
     best = np.full(count, np.inf)
     best[used] = np.minimum.reduceat(cost[order], starts[used])
@@ -297,9 +303,19 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     rank = np.full(count, float(count))
     live_ids = np.flatnonzero(live)
     rank[live_ids[np.lexsort((live_ids, best[live_ids]))]] = np.arange(len(live_ids))
-    near = _ring_min(_ring_min(rank, faces, order, starts, counts), faces, order, starts, counts)
-    chosen = np.flatnonzero(live & (near == rank))
-    chosen = chosen[np.argsort(rank[chosen])]
+    picked = np.zeros(count, dtype=bool)
+    for _ in range(MIS_ROUNDS):  # local minima, then local minima of the rest not in conflict
+        near = _ring_min(_ring_min(rank, faces, order, starts, counts), faces, order, starts,
+                         counts)
+        picked |= live & (near == rank)
+        conflict = _ring_min(_ring_min(np.where(picked, 0.0, 1.0), faces, order, starts, counts),
+                             faces, order, starts, counts) == 0
+        live &= ~conflict
+        rank = np.where(live, rank, float(count))
+        if not live.any():
+            break
+    chosen = np.flatnonzero(picked)
+    chosen = chosen[np.argsort(best[chosen], kind="stable")]
     # candidates: each half-edge u -> v of a chosen u; pairs: each candidate with each face of u
     cand_corner, cand_owner = _ranges(starts[chosen], counts[chosen])
     cand_corner = order[cand_corner]
@@ -315,8 +331,8 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     new[np.arange(len(new)), slot] = pv
     # topology: u and v share exactly the two neighbours across the edge (link condition)
     neighbour = corner_v[pair_corner]
-    edges = np.unique(np.minimum(pid[corner_u], pid[corner_v]) * (count + 1)
-                      + np.maximum(pid[corner_u], pid[corner_v]))
+    edges = np.sort(np.minimum(pid[corner_u], pid[corner_v]) * (count + 1)
+                    + np.maximum(pid[corner_u], pid[corner_v]))
     probe = (np.minimum(pid[pv], pid[neighbour]) * (count + 1)
              + np.maximum(pid[pv], pid[neighbour]))
     found = np.searchsorted(edges, probe)
@@ -423,7 +439,8 @@ def _fan_distance(old: np.ndarray, inside: np.ndarray, stay: np.ndarray, target:
                 & inside[:, :, None] & stay[:, None, :])
     gap = np.abs(s_old * old_edge[..., 2] - flat_v[:, None, None, 2] - t_new * along[..., 2])
     gap_cross = np.where(crossing, gap, 0.0).max(axis=(1, 2), initial=0.0)
-    return np.where(graphs, np.maximum(gap_u, gap_cross), np.inf)
+    margin = ROUNDING * np.where(inside[..., None, None], np.abs(local), 0.0).max(axis=(1, 2, 3))
+    return np.where(graphs, np.maximum(gap_u, gap_cross) + margin, np.inf)
 
 
 def _cross2(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -448,6 +465,9 @@ def _collapse(faces: np.ndarray, groups: np.ndarray, error: np.ndarray, u: np.nd
     return faces[keep], groups[keep], error[keep]
 
 
+#: pymeshlab measures distances in float32: a measured distance is within this share of
+#: the meshes' size (their largest absolute coordinate) of the exact one.
+MEASURE_ROUNDING = 2.0**-21
 #: Sample points per face (at least :data:`MIN_SAMPLES` in all) of each side of the
 #: measured Hausdorff distance (pymeshlab's ``get_hausdorff_distance``).
 SAMPLES_PER_FACE = 4
@@ -485,8 +505,9 @@ def distance_budget(value: float | str, meshes: Sequence[Mesh]) -> float:
     except ValueError as error:
         raise MeshprepError(f"the distance budget {value!r} is not a number or a percentage "
                             "like 0.1%") from error
-    if not math.isfinite(number) or number < 0:
-        raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {value!r}")
+    if not math.isfinite(number) or number <= 0:
+        raise MeshprepError(f"the distance budget must be a positive finite number, not {value!r} "
+                            "(with 0 nothing could move: use refine)")
     if not relative:
         return number
     points = np.concatenate([m.positions for m in meshes] or [np.zeros((1, 3))])
@@ -570,7 +591,8 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
         result, report = simplify(mesh, float(settings.theta), budget, share,
                                   stored_normal_sets(mesh.normals, posed))
         measured = hausdorff(before, result)
-        if measured > budget:  # the bound is proven: this would be a bug, never shipped
+        slack = MEASURE_ROUNDING * float(np.abs(before.positions).max(initial=0.0))
+        if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped
             raise MeshprepError(f"mesh {mesh.name!r}: measured distance {measured:.6g} exceeds the "
                                 f"budget {budget:.6g}")
         meshes.append(result)

@@ -20,7 +20,7 @@ from meshprep_cli.options import settings_options
 @settings_options
 @click.option("--max-distance", required=True,
               help="Two-sided distance budget E: a length (0.002) or a share of the bounding-box "
-                   "diagonal (0.1%). 0 keeps the surface exactly (only flat regions coarsen).")
+                   "diagonal (0.1%); positive.")
 @click.option("--target-faces", type=click.IntRange(min=1), default=None,
               help="Stop at this many faces (a cap: Θ and E may stop it earlier).")
 @click.option("--ratio", type=click.FloatRange(0.0, 1.0, min_open=True), default=None,

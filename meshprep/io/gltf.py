@@ -608,8 +608,8 @@ def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primiti
                 mesh.info.get("normals_source") == "flat":
             continue  # float data round-trips exactly; flat corners are welded by value
         now, then = columns[name]
-        count = len(then)
-        same = np.flatnonzero((now[:count] == then).all(axis=1))
+        count = min(len(then), len(now))  # simplify drops vertices: compare what is left
+        same = np.flatnonzero((now[:count] == then[:count]).all(axis=1))
         kept[name] = (same, _stored_values(Path(""), document, state["buffers"], index))
     return kinds, kept
 

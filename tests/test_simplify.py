@@ -1,0 +1,227 @@
+"""meshprep.simplify: Θ as stored in every pose, the distance budget, topology and attributes
+kept, on generated meshes (hypothesis) and on the shared scans and Khronos samples."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import trimesh
+from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_refine import is_watertight, unit
+
+from meshprep import io
+from meshprep.errors import MeshprepError
+from meshprep.export import achieved_theta
+from meshprep.mesh import Mesh, Scene, position_ids
+from meshprep.pipeline import RefineSettings, refine_file
+from meshprep.refine import refine
+from meshprep.simplify import (
+    MEASURE_ROUNDING,
+    _fan_distance,
+    distance_budget,
+    hausdorff,
+    removable,
+    simplify,
+    simplify_file,
+)
+from meshprep_cli.commands import main
+
+
+def scan_like(base: str, seed: int, charts: int, noise: float) -> Mesh:
+    """A fine closed shape (or an open bumpy sheet) with noisy smooth normals, split into
+    ``charts`` UV charts (seams), with colours and a generic attribute per vertex."""
+    rng = np.random.default_rng(seed)
+    if base == "sheet":
+        grid = trimesh.creation.box().subdivide().subdivide().subdivide()
+        shape = trimesh.Trimesh(grid.vertices, grid.faces[grid.triangles_center[:, 2] > 0.49])
+        shape.remove_unreferenced_vertices()
+        shape.vertices[:, 2] += 0.02 * np.sin(6 * shape.vertices[:, 0])
+    elif base == "torus":
+        shape = trimesh.creation.torus(1.0, 0.4, major_sections=40, minor_sections=20)
+    else:
+        shape = trimesh.creation.icosphere(3)
+    shape.vertices += 0.002 * rng.normal(size=shape.vertices.shape)
+    chart = (shape.triangles_center[:, 0] > 0).astype(int) if charts == 2 else np.zeros(
+        len(shape.faces), dtype=int)
+    keys, faces = np.unique(shape.faces * 2 + chart[:, None], return_inverse=True)
+    original = keys // 2
+    normals = unit(shape.vertex_normals + noise * rng.normal(size=shape.vertices.shape))[original]
+    return Mesh(positions=shape.vertices[original], faces=faces.reshape(-1, 3), normals=normals,
+                attributes={"uv": rng.random((len(keys), 2)), "color": rng.random((len(keys), 4)),
+                            "weight": rng.normal(size=(len(keys), 1))})
+
+
+def rows(mesh: Mesh) -> set[tuple]:
+    """Every vertex's data (position, normal, attributes) as a hashable row."""
+    data = np.concatenate([mesh.positions, mesh.normals]
+                          + [mesh.attributes[k] for k in sorted(mesh.attributes)], axis=1)
+    return {tuple(r) for r in data}
+
+
+def shared_positions(mesh: Mesh) -> set[tuple]:
+    """The positions held by more than one vertex (seams, hard edges)."""
+    ids = position_ids(mesh.positions)
+    many = np.bincount(ids)[ids] > 1
+    return {tuple(p) for p in mesh.positions[many]}
+
+
+@settings(max_examples=12, deadline=None)
+@given(base=st.sampled_from(["icosphere", "torus", "sheet"]), seed=st.integers(0, 2**32 - 1),
+       charts=st.sampled_from([1, 2]), noise=st.floats(0.0, 0.05),
+       theta=st.sampled_from([0.875, 0.96875, 0.99]), share=st.sampled_from([5e-4, 2e-3, 1e-2]))
+def test_simplified_meshes_keep_theta_distance_topology_and_attributes(base, seed, charts, noise,
+                                                                       theta, share):
+    mesh = scan_like(base, seed, charts, noise)
+    mesh, _ = refine(mesh, theta)
+    budget = distance_budget(f"{share * 100}%", [mesh])
+    out, report = simplify(mesh, theta, budget)
+    assert achieved_theta([out]) >= theta - 4 * 2.0**-53  # as stored: float32, unit, both
+    assert report["distance_bound"] <= budget
+    assert hausdorff(mesh, out) <= budget
+    assert report["faces_out"] == out.face_count <= mesh.face_count
+    assert rows(out) <= rows(mesh)  # kept vertices keep every attribute exactly
+    assert shared_positions(mesh) <= {tuple(p) for p in out.positions}  # seams kept
+    assert is_watertight(out) == is_watertight(mesh)
+    assert trimesh.Trimesh(out.positions, out.faces, process=False).euler_number == \
+        trimesh.Trimesh(mesh.positions, mesh.faces, process=False).euler_number
+
+
+def test_a_fine_sphere_loses_most_faces_and_each_collapse_is_proven():
+    sphere = trimesh.creation.icosphere(5)
+    mesh = Mesh(sphere.vertices, sphere.faces, sphere.vertex_normals)
+    out, report = simplify(mesh, 0.96875, 0.01)
+    assert out.face_count < mesh.face_count / 3
+    assert report["binds"] in ("theta", "distance")
+    assert hausdorff(mesh, out) <= report["distance_bound"] <= 0.01
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), valence=st.integers(4, 9), bump=st.floats(0.0, 0.5),
+       wobble=st.floats(0.0, 0.5))
+def test_the_fan_distance_bound_is_never_beaten_by_sampled_points(seed, valence, bump, wobble):
+    rng = np.random.default_rng(seed)
+    angles = np.sort(rng.uniform(0, 2 * np.pi, valence))
+    if np.diff(np.concatenate([angles, [angles[0] + 2 * np.pi]])).max() > np.pi * 0.9:
+        angles = np.linspace(0, 2 * np.pi, valence, endpoint=False)
+    ring = np.c_[np.cos(angles), np.sin(angles), bump * rng.normal(size=valence)]
+    u = np.r_[wobble * rng.uniform(-0.5, 0.5, 2), bump * rng.normal()]
+    old = np.array([[u, ring[i], ring[(i + 1) % valence]] for i in range(valence)])
+    stay = np.array([0 not in (i, (i + 1) % valence) for i in range(valence)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = _fan_distance(old[None], np.ones((1, valence), bool), stay[None], ring[0][None])[0]
+    if not math.isfinite(bound):
+        return  # not proven: the collapse is rejected
+    new = np.array([[ring[0], ring[i], ring[(i + 1) % valence]] for i in range(valence) if stay[i]])
+    one = Mesh(old.reshape(-1, 3), np.arange(3 * len(old)).reshape(-1, 3), np.zeros((3 * len(old), 3)))
+    two = Mesh(new.reshape(-1, 3), np.arange(3 * len(new)).reshape(-1, 3), np.zeros((3 * len(new), 3)))
+    # pymeshlab measures in float32: allow its rounding at this size (about 2)
+    assert hausdorff(one, two, samples=20_000) <= bound + MEASURE_ROUNDING * 4
+
+
+def test_removable_leaves_borders_seams_and_non_manifold_vertices():
+    # two closed tetrahedra sharing a vertex (a bow tie: non-manifold there)
+    tetra = trimesh.creation.icosphere(1)
+    other = tetra.vertices + [2.0 * tetra.vertices[:, 0].max(), 0, 0]
+    join = np.argmax(tetra.vertices[:, 0])
+    touching = np.argmin(other[:, 0])
+    other += tetra.vertices[join] - other[touching]
+    positions = np.concatenate([tetra.vertices, other])
+    faces = np.concatenate([tetra.faces, tetra.faces + len(tetra.vertices)])
+    faces[faces == touching + len(tetra.vertices)] = join
+    mesh = Mesh(positions, faces, unit(positions))
+    ok = removable(mesh)
+    assert not ok[join]
+    assert ok[: len(tetra.vertices)][np.arange(len(tetra.vertices)) != join].all()
+    sheet = scan_like("sheet", 1, 2, 0.0)
+    ok = removable(sheet)
+    border = np.unique(trimesh.Trimesh(sheet.positions, sheet.faces, process=False).outline().entities[0].points)
+    assert not ok[border].any()
+    ids = position_ids(sheet.positions)
+    assert not ok[np.bincount(ids)[ids] > 1].any()  # seam copies stay
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, "0%", "-0.1%"])
+def test_bad_budgets_are_refused(bad):
+    with pytest.raises(MeshprepError, match="distance budget"):
+        distance_budget(bad, [])
+
+
+def test_a_theta_no_collapse_reaches_is_returned_refined(tmp_path):
+    sphere = trimesh.creation.icosphere(2)
+    source = tmp_path / "sphere.ply"
+    io.save(Scene([Mesh(sphere.vertices, sphere.faces, sphere.vertex_normals)]), source)
+    target = tmp_path / "out.ply"
+    report = simplify_file(source, target, RefineSettings(theta=0.9995), "0.001%")
+    assert io.load(target).meshes[0].tags["theta"] >= 0.9995
+    assert report["refined"] > report["faces_in"]  # refined to reach Θ
+    assert report["faces_out"] <= report["refined"]
+    assert report["meshes"][0]["binds"] in ("theta", "distance")
+
+
+def test_a_mesh_split_at_every_vertex_keeps_its_faces(shared_meshes, tmp_path):
+    # wuson.ply is flat-shaded: every face has its own three vertices (hard edges everywhere)
+    report = simplify_file(shared_meshes / "wuson.ply", tmp_path / "w.ply",
+                           RefineSettings(theta=0.96875), "0.5%")
+    assert report["meshes"][0]["removable"] == 0
+    assert report["faces_out"] == report["faces_in"]
+    assert report["meshes"][0]["binds"] == "topology"
+
+
+@pytest.mark.parametrize("name,theta", [("spot.obj", 0.96875), ("spot.ply", 0.875)])
+def test_shared_scans_simplify_within_budget(shared_meshes, tmp_path, name, theta):
+    source = shared_meshes / name
+    target = tmp_path / f"out{source.suffix}"
+    report = simplify_file(source, target, RefineSettings(theta=theta), "0.1%")
+    before, after = io.load(source).meshes[0], io.load(target).meshes[0]
+    assert after.tags["theta"] >= theta and achieved_theta([after]) >= theta - 4 * 2.0**-53
+    assert report["faces_out"] == after.face_count < report["refined"]
+    assert hausdorff(before, after) <= report["max_distance"]
+    assert is_watertight(after) == is_watertight(before)
+    assert shared_positions(before) <= {tuple(p) for p in after.positions}
+
+
+@pytest.mark.parametrize("sample", ["RiggedSimple", "AnimatedMorphSphere"])
+def test_skins_and_morph_targets_are_kept_in_every_pose(shared_meshes, tmp_path, sample):
+    source = next((shared_meshes / "gltf-samples" / sample).glob("*/*.glb"))
+    settings = RefineSettings(theta=0.875)
+    refine_file(source, tmp_path / "refined.glb", settings)
+    report = simplify_file(source, tmp_path / "out.glb", settings, "0.5%")
+    assert report["poses"]["count"] >= 1
+    refined, simplified = io.load(tmp_path / "refined.glb"), io.load(tmp_path / "out.glb")
+    # RiggedSimple's cylinder coarsens; AnimatedMorphSphere is faceted (every vertex split
+    # by normal, none removable) and comes back as refined
+    removable_left = sum(m["removable"] for m in report["meshes"])
+    assert (report["faces_out"] < report["refined"]) == (removable_left > 0)
+    assert removable_left > 0 or sample == "AnimatedMorphSphere"
+    for before, after in zip(refined.meshes, simplified.meshes):
+        assert after.tags["theta"] >= 0.875 and after.tags["poses"] == before.tags["poses"]
+        assert set(after.attributes) == set(before.attributes)
+        keys = sorted(k for k in before.attributes if k.startswith(("JOINTS", "WEIGHTS", "target")))
+        assert keys
+        old, new = ({tuple(r) for r in np.concatenate([m.positions] + [m.attributes[k] for k in keys],
+                                                      axis=1)} for m in (before, after))
+        assert new <= old  # every kept vertex keeps its weights and targets as stored
+
+
+def test_cli_reports_and_refuses_bad_input(shared_meshes, tmp_path):
+    runner = CliRunner()
+    target = tmp_path / "s.ply"
+    args = ["simplify", str(shared_meshes / "spot.ply"), str(target), "--theta", "31/32"]
+    result = runner.invoke(main, [*args, "--max-distance", "0.5%", "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    assert report["faces_out"] < report["refined"] and report["hausdorff"] <= report["max_distance"]
+    result = runner.invoke(main, [*args, "--max-distance", "0.5%"])
+    assert result.exit_code == 1 and "exists" in result.output
+    for bad in ("0", "-1", "nan", "abc%"):
+        other = tmp_path / f"bad{bad}.ply"
+        result = runner.invoke(main, [*args[:2], str(other), "--theta", "31/32",
+                                      "--max-distance", bad])
+        assert result.exit_code == 1
+        assert result.output.count("\n") == 1 and "distance budget" in result.output
+        assert not other.exists()
