@@ -43,8 +43,14 @@ from meshprep import io, poses, skin
 from meshprep.errors import MeshprepError, about
 from meshprep.mesh import Mesh, Scene, position_ids
 from meshprep.normals import unit_length
-from meshprep.pipeline import (BYTES_PER_FACE, RefineSettings, _as_stored, check_target,
-                               scene_refiner, tag_scene)
+from meshprep.pipeline import (
+    BYTES_PER_FACE,
+    RefineSettings,
+    _as_stored,
+    check_target,
+    scene_refiner,
+    tag_scene,
+)
 from meshprep.refine import _cos_phi, _stored_forms
 
 #: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
@@ -325,7 +331,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     pair_corner = order[pair_at]
     old = faces[pair_corner // 3]
     slot = pair_corner % 3
-    pu, pv = u[pair_cand], v[pair_cand]
+    pv = v[pair_cand]
     on_edge = (old == pv[:, None]).any(axis=1)
     new = old.copy()
     new[np.arange(len(new)), slot] = pv

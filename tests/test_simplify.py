@@ -12,6 +12,7 @@ import trimesh
 from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from meshprep_cli.commands import main
 from test_refine import is_watertight, unit
 
 from meshprep import io
@@ -29,7 +30,6 @@ from meshprep.simplify import (
     simplify,
     simplify_file,
 )
-from meshprep_cli.commands import main
 
 
 def scan_like(base: str, seed: int, charts: int, noise: float) -> Mesh:
@@ -139,7 +139,8 @@ def test_removable_leaves_borders_seams_and_non_manifold_vertices():
     assert ok[: len(tetra.vertices)][np.arange(len(tetra.vertices)) != join].all()
     sheet = scan_like("sheet", 1, 2, 0.0)
     ok = removable(sheet)
-    border = np.unique(trimesh.Trimesh(sheet.positions, sheet.faces, process=False).outline().entities[0].points)
+    outline = trimesh.Trimesh(sheet.positions, sheet.faces, process=False).outline()
+    border = np.unique(np.concatenate([e.points for e in outline.entities]))
     assert not ok[border].any()
     ids = position_ids(sheet.positions)
     assert not ok[np.bincount(ids)[ids] > 1].any()  # seam copies stay
