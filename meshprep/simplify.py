@@ -3,11 +3,14 @@ budget need, never letting a triangle fall below ``cos φ ≥ Θ``.
 
 The method is a batched half-edge collapse ordered by Garland–Heckbert quadrics: a vertex
 ``u`` is removed by moving it onto a neighbour ``v`` (``u``'s faces then use ``v``; the two
-faces on the edge vanish). No vertex is created or changed, so every kept vertex keeps its
-position, normal, UVs, colours, skin weights and morph targets exactly, and its normals in
-every pose are the input's: Θ is checked on the new faces in every normal set the caller
-names (mesh space, float32 as stored, each pose) with the refiner's check
-(:func:`meshprep.refine._cos_phi`).
+faces on the edge vanish). No vertex is created or moved, so every kept vertex keeps its
+position, UVs, colours, skin weights and morph targets exactly, and its normals in every
+pose are the input's: Θ is checked on the new faces in every normal set the caller names
+(mesh space, float32 as stored, each pose) with the refiner's check
+(:func:`meshprep.refine._cos_phi`). The one exception: in mesh space only (no poses, no
+tangents), where ``v``'s own normal fails Θ on the new faces, ``v`` may take the blend of
+the ends' normals or of the normals around it, if that keeps Θ on all of ``v``'s faces (the
+normal is part of the decision, as the quadric simplifiers blend theirs).
 
 Which vertices may go (:func:`removable`): a vertex alone at its position (not on a seam
 or hard edge, whose split copies share the position), inside a closed manifold fan (not on
@@ -41,7 +44,7 @@ import numpy as np
 
 from meshprep import io, poses, skin
 from meshprep.errors import MeshprepError, about
-from meshprep.mesh import Mesh, Scene, position_ids
+from meshprep.mesh import TANGENT_KEYS, Mesh, Scene, position_ids
 from meshprep.normals import unit_length
 from meshprep.pipeline import (
     BYTES_PER_FACE,
@@ -150,7 +153,8 @@ def _single_fan(faces: np.ndarray, count: int) -> np.ndarray:
 
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
-             normal_sets: Sequence[np.ndarray] | None = None) -> tuple[Mesh, dict]:
+             normal_sets: Sequence[np.ndarray] | None = None, blend_normals: bool = True
+             ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
     stays within ``max_distance`` of the input (module docstring).
 
@@ -162,11 +166,17 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     target_faces : stop once at most this many faces are left (None: as few as possible)
     normal_sets : (V, 3) float64 arrays Θ must hold in (:func:`stored_normal_sets`); the
         first is the mesh's own. Default: the mesh's normals, as stored
+    blend_normals : where a collapse fails Θ with ``v``'s normal, try ``v`` with the
+        normalized sum of both ends' normals, then of the normals around it (the first
+        that keeps Θ on every face at ``v``). Only without ``normal_sets`` (mesh space
+        only: a posed normal would change too), without tangents, and for a ``v`` alone
+        at its position
 
     Returns
     -------
     simplified : a new :class:`Mesh` with the kept vertices in their order (every attribute
-        unchanged), faces (F', 3) int64 and their face groups
+        unchanged; normals too, except those blended), faces (F', 3) int64 and their face
+        groups
     report : ``faces_in``, ``faces_out``, ``vertices_in``, ``vertices_out``, ``removable``
         (vertices a collapse may remove, :func:`removable`), ``passes``,
         ``distance_bound`` (the proven bound on the two-sided distance to the input),
@@ -179,7 +189,10 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     if not np.isfinite(max_distance) or max_distance < 0:
         raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {max_distance!r}")
     start = time.perf_counter()
-    sets = list(normal_sets) if normal_sets is not None else stored_normal_sets(mesh.normals)
+    normals = mesh.normals.copy()
+    sets = list(normal_sets) if normal_sets is not None else stored_normal_sets(normals)
+    sets[0] = normals
+    sets[1] = unit_length(normals) if normal_sets is None else sets[1]
     positions, count = mesh.positions, mesh.vertex_count
     faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
     error = np.zeros(len(faces))
@@ -187,6 +200,12 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     quadric = _quadrics(positions, faces, pid)
     alive = removable(mesh)
     movable = int(alive.sum())
+    # a normal may be blended where nothing else depends on it: mesh space only, no
+    # tangents, one vertex at the position (not a seam, whose copies share their normal)
+    free = None
+    if blend_normals and normal_sets is None and not any(k in TANGENT_KEYS for k in mesh.attributes):
+        free = np.bincount(pid)[pid] == 1
+    blends = 0
     stuck = np.zeros(count, dtype=bool)
     removed = np.zeros(count, dtype=bool)
     blocked = np.zeros((count, 2), dtype=bool)  # (theta only, distance only) per stuck vertex
@@ -195,11 +214,16 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     passes = 0
     while len(faces) > cap:
         chosen = _pass(positions, faces, error, pid, quadric, alive & ~stuck, sets, theta,
-                       max_distance, len(faces) - cap, rejected)
+                       max_distance, len(faces) - cap, rejected, free)
         if chosen is None:
             break
         passes += 1
-        u, v, bound, failed, why = chosen
+        u, v, bound, normal, failed, why = chosen
+        changed = ~np.isnan(normal[:, 0])
+        if changed.any():  # v takes the blended normal: in the mesh and in its unit form
+            normals[v[changed]] = normal[changed]
+            sets[1][v[changed]] = unit_length(normal[changed])
+            blends += int(changed.sum())
         stuck[failed] = True
         blocked[failed] = why
         if not len(u):
@@ -216,7 +240,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     keep = np.flatnonzero(~removed)
     remap = np.full(count, -1, dtype=np.int64)
     remap[keep] = np.arange(len(keep))
-    simplified = Mesh(positions=positions[keep], faces=remap[faces], normals=mesh.normals[keep],
+    simplified = Mesh(positions=positions[keep], faces=remap[faces], normals=normals[keep],
                       attributes={k: a[keep] for k, a in mesh.attributes.items()},
                       face_groups=groups, group_names=list(mesh.group_names), name=mesh.name,
                       info=dict(mesh.info))
@@ -230,7 +254,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         binds = "topology"
     return simplified, {
         "faces_in": mesh.face_count, "faces_out": len(faces),
-        "vertices_in": count, "vertices_out": len(keep), "removable": movable, "passes": passes,
+        "vertices_in": count, "vertices_out": len(keep), "removable": movable,
+        "normals_blended": blends, "passes": passes,
         "distance_bound": float(error.max(initial=0.0)),
         "rejected": rejected, "blocked": blocked_by, "binds": binds,
         "seconds": time.perf_counter() - start,
@@ -283,7 +308,7 @@ def _ranges(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_distance,
-          budget_faces, rejected):
+          budget_faces, rejected, free):
     """One batch: choose the independent vertices to remove, check all their collapses,
     and pick each one's cheapest valid collapse. None when no vertex is a candidate.
 
@@ -367,10 +392,27 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     rejected["theta"] += int((shape_ok & ~theta_ok).sum())
     owner_starts = np.cumsum(counts[chosen]) - counts[chosen]  # candidates grouped by owner
     # each chosen u's cheapest candidate meeting all but the distance, then its distance
-    key = np.where(shape_ok & theta_ok, cost[cand_corner], np.inf)
-    pick = np.lexsort((key, cand_owner))
-    pick = pick[np.flatnonzero(np.diff(np.concatenate([[-1], cand_owner[pick]])))]
-    pick = pick[np.isfinite(key[pick])]
+    pick = _cheapest(np.where(shape_ok & theta_ok, cost[cand_corner], np.inf), cand_owner)
+    blended = np.full((len(pick), 3), np.nan)  # v keeps its normal
+    if free is not None:  # the owners left: v's normal may be blended instead
+        left = np.ones(len(chosen), dtype=bool)
+        left[cand_owner[pick]] = False
+        again = _cheapest(np.where(shape_ok & left[cand_owner] & free[v], cost[cand_corner], np.inf),
+                          cand_owner)
+        normal, passing = _blend(sets, theta, faces, order, starts, counts, u[again], v[again])
+        pick = np.concatenate([pick, again[passing]])
+        blended = np.concatenate([blended, normal[passing]])
+        rejected["theta"] -= int(passing.sum())
+    by_cost = np.argsort(cand_owner[pick], kind="stable")  # owners come cheapest first
+    pick, blended = pick[by_cost], blended[by_cost]
+    if free is not None:  # two new normals must not meet in a face: each was checked alone
+        rank_v = np.full(count, np.inf)
+        mixed = np.flatnonzero(~np.isnan(blended[:, 0]))
+        rank_v[v[pick[mixed]]] = mixed
+        clash = _ring_min(rank_v, faces, order, starts, counts)[v[pick[mixed]]] < mixed
+        alone = np.ones(len(pick), dtype=bool)
+        alone[mixed[clash]] = False
+        pick, blended = pick[alone], blended[alone]
     slots = np.arange(fan.max(initial=0))
     rows = group_starts[pick][:, None] + slots
     inside = slots < fan[pick][:, None]
@@ -387,9 +429,50 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     why = np.zeros((len(chosen), 2), dtype=bool)
     why[:, 0] = np.logical_or.reduceat(shape_ok & ~theta_ok, owner_starts)
     why[cand_owner[pick[~near_enough]], 1] = True
-    bound, pick = bound[near_enough], pick[near_enough]
-    pick = pick[: max(0, budget_faces) // 2 + (budget_faces % 2)]  # 2 faces per collapse
-    return u[pick], v[pick], bound[: len(pick)], chosen[failed], why[failed]
+    bound, pick, blended = bound[near_enough], pick[near_enough], blended[near_enough]
+    last = max(0, budget_faces) // 2 + (budget_faces % 2)  # 2 faces per collapse
+    return (u[pick[:last]], v[pick[:last]], bound[:last], blended[:last], chosen[failed],
+            why[failed])
+
+
+def _cheapest(key: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """Per owner (candidates grouped by owner), the candidate of least finite ``key``."""
+    pick = np.lexsort((key, owner))
+    pick = pick[np.flatnonzero(np.diff(np.concatenate([[-1], owner[pick]])))]
+    return pick[np.isfinite(key[pick])]
+
+
+def _blend(sets: list[np.ndarray], theta: float, faces: np.ndarray, order: np.ndarray,
+           starts: np.ndarray, counts: np.ndarray, u: np.ndarray, v: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """For collapses ``u -> v`` (C,) whose new faces fail Θ with ``v``'s normal: the first of
+    the normalized sum of both ends' normals and the normalized sum of the normals around
+    ``v`` after the collapse with which every face at ``v`` meets Θ.
+
+    Returns (C, 3) float64 normals and (C,) bool, whether one does.
+    """
+    normals = sets[0]
+    count = len(normals)
+    # every face at v after the collapse: u's and v's faces, without the two on the edge
+    at, owner = _ranges(np.concatenate([starts[u], starts[v]]),
+                        np.concatenate([counts[u], counts[v]]))
+    owner %= len(u)
+    ring = faces[order[at] // 3]
+    ring = np.where(ring == u[owner][:, None], v[owner][:, None], ring)
+    stays = (ring == v[owner][:, None]).sum(axis=1) == 1  # the edge's faces fold away
+    ring, owner = ring[stays], owner[stays]
+    around = np.zeros((len(u), 3))
+    np.add.at(around, owner, normals[ring].sum(axis=1))
+    local = np.where(ring == v[owner][:, None], count + owner[:, None], ring)
+    found = np.zeros(len(u), dtype=bool)
+    chosen = np.zeros((len(u), 3))
+    for option in (unit_length(normals[u] + normals[v]), unit_length(around)):
+        extended = np.concatenate([normals, option])
+        lowest = np.ones(len(u))
+        np.minimum.at(lowest, owner, _cos_phi([extended, unit_length(extended)], local, theta, True))
+        new = ~found & (lowest >= theta)
+        chosen[new], found = option[new], found | new
+    return chosen, found
 
 
 def _fan_distance(old: np.ndarray, inside: np.ndarray, stay: np.ndarray, target: np.ndarray
@@ -595,7 +678,7 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
                  for n in poses.posed_normals(posing, found)] if found else []
         share = None if cap is None else max(1, round(cap * mesh.face_count / total))
         result, report = simplify(mesh, float(settings.theta), budget, share,
-                                  stored_normal_sets(mesh.normals, posed))
+                                  stored_normal_sets(mesh.normals, posed) if posed else None)
         measured = hausdorff(before, result)
         slack = MEASURE_ROUNDING * float(np.abs(before.positions).max(initial=0.0))
         if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped

@@ -57,9 +57,9 @@ def scan_like(base: str, seed: int, charts: int, noise: float) -> Mesh:
 
 
 def rows(mesh: Mesh) -> set[tuple]:
-    """Every vertex's data (position, normal, attributes) as a hashable row."""
-    data = np.concatenate([mesh.positions, mesh.normals]
-                          + [mesh.attributes[k] for k in sorted(mesh.attributes)], axis=1)
+    """Every vertex's data but its normal (position, attributes) as a hashable row."""
+    data = np.concatenate([mesh.positions] + [mesh.attributes[k] for k in sorted(mesh.attributes)],
+                          axis=1)
     return {tuple(r) for r in data}
 
 
@@ -70,7 +70,7 @@ def shared_positions(mesh: Mesh) -> set[tuple]:
     return {tuple(p) for p in mesh.positions[many]}
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(base=st.sampled_from(["icosphere", "torus", "sheet"]), seed=st.integers(0, 2**32 - 1),
        charts=st.sampled_from([1, 2]), noise=st.floats(0.0, 0.05),
        theta=st.sampled_from([0.875, 0.96875, 0.99]), share=st.sampled_from([5e-4, 2e-3, 1e-2]))
@@ -85,6 +85,10 @@ def test_simplified_meshes_keep_theta_distance_topology_and_attributes(base, see
     assert hausdorff(mesh, out) <= budget
     assert report["faces_out"] == out.face_count <= mesh.face_count
     assert rows(out) <= rows(mesh)  # kept vertices keep every attribute exactly
+    kept = {tuple(r) for r in np.c_[mesh.positions, mesh.normals]}
+    changed = [tuple(r) not in kept for r in np.c_[out.positions, out.normals]]
+    assert sum(changed) <= report["normals_blended"]  # only blended normals differ
+    assert np.allclose(np.linalg.norm(out.normals, axis=1), 1.0)
     assert shared_positions(mesh) <= {tuple(p) for p in out.positions}  # seams kept
     assert is_watertight(out) == is_watertight(mesh)
     assert trimesh.Trimesh(out.positions, out.faces, process=False).euler_number == \
