@@ -624,7 +624,8 @@ def uv_stretch(mesh: Mesh, key: str = "uv") -> float | None:
 
 def simplify_file(source: str | Path, target: str | Path, settings: RefineSettings,
                   max_distance: float | str, target_faces: int | None = None,
-                  ratio: float | None = None, force: bool = False) -> dict:
+                  ratio: float | None = None, force: bool = False,
+                  keep_staged: bool = False) -> dict:
     """Simplify ``source`` to the fewest faces meeting ``settings.theta`` in every pose within
     ``max_distance`` (:func:`distance_budget`), tag it and write ``target`` atomically.
 
@@ -641,18 +642,21 @@ def simplify_file(source: str | Path, target: str | Path, settings: RefineSettin
         (faces after refining, before simplifying), ``hausdorff`` (measured, largest over
         the meshes), ``distance_bound``, ``theta_achieved``, ``poses``, ``seconds``,
         ``outputs`` and ``meshes``: per mesh its :func:`simplify` report with ``name``,
-        ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``
+        ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``. With
+        ``keep_staged`` the files are left staged (``report["staged"]``) for the caller to
+        :func:`meshprep.io.commit` or :func:`meshprep.io.discard`
     """
     source, target = Path(source), Path(target)
     try:
-        return _simplify_file(source, target, settings, max_distance, target_faces, ratio, force)
+        return _simplify_file(source, target, settings, max_distance, target_faces, ratio, force,
+                              keep_staged)
     except MeshprepError as error:
         raise about(source, error, target) from error
 
 
 def _simplify_file(source: Path, target: Path, settings: RefineSettings,
                    max_distance: float | str, target_faces: int | None, ratio: float | None,
-                   force: bool) -> dict:
+                   force: bool, keep_staged: bool) -> dict:
     started = time.perf_counter()
     if settings.theta == "auto" or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
@@ -706,9 +710,44 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
         "outputs": {str(path): digest for path, digest in io.digests(files).items()},
         "meshes": reports,
     }
-    io.commit(io.stage(files))
+    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
+    if not keep_staged:
+        io.commit(report.pop("staged"))
     report["seconds"] = time.perf_counter() - started
     return report
+
+
+def lod_path(target: str | Path, level: int) -> Path:
+    """Where level ``level`` of a chain for ``target`` goes: ``OUT.lod{level}.ext``."""
+    target = Path(target)
+    return target.with_name(f"{target.stem}.lod{level}{target.suffix}")
+
+
+def simplify_chain(source: str | Path, target: str | Path, settings: RefineSettings,
+                   budgets: Sequence[float | str], target_faces: int | None = None,
+                   ratio: float | None = None, force: bool = False) -> dict:
+    """A level of detail per distance budget: :func:`simplify_file` of ``source`` within each
+    of ``budgets`` (each level from the input, meeting Θ with its own tag), written as
+    :func:`lod_path` files, all or none.
+
+    Returns ``{"levels": [report per level, in order of budgets]}``.
+    """
+    if not budgets:
+        raise MeshprepError("a level-of-detail chain needs at least one distance budget")
+    for level in range(len(budgets)):  # before any work
+        io.check_targets(io.output_paths(lod_path(target, level)), force=force)
+    reports, staged = [], {}
+    try:
+        for level, budget in enumerate(budgets):
+            report = simplify_file(source, lod_path(target, level), settings, budget, target_faces,
+                                   ratio, force, keep_staged=True)
+            staged.update(report.pop("staged"))
+            reports.append(report)
+    except BaseException:
+        io.discard(staged)
+        raise
+    io.commit(staged)
+    return {"levels": reports}
 
 
 def _weight_levels(scene: Scene) -> list[int | None]:

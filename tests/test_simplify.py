@@ -26,6 +26,7 @@ from meshprep.simplify import (
     _fan_distance,
     distance_budget,
     hausdorff,
+    lod_path,
     removable,
     simplify,
     simplify_file,
@@ -230,3 +231,22 @@ def test_cli_reports_and_refuses_bad_input(shared_meshes, tmp_path):
         assert result.exit_code == 1
         assert result.output.count("\n") == 1 and "distance budget" in result.output
         assert not other.exists()
+
+
+def test_a_lod_chain_writes_one_tagged_level_per_budget_or_nothing(shared_meshes, tmp_path):
+    runner = CliRunner()
+    target = tmp_path / "spot.ply"
+    args = ["simplify", str(shared_meshes / "spot.ply"), str(target), "--theta", "0.875"]
+    result = runner.invoke(main, [*args, "--lod", "0.1%,1%", "--json"])
+    assert result.exit_code == 0, result.output
+    levels = json.loads(result.output)["levels"]
+    written = [io.load(lod_path(target, i)).meshes[0] for i in range(2)]
+    assert [m.face_count for m in written] == [r["faces_out"] for r in levels]
+    assert written[1].face_count < written[0].face_count
+    for mesh, report in zip(written, levels):
+        assert mesh.tags["theta"] >= 0.875 and report["hausdorff"] <= report["max_distance"]
+    other = tmp_path / "other.ply"
+    result = runner.invoke(main, ["simplify", str(shared_meshes / "spot.ply"), str(other),
+                                  "--theta", "0.875", "--lod", "1%,-1"])
+    assert result.exit_code == 1 and "distance budget" in result.output
+    assert not list(tmp_path.glob("other*"))  # the first level is not written either

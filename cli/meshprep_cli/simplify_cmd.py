@@ -7,8 +7,9 @@ from pathlib import Path
 
 import click
 
+from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings
-from meshprep.simplify import simplify_file
+from meshprep.simplify import simplify_chain, simplify_file
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import settings_options
 
@@ -18,7 +19,10 @@ from meshprep_cli.options import settings_options
 @click.argument("source", metavar="IN", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("target", metavar="OUT", type=click.Path(dir_okay=False, path_type=Path))
 @settings_options
-@click.option("--max-distance", required=True,
+@click.option("--lod", default=None,
+              help="A chain of levels instead: distance budgets E1,E2,… (like --max-distance), "
+                   "written as OUT.lod0.ext, OUT.lod1.ext, …, each meeting Θ with its own tag.")
+@click.option("--max-distance", default=None,
               help="Two-sided distance budget E: a length (0.002) or a share of the bounding-box "
                    "diagonal (0.1%); positive.")
 @click.option("--target-faces", type=click.IntRange(min=1), default=None,
@@ -27,9 +31,9 @@ from meshprep_cli.options import settings_options
               help="Stop at this share of the input's faces (a cap, like --target-faces).")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and its sidecar) if they exist.")
-def simplify_command(source: Path, target: Path, settings: RefineSettings, max_distance: str,
-                     target_faces: int | None, ratio: float | None, as_json: bool,
-                     force: bool) -> None:
+def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: str | None,
+                     max_distance: str | None, target_faces: int | None, ratio: float | None,
+                     as_json: bool, force: bool) -> None:
     """Remove triangles from IN while every one keeps cos φ ≥ Θ (as stored, in every pose)
     and the surface stays within --max-distance of IN; tag it and write it to OUT.
 
@@ -42,17 +46,30 @@ def simplify_command(source: Path, target: Path, settings: RefineSettings, max_d
 
     \b
     Example:
-      meshprep simplify wuson.ply wuson-s.ply --theta 31/32 --max-distance 0.1%
+      meshprep simplify spot.ply spot-s.ply --theta 31/32 --max-distance 0.1%
       meshprep simplify spot.obj spot-s.glb --theta 0.875 --max-distance 0.5% --ratio 0.25
+      meshprep simplify spot.obj spot.glb --theta 31/32 --lod 0.1%,0.5%,2%
     """
+    if (lod is None) == (max_distance is None):
+        raise MeshprepError("give one of --max-distance E and --lod E1,E2,…")
+    if lod is not None:
+        chain = simplify_chain(source, target, settings, [b for b in lod.split(",") if b.strip()],
+                               target_faces, ratio, force=force)
+        if as_json:
+            click.echo(json.dumps(chain, indent=2, allow_nan=False))
+        for report in [] if as_json else chain["levels"]:
+            click.echo(_line(report))
+        return
     report = simplify_file(source, target, settings, max_distance, target_faces, ratio,
                            force=force)
-    if as_json:
-        click.echo(json.dumps(report, indent=2, allow_nan=False))
-        return
+    click.echo(json.dumps(report, indent=2, allow_nan=False) if as_json else _line(report))
+
+
+def _line(report: dict) -> str:
+    """The one-line text report of a simplified file."""
     binds = ", ".join(f"{m['name'] or 'mesh'}: {m['binds']}" for m in report["meshes"])
-    click.echo(
-        f"{target}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
+    return (
+        f"{report['output']}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
         f"({report['refined']:,} after refining to Θ), {report['vertices_in']:,} -> "
         f"{report['vertices_out']:,} vertices; Θ = {report['theta']!r} holds "
         f"(min cos φ ≥ {report['theta_achieved']:.6f}); distance {report['hausdorff']:.4g} "
