@@ -30,6 +30,7 @@ import statistics
 import sys
 import time
 import tracemalloc
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -120,12 +121,12 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
             for share in shares:
                 budget = distance_budget(f"{share * 100}%", [mesh])
                 tracemalloc.start()
-                (ours, report), ours_time = timed(lambda: meshprep_route(mesh, theta, budget), 1)
+                (ours, report), ours_time = timed(partial(meshprep_route, mesh, theta, budget), 1)
                 peak = tracemalloc.get_traced_memory()[1] / 2**20
                 tracemalloc.stop()
                 if repeat > 1:
-                    _, ours_time = timed(lambda: meshprep_route(mesh, theta, budget), repeat)
-                theirs, theirs_time = timed(lambda: decimate(mesh, ours.face_count), repeat)
+                    _, ours_time = timed(partial(meshprep_route, mesh, theta, budget), repeat)
+                theirs, theirs_time = timed(partial(decimate, mesh, ours.face_count), repeat)
                 fewest, fewest_distance = fewest_within(mesh, budget)
                 repaired, _ = refine(fewest, theta)
                 head = f"| {name} | {theta} | {share * 100:g} % |"
