@@ -7,7 +7,7 @@ faces on the edge vanish). No vertex is created or moved, so every kept vertex k
 position, UVs, colours, skin weights and morph targets exactly, and its normals in every
 pose are the input's: Θ is checked on the new faces in every normal set the caller names
 (mesh space, float32 as stored, each pose) with the refiner's check
-(:func:`meshprep.refine._cos_phi`). The one exception: in mesh space only (no poses, no
+(:meth:`meshprep.refine.Criterion.cos_phi`). The one exception: in mesh space only (no poses, no
 tangents), where ``v``'s own normal fails Θ on the new faces, ``v`` may take the blend of
 the ends' normals or of the normals around it, if that keeps Θ on all of ``v``'s faces (the
 normal is part of the decision, as the quadric simplifiers blend theirs).
@@ -54,7 +54,8 @@ from meshprep.pipeline import (
     scene_refiner,
     tag_scene,
 )
-from meshprep.refine import _cos_phi, _stored_forms
+from meshprep.refine import Criterion
+from meshprep.refine.criterion import _stored_forms
 
 #: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
 #: and no folds that shading would show.
@@ -73,7 +74,7 @@ REASONS = ("theta", "distance", "topology", "shape")
 
 def stored_normal_sets(normals: np.ndarray, posed: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
     """The (V, 3) normal sets whose cos φ a tag states (:func:`meshprep.export.achieved_theta`):
-    the mesh's own first (:func:`meshprep.refine._cos_phi` lowers it to its float32 forms),
+    the mesh's own first (:class:`meshprep.refine.Criterion` lowers it to its float32 forms),
     its unit-length scaling, and each posed set with its float32 rounding and that rounding
     rescaled to unit length.
 
@@ -384,7 +385,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     shape_ok = ~stay | ((new_size > MIN_AREA_RATIO * longest**2)
                         & (turn >= MAX_TURN_COS * new_size * np.linalg.norm(old_normal, axis=1)))
     theta_ok = np.ones(len(new), dtype=bool)
-    theta_ok[stay] = _cos_phi(sets, new[stay], theta, True) >= theta
+    theta_ok[stay] = Criterion(sets, theta, True).cos_phi(new[stay]) >= theta
     shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
     theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
     rejected["topology"] += int((~topology_ok).sum())
@@ -469,7 +470,8 @@ def _blend(sets: list[np.ndarray], theta: float, faces: np.ndarray, order: np.nd
     for option in (unit_length(normals[u] + normals[v]), unit_length(around)):
         extended = np.concatenate([normals, option])
         lowest = np.ones(len(u))
-        np.minimum.at(lowest, owner, _cos_phi([extended, unit_length(extended)], local, theta, True))
+        np.minimum.at(lowest, owner,
+                      Criterion([extended, unit_length(extended)], theta, True).cos_phi(local))
         new = ~found & (lowest >= theta)
         chosen[new], found = option[new], found | new
     return chosen, found
