@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from meshprep_cli.commands import main
+from test_export import error_codes, validate_gltf
 from test_refine import is_watertight, unit
 
 from meshprep import io
@@ -198,6 +199,7 @@ def test_skins_and_morph_targets_are_kept_in_every_pose(shared_meshes, tmp_path,
     refine_file(source, tmp_path / "refined.glb", settings)
     report = simplify_file(source, tmp_path / "out.glb", settings, "0.5%")
     assert report["poses"]["count"] >= 1
+    assert not error_codes(validate_gltf(tmp_path / "out.glb")[0])  # the Khronos validator
     refined, simplified = io.load(tmp_path / "refined.glb"), io.load(tmp_path / "out.glb")
     # RiggedSimple's cylinder coarsens; AnimatedMorphSphere is faceted (every vertex split
     # by normal, none removable) and comes back as refined
