@@ -129,15 +129,18 @@ def _least_faces(normals: np.ndarray, faces: np.ndarray, theta: float, dyadic: b
     if lowered <= 0.0:
         return len(faces)
     unit = normals / np.maximum(lengths, 1e-300)[:, None]
-    angles = np.arccos(np.clip(face_edge_dots(unit, faces), -1.0, 1.0))
+    dots = face_edge_dots(unit, faces)
+    pieces = np.ones(dots.shape)
+    longer = dots < lowered  # the others need one piece
+    angles = np.arccos(np.clip(dots[longer], -1.0, 1.0))
     if dyadic:
         # a midpoint of normals of lengths 1 ± ε parts the arc within a factor 1 ± ε;
         # later cuts (float32 unit normals) add their rounding only
         skew = 1.0 - float(np.abs(lengths - 1.0).max()) - FLOAT32_DOT_ERROR
         ratio = angles * skew / (math.acos(lowered) + LEAST_FACES_SLACK)
-        pieces = np.exp2(np.ceil(np.log2(np.maximum(ratio, 1.0)) - 1e-9))
+        pieces[longer] = np.exp2(np.ceil(np.log2(np.maximum(ratio, 1.0)) - 1e-9))
     else:
-        pieces = np.maximum(np.ceil(angles / math.acos(lowered) - 1e-9), 1.0)
+        pieces[longer] = np.maximum(np.ceil(angles / math.acos(lowered) - 1e-9), 1.0)
     return int(np.maximum(pieces.sum(axis=1) - 2, 1).sum())
 
 

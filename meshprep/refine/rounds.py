@@ -191,7 +191,9 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
             break
         if rounds == 0:
             _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
-        if rounds == 0 or not retriangulates:  # (re-triangulation can drop inner points)
+        # (re-triangulation can drop inner points; later rounds bound the front once it is
+        # within a round's growth, 4×, of the limit: the rounds before cost less than it)
+        if rounds == 0 or (not retriangulates and 4 * len(front.faces) > limit):
             # faces meeting Θ stay one face each; only the failing (all fresh) can grow
             failing = cos_phi < theta
             least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \

@@ -33,7 +33,8 @@ def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def _sides(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F, 3, 3) float64: side k of each face runs from corner k to corner k + 1."""
-    return positions[faces[:, [1, 2, 0]]] - positions[faces]
+    corners = positions[faces]  # one gather, then the corners rolled
+    return corners[:, [1, 2, 0]] - corners
 
 
 def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
