@@ -19,9 +19,12 @@ Seams
     a reader sees them (float32, and float32 scaled to unit length). Every dot and cos φ
     that could pass in float64 and fail in a stored form is lowered to the stored one
     (:func:`_lowered_to_stored`, :func:`_lowered_pairs`); only values within
-    :data:`STORED_DOT_WINDOW` above Θ are recomputed. A further stored form (quantized
-    normals) is one more entry of :func:`_stored_forms`, with the window widened to its
-    largest change of a dot and ``check_stored`` set for inputs it changes.
+    :data:`STORED_DOT_WINDOW` above Θ are recomputed. Quantized encodings
+    (:mod:`meshprep.quantize`) enter as one more normal set through the same hook
+    (:func:`meshprep.pipeline.refine_meshes` appends the normals as a reader decodes
+    them), which every check already covers; one could instead be one more entry of
+    :func:`_stored_forms`, with the window widened to its largest change of a dot and
+    ``check_stored`` set for inputs it changes.
 """
 
 from __future__ import annotations
