@@ -145,3 +145,32 @@ def test_a_midpoint_split_never_lowers_a_triangles_worst_dot() -> None:
                                   dot(ab, b), dot(b, bc), dot(bc, c), dot(c, ca), dot(ca, a)])
     assert (children >= worst - 1e-12).all()
     assert (dot(ab, c) < worst - 0.01).any()
+
+
+def test_widening_brings_back_a_finished_neighbour() -> None:
+    """A wide face split on one edge is split on all three; a face that had left the
+    front (finished in an earlier round) across one of those edges comes back, split on
+    it, so no T-junction is left (poses can make a child wide beside a finished face)."""
+    from meshprep.refine.criterion import Criterion
+    from meshprep.refine.vertices import Vertices
+
+    positions = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [-1, 0, 0]])
+    normals = np.array([[0, 0, 1.0], [0.8, 0, -0.6], [0.6, 0.8, 0], [0.6, 0.8, 0],
+                        [0, 0.6, 0.8]])  # only face 0 is wide (dot -0.6)
+    faces = np.array([[0, 1, 2], [2, 1, 3], [4, 0, 2]])
+    mesh = Mesh(positions, faces, normals)
+    vertices = Vertices.of(mesh)
+    front = rounds.Front(faces[[0]], np.array([0]), np.array([True]), None, np.array([True]))
+    done = [rounds.Front(faces[[1]], np.array([1]), np.array([False]), None,
+                         np.array([False]))]
+    untouched = np.array([False, False, True])
+    split = np.array([[True, False, False]])
+    criterion = Criterion([normals], 0.5, False)
+    front, split, pulled = rounds._widen(front, split, done, untouched, faces, vertices,
+                                         criterion, 1)
+    assert pulled == 2 and len(done[0].faces) == 0 and not untouched.any()
+    np.testing.assert_array_equal(front.faces, faces[[0, 1, 2]])
+    np.testing.assert_array_equal(front.roots, [0, 1, 2])
+    # the wide face on all edges; each neighbour on the edge it shares with it
+    np.testing.assert_array_equal(split, [[True, True, True], [True, False, False],
+                                          [False, True, False]])
