@@ -72,8 +72,9 @@ def face_cos_phi(normals: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
         d1 = np.einsum("ij,ij->i", b, c)
         d2 = np.einsum("ij,ij->i", c, a)
         low = np.minimum(np.minimum(d0, d1), d2)
-        cos_phi[start:start + len(block)] = low
         worst[start:start + len(block)] = np.where(d0 == low, 0, np.where(d1 == low, 1, 2))
+        # opposite normals a rounding longer than 1 dot to below -1, which no cos φ is
+        cos_phi[start:start + len(block)] = np.maximum(low, -1.0)
     return cos_phi, worst
 
 

@@ -282,3 +282,70 @@ def test_a_bad_option_value_is_a_usage_error_at_once(tmp_path: Path, args: list[
                       for a in args])
     assert code == 2 and one_line_naming(err, "Invalid value"), err
     assert list(tmp_path.iterdir()) == []
+
+
+# --- wrong results ---------------------------------------------------------------------------
+
+def test_a_fan_of_opposite_normals_reports_cos_phi_of_at_least_minus_one(tmp_path: Path) -> None:
+    """float32 (0.6, 0.8, 0) is 1 + 4.8e-8 long: its dot with its opposite was -1.0000000477."""
+    import numpy as np
+
+    normals = np.array([[0.6, 0.8, 0], [-0.6, -0.8, 0], [0.6, 0.8, 0]], np.float32)
+    blob = TRI_BLOB[:36] + normals.tobytes() + TRI_BLOB[72:]
+    document = tri_document("m.bin")
+    document["meshes"][0]["primitives"][0]["mode"] = 6  # TRIANGLE_FAN
+    source = write_gltf(tmp_path, "m.gltf", document, buffer="m.bin", blob=blob)
+    code, err = cli("inspect", str(source), "--json")
+    assert code == 0, err
+    from meshprep.analysis import face_cos_phi
+
+    mesh = io.load(source).meshes[0]
+    assert face_cos_phi(mesh.normals, mesh.faces)[0].min() == -1.0
+
+
+PLY_INT = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+           b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+           b"0 0 0\n1 0 0\n0 1 0\n3 0 1 {index}\n")
+OFF_TRI = "OFF\n{counts}\n0 0 0\n1 0 0\n0 1 0\n{face}\n"
+
+
+@pytest.mark.parametrize(("name", "data", "message"), [
+    ("wrap.ply", PLY_INT.replace(b"{index}", b"4294967298"), "4294967298"),  # int: wrapped to 2
+    ("neg.ply", PLY_INT.replace(b"{index}", b"-4294967294"), "int32"),
+    ("len.ply", PLY_INT.replace(b"{index}", b"2").replace(b"\n3 0 1", b"\n259 0 1"), "uint8"),
+    ("neg.off", OFF_TRI.format(counts="-2 1 0", face="3 0 1 2").encode(), "negative"),
+    ("few.off", (OFF_TRI.format(counts="3 1 0", face="3 0 1 2") + "3 0 2 1\n").encode(),
+     "more data lines"),
+    ("huge.off", OFF_TRI.format(counts="3 1 0", face="4000000000 0 1 2").encode(), "corners"),
+    ("two.off", OFF_TRI.format(counts="3 1 0", face="2 0 1").encode(), "corners"),
+])
+def test_a_count_or_index_that_does_not_fit_is_refused(tmp_path: Path, name: str, data: bytes,
+                                                       message: str) -> None:
+    (tmp_path / name).write_bytes(data)
+    code, err = cli("inspect", str(tmp_path / name))
+    assert code == 1 and one_line_naming(err, name) and message in err, err
+
+
+# --- file names ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("length", [238, 245, 251])
+def test_a_name_too_long_for_a_companion_is_refused_before_the_work(tmp_path: Path,
+                                                                    length: int) -> None:
+    source = write_gltf(tmp_path, "m.gltf", buffer="m.bin")
+    target = tmp_path / ("a" * (length - 4) + ".obj")  # its sidecar adds 14 bytes
+    code, err = cli("refine", str(source), str(target), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "file name too long"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.bin", "m.gltf"]
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".gltf", ".glb", ".ply"])
+def test_an_undecodable_file_name_reads_and_writes(tmp_path: Path, suffix: str) -> None:
+    import os
+
+    folder = os.fsencode(tmp_path)
+    source = os.fsdecode(folder + b"/c\xffube.obj")
+    Path(source).write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n")
+    target = os.fsdecode(folder + b"/o\xfe" + suffix.encode())
+    code, err = cli("refine", source, target, "--theta", "0.5")
+    assert code == 0, err
+    assert io.load(target).meshes[0].tags is not None

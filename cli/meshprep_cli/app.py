@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
@@ -80,6 +81,9 @@ def main(ctx: click.Context, debug: bool, allow_outside_uris: bool) -> None:
       meshprep inspect examples/spot.obj --theta 0.96875
     """
     ctx.obj = {"debug": debug}
+    for stream in (sys.stdout, sys.stderr):  # a file name's undecodable bytes print as they are
+        with contextlib.suppress(AttributeError, ValueError):
+            stream.reconfigure(errors="surrogateescape")
     from meshprep.io.common import allow_outside_uris as allow
 
     allow(allow_outside_uris)

@@ -86,8 +86,9 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
     fmt = format_of(path)
     if path.is_symlink() and not path.exists():
         raise MeshprepError(f"{path}: cannot read: broken symbolic link to {os.readlink(path)}")
-    if not path.is_file():
-        raise MeshprepError(f"{path}: " + ("not a regular file" if path.exists() else "no such file"))
+    if not path.is_file():  # a FIFO or device would block the read
+        what = "no such file" + (" (a folder)" if path.is_dir() else "")
+        raise MeshprepError(f"{path}: {'not a regular file' if path.exists() and not path.is_dir() else what}")
     try:
         data = path.read_bytes()
     except OSError as error:
@@ -107,6 +108,8 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
     if not scene.meshes:
         raise MeshprepError(f"{path}: contains no triangle mesh")
     for index, mesh in enumerate(scene.meshes):
+        # a name from an undecodable file name is a label: writers need it as text
+        mesh.name = mesh.name and mesh.name.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
         _validate(path, mesh)
         scene.meshes[index] = mesh = repair_normals(mesh, normals)
         if mesh.tags is not None and not _all_finite(mesh.tags):  # a tag no bound can come from
@@ -229,6 +232,7 @@ def check_targets(paths: Iterable[Path], force: bool = False) -> None:
     (without ``force``) is a :class:`MeshprepError` naming it.
     """
     for path in map(Path, paths):
+        _check_name_length(path)
         if os.path.lexists(path):
             if is_input(path):
                 raise MeshprepError(f"{path}: is an input file; write the output elsewhere")
@@ -242,6 +246,23 @@ def check_targets(paths: Iterable[Path], force: bool = False) -> None:
             raise MeshprepError(f"{path}: cannot write: {folder} {state}")
         if not os.access(folder, os.W_OK | os.X_OK):
             raise MeshprepError(f"{path}: cannot write: folder {folder} is not writable")
+
+
+#: Bytes a temporary file's name adds to its target's (``.NAME.XXXXXXXX.tmp``).
+_TEMP_EXTRA = len("..12345678.tmp")
+
+
+def _check_name_length(path: Path) -> None:
+    """A target whose temporary file's name is too long for its folder would fail only at
+    the end, after the work: refuse it first."""
+    try:
+        limit = os.pathconf(path.parent if path.parent.is_dir() else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return
+    size = len(os.fsencode(path.name))
+    if size + _TEMP_EXTRA > limit:
+        raise MeshprepError(f"{path}: file name too long ({size} bytes; at most "
+                            f"{limit - _TEMP_EXTRA} here, to leave room for its temporary file)")
 
 
 def stage(files: Mapping[Path, bytes]) -> dict[Path, Path]:

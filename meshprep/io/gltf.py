@@ -109,7 +109,7 @@ def read(path: Path, data: bytes) -> Scene:
         document = pygltflib.GLTF2.gltf_from_json(json.dumps(source_json))
     for image in document.images:  # files an output may embed or point at: inputs too
         if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
-            protect(path.parent / unquote(image.uri))  # read (inside the tree) only to embed
+            protect(path.parent / _file_name(image.uri))  # read (inside the tree) only to embed
     meshes, sources = [], []
     for mesh_index, gltf_mesh in enumerate(document.meshes):
         for prim_index, primitive in enumerate(gltf_mesh.primitives):
@@ -139,10 +139,21 @@ def _buffer_bytes(path: Path, document: pygltflib.GLTF2, index: int) -> bytes:
         return blob
     if buffer.uri.startswith("data:"):
         return base64.b64decode(buffer.uri.split(",", 1)[1])
-    target = input_file(path, unquote(buffer.uri))
+    target = input_file(path, _file_name(buffer.uri))
     if not target.is_file():
         raise MeshprepError(f"{path}: buffer file {buffer.uri!r} is missing")
     return read_input(target, buffer.byteLength)  # the declared bytes, not a huge file's rest
+
+
+def _file_name(uri: str) -> str:
+    """The file name a relative URI names; a percent-escape that is not UTF-8 is the byte
+    it stands for (as :func:`os.fsdecode` names such a file)."""
+    return unquote(uri, errors="surrogateescape")
+
+
+def _uri(name: str) -> str:
+    """The relative URI of file ``name`` (inverse of :func:`_file_name`)."""
+    return quote(name, errors="surrogateescape")
 
 
 def _stored_values(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
@@ -376,12 +387,16 @@ def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
         document["buffers"] = [{"byteLength": len(blob)}] if blob else []
     if not blob:
         document.pop("bufferViews", None)
+    try:
+        check_document(document)  # what the reader checks first: never write what it refuses
+    except MeshprepError as error:
+        raise MeshprepError(f"{path}: the output would not read back ({error})") from None
     if path.suffix.lower() == ".glb":
         return _glb_bytes(document, blob)
     files = dict(images)
     if blob:
         companion = path.with_suffix(".bin")
-        document["buffers"][0]["uri"] = quote(companion.name)
+        document["buffers"][0]["uri"] = _uri(companion.name)
         files[companion] = blob
     # the companion first: the output names it, so it is renamed into place last
     return {**files, path: (json.dumps(document, indent=1) + "\n").encode("utf-8")}
@@ -737,21 +752,21 @@ def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path,
                 image["mimeType"] = image.get("mimeType") or header[5:].split(";")[0]
                 image["bufferView"] = writer.view(base64.b64decode(payload))
         elif "://" not in uri:
-            file = input_file(source, unquote(uri))
+            file = input_file(source, _file_name(uri))
             if binary and file.is_file():
                 image.pop("uri")
                 image["mimeType"] = image.get("mimeType") or materials.MIME.get(file.suffix.lower(),
                                                                        "image/png")
                 image["bufferView"] = writer.view(read_input(file))
             elif file.is_file():
-                library.materials[str(index)] = [("map_Kd", unquote(uri))]
+                library.materials[str(index)] = [("map_Kd", _file_name(uri))]
                 library.folders[str(index)] = source_dir
             # (a missing file stays referenced, as in the input)
     names, files = materials.placed_textures(library, path)
     images.update(files)
     for index, image in enumerate(document.get("images", [])):
         if str(index) in library.materials:
-            image["uri"] = quote(names[unquote(image["uri"]).replace("\\", "/")])
+            image["uri"] = _uri(names[_file_name(image["uri"]).replace("\\", "/")])
 
 
 def _texture_maker(document: dict, writer: _BlobWriter, library: materials.Library | None,
