@@ -87,8 +87,9 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
     if path.is_symlink() and not path.exists():
         raise MeshprepError(f"{path}: cannot read: broken symbolic link to {os.readlink(path)}")
     if not path.is_file():  # a FIFO or device would block the read
-        what = "no such file" + (" (a folder)" if path.is_dir() else "")
-        raise MeshprepError(f"{path}: {'not a regular file' if path.exists() and not path.is_dir() else what}")
+        special = path.exists() and not path.is_dir()
+        what = "not a regular file" if special else "no such file" + (" (a folder)" * path.is_dir())
+        raise MeshprepError(f"{path}: {what}")
     try:
         data = path.read_bytes()
     except OSError as error:
