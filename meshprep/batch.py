@@ -167,11 +167,16 @@ def run_batch(
     out_dir = Path(out_dir)
     manifest_path = out_dir / MANIFEST_NAME
     previous = _read_manifest(manifest_path)
-    entries, jobs = plan_batch(inputs, out_dir, settings, suffix, previous, resume, force)
+    entries, jobs, left_out = plan_batch(inputs, out_dir, settings, suffix, previous, resume,
+                                         force)
     _prepare_folder(out_dir)
     with _only_batch(out_dir):
-        return _run_planned(out_dir, manifest_path, previous, entries, jobs, settings,
-                            workers, scheduler, progress, start)
+        manifest = _run_planned(out_dir, manifest_path, previous, entries, jobs, settings,
+                                workers, scheduler, progress, start)
+    if left_out:
+        manifest["left_out"] = left_out
+        _write_json(manifest_path, manifest)
+    return manifest
 
 
 @contextlib.contextmanager
@@ -269,6 +274,8 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
     -------
     entries : manifest entries decided now (skipped, or failed before the work), by output
     jobs : ``(entry, source, target, force)`` for :func:`run_job`
+    left_out : inputs not taken because a manifest records them (by path or content) as
+        a batch's output; the manifest lists them under ``left_out``
 
     Raises :class:`MeshprepError` for a batch that must not start: no inputs, two inputs
     mapping to one output, an output that is an input.
@@ -278,8 +285,10 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
     outputs = [entry.get("outputs", {}) for manifest in known for entry in manifest.values()]
     recorded = {sha for written in outputs for sha in written.values()}
     recorded_paths = {os.path.abspath(path) for written in outputs for path in written}
-    files = [(source, relative) for source, relative in collect_inputs(inputs, exclude=out_dir)
+    found = collect_inputs(inputs, exclude=out_dir)
+    files = [(source, relative) for source, relative in found
              if os.path.abspath(source) not in recorded_paths]
+    left_out = [str(source) for source, _ in found if os.path.abspath(source) in recorded_paths]
     targets: dict[Path, list[Path]] = {}
     for source, relative in files:
         targets.setdefault(out_dir / relative.with_suffix(output_suffix(relative, suffix)),
@@ -301,6 +310,7 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
                                     "error": f"{source}: cannot read: {error.strerror or error}"}
             continue
         if digest in recorded:  # a manifest's output found again: never refined again
+            left_out.append(str(source))
             continue
         entry["settings_key"] = key = settings_key(settings, target.suffix)
         done = previous.get(str(target), {})
@@ -324,7 +334,7 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
     if not entries and not jobs:
         raise MeshprepError(f"no mesh files found in {', '.join(inputs)} (files under {out_dir} "
                             "and outputs recorded in its manifest are never taken)")
-    return entries, jobs
+    return entries, jobs, sorted(left_out)
 
 
 def _refuse_clashes(targets: dict[Path, list[Path]], settings: RefineSettings) -> None:

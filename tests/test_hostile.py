@@ -349,3 +349,18 @@ def test_an_undecodable_file_name_reads_and_writes(tmp_path: Path, suffix: str) 
     code, err = cli("refine", source, target, "--theta", "0.5")
     assert code == 0, err
     assert io.load(target).meshes[0].tags is not None
+
+
+def test_an_input_a_manifest_records_as_an_output_is_named_not_dropped(tmp_path: Path) -> None:
+    _two_triangles(tmp_path / "in", "a.gltf", "b.gltf")
+    code, err = cli("batch", str(tmp_path / "in" / "a.gltf"), "--out", str(tmp_path / "in" / "o"),
+                    "--theta", "0.5", "--workers", "1")
+    assert code == 0, err
+    (tmp_path / "in" / "o" / "a.gltf").rename(tmp_path / "in" / "again.gltf")  # its content
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 0
+    assert err.strip().splitlines() == [f"meshprep: warning: {tmp_path / 'in' / 'again.gltf'}: "
+                                        "left out: a manifest records it as a batch's output"]
+    manifest = json.loads((tmp_path / "out" / "meshprep-manifest.json").read_text())
+    assert manifest["left_out"] == [str(tmp_path / "in" / "again.gltf")]

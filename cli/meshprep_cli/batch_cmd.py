@@ -74,6 +74,9 @@ def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str 
                                  progress=lambda entry: bar.update(1), **options)
     else:
         manifest = run_batch(inputs, out_dir, settings, **options)
+    for source in manifest.get("left_out", []):  # never silently: an input not taken
+        click.echo(f"meshprep: warning: {source}: left out: a manifest records it as a batch's "
+                   "output", err=True)
     for entry in manifest["files"]:  # each failed file, one line on stderr
         if entry["status"] == "failed":
             click.echo(f"meshprep: error: {' '.join(entry['error'].split())}", err=True)
