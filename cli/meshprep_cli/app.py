@@ -84,9 +84,10 @@ def main(ctx: click.Context, debug: bool, allow_outside_uris: bool) -> None:
     for stream in (sys.stdout, sys.stderr):  # a file name's undecodable bytes print as they are
         with contextlib.suppress(AttributeError, ValueError):
             stream.reconfigure(errors="surrogateescape")
-    from meshprep.io.common import allow_outside_uris as allow
+    if allow_outside_uris or "meshprep.io.common" in sys.modules:  # --help imports no numpy
+        from meshprep.io.common import allow_outside_uris as allow
 
-    allow(allow_outside_uris)
+        allow(allow_outside_uris)
     if not debug:  # a library's own warnings and log lines are not meshprep's one line
         warnings.simplefilter("ignore")
         logging.getLogger("trimesh").setLevel(logging.CRITICAL + 1)
