@@ -263,7 +263,7 @@ def test_a_second_batch_into_one_folder_at_once_is_refused(tmp_path: Path) -> No
 
 # --- options: one line at once, exit 2 -------------------------------------------------------
 
-CUBE = "../shared/meshes/cube.obj"
+CUBE = str(Path(__file__).resolve().parents[2] / "shared" / "meshes" / "cube.obj")
 
 
 @pytest.mark.parametrize("args", [
@@ -277,9 +277,7 @@ CUBE = "../shared/meshes/cube.obj"
     ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--workers", str(10**20)],
 ])
 def test_a_bad_option_value_is_a_usage_error_at_once(tmp_path: Path, args: list[str]) -> None:
-    root = Path(__file__).resolve().parents[1]
-    code, err = cli(*[a.format(dir=tmp_path).replace("../shared", str(root.parent / "shared"))
-                      for a in args])
+    code, err = cli(*[a.format(dir=tmp_path) for a in args])
     assert code == 2 and one_line_naming(err, "Invalid value"), err
     assert list(tmp_path.iterdir()) == []
 

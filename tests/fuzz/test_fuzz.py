@@ -23,6 +23,12 @@ def test_every_mutant_found_so_far_keeps_the_invariant(case: int, command: int) 
     assert run.check(REGRESSIONS[case], command) == []
 
 
+@pytest.mark.parametrize("case", range(len(REGRESSIONS)))
+def test_every_mutant_found_so_far_keeps_it_through_the_real_command(case: int) -> None:
+    """In a real process: trimesh's logger and warnings write to the real stderr."""
+    assert run.check(REGRESSIONS[case], command=1, via_subprocess=True) == []
+
+
 @pytest.mark.parametrize("chunk", range(CHUNKS))
 def test_mutants_keep_the_invariant(chunk: int) -> None:
     mutants = run.mutants(CHUNK * (chunk + 1), seed=0)[CHUNK * chunk:]
