@@ -166,6 +166,7 @@ BAD_DOCUMENTS = {  # name -> (edit, what the one line says)
     "two_parents": (lambda d: {**d, "nodes": [{"mesh": 0}, {"children": [0]}, {"children": [0]}]},
                     "parent"),
     "scale_nan": (_edit("nodes.0.scale", [float("nan"), 1, 1]), "scale"),
+    "scale_zero": (_edit("nodes.0.scale", [0, 0, 0]), "singular"),  # was LinAlgError
     "matrix_short": (_edit("nodes.0.matrix", [1, 0, 0]), "matrix"),
     "extras_500_deep": (_edit("meshes.0.extras", _nested(500)), "nested deeper"),
     "mode_99": (_edit("meshes.0.primitives.0.mode", 99), "mode"),
