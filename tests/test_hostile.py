@@ -166,6 +166,7 @@ BAD_DOCUMENTS = {  # name -> (edit, what the one line says)
     "two_parents": (lambda d: {**d, "nodes": [{"mesh": 0}, {"children": [0]}, {"children": [0]}]},
                     "parent"),
     "scale_nan": (_edit("nodes.0.scale", [float("nan"), 1, 1]), "scale"),
+    "scale_zero": (_edit("nodes.0.scale", [0, 0, 0]), "singular"),  # was LinAlgError
     "matrix_short": (_edit("nodes.0.matrix", [1, 0, 0]), "matrix"),
     "extras_500_deep": (_edit("meshes.0.extras", _nested(500)), "nested deeper"),
     "mode_99": (_edit("meshes.0.primitives.0.mode", 99), "mode"),
@@ -263,7 +264,7 @@ def test_a_second_batch_into_one_folder_at_once_is_refused(tmp_path: Path) -> No
 
 # --- options: one line at once, exit 2 -------------------------------------------------------
 
-CUBE = "../shared/meshes/cube.obj"
+CUBE = str(Path(__file__).resolve().parents[2] / "shared" / "meshes" / "cube.obj")
 
 
 @pytest.mark.parametrize("args", [
@@ -277,8 +278,88 @@ CUBE = "../shared/meshes/cube.obj"
     ["batch", CUBE, "--out", "{dir}/out", "--theta", "0.9", "--workers", str(10**20)],
 ])
 def test_a_bad_option_value_is_a_usage_error_at_once(tmp_path: Path, args: list[str]) -> None:
-    root = Path(__file__).resolve().parents[1]
-    code, err = cli(*[a.format(dir=tmp_path).replace("../shared", str(root.parent / "shared"))
-                      for a in args])
+    code, err = cli(*[a.format(dir=tmp_path) for a in args])
     assert code == 2 and one_line_naming(err, "Invalid value"), err
     assert list(tmp_path.iterdir()) == []
+
+
+# --- wrong results ---------------------------------------------------------------------------
+
+def test_a_fan_of_opposite_normals_reports_cos_phi_of_at_least_minus_one(tmp_path: Path) -> None:
+    """float32 (0.6, 0.8, 0) is 1 + 4.8e-8 long: its dot with its opposite was -1.0000000477."""
+    import numpy as np
+
+    normals = np.array([[0.6, 0.8, 0], [-0.6, -0.8, 0], [0.6, 0.8, 0]], np.float32)
+    blob = TRI_BLOB[:36] + normals.tobytes() + TRI_BLOB[72:]
+    document = tri_document("m.bin")
+    document["meshes"][0]["primitives"][0]["mode"] = 6  # TRIANGLE_FAN
+    source = write_gltf(tmp_path, "m.gltf", document, buffer="m.bin", blob=blob)
+    code, err = cli("inspect", str(source), "--json")
+    assert code == 0, err
+    from meshprep.analysis import face_cos_phi
+
+    mesh = io.load(source).meshes[0]
+    assert face_cos_phi(mesh.normals, mesh.faces)[0].min() == -1.0
+
+
+PLY_INT = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+           b"property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+           b"0 0 0\n1 0 0\n0 1 0\n3 0 1 {index}\n")
+OFF_TRI = "OFF\n{counts}\n0 0 0\n1 0 0\n0 1 0\n{face}\n"
+
+
+@pytest.mark.parametrize(("name", "data", "message"), [
+    ("wrap.ply", PLY_INT.replace(b"{index}", b"4294967298"), "4294967298"),  # int: wrapped to 2
+    ("neg.ply", PLY_INT.replace(b"{index}", b"-4294967294"), "int32"),
+    ("len.ply", PLY_INT.replace(b"{index}", b"2").replace(b"\n3 0 1", b"\n259 0 1"), "uint8"),
+    ("neg.off", OFF_TRI.format(counts="-2 1 0", face="3 0 1 2").encode(), "negative"),
+    ("few.off", (OFF_TRI.format(counts="3 1 0", face="3 0 1 2") + "3 0 2 1\n").encode(),
+     "more data lines"),
+    ("huge.off", OFF_TRI.format(counts="3 1 0", face="4000000000 0 1 2").encode(), "corners"),
+    ("two.off", OFF_TRI.format(counts="3 1 0", face="2 0 1").encode(), "corners"),
+])
+def test_a_count_or_index_that_does_not_fit_is_refused(tmp_path: Path, name: str, data: bytes,
+                                                       message: str) -> None:
+    (tmp_path / name).write_bytes(data)
+    code, err = cli("inspect", str(tmp_path / name))
+    assert code == 1 and one_line_naming(err, name) and message in err, err
+
+
+# --- file names ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("length", [238, 245, 251])
+def test_a_name_too_long_for_a_companion_is_refused_before_the_work(tmp_path: Path,
+                                                                    length: int) -> None:
+    source = write_gltf(tmp_path, "m.gltf", buffer="m.bin")
+    target = tmp_path / ("a" * (length - 4) + ".obj")  # its sidecar adds 14 bytes
+    code, err = cli("refine", str(source), str(target), "--theta", "0.5")
+    assert code == 1 and one_line_naming(err, "file name too long"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.bin", "m.gltf"]
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".gltf", ".glb", ".ply"])
+def test_an_undecodable_file_name_reads_and_writes(tmp_path: Path, suffix: str) -> None:
+    import os
+
+    folder = os.fsencode(tmp_path)
+    source = os.fsdecode(folder + b"/c\xffube.obj")
+    Path(source).write_bytes(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n")
+    target = os.fsdecode(folder + b"/o\xfe" + suffix.encode())
+    code, err = cli("refine", source, target, "--theta", "0.5")
+    assert code == 0, err
+    assert io.load(target).meshes[0].tags is not None
+
+
+def test_an_input_a_manifest_records_as_an_output_is_named_not_dropped(tmp_path: Path) -> None:
+    _two_triangles(tmp_path / "in", "a.gltf", "b.gltf")
+    code, err = cli("batch", str(tmp_path / "in" / "a.gltf"), "--out", str(tmp_path / "in" / "o"),
+                    "--theta", "0.5", "--workers", "1")
+    assert code == 0, err
+    (tmp_path / "in" / "o" / "a.gltf").rename(tmp_path / "in" / "again.gltf")  # its content
+    code, err = cli("batch", str(tmp_path / "in"), "--out", str(tmp_path / "out"), "--theta",
+                    "0.5", "--workers", "1")
+    assert code == 0
+    assert err.strip().splitlines() == [f"meshprep: warning: {tmp_path / 'in' / 'again.gltf'}: "
+                                        "left out: a manifest records it as a batch's output"]
+    manifest = json.loads((tmp_path / "out" / "meshprep-manifest.json").read_text())
+    assert manifest["left_out"] == [str(tmp_path / "in" / "again.gltf")]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
@@ -80,9 +81,13 @@ def main(ctx: click.Context, debug: bool, allow_outside_uris: bool) -> None:
       meshprep inspect examples/spot.obj --theta 0.96875
     """
     ctx.obj = {"debug": debug}
-    from meshprep.io.common import allow_outside_uris as allow
+    for stream in (sys.stdout, sys.stderr):  # a file name's undecodable bytes print as they are
+        with contextlib.suppress(AttributeError, ValueError):
+            stream.reconfigure(errors="surrogateescape")
+    if allow_outside_uris or "meshprep.io.common" in sys.modules:  # --help imports no numpy
+        from meshprep.io.common import allow_outside_uris as allow
 
-    allow(allow_outside_uris)
+        allow(allow_outside_uris)
     if not debug:  # a library's own warnings and log lines are not meshprep's one line
         warnings.simplefilter("ignore")
         logging.getLogger("trimesh").setLevel(logging.CRITICAL + 1)
