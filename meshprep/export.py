@@ -10,9 +10,12 @@ cos φ, computed from the normals as they are stored (float32 where the format s
 
 from __future__ import annotations
 
+import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib import resources
+
+import numpy as np
 
 from meshprep import __version__, approx
 from meshprep.analysis import face_cos_phi
@@ -34,31 +37,165 @@ def schema() -> dict:
     return json.loads(text)
 
 
-#: How far below the measured min cos φ a tag's Θ is put. The measurement is a float64
-#: dot product; summed in another order, by another reader, it can come out a few units in
-#: the last place lower (seen: 1 ulp on spot.obj at 31/32), so the tag states a bound 4 ulps
-#: (of numbers near 1) lower, which any such recomputation meets.
+#: How far below the measured min cos φ a tag's Θ is put: a bound on the rounding of the
+#: measurement itself (see :func:`reader_cos_phi`).
 DOT_ROUNDING = 4 * 2.0**-53
+
+#: The reader models a tag covers (:func:`reader_normals`): how the vertex normals reach a
+#: shader. ``stored``: the values as given; ``stored-f32``: rounded to float32, not
+#: normalized; ``unit``: scaled to unit length in exact arithmetic (float64); the rest
+#: normalize the float32 values in float32, ``div``: ``n / sqrt(s)``, ``rsqrt``:
+#: ``n * (1 / sqrt(s))``, with ``s = dot(n, n)`` summed ``xyz`` (``(x² + y²) + z²``) or
+#: ``zyx`` (``(z² + y²) + x²``), each without FMA or with both additions fused
+#: (``fma(z, z, fma(y, y, x²))``, and the same from z).
+READER_MODELS = ("stored", "stored-f32", "unit", "unit-f32",
+                 *(f"f32-{step}-{order}-{fused}" for step in ("div", "rsqrt")
+                   for order in ("xyz", "zyx") for fused in ("plain", "fma")))
+
+#: Each float32 normalization model moves a dot of two unit normals by less than this
+#: (see :func:`reader_cos_phi`), so only faces within twice it of the least unit cos φ
+#: can hold a model's minimum.
+_MODEL_SPREAD = 2.0**-18
+
+
+def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``a * b + c`` rounded once to float32, elementwise, for float32 arrays (an IEEE
+    fused multiply-add).
+
+    ``a * b`` is exact in float64 (48 significant bits); the float64 sum rounded to odd
+    (from its exact rest, TwoSum) and then to float32 is the sum rounded once to float32,
+    since 53 ≥ 24 + 2 (Boldo and Melquiond, "Emulation of FMA and correctly rounded sums:
+    proved algorithms using rounding to odd", 2008).
+    """
+    product = a.astype(np.float64) * b.astype(np.float64)
+    addend = c.astype(np.float64)
+    total = product + addend
+    back = total - product
+    rest = (product - (total - back)) + (addend - back)
+    even = (total.view(np.int64) & 1) == 0
+    odd = np.where((rest != 0) & even, np.nextafter(total, np.where(rest > 0, np.inf, -np.inf)),
+                   total)
+    return odd.astype(np.float32)
+
+
+def _float32_normalized(values: np.ndarray, step: str, order: str, fused: str) -> np.ndarray:
+    """(V, 3) float32 ``values`` normalized in float32 as reader model
+    ``f32-{step}-{order}-{fused}`` does (:data:`READER_MODELS`); returned as float64."""
+    x, y, z = (values[:, k] for k in ((0, 1, 2) if order == "xyz" else (2, 1, 0)))
+    if fused == "fma":
+        s = fma32(z, z, fma32(y, y, x * x))
+    else:
+        s = (x * x + y * y) + z * z
+    root = np.sqrt(s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scaled = (values / root[:, None] if step == "div"
+                  else values * (np.float32(1) / root)[:, None])
+    return scaled.astype(np.float64)
+
+
+def reader_normals(values: np.ndarray, snorm: bool = False) -> Iterator[tuple[str, np.ndarray]]:
+    """The vertex normals as each reader model of :data:`READER_MODELS` holds them.
+
+    Parameters
+    ----------
+    values : (V, 3) float64, the normals as a file stores them (float32 or float64
+        values), or as decoded from normalized integers, ``max(c / (2^(b-1) - 1), -1)``
+        (glTF 2.0, 3.11), when ``snorm``: rounding that to float32 gives the float32
+        conversion of the spec exactly (53 ≥ 2·24 + 2: the double rounding is innocuous)
+    snorm : integer normals, which a reader only uses normalized: the ``stored`` models
+        are left out
+
+    Yields
+    ------
+    (model name, (V, 3) float64)
+    """
+    single = as_float32(values)
+    if not snorm:
+        yield "stored", values
+        yield "stored-f32", single
+    yield "unit", unit_length(values)
+    yield "unit-f32", unit_length(single)
+    single32 = single.astype(np.float32)
+    for name in READER_MODELS[4:]:
+        yield name, _float32_normalized(single32, *name.split("-")[1:])
+
+
+def reader_cos_phi(values: np.ndarray, faces: np.ndarray, snorm: bool = False,
+                   theta: float | None = None) -> tuple[float, float, int]:
+    """The least cos φ of ``faces`` over every reader model (:func:`reader_normals`), and
+    the margin that bounds its rounding.
+
+    Each model's cos φ is the exact dot product of the vectors that model holds, rounded
+    here: a product of float32 values is exact in float64 and two roundings of the sum
+    err by at most ``γ₂ Σ|aᵢbᵢ| ≤ 2.0001·2⁻⁵³ |a||b|``; for float64 vectors three
+    roundings, ``γ₃ |a||b| < 3.0001·2⁻⁵³ |a||b|``. So ``margin`` =
+    :data:`DOT_ROUNDING` ``= 4·2⁻⁵³`` where ``|n|² ≤ 1.25`` (unit normals, rounded or not),
+    else ``4·2⁻⁵³ |n|²_max`` bounds it: every model's true least cos φ is ≥ ``low - margin``.
+
+    Only faces whose float64 unit cos φ is within ``2·``:data:`_MODEL_SPREAD` of the least
+    (or of ``theta``) are measured in the float32 models. Proof that no other face holds a model's minimum:
+    a float32 value is ``v = fl(x)``, ``|v − x| ≤ u|x|`` (u = 2⁻²⁴), so ``|v/|v| − x/|x||
+    ≤ 2u``. Normalizing ``v`` in float32: ``s = fl(v·v)`` is within ``γ₃`` relative of
+    ``|v|²`` (fused or not, any order), ``fl(√s)`` within ``1.5γ₃ + u``, the division (or
+    the reciprocal and the product) adds ``u`` (``2u``), so each component of the result is
+    ``(v/|v|)ᵢ (1 + θᵢ)``, ``|θᵢ| < 8u``, a vector within ``8u`` of ``v/|v|``, so within
+    ``η = 10u`` of ``x/|x|``. For such vectors ``a', b'``: ``a'·b' ≥ a·b − 2η − η²``, so
+    every float32 model's cos φ of a face is within ``δ = 21u < 2⁻¹⁹`` of the unit
+    one (and ``unit-f32``'s within ``4u``). A face with unit cos φ ``c ≥ low₆₄ + 2δ`` has
+    model cos φ ``≥ c − δ ≥ low₆₄ + δ``, above that model's cos φ of the least face; the
+    filter uses ``2·2⁻¹⁸ > 2δ``. Likewise a face with unit cos φ ``≥ theta + δ`` is at or
+    above ``theta`` in every model.
+
+    Returns
+    -------
+    low : float, the least cos φ; margin : float; below : int (0 when ``theta`` is None)
+    """
+    if not len(faces):
+        return 1.0, DOT_ROUNDING, 0
+    unit_cos = _cos_phi(unit_length(values), faces)
+    least = float(unit_cos.min())
+    near = np.flatnonzero(unit_cos <= max(least, -2.0 if theta is None else theta)
+                          + 2 * _MODEL_SPREAD)
+    used, local = np.unique(faces[near], return_inverse=True)
+    local = local.reshape(-1, 3)
+    per_face = unit_cos.copy()
+    for name, normals in reader_normals(values[used], snorm):
+        if not name.startswith("stored"):
+            per_face[near] = np.minimum(per_face[near], _cos_phi(normals, local))
+    longest = 1.0
+    if not snorm:  # the stored values are not unit: every face counts
+        for stored in (values, as_float32(values)):
+            np.minimum(per_face, _cos_phi(stored, faces), out=per_face)
+        longest = float(np.einsum("ij,ij->i", values, values).max())
+    below = 0 if theta is None else int(np.count_nonzero(per_face < theta))
+    margin = DOT_ROUNDING if longest <= 1.25 else DOT_ROUNDING * longest * (1 + 2.0**-22)
+    return float(per_face.min()), margin, below
+
+
+def _cos_phi(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """:func:`~meshprep.analysis.face_cos_phi`, with -1 (the worst) where a normal is zero
+    or not finite: a reader normalizing it gets NaN."""
+    return np.nan_to_num(face_cos_phi(normals, faces)[0], nan=-1.0)
 
 
 def achieved_theta(meshes: Sequence[Mesh]) -> float:
-    """A safe lower bound of the convexity level ``meshes`` meet: their min cos φ, less
-    :data:`DOT_ROUNDING` (except 1, which only faces of equal normals, or of normals
+    """A safe lower bound of the convexity level ``meshes`` meet for every reader model
+    (:data:`READER_MODELS`): their least cos φ over the models, less the margin of
+    :func:`reader_cos_phi` (except 1, which only faces of equal normals, or of normals
     closer than float64 resolves near 1, reach, and which stays 1).
 
-    cos φ is taken over the float64 normals and their float32 rounding (shaders receive
-    float32), each as given and scaled to unit length (a stored normal is unit only to
-    rounding or the loader's tolerance, and a reader may normalize it first), so the tag
-    holds for the data as stored in either precision, read either way.
+    The normals are taken as a file stores them from memory: float64 (PLY double, OBJ
+    text) and float32 (glTF, float32 PLY, a shader), each as given and normalized by a
+    reader, in float64 or in float32 with or without FMA. Integer (quantized) normals are
+    measured by the glTF writer, which keeps them only where they meet the tag.
     """
-    low = 1.0
+    low, margin = 1.0, DOT_ROUNDING
     for mesh in meshes:
-        single = as_float32(mesh.normals)
-        for normals in (mesh.normals, single, unit_length(mesh.normals), unit_length(single)):
-            low = min(low, float(face_cos_phi(normals, mesh.faces)[0].min(initial=1.0)))
+        mesh_low, mesh_margin, _ = reader_cos_phi(mesh.normals, mesh.faces)
+        low, margin = min(low, mesh_low), max(margin, mesh_margin)
     if low >= 1.0:  # equal normals, or within float64's last place of 1: Θ = 1 (no P needed)
         return 1.0
-    return max(-1.0, low - DOT_ROUNDING)
+    return max(-1.0, low - margin)
 
 
 def make_tags(
@@ -86,7 +223,9 @@ def make_tags(
     dict following :func:`schema`
     """
     theta = achieved_theta(meshes)
-    if theta + DOT_ROUNDING < theta_requested:  # the measurement itself falls short
+    # Refinement reaches Θ in float64 and float32 as stored; a float32 normalization can
+    # land up to 2⁻¹⁹ lower (reader_cos_phi). The tag then states that lower Θ, and its fit.
+    if theta + _MODEL_SPREAD < theta_requested:  # the measurement itself falls short
         raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
                             f"{theta_requested!r}: refine it first")
     if degrees == "auto":
@@ -121,6 +260,30 @@ def make_tags(
         "generator": {"name": "meshprep", "version": __version__},
         **({} if poses is None else {"poses": poses}),
     }
+
+
+def seal(mesh: Mesh) -> Mesh:
+    """Record, in ``mesh.info["tag_measured"]``, that ``mesh.tags`` was measured on
+    ``mesh``'s data as it is now (:func:`make_tags`); returns ``mesh``. Saving keeps a
+    sealed tag as it is, and measures any other first (:func:`meshprep.check.true_tags_only`)."""
+    mesh.info["tag_measured"] = fingerprint(mesh)
+    return mesh
+
+
+def is_sealed(mesh: Mesh) -> bool:
+    """Whether ``mesh``'s tag was measured on its data as it is now (:func:`seal`)."""
+    return mesh.tags is not None and mesh.info.get("tag_measured") == fingerprint(mesh)
+
+
+def fingerprint(mesh: Mesh) -> str:
+    """A digest of what a tag is about: ``mesh``'s normals, faces, per-vertex attributes
+    (morph normals and skin weights pose the normals) and the tag itself."""
+    digest = hashlib.blake2b(digest_size=16)
+    for array in (mesh.normals, mesh.faces, *(mesh.attributes[k] for k in sorted(mesh.attributes))):
+        digest.update(str(array.shape).encode())
+        digest.update(np.ascontiguousarray(array).data)
+    digest.update(json.dumps(mesh.tags, sort_keys=True, default=str).encode())
+    return digest.hexdigest()
 
 
 def recommended(tags: dict) -> approx.Approximation:

@@ -296,7 +296,8 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
 
     Returns
     -------
-    meshes : the refined meshes, one for each input, in order
+    meshes : the refined meshes, one for each input, in order, untagged (a tag read with
+        an input is about the input: :func:`tag_scene` measures and tags the output)
     reports : one refine report per refined unit (a mesh, or a glTF mesh's primitives
         together), with ``name`` and ``poses`` (how many poses besides mesh space Θ
         holds in)
@@ -328,6 +329,7 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         pieces = split(result, parts, width) if len(parts) > 1 else [result]
         for i, piece, part in zip(members, pieces, parts):
             refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
+            refined[i].tags = None  # the input's tag is not about the refined mesh
         reports.append({"name": name, **report, "poses": len(unit_poses)})
     return refined, reports
 
@@ -428,6 +430,7 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
+            export.seal(tagged[i])  # measured on exactly this data: saved as it is
     return scene.with_meshes(tagged)
 
 

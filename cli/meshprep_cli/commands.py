@@ -3,6 +3,7 @@
 from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     approx_cmd,
     batch_cmd,
+    check_cmd,
     compare_cmd,
     inspect_cmd,
     refine_cmd,

@@ -39,7 +39,8 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
     cos φ statistics, failing triangles and edge halvings per Θ, and a histogram, for
     the whole file and for each mesh in it. The statistics are in mesh space; "worst
     pose" names the node, GPU instance and animation time (--poses) where the normals
-    that reach the rasterizer have the lowest cos φ, and that cos φ.
+    that reach the rasterizer have the lowest cos φ, and that cos φ. A meshprep tag
+    that is false for the data (see 'meshprep check') gets a warning line.
 
     \b
     Example:
@@ -59,6 +60,12 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
     for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
         entry["tags"] = mesh.tags
         entry["worst_pose"] = worst
+    if any(mesh.tags for mesh in scene.meshes):
+        from meshprep.check import check_scene, format_entry
+
+        report["checks"] = [e for e in check_scene(scene) if e["status"] != "untagged"]
+        report["warnings"] += [line.split(": ", 1)[1] + " (the tag is false)"
+                               for e in report["checks"] for line in format_entry(str(path), e)]
     if plot is not None:
         from meshprep.plot import histogram_png
 

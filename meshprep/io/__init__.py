@@ -13,6 +13,9 @@ file order. After loading, every mesh's normals are unit length (see
 - ``normals_repaired``: zero-length or non-finite normals, replaced by the area-weighted
   face normal of the faces around that position
 - ``polygons_triangulated``: face records with more than three corners
+- ``normals_decoded``: the file's normals as decoded, before that repair (only where it
+  changed them), and ``normals_encoding``: ``"snorm8"`` or ``"snorm16"`` for normals
+  stored as normalized integers (glTF): what :mod:`meshprep.check` measures
 
 One module per format (:mod:`.obj`, :mod:`.ply`, :mod:`.stl`, :mod:`.off`, :mod:`.gltf`),
 each with ``read(path, data) -> Scene`` and ``write(scene, path) -> bytes`` (a mapping
@@ -108,7 +111,11 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
         raise MeshprepError(f"{path}: contains no triangle mesh")
     for index, mesh in enumerate(scene.meshes):
         _validate(path, mesh)
+        decoded = mesh.normals.copy() if len(mesh.normals) == mesh.vertex_count else None
         scene.meshes[index] = mesh = repair_normals(mesh, normals)
+        if decoded is not None and decoded.shape == mesh.normals.shape \
+                and not np.array_equal(decoded, mesh.normals):
+            mesh.info["normals_decoded"] = decoded  # what a reader of the file gets
         if mesh.tags is not None and not _all_finite(mesh.tags):  # a tag no bound can come from
             mesh.tags = None
             mesh.info["tag_rejected"] = "it has NaN or infinite values"
@@ -146,11 +153,17 @@ def encode(scene: Scene, path: str | os.PathLike,
     """Every file :func:`save` would write for ``scene`` at ``path``: path -> bytes.
 
     A format module's ``write`` returns the output's bytes, or a mapping path -> bytes
-    when it writes companion files (the output's own path among them).
+    when it writes companion files (the output's own path among them). A tag goes out
+    only if it was measured on the data written (:func:`meshprep.export.seal`) or is
+    true for it (:func:`meshprep.check.true_tags_only`); any other is dropped.
     """
     path = Path(path)
     fmt = format_of(path)
     check_targets(output_paths(path), force=True)  # no work for an unwritable target
+    if any(m.tags is not None for m in scene.meshes):
+        from meshprep.check import true_tags_only
+
+        scene = true_tags_only(scene)  # never a tag that was not measured on this data
     written = _module(fmt).write(scene, path)
     files = dict(written) if isinstance(written, Mapping) else {path: written}
     tags = file_tags(scene)

@@ -39,7 +39,7 @@ from meshprep.io import gltf_codecs, materials
 from meshprep.io.common import flipped_uv, input_file, protect, read_input
 from meshprep.io.gltf_checks import check_document, check_glb
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
-from meshprep.normals import as_float32, repair_normals
+from meshprep.normals import repair_normals
 
 _FLOAT, _BYTE, _UBYTE, _SHORT, _USHORT, _UINT = 5126, 5120, 5121, 5122, 5123, 5125
 _COMPONENT = {_BYTE: np.int8, _UBYTE: np.uint8, _SHORT: np.int16, _USHORT: np.uint16,
@@ -264,6 +264,8 @@ def _primitive_mesh(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
         return read_accessor(path, document, buffers, index)
 
     positions = read(attributes.pop("POSITION"))
+    normal_type = (document.accessors[attributes["NORMAL"]].componentType
+                   if "NORMAL" in attributes else _FLOAT)
     normals = read(attributes.pop("NORMAL")) if "NORMAL" in attributes else None
     data = {_mesh_key(k): read(i) for k, i in sorted(attributes.items())}
     for t, target in enumerate(primitive.targets or []):
@@ -284,6 +286,8 @@ def _primitive_mesh(path: Path, document: pygltflib.GLTF2, buffers: list[bytes],
     except MeshprepError as error:
         raise MeshprepError(f"{path}: mesh {name!r}: {error}") from None
     info = {"polygons_triangulated": triangulated}
+    if normal_type != _FLOAT:  # what a reader decodes: max(c / (2^(b-1) - 1), -1)
+        info["normals_encoding"] = f"snorm{8 * np.dtype(_COMPONENT[normal_type]).itemsize}"
     if mode != _TRIANGLES:
         info["triangulated_from"] = {_STRIP: "TRIANGLE_STRIP", _FAN: "TRIANGLE_FAN"}[mode]
     if normals is None:
@@ -572,16 +576,17 @@ def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | N
     """Whether quantized normals ``stored`` still meet the Θ that ``tags`` promise (the
     client normalizes them); float normals are what the tag was measured on. A tag that
     covers poses besides mesh space (node transforms, skins, morphs) was measured on the
-    posed float normals, which the quantized ones need not meet: never kept then."""
+    posed float normals, which the quantized ones need not meet: never kept then. The
+    integers are measured as every reader model of :mod:`meshprep.export` sees them."""
     if stored.dtype.kind == "f" or not tags:
         return True
     if (tags.get("poses") or {}).get("count", 1) > 1:
         return False
-    normals = _decoded(stored, bool(kind.get("normalized")))
-    normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-    low = min(float(face_cos_phi(n, faces)[0].min(initial=1.0))
-              for n in (normals, as_float32(normals)))
-    return low >= tags["theta"]
+    from meshprep.export import reader_cos_phi
+
+    low, margin, _ = reader_cos_phi(_decoded(stored, bool(kind.get("normalized"))), faces,
+                                     snorm=True)
+    return low - margin >= tags["theta"]
 
 
 def _kept_data(state: dict, document: pygltflib.GLTF2, source: pygltflib.Primitive,
