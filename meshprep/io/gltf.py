@@ -646,10 +646,17 @@ def _edited_document(scene: Scene, path: Path, images: dict[Path, bytes],
 
 
 def _set_tags(gltf_mesh: dict, tags: dict | None) -> None:
-    """Put ``tags`` at ``extras.meshprep``, keeping every other extra."""
+    """Put ``tags`` at ``extras.meshprep`` (None: remove the one the input had: it was
+    dropped), keeping every other extra."""
+    extras = gltf_mesh.get("extras") if isinstance(gltf_mesh.get("extras"), dict) else None
     if tags is not None:
-        extras = gltf_mesh.get("extras") if isinstance(gltf_mesh.get("extras"), dict) else {}
-        gltf_mesh["extras"] = {**extras, "meshprep": copy.deepcopy(tags)}
+        gltf_mesh["extras"] = {**(extras or {}), "meshprep": copy.deepcopy(tags)}
+    elif extras is not None and "meshprep" in extras:
+        rest = {k: v for k, v in extras.items() if k != "meshprep"}
+        if rest:
+            gltf_mesh["extras"] = rest
+        else:
+            del gltf_mesh["extras"]
 
 
 def _same_mesh(a: Mesh, b: Mesh) -> bool:
