@@ -26,6 +26,9 @@ from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import UNIT_TOLERANCE
 
+#: Posed normals measured at once (poses of a small mesh side by side): (vertices, 3) float64.
+POSED_VERTICES = 1 << 18
+
 #: Statuses of a :func:`check_scene` entry.
 STATUSES = ("true", "false", "untagged")
 
@@ -89,18 +92,23 @@ def check_tag(tags: dict, meshes: Sequence[Mesh],
     theta = tags.get("theta") if not problems else None
     low, margin, below, count = 1.0, export.DOT_ROUNDING, 0, 1
     for index, mesh in enumerate(meshes):
-        found = list(mesh_poses[index]) if mesh_poses else []
+        flat = mesh.info.get("normals_source") == "flat"  # no pose moves a flat face's normals
+        found = list(mesh_poses[index]) if mesh_poses and not flat else []
         values, snorm = (mesh.normals, False) if as_written else reader_data(mesh)
-        views = [(values, snorm)]
-        if found:
-            posing = replace(mesh, normals=values)
-            views += [(n, False) for n in poses.posed_normals(posing, found)]
-        count = max(count, len(views))
-        for normals, quantized in views:
-            one_low, one_margin, one_below = export.reader_cos_phi(
-                normals, mesh.faces, quantized, theta)
+        count = max(count, 1 + len(found))
+        one_low, one_margin, failing = export.reader_cos_phi(values, mesh.faces, snorm, theta)
+        low, margin = min(low, one_low), max(margin, one_margin)
+        posing = replace(mesh, normals=values)
+        step = max(1, POSED_VERTICES // max(mesh.vertex_count, 1))
+        for start in range(0, len(found), step):  # poses side by side, as one mesh each
+            posed = poses.posed_normals(posing, found[start:start + step])
+            offsets = mesh.vertex_count * np.arange(len(posed))[:, None, None]
+            one_low, one_margin, posed_failing = export.reader_cos_phi(
+                posed.reshape(-1, 3), (mesh.faces[None] + offsets).reshape(-1, 3), False, theta)
             low, margin = min(low, one_low), max(margin, one_margin)
-            below += one_below
+            if failing is not None:
+                failing |= posed_failing.reshape(len(posed), -1).any(axis=0)
+        below += 0 if failing is None else int(np.count_nonzero(failing))
     measured = 1.0 if low >= 1.0 else max(-1.0, low - margin)
     if theta is not None:
         if measured < theta:

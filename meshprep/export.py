@@ -55,7 +55,7 @@ READER_MODELS = ("stored", "stored-f32", "unit", "unit-f32",
 #: Each float32 normalization model moves a dot of two unit normals by less than this
 #: (see :func:`reader_cos_phi`), so only faces within twice it of the least unit cos φ
 #: can hold a model's minimum.
-_MODEL_SPREAD = 2.0**-18
+_MODEL_SPREAD = 2.0**-19
 
 
 def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -121,9 +121,9 @@ def reader_normals(values: np.ndarray, snorm: bool = False) -> Iterator[tuple[st
 
 
 def reader_cos_phi(values: np.ndarray, faces: np.ndarray, snorm: bool = False,
-                   theta: float | None = None) -> tuple[float, float, int]:
-    """The least cos φ of ``faces`` over every reader model (:func:`reader_normals`), and
-    the margin that bounds its rounding.
+                   theta: float | None = None) -> tuple[float, float, np.ndarray | None]:
+    """The least cos φ of ``faces`` over every reader model (:func:`reader_normals`), the
+    margin that bounds its rounding, and which faces fall below ``theta`` in some model.
 
     Each model's cos φ is the exact dot product of the vectors that model holds, rounded
     here: a product of float32 values is exact in float64 and two roundings of the sum
@@ -143,33 +143,62 @@ def reader_cos_phi(values: np.ndarray, faces: np.ndarray, snorm: bool = False,
     every float32 model's cos φ of a face is within ``δ = 21u < 2⁻¹⁹`` of the unit
     one (and ``unit-f32``'s within ``4u``). A face with unit cos φ ``c ≥ low₆₄ + 2δ`` has
     model cos φ ``≥ c − δ ≥ low₆₄ + δ``, above that model's cos φ of the least face; the
-    filter uses ``2·2⁻¹⁸ > 2δ``. Likewise a face with unit cos φ ``≥ theta + δ`` is at or
-    above ``theta`` in every model.
+    filter uses ``2·2⁻¹⁹ > 2δ``. Likewise a face with unit cos φ ``≥ theta + δ`` is at or
+    above ``theta`` in every model. The ``stored`` models join the filter when every
+    length is within ``e`` of 1, ``2e + e² < 2⁻²⁰``: then ``a·b = |a||b| (â·b̂)`` is
+    within ``2⁻²⁰`` of the unit dot, ``2⁻²⁰ + 4u < 2⁻¹⁹`` for their float32 rounding;
+    otherwise they are measured on every face.
 
     Returns
     -------
-    low : float, the least cos φ; margin : float; below : int (0 when ``theta`` is None)
+    low : float, the least cos φ; margin : float; below : (F,) bool, or None without ``theta``
     """
     if not len(faces):
-        return 1.0, DOT_ROUNDING, 0
+        return 1.0, DOT_ROUNDING, None if theta is None else np.zeros(0, dtype=bool)
     unit_cos = _cos_phi(unit_length(values), faces)
-    least = float(unit_cos.min())
-    near = np.flatnonzero(unit_cos <= max(least, -2.0 if theta is None else theta)
-                          + 2 * _MODEL_SPREAD)
-    used, local = np.unique(faces[near], return_inverse=True)
-    local = local.reshape(-1, 3)
     per_face = unit_cos.copy()
-    for name, normals in reader_normals(values[used], snorm):
-        if not name.startswith("stored"):
-            per_face[near] = np.minimum(per_face[near], _cos_phi(normals, local))
-    longest = 1.0
-    if not snorm:  # the stored values are not unit: every face counts
+    squares = np.einsum("ij,ij->i", values, values)
+    # How far a stored (not normalized) model can be from the unit one: a·b = |a||b| (â·b̂)
+    off_unit = max(float(np.sqrt(squares.max(initial=1.0))) - 1.0,
+                   1.0 - float(np.sqrt(squares.min(initial=1.0))))
+    stored_near = not snorm and 2 * off_unit + off_unit**2 < _MODEL_SPREAD / 2
+    if not snorm and not stored_near:  # far from unit: the stored models on every face
         for stored in (values, as_float32(values)):
             np.minimum(per_face, _cos_phi(stored, faces), out=per_face)
-        longest = float(np.einsum("ij,ij->i", values, values).max())
-    below = 0 if theta is None else int(np.count_nonzero(per_face < theta))
+    near = np.flatnonzero(unit_cos <= max(float(unit_cos.min()), -2.0 if theta is None else theta)
+                          + 2 * _MODEL_SPREAD)
+    mark = np.zeros(len(values), dtype=bool)
+    mark[faces[near]] = True
+    used = np.flatnonzero(mark)
+    local = (np.cumsum(mark) - 1)[faces[near]]
+    models = [n for name, n in reader_normals(values[used], snorm)  # "unit" is unit_cos
+              if name != "unit" and (stored_near or not name.startswith("stored"))]
+    per_face[near] = np.minimum(per_face[near], _models_cos_phi(models, local))
+    below = None if theta is None else per_face < theta
+    longest = 1.0 if snorm else float(squares.max(initial=1.0))
     margin = DOT_ROUNDING if longest <= 1.25 else DOT_ROUNDING * longest * (1 + 2.0**-22)
     return float(per_face.min()), margin, below
+
+
+def _models_cos_phi(models: list[np.ndarray], faces: np.ndarray) -> np.ndarray:
+    """(F,) the least cos φ of each face over the normal sets ``models`` (each (V, 3)).
+
+    The models agree on most vertices: one model (the first float32 normalization) is
+    measured on every face, each other only on the faces with a vertex where it differs
+    from that one (the others' dots are its dots).
+    """
+    first = models[-len(READER_MODELS) + 4]  # f32-div-xyz-plain
+    low = _cos_phi(first, faces)
+    for normals in models:
+        if normals is first:
+            continue
+        differs = normals != first
+        differs = differs[:, 0] | differs[:, 1] | differs[:, 2]
+        at = differs[faces]
+        touched = np.flatnonzero(at[:, 0] | at[:, 1] | at[:, 2])
+        if len(touched):
+            low[touched] = np.minimum(low[touched], _cos_phi(normals, faces[touched]))
+    return low
 
 
 def _cos_phi(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -224,7 +253,7 @@ def make_tags(
     """
     theta = achieved_theta(meshes)
     # Refinement reaches Θ in float64 and float32 as stored; a float32 normalization can
-    # land up to 2⁻¹⁹ lower (reader_cos_phi). The tag then states that lower Θ, and its fit.
+    # land up to 21·2⁻²⁴ < 2⁻¹⁹ lower (reader_cos_phi). The tag then states that lower Θ, and its fit.
     if theta + _MODEL_SPREAD < theta_requested:  # the measurement itself falls short
         raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
                             f"{theta_requested!r}: refine it first")

@@ -10,12 +10,12 @@ import numpy as np
 import pygltflib
 import pytest
 from click.testing import CliRunner
+from meshprep_cli.commands import main
 
 from meshprep import approx, check, export, io, pipeline, poses
 from meshprep.analysis import face_cos_phi
 from meshprep.normals import as_float32, unit_length
 from meshprep.pipeline import RefineSettings, refine_file
-from meshprep_cli.commands import main
 
 SPHERE = Path("gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb")
 
@@ -189,11 +189,12 @@ def test_the_tag_is_true_for_a_float32_reader_of_int8_normals(tmp_path):
         assert result.exit_code == code, result.output
 
 
-def brute_force(values: np.ndarray, faces: np.ndarray, snorm: bool, theta: float) -> tuple[float, int]:
+def brute_force(values: np.ndarray, faces: np.ndarray, snorm: bool,
+                theta: float) -> tuple[float, np.ndarray]:
     """Every reader model on every face."""
     per_face = np.min([face_cos_phi(n, faces)[0] for _, n in export.reader_normals(values, snorm)],
                       axis=0)
-    return float(per_face.min()), int(np.count_nonzero(per_face < theta))
+    return float(per_face.min()), per_face < theta
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -209,7 +210,8 @@ def test_the_face_filter_finds_what_every_model_on_every_face_finds(seed):
     faces = rng.integers(0, count, (4000, 3))
     theta = float(np.quantile(face_cos_phi(unit_length(values), faces)[0], 0.01))
     low, _, below = export.reader_cos_phi(values, faces, snorm, theta)
-    assert (low, below) == brute_force(values, faces, snorm, theta)
+    expected_low, expected_below = brute_force(values, faces, snorm, theta)
+    assert low == expected_low and np.array_equal(below, expected_below)
 
 
 def test_fma32_rounds_once():
