@@ -1,0 +1,135 @@
+"""The shipping chain with the real tools: glTF-Transform and gltfpack after meshprep.
+
+Each step of the issue's table runs on spot refined to Θ = 7/8. ``meshprep check`` must
+report every tag the step made false (the truth is measured independently: the step's
+output decompressed by ``gltf-transform copy``, read by :mod:`gltf_reference`), and
+``meshprep refine`` of the step's output must give a file whose tag is true again, and
+that keeps the step's quantization.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from gltf_reference import Gltf
+from meshprep_cli.commands import main
+from test_corpus import gltf_meshes, pose_cos_phi
+
+from meshprep.pipeline import RefineSettings, refine_file
+
+BIN = Path(__file__).parent / "js" / "node_modules" / ".bin"
+THETA = 0.875
+
+#: step name -> the command after ``tool IN OUT`` (glTF-Transform) or ``-i IN -o OUT``.
+GLTF_TRANSFORM = {
+    "optimize": ["optimize"],
+    "optimize-quantize": ["optimize", "--compress", "quantize"],
+    "quantize": ["quantize"],
+    "meshopt": ["meshopt"],
+    "draco": ["draco"],
+    "simplify": ["simplify", "--ratio", "0.5", "--error", "0.001"],
+    "weld": ["weld"],
+}
+GLTFPACK = {"gltfpack": [], "gltfpack-c": ["-c"], "gltfpack-cc": ["-cc"],
+            "gltfpack-kn-ke": ["-kn", "-ke"], "gltfpack-si": ["-si", "0.5"]}
+STEPS = [*GLTF_TRANSFORM, *GLTFPACK]
+
+
+def tool(name: str) -> str:
+    path = BIN / name
+    assert path.exists(), f"{path} is missing: run `npm ci --prefix tests/js` (.ci/run does)"
+    return str(path)
+
+
+def shipped(step: str, source: Path, out: Path) -> Path:
+    if step in GLTF_TRANSFORM:
+        command = [tool("gltf-transform"), GLTF_TRANSFORM[step][0], str(source), str(out),
+                   *GLTF_TRANSFORM[step][1:]]
+    else:
+        command = [tool("gltfpack"), "-i", str(source), "-o", str(out), *GLTFPACK[step]]
+    subprocess.run(command, check=True, capture_output=True, timeout=300)
+    return out
+
+
+def truth(path: Path, work: Path) -> tuple[dict | None, float]:
+    """The tag of ``path``'s mesh and its min cos φ in every pose the tag names, read
+    independently of meshprep from the file decompressed by glTF-Transform."""
+    plain = work / f"{path.stem}.plain.glb"
+    subprocess.run([tool("gltf-transform"), "copy", str(path), str(plain)], check=True,
+                   capture_output=True, timeout=300)
+    (mesh,) = gltf_meshes(Gltf(plain))
+    tag = mesh["tag"]
+    mesh["tag"] = tag or {}  # untagged: mesh space and the rest poses
+    return tag, min(low for _, low in pose_cos_phi(mesh))
+
+
+def extensions(path: Path) -> set[str]:
+    return set(Gltf(path).json.get("extensionsUsed", []))
+
+
+@pytest.fixture(scope="module")
+def chain(shared_meshes, tmp_path_factory) -> dict[str, Path]:
+    work = tmp_path_factory.mktemp("chain")
+    source = work / "spot.glb"
+    refine_file(shared_meshes / "spot.obj", source, RefineSettings(theta=THETA))
+    return {"source": source, "work": work,
+            **{step: shipped(step, source, work / f"{step}.glb") for step in STEPS}}
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(map(str, args)))
+
+
+@pytest.mark.parametrize("step", STEPS)
+def test_check_reports_the_tag_each_step_breaks(chain, step):
+    tag, low = truth(chain[step], chain["work"])
+    result = run("check", chain[step], "--json")
+    (entry,) = json.loads(result.output)["files"][0]["meshes"]
+    if tag is None:  # gltfpack drops extras: the tag is lost
+        assert step.startswith("gltfpack") and entry["status"] == "untagged"
+        assert result.exit_code == 0
+        assert run("check", chain[step], "--require-tag").exit_code == 1
+        return
+    assert entry["measured"] <= low + 1e-12  # check sees at least what a float64 reader does
+    if low < tag["theta"]:
+        assert entry["status"] == "false" and result.exit_code == 1, step
+        text = run("check", chain[step]).output
+        assert f"mesh {entry['mesh']!r}: tag Θ = " in text and "triangles below" in text
+    elif low >= tag["theta"] + 1e-5:
+        assert entry["status"] == "true" and result.exit_code == 0, step
+
+
+def test_the_issues_false_tags_are_false(chain):
+    """The issue's table: every step but weld makes the 7/8 tag false or loses it."""
+    verdicts = {}
+    for step in STEPS:
+        (entry,) = json.loads(run("check", chain[step], "--json").output)["files"][0]["meshes"]
+        verdicts[step] = entry["status"]
+    assert verdicts == {**{s: "false" for s in GLTF_TRANSFORM if s != "weld"}, "weld": "true",
+                        **{s: "untagged" for s in GLTFPACK}}
+
+
+@pytest.mark.parametrize("step", STEPS)
+def test_refine_after_the_step_makes_the_tag_true_again(chain, step):
+    out = chain["work"] / f"{step}.refined.glb"
+    result = run("refine", chain[step], out, "--theta", THETA)
+    assert result.exit_code == 0, result.output
+    assert run("check", out, "--require-tag").exit_code == 0
+    tag, low = truth(out, chain["work"])
+    assert low >= tag["theta"] >= THETA - 2.0**-19
+    quantized = "KHR_mesh_quantization"
+    assert (quantized in extensions(out)) == (quantized in extensions(chain[step]))
+
+
+def test_the_tools_are_the_pinned_ones():
+    """The versions the table in docs/shipping.md was measured with."""
+    pinned = json.loads((BIN.parents[1] / "package.json").read_text())["dependencies"]
+    for name in ("@gltf-transform/cli", "gltfpack"):
+        installed = json.loads((BIN.parent / name / "package.json").read_text())["version"]
+        assert installed == pinned[name]
+    assert shutil.which("node")
