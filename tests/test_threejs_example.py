@@ -22,10 +22,11 @@ import base64
 from pathlib import Path
 
 import numpy as np
+import pygltflib
 import pytest
 from test_report_browser import PageLog, browser  # noqa: F401 (the browser fixture)
 
-from meshprep import approx, io
+from meshprep import approx
 from meshprep.pipeline import RefineSettings, refine_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,16 +44,19 @@ def refined_glb(tmp_path_factory, shared_meshes) -> Path:
 
 def tampered(source: Path, target: Path) -> Path:
     """``source`` with a lying tag: the degree-0 polynomial (P = 1) and the bound it has
-    only at Θ = 31/32, a level the mesh does not meet."""
-    scene = io.load(source)
+    only at Θ = 31/32, a level the mesh does not meet. Written past meshprep (which
+    never writes a false tag), as another tool would."""
+    document = pygltflib.GLTF2().load(str(source))
     claimed = approx.fit(0.96875, 0)
-    for mesh in scene.meshes:
-        mesh.tags = {**mesh.tags, "theta": claimed.theta, "recommended_degree": 0,
-                     "approximations": [{"degree": 0, "method": claimed.method,
-                                         "coefficients": list(claimed.coefficients_f32),
-                                         "max_rel_error": claimed.max_rel_error,
-                                         "max_rel_error_f32": claimed.max_rel_error_f32}]}
-    io.save(scene, target)
+    for mesh in document.meshes:
+        tags = mesh.extras["meshprep"]
+        mesh.extras["meshprep"] = {
+            **tags, "theta": claimed.theta, "recommended_degree": 0,
+            "approximations": [{"degree": 0, "method": claimed.method,
+                                "coefficients": list(claimed.coefficients_f32),
+                                "max_rel_error": claimed.max_rel_error,
+                                "max_rel_error_f32": claimed.max_rel_error_f32}]}
+    document.save_binary(str(target))
     return target
 
 
