@@ -26,12 +26,13 @@ from meshprep.pipeline import RefineSettings, refine_file
 
 ROOT = Path(__file__).resolve().parents[1]
 ADDON = ROOT / "examples" / "blender" / "meshprep_blender.py"
-SAMPLES = Path("gltf-samples")
+SPHERE = Path("gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb")
 
 
 def blender_python() -> str:
     path = Path(os.environ.get("MESHPREP_BLENDER_PYTHON", ROOT / ".venv-blender" / "bin" / "python"))
-    assert path.exists(), f"{path} is missing: .ci/run makes it (python -m venv .venv-blender; pip install bpy)"
+    assert path.exists(), (f"{path} is missing: .ci/run makes it "
+                           "(python -m venv .venv-blender; pip install bpy)")
     return str(path)
 
 
@@ -51,7 +52,7 @@ def outputs(shared_meshes, tmp_path_factory) -> dict[str, Path]:
     work = tmp_path_factory.mktemp("blender")
     sources = {"spot-7-8": (shared_meshes / "spot.obj", 0.875),
                "spot-31-32": (shared_meshes / "spot.obj", 0.96875),
-               "sphere": (shared_meshes / SAMPLES / "AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb", 0.875)}
+               "sphere": (shared_meshes / SPHERE, 0.875)}
     out = {}
     for name, (source, theta) in sources.items():
         out[name] = work / f"{name}.glb"

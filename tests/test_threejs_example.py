@@ -60,9 +60,9 @@ def tampered(source: Path, target: Path) -> Path:
     return target
 
 
-def render_both(browser, model: Path) -> tuple[np.ndarray, np.ndarray, dict, PageLog]:  # noqa: F811
-    """Open the example served from a fake origin (nothing else is reachable), load
-    ``model``, and read back the exact and the fast rendering as (H, W, 3) int."""
+def open_example(browser, model: Path):  # noqa: F811
+    """The example served from a fake origin (nothing else is reachable) with ``model``
+    loaded: (browser context, page log)."""
     context = browser.new_context(offline=False)
 
     def serve(route):
@@ -75,7 +75,15 @@ def render_both(browser, model: Path) -> tuple[np.ndarray, np.ndarray, dict, Pag
     context.route("**/*", serve)
     log = PageLog(context.new_page())
     log.page.goto(ORIGIN + "examples/threejs/index.html?model=/model.glb")
-    log.page.wait_for_function("window.meshprepExample.ready", timeout=60_000)
+    log.page.wait_for_function("window.meshprepExample.ready || document.querySelector('.error')",
+                               timeout=60_000)
+    return context, log
+
+
+def render_both(browser, model: Path) -> tuple[np.ndarray, np.ndarray, dict, PageLog]:  # noqa: F811
+    """Open the example with ``model`` and read back the exact and the fast rendering as
+    (H, W, 3) int."""
+    context, log = open_example(browser, model)
     width, height = log.page.evaluate("meshprepExample.size()")
 
     def read(mode: str) -> np.ndarray:
@@ -128,3 +136,38 @@ def test_example_works_offline_from_file(browser, refined_glb):  # noqa: F811
     assert log.errors == []
     assert log.requests == [page.as_uri(), (ROOT / "meshprep/data/vendor/three.min.js").as_uri(),
                             (ROOT / "examples/threejs/fast-normalize.js").as_uri()]
+
+
+def test_compressed_files_load_and_their_tags_are_checked(browser, refined_glb, tmp_path):  # noqa: F811
+    """glTF-Transform's meshopt (8-bit normals) and Draco outputs of the refined mesh: both
+    decode offline, and the page's check agrees with ``meshprep check`` (both false)."""
+    from test_shipping import shipped
+
+    from meshprep.check import check_file
+
+    for step in ("meshopt", "draco"):
+        model = shipped(step, refined_glb, tmp_path / f"{step}.glb")
+        context, log = open_example(browser, model)
+        check = log.page.evaluate("meshprepExample.check()")
+        verdict = log.page.text_content("#check")
+        context.close()
+        assert log.errors == [] and all(url.startswith(ORIGIN) for url in log.requests), step
+        (entry,) = check_file(model)["meshes"]
+        assert (check["low"] >= check["theta"]) == (entry["status"] == "true") == False  # noqa: E712
+        assert entry["measured"] <= check["low"] + 1e-12  # check sees at least what the page does
+        assert verdict.startswith("tag FALSE") and f"({check['below']} triangles below)" in verdict
+
+
+def test_an_animated_file_plays_and_checks_true(browser, shared_meshes, tmp_path):  # noqa: F811
+    model = tmp_path / "sphere.glb"
+    refine_file(shared_meshes / "gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb",
+                model, RefineSettings(theta=0.875))
+    context, log = open_example(browser, model)
+    assert log.page.evaluate("meshprepExample.animations()")
+    start = log.page.evaluate("meshprepExample.time()")
+    log.page.wait_for_function(f"meshprepExample.time() > {start} + 0.05", timeout=30_000)
+    verdict = log.page.text_content("#check")
+    status = log.page.text_content("#status")
+    context.close()
+    assert log.errors == []
+    assert verdict.startswith("tag true") and "playing 1 animation(s)" in status

@@ -24,7 +24,8 @@
   light.target.position.set(0, 0, -1);
   scene.add(camera);
 
-  const state = { root: null, meshes: [], tags: null, mode: 'exact' };
+  const state = { root: null, meshes: [], tags: null, mode: 'exact', mixer: null, check: null };
+  const clock = new THREE.Clock();
 
   function tagOf(object) {
     for (let o = object; o; o = o.parent) if (o.userData && o.userData.meshprep) return o.userData.meshprep;
@@ -62,6 +63,34 @@
     return material;
   }
 
+  // The tag's Θ against the file's normals as this page holds them: three.js's decoding
+  // (normalized integers as max(c / (2^(b-1) - 1), -1)), rounded to float32 and normalized
+  // in float32, as a vertex shader does. Mesh space only; `meshprep check` also measures
+  // every pose the tag names.
+  function checkTag(object, tags) {
+    const normal = object.geometry.getAttribute('normal');
+    if (!normal) return { low: 1, below: 0 };
+    const f = Math.fround;
+    const unit = new Float64Array(normal.count * 3);
+    for (let i = 0; i < normal.count; i++) {
+      const x = f(normal.getX(i)), y = f(normal.getY(i)), z = f(normal.getZ(i));
+      const r = f(Math.sqrt(f(f(f(x * x) + f(y * y)) + f(z * z))));
+      unit[3 * i] = f(x / r); unit[3 * i + 1] = f(y / r); unit[3 * i + 2] = f(z / r);
+    }
+    const index = object.geometry.index;
+    const corners = index ? index.count : normal.count;
+    const at = (k) => (index ? index.getX(k) : k);
+    const dot = (a, b) => unit[3 * a] * unit[3 * b] + unit[3 * a + 1] * unit[3 * b + 1] + unit[3 * a + 2] * unit[3 * b + 2];
+    let low = 1, below = 0;
+    for (let k = 0; k + 2 < corners; k += 3) {
+      const a = at(k), b = at(k + 1), c = at(k + 2);
+      const cos = Math.min(dot(a, b), dot(b, c), dot(c, a));
+      low = Math.min(low, cos);
+      if (cos < tags.theta) below++;
+    }
+    return { low, below };
+  }
+
   function show(gltf) {
     if (state.root) scene.remove(state.root);
     state.root = gltf.scene;
@@ -75,7 +104,14 @@
       const entry = recommended(tags);
       state.meshes.push({ object, exact, fast: fastMaterial(exact, entry) });
       state.tags = state.tags || tags;
+      const one = checkTag(object, tags);
+      state.check = state.check || { low: 1, below: 0, theta: tags.theta };
+      state.check.low = Math.min(state.check.low, one.low);
+      state.check.below += one.below;
     });
+    state.mixer = gltf.animations.length ? new THREE.AnimationMixer(gltf.scene) : null;
+    for (const clip of gltf.animations) state.mixer.clipAction(clip).play();
+    state.animations = gltf.animations.map((clip) => clip.name);
     if (!state.meshes.length) throw new Error('no mesh in this file has extras.meshprep: refine it with meshprep first');
     scene.add(gltf.scene);
     const sphere = new THREE.Box3().setFromObject(gltf.scene).getBoundingSphere(new THREE.Sphere());
@@ -90,7 +126,14 @@
       `Θ = ${state.tags.theta}, domain ${state.tags.domain}, recommended degree ${entry.degree}\n` +
       `P(d) coefficients ${JSON.stringify(entry.coefficients)}\n` +
       `float32 bound of |1 - |N| P(|N|²)|: ${entry.max_rel_error_f32}\n\n` + fastNormalizeGLSL(entry.coefficients);
-    status.textContent = `${state.meshes.length} tagged mesh(es)`;
+    const check = state.check;
+    const verdict = document.getElementById('check');
+    verdict.textContent = check.low >= check.theta
+      ? `tag true in mesh space: min cos φ ${check.low.toPrecision(9)} ≥ Θ (float32 reader)`
+      : `tag FALSE: Θ = ${check.theta}, measured ${check.low.toPrecision(9)} (${check.below} triangles below): refine this file again`;
+    verdict.className = check.low >= check.theta ? '' : 'error';
+    status.textContent = `${state.meshes.length} tagged mesh(es)` +
+      (state.mixer ? `, playing ${state.animations.length} animation(s)` : '');
     setMode(state.mode);
     window.meshprepExample.ready = true;
   }
@@ -146,6 +189,15 @@
   }
 
   const loader = new THREE.GLTFLoader();
+  // Compressed glTF: the meshopt decoder (bundled) and Draco's (vendored beside this page).
+  loader.setMeshoptDecoder(THREE.MeshoptDecoder);
+  loader.setDRACOLoader(new THREE.DRACOLoader().setDecoderPath('vendor/draco/'));
+  // Animations play on their own clock; the exact/fast comparison renders one frozen pose.
+  renderer.setAnimationLoop(() => {
+    if (!state.mixer || state.paused || !state.meshes.length) return;
+    state.mixer.update(clock.getDelta());
+    renderPixels(state.mode === 'difference' ? 'exact' : state.mode);
+  });
   document.getElementById('file').addEventListener('change', (event) => {
     const file = event.target.files[0];
     if (!file) return;
@@ -166,6 +218,10 @@
     tags: () => state.tags,
     pixels: (mode) => toBase64(renderPixels(mode)),
     size: () => [canvas.width, canvas.height],
+    check: () => state.check,
+    animations: () => state.animations || [],
+    time: () => (state.mixer ? state.mixer.time : null),
+    pause: () => { state.paused = true; },
   };
   const model = new URLSearchParams(location.search).get('model');
   if (model) {
