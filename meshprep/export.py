@@ -52,6 +52,9 @@ READER_MODELS = ("stored", "stored-f32", "unit", "unit-f32",
                  *(f"f32-{step}-{order}-{fused}" for step in ("div", "rsqrt")
                    for order in ("xyz", "zyx") for fused in ("plain", "fma")))
 
+#: ``Mesh.info`` key of a view whose normals are dequantized integers (:func:`achieved_theta`).
+SNORM_VIEW = "reader_snorm"
+
 #: Each float32 normalization model moves a dot of two unit normals by less than this
 #: (see :func:`reader_cos_phi`), so only faces within twice it of the least unit cos φ
 #: can hold a model's minimum.
@@ -215,12 +218,14 @@ def achieved_theta(meshes: Sequence[Mesh]) -> float:
 
     The normals are taken as a file stores them from memory: float64 (PLY double, OBJ
     text) and float32 (glTF, float32 PLY, a shader), each as given and normalized by a
-    reader, in float64 or in float32 with or without FMA. Integer (quantized) normals are
-    measured by the glTF writer, which keeps them only where they meet the tag.
+    reader, in float64 or in float32 with or without FMA. A mesh whose
+    ``info[SNORM_VIEW]`` is set holds dequantized integer normals (the glTF output's, as
+    :func:`meshprep.pipeline.stored_normals` gives them): those are measured normalized only.
     """
     low, margin = 1.0, DOT_ROUNDING
     for mesh in meshes:
-        mesh_low, mesh_margin, _ = reader_cos_phi(mesh.normals, mesh.faces)
+        mesh_low, mesh_margin, _ = reader_cos_phi(mesh.normals, mesh.faces,
+                                                  snorm=bool(mesh.info.get(SNORM_VIEW)))
         low, margin = min(low, mesh_low), max(margin, mesh_margin)
     if low >= 1.0:  # equal normals, or within float64's last place of 1: Θ = 1 (no P needed)
         return 1.0

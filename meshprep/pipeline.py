@@ -218,6 +218,24 @@ def seen_normals(mesh: Mesh, first_new: int, start: int = 0) -> list[np.ndarray]
     return seen
 
 
+def stored_normals(mesh: Mesh, first_new: int) -> np.ndarray | None:
+    """``mesh``'s normals as its ``info["write"]`` encoding stores them, dequantized as a
+    reader does (``max(c / (2^(b-1) - 1), -1)``, not scaled to unit length: the reader
+    models of :mod:`meshprep.export` normalize them); the first ``first_new`` vertices as
+    the input stored them where the encoding is the input's own (``info["normals_decoded"]``).
+    None for float normals."""
+    write = mesh.info.get("write") or {}
+    encoding = write.get("normals", quantize.FLOAT)
+    if not encoding.quantized:
+        return None
+    decoded = quantize.decode(quantize.encode(mesh.normals, encoding), encoding)
+    loaded = mesh.info.get("normals_decoded")
+    if quantize.keeps_stored(encoding, write.get("own")) and loaded is not None \
+            and len(loaded) >= first_new:
+        decoded[:first_new] = loaded[:first_new]
+    return decoded
+
+
 def check_target(target: str | Path) -> str:
     """The format of output ``target``, or a one-line :class:`MeshprepError` for an unknown
     one and for STL and OFF, which cannot store the normals a tag is about."""
@@ -416,6 +434,10 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             # the tag is about the normals as stored, as each reader decodes them
             views += [replace(scene.meshes[i], normals=seen)
                       for seen in seen_normals(scene.meshes[i], first_new[i])]
+            stored = stored_normals(scene.meshes[i], first_new[i])
+            if stored is not None:  # and dequantized, for the float32 reader models
+                views.append(replace(scene.meshes[i], normals=stored,
+                                     info={**scene.meshes[i].info, export.SNORM_VIEW: True}))
             if not found:
                 continue
             for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):

@@ -33,7 +33,6 @@ import numpy as np
 import pygltflib
 
 from meshprep import quantize
-from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.io import gltf_codecs, materials
 from meshprep.io.common import flipped_uv, input_file, protect, read_input
