@@ -194,8 +194,10 @@ def _pair(claimed: float, true: float) -> str:
 
 
 def format_entry(path: str, entry: dict) -> list[str]:
-    """The lines ``meshprep check`` prints for one entry: one per problem of a false tag."""
-    return [f"{path}: mesh {entry['mesh']!r}: {problem}" for problem in entry.get("problems", [])]
+    """The lines ``meshprep check`` prints for one entry: one per problem of a false tag,
+    or ``untagged``."""
+    problems = ["untagged"] if entry["status"] == "untagged" else entry.get("problems", [])
+    return [f"{path}: mesh {entry['mesh']!r}: {problem}" for problem in problems]
 
 
 def true_tags_only(scene: Scene) -> Scene:

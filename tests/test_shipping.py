@@ -133,3 +133,35 @@ def test_the_tools_are_the_pinned_ones():
         installed = json.loads((BIN.parent / name / "package.json").read_text())["version"]
         assert installed == pinned[name]
     assert shutil.which("node")
+
+
+def test_a_gltfpack_output_refined_is_tagged_true_for_a_float32_reader(shared_meshes, tmp_path):
+    """The issue's item 8 on a real file: gltfpack's int8 normals of block-coin, refined to
+    7/8. The former Θ (float64 and float32 scaled to unit in float64, less 4·2⁻⁵³) is above
+    what int8 → float32 → normalize in float32 gives; the tag now is not."""
+    import numpy as np
+
+    from meshprep import io
+    from meshprep.analysis import face_cos_phi
+    from meshprep.normals import as_float32, unit_length
+
+    packed = tmp_path / "coin.glb"
+    subprocess.run([tool("gltfpack"), "-i", str(shared_meshes / "block-coin.glb"), "-o",
+                    str(packed)], check=True, capture_output=True, timeout=300)
+    out = tmp_path / "coin.refined.glb"
+    refine_file(packed, out, RefineSettings(theta=THETA))
+    stored = Gltf(out)
+    (primitive,) = stored.json["meshes"][0]["primitives"]
+    normal = stored.json["accessors"][primitive["attributes"]["NORMAL"]]
+    assert normal["componentType"] == 5120  # int8, kept
+    ints = stored.accessor(primitive["attributes"]["NORMAL"], decode=False)
+    faces = stored.triangles(primitive)
+    values = np.maximum(ints.astype(np.float32) / np.float32(127), np.float32(-1))
+    length = np.sqrt((values[:, 0] * values[:, 0] + values[:, 1] * values[:, 1])
+                     + values[:, 2] * values[:, 2])
+    reader = float(face_cos_phi((values / length[:, None]).astype(np.float64), faces)[0].min())
+    decoded = np.maximum(ints / 127.0, -1.0)
+    former = min(float(face_cos_phi(unit_length(n), faces)[0].min())
+                 for n in (decoded, as_float32(decoded))) - 4 * 2.0**-53
+    tag = io.load(out).meshes[0].tags["theta"]
+    assert former > reader >= tag >= THETA

@@ -48,10 +48,8 @@ def check_command(inputs: tuple[str, ...], as_json: bool, require_tag: bool) -> 
         results.append(result)
         if not as_json:
             for entry in result["meshes"]:
-                lines = format_entry(result["file"], entry)
-                if entry["status"] == "untagged":
-                    lines = [f"{result['file']}: mesh {entry['mesh']!r}: untagged"]
-                click.echo("\n".join(lines), err=False) if lines else None
+                for line in format_entry(result["file"], entry):
+                    click.echo(line)
     summary = {"files": len(results), "ok": sum(r["ok"] for r in results),
                "false_tags": sum(e["status"] == "false" for r in results for e in r["meshes"]),
                "true_tags": sum(e["status"] == "true" for r in results for e in r["meshes"]),

@@ -57,10 +57,7 @@ def check_report(path: str) -> tuple[list[str], bool]:
     from meshprep.check import check_file, format_entry
 
     result = check_file(path)
-    lines = [line for entry in result["meshes"] for line in format_entry(path, entry)]
-    lines += [f"{path}: mesh {e['mesh']!r}: untagged" for e in result["meshes"]
-              if e["status"] == "untagged"]
-    return lines, result["ok"]
+    return [line for entry in result["meshes"] for line in format_entry(path, entry)], result["ok"]
 
 
 def _report(operator, lines: list[str], ok: bool) -> None:
