@@ -5,7 +5,12 @@ Inputs, refined and tagged into a temporary folder by ``meshprep refine``:
 - ``spot.glb``: examples/spot.obj at Θ = 0.875 (7k faces);
 - ``sphere.glb``: the shared AnimatedMorphSphere at Θ = 0.875 (its tag covers 217 poses);
 - ``big.glb``: an icosphere of about ``--faces`` faces (default 1.3M) with unit normals,
-  at Θ = 0.875.
+  at Θ = 0.875: the worst case of :func:`meshprep.export.reader_cos_phi`, whose faces all
+  lie within 2⁻¹⁸ of the least cos φ, so every reader model is measured on every face;
+- ``scan.glb``: the same sphere with its vertices moved by noise, normals recomputed (a
+  scan: the least cos φ is a few faces'), at Θ = 0.875;
+- ``big-meshopt.glb``: that file through ``gltf-transform meshopt`` (8-bit octahedral
+  normals): ``check`` on it against ``inspect`` on ``big.glb`` (the issue's target ≤ 1.5).
 
 Rows: each command as a fresh process (``python -m meshprep_cli``), the two interleaved
 run by run, medians over ``--repeat``; and the library calls in this process
@@ -14,6 +19,7 @@ run by run, medians over ``--repeat``; and the library calls in this process
 check over inspect (target ≤ 1.0). The machine may be shared: quote the ratios.
 
 Run:  python benchmarks/bench_check.py [--repeat 5] [--faces 1300000]
+(needs ``npm ci --prefix tests/js`` for glTF-Transform)
 """
 
 from __future__ import annotations
@@ -49,11 +55,23 @@ def inputs(folder: Path, faces: int) -> dict[str, Path]:
     io.save(Scene([Mesh(positions=sphere.vertices, faces=sphere.faces,
                         normals=sphere.vertices / np.linalg.norm(sphere.vertices, axis=1)[:, None])]),
             big)
+    rng = np.random.default_rng(0)  # a scan's noise: the least cos φ is a few faces'
+    noisy = sphere.vertices + 0.02 * np.linalg.norm(sphere.vertices, axis=1).mean() \
+        / np.sqrt(len(sphere.faces)) * rng.normal(size=sphere.vertices.shape)
+    scan = folder / "scan-in.glb"
+    io.save(Scene([Mesh(positions=noisy, faces=sphere.faces,
+                        normals=trimesh.Trimesh(noisy, sphere.faces, process=False).vertex_normals)]),
+            scan)
     out = {}
-    for name, source in (("spot", ROOT / "examples/spot.obj"), ("sphere", SPHERE), ("big", big)):
+    for name, source in (("spot", ROOT / "examples/spot.obj"), ("sphere", SPHERE), ("big", big),
+                         ("scan", scan)):
         out[name] = folder / f"{name}.glb"
         subprocess.run([sys.executable, "-m", "meshprep_cli", "refine", str(source),
                         str(out[name]), "--theta", "0.875"], check=True, stdout=subprocess.DEVNULL)
+    # the issue's target: check on a meshopt-compressed GLB against inspect on its twin
+    out["big-meshopt"] = folder / "big-meshopt.glb"
+    subprocess.run([str(ROOT / "tests/js/node_modules/.bin/gltf-transform"), "meshopt",
+                    str(out["big"]), str(out["big-meshopt"])], check=True, capture_output=True)
     return out
 
 
@@ -67,11 +85,12 @@ def main() -> None:
         print(f"{'file':<8} {'faces':>10} {'inspect s':>10} {'check s':>9} {'ratio':>6}  "
               f"{'lib inspect s':>13} {'lib check s':>11} {'ratio':>6}")
         for name, path in files.items():
-            pairs = [(cli("inspect", str(path)), cli("check", str(path)))
+            twin = files["big"] if name == "big-meshopt" else path  # inspect the uncompressed twin
+            pairs = [(cli("inspect", str(twin)), cli("check", str(path)))
                      for _ in range(args.repeat)]
-            scene = io.load(path)
+            scene, twin_scene = io.load(path), io.load(twin)
 
-            def inspect_lib(scene: Scene = scene) -> None:
+            def inspect_lib(scene: Scene = twin_scene) -> None:
                 analysis.scene_report(scene.meshes, analysis.PAPER_THETAS, 20)
                 poses.scene_summary(scene, "keyframes")
 
