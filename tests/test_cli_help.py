@@ -16,4 +16,4 @@ def test_help_shows_an_example(command):
 
 def test_all_commands_are_registered():
     assert set(main.commands) == {"inspect", "refine", "batch", "coeffs", "tables", "plan",
-                                  "render", "compare", "report", "check"}
+                                  "render", "compare", "report", "check", "simplify"}
