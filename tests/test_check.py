@@ -55,13 +55,15 @@ def test_a_fresh_output_checks_true_and_a_copied_tag_is_caught(shared_meshes, sp
     (line,) = [x for x in result.output.splitlines() if "tag Θ" in x]
     mesh = io.load(shared_meshes / "spot.obj").meshes[0]
     cos = face_cos_phi(mesh.normals, mesh.faces)[0]
-    prefix = f"{false}: mesh 'false': tag Θ = 0.8751938, measured "
+    prefix = f"{false}: mesh 'false': tag Θ = "
     assert line.startswith(prefix) and line.endswith(" triangles below)")
-    measured, below = line[len(prefix):-len(" triangles below)")].split(" (")
+    claimed, rest = line[len(prefix):-len(" triangles below)")].split(", measured ")
+    measured, below = rest.split(" (")
+    assert abs(float(claimed) - tag["theta"]) < 5e-7 * tag["theta"]
     assert float(measured) <= cos.min() + 5e-8  # printed to 7 digits
     assert int(below.replace(",", "")) >= np.count_nonzero(cos < tag["theta"]) > 0
     warning = run("inspect", false).output.splitlines()[1]
-    assert "warning:" in warning and "tag Θ = 0.8751938" in warning
+    assert "warning:" in warning and f"tag Θ = {claimed}, measured" in warning
     assert "warning: mesh" not in run("inspect", spot_tagged).output
 
 
