@@ -31,7 +31,10 @@ def meshprep(*args: str) -> subprocess.CompletedProcess:
 
 
 def verdict(path: Path) -> str:
-    (entry,) = json.loads(meshprep("check", str(path), "--json").stdout)["files"][0]["meshes"]
+    result = meshprep("check", str(path), "--json")
+    if not result.stdout:
+        return f"error: {result.stderr.strip()}"
+    (entry,) = json.loads(result.stdout)["files"][0]["meshes"]
     if entry["status"] == "untagged":
         return "lost"
     return f"kept, {entry['status']}: {entry['measured']:.6g}"
@@ -50,7 +53,10 @@ def main() -> None:
             for step in STEPS:
                 out = shipped(step, source, work / f"{step}-{theta}.glb")
                 again = work / f"{step}-{theta}.refined.glb"
-                meshprep("refine", str(out), str(again), "--theta", str(theta))
+                refined = meshprep("refine", str(out), str(again), "--theta", str(theta))
+                if refined.returncode:
+                    rows[step] += [verdict(out), f"refine failed: {refined.stderr.strip()}"]
+                    continue
                 kept = sorted(extensions(again) & extensions(out)) or ["none"]
                 rows[step] += [verdict(out), f"{verdict(again).split(':')[0].split(', ')[-1]}"
                                              f" ({', '.join(kept)})"]

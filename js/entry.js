@@ -4,4 +4,3 @@ export * from 'three';
 export { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 export { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 export { DRACOLoader } from 'three/examples/jsm/loaders/DRACOLoader.js';
-export { MeshoptDecoder } from 'three/examples/jsm/libs/meshopt_decoder.module.js';

@@ -4,7 +4,7 @@ Each step of the issue's table runs on spot refined to Θ = 7/8. ``meshprep chec
 report every tag the step made false (the truth is measured independently: the step's
 output decompressed by ``gltf-transform copy``, read by :mod:`gltf_reference`), and
 ``meshprep refine`` of the step's output must give a file whose tag is true again, and
-that keeps the step's quantization.
+that keeps the step's compression and quantization.
 """
 
 from __future__ import annotations
@@ -122,8 +122,8 @@ def test_refine_after_the_step_makes_the_tag_true_again(chain, step):
     assert run("check", out, "--require-tag").exit_code == 0
     tag, low = truth(out, chain["work"])
     assert low >= tag["theta"] >= THETA - 2.0**-19
-    quantized = "KHR_mesh_quantization"
-    assert (quantized in extensions(out)) == (quantized in extensions(chain[step]))
+    kept = {"KHR_mesh_quantization", "EXT_meshopt_compression", "KHR_draco_mesh_compression"}
+    assert extensions(out) & kept == extensions(chain[step]) & kept  # the step's compression
 
 
 def test_the_tools_are_the_pinned_ones():

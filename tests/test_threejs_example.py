@@ -135,6 +135,7 @@ def test_example_works_offline_from_file(browser, refined_glb):  # noqa: F811
     context.close()
     assert log.errors == []
     assert log.requests == [page.as_uri(), (ROOT / "meshprep/data/vendor/three.min.js").as_uri(),
+                            (ROOT / "examples/threejs/vendor/meshopt_decoder.js").as_uri(),
                             (ROOT / "examples/threejs/fast-normalize.js").as_uri()]
 
 

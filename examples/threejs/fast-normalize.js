@@ -189,8 +189,8 @@
   }
 
   const loader = new THREE.GLTFLoader();
-  // Compressed glTF: the meshopt decoder (bundled) and Draco's (vendored beside this page).
-  loader.setMeshoptDecoder(THREE.MeshoptDecoder);
+  // Compressed glTF: the meshopt and Draco decoders, vendored beside this page.
+  loader.setMeshoptDecoder(window.MeshoptDecoder);
   loader.setDRACOLoader(new THREE.DRACOLoader().setDecoderPath('vendor/draco/'));
   // Animations play on their own clock; the exact/fast comparison renders one frozen pose.
   renderer.setAnimationLoop(() => {
