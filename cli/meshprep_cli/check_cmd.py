@@ -7,8 +7,6 @@ import sys
 
 import click
 
-from meshprep.check import check_file, format_entry
-from meshprep.errors import MeshprepError
 from meshprep_cli.app import main, reports_errors
 
 
@@ -33,7 +31,9 @@ def check_command(inputs: tuple[str, ...], as_json: bool, require_tag: bool) -> 
       meshprep check shipped/ --require-tag
       meshprep check 'dist/**/*.glb' --json
     """
-    from meshprep.batch import collect_inputs
+    from meshprep.batch import collect_inputs  # here: --help imports no numpy
+    from meshprep.check import check_file, format_entry
+    from meshprep.errors import MeshprepError
 
     results, failed = [], False
     for path, _ in collect_inputs(inputs):
