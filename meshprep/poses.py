@@ -43,10 +43,9 @@ from pathlib import Path
 import numpy as np
 
 from meshprep import skin
-from meshprep.analysis import face_cos_phi
+from meshprep.analysis import CHUNK_FACES, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
-from meshprep.normals import unit_length
 
 #: Accepted values of ``mode``.
 POSE_MODES = ("rest", "keyframes")
@@ -93,6 +92,11 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
                    source_json: dict | None = None) -> dict[int, list[Pose]]:
     """glTF mesh index -> its poses that can change cos φ (see the module docstring).
 
+    Every keyframe time of an animation is evaluated at once (in blocks of
+    :data:`BLOCK_BYTES`): the channels sampled for all times, the nodes' world matrices
+    level by level of the node tree, every drawing node's and instance's linear map
+    (or skin's joint matrices) as one product, and equal poses merged by their keys.
+
     Parameters
     ----------
     document : a pygltflib ``GLTF2``; buffers : its decoded buffers; path : for messages
@@ -104,48 +108,66 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
     json_nodes = (source_json or {}).get("nodes", [])
     node_weights = {i: node["weights"] for i, node in enumerate(json_nodes) if "weights" in node}
     read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
-    samples: list[tuple[str | None, float | None, dict]] = [(None, None, {})]
+    levels = _node_levels(document, path)
+    rest_local = np.array([_local_matrix(node) for node in document.nodes]).reshape(-1, 4, 4)
+    samples: list[tuple[str | None, np.ndarray | None, list]] = [(None, None, [])]
     if mode == "keyframes":
         for number, animation in enumerate(document.animations):
-            name = animation.name or f"animation {number}"
             channels = _channels(document, animation, read)
             times = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
-            samples += [(name, float(t), _sample(channels, t)) for t in times]
+            samples.append((animation.name or f"animation {number}", times, channels))
     morphs_normals = {index: any("NORMAL" in target for p in gltf_mesh.primitives
                                  for target in p.targets or [])
                       for index, gltf_mesh in enumerate(document.meshes)}
-    instances = {index: _instance_linears(node, read)
-                 for index, node in enumerate(document.nodes) if node.mesh is not None}
-    inverse_binds = [_inverse_binds(document_skin, read) for document_skin in document.skins]
+    drawing = [index for index, node in enumerate(document.nodes) if node.mesh is not None]
+    instances = {index: _instance_linears(document.nodes[index], read) for index in drawing}
+    inverse_binds = [_inverse_binds(document_skin, read)[:, :3, :3]
+                     for document_skin in document.skins]
+    rest_weights = {index: _rest_weights(document, document.nodes[index], node_weights.get(index))
+                    for index in drawing}
     found: dict[int, list[Pose]] = {}
-    seen: set[tuple] = set()
-    for animation, time, overrides in samples:
-        world = _world_matrices(document, overrides)
-        for index, node in enumerate(document.nodes):
-            if node.mesh is None:
-                continue
-            weights = overrides.get((index, "weights"),
-                                    _rest_weights(document, node, node_weights.get(index)))
-            weights = np.asarray(weights, dtype=float) if morphs_normals[node.mesh] \
-                else np.zeros(0)
-            label = {"animation": animation, "time": time,
-                     "node": node.name or f"node {index}", "instance": None}
-            if node.skin is not None:
-                joints = document.skins[node.skin].joints
-                linear = np.einsum("jab,jbc->jac", world[joints][:, :3, :3],
-                                   inverse_binds[node.skin][:, :3, :3])
-                draws = [(None, linear)]
-            else:
-                draws = [(i, world[index][:3, :3] @ m) for i, m in enumerate(instances[index])] \
-                    or [(None, world[index][:3, :3])]
-            for instance, linear in draws:
-                key = _pose_key(node.mesh, linear, node.skin is not None, weights)
-                if key is None or key in seen:
-                    continue
-                seen.add(key)
-                found.setdefault(node.mesh, []).append(Pose(
-                    {**label, "instance": instance}, linear, node.skin is not None, weights))
+    seen: set[bytes] = set()
+    per_time = 3 * 16 * 8 * len(document.nodes) + sum(
+        9 * 8 * max(len(instances[i]), 1) for i in drawing)
+    for animation, times, channels in samples:
+        count = 1 if times is None else len(times)
+        step = max(1, BLOCK_BYTES // max(per_time, 1))
+        for first in range(0, count, step):
+            at = None if times is None else times[first:first + step]
+            local, overrides = _animated_locals(document, rest_local, channels, at)
+            world = _world_matrices(local, levels)
+            for index in drawing:
+                node = document.nodes[index]
+                weights = overrides.get((index, "weights"))
+                if weights is None:
+                    weights = np.broadcast_to(np.asarray(rest_weights[index], dtype=float),
+                                              (len(local), len(rest_weights[index])))
+                if not morphs_normals[node.mesh]:
+                    weights = np.zeros((len(local), 0))
+                if node.skin is not None:
+                    joints = document.skins[node.skin].joints
+                    linear = world[:, joints, :3, :3] @ inverse_binds[node.skin]  # (T, J, 3, 3)
+                    draws = linear[:, None]
+                elif len(instances[index]):
+                    draws = world[:, index, None, :3, :3] @ instances[index]  # (T, I, 3, 3)
+                else:
+                    draws = world[:, index, None, :3, :3]
+                keys = _pose_keys(node.mesh, draws, node.skin is not None, weights)
+                for (t, instance), key in keys:
+                    if key in seen:
+                        continue
+                    seen.add(key)
+                    found.setdefault(node.mesh, []).append(Pose(
+                        {"animation": animation, "time": None if at is None else float(at[t]),
+                         "node": node.name or f"node {index}",
+                         "instance": None if node.skin is not None or not len(instances[index])
+                         else instance},
+                        draws[t, instance], node.skin is not None, np.array(weights[t])))
     return found
+
+
+#: Bytes a block of poses (or keyframe times) may take while it is evaluated.
+BLOCK_BYTES = 1 << 26
 
 
 def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
@@ -155,6 +177,9 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
     normals) keeps its normals in every pose: the client computes each face's normal from
     the posed positions, so cos φ stays 1 however the pose moves the corners.
 
+    All poses are evaluated at once (:func:`_posed_components`); each pose's normals are
+    the same numbers however many poses are evaluated with it.
+
     Parameters
     ----------
     mesh : uses ``normals``, ``target{t}:NORMAL`` attributes and the skin sets
@@ -163,27 +188,109 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
     -------
     normals : (P, V, 3) float64, unit length (a normal that the pose cancels stays 0)
     """
-    if mesh.info.get("normals_source") == "flat":
+    if mesh.info.get("normals_source") == "flat" or not len(poses):
         return np.broadcast_to(mesh.normals, (len(poses), *mesh.normals.shape)).copy()
-    out = np.empty((len(poses), mesh.vertex_count, 3))
-    joints, weights = skin.influences(mesh.attributes)
+    return np.ascontiguousarray(_posed_components(mesh, poses).transpose(2, 1, 0))
+
+
+def _posed_components(mesh: Mesh, poses: Sequence[Pose],
+                      inverses: Sequence[np.ndarray] | None = None) -> np.ndarray:
+    """(3, V, P) float64: the x, y and z of ``mesh``'s unit normals in each pose.
+
+    ``inverses``: :func:`_inverses` of ``poses``, where the caller poses several meshes alike.
+
+    Morph targets as one sum over targets for all poses; skins as one sparse product of
+    the (V, J) vertex weights with the joint normal matrices ``J_k⁻ᵀ`` of every pose;
+    node and instance maps as one product. Components apart, so that every later step
+    runs over contiguous (V, P) arrays.
+    """
+    count = max((len(pose.morph_weights) for pose in poses), default=0)
+    weights = np.zeros((len(poses), count))
     for p, pose in enumerate(poses):
-        normals = mesh.normals.copy()
-        for t, w in enumerate(pose.morph_weights):
-            delta = mesh.attributes.get(f"target{t}:NORMAL")
-            if delta is not None and w:
-                normals += w * delta
-        if pose.skinned:
-            # Σ w_k · J_k^-T: the weight-blended normal matrices of the joints
-            if joints.size and int(joints.max()) >= len(pose.linear):
-                raise MeshprepError(f"mesh {mesh.name!r}: a vertex names joint "
-                                    f"{int(joints.max())}, its skin has {len(pose.linear)}")
-            joint_normal = _inverse(pose.linear).transpose(0, 2, 1)
-            blended = np.einsum("vk,vkab->vab", weights, joint_normal[joints])
-            normals = np.einsum("vab,vb->va", blended, normals)
-        else:
-            normals = normals @ _inverse(pose.linear)  # (M^-T n^T)^T = n M^-1
-        out[p] = unit_length(normals)
+        weights[p, :len(pose.morph_weights)] = pose.morph_weights
+    normals = mesh.normals.T[:, :, None]  # (3, V, 1), broadcast over poses
+    for t in range(count):
+        delta = mesh.attributes.get(f"target{t}:NORMAL")
+        if delta is not None and weights[:, t].any():
+            normals = normals + delta.T[:, :, None] * weights[:, t]
+    out = np.empty((3, mesh.vertex_count, len(poses)))
+    for kind, (which, inverse) in zip((False, True), inverses or _inverses(poses)):
+        if not len(which):
+            continue
+        part = normals if normals.shape[2] == 1 else normals[:, :, which]
+        if kind:
+            # Σ w_k · J_k^-T: the weight-blended normal matrices of the joints,
+            # (V, J) sparse weights times (J, 3·3·P) inverse-transposed joint matrices
+            joint_count = inverse.shape[1]
+            blended = (_weight_matrix(mesh, joint_count)
+                       @ inverse.transpose(1, 3, 2, 0).reshape(joint_count, -1))
+            blended = blended.reshape(mesh.vertex_count, 3, 3, len(which))
+            for a in range(3):
+                out[a][:, which] = (blended[:, a, 0] * part[0] + blended[:, a, 1] * part[1]
+                                    + blended[:, a, 2] * part[2])
+        else:  # n M^-1 = (M^-T n^T)^T
+            for a in range(3):
+                out[a][:, which] = (part[0] * inverse[:, 0, a] + part[1] * inverse[:, 1, a]
+                                    + part[2] * inverse[:, 2, a])
+    length = np.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)
+
+
+def _inverses(poses: Sequence[Pose]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(which, inverses)`` of the unskinned poses, then of the skinned ones: their
+    indices in ``poses`` and (P, 3, 3) or (P, J, 3, 3) inverses of their linear maps."""
+    skinned = np.array([pose.skinned for pose in poses])
+    out = []
+    for kind in (False, True):
+        which = np.flatnonzero(skinned == kind)
+        linear = np.array([poses[i].linear for i in which]) if len(which) else np.zeros((0, 3, 3))
+        out.append((which, np.linalg.inv(linear)))
+    return out
+
+
+def _weight_matrix(mesh: Mesh, joint_count: int):
+    """(V, J) scipy.sparse CSR matrix of ``mesh``'s skin weights (equal joints of a vertex
+    summed)."""
+    from scipy.sparse import csr_matrix
+
+    joints, weights = skin.influences(mesh.attributes)
+    rows = np.repeat(np.arange(mesh.vertex_count), joints.shape[1])
+    return csr_matrix((weights.reshape(-1), (rows, joints.reshape(-1))),
+                      shape=(mesh.vertex_count, joint_count))
+
+
+def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose]) -> np.ndarray:
+    """(M, P) float64: the lowest cos φ of each mesh's faces in each pose (1 without faces).
+
+    Meshes drawn alike (a glTF mesh's primitives) share each block's pose matrices.
+    Evaluated in blocks of poses whose posed normals and gathered corners stay within
+    :data:`BLOCK_BYTES`, faces in blocks of :data:`meshprep.analysis.CHUNK_FACES`.
+    """
+    out = np.ones((len(meshes), len(poses)))
+    posed = [m for m, mesh in enumerate(meshes)
+             if len(mesh.faces) and mesh.info.get("normals_source") != "flat"]
+    for m, mesh in enumerate(meshes):
+        if m not in posed and len(mesh.faces):
+            out[m] = _min_cos_phi(mesh.normals, mesh.faces)  # flat: as in mesh space
+    if not posed or not len(poses):
+        return out
+    per_pose = max(200 * meshes[m].vertex_count + 64 * min(len(meshes[m].faces), CHUNK_FACES)
+                   for m in posed)
+    step = max(1, BLOCK_BYTES // per_pose)
+    for first in range(0, len(poses), step):
+        block = poses[first:first + step]
+        inverses = _inverses(block)
+        for m in posed:
+            x, y, z = _posed_components(meshes[m], block, inverses)
+            low = out[m, first:first + step]
+            for start in range(0, len(meshes[m].faces), CHUNK_FACES):
+                corners = meshes[m].faces[start:start + CHUNK_FACES].T
+                for i, j in ((0, 1), (1, 2), (2, 0)):
+                    a, b = corners[i], corners[j]
+                    dot = x[a] * x[b]
+                    dot += y[a] * y[b]
+                    dot += z[a] * z[b]
+                    np.minimum(low, dot.min(axis=0), out=low)
     return out
 
 
@@ -195,12 +302,18 @@ def worst_pose(mesh: Mesh, poses: Sequence[Pose]) -> dict:
     ``{"cos_phi": float | None, "animation", "time", "node", "instance"}``; ``node`` is
     None for mesh space (which wins ties), ``cos_phi`` None without faces
     """
+    return _worst(mesh, poses, pose_minima([mesh], poses)[0])
+
+
+def _worst(mesh: Mesh, poses: Sequence[Pose], minima: np.ndarray) -> dict:
+    """:func:`worst_pose` from ``minima``, the (P,) :func:`pose_minima` of ``mesh``."""
     best = {"cos_phi": _min_cos_phi(mesh.normals, mesh.faces), "animation": None,
             "time": None, "node": None, "instance": None}
-    for pose in poses:  # one at a time: all of them at once can be large
-        low = _min_cos_phi(posed_normals(mesh, [pose])[0], mesh.faces)
-        if low is not None and low < best["cos_phi"]:
-            best = {"cos_phi": low, **pose.label}
+    if best["cos_phi"] is None or not len(poses):
+        return best
+    lowest = int(np.argmin(minima))  # the first of equal poses
+    if minima[lowest] < best["cos_phi"]:
+        best = {"cos_phi": float(minima[lowest]), **poses[lowest].label}
     return best
 
 
@@ -242,7 +355,15 @@ def scene_summary(scene: Scene, mode: str = "keyframes") -> tuple[list[dict], di
     warnings : one line per mesh whose drawn cos φ is below its mesh-space one
     """
     mesh_poses = scene_poses(scene, mode)
-    per_mesh = [worst_pose(mesh, found) for mesh, found in zip(scene.meshes, mesh_poses)]
+    alike: dict[int, list[int]] = {}  # meshes posed alike (one pose list): evaluated together
+    for index, found in enumerate(mesh_poses):
+        alike.setdefault(id(found), []).append(index)
+    per_mesh: list[dict] = [{}] * len(scene.meshes)
+    for members in alike.values():
+        found = mesh_poses[members[0]]
+        minima = pose_minima([scene.meshes[i] for i in members], found)
+        for i, low in zip(members, minima):
+            per_mesh[i] = _worst(scene.meshes[i], found, low)
     named = [w | {"mesh": m.name} for w, m in zip(per_mesh, scene.meshes)]
     measured = [w for w in named if w["cos_phi"] is not None]
     distinct = {id(found): found for found in mesh_poses}.values()
@@ -283,19 +404,39 @@ def _min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float | None:
     return float(face_cos_phi(normals, faces)[0].min()) if len(faces) else None
 
 
-def _pose_key(mesh: int, linear: np.ndarray, skinned: bool, weights: np.ndarray) -> tuple | None:
-    """Key under which equal poses meet; None for poses that act as mesh space does."""
+def _pose_keys(mesh: int, draws: np.ndarray, skinned: bool, weights: np.ndarray
+               ) -> list[tuple[tuple[int, int], bytes]]:
+    """``((time, draw), key)`` of each pose of a block that can change cos φ, keys under
+    which equal poses meet (first of a block's equal ones only).
+
+    Parameters
+    ----------
+    draws : (T, D, 3, 3) linear maps (D instances), or (T, 1, J, 3, 3) joint matrices
+    weights : (T, W) morph weights
+    """
+    count, width = draws.shape[:2]
     if skinned:
-        shape = linear
+        shape = draws.reshape(count, width, -1)
+        keep = np.ones((count, width), dtype=bool)
     else:
         # Normalized dot products of N n depend on N^T N up to scale only (N = M^-T).
-        normal_map = _inverse(linear).T
-        gram = normal_map.T @ normal_map
-        shape = gram * (3.0 / np.trace(gram))
-        if not weights.any() and np.allclose(shape, np.eye(3), rtol=0, atol=1e-12):
-            return None
-    return (mesh, skinned, np.round(shape, _KEY_DECIMALS).tobytes(),
-            np.round(weights, _KEY_DECIMALS).tobytes())
+        normal_map = np.linalg.inv(draws).swapaxes(-1, -2)
+        gram = normal_map.swapaxes(-1, -2) @ normal_map
+        shape = gram * (3.0 / np.trace(gram, axis1=-2, axis2=-1))[..., None, None]
+        rigid = np.all(np.abs(shape - np.eye(3)) <= 1e-12, axis=(-2, -1))
+        keep = ~(rigid & ~weights.any(axis=1)[:, None])
+        shape = shape.reshape(count, width, 9)
+    rows = np.concatenate([np.round(shape, _KEY_DECIMALS),
+                           np.broadcast_to(np.round(weights, _KEY_DECIMALS)[:, None],
+                                           (count, width, weights.shape[1]))], axis=2)
+    flagged = np.concatenate([rows, np.full((count, width, 1), float(skinned)),
+                              np.full((count, width, 1), float(mesh))], axis=2)
+    times, instances = np.nonzero(keep)
+    chosen = np.ascontiguousarray(flagged[times, instances])
+    raw = chosen.view(np.dtype((np.void, chosen.shape[1] * 8))).reshape(-1)
+    _, first = np.unique(raw, return_index=True)
+    first.sort()
+    return [((int(times[i]), int(instances[i])), raw[i].tobytes()) for i in first]
 
 
 def _rest_weights(document, node, own: list[float] | None) -> list[float]:
@@ -317,56 +458,119 @@ def _inverse_binds(document_skin, read) -> np.ndarray:
     return read(document_skin.inverseBindMatrices).reshape(-1, 4, 4).transpose(0, 2, 1)
 
 
-def _instance_linears(node, read) -> list[np.ndarray]:
-    """(3, 3) ``R · S`` of each EXT_mesh_gpu_instancing instance of ``node`` (none: [])."""
+def _instance_linears(node, read) -> np.ndarray:
+    """(I, 3, 3) ``R · S`` of each EXT_mesh_gpu_instancing instance of ``node`` (none: I = 0)."""
     extension = (node.extensions or {}).get("EXT_mesh_gpu_instancing")
     if not extension:
-        return []
+        return np.zeros((0, 3, 3))
     attributes = extension.get("attributes", {})
     counts = [read(i) for i in attributes.values()]
     count = len(counts[0]) if counts else 0
     rotations = read(attributes["ROTATION"]) if "ROTATION" in attributes \
         else np.tile([0.0, 0.0, 0.0, 1.0], (count, 1))
     scales = read(attributes["SCALE"]) if "SCALE" in attributes else np.ones((count, 3))
-    return [_rotation(r) * s for r, s in zip(rotations, scales)]
+    return _rotation(rotations) * np.asarray(scales, dtype=float)[:, None, :]
 
 
-def _rotation(quaternion: Sequence[float]) -> np.ndarray:
-    """(3, 3) rotation of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+def _rotation(quaternion: np.ndarray) -> np.ndarray:
+    """(…, 3, 3) rotations of (…, 4) unit quaternions (x, y, z, w)."""
+    q = np.asarray(quaternion, dtype=float)
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
-def _local_matrix(node, overrides: dict, index: int) -> np.ndarray:
-    """(4, 4) local transform of node ``index``, animated TRS values taking precedence."""
-    if node.matrix is not None:
-        return np.asarray(node.matrix, dtype=float).reshape(4, 4).T
-    translation = overrides.get((index, "translation"), node.translation or (0.0, 0.0, 0.0))
-    rotation = overrides.get((index, "rotation"), node.rotation or (0.0, 0.0, 0.0, 1.0))
-    scale = overrides.get((index, "scale"), node.scale or (1.0, 1.0, 1.0))
-    matrix = np.eye(4)
-    matrix[:3, :3] = _rotation(rotation) * np.asarray(scale, dtype=float)
-    matrix[:3, 3] = translation
+def _trs(translation: np.ndarray, rotation: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """(…, 4, 4) ``T · R · S`` from (…, 3), (…, 4), (…, 3)."""
+    shape = np.broadcast_shapes(translation.shape[:-1], rotation.shape[:-1], scale.shape[:-1])
+    matrix = np.zeros((*shape, 4, 4))
+    matrix[..., :3, :3] = _rotation(rotation) * scale[..., None, :]
+    matrix[..., :3, 3] = translation
+    matrix[..., 3, 3] = 1.0
     return matrix
 
 
-def _world_matrices(document, overrides: dict) -> np.ndarray:
-    """(N, 4, 4) world matrix of every node."""
-    local = [_local_matrix(node, overrides, i) for i, node in enumerate(document.nodes)]
-    parents = {child: index for index, node in enumerate(document.nodes)
-               for child in node.children or []}
-    world: dict[int, np.ndarray] = {}
+def _trs_of(node) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A node's stored translation, rotation and scale (glTF defaults where absent)."""
+    return (np.asarray(node.translation or (0.0, 0.0, 0.0), dtype=float),
+            np.asarray(node.rotation or (0.0, 0.0, 0.0, 1.0), dtype=float),
+            np.asarray(node.scale or (1.0, 1.0, 1.0), dtype=float))
 
-    def of(index: int) -> np.ndarray:
-        if index not in world:
-            parent = parents.get(index)
-            world[index] = local[index] if parent is None else of(parent) @ local[index]
-        return world[index]
 
-    return np.array([of(i) for i in range(len(document.nodes))]).reshape(-1, 4, 4)
+def _local_matrix(node) -> np.ndarray:
+    """(4, 4) local transform of ``node`` as stored."""
+    if node.matrix is not None:
+        return np.asarray(node.matrix, dtype=float).reshape(4, 4).T
+    return _trs(*_trs_of(node))
+
+
+def _animated_locals(document, rest_local: np.ndarray, channels: list, at: np.ndarray | None
+                     ) -> tuple[np.ndarray, dict]:
+    """Every node's local matrix at each time of ``at`` (None: the rest pose alone).
+
+    Returns
+    -------
+    local : (T, N, 4, 4) float64; overrides : ``(node, path) -> (T, width)`` sampled values
+    """
+    if at is None:
+        return rest_local[None], {}
+    overrides = {(node, path): _interpolate(times, values, interpolation, at, path == "rotation")
+                 for node, path, times, values, interpolation in channels}
+    local = np.repeat(rest_local[None], len(at), axis=0)
+    for node in {node for node, path in overrides if path != "weights"}:
+        if document.nodes[node].matrix is not None:
+            continue  # a node with a matrix cannot be animated (glTF 2.0, 3.7.2.1)
+        stored = _trs_of(document.nodes[node])
+        translation, rotation, scale = (
+            overrides.get((node, path), np.broadcast_to(value, (len(at), len(value))))
+            for path, value in zip(("translation", "rotation", "scale"), stored))
+        local[:, node] = _trs(translation, rotation, scale)
+    return local, overrides
+
+
+def _node_levels(document, path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The node tree as levels: ``(nodes, their parents)`` for depth 1, 2, …; depth-0
+    nodes (roots) are the rest.
+
+    Raises
+    ------
+    MeshprepError
+        when a node is its own ancestor (the tree never reaches it from a root)
+    """
+    count = len(document.nodes)
+    parents = np.full(count, -1, dtype=np.int64)
+    for index, node in enumerate(document.nodes):
+        for child in node.children or []:
+            parents[child] = index
+    # children grouped by parent (CSR), so each level costs its own size only
+    order = np.argsort(parents, kind="stable")
+    sorted_parents = parents[order]
+    levels = []
+    reached = parents < 0
+    frontier = np.flatnonzero(reached)
+    while len(frontier):
+        starts = np.searchsorted(sorted_parents, frontier, side="left")
+        lengths = np.searchsorted(sorted_parents, frontier, side="right") - starts
+        offsets = np.repeat(starts - np.cumsum(lengths) + lengths, lengths)
+        children = order[offsets + np.arange(int(lengths.sum()))]
+        reached[children] = True
+        if len(children):
+            levels.append((children, parents[children]))
+        frontier = children
+    if not reached.all():
+        raise MeshprepError(f"{path}: node {int(np.flatnonzero(~reached)[0])} is its own "
+                            f"ancestor (the node hierarchy has a cycle)")
+    return levels
+
+
+def _world_matrices(local: np.ndarray, levels: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """(T, N, 4, 4) world matrix of every node at each time, level by level."""
+    world = local.copy()
+    for nodes, parents in levels:
+        world[:, nodes] = world[:, parents] @ local[:, nodes]
+    return world
 
 
 def _channels(document, animation, read) -> list[tuple[int, str, np.ndarray, np.ndarray, str]]:
@@ -386,44 +590,44 @@ def _channels(document, animation, read) -> list[tuple[int, str, np.ndarray, np.
     return out
 
 
-def _sample(channels: list, time: float) -> dict:
-    """``(node, path) -> value`` of every channel at ``time``."""
-    return {(node, path): _interpolate(times, values, interpolation, time, path == "rotation")
-            for node, path, times, values, interpolation in channels}
-
-
-def _interpolate(times: np.ndarray, values: np.ndarray, interpolation: str, time: float,
+def _interpolate(times: np.ndarray, values: np.ndarray, interpolation: str, at: np.ndarray,
                  rotation: bool) -> np.ndarray:
-    """A glTF sampler's value at ``time`` (clamped to its first and last keyframes)."""
+    """(T, width) a glTF sampler's values at the times ``at`` (T,) (clamped to its first
+    and last keyframes)."""
     cubic = interpolation == "CUBICSPLINE"
     point = values[1::3] if cubic else values  # cubic outputs are (in-tangent, value, out-tangent)
-    if time <= times[0] or len(times) == 1:
-        return point[0]
-    if time >= times[-1]:
-        return point[-1]
-    k = int(np.searchsorted(times, time, side="right")) - 1
-    span = times[k + 1] - times[k]
-    s = (time - times[k]) / span
+    if len(times) == 1:
+        return np.repeat(point[:1], len(at), axis=0).astype(float)
+    k = np.clip(np.searchsorted(times, at, side="right") - 1, 0, len(times) - 2)
+    span = (times[k + 1] - times[k])[:, None]
+    s = (at[:, None] - times[k, None]) / span
     if interpolation == "STEP":
-        return point[k]
-    if cubic:
+        value = point[k]
+    elif cubic:
         s2, s3 = s * s, s * s * s
         value = ((2 * s3 - 3 * s2 + 1) * point[k] + (s3 - 2 * s2 + s) * span * values[3 * k + 2]
                  + (-2 * s3 + 3 * s2) * point[k + 1] + (s3 - s2) * span * values[3 * (k + 1)])
-        return value / np.linalg.norm(value) if rotation else value
-    if not rotation:
-        return (1 - s) * point[k] + s * point[k + 1]
-    return _slerp(point[k], point[k + 1], s)
+        if rotation:
+            value = value / np.linalg.norm(value, axis=1, keepdims=True)
+    elif not rotation:
+        value = (1 - s) * point[k] + s * point[k + 1]
+    else:
+        value = _slerp(point[k], point[k + 1], s)
+    value = np.where((at <= times[0])[:, None], point[0], value)
+    return np.where((at >= times[-1])[:, None], point[-1], value).astype(float)
 
 
-def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    """Spherical interpolation of unit quaternions, the short way round."""
-    q0, q1 = q0 / np.linalg.norm(q0), q1 / np.linalg.norm(q1)
-    dot = float(q0 @ q1)
-    if dot < 0:
-        q1, dot = -q1, -dot
-    if dot > 1 - 1e-9:
-        q = (1 - s) * q0 + s * q1
-        return q / np.linalg.norm(q)
-    angle = np.arccos(dot)
-    return (np.sin((1 - s) * angle) * q0 + np.sin(s * angle) * q1) / np.sin(angle)
+def _slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(T, 4) spherical interpolation of unit quaternions (T, 4) at ``s`` (T, 1), the
+    short way round."""
+    q0 = q0 / np.linalg.norm(q0, axis=1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=1, keepdims=True)
+    dot = np.sum(q0 * q1, axis=1, keepdims=True)
+    q1, dot = np.where(dot < 0, -q1, q1), np.abs(dot)
+    near = dot > 1 - 1e-9
+    angle = np.arccos(np.minimum(dot, 1.0))
+    sine = np.where(near, 1.0, np.sin(angle))
+    spherical = (np.sin((1 - s) * angle) * q0 + np.sin(s * angle) * q1) / sine
+    linear = (1 - s) * q0 + s * q1
+    linear = linear / np.linalg.norm(linear, axis=1, keepdims=True)
+    return np.where(near, linear, spherical)
