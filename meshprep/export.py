@@ -41,7 +41,7 @@ def schema() -> dict:
 DOT_ROUNDING = 4 * 2.0**-53
 
 
-def achieved_theta(meshes: Sequence[Mesh]) -> float:
+def achieved_theta(meshes: Sequence[Mesh], lowest: float = 1.0) -> float:
     """A safe lower bound of the convexity level ``meshes`` meet: their min cos φ, less
     :data:`DOT_ROUNDING` (except 1, which only faces of equal normals, or of normals
     closer than float64 resolves near 1, reach, and which stays 1).
@@ -49,9 +49,11 @@ def achieved_theta(meshes: Sequence[Mesh]) -> float:
     cos φ is taken over the float64 normals and their float32 rounding (shaders receive
     float32), each as given and scaled to unit length (a stored normal is unit only to
     rounding or the loader's tolerance, and a reader may normalize it first), so the tag
-    holds for the data as stored in either precision, read either way.
+    holds for the data as stored in either precision, read either way. ``lowest``: the
+    lowest cos φ of normal sets measured that way elsewhere (posed normals,
+    :func:`meshprep.poses.pose_minima` with ``as_read``).
     """
-    low = 1.0
+    low = lowest
     for mesh in meshes:
         single = as_float32(mesh.normals)
         for normals in (mesh.normals, single, unit_length(mesh.normals), unit_length(single)):
@@ -69,6 +71,7 @@ def make_tags(
     method: str = "minimax",
     domain: str = "triangle",
     poses: dict | None = None,
+    lowest: float = 1.0,
 ) -> dict:
     """The tag object for ``meshes`` (refined to ``theta_requested``).
 
@@ -79,13 +82,14 @@ def make_tags(
         :data:`meshprep.approx.MAX_DEGREE` does)
     max_error : relative error budget that ``recommended_degree`` meets
     poses : which poses ``meshes`` stand for (:func:`meshprep.poses.describe`); the tag's
-        ``poses``. The caller passes every posed copy of the meshes too, so Θ covers them
+        ``poses``. The caller passes every posed copy of the meshes too, or their lowest
+        cos φ as ``lowest`` (:func:`achieved_theta`), so Θ covers them
 
     Returns
     -------
     dict following :func:`schema`
     """
-    theta = achieved_theta(meshes)
+    theta = achieved_theta(meshes, lowest)
     if theta + DOT_ROUNDING < theta_requested:  # the measurement itself falls short
         raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
                             f"{theta_requested!r}: refine it first")

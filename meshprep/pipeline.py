@@ -389,8 +389,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
     mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
     in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
-    data and from the data as a file stores it (:func:`_as_stored`), and its ``poses`` says
-    which.
+    data and from the data as a file stores it (:func:`_as_stored`), all poses of a block
+    at once (:func:`meshprep.poses.pose_minima`), and its ``poses`` says which.
     """
     gltf_out = target_format in ("gltf", "glb")
     sources = (scene.document or {}).get("sources") if scene.format in ("gltf", "glb") else None
@@ -407,24 +407,20 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     originals = (scene.document or {}).get("originals") if sources else None
     first_new = [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
     for members in groups.values():
-        views, measured = [], {}
+        lowest, measured, alike = 1.0, {}, {}
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
-            # the tag is about the normals as stored, as each reader decodes them
-            views += [replace(scene.meshes[i], normals=seen)
-                      for seen in seen_normals(scene.meshes[i], first_new[i])]
-            if not found:
-                continue
-            for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):
-                views += [replace(scene.meshes[i], normals=n)
-                          for n in poses.posed_normals(posing, found)]
-        tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
+            if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
+                alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
+        for found, indices in alike.values():
+            posings = [posing for i in indices
+                       for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i]))]
+            lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min()))
+        tags = export.make_tags([scene.meshes[i] for i in members], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
-                                settings.domain, poses={**poses.describe(list(measured.values()), mode),
-                                                        **({} if gltf_out else {"animations": []})})
-        sources = {normals_source(scene.meshes[i].info) for i in members}
-        tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
+                                settings.domain, poses=poses.describe(list(measured.values()), mode),
+                                lowest=lowest)
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags

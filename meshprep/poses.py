@@ -46,6 +46,7 @@ from meshprep import skin
 from meshprep.analysis import CHUNK_FACES, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
+from meshprep.normals import as_float32
 
 #: Accepted values of ``mode``.
 POSE_MODES = ("rest", "keyframes")
@@ -232,8 +233,7 @@ def _posed_components(mesh: Mesh, poses: Sequence[Pose],
             for a in range(3):
                 out[a][:, which] = (part[0] * inverse[:, 0, a] + part[1] * inverse[:, 1, a]
                                     + part[2] * inverse[:, 2, a])
-    length = np.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
-    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)
+    return _unit_components(out)
 
 
 def _inverses(poses: Sequence[Pose]) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -259,8 +259,12 @@ def _weight_matrix(mesh: Mesh, joint_count: int):
                       shape=(mesh.vertex_count, joint_count))
 
 
-def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose]) -> np.ndarray:
+def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = False
+                ) -> np.ndarray:
     """(M, P) float64: the lowest cos φ of each mesh's faces in each pose (1 without faces).
+
+    ``as_read``: over the posed normals and their float32 rounding, each as computed and
+    scaled to unit length again, as :func:`meshprep.export.achieved_theta` reads a mesh.
 
     Meshes drawn alike (a glTF mesh's primitives) share each block's pose matrices.
     Evaluated in blocks of poses whose posed normals and gathered corners stay within
@@ -274,24 +278,38 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose]) -> np.ndarray:
             out[m] = _min_cos_phi(mesh.normals, mesh.faces)  # flat: as in mesh space
     if not posed or not len(poses):
         return out
-    per_pose = max(200 * meshes[m].vertex_count + 64 * min(len(meshes[m].faces), CHUNK_FACES)
+    per_pose = max((200 + 200 * as_read) * meshes[m].vertex_count
+                   + 64 * min(len(meshes[m].faces), CHUNK_FACES)
                    for m in posed)
     step = max(1, BLOCK_BYTES // per_pose)
     for first in range(0, len(poses), step):
         block = poses[first:first + step]
         inverses = _inverses(block)
         for m in posed:
-            x, y, z = _posed_components(meshes[m], block, inverses)
+            components = _posed_components(meshes[m], block, inverses)
+            variants = [components]
+            if as_read:
+                single = as_float32(components)
+                variants += [single, _unit_components(components), _unit_components(single)]
             low = out[m, first:first + step]
-            for start in range(0, len(meshes[m].faces), CHUNK_FACES):
-                corners = meshes[m].faces[start:start + CHUNK_FACES].T
-                for i, j in ((0, 1), (1, 2), (2, 0)):
-                    a, b = corners[i], corners[j]
-                    dot = x[a] * x[b]
-                    dot += y[a] * y[b]
-                    dot += z[a] * z[b]
-                    np.minimum(low, dot.min(axis=0), out=low)
+            for x, y, z in variants:
+                for start in range(0, len(meshes[m].faces), CHUNK_FACES):
+                    corners = meshes[m].faces[start:start + CHUNK_FACES].T
+                    for i, j in ((0, 1), (1, 2), (2, 0)):
+                        a, b = corners[i], corners[j]
+                        dot = x[a] * x[b]
+                        dot += y[a] * y[b]
+                        dot += z[a] * z[b]
+                        np.minimum(low, dot.min(axis=0), out=low)
     return out
+
+
+def _unit_components(components: np.ndarray) -> np.ndarray:
+    """(3, V, P) normals, as :func:`_posed_components` gives them, scaled to unit length
+    (zero ones stay zero)."""
+    x, y, z = components
+    length = np.sqrt(x * x + y * y + z * z)
+    return np.divide(components, length, out=np.zeros_like(components), where=length > 0)
 
 
 def worst_pose(mesh: Mesh, poses: Sequence[Pose]) -> dict:
