@@ -36,6 +36,7 @@ rigid nodes and instances) are dropped: they cannot change any dot product.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,7 +115,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
     samples: list[tuple[str | None, np.ndarray | None, list]] = [(None, None, [])]
     if mode == "keyframes":
         for number, animation in enumerate(document.animations):
-            channels = _channels(document, animation, read)
+            channels = _channels(document, animation, read, path, frozenset(node_weights))
             times = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
             samples.append((animation.name or f"animation {number}", times, channels))
     morphs_normals = {index: any("NORMAL" in target for p in gltf_mesh.primitives
@@ -591,21 +592,70 @@ def _world_matrices(local: np.ndarray, levels: list[tuple[np.ndarray, np.ndarray
     return world
 
 
-def _channels(document, animation, read) -> list[tuple[int, str, np.ndarray, np.ndarray, str]]:
-    """``(node, path, times (K,), values (K or 3K, width), interpolation)`` per channel."""
-    out = []
-    for channel in animation.channels:
-        node, path = channel.target.node, channel.target.path
-        if node is None or path not in ("translation", "rotation", "scale", "weights"):
-            continue  # KHR_animation_pointer and the like: not node TRS or morph weights
-        sampler = animation.samplers[channel.sampler]
-        times = read(sampler.input).reshape(-1)
-        values = read(sampler.output)
-        interpolation = sampler.interpolation or "LINEAR"
-        if path == "weights":
-            values = values.reshape(len(times) * (3 if interpolation == "CUBICSPLINE" else 1), -1)
-        out.append((node, path, times, values, interpolation))
-    return out
+#: Node properties a channel or an animation pointer may move that change normals.
+_NODE_PATHS = ("translation", "rotation", "scale", "weights")
+
+#: KHR_animation_pointer targets that cannot change any vertex normal (materials, cameras,
+#: lights, node visibility): not sampled.
+_INERT_POINTERS = re.compile(r"/(materials|cameras|textures|images|samplers|extensions/"
+                             r"KHR_lights_punctual)/|/nodes/\d+/extensions/KHR_node_visibility/")
+
+
+def _channels(document, animation, read, path: Path = Path(""), own_weights: frozenset = frozenset()
+              ) -> list[tuple[int, str, np.ndarray, np.ndarray, str]]:
+    """``(node, path, times (K,), values (K or 3K, width), interpolation)`` per channel.
+
+    ``KHR_animation_pointer`` channels are read as the channels they stand for:
+    ``/nodes/N/<TRS or weights>``, and ``/meshes/M/weights`` for every node drawing
+    mesh M without weights of its own (``own_weights``; first, so that a node's own
+    weights channel takes precedence). Pointers at materials, cameras, lights and node
+    visibility are left out (they move no normal).
+
+    Raises
+    ------
+    MeshprepError
+        for a pointer at anything else: meshprep cannot pose it, so keyframes would not
+        cover what the file draws
+    """
+    mesh_level, node_level = [], []
+    for number, channel in enumerate(animation.channels):
+        targets = [(channel.target.node, channel.target.path)]
+        pointer = ((channel.target.extensions or {}).get("KHR_animation_pointer") or {}).get("pointer")
+        if channel.target.path == "pointer" or pointer is not None:
+            targets = _pointer_targets(document, str(pointer), own_weights)
+            if targets is None:
+                raise MeshprepError(
+                    f"{path}: animation {animation.name or number!r} animates "
+                    f"{pointer!r} (KHR_animation_pointer), which meshprep cannot pose: "
+                    f"its keyframes would not cover what is drawn; use --poses rest")
+        for node, kind in targets:
+            if node is None or kind not in _NODE_PATHS:
+                continue  # not node TRS or morph weights (an inert pointer: none)
+            sampler = animation.samplers[channel.sampler]
+            times = read(sampler.input).reshape(-1)
+            values = read(sampler.output)
+            interpolation = sampler.interpolation or "LINEAR"
+            if kind == "weights":
+                values = values.reshape(len(times) * (3 if interpolation == "CUBICSPLINE" else 1), -1)
+            (node_level if channel.target.path != "pointer" or pointer.startswith("/nodes/")
+             else mesh_level).append((node, kind, times, values, interpolation))
+    return mesh_level + node_level
+
+
+def _pointer_targets(document, pointer: str, own_weights: frozenset
+                     ) -> list[tuple[int, str]] | None:
+    """The ``(node, path)`` channels a KHR_animation_pointer stands for ([] for an inert
+    pointer), None for a pointer meshprep cannot pose."""
+    if _INERT_POINTERS.match(pointer):
+        return []
+    node = re.fullmatch(r"/nodes/(\d+)/(translation|rotation|scale|weights)", pointer)
+    if node and int(node.group(1)) < len(document.nodes):
+        return [(int(node.group(1)), node.group(2))]
+    mesh = re.fullmatch(r"/meshes/(\d+)/weights", pointer)
+    if mesh:
+        return [(index, "weights") for index, drawing in enumerate(document.nodes)
+                if drawing.mesh == int(mesh.group(1)) and index not in own_weights]
+    return None
 
 
 def _interpolate(times: np.ndarray, values: np.ndarray, interpolation: str, at: np.ndarray,

@@ -452,3 +452,55 @@ def test_quantized_normals_under_a_stretch_are_written_as_float(tmp_path, scale,
     normal = written.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]
     assert written.json["accessors"][normal]["componentType"] == 5126
     assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= theta
+
+
+MORPH_SPHERE = SAMPLES / "AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb"
+
+
+def pointer_file(source: Path, path: Path, pointer: str) -> Path:
+    """``source`` with its (first animation's) channels rewritten to KHR_animation_pointer
+    channels at ``pointer``."""
+    gltf = Gltf(source)
+    for channel in gltf.json["animations"][0]["channels"]:
+        channel["target"] = {"path": "pointer",
+                             "extensions": {"KHR_animation_pointer": {"pointer": pointer}}}
+    gltf.json["extensionsUsed"] = ["KHR_animation_pointer"]
+    return gltf.save_glb(path)
+
+
+@pytest.mark.parametrize("pointer", ["/nodes/0/weights", "/meshes/0/weights"])
+def test_morph_weights_moved_by_an_animation_pointer_are_posed(shared_meshes, tmp_path, pointer):
+    """Issue 22: weights animated through KHR_animation_pointer were tagged as rest only.
+
+    On the shared morph sample and on the built bend (cos φ 1/2 at t = 1 s, 1 at rest)."""
+    for number, built in enumerate((shared_meshes / MORPH_SPHERE,
+                                    bent_morph_file(tmp_path / "bent.glb"))):
+        source = pointer_file(built, tmp_path / f"pointer{number}.glb", pointer)
+        channel = inspect_json(built)["poses"]
+        pointed = inspect_json(source)["poses"]
+        rest = inspect_json(source, "--poses", "rest")["poses"]
+        assert pointed == channel  # the same poses, worst pose and cos φ as the channel's
+        assert pointed["worst"]["cos_phi"] < rest["worst"]["cos_phi"]
+        out = tmp_path / f"out{number}.glb"
+        refine_file(source, out, RefineSettings(theta=0.96875))
+        tag = written_mesh(out)["tag"]
+        assert tag["poses"]["animations"] and tag["poses"]["count"] == channel["count"] > 1
+    assert pointed["worst"]["cos_phi"] == pytest.approx(math.cos(ALPHA))
+    assert reference_worst(out) >= tag["theta"] >= 0.96875  # the bend refined in every pose
+
+
+def test_a_pointer_meshprep_cannot_pose_is_refused_and_inert_ones_are_not(shared_meshes, tmp_path):
+    source = pointer_file(shared_meshes / MORPH_SPHERE, tmp_path / "unknown.glb",
+                          "/nodes/0/extensions/EXT_example/bend")
+    for command in (["inspect", str(source)],
+                    ["refine", str(source), str(tmp_path / "o.glb"), "--theta", "0.9"]):
+        result = CliRunner().invoke(main, command)
+        assert result.exit_code == 1
+        assert "/nodes/0/extensions/EXT_example/bend" in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o.glb").exists()
+    assert inspect_json(source, "--poses", "rest")["poses"]["mode"] == "rest"
+    inert = pointer_file(shared_meshes / MORPH_SPHERE, tmp_path / "inert.glb",
+                         "/materials/0/pbrMetallicRoughness/baseColorFactor")
+    assert inspect_json(inert)["poses"]["count"] == inspect_json(inert, "--poses", "rest")[
+        "poses"]["count"]
