@@ -344,20 +344,26 @@ class _PoseHook:
     def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
                  flat: np.ndarray) -> None:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
-        self.normals = np.empty((len(found), 0, 3))
+        # (P, capacity, 3), filled up to ``done``: room for new vertices, so that a round
+        # writes its vertices' normals in place instead of copying every pose's
+        self.buffer, self.done = np.empty((len(found), first_new + first_new // 4, 3)), 0
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
-        done = self.normals.shape[1]
+        done = self.done
         if mesh.vertex_count > done:
             stored = skin.snap_new_weights(mesh, self.first_new, self.levels)
             tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
                         normals=stored.normals[done:],
                         attributes={k: v[done:] for k, v in stored.attributes.items()})
-            posed = poses.posed_normals(tail, self.found)
+            if mesh.vertex_count > self.buffer.shape[1]:
+                grown = np.empty((len(self.found), mesh.vertex_count * 5 // 4, 3))
+                grown[:, :done] = self.buffer[:, :done]
+                self.buffer = grown
+            posed = poses.posed_normals(tail, self.found, self.buffer[:, done:mesh.vertex_count])
             flat = self.flat[done:]
             posed[:, :len(flat)][:, flat] = tail.normals[:len(flat)][flat]
-            self.normals = np.concatenate([self.normals, posed], axis=1)
-        return self.normals
+            self.done = mesh.vertex_count
+        return self.buffer[:, :self.done]
 
 
 class _StoredHook:

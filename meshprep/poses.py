@@ -172,27 +172,34 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
 BLOCK_BYTES = 1 << 26
 
 
-def posed_normals(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
+def posed_normals(mesh: Mesh, poses: Sequence[Pose], out: np.ndarray | None = None) -> np.ndarray:
     """``mesh``'s unit normals in each pose.
 
     A flat-shaded mesh (``info["normals_source"] == "flat"``: a glTF primitive without
     normals) keeps its normals in every pose: the client computes each face's normal from
     the posed positions, so cos φ stays 1 however the pose moves the corners.
 
-    All poses are evaluated at once (:func:`_posed_components`); each pose's normals are
-    the same numbers however many poses are evaluated with it.
+    Poses are evaluated together in blocks of :data:`BLOCK_BYTES` (:func:`_posed_components`);
+    each pose's normals are the same numbers however many poses are evaluated with it.
 
     Parameters
     ----------
     mesh : uses ``normals``, ``target{t}:NORMAL`` attributes and the skin sets
+    out : (P, V, 3) float64 to write the normals into (a view of a larger buffer)
 
     Returns
     -------
     normals : (P, V, 3) float64, unit length (a normal that the pose cancels stays 0)
     """
+    if out is None:
+        out = np.empty((len(poses), mesh.vertex_count, 3))
     if mesh.info.get("normals_source") == "flat" or not len(poses):
-        return np.broadcast_to(mesh.normals, (len(poses), *mesh.normals.shape)).copy()
-    return np.ascontiguousarray(_posed_components(mesh, poses).transpose(2, 1, 0))
+        out[:] = mesh.normals
+        return out
+    step = max(1, BLOCK_BYTES // (200 * max(mesh.vertex_count, 1)))
+    for first in range(0, len(poses), step):
+        out[first:first + step] = _posed_components(mesh, poses[first:first + step]).transpose(2, 1, 0)
+    return out
 
 
 def _posed_components(mesh: Mesh, poses: Sequence[Pose],

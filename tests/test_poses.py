@@ -19,7 +19,8 @@ from gltf_reference import Gltf, drawn_normals, min_cos_phi
 from meshprep_cli.commands import main
 from scipy.spatial.transform import Rotation
 
-from meshprep import io, poses
+from meshprep import analysis, io, poses
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.pipeline import RefineSettings, refine_file
 
@@ -504,3 +505,35 @@ def test_a_pointer_meshprep_cannot_pose_is_refused_and_inert_ones_are_not(shared
                          "/materials/0/pbrMetallicRoughness/baseColorFactor")
     assert inspect_json(inert)["poses"]["count"] == inspect_json(inert, "--poses", "rest")[
         "poses"]["count"]
+
+
+CHARACTERS = ["RiggedSimple/glTF-Binary/RiggedSimple.glb", "Fox/glTF-Binary/Fox.glb",
+              "SimpleSkin/glTF/SimpleSkin.gltf", str(MORPH_SPHERE.relative_to(SAMPLES)),
+              "SimpleInstancing/glTF-Binary/SimpleInstancing.glb"]
+
+
+@pytest.mark.parametrize("sample", CHARACTERS)
+def test_poses_evaluated_together_are_the_poses_evaluated_one_by_one(shared_meshes, sample,
+                                                                     monkeypatch):
+    """Batched keyframes give every pose the numbers it gets alone, in blocks of any size,
+    and the per-pose cos φ of the posed normals (the refiner's path)."""
+    scene = io.load(shared_meshes / SAMPLES / sample)
+    found = poses.scene_poses(scene)
+    assert any(found)
+    for mesh, mesh_poses in zip(scene.meshes, found):
+        together = poses.pose_minima([mesh], mesh_poses)[0]
+        alone = [poses.pose_minima([mesh], [pose])[0, 0] for pose in mesh_poses]
+        posed = poses.posed_normals(mesh, mesh_poses)
+        one_by_one = [analysis.face_cos_phi(normals, mesh.faces)[0].min() for normals in posed]
+        assert np.array_equal(together, alone)
+        np.testing.assert_allclose(together, one_by_one, rtol=0, atol=4e-16)
+        monkeypatch.setattr(poses, "BLOCK_BYTES", 1)  # one pose per block
+        assert np.array_equal(poses.pose_minima([mesh], mesh_poses)[0], together)
+        monkeypatch.undo()
+
+
+def test_a_node_that_is_its_own_ancestor_is_refused_in_one_line():
+    document = pygltflib.GLTF2(nodes=[pygltflib.Node(children=[1]), pygltflib.Node(children=[2]),
+                                      pygltflib.Node(children=[1])])
+    with pytest.raises(MeshprepError, match=r"^f\.glb: node 1 is its own ancestor"):
+        poses.document_poses(document, [], "rest", Path("f.glb"))
