@@ -127,3 +127,46 @@ def character(path: Path, primitives: int = 59, joints: int = 18, keyframes: int
     glb.json["animations"] = [{"name": "walk", "samplers": samplers, "channels": channels}]
     glb.json["scenes"], glb.json["scene"] = [{"nodes": [0, 1]}], 0
     return glb.save(path)
+
+
+def _triangle(glb: Glb) -> dict:
+    """A primitive of one triangle whose corner normals lean apart (cos φ ≈ 0.96)."""
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    normals = np.array([[-0.2, -0.2, 1], [0.2, 0, 1], [0, 0.2, 1]], np.float32)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return {"attributes": {"POSITION": glb.accessor(positions), "NORMAL": glb.accessor(normals)},
+            "indices": glb.accessor(np.arange(3, dtype=np.uint32))}
+
+
+def scene(path: Path, nodes: int = 1, instances: int = 0, meshes: int = 1,
+          keyframes: int = 0) -> Path:
+    """One triangle drawn many ways: by ``nodes`` nodes (each its own non-uniform scale,
+    so each a pose of its own), by one node with ``instances`` EXT_mesh_gpu_instancing
+    instances (each its own scale), as ``meshes`` meshes sharing its accessors (one node
+    each), and with an animation of ``keyframes`` LINEAR scale keyframes on the first node."""
+    glb = Glb()
+    primitive = _triangle(glb)
+    glb.json["meshes"] = [{"name": f"mesh {m}", "primitives": [primitive]} for m in range(meshes)]
+    stretch = 1.0 + np.arange(max(nodes, instances, keyframes, 1)) / max(nodes, instances,
+                                                                        keyframes, 1)
+    node_list = [{"mesh": 0, "scale": [float(s), 1.0, 1.0], "translation": [float(i), 0.0, 0.0]}
+                 for i, s in enumerate(stretch[:nodes])]
+    node_list += [{"mesh": m, "translation": [0.0, float(m), 0.0]} for m in range(1, meshes)]
+    if instances:
+        scales = np.ones((instances, 3), np.float32)
+        scales[:, 1] = stretch[:instances]
+        translations = np.zeros((instances, 3), np.float32)
+        translations[:, 2] = np.arange(instances)
+        glb.json["extensionsUsed"] = ["EXT_mesh_gpu_instancing"]
+        node_list.append({"mesh": 0, "extensions": {"EXT_mesh_gpu_instancing": {"attributes": {
+            "TRANSLATION": glb.accessor(translations), "SCALE": glb.accessor(scales)}}}})
+    glb.json["nodes"] = node_list
+    if keyframes:
+        times = np.arange(keyframes, dtype=np.float32) / 30.0
+        scales = np.ones((keyframes, 3), np.float32)
+        scales[:, 2] = stretch[:keyframes]
+        glb.json["animations"] = [{"name": "stretch", "samplers": [{
+            "input": glb.accessor(times, "SCALAR"), "output": glb.accessor(scales)}],
+            "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}]}]
+    glb.json["scenes"], glb.json["scene"] = [{"nodes": list(range(len(node_list)))}], 0
+    return glb.save(path)

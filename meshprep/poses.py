@@ -111,7 +111,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
     node_weights = {i: node["weights"] for i, node in enumerate(json_nodes) if "weights" in node}
     read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
     levels = _node_levels(document, path)
-    rest_local = np.array([_local_matrix(node) for node in document.nodes]).reshape(-1, 4, 4)
+    rest_local = _rest_locals(document.nodes)
     samples: list[tuple[str | None, np.ndarray | None, list]] = [(None, None, [])]
     if mode == "keyframes":
         for number, animation in enumerate(document.animations):
@@ -122,15 +122,28 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
                                  for target in p.targets or [])
                       for index, gltf_mesh in enumerate(document.meshes)}
     drawing = [index for index, node in enumerate(document.nodes) if node.mesh is not None]
-    instances = {index: _instance_linears(document.nodes[index], read) for index in drawing}
-    inverse_binds = [_inverse_binds(document_skin, read)[:, :3, :3]
-                     for document_skin in document.skins]
     rest_weights = {index: _rest_weights(document, document.nodes[index], node_weights.get(index))
                     for index in drawing}
+    # what draws each mesh: its skinned nodes one by one; its other nodes and their
+    # instances as one table of draws (node, instance matrix, instance label)
+    rigid: dict[int, list[int]] = {}
+    for index in drawing:
+        if document.nodes[index].skin is None:
+            rigid.setdefault(document.nodes[index].mesh, []).append(index)
+    tables = {mesh: _draw_table(document, nodes, read) for mesh, nodes in rigid.items()}
+    widths: dict[int, int] = {}  # morph weights per draw of each mesh (0: no morph normals)
+    for index in drawing:
+        mesh = document.nodes[index].mesh
+        widths[mesh] = max(widths.get(mesh, 0), len(rest_weights[index])) \
+            if morphs_normals[mesh] else 0
+    names = {mesh: [document.nodes[i].name or f"node {i}" for i in table[0]]
+             for mesh, table in tables.items()}
+    inverse_binds = [_inverse_binds(document_skin, read)[:, :3, :3]
+                     for document_skin in document.skins]
     found: dict[int, list[Pose]] = {}
     seen: set[bytes] = set()
     per_time = 3 * 16 * 8 * len(document.nodes) + sum(
-        9 * 8 * max(len(instances[i]), 1) for i in drawing)
+        8 * 8 * 9 * len(table[0]) for table in tables.values())
     for animation, times, channels in samples:
         count = 1 if times is None else len(times)
         step = max(1, BLOCK_BYTES // max(per_time, 1))
@@ -138,34 +151,67 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
             at = None if times is None else times[first:first + step]
             local, overrides = _animated_locals(document, rest_local, channels, at)
             world = _world_matrices(local, levels)
+
+            block = (animation, at, seen, found)
             for index in drawing:
                 node = document.nodes[index]
-                weights = overrides.get((index, "weights"))
-                if weights is None:
-                    weights = np.broadcast_to(np.asarray(rest_weights[index], dtype=float),
-                                              (len(local), len(rest_weights[index])))
-                if not morphs_normals[node.mesh]:
-                    weights = np.zeros((len(local), 0))
+                width = widths[node.mesh]
                 if node.skin is not None:
                     joints = document.skins[node.skin].joints
                     linear = world[:, joints, :3, :3] @ inverse_binds[node.skin]  # (T, J, 3, 3)
-                    draws = linear[:, None]
-                elif len(instances[index]):
-                    draws = world[:, index, None, :3, :3] @ instances[index]  # (T, I, 3, 3)
-                else:
-                    draws = world[:, index, None, :3, :3]
-                keys = _pose_keys(node.mesh, draws, node.skin is not None, weights)
-                for (t, instance), key in keys:
-                    if key in seen:
-                        continue
-                    seen.add(key)
-                    found.setdefault(node.mesh, []).append(Pose(
-                        {"animation": animation, "time": None if at is None else float(at[t]),
-                         "node": node.name or f"node {index}",
-                         "instance": None if node.skin is not None or not len(instances[index])
-                         else instance},
-                        draws[t, instance], node.skin is not None, np.array(weights[t])))
+                    _add_poses(block, node.mesh, linear[:, None], True,
+                               _draw_weights([index], width, overrides, rest_weights, len(local)),
+                               [node.name or f"node {index}"], np.array([-1]))
+                if node.skin is not None or node.mesh not in tables \
+                        or tables[node.mesh][0][0] != index:
+                    continue  # the mesh's rigid draws go together, at its first node
+                nodes, matrices, labels = tables[node.mesh]
+                _add_poses(block, node.mesh, world[:, nodes, :3, :3] @ matrices, False,
+                           _draw_weights(nodes, width, overrides, rest_weights, len(local)),
+                           names[node.mesh], labels)
     return found
+
+
+def _draw_weights(nodes: Sequence[int], width: int, overrides: dict, rest_weights: dict,
+                  count: int) -> np.ndarray:
+    """(T, D, W) morph weights of the drawing ``nodes`` at ``count`` times: animated
+    (``overrides``) or as stored; W = ``width`` (0: the mesh has no morph normals)."""
+    out = np.zeros((count, len(nodes), width))
+    for d, index in enumerate(nodes):
+        value = np.asarray(overrides.get((index, "weights"), rest_weights[index]), dtype=float)
+        value = value[..., :width]
+        out[:, d, :value.shape[-1]] = value
+    return out
+
+
+def _add_poses(block: tuple, mesh: int, draws: np.ndarray, skinned: bool, weights: np.ndarray,
+               names: Sequence[str], labels: np.ndarray) -> None:
+    """Append to ``found`` the poses of ``draws`` (T, D, …) not ``seen`` before.
+
+    ``block``: ``(animation, times (T,) or None, seen, found)``; ``names``, ``labels``: per
+    draw (or one for all), the node's name and the instance index (-1: none).
+    """
+    animation, at, seen, found = block
+    for (t, d), key in _pose_keys(mesh, draws, skinned, weights):
+        if key not in seen:
+            seen.add(key)
+            found.setdefault(mesh, []).append(Pose(
+                {"animation": animation, "time": None if at is None else float(at[t]),
+                 "node": names[d if len(names) > 1 else 0],
+                 "instance": None if labels[d if len(labels) > 1 else 0] < 0
+                 else int(labels[d])},
+                draws[t, d], skinned, weights[t, d].copy()))
+
+
+def _draw_table(document, nodes: Sequence[int], read) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The draws of unskinned ``nodes`` (drawing one mesh) in node order, each node's
+    EXT_mesh_gpu_instancing instances in turn: ``(node (D,), instance R · S (D, 3, 3),
+    instance index (D,), -1 for a node without instances)``."""
+    parts = [(index, _instance_linears(document.nodes[index], read)) for index in nodes]
+    node_of = np.concatenate([np.full(max(len(m), 1), index) for index, m in parts])
+    matrices = np.concatenate([m if len(m) else np.eye(3)[None] for _, m in parts])
+    labels = np.concatenate([np.arange(len(m)) if len(m) else [-1] for _, m in parts])
+    return node_of.astype(np.int64), matrices, labels.astype(np.int64)
 
 
 #: Bytes a block of poses (or keyframe times) may take while it is evaluated.
@@ -437,8 +483,9 @@ def _pose_keys(mesh: int, draws: np.ndarray, skinned: bool, weights: np.ndarray
 
     Parameters
     ----------
-    draws : (T, D, 3, 3) linear maps (D instances), or (T, 1, J, 3, 3) joint matrices
-    weights : (T, W) morph weights
+    draws : (T, D, 3, 3) linear maps (D draws: nodes, instances), or (T, 1, J, 3, 3)
+        joint matrices
+    weights : (T, D, W) morph weights
     """
     count, width = draws.shape[:2]
     if skinned:
@@ -450,11 +497,10 @@ def _pose_keys(mesh: int, draws: np.ndarray, skinned: bool, weights: np.ndarray
         gram = normal_map.swapaxes(-1, -2) @ normal_map
         shape = gram * (3.0 / np.trace(gram, axis1=-2, axis2=-1))[..., None, None]
         rigid = np.all(np.abs(shape - np.eye(3)) <= 1e-12, axis=(-2, -1))
-        keep = ~(rigid & ~weights.any(axis=1)[:, None])
+        keep = ~(rigid & ~weights.any(axis=2))
         shape = shape.reshape(count, width, 9)
-    rows = np.concatenate([np.round(shape, _KEY_DECIMALS),
-                           np.broadcast_to(np.round(weights, _KEY_DECIMALS)[:, None],
-                                           (count, width, weights.shape[1]))], axis=2)
+    rows = np.concatenate([np.round(shape, _KEY_DECIMALS), np.round(weights, _KEY_DECIMALS)],
+                          axis=2)
     flagged = np.concatenate([rows, np.full((count, width, 1), float(skinned)),
                               np.full((count, width, 1), float(mesh))], axis=2)
     times, instances = np.nonzero(keep)
@@ -525,11 +571,16 @@ def _trs_of(node) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(node.scale or (1.0, 1.0, 1.0), dtype=float))
 
 
-def _local_matrix(node) -> np.ndarray:
-    """(4, 4) local transform of ``node`` as stored."""
-    if node.matrix is not None:
-        return np.asarray(node.matrix, dtype=float).reshape(4, 4).T
-    return _trs(*_trs_of(node))
+def _rest_locals(nodes) -> np.ndarray:
+    """(N, 4, 4) local transform of every node as stored, all TRS nodes at once."""
+    if not nodes:
+        return np.zeros((0, 4, 4))
+    translation, rotation, scale = (np.array(column) for column in zip(*map(_trs_of, nodes)))
+    local = _trs(translation, rotation, scale)
+    for index, node in enumerate(nodes):
+        if node.matrix is not None:
+            local[index] = np.asarray(node.matrix, dtype=float).reshape(4, 4).T
+    return local
 
 
 def _animated_locals(document, rest_local: np.ndarray, channels: list, at: np.ndarray | None
