@@ -7,6 +7,7 @@ picklable values).
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -20,8 +21,8 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
-from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
+from meshprep.normals import as_float32
+from meshprep.refine import MEMORY_SHARE, angle_report, available_memory, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -306,6 +307,7 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)
     refined: list[Mesh] = list(meshes)
     reports = []
+    done: dict[bytes, tuple[Mesh, dict]] = {}  # units of equal data and poses: refined once
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
@@ -314,22 +316,56 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         levels = weight_levels[members[0]] if weight_levels else None
         flat = np.concatenate([np.full(p.vertex_count, p.info.get("normals_source") == "flat")
                                for p in parts])
-        hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
-                if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
-        write = parts[0].info.get("write") or {}
-        if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
-            hook = _StoredHook(write, joined.vertex_count, hook)
-        try:
-            result, report = refine(joined, theta, pose_normals=hook, **options)
-        except MeshprepError as error:
-            if len(meshes) == 1:
-                raise
-            raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
-        pieces = split(result, parts, width) if len(parts) > 1 else [result]
+        key = _unit_key(parts, unit_poses, levels)
+        if key in done:
+            result, report = done[key]
+            report = {**report, "seconds": 0.0}
+        else:
+            try:
+                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat,
+                                  options.get("memory_share", MEMORY_SHARE))
+                        if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
+                result, report = refine(joined, theta, pose_normals=hook, **options)
+            except MeshprepError as error:
+                if len(meshes) == 1:
+                    raise
+                raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
+            done[key] = result, report
+        pieces = split(result, parts, width) if len(parts) > 1 else [_as_part(result, parts[0])]
         for i, piece, part in zip(members, pieces, parts):
             refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
         reports.append({"name": name, **report, "poses": len(unit_poses)})
     return refined, reports
+
+
+def _unit_key(parts: Sequence[Mesh], found: Sequence[poses.Pose], levels: int | None) -> bytes:
+    """A digest of everything refining a unit reads: its meshes' arrays, flat shading and
+    face group names, its poses' matrices and weights, its weight grid (equal digests: the
+    same refinement, e.g. meshes that share accessors)."""
+    digest = hashlib.blake2b(repr(levels).encode())
+    for part in parts:
+        digest.update(repr((part.info.get("normals_source"), part.group_names,
+                            sorted(part.attributes))).encode())
+        for values in (part.positions, part.faces, part.normals, part.face_groups,
+                       *(part.attributes[k] for k in sorted(part.attributes))):
+            digest.update(repr((values.dtype.str, values.shape)).encode())
+            digest.update(np.ascontiguousarray(values).data)
+    for pose in found:
+        digest.update(bytes([pose.skinned]))
+        for values in (pose.linear, pose.morph_weights):
+            digest.update(repr(values.shape).encode())
+            digest.update(np.ascontiguousarray(values, dtype=np.float64).data)
+    return digest.digest()
+
+
+def _as_part(result: Mesh, part: Mesh) -> Mesh:
+    """The refinement ``result`` of a mesh equal to ``part``, as ``part``'s (its name,
+    tags and information)."""
+    if result.name == part.name and result.info.get("source_mesh") == part.info.get("source_mesh"):
+        return result
+    return replace(part, positions=result.positions, faces=result.faces, normals=result.normals,
+                   attributes=result.attributes, face_groups=result.face_groups,
+                   info={**part.info, "refine": result.info.get("refine")})
 
 
 class _PoseHook:
@@ -342,11 +378,19 @@ class _PoseHook:
     """
 
     def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
-                 flat: np.ndarray) -> None:
+                 flat: np.ndarray, memory_share: float = MEMORY_SHARE) -> None:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
         # (P, capacity, 3), filled up to ``done``: room for new vertices, so that a round
         # writes its vertices' normals in place instead of copying every pose's
-        self.buffer, self.done = np.empty((len(found), first_new + first_new // 4, 3)), 0
+        capacity = first_new + first_new // 4
+        need, available = len(found) * capacity * 24, available_memory()
+        if need > available * memory_share:  # refused before any work, like the face limit
+            raise MeshprepError(
+                f"its {len(found):,} poses × {first_new:,} vertices need "
+                f"{need / 2**30:.2f} GiB of posed normals, more than {memory_share:.0%} of the "
+                f"{available / 2**30:.2f} GiB of memory available: free memory, or measure "
+                f"fewer poses (--poses rest)")
+        self.buffer, self.done = np.empty((len(found), capacity, 3)), 0
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
         done = self.done
