@@ -21,8 +21,8 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.normals import as_float32
-from meshprep.refine import MEMORY_SHARE, angle_report, available_memory, refine
+from meshprep.normals import as_float32, unit_length
+from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, available_memory, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -308,6 +308,7 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
     refined: list[Mesh] = list(meshes)
     reports = []
     done: dict[bytes, tuple[Mesh, dict]] = {}  # units of equal data and poses: refined once
+    knobs = options.get("knobs") or Knobs()
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
@@ -322,9 +323,11 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
             report = {**report, "seconds": 0.0}
         else:
             try:
-                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat,
-                                  options.get("memory_share", MEMORY_SHARE))
+                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat, knobs.memory_share)
                         if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
+                write = parts[0].info.get("write") or {}
+                if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
+                    hook = _StoredHook(write, joined.vertex_count, hook)
                 result, report = refine(joined, theta, pose_normals=hook, **options)
             except MeshprepError as error:
                 if len(meshes) == 1:
@@ -339,13 +342,13 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
 
 
 def _unit_key(parts: Sequence[Mesh], found: Sequence[poses.Pose], levels: int | None) -> bytes:
-    """A digest of everything refining a unit reads: its meshes' arrays, flat shading and
-    face group names, its poses' matrices and weights, its weight grid (equal digests: the
-    same refinement, e.g. meshes that share accessors)."""
+    """A digest of everything refining a unit reads: its meshes' arrays, flat shading,
+    output encoding and face group names, its poses' matrices and weights, its weight grid
+    (equal digests: the same refinement, e.g. meshes that share accessors)."""
     digest = hashlib.blake2b(repr(levels).encode())
     for part in parts:
-        digest.update(repr((part.info.get("normals_source"), part.group_names,
-                            sorted(part.attributes))).encode())
+        digest.update(repr((part.info.get("normals_source"), part.info.get("write"),
+                            part.group_names, sorted(part.attributes))).encode())
         for values in (part.positions, part.faces, part.normals, part.face_groups,
                        *(part.attributes[k] for k in sorted(part.attributes))):
             digest.update(repr((values.dtype.str, values.shape)).encode())
@@ -457,17 +460,20 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     originals = (scene.document or {}).get("originals") if sources else None
     first_new = [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
     for members in groups.values():
-        lowest, measured, alike = 1.0, {}, {}
+        views, measured, alike, lowest = [], {}, {}, 1.0
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
+            seen = seen_normals(scene.meshes[i], first_new[i])
+            if seen is not None:  # the tag is about the normals as stored
+                views.append(replace(scene.meshes[i], normals=seen))
             if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
                 alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
         for found, indices in alike.values():
             posings = [posing for i in indices
                        for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i]))]
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min()))
-        tags = export.make_tags([scene.meshes[i] for i in members], settings.theta,
+        tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses=poses.describe(list(measured.values()), mode),
                                 lowest=lowest)

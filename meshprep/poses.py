@@ -298,7 +298,7 @@ def _inverses(poses: Sequence[Pose]) -> list[tuple[np.ndarray, np.ndarray]]:
     for kind in (False, True):
         which = np.flatnonzero(skinned == kind)
         linear = np.array([poses[i].linear for i in which]) if len(which) else np.zeros((0, 3, 3))
-        out.append((which, np.linalg.inv(linear)))
+        out.append((which, _inverse(linear)))
     return out
 
 
@@ -308,6 +308,9 @@ def _weight_matrix(mesh: Mesh, joint_count: int):
     from scipy.sparse import csr_matrix
 
     joints, weights = skin.influences(mesh.attributes)
+    if joints.size and int(joints.max()) >= joint_count:
+        raise MeshprepError(f"mesh {mesh.name!r}: a vertex names joint {int(joints.max())}, "
+                            f"its skin has {joint_count}")
     rows = np.repeat(np.arange(mesh.vertex_count), joints.shape[1])
     return csr_matrix((weights.reshape(-1), (rows, joints.reshape(-1))),
                       shape=(mesh.vertex_count, joint_count))
@@ -493,7 +496,7 @@ def _pose_keys(mesh: int, draws: np.ndarray, skinned: bool, weights: np.ndarray
         keep = np.ones((count, width), dtype=bool)
     else:
         # Normalized dot products of N n depend on N^T N up to scale only (N = M^-T).
-        normal_map = np.linalg.inv(draws).swapaxes(-1, -2)
+        normal_map = _inverse(draws).swapaxes(-1, -2)
         gram = normal_map.swapaxes(-1, -2) @ normal_map
         shape = gram * (3.0 / np.trace(gram, axis1=-2, axis2=-1))[..., None, None]
         rigid = np.all(np.abs(shape - np.eye(3)) <= 1e-12, axis=(-2, -1))
