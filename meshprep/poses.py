@@ -76,22 +76,24 @@ class Pose:
     morph_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
-def scene_poses(scene: Scene, mode: str = "keyframes") -> list[list[Pose]]:
+def scene_poses(scene: Scene, mode: str = "keyframes", between: int = 0) -> list[list[Pose]]:
     """The poses of every mesh of ``scene`` (one list per mesh; empty outside glTF).
 
-    Primitives of one glTF mesh get the same list.
+    Primitives of one glTF mesh get the same list. ``between``: also sample this many
+    evenly spaced times inside each interval between keyframes (the motion a player
+    draws between them; see ``benchmarks/bench_between.py``).
     """
     if mode not in POSE_MODES:
         raise ValueError(f"poses {mode!r} is not one of {', '.join(POSE_MODES)}")
     if scene.format not in ("gltf", "glb") or not scene.document:
         return [[] for _ in scene.meshes]
     by_mesh = document_poses(scene.document["gltf"], scene.document["buffers"], mode,
-                             Path(scene.source), scene.document.get("json"))
+                             Path(scene.source), scene.document.get("json"), between)
     return [by_mesh.get(index, []) for index, _ in scene.document["sources"]]
 
 
 def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(""),
-                   source_json: dict | None = None) -> dict[int, list[Pose]]:
+                   source_json: dict | None = None, between: int = 0) -> dict[int, list[Pose]]:
     """glTF mesh index -> its poses that can change cos φ (see the module docstring).
 
     Every keyframe time of an animation is evaluated at once (in blocks of
@@ -104,6 +106,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
     document : a pygltflib ``GLTF2``; buffers : its decoded buffers; path : for messages
     source_json : the file's own JSON, for what pygltflib drops on reading: ``node.weights``
         (a node's own rest morph weights, which take precedence over its mesh's)
+    between : times sampled inside each interval between keyframes, besides them
     """
     from meshprep.io.gltf import read_accessor  # pygltflib only where a glTF is posed
 
@@ -117,6 +120,9 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
         for number, animation in enumerate(document.animations):
             channels = _channels(document, animation, read, path, frozenset(node_weights))
             times = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
+            inside = np.arange(1, between + 1) / (between + 1)
+            times = np.unique(np.concatenate(
+                [times, (times[:-1, None] + np.diff(times)[:, None] * inside).reshape(-1)]))
             samples.append((animation.name or f"animation {number}", times, channels))
     morphs_normals = {index: any("NORMAL" in target for p in gltf_mesh.primitives
                                  for target in p.targets or [])

@@ -537,3 +537,19 @@ def test_a_node_that_is_its_own_ancestor_is_refused_in_one_line():
                                       pygltflib.Node(children=[1])])
     with pytest.raises(MeshprepError, match=r"^f\.glb: node 1 is its own ancestor"):
         poses.document_poses(document, [], "rest", Path("f.glb"))
+
+
+def test_sampling_between_keyframes_adds_the_times_inside_each_interval(tmp_path):
+    """``between`` samples the interpolated motion too: the keyframe poses stay, each
+    interval gains its evenly spaced times, and the bend (a slerp from 0 to ALPHA)
+    reaches its lowest at the last keyframe either way."""
+    scene = io.load(bent_skin_file(tmp_path / "bend.glb"))
+    (keyframes,) = poses.scene_poses(scene)
+    (dense,) = poses.scene_poses(scene, "keyframes", 3)
+    times = [p.label["time"] for p in dense if p.label["animation"]]
+    # t = 0 turns nothing: the rest pose, measured once
+    assert times == pytest.approx([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0])
+    assert {p.label["time"] for p in keyframes} <= {p.label["time"] for p in dense}
+    low = poses.worst_pose(scene.meshes[0], dense)
+    assert low == poses.worst_pose(scene.meshes[0], keyframes)
+    assert low["time"] == 1.0 and low["cos_phi"] == pytest.approx(math.cos(ALPHA))
