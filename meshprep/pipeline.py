@@ -21,7 +21,7 @@ from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
-from meshprep.normals import as_float32, unit_length
+from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
 from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, available_memory, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
@@ -443,7 +443,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
     in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
     data and from the data as a file stores it (:func:`_as_stored`), all poses of a block
-    at once (:func:`meshprep.poses.pose_minima`), and its ``poses`` says which.
+    at once (:func:`meshprep.poses.pose_minima`), and its ``poses`` says
+    which.
     """
     gltf_out = target_format in ("gltf", "glb")
     sources = (scene.document or {}).get("sources") if scene.format in ("gltf", "glb") else None
@@ -464,9 +465,9 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
-            seen = seen_normals(scene.meshes[i], first_new[i])
-            if seen is not None:  # the tag is about the normals as stored
-                views.append(replace(scene.meshes[i], normals=seen))
+            # the tag is about the normals as stored, as each reader decodes them
+            views += [replace(scene.meshes[i], normals=seen)
+                      for seen in seen_normals(scene.meshes[i], first_new[i])]
             if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
                 alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
         for found, indices in alike.values():
@@ -475,8 +476,11 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min()))
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
-                                settings.domain, poses=poses.describe(list(measured.values()), mode),
+                                settings.domain, poses={**poses.describe(list(measured.values()), mode),
+                                                        **({} if gltf_out else {"animations": []})},
                                 lowest=lowest)
+        sources = {normals_source(scene.meshes[i].info) for i in members}
+        tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
