@@ -55,8 +55,12 @@ READER_MODELS = ("stored", "stored-f32", "unit", "unit-f32",
 #: ``Mesh.info`` key of a view whose normals are dequantized integers (:func:`achieved_theta`).
 SNORM_VIEW = "reader_snorm"
 
+#: How far below the ``unit`` model's cos φ a float32 normalization model's can be: δ =
+#: 21·2⁻²⁴ (proof in :func:`reader_cos_phi`). Normal sets measured in the stored and unit
+#: models only (posed normals, :func:`meshprep.poses.pose_minima`) bound every model less this.
+READER_SPREAD = 21 * 2.0**-24
 #: Each float32 normalization model moves a dot of two unit normals by less than this
-#: (see :func:`reader_cos_phi`), so only faces within twice it of the least unit cos φ
+#: (> :data:`READER_SPREAD`), so only faces within twice it of the least unit cos φ
 #: can hold a model's minimum.
 _MODEL_SPREAD = 2.0**-19
 
@@ -210,7 +214,7 @@ def _cos_phi(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.nan_to_num(face_cos_phi(normals, faces)[0], nan=-1.0)
 
 
-def achieved_theta(meshes: Sequence[Mesh]) -> float:
+def achieved_theta(meshes: Sequence[Mesh], lowest: float = 1.0) -> float:
     """A safe lower bound of the convexity level ``meshes`` meet for every reader model
     (:data:`READER_MODELS`): their least cos φ over the models, less the margin of
     :func:`reader_cos_phi` (except 1, which only faces of equal normals, or of normals
@@ -221,8 +225,10 @@ def achieved_theta(meshes: Sequence[Mesh]) -> float:
     reader, in float64 or in float32 with or without FMA. A mesh whose
     ``info[SNORM_VIEW]`` is set holds dequantized integer normals (the glTF output's, as
     :func:`meshprep.pipeline.stored_normals` gives them): those are measured normalized only.
+    ``lowest``: a lower bound of every reader model's cos φ measured elsewhere (posed
+    normals: :func:`meshprep.poses.pose_minima` with ``as_read``, less :data:`READER_SPREAD`).
     """
-    low, margin = 1.0, DOT_ROUNDING
+    low, margin = lowest, DOT_ROUNDING
     for mesh in meshes:
         mesh_low, mesh_margin, _ = reader_cos_phi(mesh.normals, mesh.faces,
                                                   snorm=bool(mesh.info.get(SNORM_VIEW)))
@@ -240,6 +246,7 @@ def make_tags(
     method: str = "minimax",
     domain: str = "triangle",
     poses: dict | None = None,
+    lowest: float = 1.0,
 ) -> dict:
     """The tag object for ``meshes`` (refined to ``theta_requested``).
 
@@ -250,13 +257,14 @@ def make_tags(
         :data:`meshprep.approx.MAX_DEGREE` does)
     max_error : relative error budget that ``recommended_degree`` meets
     poses : which poses ``meshes`` stand for (:func:`meshprep.poses.describe`); the tag's
-        ``poses``. The caller passes every posed copy of the meshes too, so Θ covers them
+        ``poses``. The caller passes every posed copy of the meshes too, or their lowest
+        cos φ as ``lowest`` (:func:`achieved_theta`), so Θ covers them
 
     Returns
     -------
     dict following :func:`schema`
     """
-    theta = achieved_theta(meshes)
+    theta = achieved_theta(meshes, lowest)
     # Refinement reaches Θ in float64 and float32 as stored; a float32 normalization can
     # land up to 21·2⁻²⁴ < 2⁻¹⁹ lower (reader_cos_phi). The tag then states that lower Θ, and its fit.
     if theta + _MODEL_SPREAD < theta_requested:  # the measurement itself falls short

@@ -7,6 +7,7 @@ picklable values).
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -21,7 +22,7 @@ from meshprep.io import gltf_codecs
 from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
-from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
+from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, available_memory, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -325,6 +326,8 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)
     refined: list[Mesh] = list(meshes)
     reports = []
+    done: dict[bytes, tuple[Mesh, dict]] = {}  # units of equal data and poses: refined once
+    knobs = options.get("knobs") or Knobs()
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
@@ -333,23 +336,59 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         levels = weight_levels[members[0]] if weight_levels else None
         flat = np.concatenate([np.full(p.vertex_count, p.info.get("normals_source") == "flat")
                                for p in parts])
-        hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
-                if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
-        write = parts[0].info.get("write") or {}
-        if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
-            hook = _StoredHook(write, joined.vertex_count, hook)
-        try:
-            result, report = refine(joined, theta, pose_normals=hook, **options)
-        except MeshprepError as error:
-            if len(meshes) == 1:
-                raise
-            raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
-        pieces = split(result, parts, width) if len(parts) > 1 else [result]
+        key = _unit_key(parts, unit_poses, levels)
+        if key in done:
+            result, report = done[key]
+            report = {**report, "seconds": 0.0}
+        else:
+            try:
+                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat, knobs.memory_share)
+                        if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
+                write = parts[0].info.get("write") or {}
+                if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
+                    hook = _StoredHook(write, joined.vertex_count, hook)
+                result, report = refine(joined, theta, pose_normals=hook, **options)
+            except MeshprepError as error:
+                if len(meshes) == 1:
+                    raise
+                raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
+            done[key] = result, report
+        pieces = split(result, parts, width) if len(parts) > 1 else [_as_part(result, parts[0])]
         for i, piece, part in zip(members, pieces, parts):
             refined[i] = skin.snap_new_weights(piece, part.vertex_count, levels)
             refined[i].tags = None  # the input's tag is not about the refined mesh
         reports.append({"name": name, **report, "poses": len(unit_poses)})
     return refined, reports
+
+
+def _unit_key(parts: Sequence[Mesh], found: Sequence[poses.Pose], levels: int | None) -> bytes:
+    """A digest of everything refining a unit reads: its meshes' arrays, flat shading,
+    output encoding and face group names, its poses' matrices and weights, its weight grid
+    (equal digests: the same refinement, e.g. meshes that share accessors)."""
+    digest = hashlib.blake2b(repr(levels).encode())
+    for part in parts:
+        digest.update(repr((part.info.get("normals_source"), part.info.get("write"),
+                            part.group_names, sorted(part.attributes))).encode())
+        for values in (part.positions, part.faces, part.normals, part.face_groups,
+                       *(part.attributes[k] for k in sorted(part.attributes))):
+            digest.update(repr((values.dtype.str, values.shape)).encode())
+            digest.update(np.ascontiguousarray(values).data)
+    for pose in found:
+        digest.update(bytes([pose.skinned]))
+        for values in (pose.linear, pose.morph_weights):
+            digest.update(repr(values.shape).encode())
+            digest.update(np.ascontiguousarray(values, dtype=np.float64).data)
+    return digest.digest()
+
+
+def _as_part(result: Mesh, part: Mesh) -> Mesh:
+    """The refinement ``result`` of a mesh equal to ``part``, as ``part``'s (its name,
+    tags and information)."""
+    if result.name == part.name and result.info.get("source_mesh") == part.info.get("source_mesh"):
+        return result
+    return replace(part, positions=result.positions, faces=result.faces, normals=result.normals,
+                   attributes=result.attributes, face_groups=result.face_groups,
+                   info={**part.info, "refine": result.info.get("refine")})
 
 
 class _PoseHook:
@@ -362,22 +401,36 @@ class _PoseHook:
     """
 
     def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
-                 flat: np.ndarray) -> None:
+                 flat: np.ndarray, memory_share: float = MEMORY_SHARE) -> None:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
-        self.normals = np.empty((len(found), 0, 3))
+        # (P, capacity, 3), filled up to ``done``: room for new vertices, so that a round
+        # writes its vertices' normals in place instead of copying every pose's
+        capacity = first_new + first_new // 4
+        need, available = len(found) * capacity * 24, available_memory()
+        if need > available * memory_share:  # refused before any work, like the face limit
+            raise MeshprepError(
+                f"its {len(found):,} poses × {first_new:,} vertices need "
+                f"{need / 2**30:.2f} GiB of posed normals, more than {memory_share:.0%} of the "
+                f"{available / 2**30:.2f} GiB of memory available: free memory, or measure "
+                f"fewer poses (--poses rest)")
+        self.buffer, self.done = np.empty((len(found), capacity, 3)), 0
 
     def __call__(self, mesh: Mesh) -> np.ndarray:
-        done = self.normals.shape[1]
+        done = self.done
         if mesh.vertex_count > done:
             stored = skin.snap_new_weights(mesh, self.first_new, self.levels)
             tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
                         normals=stored.normals[done:],
                         attributes={k: v[done:] for k, v in stored.attributes.items()})
-            posed = poses.posed_normals(tail, self.found)
+            if mesh.vertex_count > self.buffer.shape[1]:
+                grown = np.empty((len(self.found), mesh.vertex_count * 5 // 4, 3))
+                grown[:, :done] = self.buffer[:, :done]
+                self.buffer = grown
+            posed = poses.posed_normals(tail, self.found, self.buffer[:, done:mesh.vertex_count])
             flat = self.flat[done:]
             posed[:, :len(flat)][:, flat] = tail.normals[:len(flat)][flat]
-            self.normals = np.concatenate([self.normals, posed], axis=1)
-        return self.normals
+            self.done = mesh.vertex_count
+        return self.buffer[:, :self.done]
 
 
 class _StoredHook:
@@ -409,7 +462,8 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
     mesh; other formats hold one mesh, so one tag covers the whole file. A tag's Θ holds
     in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
-    data and from the data as a file stores it (:func:`_as_stored`), and its ``poses`` says
+    data and from the data as a file stores it (:func:`_as_stored`), all poses of a block
+    at once (:func:`meshprep.poses.pose_minima`), and its ``poses`` says
     which.
     """
     gltf_out = target_format in ("gltf", "glb")
@@ -427,7 +481,7 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     originals = (scene.document or {}).get("originals") if sources else None
     first_new = [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
     for members in groups.values():
-        views, measured = [], {}
+        views, measured, alike, lowest = [], {}, {}, 1.0
         for i in members:
             found = list(mesh_poses[i]) if mesh_poses else []
             measured.update({id(p): p for p in found})
@@ -438,15 +492,19 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             if stored is not None:  # and dequantized, for the float32 reader models
                 views.append(replace(scene.meshes[i], normals=stored,
                                      info={**scene.meshes[i].info, export.SNORM_VIEW: True}))
-            if not found:
-                continue
-            for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i])):
-                views += [replace(scene.meshes[i], normals=n)
-                          for n in poses.posed_normals(posing, found)]
+            if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
+                alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
+        for found, indices in alike.values():
+            posings = [posing for i in indices
+                       for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i]))]
+            # measured in the stored and unit models: the float32 ones are READER_SPREAD lower at most
+            lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min())
+                         - export.READER_SPREAD)
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses={**poses.describe(list(measured.values()), mode),
-                                                        **({} if gltf_out else {"animations": []})})
+                                                        **({} if gltf_out else {"animations": []})},
+                                lowest=lowest)
         sources = {normals_source(scene.meshes[i].info) for i in members}
         tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"
         for i in members:

@@ -165,7 +165,8 @@ def test_inspect_shows_the_tags(shared_meshes, tmp_path, suffix):
 def test_external_textures_stay_found_or_are_embedded(shared_meshes, tmp_path):
     # block-coin.glb refers to Textures/colormap.png, which its source does not ship:
     # give it one, then write the refined outputs into a different folder. A .gltf
-    # output points at the same file; a .glb output embeds it.
+    # output gets its own copy beside it (self-contained: no path back into the input's
+    # folder); a .glb output embeds it.
     source_dir = tmp_path / "assets"
     (source_dir / "Textures").mkdir(parents=True)
     shutil.copy(shared_meshes / "block-coin.glb", source_dir / "coin.glb")
@@ -179,8 +180,8 @@ def test_external_textures_stay_found_or_are_embedded(shared_meshes, tmp_path):
     for out in (out_gltf, out_glb):
         refine_file(source_dir / "coin.glb", out, RefineSettings(theta=0.9375))
     uri = pygltflib.GLTF2().load(str(out_gltf)).images[0].uri
-    assert uri == "../../assets/Textures/colormap.png"
-    assert (out_dir / uri).resolve().is_file()
+    assert ".." not in uri and not uri.startswith("/")
+    assert (out_dir / uri).read_bytes() == png
     embedded = pygltflib.GLTF2().load(str(out_glb))
     image = embedded.images[0]
     view = embedded.bufferViews[image.bufferView]

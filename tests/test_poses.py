@@ -19,7 +19,8 @@ from gltf_reference import Gltf, drawn_normals, min_cos_phi
 from meshprep_cli.commands import main
 from scipy.spatial.transform import Rotation
 
-from meshprep import io, poses
+from meshprep import analysis, io, poses
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.pipeline import RefineSettings, refine_file
 
@@ -452,3 +453,103 @@ def test_quantized_normals_under_a_stretch_are_written_as_float(tmp_path, scale,
     normal = written.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]
     assert written.json["accessors"][normal]["componentType"] == 5126
     assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= theta
+
+
+MORPH_SPHERE = SAMPLES / "AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb"
+
+
+def pointer_file(source: Path, path: Path, pointer: str) -> Path:
+    """``source`` with its (first animation's) channels rewritten to KHR_animation_pointer
+    channels at ``pointer``."""
+    gltf = Gltf(source)
+    for channel in gltf.json["animations"][0]["channels"]:
+        channel["target"] = {"path": "pointer",
+                             "extensions": {"KHR_animation_pointer": {"pointer": pointer}}}
+    gltf.json["extensionsUsed"] = ["KHR_animation_pointer"]
+    return gltf.save_glb(path)
+
+
+@pytest.mark.parametrize("pointer", ["/nodes/0/weights", "/meshes/0/weights"])
+def test_morph_weights_moved_by_an_animation_pointer_are_posed(shared_meshes, tmp_path, pointer):
+    """Issue 22: weights animated through KHR_animation_pointer were tagged as rest only.
+
+    On the shared morph sample and on the built bend (cos φ 1/2 at t = 1 s, 1 at rest)."""
+    for number, built in enumerate((shared_meshes / MORPH_SPHERE,
+                                    bent_morph_file(tmp_path / "bent.glb"))):
+        source = pointer_file(built, tmp_path / f"pointer{number}.glb", pointer)
+        channel = inspect_json(built)["poses"]
+        pointed = inspect_json(source)["poses"]
+        rest = inspect_json(source, "--poses", "rest")["poses"]
+        assert pointed == channel  # the same poses, worst pose and cos φ as the channel's
+        assert pointed["worst"]["cos_phi"] < rest["worst"]["cos_phi"]
+        out = tmp_path / f"out{number}.glb"
+        refine_file(source, out, RefineSettings(theta=0.96875))
+        tag = written_mesh(out)["tag"]
+        assert tag["poses"]["animations"] and tag["poses"]["count"] == channel["count"] > 1
+    assert pointed["worst"]["cos_phi"] == pytest.approx(math.cos(ALPHA))
+    assert reference_worst(out) >= tag["theta"] >= 0.96875  # the bend refined in every pose
+
+
+def test_a_pointer_meshprep_cannot_pose_is_refused_and_inert_ones_are_not(shared_meshes, tmp_path):
+    source = pointer_file(shared_meshes / MORPH_SPHERE, tmp_path / "unknown.glb",
+                          "/nodes/0/extensions/EXT_example/bend")
+    for command in (["inspect", str(source)],
+                    ["refine", str(source), str(tmp_path / "o.glb"), "--theta", "0.9"]):
+        result = CliRunner().invoke(main, command)
+        assert result.exit_code == 1
+        assert "/nodes/0/extensions/EXT_example/bend" in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o.glb").exists()
+    assert inspect_json(source, "--poses", "rest")["poses"]["mode"] == "rest"
+    inert = pointer_file(shared_meshes / MORPH_SPHERE, tmp_path / "inert.glb",
+                         "/materials/0/pbrMetallicRoughness/baseColorFactor")
+    assert inspect_json(inert)["poses"]["count"] == inspect_json(inert, "--poses", "rest")[
+        "poses"]["count"]
+
+
+CHARACTERS = ["RiggedSimple/glTF-Binary/RiggedSimple.glb", "Fox/glTF-Binary/Fox.glb",
+              "SimpleSkin/glTF/SimpleSkin.gltf", str(MORPH_SPHERE.relative_to(SAMPLES)),
+              "SimpleInstancing/glTF-Binary/SimpleInstancing.glb"]
+
+
+@pytest.mark.parametrize("sample", CHARACTERS)
+def test_poses_evaluated_together_are_the_poses_evaluated_one_by_one(shared_meshes, sample,
+                                                                     monkeypatch):
+    """Batched keyframes give every pose the numbers it gets alone, in blocks of any size,
+    and the per-pose cos φ of the posed normals (the refiner's path)."""
+    scene = io.load(shared_meshes / SAMPLES / sample)
+    found = poses.scene_poses(scene)
+    assert any(found)
+    for mesh, mesh_poses in zip(scene.meshes, found):
+        together = poses.pose_minima([mesh], mesh_poses)[0]
+        alone = [poses.pose_minima([mesh], [pose])[0, 0] for pose in mesh_poses]
+        posed = poses.posed_normals(mesh, mesh_poses)
+        one_by_one = [analysis.face_cos_phi(normals, mesh.faces)[0].min() for normals in posed]
+        assert np.array_equal(together, alone)
+        np.testing.assert_allclose(together, one_by_one, rtol=0, atol=4e-16)
+        monkeypatch.setattr(poses, "BLOCK_BYTES", 1)  # one pose per block
+        assert np.array_equal(poses.pose_minima([mesh], mesh_poses)[0], together)
+        monkeypatch.undo()
+
+
+def test_a_node_that_is_its_own_ancestor_is_refused_in_one_line():
+    document = pygltflib.GLTF2(nodes=[pygltflib.Node(children=[1]), pygltflib.Node(children=[2]),
+                                      pygltflib.Node(children=[1])])
+    with pytest.raises(MeshprepError, match=r"^f\.glb: node 1 is its own ancestor"):
+        poses.document_poses(document, [], "rest", Path("f.glb"))
+
+
+def test_sampling_between_keyframes_adds_the_times_inside_each_interval(tmp_path):
+    """``between`` samples the interpolated motion too: the keyframe poses stay, each
+    interval gains its evenly spaced times, and the bend (a slerp from 0 to ALPHA)
+    reaches its lowest at the last keyframe either way."""
+    scene = io.load(bent_skin_file(tmp_path / "bend.glb"))
+    (keyframes,) = poses.scene_poses(scene)
+    (dense,) = poses.scene_poses(scene, "keyframes", 3)
+    times = [p.label["time"] for p in dense if p.label["animation"]]
+    # t = 0 turns nothing: the rest pose, measured once
+    assert times == pytest.approx([0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875, 1.0])
+    assert {p.label["time"] for p in keyframes} <= {p.label["time"] for p in dense}
+    low = poses.worst_pose(scene.meshes[0], dense)
+    assert low == poses.worst_pose(scene.meshes[0], keyframes)
+    assert low["time"] == 1.0 and low["cos_phi"] == pytest.approx(math.cos(ALPHA))
