@@ -103,13 +103,19 @@ def test_smooth_tetrahedron_rises_round_by_round(triangles: str) -> None:
     assert all(after > before for before, after in zip(worst, worst[1:]))
 
 
-@pytest.mark.parametrize("shared", ["face", "vertex"])
+@pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
+def test_tetrahedra_joined_at_a_vertex_rise_round_by_round(triangles: str) -> None:
+    worst = worst_by_round(joined_tetrahedra("vertex"), 0.9, triangles=triangles)
+    assert worst[0] < 0 and worst[-1] >= 0.9 and worst == sorted(worst)
+
+
 @pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
 def test_joined_tetrahedra_are_refused_at_once_saying_why(monkeypatch: pytest.MonkeyPatch,
-                                                          shared: str, triangles: str) -> None:
-    """Their computed normals at the shared face (or vertex) cancel inside a triangle:
-    no refinement reaches Θ there (a midpoint split's middle child is the face again)."""
-    mesh = joined_tetrahedra(shared)
+                                                          triangles: str) -> None:
+    """Their computed normals at the shared face lie in its plane, 120° apart, and cancel
+    inside it: no refinement reaches Θ there (a midpoint split's middle child is the face
+    again)."""
+    mesh = joined_tetrahedra("face")
     cuts = []
 
     def cut(*args: object) -> np.ndarray:
