@@ -19,7 +19,7 @@ from meshprep import approx, export, io, planning, poses, quantize, shaders, ski
 from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
-from meshprep.io.common import NO_NORMAL_FORMATS, no_normals_error
+from meshprep.io.common import MESHLAB_FORMATS, NO_NORMAL_FORMATS, no_normals_error, read_only_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
 from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, available_memory, refine
@@ -239,20 +239,24 @@ def stored_normals(mesh: Mesh, first_new: int) -> np.ndarray | None:
 
 def check_target(target: str | Path) -> str:
     """The format of output ``target``, or a one-line :class:`MeshprepError` for an unknown
-    one and for STL and OFF, which cannot store the normals a tag is about."""
+    one, for STL and OFF, which cannot store the normals a tag is about, and for the formats
+    meshprep only reads."""
     fmt = io.format_of(target)
     if fmt in NO_NORMAL_FORMATS:
         raise no_normals_error(target)
+    if fmt in MESHLAB_FORMATS:
+        raise read_only_error(target)
     return fmt
 
 
 def output_suffix(source: str | Path, suffix: str | None) -> str:
     """The output suffix for ``source``: ``suffix`` if given, else the input's own, except
-    that STL and OFF inputs (no normals to carry) become :data:`NORMALS_OUTPUT` files."""
+    that STL and OFF inputs (no normals to carry) and the formats meshprep only reads become
+    :data:`NORMALS_OUTPUT` files."""
     if suffix:
         return suffix
     own = Path(source).suffix
-    return NORMALS_OUTPUT if own.lower()[1:] in NO_NORMAL_FORMATS else own
+    return NORMALS_OUTPUT if own.lower()[1:] in (*NO_NORMAL_FORMATS, *MESHLAB_FORMATS) else own
 
 
 def scene_refiner(scene: Scene, settings: RefineSettings,

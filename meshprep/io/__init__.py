@@ -17,7 +17,9 @@ file order. After loading, every mesh's normals are unit length (see
   changed them), and ``normals_encoding``: ``"snorm8"`` or ``"snorm16"`` for normals
   stored as normalized integers (glTF): what :mod:`meshprep.check` measures
 
-One module per format (:mod:`.obj`, :mod:`.ply`, :mod:`.stl`, :mod:`.off`, :mod:`.gltf`),
+One module per format (:mod:`.obj`, :mod:`.ply`, :mod:`.stl`, :mod:`.off`, :mod:`.gltf`; and
+:mod:`.meshlab` reads COLLADA, 3DS, X3D, VRML and more through MeshLab, with the
+``[meshlab]`` extra),
 each with ``read(path, data) -> Scene`` and ``write(scene, path) -> bytes`` (a mapping
 path -> bytes, and ``companion_paths(path)``, where an output has companion files); this module
 picks one by the file's suffix and imports it only then, so a command pays only for the
@@ -42,6 +44,7 @@ import numpy as np
 
 from meshprep.errors import MeshprepError, about
 from meshprep.io.common import (
+    MESHLAB_FORMATS,
     SIDECAR_FORMATS,
     allow_outside_uris,
     concatenate,
@@ -65,10 +68,12 @@ FORMATS = {
     ".off": "off",
     ".gltf": "gltf",
     ".glb": "glb",
+    **{f".{fmt}": fmt for fmt in MESHLAB_FORMATS},
 }
 
 #: Format name -> the module (in this package) that reads and writes it.
-_MODULES = {"obj": "obj", "ply": "ply", "stl": "stl", "off": "off", "gltf": "gltf", "glb": "gltf"}
+_MODULES = {"obj": "obj", "ply": "ply", "stl": "stl", "off": "off", "gltf": "gltf", "glb": "gltf",
+            **{fmt: "meshlab" for fmt in MESHLAB_FORMATS}}
 
 
 def _module(fmt: str):

@@ -22,6 +22,9 @@ SIDECAR_FORMATS = ("obj",)
 #: a tag: its Θ is about normals no reader of the file sees. (OFF's NOFF variant stores
 #: normals, but trimesh reads only the positions of a NOFF file.)
 NO_NORMAL_FORMATS = ("off", "stl")
+#: Formats read through MeshLab (:mod:`meshprep.io.meshlab`, the ``[meshlab]`` extra) and
+#: never written.
+MESHLAB_FORMATS = ("dae", "3ds", "x3d", "x3dv", "wrl", "ctm", "ptx", "gts", "tri", "vmi")
 #: What to write instead.
 NORMAL_FORMATS = ".ply, .obj, .glb or .gltf"
 
@@ -89,6 +92,12 @@ def read_input(path: Path, size: int | None = None) -> bytes:
             raise MeshprepError(f"{path}: not a regular file")
         protect(path)
         return handle.read(-1 if size is None else size)
+
+
+def read_only_error(path: str | os.PathLike) -> MeshprepError:
+    """The one-line refusal to write a format meshprep only reads (through MeshLab)."""
+    return MeshprepError(f"{path}: meshprep reads {Path(path).suffix} files (through MeshLab) but "
+                         f"does not write them; write {NORMAL_FORMATS} instead")
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
