@@ -55,8 +55,9 @@ def repair_normals(mesh: Mesh, normals: str | None = None) -> Mesh:
         # Only zero-area faces are around such a vertex: no normal is defined, any unit one
         # is as good (the faces cover no pixel), and NaN must not reach cos φ or a tag.
         normals[~np.isfinite(normals).all(axis=1)] = (0.0, 0.0, 1.0)
-    info["normals_renormalized"] = int(off_unit.sum())
-    info["normals_repaired"] = int(broken.sum())
+    # counts add up: a second call (a loaded scene given to the API) finds nothing more to do
+    info["normals_renormalized"] = info.get("normals_renormalized", 0) + int(off_unit.sum())
+    info["normals_repaired"] = info.get("normals_repaired", 0) + int(broken.sum())
     return mesh
 
 

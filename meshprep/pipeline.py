@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import approx, export, io, planning, poses, quantize, shaders, skin
+from meshprep import approx, export, interop, io, planning, poses, quantize, shaders, skin
 from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
 from meshprep.io import gltf_codecs
@@ -124,7 +124,33 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
     io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
                      force=force)  # before any work
-    scene = io.load(source, normals=settings.normals)
+    refined, prepared = prepare(io.load(source, normals=settings.normals), settings, target_format,
+                                memory_share)
+    chosen = prepared.pop("approximation")
+    snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
+    files = io.encode(refined, target, snippet)
+    io.check_targets(files, force=force)
+    report = {"file": str(source), "output": str(target), **prepared,
+              "shader": str(snippet_path) if snippet_path else None,
+              "outputs": {str(path): digest for path, digest in io.digests(files).items()}}
+    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
+    if not keep_staged:
+        io.commit(report.pop("staged"))
+    report["seconds_total"] = time.perf_counter() - started
+    return report
+
+
+def prepare(scene: Scene, settings: RefineSettings, target_format: str = "glb",
+            memory_share: float = 1.0) -> tuple[Scene, dict]:
+    """``scene`` refined to ``settings.theta`` in its poses and tagged for writing as
+    ``target_format``: exactly what ``meshprep refine`` writes, in memory.
+
+    ``memory_share`` as for :func:`refine_file`. Returns the tagged scene and the report of
+    :func:`refine_file` without its file keys (``file``, ``output``, ``shader``,
+    ``outputs``, ``seconds_total``), plus ``approximation``: the
+    :class:`~meshprep.approx.Approximation` a shader should use (the recommended polynomial
+    of the loosest mesh).
+    """
     mesh_poses = poses.scene_poses(scene, settings.poses)
     scene = with_encodings(scene, settings, target_format)
     refine_scene = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format],
@@ -140,16 +166,10 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     refined = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
-    snippet = {snippet_path: shaders.snippet(chosen, settings.shader).encode()} if snippet_path else {}
-    files = io.encode(refined, target, snippet)
-    io.check_targets(files, force=force)
-    outputs = {str(path): digest for path, digest in io.digests(files).items()}
     repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
-    notes = [f"{source}: {repaired} vertex normal(s) were zero or not finite and were replaced "
-             "by face normals"] if repaired else []
-    report = {
-        "file": str(source),
-        "output": str(target),
+    notes = [f"{scene.source}: {repaired} vertex normal(s) were zero or not finite and were "
+             "replaced by face normals"] if repaired else []
+    return refined, {
         "theta": settings.theta,
         "auto": choice,
         "position": settings.position,
@@ -161,19 +181,13 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
-        "shader": str(snippet_path) if snippet_path else None,
         "poses": poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
                                  for p in found], worst["poses"]["mode"]),
         "normals_repaired": repaired,
         "warnings": warnings(scene.meshes) + notes,
-        "outputs": outputs,
         "meshes": reports,
+        "approximation": chosen,
     }
-    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
-    if not keep_staged:
-        io.commit(report.pop("staged"))
-    report["seconds_total"] = time.perf_counter() - started
-    return report
 
 
 def with_encodings(scene: Scene, settings: RefineSettings, target_format: str) -> Scene:
@@ -317,6 +331,9 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         (:func:`meshprep.skin.weight_levels`): new vertices' weights are put on it (the
         first primitive's grid for all of a glTF mesh), and the poses measured with them
 
+    ``meshes`` may also be trimesh meshes (:mod:`meshprep.interop`), which come back as
+    trimesh meshes.
+
     Returns
     -------
     meshes : the refined meshes, one for each input, in order, untagged (a tag read with
@@ -325,6 +342,10 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
         together), with ``name`` and ``poses`` (how many poses besides mesh space Θ
         holds in)
     """
+    if not all(isinstance(mesh, Mesh) for mesh in meshes):  # trimesh meshes: back as they came
+        own, back = interop.as_meshes(list(meshes))
+        refined, reports = refine_meshes(own, theta, mesh_poses, weight_levels, **options)
+        return back(refined), reports
     units: dict[object, list[int]] = {}
     for index, mesh in enumerate(meshes):
         units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)

@@ -81,10 +81,14 @@ def scene_poses(scene: Scene, mode: str = "keyframes", between: int = 0) -> list
 
     Primitives of one glTF mesh get the same list. ``between``: also sample this many
     evenly spaced times inside each interval between keyframes (the motion a player
-    draws between them; see ``benchmarks/bench_between.py``).
+    draws between them; see ``benchmarks/bench_between.py``). A scene made in
+    memory may bring its own (``document["poses"]``: a trimesh scene's nodes,
+    :mod:`meshprep.interop`).
     """
     if mode not in POSE_MODES:
         raise ValueError(f"poses {mode!r} is not one of {', '.join(POSE_MODES)}")
+    if scene.format == "trimesh":
+        return scene.document["poses"]
     if scene.format not in ("gltf", "glb") or not scene.document:
         return [[] for _ in scene.meshes]
     by_mesh = document_poses(scene.document["gltf"], scene.document["buffers"], mode,

@@ -58,7 +58,8 @@ def test_plot_writes_a_png(shared_meshes, tmp_path):
     (None, "missing.obj", "no such file"),
     (b"", "empty.ply", "empty"),
     (b"v 0 0 0\n", "nofaces.obj", "no faces"),
-    (b"abc", "mesh.dae", "unknown format"),
+    (b"abc", "mesh.fbx", "unknown format"),
+    (b"abc", "mesh.dae", "MeshLab cannot read it"),
 ])
 def test_bad_input_is_one_line_without_traceback(tmp_path, content, name, message):
     path = tmp_path / name

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import click
 
+import meshprep
 from meshprep import io, poses
-from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
+from meshprep.analysis import PAPER_THETAS, check_theta
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import THETA, normals_option, poses_option
 
@@ -54,12 +55,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
         check_png_path(plot)
         io.check_targets([plot], force=force)  # before the work
     scene = io.load(path, normals=normals)
-    report = {"file": str(path), **scene_report(scene.meshes, thetas, bins)}
-    per_mesh, report["poses"], drawn = poses.scene_summary(scene, pose_mode)
-    report["warnings"] += drawn
-    for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
-        entry["tags"] = mesh.tags
-        entry["worst_pose"] = worst
+    report = {"file": str(path), **meshprep.analyze(scene, thetas, bins, pose_mode)}
     if any(mesh.tags for mesh in scene.meshes):
         from meshprep.check import check_scene, format_entry
 

@@ -56,7 +56,7 @@ from meshprep.io.common import (
 from meshprep.mesh import Mesh, Scene
 from meshprep.normals import repair_normals
 
-__all__ = ["FORMATS", "load", "save", "encode", "output_paths", "format_of", "write_atomic",
+__all__ = ["FORMATS", "load", "accept", "save", "encode", "output_paths", "format_of", "write_atomic",
            "write_atomic_group", "digests", "check_targets", "stage", "commit", "discard", "protect",
            "sidecar_path", "concatenate", "allow_outside_uris"]
 
@@ -114,12 +114,24 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
         detail = ("malformed or truncated data" if isinstance(
             error, (LookupError, ImportError, AttributeError, TypeError)) else str(error))
         raise MeshprepError(f"{path}: not a readable {fmt.upper()} file ({detail})") from error
+    return accept(path, scene, normals)
+
+
+def accept(label: object, scene: Scene, normals: str | None = None) -> Scene:
+    """``scene`` checked as every loaded file is, its normals made unit length in place
+    (:func:`~meshprep.normals.repair_normals`, computed as ``normals`` says where a mesh
+    has none); a tag with NaN or infinite values dropped.
+
+    For files, ``label`` is the path; for meshes given in memory, their kind
+    (:mod:`meshprep.interop`). Raises :class:`MeshprepError` naming ``label``: no meshes,
+    no vertices or faces, non-finite positions or attributes, indices out of range.
+    """
     if not scene.meshes:
-        raise MeshprepError(f"{path}: contains no triangle mesh")
+        raise MeshprepError(f"{label}: contains no triangle mesh")
     for index, mesh in enumerate(scene.meshes):
         # a name from an undecodable file name is a label: writers need it as text
         mesh.name = mesh.name and mesh.name.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
-        _validate(path, mesh)
+        _validate(label, mesh)
         decoded = mesh.normals.copy() if len(mesh.normals) == mesh.vertex_count else None
         scene.meshes[index] = mesh = repair_normals(mesh, normals)
         if decoded is not None and decoded.shape == mesh.normals.shape \
@@ -353,7 +365,7 @@ def _temp_beside(path: Path, create: bool = True) -> Path:
     return Path(name)
 
 
-def _validate(path: Path, mesh: Mesh) -> None:
+def _validate(path: object, mesh: Mesh) -> None:
     label = f"{path}" + (f" (mesh {mesh.name!r})" if mesh.name else "")
     if mesh.vertex_count == 0:
         raise MeshprepError(f"{label}: mesh has no vertices")

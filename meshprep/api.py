@@ -1,0 +1,156 @@
+"""meshprep's Python API: what the commands do, in memory (exported by :mod:`meshprep`).
+
+Every function that takes a mesh takes meshprep's :class:`~meshprep.mesh.Scene` or
+:class:`~meshprep.mesh.Mesh`, or a :class:`trimesh.Trimesh` or :class:`trimesh.Scene`,
+and gives back the kind it was given (:mod:`meshprep.interop`); a tag is ``Mesh.tags``,
+or ``metadata["meshprep"]`` of a trimesh mesh. Bad input raises
+:class:`~meshprep.errors.MeshprepError` with the one-line message the command line prints.
+
+Example::
+
+    import meshprep
+
+    scene = meshprep.load("examples/spot.obj")
+    refined, report = meshprep.prepare(scene, meshprep.RefineSettings(theta=31 / 32))
+    meshprep.save(refined, "spot-refined.glb", force=True)
+    print(report["faces_in"], "->", report["faces_out"], "faces; degree", report["degree"])
+    print(meshprep.snippet(refined.meshes[0].tags, "glsl"))
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, TypeVar
+
+from meshprep import approx, export, interop, io, pipeline, shaders
+from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
+from meshprep.approx import Approximation
+from meshprep.errors import MeshprepError
+from meshprep.mesh import Scene
+from meshprep.pipeline import RefineSettings
+
+#: A meshprep Scene or Mesh, or a trimesh Trimesh or Scene; results come back as the same.
+MeshLike = TypeVar("MeshLike")
+
+#: The formats a tag can be made for (those that store vertex normals and are written).
+TARGET_FORMATS = ("glb", "gltf", "ply", "obj")
+
+__all__ = ["load", "save", "analyze", "refine", "prepare", "fit", "snippet", "RefineSettings"]
+
+
+def load(path: str | os.PathLike) -> Scene:
+    """The meshes of the file at ``path`` (any format :data:`meshprep.io.FORMATS` names),
+    read faithfully: :func:`meshprep.io.load`."""
+    return io.load(path)
+
+
+def save(data: Any, path: str | os.PathLike, force: bool = False) -> dict[Path, str]:
+    """Write ``data`` (meshprep or trimesh, with its tags) to ``path``, whose suffix names the
+    format, atomically with its companions (sidecar, buffers); an existing file only with
+    ``force``. Returns the SHA-256 of every file written, by path."""
+    scene, _ = interop.as_scene(data)
+    return io.save(scene, path, force=force)
+
+
+def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
+            poses: str = "keyframes") -> dict:
+    """The convexity report ``meshprep inspect --json`` prints, for ``data``.
+
+    Returns
+    -------
+    dict: :func:`meshprep.analysis.scene_report` (counts, cos φ statistics, failing
+    triangles and halvings per Θ, histogram, per mesh in ``meshes``), with each mesh's
+    ``tags`` and ``worst_pose``, and ``poses`` (what was measured and the worst pose).
+    """
+    from meshprep import poses as posing
+
+    thetas = tuple(check_theta(t) for t in thetas)
+    scene, _ = interop.as_scene(data)
+    report = scene_report(scene.meshes, thetas, bins)
+    per_mesh, report["poses"], drawn = posing.scene_summary(scene, _pose_mode(poses))
+    report["warnings"] += drawn
+    for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
+        entry["tags"] = mesh.tags
+        entry["worst_pose"] = worst
+    return report
+
+
+def refine(data: MeshLike, theta: float, *, position: str = "flat", shape_factor: float = 0.75,
+           triangles: str = "fewest", max_faces: int | None = None,
+           poses: str = "keyframes") -> tuple[MeshLike, dict]:
+    """``data`` refined until every triangle meets cos φ ≥ ``theta`` in mesh space and in
+    every pose that draws it, untagged (:func:`prepare` tags too).
+
+    Options as ``meshprep refine``'s (``--position``, ``--shape-factor``, ``--triangles``,
+    ``--max-faces``, ``--poses``). Returns the refined meshes, of ``data``'s kind (any old
+    tag removed: it said nothing of the new triangles), and the report: ``faces_in``,
+    ``faces_out``, ``vertices_in``, ``vertices_out``, ``rounds``, ``min_cos_phi_in``,
+    ``min_cos_phi_out``, ``seconds``, and ``meshes`` (one refine report per unit).
+    """
+    from meshprep import poses as posing
+
+    settings = RefineSettings(theta=check_theta(theta), position=position,
+                              shape_factor=shape_factor, triangles=triangles,
+                              max_faces=max_faces, poses=_pose_mode(poses))
+    scene, restore = interop.as_scene(data)
+    meshes, reports = pipeline.scene_refiner(
+        scene, settings, posing.scene_poses(scene, settings.poses))(settings.theta)
+    untagged = [replace(mesh, tags=None) for mesh in meshes]
+    return restore(scene.with_meshes(untagged)), {**pipeline.combined(reports), "meshes": reports}
+
+
+def prepare(data: MeshLike, settings: RefineSettings | None = None, target_format: str = "glb",
+            **options: Any) -> tuple[MeshLike, dict]:
+    """Exactly what ``meshprep refine`` writes, in memory: ``data`` refined to
+    ``settings.theta`` in every pose, and tagged for ``target_format`` (``"glb"``,
+    ``"gltf"``, ``"ply"``, ``"obj"``).
+
+    ``settings`` (:class:`RefineSettings`) or its fields as keywords
+    (``prepare(scene, theta=31/32, position="pn")``). Returns the tagged meshes, of
+    ``data``'s kind, and the report ``meshprep refine --json`` prints without its file keys;
+    :func:`save` writes them, and :func:`snippet` of a tag gives its shader code.
+    """
+    if settings is None:
+        settings = RefineSettings(**options)
+    elif options:
+        settings = replace(settings, **options)
+    if not isinstance(settings, RefineSettings):
+        raise MeshprepError(f"{interop.kind(settings)}: not settings; pass meshprep.RefineSettings")
+    if target_format not in TARGET_FORMATS:
+        raise MeshprepError(f"target_format {target_format!r} is not one of {', '.join(TARGET_FORMATS)}")
+    scene, restore = interop.as_scene(data)
+    refined, report = pipeline.prepare(scene, settings, target_format)
+    report.pop("approximation")
+    return restore(refined), report
+
+
+def fit(theta: float, degree: int = 2, method: str = "minimax",
+        domain: str = "triangle") -> Approximation:
+    """The polynomial ``P(d) ≈ 1/sqrt(d)`` for triangles meeting Θ and its proven float32
+    bound, as ``meshprep coeffs`` prints it: :func:`meshprep.approx.fit`."""
+    return approx.fit(check_theta(theta), degree, method, domain)
+
+
+def snippet(source: dict | Approximation, language: str = "glsl",
+            name: str = "fastNormalize") -> str:
+    """The shader function (``glsl``, ``hlsl``, ``wgsl``) for a tag (its recommended
+    polynomial, as ``meshprep refine --shader`` writes it) or for a :func:`fit` result."""
+    if language not in shaders.LANGUAGES:
+        raise MeshprepError(f"language {language!r} is not one of {', '.join(shaders.LANGUAGES)}")
+    if isinstance(source, dict):
+        source = export.recommended(source)
+    if not isinstance(source, Approximation):
+        raise MeshprepError(f"{interop.kind(source)}: not a tag or a fit; pass a mesh's tags or "
+                            "meshprep.fit(...)")
+    return shaders.snippet(source, language, name)
+
+
+def _pose_mode(mode: str) -> str:
+    from meshprep.poses import POSE_MODES
+
+    if mode not in POSE_MODES:
+        raise MeshprepError(f"poses {mode!r} is not one of {', '.join(POSE_MODES)}")
+    return mode
