@@ -1,4 +1,4 @@
-"""The README's float32-bound table: ``python benchmarks/approx_f32_table.py``.
+"""The float32-bound table of docs/figures.md: ``python benchmarks/approx_f32_table.py``.
 
 Per paper Θ and degree 1-4 (triangle domain, minimax): the float32 bound before issue 14
 (``meshprep/approx.py`` at commit fdfedbe, a worst-case Horner term), the bound now, the

@@ -1,4 +1,4 @@
-"""Make docs/report.png and docs/report-threejs.png (the README's screenshots).
+"""Make docs/report.png and docs/report-threejs.png (the README's and docs' screenshots).
 
     python docs/report_screenshots.py
 

@@ -141,7 +141,7 @@ triangles_option = click.option(
          "on a scan the smallest angle falls to about 0.4× the input's); 'well-shaped': "
          "split every refined triangle through its longest edge too (smallest angles stay "
          "at least 0.5× the input's, on a scan 0.98×, at 1.2-1.9× the faces of 'fewest'). "
-         "See the README's Refiner table.")
+         "See docs/figures.md (Refiner).")
 
 
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:
