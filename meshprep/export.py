@@ -26,9 +26,6 @@ from meshprep.normals import as_float32, unit_length
 SCHEMA_VERSION = 1
 #: The paper's visual threshold: images look identical under 4 % intensity error.
 VISUAL_THRESHOLD = 0.04
-#: Characters of JSON per header/comment line (PLY and OBJ readers keep lines short).
-LINE_CHUNK = 200
-TAG_PREFIX = "meshprep "
 
 
 def schema() -> dict:
@@ -338,20 +335,3 @@ def recommended(tags: dict) -> approx.Approximation:
                  tags["approximations"][0])
     method = entry["method"] if entry["degree"] else "minimax"  # degree 0 is "none": P = 1
     return approx.fit(tags["theta"], entry["degree"], method, tags["domain"])
-
-
-def tag_lines(tags: dict) -> list[str]:
-    """The tag as ``meshprep <chunk>`` lines (compact JSON cut into short pieces)."""
-    text = json.dumps(tags, separators=(",", ":"))
-    return [TAG_PREFIX + text[i:i + LINE_CHUNK] for i in range(0, len(text), LINE_CHUNK)]
-
-
-def parse_tag_lines(lines: Sequence[str]) -> dict | None:
-    """Read back the tag from comment lines (those starting ``meshprep ``), or None."""
-    chunks = [line[len(TAG_PREFIX):] for line in lines if line.startswith(TAG_PREFIX)]
-    if not chunks:
-        return None
-    try:
-        return json.loads("".join(chunks))
-    except json.JSONDecodeError as error:
-        raise MeshprepError(f"meshprep tag comments are not valid JSON ({error})") from error

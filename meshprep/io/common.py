@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export
+from meshprep import tagtext
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene, join
 
@@ -114,7 +114,7 @@ def file_tags(scene: Scene) -> dict | None:
 def read_tags(path: Path, comment_lines: Sequence[str]) -> dict | None:
     """Tags from a file's comment lines, else from its sidecar, else None."""
     try:
-        tags = export.parse_tag_lines(comment_lines)
+        tags = tagtext.parse_tag_lines(comment_lines)
         if tags is None and path.suffix.lower()[1:] in SIDECAR_FORMATS:
             sidecar = sidecar_path(path)
             if sidecar.is_file():

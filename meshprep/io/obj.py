@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export
+from meshprep import tagtext
 from meshprep.errors import MeshprepError
 from meshprep.io import materials
 from meshprep.io.common import (
@@ -500,7 +500,7 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
     files: dict[Path, bytes] = {}
     tags = file_tags(scene)
     if tags:
-        parts.append("".join(f"# {line}\n" for line in export.tag_lines(tags)).encode())
+        parts.append("".join(f"# {line}\n" for line in tagtext.tag_lines(tags)).encode())
     document = (scene.document or {}) if scene.format == "obj" else {}
     library = document.get("library")
     if library is not None and library.materials:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export
+from meshprep import tagtext
 from meshprep.errors import MeshprepError
 from meshprep.io import materials
 from meshprep.io.common import (
@@ -417,7 +417,7 @@ def write(scene: Scene, path: Path) -> bytes:
             line = f"TextureFile {names.get(reference, reference)}"
         header.append(line if line.startswith("obj_info") else f"comment {line}")
     if mesh.tags:
-        header += [f"comment {line}" for line in export.tag_lines(mesh.tags)]
+        header += [f"comment {line}" for line in tagtext.tag_lines(mesh.tags)]
     header.append(f"element vertex {mesh.vertex_count}")
     ply_names = {"<f4": "float", "<f8": "double", "u1": "uchar"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
