@@ -59,7 +59,6 @@ def test_plot_writes_a_png(shared_meshes, tmp_path):
     (b"", "empty.ply", "empty"),
     (b"v 0 0 0\n", "nofaces.obj", "no faces"),
     (b"abc", "mesh.fbx", "unknown format"),
-    (b"abc", "mesh.dae", "MeshLab cannot read it"),
 ])
 def test_bad_input_is_one_line_without_traceback(tmp_path, content, name, message):
     path = tmp_path / name

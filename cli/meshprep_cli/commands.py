@@ -6,6 +6,7 @@ from meshprep_cli import (  # noqa: F401  (each module registers its commands)
     check_cmd,
     compare_cmd,
     inspect_cmd,
+    plan_cmd,
     refine_cmd,
     render_cmd,
     report_cmd,
