@@ -24,11 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export, io, planning, poses
+from meshprep import api, export, io, planning, poses
 from meshprep.analysis import check_theta, face_cos_phi, summarize, theta_key
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
-from meshprep.pipeline import RefineSettings, combined, refine_meshes, tag_scene
 
 #: Most faces the 3D view draws (all meshes and both views together); past it, a preview.
 PREVIEW_FACES = 1_000_000
@@ -87,10 +86,10 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
     meshes = scene.meshes
     refined = refine_report = refined_tags = None
     if refine_theta is not None:
-        settings = RefineSettings(theta=refine_theta, max_error=max_error, triangles=triangles)
-        refined, reports = refine_meshes(meshes, settings.theta, triangles=triangles)
-        refined = tag_scene(scene.with_meshes(refined), settings, scene.format).meshes
-        refine_report = {**combined(reports), "meshes": reports}
+        settings = api.RefineSettings(theta=refine_theta, max_error=max_error, triangles=triangles)
+        tag_format = scene.format if scene.format in api.TARGET_FORMATS else "ply"  # one tag a file
+        refined_scene, refine_report = api.prepare(scene, settings, tag_format)
+        refined = refined_scene.meshes
         refined_tags = [m.tags for m in refined]
     total = sum(m.face_count for m in meshes) + sum(m.face_count for m in refined or ())
     stride = max(1, math.ceil(total / preview_faces))
@@ -215,8 +214,11 @@ def plan_rows(meshes: Sequence[Mesh], max_error: float,
     unreachable), ``max_rel_error_f32``, ``faces`` (after refining every mesh to that Θ,
     None when refinement stops at a limit) and ``note`` (why, or "")
     """
-    result = planning.plan(lambda theta: refine_meshes(meshes, theta, triangles=triangles),
-                           max_error, degrees)
+    def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
+        refined, report = api.refine(Scene(list(meshes)), theta, triangles=triangles)
+        return refined.meshes, report["meshes"]
+
+    result = planning.plan(refine_scene, max_error, degrees)
     return [{"degree": row["degree"], "theta": row["theta"],
              "max_rel_error_f32": row.get("max_rel_error_f32"), "faces": row.get("faces_out"),
              "note": row.get("error", "")} for row in result["degrees"]]
