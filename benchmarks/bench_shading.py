@@ -23,6 +23,8 @@ import argparse
 import json
 import sys
 
+from meshprep_cli.compare_cmd import format_cost
+
 from meshprep import shader_cost
 
 #: --gpu's settings: a frame large enough that a GPU's fixed costs are small beside it.
@@ -50,7 +52,7 @@ def main() -> None:
                                     args.frames, args.repeats)
     if args.gpu and "llvmpipe" in cost["timings"]["egl"]["renderer"]:
         print("warning: --gpu found no GPU, the EGL renderer is llvmpipe", file=sys.stderr)
-    print(json.dumps(cost, indent=2) if args.json else shader_cost.format_cost(cost))
+    print(json.dumps(cost, indent=2) if args.json else format_cost(cost))
 
 
 if __name__ == "__main__":

@@ -561,24 +561,3 @@ def measure_cost(rasterizers: Sequence[str] = ("egl",), count: int = DEFAULT_COU
                          "step": step, "size": list(render.check_size(size)), "frames": frames,
                          "repeats": repeats},
             "timings": timings, "methods": cost_table(sources, timings)}
-
-
-def format_cost(cost: dict) -> str:
-    """Terminal text of a :func:`measure_cost` result: one line per method."""
-    names = list(cost["timings"])
-    settings = cost["settings"]
-    lines = []
-    for name, timing in cost["timings"].items():
-        lines.append(f"{name}: {timing['renderer']}, {timing['pixels']:,} pixels × K = "
-                     f"{settings['count']} normalizations, {settings['frames']} frames × "
-                     f"{settings['repeats']} rounds; its inversesqrt is "
-                     f"{timing['inversesqrt']['reading']}")
-    lines.append(f"{'method':<11}" + "".join(f" {name + ' ns [low, high]':>24} {'× exact':>7}"
-                                             for name in names)
-                 + f" {'SPIR-V: arith':>14}  extended")
-    for row in cost["methods"]:
-        cells = "".join(f" {row[n]['ns']:>7.3f} [{row[n]['ns_low']:>6.2f}, {row[n]['ns_high']:>6.2f}]"
-                        f" {row[n]['ratio']:>7.2f}" for n in names)
-        extended = ", ".join(f"{k} {v}" for k, v in sorted(row["spirv"]["extended"].items()))
-        lines.append(f"{row['label']:<11}{cells} {row['spirv']['arithmetic']:>14}  {extended or '-'}")
-    return "\n".join(lines)

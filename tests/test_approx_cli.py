@@ -6,7 +6,7 @@ import json
 
 import pytest
 from click.testing import CliRunner
-from meshprep_cli import approx_cmd  # noqa: F401  (registers the commands)
+from meshprep_cli import approx_cmd, plan_cmd  # noqa: F401  (register the commands)
 from meshprep_cli.app import main
 
 from meshprep import approx

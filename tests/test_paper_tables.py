@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from meshprep_cli.approx_cmd import format_tables
 
 from meshprep import approx, paper
 
@@ -120,6 +121,6 @@ def test_printed_coefficients_true_error_on_both_domains(result):
 
 
 def test_text_report_names_the_findings(result):
-    text = paper.format_text(result)
+    text = format_tables(result)
     assert "Findings:" in text and "truncated Chebyshev series" in text
     assert "printed d range" in text

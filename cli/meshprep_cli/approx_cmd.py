@@ -82,4 +82,57 @@ def tables(fmt: str) -> None:
     if fmt == "json":
         click.echo(json.dumps(result, indent=2))
     else:
-        click.echo(paper.format_text(result), nl=False)
+        click.echo(format_tables(result), nl=False)
+
+
+def format_tables(result: dict) -> str:
+    """The :func:`meshprep.paper.compare` result as plain text tables (errors in %)."""
+    lines = [f"Source: {result['source']}", "Errors are max relative errors in %; "
+             "'ok' = reproduced to the printed precision, '--' = not.", ""]
+    for degree, key, name in ((1, "linear", "Table 1: linear P = k d + p"),
+                              (2, "quadratic", "Table 2: quadratic P = a d^2 + b d + c")):
+        lines.append(f"{name}; paper's method: {paper.PAPER_METHODS[degree][1]} on the printed range")
+        lines.append(
+            f"{'theta':>6} {'printed (desc. powers)':>26} {'err':>9} | {'recomputed':>26} "
+            f"{'err':>9} | printed coeffs, true err: {'edge':>9} {'triangle':>9} | "
+            f"paper method: {'edge':>9} {'triangle':>9} | minimax: {'edge':>9} {'triangle':>9}"
+        )
+        for r in result["rows"]:
+            x = r[key]
+            printed = " ".join(f"{v:.3f}" for v in x["printed"][::-1])
+            recomputed = " ".join(f"{v:.4f}" for v in x["recomputed"][::-1])
+            ok_c = "ok" if x["coefficients_reproduced"] else "--"
+            ok_e = "ok" if x["error_reproduced"] else "--"
+            lines.append(
+                f"{r['label']:>6} {printed:>26} {x['printed_error_pct']:>9.6g} | "
+                f"{recomputed:>23} {ok_c} {x['paper_error_pct']:>6.4g} {ok_e} | "
+                f"{'':>26}{x['edge']['printed_error_pct']:>9.4g} "
+                f"{x['triangle']['printed_error_pct']:>9.4g} | "
+                f"{'':>14}{x['edge']['paper_method_error_pct']:>9.4g} "
+                f"{x['triangle']['paper_method_error_pct']:>9.4g} | "
+                f"{'':>9}{x['edge']['minimax_error_pct']:>9.4g} "
+                f"{x['triangle']['minimax_error_pct']:>9.4g}"
+            )
+        lines.append("")
+    lines.append("Table 3 / Table 4: no normalization, 1 - sqrt((1+theta)/2)")
+    for r in result["rows"]:
+        ok = "ok" if r["no_norm_reproduced"] else "--"
+        lines.append(f"{r['label']:>6} {r['no_norm_pct']:>9.4g} {ok}")
+    lines.append("")
+    lines.append("Table 4: printed coefficients on the printed range "
+                 "(|e| at d_1/2 / max over [d_1/2, 1) / max over [d_1/2, 1])")
+    for r in result["rows"]:
+        cells = []
+        for key in ("linear", "quadratic"):
+            t4 = r[key]["table4"]
+            c = t4["candidates_pct"]
+            cells.append(
+                f"{key} printed {t4['printed_pct']:<7g} -> {c['at d_1/2']:.4g} / "
+                f"{c['max over [d_1/2, 1)']:.4g} / {c['with d = 1']:.4g} "
+                f"[{', '.join(t4['rules']) or 'not reproduced'}]"
+            )
+        lines.append(f"{r['label']:>6}  " + "   ".join(cells))
+    lines.append("")
+    lines.append("Findings:")
+    lines.extend(f"- {f}" for f in result["findings"])
+    return "\n".join(lines) + "\n"
