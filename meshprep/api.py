@@ -6,6 +6,10 @@ and gives back the kind it was given (:mod:`meshprep.interop`); a tag is ``Mesh.
 or ``metadata["meshprep"]`` of a trimesh mesh. Bad input raises
 :class:`~meshprep.errors.MeshprepError` with the one-line message the command line prints.
 
+The file-level jobs the commands run are here too: :func:`refine_file` (load,
+:func:`prepare`, write, atomically: ``meshprep refine`` and every file of ``meshprep
+batch``) and :func:`plan_file` (``meshprep plan IN``).
+
 Example::
 
     import meshprep
@@ -19,6 +23,7 @@ Example::
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Sequence
 from dataclasses import replace
@@ -30,7 +35,7 @@ from meshprep.analysis import PAPER_THETAS, check_theta, scene_report
 from meshprep.approx import Approximation
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Scene
-from meshprep.pipeline import RefineSettings
+from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings, plan_file, refine_file
 
 #: A meshprep Scene or Mesh, or a trimesh Trimesh or Scene; results come back as the same.
 MeshLike = TypeVar("MeshLike")
@@ -38,7 +43,8 @@ MeshLike = TypeVar("MeshLike")
 #: The formats a tag can be made for (those that store vertex normals and are written).
 TARGET_FORMATS = ("glb", "gltf", "ply", "obj")
 
-__all__ = ["load", "save", "analyze", "refine", "prepare", "fit", "snippet", "RefineSettings"]
+__all__ = ["load", "save", "analyze", "refine", "prepare", "fit", "snippet", "RefineSettings",
+           "refine_file", "plan_file", "SHADER_LANGUAGES"]
 
 
 def load(path: str | os.PathLike) -> Scene:
@@ -50,8 +56,20 @@ def load(path: str | os.PathLike) -> Scene:
 def save(data: Any, path: str | os.PathLike, force: bool = False) -> dict[Path, str]:
     """Write ``data`` (meshprep or trimesh, with its tags) to ``path``, whose suffix names the
     format, atomically with its companions (sidecar, buffers); an existing file only with
-    ``force``. Returns the SHA-256 of every file written, by path."""
+    ``force``. Returns the SHA-256 of every file written, by path.
+
+    PLY and OBJ hold one mesh and one tag: a scene whose meshes were tagged one by one
+    (``prepare(..., target_format="glb")``) is refused there rather than given a tag that
+    holds for its first mesh only. A trimesh scene is written as its meshes, each with its
+    tag; its node graph is not (trimesh's own exporters write that, without the tags).
+    """
     scene, _ = interop.as_scene(data)
+    fmt = io.format_of(path)
+    tags = {json.dumps(mesh.tags, sort_keys=True) for mesh in scene.meshes}
+    if fmt not in ("gltf", "glb") and len(tags) > 1:  # one tag would speak for all the meshes
+        raise MeshprepError(f"{path}: {fmt.upper()} holds one mesh with one tag, but these "
+                            f"{len(scene.meshes)} meshes carry different tags; prepare them with "
+                            f"target_format={fmt!r} (one tag for all) or write .glb")
     return io.save(scene, path, force=force)
 
 

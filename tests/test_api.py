@@ -131,3 +131,20 @@ def test_a_nan_theta_is_the_command_lines_message(tmp_path):
         with pytest.raises(meshprep.MeshprepError) as error:
             call()
         assert result.output.strip().endswith(str(error.value))
+
+
+def test_one_tag_files_refuse_meshes_tagged_one_by_one(tmp_path):
+    """A PLY holds one tag: meshes tagged apart (for glTF) would get the first one's, which
+    the others need not meet; tagged for PLY, the one tag holds for all of them."""
+    sphere = trimesh.creation.icosphere(subdivisions=1)
+    scene = trimesh.Scene()
+    scene.add_geometry(sphere, node_name="plain")
+    scene.add_geometry(sphere, node_name="squashed", transform=np.diag([1.0, 3.0, 1.0, 1.0]))
+    apart, _ = meshprep.prepare(scene, theta=0.99)
+    with pytest.raises(meshprep.MeshprepError, match="carry different tags; prepare them with"):
+        meshprep.save(apart, tmp_path / "apart.ply")
+    assert not (tmp_path / "apart.ply").exists()
+    together, _ = meshprep.prepare(scene, theta=0.99, target_format="ply")
+    meshprep.save(together, tmp_path / "together.ply")
+    (mesh,) = meshprep.load(tmp_path / "together.ply").meshes
+    assert _min_cos_phi(mesh.normals, mesh.faces) >= mesh.tags["theta"] >= 0.99

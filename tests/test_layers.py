@@ -1,7 +1,8 @@
 """The house in layers: the core (meshes, normals, analysis, bounds, refiner, poses, tags,
 reading and writing) imports neither the orchestration (pipeline, planning, batch,
 report, api) nor the lab (measure, render, shader_cost, plot, paper); the orchestration
-never imports the lab; and io/ takes tag text from meshprep.tagtext, not the exporter.
+never imports the lab; io/ takes tag text from meshprep.tagtext, not the exporter; and the
+command line goes through meshprep.api, not the pipeline.
 Checked on the source (every import statement, those inside functions too)."""
 
 from __future__ import annotations
@@ -54,3 +55,8 @@ def test_no_layer_imports_a_higher_one(path):
 def test_io_takes_tag_text_from_tagtext():
     for path in (PACKAGE / "io").glob("*.py"):
         assert "meshprep.export" not in _imports(path), path.name
+
+
+def test_the_command_line_reaches_the_pipeline_through_the_api():
+    for path in sorted((PACKAGE.parent / "cli" / "meshprep_cli").glob("*.py")):
+        assert "meshprep.pipeline" not in _imports(path), path.name

@@ -13,11 +13,11 @@ from typing import Any
 import click
 
 from meshprep import approx, planning
+from meshprep.api import SHADER_LANGUAGES, RefineSettings
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.io.gltf_codecs import COMPRESSIONS
 from meshprep.normals import DEFAULT_NORMALS, crease_angle
-from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.poses import POSE_MODES
 from meshprep.quantize import NORMAL_BITS
 from meshprep.refine import POSITION_MODES, TRIANGLE_MODES

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from meshprep import approx, planning
-from meshprep.pipeline import RefineSettings, plan_file
+from meshprep.api import RefineSettings, plan_file
 from meshprep.refine import POSITION_MODES
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import ERROR, triangles_option
@@ -18,7 +18,7 @@ from meshprep_cli.options import ERROR, triangles_option
 def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, method: str,
                     position: str, triangles: str, max_faces: int | None,
                     as_json: bool) -> None:
-    """Print :func:`meshprep.pipeline.plan_file` for ``source`` as a table or JSON."""
+    """Print :func:`meshprep.api.plan_file` for ``source`` as a table or JSON."""
     settings = RefineSettings(theta="auto", position=position, triangles=triangles,
                               max_faces=max_faces,
                               max_error=max_error, domain=domain, method=method)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from meshprep.pipeline import RefineSettings, refine_file
+from meshprep.api import RefineSettings, refine_file
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import settings_options
 
