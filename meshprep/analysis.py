@@ -33,8 +33,7 @@ def check_theta(theta: float) -> float:
         raise MeshprepError(f"theta {theta!r} is not a number: theta must be a finite number "
                             "in [-1, 1]") from None
     if not (math.isfinite(value) and -1.0 <= value <= 1.0):
-        raise MeshprepError(f"theta {theta!r} is not a number in [-1, 1]: theta must be finite, "
-                            "-1 ≤ theta ≤ 1")
+        raise MeshprepError(f"theta {theta!r} is not a number in [-1, 1] (Θ must be finite)")  # as the CLI
     return value
 
 

@@ -123,14 +123,17 @@ def test_bad_input_is_one_line(data, message):
 
 
 def test_a_nan_theta_is_the_command_lines_message(tmp_path):
+    """The CLI states it as a usage error about the text typed ('nan'); the API about the
+    number given (nan): the same problem, in the same words."""
     result = CliRunner().invoke(main, ["refine", str(SPOT), str(tmp_path / "out.glb"), "--theta", "nan"])
-    assert result.exit_code == 1
+    problem = result.output.split("'nan' ", 1)[1].split(" (see ")[0]
+    assert result.exit_code == 2 and problem == "is not a number in [-1, 1] (Θ must be finite)"
     sphere = trimesh.creation.icosphere(subdivisions=1)
     for call in (lambda: meshprep.refine(sphere, float("nan")),
                  lambda: meshprep.prepare(sphere, theta=float("nan")), lambda: meshprep.fit(float("nan"))):
         with pytest.raises(meshprep.MeshprepError) as error:
             call()
-        assert result.output.strip().endswith(str(error.value))
+        assert str(error.value) == f"theta nan {problem}"
 
 
 def test_one_tag_files_refuse_meshes_tagged_one_by_one(tmp_path):

@@ -44,7 +44,7 @@ def test_theta_at_or_past_the_limit_is_refused_with_the_limit(theta, domain, lim
 
 @pytest.mark.parametrize("theta", [math.nan, math.inf, -math.inf, 1.0000001, -1.5, 2, "x", True])
 def test_theta_outside_range_or_not_finite_is_refused(theta):
-    with pytest.raises(MeshprepError, match="theta must be"):
+    with pytest.raises(MeshprepError, match=r"theta must be|Θ must be finite"):
         approx.fit(theta, 1)
 
 
