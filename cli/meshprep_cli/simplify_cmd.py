@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
+from meshprep.api import RefineSettings
 from meshprep.errors import MeshprepError
-from meshprep.pipeline import RefineSettings
 from meshprep.simplify import simplify_chain, simplify_file
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import settings_options
