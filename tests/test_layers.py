@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "meshprep"
-ORCHESTRATION = {"pipeline", "planning", "batch", "report", "api", "simplify"}  # simplify: files in, files out
+ORCHESTRATION = {"pipeline", "planning", "batch", "report", "api", "simplify"}  # files in, files out
 LAB = {"measure", "render", "shader_cost", "plot", "paper"}
 
 
