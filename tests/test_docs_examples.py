@@ -5,7 +5,8 @@ met by the normals a reader of the file sees."""
 from __future__ import annotations
 
 import re
-import runpy
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,12 +28,14 @@ def test_the_docs_have_python_examples():
 
 @pytest.mark.parametrize(("page", "index", "code"), BLOCKS,
                          ids=[f"{page.name}-{index}" for page, index, _ in BLOCKS])
-def test_block_runs_and_what_it_writes_is_tagged_truly(page, index, code, tmp_path, monkeypatch):
+def test_block_runs_and_what_it_writes_is_tagged_truly(page, index, code, tmp_path):
     (tmp_path / "examples").symlink_to(ROOT / "examples")
-    monkeypatch.chdir(tmp_path)
     script = tmp_path / "block.py"
     script.write_text(code)
-    runpy.run_path(str(script), run_name="__main__")
+    env = {"PYTHONPATH": f"{ROOT}:{ROOT / 'cli'}", "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env, capture_output=True,
+                          text=True)  # as a reader runs it: a fresh interpreter in a folder of its own
+    assert done.returncode == 0, done.stderr
     written = [p for p in tmp_path.iterdir() if p.suffix.lower() in (".glb", ".gltf", ".ply", ".obj")]
     assert written or "save(" not in code
     for path in written:
