@@ -23,6 +23,7 @@ Example::
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 from collections.abc import Sequence
@@ -43,7 +44,7 @@ MeshLike = TypeVar("MeshLike")
 #: The formats a tag can be made for (those that store vertex normals and are written).
 TARGET_FORMATS = ("glb", "gltf", "ply", "obj")
 
-__all__ = ["load", "save", "analyze", "refine", "prepare", "fit", "snippet", "RefineSettings",
+__all__ = ["load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet", "RefineSettings",
            "refine_file", "plan_file", "SHADER_LANGUAGES"]
 
 
@@ -143,6 +144,27 @@ def prepare(data: MeshLike, settings: RefineSettings | None = None, target_forma
     refined, report = pipeline.prepare(scene, settings, target_format)
     report.pop("approximation")
     return restore(refined), report
+
+
+def check(data: Any) -> dict:
+    """Whether every tag is true, as ``meshprep check --json`` says: for a file (a path), for
+    the data a reader of it sees (decoded, dequantized, in every reader model and pose the
+    tag names: :func:`meshprep.check.check_file`); for meshes in memory, for the data
+    :func:`save` would write (:func:`meshprep.check.check_scene` ``as_written``).
+
+    Returns
+    -------
+    ``{"ok": bool, "meshes": [entry, ...]}`` (and ``file`` for a path); ``ok``: no tag is
+    false; each entry has ``mesh``, ``status`` (``"true"``, ``"false"``, ``"untagged"``),
+    and for a tagged one ``theta``, ``measured``, ``below`` and ``problems``.
+    """
+    checking = importlib.import_module("meshprep.check")  # `meshprep.check` is this function
+
+    if isinstance(data, str | os.PathLike):
+        return checking.check_file(data)
+    scene, _ = interop.as_scene(data)
+    entries = checking.check_scene(scene, as_written=True)
+    return {"meshes": entries, "ok": all(e["status"] != "false" for e in entries)}
 
 
 def fit(theta: float, degree: int = 2, method: str = "minimax",

@@ -20,7 +20,7 @@ from meshprep.pipeline import refine_meshes
 
 ROOT = Path(__file__).resolve().parents[1]
 SPOT = ROOT / "examples" / "spot.obj"
-FUNCTIONS = ("load", "save", "analyze", "refine", "prepare", "fit", "snippet")
+FUNCTIONS = ("load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet")
 
 
 def _min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float:
@@ -38,12 +38,13 @@ def test_exports_are_typed_and_documented():
 
 
 def test_refine_stays_the_function_once_the_refiner_is_imported():
-    probe = ("import meshprep, meshprep.pipeline, inspect, sys\n"
-             "print(inspect.isfunction(meshprep.refine), inspect.ismodule(sys.modules['meshprep.refine']))")
+    probe = ("import meshprep, meshprep.pipeline, meshprep.check, inspect, sys\n"
+             "print(inspect.isfunction(meshprep.refine), inspect.ismodule(sys.modules['meshprep.refine']),"
+             " inspect.isfunction(meshprep.check))")
     env = {"PYTHONPATH": f"{ROOT}:{ROOT / 'cli'}", "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env,
                          check=True).stdout.split()
-    assert out == ["True", "True"]
+    assert out == ["True", "True", "True"]
 
 
 def test_prepare_is_what_the_refine_command_writes(tmp_path):
@@ -151,3 +152,14 @@ def test_one_tag_files_refuse_meshes_tagged_one_by_one(tmp_path):
     meshprep.save(together, tmp_path / "together.ply")
     (mesh,) = meshprep.load(tmp_path / "together.ply").meshes
     assert _min_cos_phi(mesh.normals, mesh.faces) >= mesh.tags["theta"] >= 0.99
+
+
+def test_check_finds_true_tags_true_and_a_raised_one_false(tmp_path):
+    refined, _ = meshprep.prepare(meshprep.load(SPOT), theta=31 / 32)
+    assert meshprep.check(refined)["ok"]
+    meshprep.save(refined, tmp_path / "spot.glb")
+    written = meshprep.check(tmp_path / "spot.glb")
+    assert written["ok"] and [e["status"] for e in written["meshes"]] == ["true"]
+    sphere, _ = meshprep.prepare(trimesh.creation.icosphere(subdivisions=2), theta=0.99)
+    sphere.metadata["meshprep"]["theta"] = 0.9999  # a promise the normals do not keep
+    assert not meshprep.check(sphere)["ok"]
