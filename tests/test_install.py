@@ -26,7 +26,7 @@ def clone(tmp_path_factory) -> Path:
     """A copy of the checkout in a folder named ``meshprep``, with a fresh venv beside it."""
     top = tmp_path_factory.mktemp("install")
     shutil.copytree(ROOT, top / "meshprep", ignore=shutil.ignore_patterns(
-        ".git", "node_modules", "__pycache__", "*.egg-info", ".hypothesis", "build", "out"))
+        ".git", "node_modules", "__pycache__", "*.egg-info", ".hypothesis", "build", "out", ".venv*"))
     venv.create(top / "venv", with_pip=True)
     return top / "meshprep"
 
