@@ -53,8 +53,11 @@ def test_no_layer_imports_a_higher_one(path):
 
 
 def test_io_takes_tag_text_from_tagtext():
+    tag_text = {f"meshprep.export.{name}" for name in ("tag_lines", "parse_tag_lines", "TAG_PREFIX",
+                                                      "LINE_CHUNK")}
     for path in (PACKAGE / "io").glob("*.py"):
-        assert "meshprep.export" not in _imports(path), path.name
+        assert not _imports(path) & tag_text, path.name
+        assert "export.tag_lines" not in path.read_text() and "export.parse_tag_lines" not in path.read_text()
 
 
 def test_the_command_line_reaches_the_pipeline_through_the_api():
