@@ -13,11 +13,11 @@ from typing import Any
 import click
 
 from meshprep import approx, planning
+from meshprep.api import SHADER_LANGUAGES, RefineSettings
 from meshprep.errors import MeshprepError
 from meshprep.export import VISUAL_THRESHOLD
 from meshprep.io.gltf_codecs import COMPRESSIONS
 from meshprep.normals import DEFAULT_NORMALS, crease_angle
-from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings
 from meshprep.poses import POSE_MODES
 from meshprep.quantize import NORMAL_BITS
 from meshprep.refine import POSITION_MODES, TRIANGLE_MODES
@@ -141,7 +141,7 @@ triangles_option = click.option(
          "on a scan the smallest angle falls to about 0.4× the input's); 'well-shaped': "
          "split every refined triangle through its longest edge too (smallest angles stay "
          "at least 0.5× the input's, on a scan 0.98×, at 1.2-1.9× the faces of 'fewest'). "
-         "See the README's Refiner table.")
+         "See docs/figures.md (Refiner).")
 
 
 def settings_options(command: Callable[..., Any]) -> Callable[..., Any]:

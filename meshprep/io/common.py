@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import export
+from meshprep import tagtext
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene, join
 
@@ -22,6 +22,9 @@ SIDECAR_FORMATS = ("obj",)
 #: a tag: its Θ is about normals no reader of the file sees. (OFF's NOFF variant stores
 #: normals, but trimesh reads only the positions of a NOFF file.)
 NO_NORMAL_FORMATS = ("off", "stl")
+#: Formats read through MeshLab (:mod:`meshprep.io.meshlab`, the ``[meshlab]`` extra) and
+#: never written.
+MESHLAB_FORMATS = ("dae", "3ds", "x3d", "x3dv", "wrl", "ctm", "ptx", "gts", "tri", "vmi")
 #: What to write instead.
 NORMAL_FORMATS = ".ply, .obj, .glb or .gltf"
 
@@ -91,6 +94,12 @@ def read_input(path: Path, size: int | None = None) -> bytes:
         return handle.read(-1 if size is None else size)
 
 
+def read_only_error(path: str | os.PathLike) -> MeshprepError:
+    """The one-line refusal to write a format meshprep only reads (through MeshLab)."""
+    return MeshprepError(f"{path}: meshprep reads {Path(path).suffix} files (through MeshLab) but "
+                         f"does not write them; write {NORMAL_FORMATS} instead")
+
+
 def sidecar_path(path: str | os.PathLike) -> Path:
     """Where OBJ outputs also keep their tags as JSON: ``OUT.meshprep.json``."""
     path = Path(path)
@@ -105,7 +114,7 @@ def file_tags(scene: Scene) -> dict | None:
 def read_tags(path: Path, comment_lines: Sequence[str]) -> dict | None:
     """Tags from a file's comment lines, else from its sidecar, else None."""
     try:
-        tags = export.parse_tag_lines(comment_lines)
+        tags = tagtext.parse_tag_lines(comment_lines)
         if tags is None and path.suffix.lower()[1:] in SIDECAR_FORMATS:
             sidecar = sidecar_path(path)
             if sidecar.is_file():
