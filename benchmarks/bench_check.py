@@ -25,6 +25,7 @@ Run:  python benchmarks/bench_check.py [--repeat 5] [--faces 1300000]
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 import subprocess
 import sys
@@ -35,8 +36,10 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from meshprep import analysis, check, io, poses
+from meshprep import analysis, io, poses
 from meshprep.mesh import Mesh, Scene
+
+check = importlib.import_module("meshprep.check")  # the module, not the API's function
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT.parent / "shared/meshes/gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb"

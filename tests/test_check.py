@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from fractions import Fraction
 from pathlib import Path
@@ -12,10 +13,13 @@ import pytest
 from click.testing import CliRunner
 from meshprep_cli.commands import main
 
-from meshprep import approx, check, export, io, pipeline, poses
+from meshprep import approx, export, io, pipeline, poses
 from meshprep.analysis import face_cos_phi
 from meshprep.normals import as_float32, unit_length
 from meshprep.pipeline import RefineSettings, refine_file
+
+# the module (meshprep.check is the API's function of that name)
+check = importlib.import_module("meshprep.check")
 
 SPHERE = Path("gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb")
 
