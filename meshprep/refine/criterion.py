@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from meshprep.analysis import EDGE_CORNERS, face_cos_phi, face_edge_dots
+from meshprep.export import reader_normals
 from meshprep.mesh import Mesh
-from meshprep.normals import as_float32, unit_length
 
 if TYPE_CHECKING:
     from meshprep.refine.vertices import Vertices
@@ -46,8 +46,9 @@ if TYPE_CHECKING:
 FLOAT32_DOT_ERROR = 2.0 ** -23
 
 #: Values (dots, cos φ) in ``[Θ, Θ + STORED_DOT_WINDOW)`` are recomputed in the stored
-#: forms: rounding to float32 moves a dot by at most 2⁻²³ and rescaling by less than 2⁻²².
-STORED_DOT_WINDOW = 4 * FLOAT32_DOT_ERROR
+#: forms: rounding to float32 moves a dot by at most 2⁻²³, rescaling by less than 2⁻²², and
+#: a float32 normalization by less than 21·2⁻²⁴ (:data:`meshprep.export.READER_SPREAD`).
+STORED_DOT_WINDOW = 2.0**-19
 
 
 @dataclass(frozen=True)
@@ -206,8 +207,11 @@ def _lowered_pairs(dots: np.ndarray, theta: float, normals: np.ndarray, first: n
     return dots
 
 
-def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``normals`` (float64, any leading shape, last axis 3) rounded to float32, and those
-    rounded normals scaled to unit length (in float64)."""
-    rounded = as_float32(normals)
-    return rounded, unit_length(rounded)
+def _stored_forms(normals: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``normals`` (float64, any leading shape, last axis 3) as every reader model of a tag
+    other than the float64 values themselves holds them (:func:`meshprep.export.reader_normals`:
+    rounded to float32, scaled to unit length, normalized in float32 with and without FMA),
+    each float64 of the same shape: what Θ holds in is what the tag states."""
+    flat = normals.reshape(-1, 3)
+    return tuple(form.reshape(normals.shape) for name, form in reader_normals(flat)
+                 if name != "stored")
