@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep import io, poses, skin
+from meshprep import export, io, poses, shaders, skin
 from meshprep.errors import MeshprepError, about
 from meshprep.mesh import TANGENT_KEYS, Mesh, Scene, position_ids
 from meshprep.normals import unit_length
@@ -52,6 +52,7 @@ from meshprep.pipeline import (
     _as_stored,
     check_target,
     scene_refiner,
+    shader_path,
     tag_scene,
 )
 from meshprep.refine import Criterion
@@ -665,8 +666,9 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
     if ratio is not None and not 0 < ratio <= 1:
         raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
     target_format = check_target(target)
-    io.check_targets(io.output_paths(target), force=force)  # before any work
-    scene = io.load(source)
+    snippet_path = shader_path(target, settings.shader) if settings.shader else None
+    io.check_targets(_outputs(target, settings), force=force)  # before any work
+    scene = io.load(source, normals=settings.normals)
     budget = distance_budget(max_distance, scene.meshes)
     mesh_poses = poses.scene_poses(scene, settings.poses)
     refined, _ = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format])(
@@ -695,9 +697,11 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
                         "refined": mesh.face_count, "hausdorff": measured,
                         "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
     tagged = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
-    files = io.encode(tagged, target, {})
-    io.check_targets(files, force=force)
     worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
+    snippet = ({snippet_path: shaders.snippet(export.recommended(worst), settings.shader).encode()}
+               if snippet_path else {})
+    files = io.encode(tagged, target, snippet)
+    io.check_targets(files, force=force)
     report = {
         "file": str(source), "output": str(target), "theta": settings.theta,
         "max_distance": budget, "faces_in": faces_in,
@@ -719,6 +723,12 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
     return report
 
 
+def _outputs(target: Path, settings: RefineSettings) -> list[Path]:
+    """Every file simplifying to ``target`` writes: the mesh files and the shader snippet."""
+    snippet = [shader_path(target, settings.shader)] if settings.shader else []
+    return io.output_paths(target) + snippet
+
+
 def lod_path(target: str | Path, level: int) -> Path:
     """Where level ``level`` of a chain for ``target`` goes: ``OUT.lod{level}.ext``."""
     target = Path(target)
@@ -737,7 +747,7 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     if not budgets:
         raise MeshprepError("a level-of-detail chain needs at least one distance budget")
     for level in range(len(budgets)):  # before any work
-        io.check_targets(io.output_paths(lod_path(target, level)), force=force)
+        io.check_targets(_outputs(lod_path(target, level), settings), force=force)
     reports, staged = [], {}
     try:
         for level, budget in enumerate(budgets):

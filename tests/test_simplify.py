@@ -16,7 +16,7 @@ from meshprep_cli.commands import main
 from test_export import error_codes, validate_gltf
 from test_refine import is_watertight, unit
 
-from meshprep import io
+from meshprep import export, io, shaders
 from meshprep.errors import MeshprepError
 from meshprep.export import achieved_theta
 from meshprep.mesh import Mesh, Scene, position_ids
@@ -252,3 +252,16 @@ def test_a_lod_chain_writes_one_tagged_level_per_budget_or_nothing(shared_meshes
                                   "--theta", "0.875", "--lod", "1%,-1"])
     assert result.exit_code == 1 and "distance budget" in result.output
     assert not list(tmp_path.glob("other*"))  # the first level is not written either
+
+
+def test_cli_simplify_honours_normals_and_shader(shared_meshes, tmp_path):
+    """--normals and --shader (in simplify's --help) reach the output, as for refine."""
+    target = tmp_path / "spot.glb"
+    result = CliRunner().invoke(main, [
+        "simplify", str(shared_meshes / "spot.obj"), str(target), "--theta", "31/32",
+        "--max-distance", "0.1%", "--normals", "smooth", "--shader", "glsl"])
+    assert result.exit_code == 0, result.output
+    tags = io.load(target).meshes[0].tags
+    assert tags["normals_source"] == "computed (smooth)"
+    snippet = target.with_name("spot.glb.glsl").read_text()
+    assert snippet == shaders.snippet(export.recommended(tags), "glsl")
