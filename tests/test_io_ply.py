@@ -4,6 +4,7 @@ and element counts checked against the data (ASCII and binary)."""
 from __future__ import annotations
 
 import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -128,11 +129,9 @@ def test_meshlab_texture_mapping_and_comments_survive(tmp_path):
     """A MeshLab PLY keeps its texture in a ``comment TextureFile`` line and its mapping in
     a face ``texcoord`` list: both survive (the corners split where their UVs differ), the
     texture is written beside an output elsewhere, and other comments stay."""
-    from PIL import Image
-
     folder = tmp_path / "scan"
     folder.mkdir()
-    Image.new("RGB", (2, 2), (9, 99, 199)).save(folder / "skin.png")
+    (folder / "skin.png").write_bytes(_png_1x1())  # the base install has no PIL
     header = (b"ply\nformat ascii 1.0\ncomment VCGLIB generated\ncomment TextureFile skin.png\n"
               b"obj_info scanner 7\nelement vertex 4\nproperty float x\nproperty float y\n"
               b"property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
@@ -153,3 +152,12 @@ def test_meshlab_texture_mapping_and_comments_survive(tmp_path):
     assert (out.parent / "skin.png").read_bytes() == (folder / "skin.png").read_bytes()
     back = io.load(out).meshes[0]
     assert np.allclose(back.attributes["uv"][back.faces], expected)
+
+
+def _png_1x1() -> bytes:
+    """A valid 1×1 RGB PNG, built with zlib alone."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+    header = struct.pack(">IIBBBBB", 1, 1, 8, 2, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+            + chunk(b"IDAT", zlib.compress(b"\x00\x09\x63\xc7")) + chunk(b"IEND", b""))
