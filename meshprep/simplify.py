@@ -663,6 +663,10 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
     started = time.perf_counter()
     if settings.theta == "auto" or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
+    if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
+        # its collapse checks measure float normals: an encoding would need them as stored
+        raise MeshprepError("simplify writes float32 normals, uncompressed: --compress and "
+                            "--normal-bits are not supported by simplify yet")
     if ratio is not None and not 0 < ratio <= 1:
         raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
     target_format = check_target(target)

@@ -265,3 +265,14 @@ def test_cli_simplify_honours_normals_and_shader(shared_meshes, tmp_path):
     assert tags["normals_source"] == "computed (smooth)"
     snippet = target.with_name("spot.glb.glsl").read_text()
     assert snippet == shaders.snippet(export.recommended(tags), "glsl")
+
+
+@pytest.mark.parametrize("option", [["--compress", "meshopt"], ["--normal-bits", "8"]])
+def test_cli_simplify_refuses_encodings_it_does_not_write(shared_meshes, tmp_path, option):
+    """simplify measures float normals: an encoding it would not write is refused, not ignored."""
+    out = tmp_path / "s.glb"
+    result = CliRunner().invoke(main, ["simplify", str(shared_meshes / "spot.ply"), str(out),
+                                       "--theta", "31/32", "--max-distance", "0.1%", *option])
+    assert result.exit_code == 1
+    assert "not supported by simplify" in result.stderr and len(result.stderr.splitlines()) == 1
+    assert not out.exists()
