@@ -557,8 +557,23 @@ def max_rel_error(coefficients: Sequence[float], d_lo: float, d_hi: float = 1.0)
 
 
 def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray | np.float32) -> np.ndarray:
-    """``a*b + c`` rounded once to float32 (an IEEE fused multiply-add), for float32 arrays."""
-    return _fused_and_unfused(a.astype(np.float64) * b.astype(np.float64), np.float64(c))[0]
+    """``a * b + c`` rounded once to float32 (an IEEE fused multiply-add), elementwise, for
+    float32 arrays (``c`` an array or one float32).
+
+    ``a * b`` is exact in float64 (48 significant bits); the float64 sum rounded to odd
+    (from its exact rest, TwoSum) and then to float32 is the sum rounded once to float32,
+    since 53 ≥ 24 + 2 (Boldo and Melquiond, "Emulation of FMA and correctly rounded sums:
+    proved algorithms using rounding to odd", 2008).
+    """
+    product = a.astype(np.float64) * b.astype(np.float64)
+    addend = np.asarray(c, dtype=np.float64)
+    total = product + addend
+    back = total - product
+    rest = (product - (total - back)) + (addend - back)
+    even = (total.view(np.int64) & 1) == 0
+    odd = np.where((rest != 0) & even, np.nextafter(total, np.where(rest > 0, np.inf, -np.inf)),
+                   total)
+    return odd.astype(np.float32)
 
 
 def _fused_and_unfused(product: np.ndarray, addend: np.float64) -> tuple[np.ndarray, np.ndarray]:

@@ -62,32 +62,12 @@ READER_SPREAD = 21 * 2.0**-24
 _MODEL_SPREAD = 2.0**-19
 
 
-def fma32(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``a * b + c`` rounded once to float32, elementwise, for float32 arrays (an IEEE
-    fused multiply-add).
-
-    ``a * b`` is exact in float64 (48 significant bits); the float64 sum rounded to odd
-    (from its exact rest, TwoSum) and then to float32 is the sum rounded once to float32,
-    since 53 ≥ 24 + 2 (Boldo and Melquiond, "Emulation of FMA and correctly rounded sums:
-    proved algorithms using rounding to odd", 2008).
-    """
-    product = a.astype(np.float64) * b.astype(np.float64)
-    addend = c.astype(np.float64)
-    total = product + addend
-    back = total - product
-    rest = (product - (total - back)) + (addend - back)
-    even = (total.view(np.int64) & 1) == 0
-    odd = np.where((rest != 0) & even, np.nextafter(total, np.where(rest > 0, np.inf, -np.inf)),
-                   total)
-    return odd.astype(np.float32)
-
-
 def _float32_normalized(values: np.ndarray, step: str, order: str, fused: str) -> np.ndarray:
     """(V, 3) float32 ``values`` normalized in float32 as reader model
     ``f32-{step}-{order}-{fused}`` does (:data:`READER_MODELS`); returned as float64."""
     x, y, z = (values[:, k] for k in ((0, 1, 2) if order == "xyz" else (2, 1, 0)))
     if fused == "fma":
-        s = fma32(z, z, fma32(y, y, x * x))
+        s = approx.fma32(z, z, approx.fma32(y, y, x * x))
     else:
         s = (x * x + y * y) + z * z
     root = np.sqrt(s)

@@ -229,7 +229,7 @@ def test_fma32_rounds_once():
     b = (rng.normal(size=4000) * 2.0 ** rng.integers(-30, 30, 4000)).astype(np.float32)
     c = (-(a.astype(np.float64) * b) * (1 + rng.normal(size=4000) * 2.0**-20)).astype(np.float32)
     c[::3] = rng.normal(size=len(c[::3])).astype(np.float32)
-    fused = export.fma32(a, b, c)
+    fused = approx.fma32(a, b, c)
     for x, y, z, got in zip(a, b, c, fused):
         exact = Fraction(float(x)) * Fraction(float(y)) + Fraction(float(z))
         below = np.float32(float(exact))
