@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from hostile_files import TRI_BLOB, data_uri, glb_bytes, tri_document, write_gltf
@@ -363,3 +364,38 @@ def test_an_input_a_manifest_records_as_an_output_is_named_not_dropped(tmp_path:
                                         "left out: a manifest records it as a batch's output"]
     manifest = json.loads((tmp_path / "out" / "meshprep-manifest.json").read_text())
     assert manifest["left_out"] == [str(tmp_path / "in" / "again.gltf")]
+
+
+# --- coordinates float32 cannot hold -----------------------------------------------------
+
+def _scaled_sphere_obj(path: Path, scale: float) -> Path:
+    import trimesh
+    sphere = trimesh.creation.icosphere(2)
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in (sphere.vertices * scale).tolist()]
+    lines += [f"f {a} {b} {c}" for a, b, c in (sphere.faces + 1).tolist()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e39, 1e-39, 1e-300])
+def test_coordinates_float32_cannot_hold_are_one_line(tmp_path: Path, scale: float) -> None:
+    # They were written with exit 0: infinite or all-zero float32 positions (min/max
+    # "inf" in the glTF), every computed normal lost to overflow or underflow.
+    source = _scaled_sphere_obj(tmp_path / "m.obj", scale)
+    for command in (["inspect", str(source)], ["refine", str(source), str(tmp_path / "o.glb")]):
+        code, err = cli(*command, "--theta", "0.99")
+        assert code == 1 and one_line_naming(err, "m.obj") and "float32" in err, err
+    assert not (tmp_path / "o.glb").exists()
+
+
+def test_refinement_is_the_same_at_both_ends_of_float32s_range(tmp_path: Path) -> None:
+    faces = {}
+    for scale in (1e-37, 1.0, 3e38):
+        source = _scaled_sphere_obj(tmp_path / f"m{scale}.obj", scale)
+        out = tmp_path / f"o{scale}.glb"
+        code, err = cli("refine", str(source), str(out), "--theta", "0.999", "--normals", "smooth")
+        assert code == 0, err
+        scene = io.load(out)
+        assert np.isfinite(scene.meshes[0].positions).all()
+        faces[scale] = scene.meshes[0].face_count
+    assert len(set(faces.values())) == 1 and faces[1.0] > 320, faces

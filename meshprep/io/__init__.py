@@ -365,6 +365,23 @@ def _temp_beside(path: Path, create: bool = True) -> Path:
     return Path(name)
 
 
+#: The coordinates a mesh may have: those float32 holds as normal numbers, as glTF, STL and
+#: every shader store positions. Within it, the products the analysis forms (squared
+#: lengths, cross products, quadrics: up to fourth powers) stay normal in float64 too.
+FLOAT32_EXTENT = (float(np.finfo(np.float32).tiny), float(np.finfo(np.float32).max))
+
+
+def _check_extent(label: str, extent: float) -> None:
+    """Refuse a mesh whose largest coordinate magnitude ``extent`` float32 cannot hold
+    (beyond its range, or so small that float32 rounding collapses the mesh); an
+    all-zero mesh (``extent`` 0) is only degenerate and passes."""
+    low, high = FLOAT32_EXTENT
+    if extent > high or 0 < extent < low:
+        raise MeshprepError(
+            f"{label}: coordinates reach {extent:.3g}, outside the {low:.3g} to {high:.3g} "
+            "that float32 positions (glTF, STL, shaders) hold; scale the mesh")
+
+
 def _validate(path: object, mesh: Mesh) -> None:
     label = f"{path}" + (f" (mesh {mesh.name!r})" if mesh.name else "")
     if mesh.vertex_count == 0:
@@ -374,6 +391,7 @@ def _validate(path: object, mesh: Mesh) -> None:
     if not np.isfinite(mesh.positions).all():
         bad = int((~np.isfinite(mesh.positions).all(axis=1)).sum())
         raise MeshprepError(f"{label}: {bad} vertex positions are NaN or infinite")
+    _check_extent(label, float(np.abs(mesh.positions).max()))
     low, high = int(mesh.faces.min()), int(mesh.faces.max())
     if low < 0 or high >= mesh.vertex_count:
         raise MeshprepError(
