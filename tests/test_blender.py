@@ -80,8 +80,8 @@ def test_the_round_trip_keeps_the_tag_and_check_tells_whether_it_is_true(outputs
 
 
 def test_blender_breaks_some_tag(outputs, tmp_path):
-    """Not a vacuous round trip: Blender's normals break a tag here (the issue's 31/32 spot
-    and AnimatedMorphSphere), which check reports."""
+    """Not a vacuous round trip: Blender's normals break a tag here (AnimatedMorphSphere's
+    morph normal deltas; spot's, computed at a 30° crease, survive), which check reports."""
     broken = []
     for name, path in outputs.items():
         exported = tmp_path / f"{name}.glb"
@@ -111,10 +111,12 @@ print("RESULT " + json.dumps(out))
 """
 
 
-def test_the_addon_checks_exports_and_refines(outputs, tmp_path):
+@pytest.mark.parametrize(("name", "theta"), [("spot-31-32", "0.96875"), ("sphere", "0.875")])
+def test_the_addon_checks_exports_and_refines(outputs, tmp_path, name, theta):
+    # the sphere's export is false (its morph normals rewritten), spot's true: both branches
     exported = tmp_path / "exported.glb"
-    result = in_blender("-c", ADDON_SCRIPT, str(ADDON.parent), str(outputs["spot-31-32"]),
-                        str(exported), "0.96875")
+    result = in_blender("-c", ADDON_SCRIPT, str(ADDON.parent), str(outputs[name]),
+                        str(exported), theta)
     line = [x for x in result.stdout.splitlines() if x.startswith("RESULT ")]
     assert line, result.stdout[-2000:] + result.stderr[-2000:]
     reports = json.loads(line[0][len("RESULT "):])
