@@ -115,15 +115,19 @@ def settings_key(settings: RefineSettings, suffix: str) -> str:
 
 
 def run_job(source: str, target: str, settings: RefineSettings, force: bool,
-            memory_share: float = 1.0) -> dict:
+            memory_share: float = 1.0, outside_uris: bool | None = None) -> dict:
     """One file, its outputs left staged; never raises for a file's problem.
 
     ``memory_share``: this job's part of the machine's memory (:func:`refine_file`).
+    ``outside_uris``: the batch's :func:`~meshprep.io.allow_outside_uris`, for a worker
+    that does not share its memory (Dask's); None leaves the worker's own.
 
     Failures come back as ``{"status": "failed", "error": ...}``; an interruption
     (KeyboardInterrupt, SystemExit) propagates.
     """
     started = time.perf_counter()
+    if outside_uris is not None:
+        io.allow_outside_uris(outside_uris)
     try:
         report = refine_file(source, target, settings, force=force, keep_staged=True,
                              memory_share=memory_share)
@@ -496,7 +500,8 @@ def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> It
     except (OSError, ValueError, TypeError) as error:  # unreachable, or not an address
         raise MeshprepError(f"cannot reach the Dask scheduler at {scheduler} ({error})") from error
     with client:
-        futures = {client.submit(run_job, source, target, settings, force, pure=False): entry
+        futures = {client.submit(run_job, source, target, settings, force,
+                                 outside_uris=io.outside_uris_allowed(), pure=False): entry
                    for entry, source, target, force in jobs}
         try:
             for future in dask_completed(futures):

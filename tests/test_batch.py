@@ -325,3 +325,26 @@ def test_workers_side_by_side_share_the_memory_for_their_face_limits(shared_mesh
     paired = run_batch([str(inputs)], tmp_path / "paired", settings, suffix=".ply", workers=2)
     assert paired["summary"]["failed"] == 2
     assert all("of memory available" in entry["error"] for entry in paired["files"])
+
+
+def test_dask_workers_get_the_batch_s_permission_for_outside_uris(tmp_path):
+    # Dask workers are other processes: the permission travels with each job, not by fork.
+    from hostile_files import TRI_BLOB, tri_document
+
+    (tmp_path / "secret.bin").write_bytes(TRI_BLOB)
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "m.gltf").write_text(json.dumps(tri_document("../secret.bin")))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        refused = run_batch([str(folder)], tmp_path / "refused", RefineSettings(theta=0.5),
+                            scheduler=cluster.scheduler_address)
+        io.allow_outside_uris(True)
+        try:
+            allowed = run_batch([str(folder)], tmp_path / "allowed", RefineSettings(theta=0.5),
+                                scheduler=cluster.scheduler_address)
+        finally:
+            io.allow_outside_uris(False)
+    (failed,) = refused["files"]
+    assert failed["status"] == "failed" and "outside the input's folder" in failed["error"]
+    assert allowed["summary"]["ok"] == 1, allowed["files"]

@@ -47,6 +47,7 @@ from meshprep.io.common import (
     MESHLAB_FORMATS,
     SIDECAR_FORMATS,
     allow_outside_uris,
+    outside_uris_allowed,
     concatenate,
     file_tags,
     is_input,
@@ -58,7 +59,8 @@ from meshprep.normals import repair_normals
 
 __all__ = ["FORMATS", "load", "accept", "save", "encode", "output_paths", "format_of", "write_atomic",
            "write_atomic_group", "digests", "check_targets", "stage", "commit", "discard", "protect",
-           "sidecar_path", "concatenate", "allow_outside_uris"]
+           "sidecar_path", "concatenate", "allow_outside_uris",
+           "outside_uris_allowed"]
 
 #: File suffix -> format name.
 FORMATS = {

@@ -66,6 +66,11 @@ def allow_outside_uris(allowed: bool) -> None:
     _OUTSIDE_ALLOWED[0] = bool(allowed)
 
 
+def outside_uris_allowed() -> bool:
+    """Whether :func:`allow_outside_uris` lets files name files outside their tree."""
+    return _OUTSIDE_ALLOWED[0]
+
+
 def input_file(source: Path, reference: str) -> Path:
     """The file that ``source`` names by the relative reference ``reference`` (a URI's
     decoded path, an ``mtllib`` name), recorded as an input (:func:`protect`).
