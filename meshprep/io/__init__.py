@@ -47,10 +47,10 @@ from meshprep.io.common import (
     MESHLAB_FORMATS,
     SIDECAR_FORMATS,
     allow_outside_uris,
-    outside_uris_allowed,
     concatenate,
     file_tags,
     is_input,
+    outside_uris_allowed,
     protect,
     sidecar_path,
 )
