@@ -61,6 +61,7 @@ OUTSIDE = ["../outside/canary.bin", "../../../../../../etc/passwd", "/etc/passwd
            "http://example.invalid/x.bin"]
 #: Text-format number replacements.
 TOKENS = ["-1", "0", "-2", "4294967296", "4000000000", "2147483648", "-2147483649", "1e309",
+          "1e300", "1e39",  # finite, beyond float32: what glTF, STL and shaders hold
           "nan", "inf", "-inf", "1e-320", "99999999999999999999", "3.5", "0x10", "", "a"]
 TEXT_SUFFIXES = {".obj", ".off", ".ply", ".stl"}
 
