@@ -87,7 +87,8 @@ def read(path: Path, data: bytes) -> Scene:
     normals = np.empty((0, 3))
     if all(n in columns for n in _PLY_NORMAL):
         normals = np.stack([columns[n] for n in _PLY_NORMAL], axis=1)
-        used.update(_PLY_NORMAL)
+    # Some of nx, ny, nz are no normal: the mesh's are computed and written under those names.
+    used.update(n for n in _PLY_NORMAL if n in columns)
     attributes: dict[str, np.ndarray] = {}
     for pair in _PLY_UV:
         if all(n in columns for n in pair):
