@@ -477,12 +477,23 @@ def format_pose(worst: dict) -> str:
 
 def _inverse(linear: np.ndarray) -> np.ndarray:
     """The inverse of (..., 3, 3) transforms; one line where a transform is singular (a
-    scale of 0: its normals are undefined, so no Θ can be promised there)."""
+    scale of 0: its normals are undefined, so no Θ can be promised there) or singular as
+    float32 holds it, or beyond float32's range: readers compose and invert transforms in
+    float32, and within that range neither the inverse nor the normals it maps (squared,
+    to normalize them) overflow or underflow float64."""
+    with np.errstate(over="ignore"):
+        stored = linear.astype(np.float32)
+    if not np.isfinite(stored).all():
+        reach = float(np.abs(linear).max())
+        raise MeshprepError(f"a node, instance or joint transform reaches {reach:.3g}, beyond "
+                            "float32's range (3.4e+38), in which readers compose transforms")
     try:
+        if (np.linalg.det(stored.astype(np.float64)) == 0).any():
+            raise np.linalg.LinAlgError
         return np.linalg.inv(linear)
     except np.linalg.LinAlgError:
-        raise MeshprepError("a node, instance or joint transform is singular (a scale of 0?): "
-                            "its normals are undefined") from None
+        raise MeshprepError("a node, instance or joint transform is singular (a scale of 0?) "
+                            "as float32 holds it: its normals are undefined") from None
 
 
 def _min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float | None:

@@ -168,6 +168,10 @@ BAD_DOCUMENTS = {  # name -> (edit, what the one line says)
                     "parent"),
     "scale_nan": (_edit("nodes.0.scale", [float("nan"), 1, 1]), "scale"),
     "scale_zero": (_edit("nodes.0.scale", [0, 0, 0]), "singular"),  # was LinAlgError
+    # beyond float32 (the normals overflowed or underflowed to zero: cos φ 0 under exit 0)
+    "scale_1e200": (_edit("nodes.0.scale", [1e200, 1e200, 1e200]), "float32's range"),
+    "scale_1e300_x": (_edit("nodes.0.scale", [1e300, 1, 1]), "float32's range"),
+    "scale_1e-200": (_edit("nodes.0.scale", [1e-200, 1e-200, 1e-200]), "singular"),
     "matrix_short": (_edit("nodes.0.matrix", [1, 0, 0]), "matrix"),
     "extras_500_deep": (_edit("meshes.0.extras", _nested(500)), "nested deeper"),
     "mode_99": (_edit("meshes.0.primitives.0.mode", 99), "mode"),
@@ -386,6 +390,18 @@ def test_coordinates_float32_cannot_hold_are_one_line(tmp_path: Path, scale: flo
         code, err = cli(*command, "--theta", "0.99")
         assert code == 1 and one_line_naming(err, "m.obj") and "float32" in err, err
     assert not (tmp_path / "o.glb").exists()
+
+
+def test_a_node_scale_at_either_end_of_float32s_range_keeps_the_rest_pose(tmp_path: Path) -> None:
+    # a uniform scale moves no normal: the poses measured equal the rest pose's
+    for scale in (1e30, 1e-30):
+        document = tri_document(None)
+        document["nodes"][0]["scale"] = [scale] * 3
+        (tmp_path / "m.glb").write_bytes(glb_bytes(document))
+        code, err = cli("refine", str(tmp_path / "m.glb"), str(tmp_path / "o.glb"), "--theta",
+                        "0.9", "--force")
+        assert code == 0, err
+        assert io.load(tmp_path / "o.glb").meshes[0].tags["theta"] >= 0.9
 
 
 def test_refinement_is_the_same_at_both_ends_of_float32s_range(tmp_path: Path) -> None:
