@@ -67,6 +67,19 @@ def test_the_sidecar_the_input_reads_is_an_input(tmp_path: Path) -> None:
     assert common.is_input(tmp_path / "a.obj.meshprep.json")
 
 
+def test_a_new_file_on_a_deleted_input_s_inode_is_no_input(tmp_path: Path) -> None:
+    # A long-lived process (the API, a batch, a test run) loads a file that is deleted; a
+    # later file may get its inode. It was refused as "an input file" (a batch's manifest,
+    # seen in a full test run).
+    source = tmp_path / "a.obj"
+    source.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    io.load(source)
+    assert common.is_input(source)
+    source.unlink()
+    io.write_atomic(source, b"new")  # the same path, perhaps the same inode
+    assert source.read_bytes() == b"new" and not common.is_input(source)
+
+
 # --- nothing outside the input's folder tree ------------------------------------------------
 
 @pytest.mark.parametrize("where", ["../secret.bin", "{abs}", "sub/../../secret.bin"])

@@ -36,29 +36,36 @@ def no_normals_error(path: str | os.PathLike) -> MeshprepError:
                          f"refined normals or their tag; write {NORMAL_FORMATS} instead")
 
 
-#: (device, inode) of every file this process read as (part of) an input: never a target.
-_INPUTS: set[tuple[int, int]] = set()
+#: (device, inode, mtime) of every file this process read as (part of) an input: never a
+#: target. The mtime tells a file from a later one given a deleted input's inode (a
+#: long-lived process: the API, a batch, a test run).
+_INPUTS: set[tuple[int, int, int]] = set()
 #: Whether a file may name files outside its own folder tree (``--allow-outside-uris``).
 _OUTSIDE_ALLOWED = [False]
 
 
 def protect(path: str | os.PathLike) -> None:
     """Record ``path`` as an input: :func:`meshprep.io.check_targets` refuses to write over
-    it, with or without ``force`` (compared by device and inode, so links count)."""
+    it, with or without ``force`` (compared by device and inode, so links count, and by
+    modification time: a file written since is another)."""
     try:
         info = os.stat(path)
     except OSError:
         return
-    _INPUTS.add((info.st_dev, info.st_ino))
+    _INPUTS.add(_identity(info))
 
 
 def is_input(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is a file recorded by :func:`protect`."""
+    """Whether ``path`` is a file recorded by :func:`protect`, unchanged since."""
     try:
         info = os.stat(path)
     except OSError:
         return False
-    return (info.st_dev, info.st_ino) in _INPUTS
+    return _identity(info) in _INPUTS
+
+
+def _identity(info: os.stat_result) -> tuple[int, int, int]:
+    return info.st_dev, info.st_ino, info.st_mtime_ns
 
 
 def allow_outside_uris(allowed: bool) -> None:
