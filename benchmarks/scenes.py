@@ -6,7 +6,8 @@ Written as plain JSON and one binary chunk (GLB) from numpy arrays, so that scen
 - :func:`character`: a skinned character shaped like a production one (``primitives``
   tubes of one mesh on a chain of ``joints`` joints, one animation of ``keyframes``
   LINEAR rotation keyframes, ~1,045 faces per primitive);
-- :func:`scene`: one small mesh drawn by many nodes, instances, meshes or keyframes.
+- :func:`scene`: one small mesh drawn by many nodes, instances, meshes or keyframes;
+- :func:`animated_nodes`: many animated nodes, each drawing its own mesh (no skin).
 """
 
 from __future__ import annotations
@@ -169,4 +170,40 @@ def scene(path: Path, nodes: int = 1, instances: int = 0, meshes: int = 1,
             "input": glb.accessor(times, "SCALAR"), "output": glb.accessor(scales)}],
             "channels": [{"sampler": 0, "target": {"node": 0, "path": "scale"}}]}]
     glb.json["scenes"], glb.json["scene"] = [{"nodes": list(range(len(node_list)))}], 0
+    return glb.save(path)
+
+
+def animated_nodes(path: Path, nodes: int = 100, keyframes: int = 300, segments: int = 7,
+                   rings: int = 7) -> Path:
+    """Many animated nodes rather than a skin (the shape of issue 22's 8,383-face file):
+    ``nodes`` nodes, each drawing a mesh of its own (a tube of ``2 · segments · (rings - 1)``
+    faces: 8,400 in all by default), children of a root squashed to half its height, each
+    turning about z and x and stretching along its own x with ``keyframes`` LINEAR keyframes
+    1/30 s apart (one animation): every keyframe is a pose of every mesh."""
+    glb = Glb()
+    rng = np.random.default_rng(11)
+    positions, normals, faces = tube(segments, rings, 0.2, 1.0)
+    times = np.arange(keyframes, dtype=np.float32) / 30.0
+    time_accessor = glb.accessor(times, "SCALAR")
+    meshes, node_list, samplers, channels = [], [{"name": "root", "scale": [1.0, 0.5, 1.0],
+                                                  "children": list(range(1, nodes + 1))}], [], []
+    for n, (phase, offset) in enumerate(zip(rng.uniform(0.0, 2 * np.pi, (nodes, 2)),
+                                            rng.uniform(-5.0, 5.0, (nodes, 2)))):
+        meshes.append({"name": f"part {n}", "primitives": [{
+            "attributes": {"POSITION": glb.accessor(positions), "NORMAL": glb.accessor(normals)},
+            "indices": glb.accessor(faces.reshape(-1))}]})
+        node_list.append({"name": f"part {n}", "mesh": n,
+                          "translation": [float(offset[0]), 0.0, float(offset[1])]})
+        swing = 0.6 * np.sin(2 * np.pi * 0.5 * times[:, None] + phase)
+        stretch = np.ones((keyframes, 3), np.float32)
+        stretch[:, 0] = 1.0 + 0.3 * np.sin(2 * np.pi * 0.3 * times + phase[0])
+        for kind, values in (("rotation", _quaternions_z_x(swing[:, 0], swing[:, 1])),
+                             ("scale", stretch)):
+            samplers.append({"input": time_accessor, "output": glb.accessor(
+                values.astype(np.float32)), "interpolation": "LINEAR"})
+            channels.append({"sampler": len(samplers) - 1,
+                             "target": {"node": n + 1, "path": kind}})
+    glb.json["meshes"], glb.json["nodes"] = meshes, node_list
+    glb.json["animations"] = [{"name": "sway", "samplers": samplers, "channels": channels}]
+    glb.json["scenes"], glb.json["scene"] = [{"nodes": [0]}], 0
     return glb.save(path)

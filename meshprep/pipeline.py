@@ -22,7 +22,7 @@ from meshprep.io import gltf_codecs
 from meshprep.io.common import MESHLAB_FORMATS, NO_NORMAL_FORMATS, no_normals_error, read_only_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
-from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, available_memory, refine
+from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -352,7 +352,6 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
     refined: list[Mesh] = list(meshes)
     reports = []
     done: dict[bytes, tuple[Mesh, dict]] = {}  # units of equal data and poses: refined once
-    knobs = options.get("knobs") or Knobs()
     for members in units.values():
         parts = [meshes[i] for i in members]
         joined, width = join(parts)
@@ -367,7 +366,7 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
             report = {**report, "seconds": 0.0}
         else:
             try:
-                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat, knobs.memory_share)
+                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
                         if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
                 write = parts[0].info.get("write") or {}
                 if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
@@ -417,45 +416,37 @@ def _as_part(result: Mesh, part: Mesh) -> Mesh:
 
 
 class _PoseHook:
-    """The refiner's ``pose_normals`` for one mesh: posed normals, new vertices' weights
-    as they will be stored.
+    """The refiner's ``pose_normals`` for one mesh: its vertices' normals in each pose,
+    evaluated on demand (:class:`meshprep.poses.PoseNormals`), new vertices' weights as
+    they will be stored.
 
-    The refiner only appends vertices and never changes one, so each call computes the
-    vertices added since the last call only. ``flat``: (first_new,) bool, the vertices of
-    flat-shaded parts, whose normals no pose changes (:func:`meshprep.poses.posed_normals`).
+    The refiner only appends vertices and never changes one, so each call snaps the
+    weights of the vertices added since the last call only. ``flat``: (first_new,) bool,
+    the vertices of flat-shaded parts, whose normals no pose changes
+    (:func:`meshprep.poses.posed_normals`).
     """
 
     def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
-                 flat: np.ndarray, memory_share: float = MEMORY_SHARE) -> None:
+                 flat: np.ndarray) -> None:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
-        # (P, capacity, 3), filled up to ``done``: room for new vertices, so that a round
-        # writes its vertices' normals in place instead of copying every pose's
-        capacity = first_new + first_new // 4
-        need, available = len(found) * capacity * 24, available_memory()
-        if need > available * memory_share:  # refused before any work, like the face limit
-            raise MeshprepError(
-                f"its {len(found):,} poses × {first_new:,} vertices need "
-                f"{need / 2**30:.2f} GiB of posed normals, more than {memory_share:.0%} of the "
-                f"{available / 2**30:.2f} GiB of memory available: free memory, or measure "
-                f"fewer poses (--poses rest)")
-        self.buffer, self.done = np.empty((len(found), capacity, 3)), 0
+        self.inverses = poses._inverses(found)
+        self.attributes: dict[str, np.ndarray] = {}  # as stored, vertices so far
+        self.done = 0
 
-    def __call__(self, mesh: Mesh) -> np.ndarray:
+    def __call__(self, mesh: Mesh) -> poses.PoseNormals:
         done = self.done
         if mesh.vertex_count > done:
-            stored = skin.snap_new_weights(mesh, self.first_new, self.levels)
-            tail = Mesh(positions=stored.positions[done:], faces=np.empty((0, 3), np.int64),
-                        normals=stored.normals[done:],
-                        attributes={k: v[done:] for k, v in stored.attributes.items()})
-            if mesh.vertex_count > self.buffer.shape[1]:
-                grown = np.empty((len(self.found), mesh.vertex_count * 5 // 4, 3))
-                grown[:, :done] = self.buffer[:, :done]
-                self.buffer = grown
-            posed = poses.posed_normals(tail, self.found, self.buffer[:, done:mesh.vertex_count])
-            flat = self.flat[done:]
-            posed[:, :len(flat)][:, flat] = tail.normals[:len(flat)][flat]
+            tail = Mesh(positions=mesh.positions[done:], faces=np.empty((0, 3), np.int64),
+                        normals=mesh.normals[done:],
+                        attributes={k: v[done:] for k, v in mesh.attributes.items()})
+            tail = skin.snap_new_weights(tail, max(self.first_new - done, 0), self.levels)
+            self.attributes = {k: v if not done else np.concatenate([self.attributes[k], v])
+                               for k, v in tail.attributes.items()}
             self.done = mesh.vertex_count
-        return self.buffer[:, :self.done]
+        fixed = np.zeros(mesh.vertex_count, dtype=bool)
+        fixed[:len(self.flat)] = self.flat
+        return poses.PoseNormals(replace(mesh, attributes=self.attributes), self.found,
+                                 fixed if fixed.any() else None, self.inverses)
 
 
 class _StoredHook:
@@ -476,8 +467,10 @@ class _StoredHook:
             tail = np.stack(seen_normals(current, self.first_new, done))
             self.seen = tail if not done else np.concatenate([self.seen, tail], axis=1)
         single = as_float32(self.seen)
-        sets = np.concatenate([self.seen, single, unit_length(single)])
-        return sets if self.inner is None else np.concatenate([sets, self.inner(mesh)])
+        sets = [self.seen, single, unit_length(single)]
+        if self.inner is not None:  # (one pose at most: held like the reader's sets)
+            sets += self.inner(mesh).blocks(np.arange(mesh.vertex_count), 0)
+        return np.concatenate(sets)
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,

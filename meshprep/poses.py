@@ -37,7 +37,7 @@ rigid nodes and instances) are dropped: they cannot change any dot product.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -256,6 +256,58 @@ def posed_normals(mesh: Mesh, poses: Sequence[Pose], out: np.ndarray | None = No
     for first in range(0, len(poses), step):
         out[first:first + step] = _posed_components(mesh, poses[first:first + step]).transpose(2, 1, 0)
     return out
+
+
+class PoseNormals:
+    """A mesh's unit normals in each of its poses, evaluated for the vertices a check asks
+    for, a block of poses at a time: nothing of P × V is held
+    (:class:`meshprep.refine.criterion.NormalSets`, the refiner's pose sets).
+
+    A vertex's posed normal depends on its own data and the pose only, so the numbers are
+    those of :func:`posed_normals` however the vertices and poses are grouped.
+
+    Parameters
+    ----------
+    mesh : its ``normals`` and the attributes posing reads (morph target normals, skin sets)
+    poses : the poses
+    fixed : (V,) bool, vertices whose normals no pose changes (flat-shaded parts); None: none
+    """
+
+    def __init__(self, mesh: Mesh, poses: Sequence[Pose], fixed: np.ndarray | None = None,
+                 inverses: list[tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+        self.mesh, self.poses, self.fixed = mesh, list(poses), fixed
+        self.inverses = _inverses(self.poses) if inverses is None else inverses
+
+    def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
+        """(B, K, 3) float64 normals of the (K,) int64 ``vertices`` in consecutive blocks
+        of B poses, in pose order; blocks sized to :data:`BLOCK_BYTES` with ``rows``
+        normals gathered per pose from each."""
+        chosen = _posing_part(self.mesh, vertices)
+        fixed = None if self.fixed is None else np.flatnonzero(self.fixed[vertices])
+        step = max(1, BLOCK_BYTES // (200 * len(vertices) + 72 * rows + 1))
+        for first in range(0, len(self.poses), step):
+            stop = min(first + step, len(self.poses))
+            inverses = [(which[(which >= first) & (which < stop)] - first,
+                         inverse[(which >= first) & (which < stop)])
+                        for which, inverse in self.inverses]
+            block = np.ascontiguousarray(
+                _posed_components(chosen, self.poses[first:stop], inverses).transpose(2, 1, 0))
+            if fixed is not None and len(fixed):
+                block[:, fixed] = chosen.normals[fixed]
+            yield block
+
+    def take(self, kept: np.ndarray) -> PoseNormals:
+        """The posed normals of the vertices ``kept`` (int64 indices), in that order."""
+        return PoseNormals(_posing_part(self.mesh, kept), self.poses,
+                           None if self.fixed is None else self.fixed[kept], self.inverses)
+
+
+def _posing_part(mesh: Mesh, vertices: np.ndarray) -> Mesh:
+    """The vertices ``vertices`` of ``mesh`` with what posing reads (normals, attributes),
+    no faces."""
+    return Mesh(positions=mesh.positions[vertices], faces=np.empty((0, 3), dtype=np.int64),
+                normals=mesh.normals[vertices],
+                attributes={key: values[vertices] for key, values in mesh.attributes.items()})
 
 
 def _posed_components(mesh: Mesh, poses: Sequence[Pose],

@@ -8,12 +8,14 @@ one object.
 
 Seams
     Poses: the normal sets besides the mesh's own come from the caller's
-    ``pose_normals`` hook (:func:`_normal_sets`, once per round, for every vertex so
-    far; :class:`meshprep.pipeline._PoseHook` computes only the vertices added since its
-    last call). Every check is made on the faces it is given only: the rounds pass the
-    faces that are new since the last round, the passes after the rounds only the
-    descendants they change, so a hook that evaluates only touched faces or vertices
-    across poses plugs in here without the rest of the refiner knowing.
+    ``pose_normals`` hook (:func:`pose_sets`, once per round, for every vertex so far):
+    an array of sets, or :class:`NormalSets` that evaluate the normals of the vertices a
+    check asks for, a block of poses at a time (:class:`meshprep.poses.PoseNormals`:
+    nothing of P × V is held). Every check is made on the faces it is given only: the
+    rounds pass the faces that are new since the last round, the passes after the
+    rounds only the descendants they change, so only touched faces are evaluated across
+    poses, and each check runs over all sets of a block at once (:func:`_lowest`), not
+    set by set.
 
     Stored normals: :func:`_stored_forms` lists the forms the mesh's own normals take as
     a reader sees them (float32, and float32 scaled to unit length). Every dot and cos φ
@@ -29,15 +31,16 @@ Seams
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from meshprep.analysis import EDGE_CORNERS, face_cos_phi, face_edge_dots
 from meshprep.export import reader_normals
 from meshprep.mesh import Mesh
+from meshprep.poses import BLOCK_BYTES
 
 if TYPE_CHECKING:
     from meshprep.refine.vertices import Vertices
@@ -51,6 +54,38 @@ FLOAT32_DOT_ERROR = 2.0 ** -23
 STORED_DOT_WINDOW = 2.0**-19
 
 
+class NormalSets(Protocol):
+    """Normal sets of a mesh's vertices (one per pose), given a block of sets at a time."""
+
+    def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
+        """(B, K, 3) float64 normals of the (K,) int64 ``vertices`` in consecutive blocks
+        of B sets, all sets in all; ``rows``: how many normals per set the caller gathers
+        from each block (to size blocks)."""
+        ...
+
+    def take(self, kept: np.ndarray) -> NormalSets:
+        """The sets of the vertices ``kept`` (int64 indices), in that order."""
+        ...
+
+
+@dataclass(frozen=True)
+class ArraySets:
+    """:class:`NormalSets` held as arrays: ``sets`` a (S, V, 3) float64 array or a sequence
+    of (V, 3) float64 arrays."""
+
+    sets: Sequence[np.ndarray] | np.ndarray
+
+    def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
+        step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 3 * rows)))
+        for first in range(0, len(self.sets), step):
+            part = self.sets[first:first + step]
+            yield (part[:, vertices] if isinstance(part, np.ndarray)
+                   else np.stack([normals[vertices] for normals in part]))
+
+    def take(self, kept: np.ndarray) -> ArraySets:
+        return ArraySets([normals[kept] for normals in self.sets])
+
+
 @dataclass(frozen=True)
 class Criterion:
     """What a triangle must meet this round: Θ in every normal set, the first as stored too.
@@ -58,15 +93,17 @@ class Criterion:
     Attributes
     ----------
     normal_sets : (V, 3) float64 normal sets of the vertices so far: the mesh's own
-        first, then one per pose (:func:`_normal_sets`)
+        first, then any more (e.g. :func:`meshprep.simplify.stored_normal_sets`)
     theta : Θ
     check_stored : whether the mesh's own normals can differ from their stored forms
         (:func:`_stored_forms`); without it the stored checks are skipped
+    posed : more normal sets, given in blocks (:func:`pose_sets`: the poses)
     """
 
     normal_sets: Sequence[np.ndarray]
     theta: float
     check_stored: bool
+    posed: NormalSets | None = None
 
     @property
     def normals(self) -> np.ndarray:
@@ -74,9 +111,10 @@ class Criterion:
         return self.normal_sets[0]
 
     @property
-    def posed(self) -> Sequence[np.ndarray]:
-        """The pose normal sets, (V, 3) float64 each."""
-        return self.normal_sets[1:]
+    def more(self) -> list[NormalSets]:
+        """Every normal set besides the mesh's own, as :class:`NormalSets`."""
+        held = [ArraySets(self.normal_sets[1:])] if len(self.normal_sets) > 1 else []
+        return held + ([self.posed] if self.posed is not None else [])
 
     def cos_phi(self, faces: np.ndarray) -> np.ndarray:
         """(F,) float64 cos φ of the (F, 3) int64 ``faces``: the smallest over every
@@ -84,8 +122,9 @@ class Criterion:
         cos_phi = face_cos_phi(self.normals, faces)[0]
         if self.check_stored:
             cos_phi = _lowered_to_stored(cos_phi, self.normals, faces, self.theta)
-        for normal_set in self.posed:
-            cos_phi = np.minimum(cos_phi, face_cos_phi(normal_set, faces)[0])
+        low = self.lowest(faces, _edge_dots)
+        if low is not None:  # (as face_cos_phi: a rounding below -1 is -1)
+            cos_phi = np.minimum(cos_phi, np.maximum(low.min(axis=1), -1.0))
         return cos_phi
 
     def edges_failing(self, faces: np.ndarray) -> np.ndarray:
@@ -93,8 +132,8 @@ class Criterion:
         dots = face_edge_dots(self.normals, faces)
         if self.check_stored:
             dots = _lowered_to_stored(dots, self.normals, faces, self.theta)
-        posed_dots = [face_edge_dots(posed, faces) for posed in self.posed]
-        return edges_failing([dots, *posed_dots], self.theta)
+        low = self.lowest(faces, _edge_dots)
+        return edges_failing([dots] if low is None else [dots, low], self.theta)
 
     def lowered(self, dots: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
         """The mesh's own normals' ``dots`` of the vertex pairs ``first``, ``second`` (int
@@ -108,33 +147,59 @@ class Criterion:
         every normal set, the mesh's own as stored too."""
         dots = self.lowered(np.einsum("ij,ij->i", self.normals[first], self.normals[second]),
                             first, second)
-        for normal_set in self.posed:
-            dots = np.minimum(dots, np.einsum("ij,ij->i", normal_set[first], normal_set[second]))
-        return dots
+        low = self.lowest(np.stack([first, second], axis=1),
+                          lambda pairs: np.einsum("ij,ij->i", pairs[:, 0], pairs[:, 1]))
+        return dots if low is None else np.minimum(dots, low)
+
+    def lowest(self, index: np.ndarray, measure: Callable[[np.ndarray], np.ndarray]
+               ) -> np.ndarray | None:
+        """The smallest over every normal set but the mesh's own of ``measure`` of the
+        normals of the vertices ``index`` (None: no such set), all sets of a block at once.
+
+        Parameters
+        ----------
+        index : (N, …) int64 vertex indices
+        measure : maps (M, …, 3) float64 gathered normals (the N rows of each set of a
+            block stacked) to (M, …) values, row by row
+
+        Returns
+        -------
+        (N, …) float64, what ``measure`` gives for one set
+        """
+        if not self.more:
+            return None
+        if not len(index):
+            return measure(np.zeros((0, *index.shape[1:], 3)))
+        used, local = np.unique(index, return_inverse=True)
+        local = local.reshape(index.shape)
+        low = None
+        for sets in self.more:
+            for block in sets.blocks(used, index.size):
+                values = measure(block[:, local].reshape(-1, *index.shape[1:], 3))
+                least = values.reshape(len(block), len(index), *values.shape[1:]).min(axis=0)
+                low = least if low is None else np.minimum(low, least)
+        return low
 
 
-def _normal_sets(vertices: Vertices, pose_normals: Callable[[Mesh], np.ndarray] | None
-                 ) -> list[np.ndarray]:
-    """The (V, 3) normal sets Θ must hold in: the mesh's own, then each pose's (the
-    ``pose_normals`` hook of :func:`~meshprep.refine.refine`, called with the vertices so
-    far as a mesh without faces)."""
+def _edge_dots(corners: np.ndarray) -> np.ndarray:
+    """(M, 3) dots of the (M, 3, 3) corner normals' edges, column k for edge k, as
+    :func:`meshprep.analysis.face_edge_dots` and :func:`face_cos_phi` compute them."""
+    a, b, c = corners[:, 0], corners[:, 1], corners[:, 2]
+    return np.stack([np.einsum("ij,ij->i", a, b), np.einsum("ij,ij->i", b, c),
+                     np.einsum("ij,ij->i", c, a)], axis=1)
+
+
+def pose_sets(vertices: Vertices, pose_normals: Callable[[Mesh], object] | None
+              ) -> NormalSets | None:
+    """The pose normal sets Θ must hold in besides the mesh's own: the ``pose_normals``
+    hook of :func:`~meshprep.refine.refine`, called with the vertices so far as a mesh
+    without faces; it gives a (P, V, 3) float64 array or :class:`NormalSets`."""
     if pose_normals is None:
-        return [vertices.normals]
+        return None
     current = Mesh(positions=vertices.positions, faces=np.empty((0, 3), dtype=np.int64),
                    normals=vertices.normals, attributes=vertices.attributes)
-    return [vertices.normals, *pose_normals(current)]
-
-
-def _cos_phi(normal_sets: Sequence[np.ndarray], faces: np.ndarray, theta: float,
-             check_stored: bool) -> np.ndarray:
-    """(F,) cos φ of ``faces``: the smallest over every normal set, the first (the mesh's
-    own) as stored too (:func:`_lowered_to_stored`)."""
-    cos_phi = face_cos_phi(normal_sets[0], faces)[0]
-    if check_stored:
-        cos_phi = _lowered_to_stored(cos_phi, normal_sets[0], faces, theta)
-    for normal_set in normal_sets[1:]:
-        cos_phi = np.minimum(cos_phi, face_cos_phi(normal_set, faces)[0])
-    return cos_phi
+    found = pose_normals(current)
+    return ArraySets(found) if isinstance(found, np.ndarray) else found
 
 
 def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:

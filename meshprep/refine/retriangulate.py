@@ -200,8 +200,9 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     dots = criterion.lowered(_pairwise(criterion.normals[polygon], np.multiply),
                              *np.broadcast_arrays(polygon[:, :, None], polygon[:, None, :]))
     passes = dots >= theta
-    for normal_set in criterion.posed:
-        passes &= _pairwise(normal_set[polygon], np.multiply) >= theta
+    posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply))
+    if posed is not None:
+        passes &= posed >= theta
     i, k, j, triple = _triples(size)
     points = positions[polygon]
     squared = _pairwise(points, lambda u, v: (u - v) ** 2)

@@ -20,7 +20,7 @@ from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh
 from meshprep.normals import as_float32
-from meshprep.refine.criterion import Criterion, _normal_sets
+from meshprep.refine.criterion import Criterion, pose_sets
 from meshprep.refine.descendants import _blocks, _drop_unused_new, _place_descendants
 from meshprep.refine.edges import _cut_edges, _spread_to_shared_edges
 from meshprep.refine.flips import _flip_new_edges
@@ -179,7 +179,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
 
     while front.fresh.any():
-        criterion = Criterion(_normal_sets(vertices, pose_normals), theta, check_stored)
+        criterion = Criterion([vertices.normals], theta, check_stored,
+                              pose_sets(vertices, pose_normals))
         checked = front.faces[front.fresh]
         cos_phi = criterion.cos_phi(checked)
         front.wide[front.fresh] = cos_phi < 0
@@ -287,17 +288,20 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
     descendants = np.concatenate([part.faces for part in parts])
     roots = np.concatenate([part.roots for part in parts])
     positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
-    posed = _normal_sets(vertices, pose_normals)[1:]
+    posed = pose_sets(vertices, pose_normals)
     order = np.argsort(roots, kind="stable")
     descendants, roots = descendants[order], roots[order]
     optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape
     if retriangulate:
         descendants, roots, optimal = _retriangulate_blocks(
             descendants, roots, vertices.on_edge, mesh.faces, positions,
-            Criterion([normals, *posed], theta, check_stored))
-        descendants, (positions, normals, *posed), attributes = _drop_unused_new(
-            descendants, mesh.vertex_count, [positions, normals, *posed], attributes)
-    criterion = Criterion([normals, *posed], theta, check_stored)
+            Criterion([normals], theta, check_stored, posed))
+        descendants, (positions, normals, kept), attributes = _drop_unused_new(
+            descendants, mesh.vertex_count, [positions, normals, np.arange(len(normals))],
+            attributes)
+        if posed is not None and len(kept) < len(vertices.normals):
+            posed = posed.take(kept)
+    criterion = Criterion([normals], theta, check_stored, posed)
     if flip:
         # a face split in two has one new edge, from a corner to a point on the
         # opposite side: its flip would be degenerate; a re-triangulated face has the
