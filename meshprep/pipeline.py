@@ -513,8 +513,10 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
                 alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
         for found, indices in alike.values():
-            posings = [posing for i in indices
-                       for posing in (scene.meshes[i], _as_stored(scene.meshes[i], levels[i]))]
+            posings = []
+            for i in indices:  # (a mesh stored as it is is posed once)
+                stored = _as_stored(scene.meshes[i], levels[i])
+                posings += [scene.meshes[i], *([stored] if stored is not scene.meshes[i] else [])]
             # measured in the stored and unit models: the float32 ones are READER_SPREAD lower at most
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min())
                          - export.READER_SPREAD)
@@ -538,7 +540,11 @@ def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
     those, and posed normals can differ from float64 ones by more than their rounding."""
     posing = {k: as_float32(v) for k, v in mesh.attributes.items()
               if k.endswith(":NORMAL") or (levels is None and k.startswith("WEIGHTS_"))}
-    return replace(mesh, normals=as_float32(mesh.normals), attributes={**mesh.attributes, **posing})
+    normals = as_float32(mesh.normals)
+    if np.array_equal(normals, mesh.normals) and all(
+            np.array_equal(v, mesh.attributes[k]) for k, v in posing.items()):
+        return mesh  # float32 values already: stored as it is
+    return replace(mesh, normals=normals, attributes={**mesh.attributes, **posing})
 
 
 def shader_path(target: Path, language: str) -> Path:

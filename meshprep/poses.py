@@ -284,14 +284,16 @@ class PoseNormals:
         normals gathered per pose from each."""
         chosen = _posing_part(self.mesh, vertices)
         fixed = None if self.fixed is None else np.flatnonzero(self.fixed[vertices])
-        step = max(1, BLOCK_BYTES // (200 * len(vertices) + 72 * rows + 1))
+        skinned = self.inverses[1][1]  # (S, J, 3, 3): the skin's weights built once
+        weights = _weight_matrix(chosen, skinned.shape[1]) if len(skinned) else None
+        step = max(1, BLOCK_BYTES // (200 * len(vertices) + 48 * rows + 1))
         for first in range(0, len(self.poses), step):
             stop = min(first + step, len(self.poses))
             inverses = [(which[(which >= first) & (which < stop)] - first,
                          inverse[(which >= first) & (which < stop)])
                         for which, inverse in self.inverses]
-            block = np.ascontiguousarray(
-                _posed_components(chosen, self.poses[first:stop], inverses).transpose(2, 1, 0))
+            block = np.ascontiguousarray(_posed_components(
+                chosen, self.poses[first:stop], inverses, weights).transpose(2, 1, 0))
             if fixed is not None and len(fixed):
                 block[:, fixed] = chosen.normals[fixed]
             yield block
@@ -311,10 +313,12 @@ def _posing_part(mesh: Mesh, vertices: np.ndarray) -> Mesh:
 
 
 def _posed_components(mesh: Mesh, poses: Sequence[Pose],
-                      inverses: Sequence[np.ndarray] | None = None) -> np.ndarray:
+                      inverses: Sequence[np.ndarray] | None = None, skin_weights=None) -> np.ndarray:
     """(3, V, P) float64: the x, y and z of ``mesh``'s unit normals in each pose.
 
-    ``inverses``: :func:`_inverses` of ``poses``, where the caller poses several meshes alike.
+    ``inverses``: :func:`_inverses` of ``poses``, where the caller poses several meshes
+    alike; ``skin_weights``: :func:`_weight_matrix` of ``mesh``, where the caller poses it in
+    several blocks.
 
     Morph targets as one sum over targets for all poses; skins as one sparse product of
     the (V, J) vertex weights with the joint normal matrices ``J_k⁻ᵀ`` of every pose;
@@ -339,7 +343,7 @@ def _posed_components(mesh: Mesh, poses: Sequence[Pose],
             # Σ w_k · J_k^-T: the weight-blended normal matrices of the joints,
             # (V, J) sparse weights times (J, 3·3·P) inverse-transposed joint matrices
             joint_count = inverse.shape[1]
-            blended = (_weight_matrix(mesh, joint_count)
+            blended = ((_weight_matrix(mesh, joint_count) if skin_weights is None else skin_weights)
                        @ inverse.transpose(1, 3, 2, 0).reshape(joint_count, -1))
             blended = blended.reshape(mesh.vertex_count, 3, 3, len(which))
             for a in range(3):
@@ -384,6 +388,8 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
 
     ``as_read``: over the posed normals and their float32 rounding, each as computed and
     scaled to unit length again, as :func:`meshprep.export.achieved_theta` reads a mesh.
+    Those forms move a dot by less than :data:`_AS_READ_WINDOW`, so they are computed only
+    for the edges whose posed dot is within it of its pose's lowest (the same minima).
 
     Meshes drawn alike (a glTF mesh's primitives) share each block's pose matrices.
     Evaluated in blocks of poses whose posed normals and gathered corners stay within
@@ -397,30 +403,51 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
             out[m] = _min_cos_phi(mesh.normals, mesh.faces)  # flat: as in mesh space
     if not posed or not len(poses):
         return out
-    per_pose = max((200 + 200 * as_read) * meshes[m].vertex_count
-                   + 64 * min(len(meshes[m].faces), CHUNK_FACES)
+    per_pose = max(200 * meshes[m].vertex_count + 64 * min(len(meshes[m].faces), CHUNK_FACES)
                    for m in posed)
     step = max(1, BLOCK_BYTES // per_pose)
     for first in range(0, len(poses), step):
         block = poses[first:first + step]
         inverses = _inverses(block)
         for m in posed:
-            components = _posed_components(meshes[m], block, inverses)
-            variants = [components]
-            if as_read:
-                single = as_float32(components)
-                variants += [single, _unit_components(components), _unit_components(single)]
+            x, y, z = components = _posed_components(meshes[m], block, inverses)
             low = out[m, first:first + step]
-            for x, y, z in variants:
-                for start in range(0, len(meshes[m].faces), CHUNK_FACES):
-                    corners = meshes[m].faces[start:start + CHUNK_FACES].T
-                    for i, j in ((0, 1), (1, 2), (2, 0)):
-                        a, b = corners[i], corners[j]
-                        dot = x[a] * x[b]
-                        dot += y[a] * y[b]
-                        dot += z[a] * z[b]
-                        np.minimum(low, dot.min(axis=0), out=low)
+            near = []  # (first corners, second corners, poses) of edges near their pose's lowest
+            for start in range(0, len(meshes[m].faces), CHUNK_FACES):
+                corners = meshes[m].faces[start:start + CHUNK_FACES].T
+                for i, j in ((0, 1), (1, 2), (2, 0)):
+                    a, b = corners[i], corners[j]
+                    dot = x[a] * x[b]
+                    dot += y[a] * y[b]
+                    dot += z[a] * z[b]
+                    np.minimum(low, dot.min(axis=0), out=low)
+                    if as_read:  # (the lowest only falls: this keeps every edge that can matter)
+                        rows, at = np.nonzero(dot < low + _AS_READ_WINDOW)
+                        near.append((a[rows], b[rows], at))
+            if near:
+                a, b, at = (np.concatenate(part) for part in zip(*near))
+                np.minimum.at(low, at, _read_dots(components[:, a, at], components[:, b, at]))
     return out
+
+
+#: The float32 rounding of unit vectors moves their dot by at most 2⁻²³ and scaling the
+#: rounded ones to unit length by less than 2⁻²² more: a form read of posed normals
+#: (:func:`pose_minima`'s ``as_read``) is within this of their float64 dot.
+_AS_READ_WINDOW = 2.0 ** -21
+
+
+def _read_dots(first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """(K,) the lowest dot of the (3, K) posed normal pairs in the forms a reader holds them
+    (float32 rounding, and each form scaled to unit length), computed as
+    :func:`pose_minima` computes the float64 ones."""
+    low = None
+    for form in (as_float32, _unit_components, lambda c: _unit_components(as_float32(c))):
+        (x, y, z), (u, v, w) = form(first), form(second)
+        dot = x * u
+        dot += y * v
+        dot += z * w
+        low = dot if low is None else np.minimum(low, dot)
+    return low
 
 
 def _unit_components(components: np.ndarray) -> np.ndarray:

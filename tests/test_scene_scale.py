@@ -1,5 +1,5 @@
 """Scenes of many nodes, instances, meshes and keyframes: evaluated in batches, equal
-meshes refined once, and a pose set too large for memory refused before any work."""
+meshes refined once (the refiner's poses in bounded memory: tests/test_pose_memory.py)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pygltflib
-import pytest
 from test_poses import SAMPLES, Builder, bend_triangle
 
 from meshprep import io, pipeline, poses
-from meshprep.errors import MeshprepError
-from meshprep.pipeline import RefineSettings, refine_file
 
 RIGGED = SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb"
 
@@ -37,17 +34,6 @@ def test_equal_meshes_are_refined_once_and_keep_their_names(shared_meshes, monke
     calls.clear()
     pipeline.refine_meshes([mesh, other], 0.96875, mesh_poses=[found, found[:1]])
     assert len(calls) == 2
-
-
-def test_poses_that_do_not_fit_in_memory_are_refused_at_once(shared_meshes, tmp_path,
-                                                             monkeypatch):
-    monkeypatch.setattr(pipeline, "available_memory", lambda: 100_000)
-    with pytest.raises(MeshprepError, match=r"its 50 poses × \d+ vertices need 0\.00 GiB of "
-                                            r"posed normals, more than 50% of the 0\.00 GiB"):
-        refine_file(shared_meshes / RIGGED, tmp_path / "o.glb", RefineSettings(theta=0.96875))
-    assert not (tmp_path / "o.glb").exists()
-    refine_file(shared_meshes / RIGGED, tmp_path / "rest.glb",
-                RefineSettings(theta=0.96875, poses="rest"))  # rest poses: none to hold
 
 
 def test_many_nodes_give_one_pose_each(tmp_path: Path):

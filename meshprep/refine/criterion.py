@@ -76,7 +76,7 @@ class ArraySets:
     sets: Sequence[np.ndarray] | np.ndarray
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
-        step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 3 * rows)))
+        step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 2 * rows) + 1))
         for first in range(0, len(self.sets), step):
             part = self.sets[first:first + step]
             yield (part[:, vertices] if isinstance(part, np.ndarray)
@@ -175,7 +175,8 @@ class Criterion:
         low = None
         for sets in self.more:
             for block in sets.blocks(used, index.size):
-                values = measure(block[:, local].reshape(-1, *index.shape[1:], 3))
+                # (np.take gives the (B, N, …, 3) gather C-ordered: stacking B and N is free)
+                values = measure(np.take(block, local, axis=1).reshape(-1, *index.shape[1:], 3))
                 least = values.reshape(len(block), len(index), *values.shape[1:]).min(axis=0)
                 low = least if low is None else np.minimum(low, least)
         return low
