@@ -12,6 +12,13 @@
    same joint matrices, skinning and cos φ in a few array expressions, interleaved,
    medians), and ns per (face × pose) as keyframes and primitives grow (linear growth: a
    flat column).
+3. Many animated nodes rather than a skin (``scenes.animated_nodes``: issue 22's 8,383-face
+   file took 47 s to ``inspect``): 100 nodes, each drawing its own 84-face mesh, 300
+   keyframes of rotation and non-uniform scale under a squashed root: ``inspect`` and
+   ``refine --theta 0.9`` as commands, and ns per (face × pose) as nodes and keyframes grow.
+
+Commands report wall and CPU seconds (user + system: what the process itself cost on a
+loaded machine) and peak resident memory.
 
 Run:  python benchmarks/bench_poses.py [--repeat 5] [--quick]
 """
@@ -106,8 +113,9 @@ def reference_minimum(path: Path) -> float:
     return low
 
 
-def run_command(*args: str) -> tuple[float, float, str]:
-    """Wall seconds and peak resident MiB of ``python -m meshprep_cli ARGS``, and its output."""
+def run_command(*args: str) -> tuple[float, float, float, str]:
+    """Wall seconds, CPU seconds and peak resident MiB of ``python -m meshprep_cli ARGS``,
+    and its output."""
     start = time.perf_counter()
     process = subprocess.Popen([sys.executable, "-m", "meshprep_cli", *args],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -115,7 +123,19 @@ def run_command(*args: str) -> tuple[float, float, str]:
     _, status, usage = os.wait4(process.pid, 0)
     if status:
         raise SystemExit(f"meshprep {' '.join(args)} failed:\n{output}")
-    return time.perf_counter() - start, usage.ru_maxrss / 1024, output
+    return (time.perf_counter() - start, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024,
+            output)
+
+
+def commands(path: Path, folder: Path, count: int) -> None:
+    """``inspect --poses rest``, ``inspect`` and ``refine --theta 0.9`` of ``path`` (the first
+    ``count``), one line each."""
+    for args in (["inspect", str(path), "--poses", "rest"], ["inspect", str(path)],
+                 ["refine", str(path), str(folder / "out.glb"), "--theta", "0.9",
+                  "--force"])[:count]:
+        seconds, cpu, mib, _ = run_command(*args)
+        print(f"  meshprep {' '.join(a if '/' not in a else Path(a).name for a in args):<44} "
+              f"{seconds:>7.2f} s wall {cpu:>7.2f} s CPU {mib:>7.0f} MiB peak")
 
 
 def samples(repeat: int) -> None:
@@ -146,12 +166,7 @@ def character(repeat: int, quick: bool) -> None:
         scene = io.load(path)
         print(f"\nsynthetic character: {len(scene.meshes)} primitives, "
               f"{sum(m.face_count for m in scene.meshes):,} faces, 18 joints, 1,309 keyframes")
-        for args in (["inspect", str(path), "--poses", "rest"], ["inspect", str(path)],
-                     ["refine", str(path), str(Path(folder) / "out.glb"), "--theta", "0.9",
-                      "--force"])[: 2 if quick else 3]:
-            seconds, mib, _ = run_command(*args)
-            print(f"  meshprep {' '.join(a if '/' not in a else Path(a).name for a in args):<52} "
-                  f"{seconds:>7.2f} s {mib:>7.0f} MiB peak")
+        commands(path, Path(folder), 2 if quick else 3)
         ours, theirs = [], []
         for _ in range(repeat):  # interleaved: the same load on both
             start = time.perf_counter()
@@ -175,6 +190,24 @@ def character(repeat: int, quick: bool) -> None:
                   f"{1e9 * seconds / pairs:>15.1f}")
 
 
+def animated_nodes(repeat: int, quick: bool) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = scenes.animated_nodes(Path(folder) / "nodes.glb")
+        scene = io.load(path)
+        print(f"\nmany animated nodes: {len(scene.meshes)} meshes, "
+              f"{sum(m.face_count for m in scene.meshes):,} faces, 300 keyframes, no skin")
+        commands(path, Path(folder), 2 if quick else 3)
+        print(f"\n  {'nodes':>10} {'keyframes':>9} {'faces × poses':>14} {'s':>8} "
+              f"{'ns/(face×pose)':>15}")
+        for nodes, keyframes in ((25, 300), (50, 300), (100, 300), (100, 75), (100, 150)):
+            grown = io.load(scenes.animated_nodes(Path(folder) / "grown.glb", nodes=nodes,
+                                                  keyframes=keyframes))
+            pairs = face_poses(grown)
+            seconds = median_seconds(functools.partial(measure_all, grown), repeat)
+            print(f"  {nodes:>10} {keyframes:>9} {pairs:>14,} {seconds:>8.3f} "
+                  f"{1e9 * seconds / pairs:>15.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -182,6 +215,7 @@ def main() -> None:
     args = parser.parse_args()
     samples(args.repeat)
     character(args.repeat, args.quick)
+    animated_nodes(args.repeat, args.quick)
 
 
 if __name__ == "__main__":

@@ -433,7 +433,7 @@ class _PoseHook:
         self.attributes: dict[str, np.ndarray] = {}  # as stored, vertices so far
         self.done = 0
 
-    def __call__(self, mesh: Mesh) -> poses.PoseNormals:
+    def __call__(self, mesh: Mesh) -> list[poses.PoseNormals]:
         done = self.done
         if mesh.vertex_count > done:
             tail = Mesh(positions=mesh.positions[done:], faces=np.empty((0, 3), np.int64),
@@ -445,8 +445,12 @@ class _PoseHook:
             self.done = mesh.vertex_count
         fixed = np.zeros(mesh.vertex_count, dtype=bool)
         fixed[:len(self.flat)] = self.flat
-        return poses.PoseNormals(replace(mesh, attributes=self.attributes), self.found,
-                                 fixed if fixed.any() else None, self.inverses)
+        data = replace(mesh, attributes=self.attributes)
+        # posed from the data and, where it differs, from the data as a file stores it:
+        # the two posings a tag measures (tag_scene)
+        return [poses.PoseNormals(posing, self.found, fixed if fixed.any() else None,
+                                  self.inverses)
+                for posing in {id(m): m for m in (data, _as_stored(data, self.levels))}.values()]
 
 
 class _StoredHook:
@@ -469,7 +473,8 @@ class _StoredHook:
         single = as_float32(self.seen)
         sets = [self.seen, single, unit_length(single)]
         if self.inner is not None:  # (one pose at most: held like the reader's sets)
-            sets += self.inner(mesh).blocks(np.arange(mesh.vertex_count), 0)
+            sets += [block for posing in self.inner(mesh)
+                     for block in posing.blocks(np.arange(mesh.vertex_count), 0)]
         return np.concatenate(sets)
 
 

@@ -273,6 +273,8 @@ class PoseNormals:
     fixed : (V,) bool, vertices whose normals no pose changes (flat-shaded parts); None: none
     """
 
+    as_read = True  # a tag reads posed normals in the stored and unit forms (pose_minima)
+
     def __init__(self, mesh: Mesh, poses: Sequence[Pose], fixed: np.ndarray | None = None,
                  inverses: list[tuple[np.ndarray, np.ndarray]] | None = None) -> None:
         self.mesh, self.poses, self.fixed = mesh, list(poses), fixed

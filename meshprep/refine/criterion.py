@@ -38,8 +38,9 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from meshprep.analysis import EDGE_CORNERS, face_cos_phi, face_edge_dots
-from meshprep.export import reader_normals
+from meshprep.export import READER_SPREAD, reader_normals
 from meshprep.mesh import Mesh
+from meshprep.normals import as_float32, unit_length
 from meshprep.poses import BLOCK_BYTES
 
 if TYPE_CHECKING:
@@ -67,6 +68,11 @@ class NormalSets(Protocol):
         """The sets of the vertices ``kept`` (int64 indices), in that order."""
         ...
 
+    #: The sets are posed normals: a tag measures them in the stored and unit forms and
+    #: bounds the float32 normalizations by :data:`meshprep.export.READER_SPREAD`
+    #: (:func:`meshprep.poses.pose_minima`), so values near Θ are lowered to that (:func:`_as_read`).
+    as_read: bool
+
 
 @dataclass(frozen=True)
 class ArraySets:
@@ -74,6 +80,7 @@ class ArraySets:
     of (V, 3) float64 arrays."""
 
     sets: Sequence[np.ndarray] | np.ndarray
+    as_read = False
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 2 * rows) + 1))
@@ -103,7 +110,7 @@ class Criterion:
     normal_sets: Sequence[np.ndarray]
     theta: float
     check_stored: bool
-    posed: NormalSets | None = None
+    posed: Sequence[NormalSets] = ()
 
     @property
     def normals(self) -> np.ndarray:
@@ -114,7 +121,7 @@ class Criterion:
     def more(self) -> list[NormalSets]:
         """Every normal set besides the mesh's own, as :class:`NormalSets`."""
         held = [ArraySets(self.normal_sets[1:])] if len(self.normal_sets) > 1 else []
-        return held + ([self.posed] if self.posed is not None else [])
+        return held + list(self.posed)
 
     def cos_phi(self, faces: np.ndarray) -> np.ndarray:
         """(F,) float64 cos φ of the (F, 3) int64 ``faces``: the smallest over every
@@ -176,7 +183,10 @@ class Criterion:
         for sets in self.more:
             for block in sets.blocks(used, index.size):
                 # (np.take gives the (B, N, …, 3) gather C-ordered: stacking B and N is free)
-                values = measure(np.take(block, local, axis=1).reshape(-1, *index.shape[1:], 3))
+                gathered = np.take(block, local, axis=1).reshape(-1, *index.shape[1:], 3)
+                values = measure(gathered)
+                if sets.as_read:
+                    values = _as_read(values, gathered, measure, self.theta)
                 least = values.reshape(len(block), len(index), *values.shape[1:]).min(axis=0)
                 low = least if low is None else np.minimum(low, least)
         return low
@@ -190,17 +200,43 @@ def _edge_dots(corners: np.ndarray) -> np.ndarray:
                      np.einsum("ij,ij->i", c, a)], axis=1)
 
 
+#: Dots of unit vectors summed in another order (or with a fused multiply-add) differ by
+#: less than this: :func:`_as_read` keeps it below the tag's own sums.
+_SUM_SLACK = 2.0**-48
+
+
+def _as_read(values: np.ndarray, gathered: np.ndarray, measure: Callable[[np.ndarray], np.ndarray],
+             theta: float) -> np.ndarray:
+    """``values`` = ``measure(gathered)`` of posed normals, those in ``[Θ, Θ +
+    STORED_DOT_WINDOW)`` lowered to what a tag states of them: the lowest over the normals
+    as computed, rounded to float32, and each scaled to unit length, less
+    :data:`~meshprep.export.READER_SPREAD` (the float32 normalizations'), so that a face
+    passing here is tagged at Θ or more (:func:`meshprep.poses.pose_minima`). The forms
+    move a dot by less than 2⁻²¹, so values above the window stay above Θ."""
+    near = (values >= theta) & (values < theta + STORED_DOT_WINDOW)
+    rows = near.reshape(len(values), -1).any(axis=1)
+    if not rows.any():
+        return values
+    values = values.copy()
+    chosen, read = gathered[rows], values[rows]
+    single = as_float32(chosen)
+    for form in (single, unit_length(chosen), unit_length(single)):
+        read = np.minimum(read, measure(form))
+    values[rows] = np.where(near[rows], read - (READER_SPREAD + _SUM_SLACK), values[rows])
+    return values
+
+
 def pose_sets(vertices: Vertices, pose_normals: Callable[[Mesh], object] | None
-              ) -> NormalSets | None:
+              ) -> list[NormalSets]:
     """The pose normal sets Θ must hold in besides the mesh's own: the ``pose_normals``
     hook of :func:`~meshprep.refine.refine`, called with the vertices so far as a mesh
-    without faces; it gives a (P, V, 3) float64 array or :class:`NormalSets`."""
+    without faces; it gives a (P, V, 3) float64 array or a list of :class:`NormalSets`."""
     if pose_normals is None:
-        return None
+        return []
     current = Mesh(positions=vertices.positions, faces=np.empty((0, 3), dtype=np.int64),
                    normals=vertices.normals, attributes=vertices.attributes)
     found = pose_normals(current)
-    return ArraySets(found) if isinstance(found, np.ndarray) else found
+    return [ArraySets(found)] if isinstance(found, np.ndarray) else list(found)
 
 
 def edges_failing(dots: Sequence[np.ndarray], theta: float) -> np.ndarray:

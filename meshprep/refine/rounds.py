@@ -299,8 +299,8 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
         descendants, (positions, normals, kept), attributes = _drop_unused_new(
             descendants, mesh.vertex_count, [positions, normals, np.arange(len(normals))],
             attributes)
-        if posed is not None and len(kept) < len(vertices.normals):
-            posed = posed.take(kept)
+        if len(kept) < len(vertices.normals):
+            posed = [sets.take(kept) for sets in posed]
     criterion = Criterion([normals], theta, check_stored, posed)
     if flip:
         # a face split in two has one new edge, from a corner to a point on the

@@ -1,0 +1,52 @@
+"""A tag's Θ over poses is the Θ asked for: the refiner checks posed normals near Θ in
+the forms the tag measures them in (stored, unit, less the float32 normalizations' spread)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pygltflib
+import pytest
+import trimesh
+from test_poses import Builder
+
+import meshprep
+from meshprep.pipeline import RefineSettings, refine_file
+
+
+def _scene(scale: float) -> trimesh.Scene:
+    """An icosphere drawn as it is and by a node scaled ``scale`` along y."""
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    scene = trimesh.Scene()
+    scene.add_geometry(sphere, node_name="plain")
+    scene.add_geometry(sphere, node_name="scaled", transform=np.diag([1.0, scale, 1.0, 1.0]))
+    return scene
+
+
+@pytest.mark.parametrize("scale", [2.0, 5.0])
+def test_a_trimesh_node_scaled_non_uniformly_is_tagged_the_theta_asked(scale):
+    """Reproduces the session's finding: refined to 0.999 in poses, a node scale of 5 was
+    tagged 0.9989987 (the posed faces met Θ in float64, the tag reads them lower)."""
+    refined, _ = meshprep.prepare(_scene(scale), theta=0.999)
+    tags = [mesh.metadata["meshprep"]["theta"] for mesh in refined.geometry.values()]
+    assert len(tags) == 2 and min(tags) >= 0.999
+
+
+@pytest.mark.parametrize("scale", [2.0, 5.0])
+def test_a_gltf_node_scaled_non_uniformly_is_tagged_the_theta_asked(tmp_path, scale):
+    """The same sphere as a glTF mesh (float32 normals) drawn by a plain node and by one
+    scaled non-uniformly: its one tag was 0.9989991 at a scale of 2 before."""
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    builder = Builder()
+    primitive = pygltflib.Primitive(attributes=pygltflib.Attributes(
+        POSITION=builder.accessor(sphere.vertices), NORMAL=builder.accessor(sphere.vertex_normals)),
+        indices=builder.accessor(np.asarray(sphere.faces).reshape(-1), pygltflib.UNSIGNED_INT))
+    builder.document.meshes = [pygltflib.Mesh(name="sphere", primitives=[primitive])]
+    builder.document.nodes = [pygltflib.Node(name="plain", mesh=0),
+                              pygltflib.Node(name="scaled", mesh=0, scale=[1.0, scale, 1.0])]
+    builder.document.scenes = [pygltflib.Scene(nodes=[0, 1])]
+    path = builder.save(tmp_path / "scaled.glb")
+    refine_file(path, tmp_path / "out.glb", RefineSettings(theta=0.999))
+    (mesh,) = meshprep.load(tmp_path / "out.glb").meshes
+    assert mesh.face_count > len(sphere.faces) and mesh.tags["theta"] >= 0.999
+    checked = meshprep.check(tmp_path / "out.glb")
+    assert checked["ok"] and [entry["status"] for entry in checked["meshes"]] == ["true"]
