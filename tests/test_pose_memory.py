@@ -23,13 +23,15 @@ SKINNED = ("RiggedSimple/glTF-Binary/RiggedSimple.glb",
 
 
 class _HeldPoses:
-    """The former hook: every pose's normals of every vertex held, (P, V, 3)."""
+    """The hook's posings with every pose's normals of every vertex held, (P, V, 3) each."""
 
-    def __init__(self, found: list[poses.Pose]) -> None:
-        self.found = found
+    def __init__(self, hook: pipeline._PoseHook) -> None:
+        self.hook = hook
 
-    def __call__(self, mesh: Mesh) -> np.ndarray:
-        return poses.posed_normals(mesh, self.found)
+    def __call__(self, mesh: Mesh) -> list[ArraySets]:
+        every = np.arange(mesh.vertex_count)
+        return [ArraySets(np.concatenate(list(posing.blocks(every, 0))), as_read=True)
+                for posing in self.hook(mesh)]
 
 
 @pytest.mark.parametrize("sample", SKINNED)
@@ -40,10 +42,12 @@ def test_poses_streamed_a_pose_at_a_time_refine_as_every_pose_held(shared_meshes
     found = poses.scene_poses(scene)[0]
     (mesh,) = scene.meshes[:1]
     assert len(found) > 1
-    held, _ = refine(mesh, 0.999, pose_normals=_HeldPoses(found), triangles=triangles)
+    def hook() -> pipeline._PoseHook:
+        return pipeline._PoseHook(found, mesh.vertex_count, None, np.zeros(mesh.vertex_count, bool))
+
+    held, _ = refine(mesh, 0.999, pose_normals=_HeldPoses(hook()), triangles=triangles)
     monkeypatch.setattr(poses, "BLOCK_BYTES", 1)  # blocks of one pose
-    hook = pipeline._PoseHook(found, mesh.vertex_count, None, np.zeros(mesh.vertex_count, bool))
-    streamed, _ = refine(mesh, 0.999, pose_normals=hook, triangles=triangles)
+    streamed, _ = refine(mesh, 0.999, pose_normals=hook(), triangles=triangles)
     assert streamed.face_count > mesh.face_count
     for key in ("positions", "faces", "normals"):
         assert np.array_equal(getattr(streamed, key), getattr(held, key))
@@ -87,7 +91,7 @@ def test_the_batched_checks_are_the_set_by_set_checks():
     faces = rng.integers(0, 400, (900, 3))
     first, second = rng.integers(0, 400, (2, 300))
     theta = float(np.median(face_cos_phi(sets[3], faces)[0]))
-    batched = Criterion([sets[0]], theta, False, ArraySets(sets[1:]))
+    batched = Criterion([sets[0]], theta, False, [ArraySets(sets[1:])])
     one_by_one = [Criterion([normals], theta, False) for normals in sets]
     assert np.array_equal(batched.cos_phi(faces),
                           np.min([c.cos_phi(faces) for c in one_by_one], axis=0))

@@ -77,10 +77,10 @@ class NormalSets(Protocol):
 @dataclass(frozen=True)
 class ArraySets:
     """:class:`NormalSets` held as arrays: ``sets`` a (S, V, 3) float64 array or a sequence
-    of (V, 3) float64 arrays."""
+    of (V, 3) float64 arrays; ``as_read``: as :class:`NormalSets` (posed normals)."""
 
     sets: Sequence[np.ndarray] | np.ndarray
-    as_read = False
+    as_read: bool = False
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 2 * rows) + 1))
@@ -90,7 +90,7 @@ class ArraySets:
                    else np.stack([normals[vertices] for normals in part]))
 
     def take(self, kept: np.ndarray) -> ArraySets:
-        return ArraySets([normals[kept] for normals in self.sets])
+        return ArraySets([normals[kept] for normals in self.sets], self.as_read)
 
 
 @dataclass(frozen=True)

@@ -88,7 +88,7 @@ def refine(
     position: str = "flat",
     shape_factor: float = 0.75,
     max_faces: int | None = None,
-    pose_normals: Callable[[Mesh], np.ndarray] | None = None,
+    pose_normals: Callable[[Mesh], object] | None = None,
     triangles: str = "fewest",
     knobs: Knobs = DEFAULT_KNOBS,
 ) -> tuple[Mesh, dict]:
@@ -105,7 +105,9 @@ def refine(
         :func:`~meshprep.refine.limits.default_max_faces`
     pose_normals : the other normals the mesh is drawn with (node transforms, skins,
         morphs: :func:`meshprep.poses.posed_normals`): called each round with the current
-        mesh (its faces left empty), it returns (P, V, 3) unit normals. An edge is split
+        mesh (its faces left empty), it returns (P, V, 3) unit normals, or a list of
+        :class:`~meshprep.refine.criterion.NormalSets` that evaluate them on demand for the
+        vertices a check asks for (:class:`meshprep.poses.PoseNormals`). An edge is split
         when its end normals fail Θ in the mesh's own normals or in any of these, and
         cos φ in the report is the lowest over all of them. New vertices get their data
         as without it; their posed normals are the hook's
