@@ -179,15 +179,20 @@ def character(repeat: int, quick: bool) -> None:
         worst = poses.scene_summary(scene)[1]["worst"]["cos_phi"]
         print(f"  every pose measured: meshprep {ours_s:.3f} s, numpy reference {theirs_s:.3f} s, "
               f"ratio {ours_s / theirs_s:.2f} (min cos φ {worst:.9f} vs {reference:.9f})")
-        print(f"\n  {'primitives':>10} {'keyframes':>9} {'faces × poses':>14} {'s':>8} "
-              f"{'ns/(face×pose)':>15}")
-        for primitives, keyframes in ((15, 1309), (30, 1309), (59, 1309), (59, 327), (59, 654)):
-            grown = io.load(scenes.character(Path(folder) / "grown.glb", primitives=primitives,
-                                             keyframes=keyframes))
-            pairs = face_poses(grown)
-            seconds = median_seconds(functools.partial(measure_all, grown), max(1, repeat // 2))
-            print(f"  {primitives:>10} {keyframes:>9} {pairs:>14,} {seconds:>8.3f} "
-                  f"{1e9 * seconds / pairs:>15.1f}")
+        growth("primitives", lambda primitives, keyframes: scenes.character(
+            Path(folder) / "grown.glb", primitives=primitives, keyframes=keyframes),
+            ((15, 1309), (30, 1309), (59, 1309), (59, 327), (59, 654)), max(1, repeat // 2))
+
+
+def growth(what: str, make, sizes, repeat: int) -> None:
+    """ns per (face × pose) of measuring every pose of ``make(count, keyframes)`` for each
+    ``(count, keyframes)`` of ``sizes``: a flat column is growth linear in both."""
+    print(f"\n  {what:>10} {'keyframes':>9} {'faces × poses':>14} {'s':>8} {'ns/(face×pose)':>15}")
+    for count, keyframes in sizes:
+        grown = io.load(make(count, keyframes))
+        pairs = face_poses(grown)
+        seconds = median_seconds(functools.partial(measure_all, grown), repeat)
+        print(f"  {count:>10} {keyframes:>9} {pairs:>14,} {seconds:>8.3f} {1e9 * seconds / pairs:>15.1f}")
 
 
 def animated_nodes(repeat: int, quick: bool) -> None:
@@ -197,15 +202,9 @@ def animated_nodes(repeat: int, quick: bool) -> None:
         print(f"\nmany animated nodes: {len(scene.meshes)} meshes, "
               f"{sum(m.face_count for m in scene.meshes):,} faces, 300 keyframes, no skin")
         commands(path, Path(folder), 2 if quick else 3)
-        print(f"\n  {'nodes':>10} {'keyframes':>9} {'faces × poses':>14} {'s':>8} "
-              f"{'ns/(face×pose)':>15}")
-        for nodes, keyframes in ((25, 300), (50, 300), (100, 300), (100, 75), (100, 150)):
-            grown = io.load(scenes.animated_nodes(Path(folder) / "grown.glb", nodes=nodes,
-                                                  keyframes=keyframes))
-            pairs = face_poses(grown)
-            seconds = median_seconds(functools.partial(measure_all, grown), repeat)
-            print(f"  {nodes:>10} {keyframes:>9} {pairs:>14,} {seconds:>8.3f} "
-                  f"{1e9 * seconds / pairs:>15.1f}")
+        growth("nodes", lambda nodes, keyframes: scenes.animated_nodes(
+            Path(folder) / "grown.glb", nodes=nodes, keyframes=keyframes),
+            ((25, 300), (50, 300), (100, 300), (100, 75), (100, 150)), repeat)
 
 
 def main() -> None:

@@ -445,12 +445,9 @@ class _PoseHook:
             self.done = mesh.vertex_count
         fixed = np.zeros(mesh.vertex_count, dtype=bool)
         fixed[:len(self.flat)] = self.flat
-        data = replace(mesh, attributes=self.attributes)
-        # posed from the data and, where it differs, from the data as a file stores it:
-        # the two posings a tag measures (tag_scene)
         return [poses.PoseNormals(posing, self.found, fixed if fixed.any() else None,
-                                  self.inverses)
-                for posing in {id(m): m for m in (data, _as_stored(data, self.levels))}.values()]
+                                  self.inverses)  # the posings a tag measures (tag_scene)
+                for posing in _posings(replace(mesh, attributes=self.attributes), self.levels)]
 
 
 class _StoredHook:
@@ -518,10 +515,7 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
                 alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
         for found, indices in alike.values():
-            posings = []
-            for i in indices:  # (a mesh stored as it is is posed once)
-                stored = _as_stored(scene.meshes[i], levels[i])
-                posings += [scene.meshes[i], *([stored] if stored is not scene.meshes[i] else [])]
+            posings = [posing for i in indices for posing in _posings(scene.meshes[i], levels[i])]
             # measured in the stored and unit models: the float32 ones are READER_SPREAD lower at most
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min())
                          - export.READER_SPREAD)
@@ -537,6 +531,12 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             tagged[i].tags = tags
             export.seal(tagged[i])  # measured on exactly this data: saved as it is
     return scene.with_meshes(tagged)
+
+
+def _posings(mesh: Mesh, levels: int | None) -> list[Mesh]:
+    """``mesh`` and, where it differs, :func:`_as_stored` of it: the data a tag poses."""
+    stored = _as_stored(mesh, levels)
+    return [mesh] if stored is mesh else [mesh, stored]
 
 
 def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
