@@ -113,18 +113,32 @@ def reference_minimum(path: Path) -> float:
     return low
 
 
+#: Runs the command line and writes its process's own peak resident memory (VmHWM, KiB) to
+#: the file named by MESHPREP_BENCH_PEAK: a child's ru_maxrss starts at its parent's size.
+_PEAK = """import atexit, os, runpy, sys
+def peak():
+    with open("/proc/self/status") as status, open(os.environ["MESHPREP_BENCH_PEAK"], "w") as out:
+        out.write(next(line.split()[1] for line in status if line.startswith("VmHWM")))
+atexit.register(peak)
+sys.argv[0] = "meshprep"
+runpy.run_module("meshprep_cli", run_name="__main__")
+"""
+
+
 def run_command(*args: str) -> tuple[float, float, float, str]:
     """Wall seconds, CPU seconds and peak resident MiB of ``python -m meshprep_cli ARGS``,
     and its output."""
-    start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-m", "meshprep_cli", *args],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    output = process.stdout.read()
-    _, status, usage = os.wait4(process.pid, 0)
-    if status:
-        raise SystemExit(f"meshprep {' '.join(args)} failed:\n{output}")
-    return (time.perf_counter() - start, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024,
-            output)
+    with tempfile.NamedTemporaryFile() as peak:
+        start = time.perf_counter()
+        process = subprocess.Popen([sys.executable, "-c", _PEAK, *args], stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, text=True,
+                                   env={**os.environ, "MESHPREP_BENCH_PEAK": peak.name})
+        output = process.stdout.read()
+        _, status, usage = os.wait4(process.pid, 0)
+        if status:
+            raise SystemExit(f"meshprep {' '.join(args)} failed:\n{output}")
+        return (time.perf_counter() - start, usage.ru_utime + usage.ru_stime,
+                int(Path(peak.name).read_text()) / 1024, output)
 
 
 def commands(path: Path, folder: Path, count: int) -> None:
