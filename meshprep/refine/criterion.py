@@ -14,8 +14,9 @@ Seams
     nothing of P × V is held). Every check is made on the faces it is given only: the
     rounds pass the faces that are new since the last round, the passes after the
     rounds only the descendants they change, so only touched faces are evaluated across
-    poses, and each check runs over all sets of a block at once (:func:`_lowest`), not
-    set by set.
+    poses, and each check runs over all sets of a block at once
+    (:meth:`Criterion.lowest`), not set by set. Posed values near Θ are lowered to what
+    a tag states of them (:func:`_as_read`), so that the tag meets the Θ asked.
 
     Stored normals: :func:`_stored_forms` lists the forms the mesh's own normals take as
     a reader sees them (float32, and float32 scaled to unit length). Every dot and cos φ
@@ -212,7 +213,8 @@ def _as_read(values: np.ndarray, gathered: np.ndarray, measure: Callable[[np.nda
     as computed, rounded to float32, and each scaled to unit length, less
     :data:`~meshprep.export.READER_SPREAD` (the float32 normalizations'), so that a face
     passing here is tagged at Θ or more (:func:`meshprep.poses.pose_minima`). The forms
-    move a dot by less than 2⁻²¹, so values above the window stay above Θ."""
+    move a dot by less than 2⁻²¹ and 2⁻¹⁹ − 2⁻²¹ − READER_SPREAD = 3·2⁻²⁴, so values above
+    the window are tagged above Θ as they are."""
     near = (values >= theta) & (values < theta + STORED_DOT_WINDOW)
     rows = near.reshape(len(values), -1).any(axis=1)
     if not rows.any():
