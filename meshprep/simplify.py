@@ -628,7 +628,7 @@ def uv_stretch(mesh: Mesh, key: str = "uv") -> float | None:
 def simplify_file(source: str | Path, target: str | Path, settings: RefineSettings,
                   max_distance: float | str, target_faces: int | None = None,
                   ratio: float | None = None, force: bool = False,
-                  keep_staged: bool = False) -> dict:
+                  unwritten: bool = False) -> dict:
     """Simplify ``source`` to the fewest faces meeting ``settings.theta`` in every pose within
     ``max_distance`` (:func:`distance_budget`), tag it and write ``target`` atomically.
 
@@ -646,20 +646,20 @@ def simplify_file(source: str | Path, target: str | Path, settings: RefineSettin
         the meshes), ``distance_bound``, ``theta_achieved``, ``poses``, ``seconds``,
         ``outputs`` and ``meshes``: per mesh its :func:`simplify` report with ``name``,
         ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``. With
-        ``keep_staged`` the files are left staged (``report["staged"]``) for the caller to
-        :func:`meshprep.io.commit` or :func:`meshprep.io.discard`
+        ``unwritten`` nothing is written: ``report["files"]`` holds the files (path ->
+        bytes) for the caller to write (:mod:`meshprep.lod` writes a chain at once)
     """
     source, target = Path(source), Path(target)
     try:
         return _simplify_file(source, target, settings, max_distance, target_faces, ratio, force,
-                              keep_staged)
+                              unwritten)
     except MeshprepError as error:
         raise about(source, error, target) from error
 
 
 def _simplify_file(source: Path, target: Path, settings: RefineSettings,
                    max_distance: float | str, target_faces: int | None, ratio: float | None,
-                   force: bool, keep_staged: bool) -> dict:
+                   force: bool, unwritten: bool) -> dict:
     started = time.perf_counter()
     if settings.theta == "auto" or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
@@ -671,7 +671,7 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
         raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
     target_format = check_target(target)
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
-    io.check_targets(_outputs(target, settings), force=force)  # before any work
+    io.check_targets(outputs(target, settings), force=force)  # before any work
     scene = io.load(source, normals=settings.normals)
     budget = distance_budget(max_distance, scene.meshes)
     mesh_poses = poses.scene_poses(scene, settings.poses)
@@ -681,25 +681,8 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
     cap = target_faces if ratio is None else max(1, math.ceil(ratio * faces_in))
     if target_faces is not None and ratio is not None:
         cap = min(target_faces, cap)
-    total = max(1, sum(m.face_count for m in refined))
-    levels = _weight_levels(scene)
-    meshes, reports = [], []
-    for index, (mesh, before) in enumerate(zip(refined, scene.meshes)):
-        found = list(mesh_poses[index]) if mesh_poses else []
-        posed = [n for posing in (mesh, _as_stored(mesh, levels[index]))
-                 for n in poses.posed_normals(posing, found)] if found else []
-        share = None if cap is None else max(1, round(cap * mesh.face_count / total))
-        result, report = simplify(mesh, float(settings.theta), budget, share,
-                                  stored_normal_sets(mesh.normals, posed) if posed else None)
-        measured = hausdorff(before, result)
-        slack = MEASURE_ROUNDING * float(np.abs(before.positions).max(initial=0.0))
-        if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped
-            raise MeshprepError(f"mesh {mesh.name!r}: measured distance {measured:.6g} exceeds the "
-                                f"budget {budget:.6g}")
-        meshes.append(result)
-        reports.append({"name": mesh.name, **report, "faces_in": before.face_count,
-                        "refined": mesh.face_count, "hausdorff": measured,
-                        "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
+    meshes, reports = simplify_refined(scene, refined, float(settings.theta), budget, cap,
+                                       mesh_poses)
     tagged = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
     worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
     snippet = ({snippet_path: shaders.snippet(export.recommended(worst), settings.shader).encode()}
@@ -720,50 +703,51 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
         "outputs": {str(path): digest for path, digest in io.digests(files).items()},
         "meshes": reports,
     }
-    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
-    if not keep_staged:
-        io.commit(report.pop("staged"))
+    if unwritten:
+        report["files"] = files
+    else:
+        io.write_atomic_group(files, force=force)  # the last step
     report["seconds"] = time.perf_counter() - started
     return report
 
 
-def _outputs(target: Path, settings: RefineSettings) -> list[Path]:
+def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget: float,
+                     cap: int | None, mesh_poses: Sequence[Sequence] | None
+                     ) -> tuple[list[Mesh], list[dict]]:
+    """:func:`simplify` each of ``refined`` (``scene``'s meshes refined to ``theta``), in
+    the poses ``mesh_poses`` (:func:`meshprep.poses.scene_poses`) within ``budget`` (a
+    length), ``cap`` faces in all shared by face count; each result's Hausdorff distance
+    to its input mesh measured (:func:`hausdorff`). In memory: nothing is tagged or written.
+
+    Returns the simplified meshes and per mesh its :func:`simplify` report with ``name``,
+    ``faces_in``, ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``.
+    """
+    total = max(1, sum(m.face_count for m in refined))
+    levels = _weight_levels(scene)
+    meshes, reports = [], []
+    for index, (mesh, before) in enumerate(zip(refined, scene.meshes)):
+        found = list(mesh_poses[index]) if mesh_poses else []
+        posed = [n for posing in (mesh, _as_stored(mesh, levels[index]))
+                 for n in poses.posed_normals(posing, found)] if found else []
+        share = None if cap is None else max(1, round(cap * mesh.face_count / total))
+        result, report = simplify(mesh, theta, budget, share,
+                                  stored_normal_sets(mesh.normals, posed) if posed else None)
+        measured = hausdorff(before, result)
+        slack = MEASURE_ROUNDING * float(np.abs(before.positions).max(initial=0.0))
+        if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped
+            raise MeshprepError(f"mesh {mesh.name!r}: measured distance {measured:.6g} exceeds the "
+                                f"budget {budget:.6g}")
+        meshes.append(result)
+        reports.append({"name": mesh.name, **report, "faces_in": before.face_count,
+                        "refined": mesh.face_count, "hausdorff": measured,
+                        "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
+    return meshes, reports
+
+
+def outputs(target: Path, settings: RefineSettings) -> list[Path]:
     """Every file simplifying to ``target`` writes: the mesh files and the shader snippet."""
     snippet = [shader_path(target, settings.shader)] if settings.shader else []
     return io.output_paths(target) + snippet
-
-
-def lod_path(target: str | Path, level: int) -> Path:
-    """Where level ``level`` of a chain for ``target`` goes: ``OUT.lod{level}.ext``."""
-    target = Path(target)
-    return target.with_name(f"{target.stem}.lod{level}{target.suffix}")
-
-
-def simplify_chain(source: str | Path, target: str | Path, settings: RefineSettings,
-                   budgets: Sequence[float | str], target_faces: int | None = None,
-                   ratio: float | None = None, force: bool = False) -> dict:
-    """A level of detail per distance budget: :func:`simplify_file` of ``source`` within each
-    of ``budgets`` (each level from the input, meeting Θ with its own tag), written as
-    :func:`lod_path` files, all or none.
-
-    Returns ``{"levels": [report per level, in order of budgets]}``.
-    """
-    if not budgets:
-        raise MeshprepError("a level-of-detail chain needs at least one distance budget")
-    for level in range(len(budgets)):  # before any work
-        io.check_targets(_outputs(lod_path(target, level), settings), force=force)
-    reports, staged = [], {}
-    try:
-        for level, budget in enumerate(budgets):
-            report = simplify_file(source, lod_path(target, level), settings, budget, target_faces,
-                                   ratio, force, keep_staged=True)
-            staged.update(report.pop("staged"))
-            reports.append(report)
-    except BaseException:
-        io.discard(staged)
-        raise
-    io.commit(staged)
-    return {"levels": reports}
 
 
 def _weight_levels(scene: Scene) -> list[int | None]:

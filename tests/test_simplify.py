@@ -19,6 +19,7 @@ from test_refine import is_watertight, unit
 from meshprep import export, io, shaders
 from meshprep.errors import MeshprepError
 from meshprep.export import achieved_theta
+from meshprep.lod import lod_path
 from meshprep.mesh import Mesh, Scene, position_ids
 from meshprep.pipeline import RefineSettings, refine_file
 from meshprep.refine import refine
@@ -27,7 +28,6 @@ from meshprep.simplify import (
     _fan_distance,
     distance_budget,
     hausdorff,
-    lod_path,
     removable,
     simplify,
     simplify_file,

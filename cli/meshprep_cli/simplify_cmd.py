@@ -9,7 +9,8 @@ import click
 
 from meshprep.api import RefineSettings
 from meshprep.errors import MeshprepError
-from meshprep.simplify import simplify_chain, simplify_file
+from meshprep.lod import simplify_chain
+from meshprep.simplify import simplify_file
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import settings_options
 
@@ -21,7 +22,11 @@ from meshprep_cli.options import settings_options
 @settings_options
 @click.option("--lod", default=None,
               help="A chain of levels instead: distance budgets E1,E2,… (like --max-distance), "
-                   "written as OUT.lod0.ext, OUT.lod1.ext, …, each meeting Θ with its own tag.")
+                   "each level meeting Θ with its own tag; a .gltf/.glb OUT holds them all as "
+                   "MSFT_lod nodes (budgets increasing), other formats get OUT.lod0.ext, "
+                   "OUT.lod1.ext, ….")
+@click.option("--lod-files", is_flag=True,
+              help="With --lod and a glTF OUT: separate files OUT.lod0.glb, … instead of MSFT_lod.")
 @click.option("--max-distance", default=None,
               help="Two-sided distance budget E: a length (0.002) or a share of the bounding-box "
                    "diagonal (0.1%); positive.")
@@ -32,7 +37,7 @@ from meshprep_cli.options import settings_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and its sidecar) if they exist.")
 def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: str | None,
-                     max_distance: str | None, target_faces: int | None, ratio: float | None,
+                     lod_files: bool, max_distance: str | None, target_faces: int | None, ratio: float | None,
                      as_json: bool, force: bool) -> None:
     """Remove triangles from IN while every one keeps cos φ ≥ Θ (as stored, in every pose)
     and the surface stays within --max-distance of IN; tag it and write it to OUT.
@@ -49,27 +54,32 @@ def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: 
       meshprep simplify spot.ply spot-s.ply --theta 31/32 --max-distance 0.1%
       meshprep simplify spot.obj spot-s.glb --theta 0.875 --max-distance 0.5% --ratio 0.25
       meshprep simplify spot.obj spot.glb --theta 31/32 --lod 0.1%,0.5%,2%
+      meshprep simplify spot.obj spot.ply --theta 31/32 --lod 0.1%,1%   # spot.lod0.ply, …
     """
     if (lod is None) == (max_distance is None):
         raise MeshprepError("give one of --max-distance E and --lod E1,E2,…")
+    if lod_files and lod is None:
+        raise MeshprepError("--lod-files needs --lod E1,E2,…")
     if lod is not None:
         chain = simplify_chain(source, target, settings, [b for b in lod.split(",") if b.strip()],
-                               target_faces, ratio, force=force)
+                               target_faces, ratio, force=force, separate=lod_files)
         if as_json:
             click.echo(json.dumps(chain, indent=2, allow_nan=False))
         for report in [] if as_json else chain["levels"]:
-            click.echo(_line(report))
+            level = f"LOD{report['level']}" if chain["layout"] == "MSFT_lod" else ""
+            click.echo(_line(report, level))
         return
     report = simplify_file(source, target, settings, max_distance, target_faces, ratio,
                            force=force)
     click.echo(json.dumps(report, indent=2, allow_nan=False) if as_json else _line(report))
 
 
-def _line(report: dict) -> str:
-    """The one-line text report of a simplified file."""
+def _line(report: dict, level: str = "") -> str:
+    """The one-line text report of a simplified file (or of its ``level``)."""
     binds = ", ".join(f"{m['name'] or 'mesh'}: {m['binds']}" for m in report["meshes"])
+    where = f"{report['output']} {level}".rstrip()
     return (
-        f"{report['output']}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
+        f"{where}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
         f"({report['refined']:,} after refining to Θ), {report['vertices_in']:,} -> "
         f"{report['vertices_out']:,} vertices; Θ = {report['theta']!r} holds "
         f"(min cos φ ≥ {report['theta_achieved']:.6f}); distance {report['hausdorff']:.4g} "

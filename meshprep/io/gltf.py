@@ -394,9 +394,16 @@ def write(scene: Scene, path: Path) -> bytes | dict[Path, bytes]:
         check_document(document)  # what the reader checks first: never write what it refuses
     except MeshprepError as error:
         raise MeshprepError(f"{path}: the output would not read back ({error})") from None
+    return serialized(document, blob, path, images)
+
+
+def serialized(document: dict, blob: bytes, path: Path,
+               images: dict[Path, bytes] | None = None) -> bytes | dict[Path, bytes]:
+    """``document`` (JSON, one buffer) and its buffer ``blob`` as the files of ``path``: a
+    ``.glb``'s bytes, or a ``.gltf``'s JSON with ``OUT.bin`` (and ``images``) beside it."""
     if path.suffix.lower() == ".glb":
         return _glb_bytes(document, blob)
-    files = dict(images)
+    files = dict(images or {})
     if blob:
         companion = path.with_suffix(".bin")
         document["buffers"][0]["uri"] = _uri(companion.name)
