@@ -49,13 +49,15 @@ def check_file(path: str | os.PathLike) -> dict:
 def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
     """Whether each tag of ``scene`` is true for the data a reader of its file sees.
 
-    Primitives of one glTF mesh share its tag and are measured together. ``as_written``:
+    Primitives of one glTF mesh share its tag and are measured together; each level mesh
+    of a glTF ``MSFT_lod`` chain is one such unit. ``as_written``:
     measure the meshes' own normals as a writer stores them (float), not as loaded.
 
     Returns
     -------
     one entry per tagged unit (a glTF mesh, or a mesh) and per untagged one, in order:
-    ``{"mesh": name, "status": "true" | "false" | "untagged", "faces": int}``, and for a
+    ``{"mesh": name, "status": "true" | "false" | "untagged", "faces": int}`` (with
+    ``lod``: ``{"level", "of"}`` (level 0's mesh name) for a mesh of an ``MSFT_lod`` chain), and for a
     tagged one ``theta`` (the tag's), ``measured`` (the least cos φ over the reader models
     and poses, less the rounding margin: the Θ the tag should state), ``below``
     (triangles with cos φ below the tag's Θ in some model or pose), ``poses``
@@ -65,12 +67,20 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
     for index, mesh in enumerate(scene.meshes):
         units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)
     pose_cache: dict[str, list[list[poses.Pose]]] = {}
+    chains = {}
+    if scene.format in ("gltf", "glb") and scene.document:
+        from meshprep.io.gltf_lod import level_meshes  # (a glTF was read: its module is loaded)
+
+        chains = level_meshes(scene.document["json"])
+    names = {key: scene.meshes[members[0]].name.rsplit("/", 1)[0] if len(members) > 1
+             else scene.meshes[members[0]].name for key, members in units.items()}
     entries = []
-    for members in units.values():
+    for key, members in units.items():
         parts = [scene.meshes[i] for i in members]
         tags = parts[0].tags
-        name = parts[0].name.rsplit("/", 1)[0] if len(parts) > 1 else parts[0].name
-        entry = {"mesh": name, "faces": sum(m.face_count for m in parts)}
+        entry = {"mesh": names[key], "faces": sum(m.face_count for m in parts)}
+        if key in chains:
+            entry["lod"] = {"level": chains[key][0], "of": names.get(chains[key][1])}
         if not tags:
             entries.append({**entry, "status": "untagged"})
             continue
@@ -197,7 +207,8 @@ def format_entry(path: str, entry: dict) -> list[str]:
     """The lines ``meshprep check`` prints for one entry: one per problem of a false tag,
     or ``untagged``."""
     problems = ["untagged"] if entry["status"] == "untagged" else entry.get("problems", [])
-    return [f"{path}: mesh {entry['mesh']!r}: {problem}" for problem in problems]
+    lod = f" (LOD level {entry['lod']['level']})" if "lod" in entry else ""
+    return [f"{path}: mesh {entry['mesh']!r}{lod}: {problem}" for problem in problems]
 
 
 def true_tags_only(scene: Scene) -> Scene:

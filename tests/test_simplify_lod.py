@@ -1,0 +1,145 @@
+"""Levels of detail (meshprep.lod): one MSFT_lod glTF or separate files, each level meeting
+Θ with its own tag, all or none; `meshprep check` over every level."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from meshprep_cli.commands import main
+from test_export import validate_gltf
+
+from meshprep import io
+from meshprep.check import check_file
+from meshprep.io import gltf, gltf_lod
+from meshprep.lod import lod_path, screen_coverage
+from meshprep.simplify import hausdorff
+
+SOURCES = {"spot": "spot.obj", "duck": "duck.glb",
+           "rigged": "gltf-samples/RiggedSimple/glTF-Binary/RiggedSimple.glb"}
+
+
+def simplify(*args: str):
+    return CliRunner().invoke(main, ["simplify", *map(str, args)])
+
+
+def document_of(path):
+    """The JSON of a .glb or .gltf file."""
+    if path.suffix == ".glb":
+        return gltf_lod.unpack_glb(path.read_bytes())[0]
+    return json.loads(path.read_text())
+
+
+def severe(issues: dict) -> set[tuple[str, str | None]]:
+    """The validator's errors and warnings, as (code, pointer)."""
+    return {(m["code"], m.get("pointer")) for m in issues["messages"] if m["severity"] <= 1}
+
+
+@pytest.mark.parametrize("name,suffix,budgets", [("spot", ".glb", "0.1%,1%"),
+                                                 ("duck", ".gltf", "0.2%,1%"),
+                                                 ("rigged", ".glb", "0.5%,2%")])
+def test_a_gltf_chain_is_one_msft_lod_file_every_level_tagged(shared_meshes, tmp_path, name,
+                                                              suffix, budgets):
+    source = shared_meshes / SOURCES[name]
+    target = tmp_path / f"{name}{suffix}"
+    result = simplify(source, target, "--theta", "0.875", "--lod", budgets, "--json")
+    assert result.exit_code == 0, result.output
+    chain = json.loads(result.output)
+    assert chain["layout"] == "MSFT_lod"
+    assert not list(tmp_path.glob("*.lod*"))  # one file (and a .gltf's .bin)
+    issues = validate_gltf(target, *[source] * (source.suffix == ".glb"))
+    given = severe(issues[1]) if len(issues) > 1 else set()
+    assert severe(issues[0]) <= given  # the Khronos validator: nothing the input does not have
+    document = document_of(target)
+    assert "MSFT_lod" in document["extensionsUsed"]
+    assert "MSFT_lod" not in document.get("extensionsRequired", [])
+    levels = chain["levels"]
+    lengths = [r["max_distance"] for r in levels]
+    scene = io.load(target)
+    by_index = {m.info["source_mesh"]: m for m in scene.meshes}
+    tops = [n for n in document["nodes"] if "MSFT_lod" in n.get("extensions", {})]
+    assert tops and len(tops) == sum(1 for n in document["nodes"] if "mesh" in n) / len(levels)
+    reached = set()  # what a reader that ignores the extension draws: level 0 only
+    stack = list(document["scenes"][document.get("scene", 0)]["nodes"])
+    while stack:
+        node = document["nodes"][stack.pop()]
+        reached.add(node.get("mesh"))
+        stack += node.get("children", [])
+    assert reached - {None} == {n["mesh"] for n in tops}
+    before = io.load(source).meshes
+    for top in tops:
+        ids = top["extensions"]["MSFT_lod"]["ids"]
+        chain_meshes = [by_index[top["mesh"]]] + [by_index[document["nodes"][i]["mesh"]] for i in ids]
+        assert [m.face_count for m in chain_meshes] == [r["faces_out"] for r in levels]
+        for level, (mesh, report) in enumerate(zip(chain_meshes, levels)):
+            assert mesh.tags["theta"] >= 0.875 and mesh.tags["theta"] == report["theta_achieved"]
+            assert hausdorff(before[0], mesh) <= report["max_distance"] * (1 + 1e-6)
+            if level:
+                node = document["nodes"][ids[level - 1]]
+                assert {k: node[k] for k in ("skin", "matrix") if k in node} == \
+                    {k: top[k] for k in ("skin", "matrix") if k in top}
+        diagonal = float(np.linalg.norm(np.ptp(chain_meshes[0].positions, axis=0)))
+        hints = top["extras"]["MSFT_screencoverage"]
+        assert hints == pytest.approx(screen_coverage(diagonal, lengths))
+        assert len(hints) == len(levels) and hints == sorted(hints, reverse=True) and hints[-1] == 0
+    checked = check_file(target)
+    assert checked["ok"] and sorted(e["lod"]["level"] for e in checked["meshes"]) == \
+        sorted(list(range(len(levels))) * len(tops))
+
+
+def test_a_level_whose_tag_is_false_fails_check_naming_the_level(shared_meshes, tmp_path):
+    target = tmp_path / "spot.glb"
+    assert simplify(shared_meshes / "spot.obj", target, "--theta", "0.875",
+                    "--lod", "0.1%,1%").exit_code == 0
+    document, blob = gltf_lod.unpack_glb(target.read_bytes())
+    level = document["nodes"][document["nodes"][0]["extensions"]["MSFT_lod"]["ids"][0]]["mesh"]
+    accessor = document["accessors"][document["meshes"][level]["primitives"][0]["attributes"]["NORMAL"]]
+    view = document["bufferViews"][accessor["bufferView"]]
+    start = view.get("byteOffset", 0) + accessor.get("byteOffset", 0)
+    normals = np.frombuffer(blob, np.float32, 3 * accessor["count"], start).reshape(-1, 3)
+    rng = np.random.default_rng(0)  # normals no longer near each other: Θ = 0.875 fails
+    noisy = normals + 0.5 * rng.normal(size=normals.shape).astype(np.float32)
+    noisy /= np.linalg.norm(noisy, axis=1, keepdims=True)
+    blob = blob[:start] + noisy.astype(np.float32).tobytes() + blob[start + noisy.nbytes:]
+    broken = tmp_path / "broken.glb"
+    broken.write_bytes(gltf.serialized(document, blob, broken))
+    result = CliRunner().invoke(main, ["check", str(broken)])
+    assert result.exit_code == 1
+    false = [line for line in result.output.splitlines() if "tag Θ" in line]
+    assert len(false) == 1 and "'spot LOD1' (LOD level 1)" in false[0]
+    assert "1 tag(s) true, 1 false" in result.output  # level 0 is still true
+
+
+def test_separate_files_on_request_and_check_over_them(shared_meshes, tmp_path):
+    target = tmp_path / "spot.glb"
+    result = simplify(shared_meshes / "spot.obj", target, "--theta", "0.875", "--lod", "0.1%,1%",
+                      "--lod-files", "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.output)["layout"] == "files" and not target.exists()
+    paths = [lod_path(target, k) for k in range(2)]
+    assert all(p.exists() for p in paths)
+    assert "MSFT_lod" not in document_of(paths[0]).get("extensionsUsed", [])
+    result = CliRunner().invoke(main, ["check", *map(str, paths)])
+    assert result.exit_code == 0 and "2 tag(s) true, 0 false" in result.output
+
+
+@pytest.mark.parametrize("budgets,message", [("1%,0.1%", "must increase"),
+                                             ("0.1%,0.1%", "must increase"),
+                                             ("0.1%,nan", "distance budget"),
+                                             ("0.1%,0", "distance budget")])
+def test_a_chain_that_cannot_be_made_writes_nothing(shared_meshes, tmp_path, budgets, message):
+    target = tmp_path / "spot.glb"
+    result = simplify(shared_meshes / "spot.obj", target, "--theta", "0.875", "--lod", budgets)
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1 and "Traceback" not in result.output
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_chain_does_not_overwrite_without_force(shared_meshes, tmp_path):
+    target = tmp_path / "spot.glb"
+    target.write_bytes(b"keep")
+    result = simplify(shared_meshes / "spot.obj", target, "--theta", "0.875", "--lod", "0.1%,1%")
+    assert result.exit_code == 1 and "exists" in result.output
+    assert target.read_bytes() == b"keep" and len(list(tmp_path.iterdir())) == 1
