@@ -294,18 +294,38 @@ def scene_refiner(scene: Scene, settings: RefineSettings,
     return refine_scene
 
 
-def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[int]) -> dict:
+def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[int],
+              max_distance: float | str | None = None) -> dict:
     """:func:`meshprep.planning.plan` for the file ``source``, refined in memory (in the
-    poses ``settings.poses`` names).
+    poses ``settings.poses`` names); with ``max_distance`` (a distance budget, as
+    ``simplify`` takes it) each refinement also simplified in memory
+    (:func:`meshprep.simplify.simplify_refined`): the coarsening side.
 
     ``settings`` gives the budget (``max_error``), domain, method and refine options.
-    Returns the plan with ``file``, ``position``, ``faces_in`` and ``vertices_in``.
+    Returns the plan with ``file``, ``position``, ``faces_in``, ``vertices_in`` (and
+    ``max_distance`` as a length).
     """
     scene = io.load(source, normals=settings.normals)
-    refine_scene = scene_refiner(scene, settings, poses.scene_poses(scene, settings.poses))
+    mesh_poses = poses.scene_poses(scene, settings.poses)
+    refine_scene = scene_refiner(scene, settings, mesh_poses)
+    coarsen, extra = None, {}
+    if max_distance is not None:
+        from meshprep.simplify import distance_budget, simplify_refined  # (it imports this module)
+
+        if settings.position != "flat":
+            raise MeshprepError(f"{source}: simplifying needs flat positions, not "
+                                f"{settings.position!r} (the distance bound assumes them)")
+        try:
+            budget = distance_budget(max_distance, scene.meshes)
+        except MeshprepError as error:
+            raise about(source, error) from error
+        extra["max_distance"] = budget
+
+        def coarsen(theta: float, refined: list[Mesh]) -> tuple[list[Mesh], list[dict]]:
+            return simplify_refined(scene, refined, theta, budget, None, mesh_poses)
     result = planning.plan(refine_scene, settings.max_error, degrees, settings.domain,
-                           settings.method)
-    return {"file": str(source), "position": settings.position,
+                           settings.method, coarsen)
+    return {"file": str(source), "position": settings.position, **extra,
             "triangles": settings.triangles,
             "faces_in": sum(m.face_count for m in scene.meshes),
             "vertices_in": sum(m.vertex_count for m in scene.meshes), **result}

@@ -6,7 +6,9 @@ module lists, per degree, that Θ and the cost measured by refining in memory
 (:func:`plan`), and picks the degree with the fewest added triangles
 (:func:`choose`). The refining itself is the caller's: a function of Θ that returns the
 refined meshes and their refine reports (:func:`meshprep.pipeline.refine_meshes` bound
-to a scene and its options).
+to a scene and its options). With a coarsening function too (:func:`meshprep.simplify.simplify_refined`
+bound to the scene and a distance budget), each degree's row also gives the fewest faces that
+meet its Θ within the budget: its refinement simplified in memory (a dry-run simplify per Θ).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ DEFAULT_DEGREES = (0, 1, 2, 3, 4)
 
 #: Refines the scene to Θ: (refined meshes, one refine report per refined unit).
 RefineScene = Callable[[float], tuple[list[Mesh], list[dict]]]
+#: Simplifies the scene refined to Θ (Θ, refined meshes): (meshes, one simplify report each).
+CoarsenScene = Callable[[float, list[Mesh]], tuple[list[Mesh], list[dict]]]
 
 
 def parse_degrees(text: str) -> tuple[int, ...]:
@@ -64,8 +68,10 @@ def degree_plan(max_error: float, degree: int, domain: str = "triangle",
 
 
 def plan(refine_scene: RefineScene, max_error: float, degrees: Sequence[int],
-         domain: str = "triangle", method: str = "minimax") -> dict:
-    """Per degree, the loosest Θ within ``max_error`` and what refining to it costs.
+         domain: str = "triangle", method: str = "minimax",
+         coarsen_scene: CoarsenScene | None = None) -> dict:
+    """Per degree, the loosest Θ within ``max_error`` and what refining to it costs; with
+    ``coarsen_scene``, also the fewest faces meeting that Θ its simplification reaches.
 
     Returns
     -------
@@ -73,14 +79,43 @@ def plan(refine_scene: RefineScene, max_error: float, degrees: Sequence[int],
     fewest added faces, the lower degree on ties; None when no degree could be refined)
     and ``degrees``: one :func:`degree_plan` row per degree, plus ``faces_out``,
     ``vertices_out``, ``added_faces_pct``, ``seconds`` where the refinement succeeded,
-    ``error`` (one line) where it did not, and ``cheapest``
+    ``error`` (one line) where it did not, and ``cheapest``. With ``coarsen_scene``,
+    ``cheapest_simplified`` (the degree whose simplification has the fewest faces) and per
+    refined degree ``simplified_faces``, ``simplified_vertices``, ``binds`` (what stopped
+    each mesh: ``theta``, ``distance``, ``faces`` or ``topology``), ``hausdorff``
+    (measured, largest over the meshes), ``simplify_seconds``, or ``simplify_error``
     """
-    rows = [row for row, _ in _refinements(refine_scene, max_error, degrees, domain, method)]
+    rows = []
+    for row, result in _refinements(refine_scene, max_error, degrees, domain, method):
+        if coarsen_scene is not None and result is not None:
+            _coarsen(row, coarsen_scene, result[0])
+        rows.append(row)
     best = _cheapest(rows)
     for row in rows:
         row["cheapest"] = row is best
-    return {"max_error": max_error, "domain": domain, "method": method,
-            "cheapest": None if best is None else best["degree"], "degrees": rows}
+    result = {"max_error": max_error, "domain": domain, "method": method,
+              "cheapest": None if best is None else best["degree"], "degrees": rows}
+    if coarsen_scene is not None:
+        simplified = [row for row in rows if "simplified_faces" in row]
+        result["cheapest_simplified"] = min(
+            simplified, key=lambda row: (row["simplified_faces"], row["degree"]))["degree"] \
+            if simplified else None
+    return result
+
+
+def _coarsen(row: dict, coarsen_scene: CoarsenScene, refined: list[Mesh]) -> None:
+    """Add to ``row`` what simplifying ``refined`` at its Θ reaches (or why it failed)."""
+    started = time.perf_counter()
+    try:
+        meshes, reports = coarsen_scene(row["theta"], refined)
+    except MeshprepError as error:
+        row["simplify_error"] = str(error)
+        return
+    row.update(simplified_faces=sum(m.face_count for m in meshes),
+               simplified_vertices=sum(m.vertex_count for m in meshes),
+               binds=[r["binds"] for r in reports],
+               hausdorff=max((r["hausdorff"] for r in reports), default=0.0),
+               simplify_seconds=time.perf_counter() - started)
 
 
 def choose(refine_scene: RefineScene, max_error: float, degrees: Sequence[int],

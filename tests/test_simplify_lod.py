@@ -143,3 +143,37 @@ def test_a_chain_does_not_overwrite_without_force(shared_meshes, tmp_path):
     result = simplify(shared_meshes / "spot.obj", target, "--theta", "0.875", "--lod", "0.1%,1%")
     assert result.exit_code == 1 and "exists" in result.output
     assert target.read_bytes() == b"keep" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_plan_gives_the_coarsening_side_as_simplify_reaches_it(shared_meshes, tmp_path):
+    source = shared_meshes / "spot.obj"
+    result = CliRunner().invoke(main, ["plan", str(source), "--max-error", "0.5/255",
+                                       "--degrees", "1,2", "--max-distance", "0.1%", "--json"])
+    assert result.exit_code == 0, result.output
+    plan = json.loads(result.output)
+    rows = [row for row in plan["degrees"] if "simplified_faces" in row]
+    assert len(rows) == 2
+    assert plan["cheapest_simplified"] == min(rows, key=lambda r: r["simplified_faces"])["degree"]
+    for row in rows:
+        assert row["simplified_faces"] <= row["faces_out"]
+        assert row["hausdorff"] <= plan["max_distance"]
+        assert set(row["binds"]) <= {"theta", "distance", "faces", "topology"}
+    row = rows[0]  # the dry run is what simplify writes at that Θ
+    out = tmp_path / "s.ply"
+    written = simplify(source, out, "--theta", repr(row["theta"]), "--max-distance", "0.1%",
+                       "--json")
+    assert written.exit_code == 0, written.output
+    assert json.loads(written.output)["faces_out"] == row["simplified_faces"]
+    assert io.load(out).meshes[0].tags["theta"] >= row["theta"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--max-distance", "0"], "distance budget"),
+    (["--max-distance", "-1%"], "distance budget"),
+    (["--max-distance", "nan"], "distance budget"),
+    (["--max-distance", "0.1%", "--position", "phong"], "flat positions")])
+def test_plan_refuses_a_distance_budget_simplify_would_refuse(shared_meshes, args, message):
+    result = CliRunner().invoke(main, ["plan", str(shared_meshes / "spot.obj"),
+                                       "--max-error", "4%", "--degrees", "1", *args])
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1

@@ -10,6 +10,7 @@ import click
 
 from meshprep import approx, planning
 from meshprep.api import RefineSettings, plan_file
+from meshprep.errors import MeshprepError
 from meshprep.refine import POSITION_MODES
 from meshprep_cli.app import main, reports_errors
 from meshprep_cli.options import ERROR, triangles_option
@@ -17,19 +18,22 @@ from meshprep_cli.options import ERROR, triangles_option
 
 def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, method: str,
                     position: str, triangles: str, max_faces: int | None,
-                    as_json: bool) -> None:
+                    as_json: bool, max_distance: str | None = None) -> None:
     """Print :func:`meshprep.api.plan_file` for ``source`` as a table or JSON."""
     settings = RefineSettings(theta="auto", position=position, triangles=triangles,
                               max_faces=max_faces,
                               max_error=max_error, domain=domain, method=method)
-    result = plan_file(source, settings, planning.parse_degrees(degrees))
+    result = plan_file(source, settings, planning.parse_degrees(degrees), max_distance)
     if as_json:
-        click.echo(json.dumps(result, indent=2))
+        click.echo(json.dumps(result, indent=2, allow_nan=False))
         return
     click.echo(f"{source}: {result['faces_in']:,} faces; error budget {max_error:.6g}, "
-               f"domain {domain}, {position} positions, {triangles} triangles")
+               f"domain {domain}, {position} positions, {triangles} triangles"
+               + (f"; distance budget {result['max_distance']:.4g}" if max_distance else ""))
+    coarse = f" {'simplified':>11} {'stopped by':>12} {'Hausdorff':>10} {'seconds':>8}" \
+        if max_distance else ""
     click.echo(f"{'degree':>6} {'loosest theta':>14} {'max angle':>10} {'faces after':>12} "
-               f"{'vertices after':>15} {'added':>8} {'seconds':>8}")
+               f"{'vertices after':>15} {'added':>8} {'seconds':>8}{coarse}")
     for row in result["degrees"]:
         head = f"{row['degree']:>6} "
         if row["theta"] is not None:
@@ -39,8 +43,21 @@ def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, m
                                else row["error"]))
             continue
         mark = "  <- cheapest" if row["cheapest"] else ""
+        if max_distance:
+            mark = (f" {_simplified(row)}" +
+                    ("  <- fewest simplified" if row["degree"] == result["cheapest_simplified"]
+                     else "") + ("  <- cheapest refined" if row["cheapest"] else ""))
         click.echo(head + f"{row['faces_out']:>12,} {row['vertices_out']:>15,} "
                    f"{row['added_faces_pct']:>7.1f}% {row['seconds']:>8.3f}{mark}")
+
+
+def _simplified(row: dict) -> str:
+    """A plan row's coarsening columns: faces, what stopped it, Hausdorff, seconds."""
+    if "simplify_error" in row:
+        return f"not simplified: {row['simplify_error']}"
+    binds = ",".join(sorted(set(row["binds"])))
+    return (f"{row['simplified_faces']:>11,} {binds:>12} {row['hausdorff']:>10.4g} "
+            f"{row['simplify_seconds']:>8.3f}")
 
 
 @main.command("plan")
@@ -63,29 +80,39 @@ def echo_scene_plan(source: Path, max_error: float, degrees: str, domain: str, m
 @triangles_option
 @click.option("--max-faces", type=click.IntRange(min=1), default=None,
               help="With IN: most faces a measuring refinement may reach.  [default: as refine]")
+@click.option("--max-distance", default=None,
+              help="With IN: also the coarsening side: each refinement simplified in memory "
+                   "within this distance budget (a length or a share of the diagonal, 0.1%), "
+                   "as `meshprep simplify` would (one dry-run simplify per degree).")
 @click.option("--json", "as_json", is_flag=True, help="Same as --format json.")
 @reports_errors
 def plan(source: Path | None, max_error: float, domain: str, method: str, max_degree: int,
          fmt: str, degrees: str | None, position: str, triangles: str, max_faces: int | None,
-         as_json: bool) -> None:
+         max_distance: str | None, as_json: bool) -> None:
     """For each degree, the loosest Θ whose float32 error bound stays within the budget.
 
     With IN, also what the scene pays for each: IN refined in memory to each degree's
     Θ (faces and vertices after, added %, refine time), the cheapest choice marked;
-    `refine --theta auto` makes that choice.
+    `refine --theta auto` makes that choice. With --max-distance, also the coarsening
+    side: the fewest faces meeting each degree's Θ within that distance of IN (what
+    `simplify --theta Θ --max-distance E` reaches, what stopped it, the measured
+    Hausdorff distance); this costs one simplify per degree.
 
     \b
     Example:
       meshprep plan --max-error 4%
       meshprep plan --max-error 0.5/255 --domain edge
       meshprep plan spot.obj --max-error 0.5/255 --degrees 1,2
+      meshprep plan spot.obj --max-error 4% --degrees 1-3 --max-distance 0.1%
     """
     fmt = "json" if as_json else fmt
     budget = max_error
     if source is not None:
         echo_scene_plan(source, budget, degrees or f"0-{max_degree}", domain, method, position,
-                        triangles, max_faces, fmt == "json")
+                        triangles, max_faces, fmt == "json", max_distance)
         return
+    if max_distance is not None:
+        raise MeshprepError("--max-distance needs IN (the mesh to simplify)")
     rows = [planning.degree_plan(budget, degree, domain, method) for degree in range(max_degree + 1)]
     if fmt == "json":
         click.echo(json.dumps({"max_error": budget, "domain": domain, "method": method,
