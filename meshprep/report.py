@@ -27,7 +27,7 @@ import numpy as np
 from meshprep import api, export, io, planning, poses
 from meshprep.analysis import check_theta, face_cos_phi, summarize, theta_key
 from meshprep.errors import MeshprepError
-from meshprep.mesh import Mesh, Scene
+from meshprep.mesh import Mesh, Scene, position_ids
 
 #: Most faces the 3D view draws (all meshes and both views together); past it, a preview.
 PREVIEW_FACES = 1_000_000
@@ -45,30 +45,58 @@ HISTOGRAM_BINS = 40
 def write_report(source: str | os.PathLike, target: str | os.PathLike,
                  thetas: Sequence[float] = (), refine_theta: float | None = None,
                  max_error: float = export.VISUAL_THRESHOLD, preview_faces: int = PREVIEW_FACES,
-                 force: bool = False, triangles: str = "fewest") -> dict:
-    """Load ``source``, build its report and write it to ``target`` (atomically).
+                 force: bool = False, triangles: str = "fewest",
+                 max_distance: float | str | None = None) -> dict:
+    """Load ``source``, build its report and write it to ``target`` (atomically). With
+    ``max_distance``, ``source`` is simplified to ``refine_theta`` within it
+    (:func:`simplify_scene`) and the report shows it after the input.
 
     Returns
     -------
     dict with ``faces`` (all meshes), ``faces_shown`` (what the 3D view draws, both
-    views), ``bytes`` (of the HTML) and ``refine`` (the combined refine report or None)
+    views), ``bytes`` (of the HTML), ``refine`` (the combined refine report or None) and
+    ``simplify`` (the simplify report or None)
     """
     target = os.fspath(target)
     if not target.lower().endswith((".html", ".htm")):
         raise MeshprepError(f"{target}: the report is HTML; name it OUT.html")
     if os.path.exists(target) and not force:
         raise MeshprepError(f"{target}: already exists (use --force to overwrite)")
+    if max_distance is not None and refine_theta is None:
+        raise MeshprepError("--simplify needs --refine Θ: the Θ the simplified mesh keeps")
     scene = io.load(source)
+    simplified = None
+    if max_distance is not None:
+        simplified = simplify_scene(Path(source), Path(target), refine_theta, max_distance,
+                                    max_error, triangles)
     page, facts = build_report(scene, thetas, refine_theta, max_error, preview_faces,
-                               title=os.path.basename(os.fspath(source)), triangles=triangles)
+                               title=os.path.basename(os.fspath(source)), triangles=triangles,
+                               simplified=simplified)
     payload = page.encode()
     io.write_atomic(Path(target), payload)
     return {**facts, "bytes": len(payload)}
 
 
+def simplify_scene(source: Path, target: Path, theta: float, max_distance: float | str,
+                   max_error: float = export.VISUAL_THRESHOLD, triangles: str = "fewest"
+                   ) -> tuple[Scene, dict]:
+    """``source`` as ``meshprep simplify --theta THETA --max-distance E`` writes it (a GLB
+    in memory, read back as a reader sees it: tagged), and the simplify report. Nothing is
+    written; ``target`` (the report) only names the file's place."""
+    from meshprep.io import gltf
+    from meshprep.simplify import simplify_file
+
+    settings = api.RefineSettings(theta=theta, max_error=max_error, triangles=triangles)
+    place = Path(f"{target}.glb")
+    report = simplify_file(source, place, settings, max_distance, force=True, unwritten=True)
+    data = report.pop("files")[place]
+    return io.accept(source, gltf.read(place, data)), report
+
+
 def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float | None = None,
                  max_error: float = export.VISUAL_THRESHOLD, preview_faces: int = PREVIEW_FACES,
-                 title: str = "", triangles: str = "fewest") -> tuple[str, dict]:
+                 title: str = "", triangles: str = "fewest",
+                 simplified: tuple[Scene, dict] | None = None) -> tuple[str, dict]:
     """The report page of ``scene`` as one HTML string, and facts about it.
 
     Parameters
@@ -80,12 +108,17 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
     max_error : the error budget of the tags and of the trade table
     preview_faces : most faces the 3D view draws before it shows every k-th face
     triangles : how the refinements split (:data:`meshprep.refine.TRIANGLE_MODES`)
+    simplified : instead of the refinement, ``scene`` simplified and its simplify report
+        (:func:`simplify_scene`): the after view (changed triangles outlined) and the
+        before/after table (:func:`simplify_table`) in place of the refine sections
     """
     extra = () if refine_theta is None else (refine_theta,)
     thetas = sorted({check_theta(t) for t in (*(thetas or DEFAULT_THETAS), *extra)})
     meshes = scene.meshes
     refined = refine_report = refined_tags = None
-    if refine_theta is not None:
+    if simplified is not None:
+        refined, refined_tags = simplified[0].meshes, [m.tags for m in simplified[0].meshes]
+    elif refine_theta is not None:
         settings = api.RefineSettings(theta=refine_theta, max_error=max_error, triangles=triangles)
         tag_format = scene.format if scene.format in api.TARGET_FORMATS else "ply"  # one tag a file
         refined_scene, refine_report = api.prepare(scene, settings, tag_format)
@@ -94,7 +127,10 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
     total = sum(m.face_count for m in meshes) + sum(m.face_count for m in refined or ())
     stride = max(1, math.ceil(total / preview_faces))
     views = {"input": [view_payload(m, thetas, stride) for m in meshes]}
-    if refined is not None:
+    if simplified is not None:
+        views["refined"] = [view_payload(r, thetas, stride, fresh=changed_faces(m, r))
+                            for r, m in zip(refined, meshes)]
+    elif refined is not None:
         views["refined"] = [view_payload(r, thetas, stride, original=m)
                             for r, m in zip(refined, meshes)]
     input_cos = np.concatenate([face_cos_phi(m.normals, m.faces)[0] for m in meshes]
@@ -110,6 +146,10 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
         "stride": stride,
         "views": views,
         "refineTheta": refine_theta,
+        "afterLabel": (f"refined to Θ = {refine_theta!r}" if simplified is None else
+                       f"simplified (Θ = {refine_theta!r}, within "
+                       f"{simplified[1]['max_distance']:.4g})"),
+        "newLabel": "new" if simplified is None else "changed",
     }
     summary = summarize(meshes, thetas)
     sections = [
@@ -122,7 +162,14 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
         "<h2>Tags read back</h2>",
         _tags_html(meshes, [m.tags for m in meshes]),
     ]
-    if refine_theta is not None:
+    if simplified is not None:
+        sections += [
+            f"<h2>Simplified: Θ = {refine_theta!r} within {simplified[1]['max_distance']:.4g}</h2>",
+            simplify_table(simplified[1], meshes, refined),
+            "<h3>Its tags</h3>",
+            _tags_html(refined, refined_tags),
+        ]
+    elif refine_theta is not None:
         sections += [
             f"<h2>Refined to Θ = {refine_theta!r}</h2>",
             refine_table(refine_report),
@@ -136,12 +183,13 @@ def build_report(scene: Scene, thetas: Sequence[float] = (), refine_theta: float
         "faces": sum(m.face_count for m in meshes),
         "faces_shown": sum(v["faces"] for vs in views.values() for v in vs),
         "refine": refine_report,
+        "simplify": None if simplified is None else simplified[1],
     }
     return page, facts
 
 
 def view_payload(mesh: Mesh, thetas: Sequence[float], stride: int = 1,
-                 original: Mesh | None = None) -> dict:
+                 original: Mesh | None = None, fresh: np.ndarray | None = None) -> dict:
     """What the page draws of one mesh: base64 typed arrays and per-Θ failing counts.
 
     Parameters
@@ -149,6 +197,7 @@ def view_payload(mesh: Mesh, thetas: Sequence[float], stride: int = 1,
     thetas : ascending Θ
     stride : draw every ``stride``-th face (1: all)
     original : the mesh ``mesh`` was refined from; its faces mark which faces are new
+    fresh : or which faces are new, given ((F,) bool)
 
     Returns
     -------
@@ -176,6 +225,7 @@ def view_payload(mesh: Mesh, thetas: Sequence[float], stride: int = 1,
     }
     if original is not None:
         fresh = new_faces(original.faces, mesh.faces)
+    if fresh is not None:
         payload["isNew"] = _b64(fresh[shown], np.uint8)
         payload["newTotal"] = int(np.count_nonzero(fresh))
     return payload
@@ -195,6 +245,26 @@ def new_faces(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     _, inverse = np.unique(rows, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     return ~np.isin(inverse[len(before):], inverse[:len(before)])
+
+
+def changed_faces(before: Mesh, after: Mesh) -> np.ndarray:
+    """Which faces of ``after`` (a simplification of ``before``, vertices renumbered) are
+    not faces of ``before``: compared by their corners' positions in float32 (as a glTF
+    stores them; a kept vertex keeps its position exactly).
+
+    Returns
+    -------
+    (F_after,) bool
+    """
+    ids = position_ids(np.concatenate([before.positions, after.positions]).astype(np.float32))
+    return new_faces(ids[before.faces], ids[len(before.positions):][after.faces])
+
+
+def face_areas(mesh: Mesh) -> np.ndarray:
+    """(F,) float64: each face's area."""
+    corners = mesh.positions[mesh.faces]
+    return 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0],
+                                         corners[:, 2] - corners[:, 0]), axis=1)
 
 
 def _b64(values: np.ndarray, dtype: type) -> str:
@@ -293,6 +363,31 @@ def refine_table(report: dict) -> str:
             for r in report["meshes"]]
     return ('<table id="refine"><tr><th>mesh</th><th>faces</th><th>vertices</th><th>rounds</th>'
             '<th>min cos φ</th><th>time</th></tr>' + "".join(rows) + "</table>")
+
+
+def simplify_table(report: dict, before: Sequence[Mesh], after: Sequence[Mesh]) -> str:
+    """Before and after per mesh: faces (input, refined to Θ, simplified), vertices, the
+    removed area (the share of the input's surface whose triangles are gone: collapsed
+    or re-triangulated), the measured Hausdorff distance and the proven bound, and what
+    stopped it (``theta``, ``distance``, ``faces`` or ``topology``)."""
+    rows = []
+    for r, old, new in zip(report["meshes"], before, after):
+        area = face_areas(old)
+        removed = changed_faces(new, old)  # the input's faces the output does not have
+        share = float(area[removed].sum() / area.sum()) if area.sum() > 0 else 0.0
+        rows.append(f'<tr><td>{html.escape(r["name"] or "") or "(unnamed)"}</td>'
+                    f'<td>{r["faces_in"]:,} → {r["refined"]:,} → {new.face_count:,}</td>'
+                    f'<td>{old.vertex_count:,} → {new.vertex_count:,}</td>'
+                    f'<td class="removed">{int(np.count_nonzero(removed)):,} faces, '
+                    f'{100 * share:.2f} % of the area</td>'
+                    f'<td>{r["hausdorff"]:.4g} ≤ {r["distance_bound"]:.4g}</td>'
+                    f'<td class="binds">{html.escape(r["binds"])}</td></tr>')
+    return (f'<p>Θ = {report["theta"]!r} holds (min cos φ ≥ {report["theta_achieved"]:.6f}); '
+            f'distance budget {report["max_distance"]:.4g}; the after view outlines the '
+            'triangles that are not the input\'s.</p>'
+            '<table id="simplify"><tr><th>mesh</th><th>faces in → refined → out</th>'
+            '<th>vertices</th><th>removed</th><th>Hausdorff measured ≤ bound</th>'
+            '<th>stopped by</th></tr>' + "".join(rows) + "</table>")
 
 
 def plan_table(rows: Sequence[dict]) -> str:

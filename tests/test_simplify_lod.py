@@ -4,12 +4,14 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 from meshprep_cli.commands import main
 from test_export import validate_gltf
+from test_report import decoded, page_data
 
 from meshprep import io
 from meshprep.check import check_file
@@ -177,3 +179,40 @@ def test_plan_refuses_a_distance_budget_simplify_would_refuse(shared_meshes, arg
                                        "--max-error", "4%", "--degrees", "1", *args])
     assert result.exit_code == 1 and message in result.output
     assert len(result.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name,removes", [("spot.obj", True), ("wuson.ply", False)])
+def test_report_shows_before_and_after_a_simplify(shared_meshes, tmp_path, name, removes):
+    source = shared_meshes / name
+    target = tmp_path / "r.html"
+    result = CliRunner().invoke(main, ["report", str(source), str(target), "--refine", "0.875",
+                                       "--simplify", "0.5%"])
+    assert result.exit_code == 0, result.output
+    page = target.read_text(encoding="utf-8")
+    data = page_data(page)
+    after = data["views"]["refined"]
+    out = simplify(source, tmp_path / "s.glb", "--theta", "0.875", "--max-distance", "0.5%",
+                   "--json")
+    report = json.loads(out.output)
+    assert sum(v["facesTotal"] for v in after) == report["faces_out"]  # what simplify writes
+    row = re.search(r'<td class="removed">([\d,]+) faces, ([\d.]+) % of the area</td>', page)
+    removed, share = int(row[1].replace(",", "")), float(row[2])
+    changed = sum(int(decoded(v, "isNew", np.uint8).sum()) for v in after)
+    assert (removed > 0) == (changed > 0) == (share > 0) == removes
+    assert 0 <= share <= 100 and removed <= report["faces_in"]
+    assert f'<td class="binds">{report["meshes"][0]["binds"]}</td>' in page
+    assert f'{report["meshes"][0]["hausdorff"]:.4g} ≤ {report["meshes"][0]["distance_bound"]:.4g}' \
+        in page
+
+
+@pytest.mark.parametrize("args,message", [(["--simplify", "0.5%"], "needs --refine"),
+                                          (["--refine", "0.875", "--simplify", "0"], "distance budget"),
+                                          (["--refine", "0.875", "--simplify", "nan"], "distance budget")])
+def test_report_simplify_bad_input_is_one_line_and_writes_nothing(shared_meshes, tmp_path, args,
+                                                                  message):
+    target = tmp_path / "r.html"
+    result = CliRunner().invoke(main, ["report", str(shared_meshes / "spot.obj"), str(target),
+                                       *args])
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert not list(tmp_path.iterdir())

@@ -220,7 +220,7 @@
   function viewSwitch() {
     if (!views.refined) return;
     const box = document.getElementById('views');
-    for (const [name, text] of [['input', 'input'], ['refined', `refined to Θ = ${data.refineTheta}`]]) {
+    for (const [name, text] of [['input', 'input'], ['refined', data.afterLabel]]) {
       const label = document.createElement('label');
       const radio = document.createElement('input');
       radio.type = 'radio';
@@ -238,9 +238,9 @@
     check.checked = true;
     check.addEventListener('change', () => { show(); draw(); });
     const added = views.refined.reduce((sum, item) => sum + item.mesh.newTotal, 0);
-    label.append(check, ` outline the ${added.toLocaleString('en')} new triangles`);
+    label.append(check, ` outline the ${added.toLocaleString('en')} ${data.newLabel} triangles`);
     box.append(label);
-    document.getElementById('legend-new').textContent = '— black outline: new triangle (refined view)';
+    document.getElementById('legend-new').textContent = `— black outline: ${data.newLabel} triangle (${data.afterLabel})`;
   }
 
   legend();
