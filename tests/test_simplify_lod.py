@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 import pytest
+import trimesh
 from click.testing import CliRunner
 from meshprep_cli.commands import main
 from test_export import validate_gltf
@@ -17,6 +18,7 @@ from meshprep import io
 from meshprep.check import check_file
 from meshprep.io import gltf, gltf_lod
 from meshprep.lod import lod_path, screen_coverage
+from meshprep.mesh import Mesh, Scene
 from meshprep.simplify import hausdorff
 
 SOURCES = {"spot": "spot.obj", "duck": "duck.glb",
@@ -216,3 +218,59 @@ def test_report_simplify_bad_input_is_one_line_and_writes_nothing(shared_meshes,
     assert result.exit_code == 1 and message in result.output
     assert len(result.output.strip().splitlines()) == 1
     assert not list(tmp_path.iterdir())
+
+
+def test_a_theta_no_collapse_keeps_is_returned_refined_and_the_line_says_so(tmp_path):
+    """Smooth normals on an icosahedron meet Θ = 0.4 (neighbours 63° apart), but every
+    collapse joins vertices 116° apart: nothing can go, whatever the budget."""
+    shape = trimesh.creation.icosahedron()
+    source = tmp_path / "ico.ply"
+    normals = shape.vertices / np.linalg.norm(shape.vertices, axis=1, keepdims=True)
+    io.save(Scene([Mesh(shape.vertices, shape.faces, normals)]), source)
+    target = tmp_path / "out.ply"
+    result = simplify(source, target, "--theta", "0.4", "--max-distance", "100%")
+    assert result.exit_code == 0, result.output
+    assert "ico: theta (no triangle could be removed: the output is IN refined to Θ)" in result.output
+    written = io.load(target).meshes[0]
+    assert written.face_count == 20 and written.tags["theta"] >= 0.4
+    assert check_file(target)["ok"]
+
+
+def test_lod_options_that_contradict_are_one_line_errors(shared_meshes, tmp_path):
+    source = shared_meshes / "spot.obj"
+    for args, message in ((["--lod", ","], "at least one distance budget"),
+                          (["--lod", "0.1%", "--max-distance", "1%"], "give one of"),
+                          (["--max-distance", "1%", "--lod-files"], "--lod-files needs --lod")):
+        result = simplify(source, tmp_path / "o.glb", "--theta", "0.875", *args)
+        assert result.exit_code == 1 and message in result.output
+        assert len(result.output.strip().splitlines()) == 1
+    assert not list(tmp_path.iterdir())
+
+
+def test_non_manifold_and_degenerate_spots_are_kept_as_they_are(tmp_path):
+    """A fin on one edge (three faces on it) and a zero-area face: simplify keeps both
+    exactly (documented), removes elsewhere, and its tag and distance hold."""
+    shape = trimesh.creation.icosphere(3)
+    positions = shape.vertices
+    a, b = shape.faces[0][:2]
+    c, d = shape.faces[100][:2]
+    tip, mid = 1.3 * (positions[a] + positions[b]) / 2, (positions[c] + positions[d]) / 2
+    positions = np.vstack([positions, tip, mid])
+    count = len(shape.vertices)
+    faces = np.vstack([shape.faces, [[a, b, count]], [[c, d, count + 1]]])
+    normals = positions / np.linalg.norm(positions, axis=1, keepdims=True)
+    source = tmp_path / "spots.ply"
+    io.save(Scene([Mesh(positions, faces, normals)]), source)
+    target = tmp_path / "out.ply"
+    result = simplify(source, target, "--theta", "0.9", "--max-distance", "0.5%", "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    before, after = io.load(source).meshes[0], io.load(target).meshes[0]
+    assert after.face_count < before.face_count
+    corners = {tuple(p) for p in after.positions[after.faces.ravel()]}
+    for keep in (a, b, c, d, count, count + 1):
+        assert tuple(before.positions[keep]) in corners
+    kept = {tuple(sorted(map(tuple, after.positions[f]))) for f in after.faces}
+    for face in faces[-2:]:  # the fin and the zero-area face themselves
+        assert tuple(sorted(map(tuple, before.positions[face]))) in kept
+    assert hausdorff(before, after) <= report["max_distance"] and check_file(target)["ok"]

@@ -77,6 +77,8 @@ def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: 
 def _line(report: dict, level: str = "") -> str:
     """The one-line text report of a simplified file (or of its ``level``)."""
     binds = ", ".join(f"{m['name'] or 'mesh'}: {m['binds']}" for m in report["meshes"])
+    if report["faces_out"] == report["refined"]:
+        binds += " (no triangle could be removed: the output is IN refined to Θ)"
     where = f"{report['output']} {level}".rstrip()
     return (
         f"{where}: {report['faces_in']:,} -> {report['faces_out']:,} faces "
