@@ -22,7 +22,8 @@ from meshprep.mesh import Mesh, Scene
 from meshprep.simplify import hausdorff
 
 SOURCES = {"spot": "spot.obj", "duck": "duck.glb",
-           "rigged": "gltf-samples/RiggedSimple/glTF-Binary/RiggedSimple.glb"}
+           "rigged": "gltf-samples/RiggedSimple/glTF-Binary/RiggedSimple.glb",
+           "instanced": "gltf-samples/SimpleInstancing/glTF-Binary/SimpleInstancing.glb"}
 
 
 def simplify(*args: str):
@@ -43,7 +44,8 @@ def severe(issues: dict) -> set[tuple[str, str | None]]:
 
 @pytest.mark.parametrize("name,suffix,budgets", [("spot", ".glb", "0.1%,1%"),
                                                  ("duck", ".gltf", "0.2%,1%"),
-                                                 ("rigged", ".glb", "0.5%,2%")])
+                                                 ("rigged", ".glb", "0.5%,2%"),
+                                                 ("instanced", ".glb", "0.5%,2%")])
 def test_a_gltf_chain_is_one_msft_lod_file_every_level_tagged(shared_meshes, tmp_path, name,
                                                               suffix, budgets):
     source = shared_meshes / SOURCES[name]
@@ -84,6 +86,8 @@ def test_a_gltf_chain_is_one_msft_lod_file_every_level_tagged(shared_meshes, tmp
                 node = document["nodes"][ids[level - 1]]
                 assert {k: node[k] for k in ("skin", "matrix") if k in node} == \
                     {k: top[k] for k in ("skin", "matrix") if k in top}
+                assert node.get("extensions", {}).get("EXT_mesh_gpu_instancing") == \
+                    top.get("extensions", {}).get("EXT_mesh_gpu_instancing")  # drawn as often
         diagonal = float(np.linalg.norm(np.ptp(chain_meshes[0].positions, axis=0)))
         hints = top["extras"]["MSFT_screencoverage"]
         assert hints == pytest.approx(screen_coverage(diagonal, lengths))

@@ -25,7 +25,8 @@ from meshprep.io.gltf_checks import check_document, check_glb
 EXTENSION = "MSFT_lod"
 COVERAGE = "MSFT_screencoverage"
 #: What a level node takes over from the node of level 0: where it is, how it is skinned
-#: and morphed (its children, camera and animations stay with level 0).
+#: and morphed, and its extensions (instancing); its children, camera and animations stay
+#: with level 0.
 _NODE_KEYS = ("matrix", "translation", "rotation", "scale", "skin", "weights")
 
 
@@ -80,9 +81,12 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
         ids = []
         for level, indices in enumerate(added, start=1):
             ids.append(len(nodes))
-            nodes.append({"name": f"{node.get('name') or f'node{index}'} LOD{level}",
-                          "mesh": indices[node["mesh"]],
-                          **{k: copy.deepcopy(node[k]) for k in _NODE_KEYS if k in node}})
+            lod = {"name": f"{node.get('name') or f'node{index}'} LOD{level}",
+                   "mesh": indices[node["mesh"]],
+                   **{k: copy.deepcopy(node[k]) for k in _NODE_KEYS if k in node}}
+            if node.get("extensions"):  # e.g. EXT_mesh_gpu_instancing: drawn as often
+                lod["extensions"] = copy.deepcopy(node["extensions"])
+            nodes.append(lod)
         node.setdefault("extensions", {})[EXTENSION] = {"ids": ids}
     used = document.setdefault("extensionsUsed", [])
     if EXTENSION not in used:
