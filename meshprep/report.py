@@ -368,7 +368,8 @@ def refine_table(report: dict) -> str:
 def simplify_table(report: dict, before: Sequence[Mesh], after: Sequence[Mesh]) -> str:
     """Before and after per mesh: faces (input, refined to Θ, simplified), vertices, the
     removed area (the share of the input's surface whose triangles are gone: collapsed
-    or re-triangulated), the measured Hausdorff distance and the proven bound, and what
+    or re-triangulated), the measured Hausdorff distance and the proven bound (pymeshlab
+    measures in float32: the measurement can exceed a bound of 0 by its rounding), and what
     stopped it (``theta``, ``distance``, ``faces`` or ``topology``)."""
     rows = []
     for r, old, new in zip(report["meshes"], before, after):
@@ -380,13 +381,13 @@ def simplify_table(report: dict, before: Sequence[Mesh], after: Sequence[Mesh]) 
                     f'<td>{old.vertex_count:,} → {new.vertex_count:,}</td>'
                     f'<td class="removed">{int(np.count_nonzero(removed)):,} faces, '
                     f'{100 * share:.2f} % of the area</td>'
-                    f'<td>{r["hausdorff"]:.4g} ≤ {r["distance_bound"]:.4g}</td>'
+                    f'<td>{r["hausdorff"]:.4g}</td><td>{r["distance_bound"]:.4g}</td>'
                     f'<td class="binds">{html.escape(r["binds"])}</td></tr>')
     return (f'<p>Θ = {report["theta"]!r} holds (min cos φ ≥ {report["theta_achieved"]:.6f}); '
             f'distance budget {report["max_distance"]:.4g}; the after view outlines the '
             'triangles that are not the input\'s.</p>'
             '<table id="simplify"><tr><th>mesh</th><th>faces in → refined → out</th>'
-            '<th>vertices</th><th>removed</th><th>Hausdorff measured ≤ bound</th>'
+            '<th>vertices</th><th>removed</th><th>Hausdorff measured</th><th>proven bound</th>'
             '<th>stopped by</th></tr>' + "".join(rows) + "</table>")
 
 

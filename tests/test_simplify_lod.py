@@ -207,8 +207,8 @@ def test_report_shows_before_and_after_a_simplify(shared_meshes, tmp_path, name,
     assert (removed > 0) == (changed > 0) == (share > 0) == removes
     assert 0 <= share <= 100 and removed <= report["faces_in"]
     assert f'<td class="binds">{report["meshes"][0]["binds"]}</td>' in page
-    assert f'{report["meshes"][0]["hausdorff"]:.4g} ≤ {report["meshes"][0]["distance_bound"]:.4g}' \
-        in page
+    assert (f'<td>{report["meshes"][0]["hausdorff"]:.4g}</td>'
+            f'<td>{report["meshes"][0]["distance_bound"]:.4g}</td>') in page
 
 
 @pytest.mark.parametrize("args,message", [(["--simplify", "0.5%"], "needs --refine"),
