@@ -19,7 +19,6 @@ import numpy as np
 
 from meshprep import io
 from meshprep.errors import MeshprepError, about
-from meshprep.io import gltf, gltf_lod
 from meshprep.pipeline import RefineSettings, shader_path
 from meshprep.simplify import distance_budget, outputs, simplify_file
 
@@ -115,6 +114,7 @@ def _merged(target: Path, settings: RefineSettings, reports: list[dict],
     """The files of the ``MSFT_lod`` glTF of the levels (each level's GLB in ``files``),
     read back and every level's tag checked, and the coverage hints per level-0 mesh."""
     from meshprep.check import check_scene, format_entry
+    from meshprep.io import gltf, gltf_lod  # (pygltflib: only where a glTF is written)
 
     levels = [gltf_lod.unpack_glb(files[k][lod_path(target, k).with_suffix(".glb")])
               for k in range(len(reports))]

@@ -1,6 +1,6 @@
 """The house in layers: the core (meshes, normals, analysis, bounds, refiner, poses, tags,
 reading and writing) imports neither the orchestration (pipeline, planning, batch,
-report, api, simplify) nor the lab (measure, render, shader_cost, plot, paper); the orchestration
+report, api, simplify, lod) nor the lab (measure, render, shader_cost, plot, paper); the orchestration
 never imports the lab; io/ takes tag text from meshprep.tagtext, not the exporter; and the
 command line goes through meshprep.api, not the pipeline.
 Checked on the source (every import statement, those inside functions too)."""
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "meshprep"
-ORCHESTRATION = {"pipeline", "planning", "batch", "report", "api", "simplify"}  # files in, files out
+ORCHESTRATION = {"pipeline", "planning", "batch", "report", "api", "simplify", "lod"}  # files in, files out
 LAB = {"measure", "render", "shader_cost", "plot", "paper"}
 
 
