@@ -19,7 +19,7 @@ from meshprep.check import check_file
 from meshprep.io import gltf, gltf_lod
 from meshprep.lod import lod_path, screen_coverage
 from meshprep.mesh import Mesh, Scene
-from meshprep.simplify import hausdorff
+from meshprep.simplify import MEASURE_ROUNDING, hausdorff
 
 SOURCES = {"spot": "spot.obj", "duck": "duck.glb",
            "rigged": "gltf-samples/RiggedSimple/glTF-Binary/RiggedSimple.glb",
@@ -81,7 +81,8 @@ def test_a_gltf_chain_is_one_msft_lod_file_every_level_tagged(shared_meshes, tmp
         assert [m.face_count for m in chain_meshes] == [r["faces_out"] for r in levels]
         for level, (mesh, report) in enumerate(zip(chain_meshes, levels)):
             assert mesh.tags["theta"] >= 0.875 and mesh.tags["theta"] == report["theta_achieved"]
-            assert hausdorff(before[0], mesh) <= report["max_distance"] * (1 + 1e-6)
+            slack = MEASURE_ROUNDING * float(np.abs(before[0].positions).max())  # float32 measuring
+            assert hausdorff(before[0], mesh) <= report["max_distance"] + slack
             if level:
                 node = document["nodes"][ids[level - 1]]
                 assert {k: node[k] for k in ("skin", "matrix") if k in node} == \
@@ -207,8 +208,10 @@ def test_report_shows_before_and_after_a_simplify(shared_meshes, tmp_path, name,
     assert (removed > 0) == (changed > 0) == (share > 0) == removes
     assert 0 <= share <= 100 and removed <= report["faces_in"]
     assert f'<td class="binds">{report["meshes"][0]["binds"]}</td>' in page
-    assert (f'<td>{report["meshes"][0]["hausdorff"]:.4g}</td>'
-            f'<td>{report["meshes"][0]["distance_bound"]:.4g}</td>') in page
+    # the measurement samples at random: its value, not its digits, is comparable
+    cells = re.search(r'<td>([^<]+)</td><td>([^<]+)</td><td class="binds">', page)
+    assert float(cells[1]) <= report["max_distance"]
+    assert cells[2] == f'{report["meshes"][0]["distance_bound"]:.4g}'
 
 
 @pytest.mark.parametrize("args,message", [(["--simplify", "0.5%"], "needs --refine"),
