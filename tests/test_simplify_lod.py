@@ -281,3 +281,17 @@ def test_non_manifold_and_degenerate_spots_are_kept_as_they_are(tmp_path):
     for face in faces[-2:]:  # the fin and the zero-area face themselves
         assert tuple(sorted(map(tuple, before.positions[face]))) in kept
     assert hausdorff(before, after) <= report["max_distance"] and check_file(target)["ok"]
+
+
+@pytest.mark.parametrize("extension", [[], {"ids": "1"}, {"ids": [7, -1, "x", 0]}, "MSFT_lod"])
+def test_check_reads_a_malformed_msft_lod_as_no_chain(shared_meshes, tmp_path, extension):
+    """Any file may carry the extension: a malformed one is no chain, never a crash."""
+    document, blob = gltf_lod.unpack_glb((shared_meshes / "duck.glb").read_bytes())
+    node = next(n for n in document["nodes"] if "mesh" in n)
+    node["extensions"] = {"MSFT_lod": extension} if extension != "MSFT_lod" else ["MSFT_lod"]
+    path = tmp_path / "odd.glb"
+    path.write_bytes(gltf.serialized(document, blob, path))
+    levels = gltf_lod.level_meshes(document)
+    assert set(levels.values()) <= {(0, node["mesh"])}
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert "Traceback" not in result.output and "LOD level 1" not in result.output

@@ -126,10 +126,11 @@ def set_coverage(document: dict, coverage: Mapping[int, Sequence[float]]) -> Non
 def level_meshes(document: dict) -> dict[int, tuple[int, int]]:
     """Per mesh index that an ``MSFT_lod`` chain names: (its level, level 0's mesh index);
     level 0 is the mesh of the node that holds the extension."""
-    nodes = document.get("nodes") or []
+    nodes = [n if isinstance(n, dict) else {} for n in document.get("nodes") or []]
     found: dict[int, tuple[int, int]] = {}
-    for node in nodes:
-        ids = ((node.get("extensions") or {}).get(EXTENSION) or {}).get("ids")
+    for node in nodes:  # (any file may name the extension: anything malformed is no chain)
+        extension = _dict(_dict(node.get("extensions")).get(EXTENSION))
+        ids = extension.get("ids")
         if not isinstance(node.get("mesh"), int) or not isinstance(ids, list):
             continue
         found.setdefault(node["mesh"], (0, node["mesh"]))
@@ -138,3 +139,7 @@ def level_meshes(document: dict) -> dict[int, tuple[int, int]]:
                     isinstance(nodes[other].get("mesh"), int):
                 found.setdefault(nodes[other]["mesh"], (level, node["mesh"]))
     return found
+
+
+def _dict(value: object) -> dict:
+    return value if isinstance(value, dict) else {}
