@@ -78,8 +78,14 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     lengths = None
     if single:
         try:
-            lengths = [distance_budget(b, io.load(source, settings.normals).meshes)
-                       for b in budgets]
+            scene = io.load(source, settings.normals)
+            lengths = [distance_budget(b, scene.meshes) for b in budgets]
+            if scene.format in ("gltf", "glb") and scene.document:
+                from meshprep.io.gltf_lod import level_meshes
+
+                if level_meshes(scene.document["json"]):  # before any work
+                    raise MeshprepError("it has MSFT_lod levels already: make a chain from a "
+                                        "file without")
         except MeshprepError as error:
             raise about(source, error, target) from error
         if any(b >= a for a, b in zip(lengths[1:], lengths)):

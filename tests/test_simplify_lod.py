@@ -146,6 +146,16 @@ def test_a_chain_that_cannot_be_made_writes_nothing(shared_meshes, tmp_path, bud
     assert not list(tmp_path.iterdir())
 
 
+def test_a_chain_of_a_chain_is_refused(shared_meshes, tmp_path):
+    first = tmp_path / "spot.glb"
+    assert simplify(shared_meshes / "spot.obj", first, "--theta", "0.875",
+                    "--lod", "0.1%,1%").exit_code == 0
+    again = tmp_path / "again.glb"
+    result = simplify(first, again, "--theta", "0.875", "--lod", "0.5%,2%")
+    assert result.exit_code == 1 and "MSFT_lod levels already" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not again.exists()
+
+
 def test_a_chain_does_not_overwrite_without_force(shared_meshes, tmp_path):
     target = tmp_path / "spot.glb"
     target.write_bytes(b"keep")

@@ -48,9 +48,12 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
     level's mesh of the same index, named ``NAME LODk``), listed in its ``MSFT_lod`` ids.
 
     Each level must be the same scene as ``base`` (same meshes in the same order, the
-    same materials): a :class:`MeshprepError` otherwise. Returns the new document and
-    buffer; ``base`` is not changed.
+    same materials), and ``base`` must have no ``MSFT_lod`` chain yet: a
+    :class:`MeshprepError` otherwise. Returns the new document and buffer; ``base`` is not
+    changed.
     """
+    if level_meshes(base[0]):  # its level nodes would get levels of their own
+        raise MeshprepError("it has MSFT_lod levels already: make a chain from a file without")
     document = copy.deepcopy(base[0])
     writer = _BlobWriter(document)
     _repack_views(document, [base[1]], writer)
