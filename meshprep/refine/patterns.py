@@ -44,12 +44,30 @@ def _pattern_table() -> tuple[np.ndarray, np.ndarray]:
     place(7, three, 0)
     return table, counts
 
+
+def _inherited_edges(table: np.ndarray) -> np.ndarray:
+    """(16, 4, 3) int64: for edge e of each child of :data:`_TABLE` (slot e to e + 1),
+    the parent's edge it is (both ends corners), or -1 (a new edge: it ends at a
+    midpoint)."""
+    start, end = table, np.roll(table, -1, axis=2)
+    edge = np.where((end - start) % 3 == 1, start, end)  # corners k, k + 1: edge k
+    return np.where((start < 3) & (end < 3), edge, -1)
+
+
 _TABLE, _COUNTS = _pattern_table()
+_INHERITED = _inherited_edges(_TABLE)
+
+
+def _any_edge(marks: np.ndarray) -> np.ndarray:
+    """(F,) bool: any of the three columns of the (F, 3) bool ``marks`` (an or of the
+    columns: ``any(axis=1)`` is slow on a length-3 axis)."""
+    return marks[:, 0] | marks[:, 1] | marks[:, 2]
 
 
 def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
-              pattern: np.ndarray, normals: np.ndarray, longest: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
+              pattern: np.ndarray, normals: np.ndarray, longest: np.ndarray | None = None,
+              edges: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Re-triangulate split faces by :data:`_TABLE`, children in their parent's place.
 
     Parameters
@@ -62,11 +80,15 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     longest : (S,) int64, each face's longest edge (split whenever the face is), or None:
         then a two-split quadrilateral takes the diagonal from the longest edge's
         midpoint (longest-edge bisection), else the one with the larger normal dot
+    edges : (S, 3) int64, the geometric edge id of each face edge
+        (:func:`_edge_ids`), or None
 
     Returns
     -------
     children : (C, 3) int64, parent by parent
     child_roots : (C,) int64
+    child_edges : (C, 3) int64, the parent's edge id where a child edge is a parent
+        edge, -1 where it is new; None without ``edges``
     """
     slots = np.concatenate([faces, midpoints], axis=1)  # (S, 6)
     two = (pattern == 3) | (pattern == 5) | (pattern == 6)
@@ -91,7 +113,12 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     keep = np.arange(4) < counts[:, None]
     local = _TABLE[pattern][keep]  # (C, 3) slots
     parent = np.repeat(np.arange(len(faces)), counts)
-    return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent]
+    child_edges = None
+    if edges is not None:
+        inherited = _INHERITED[pattern][keep]
+        child_edges = np.where(inherited >= 0, edges.reshape(-1)[
+            parent[:, None] * 3 + np.maximum(inherited, 0)], -1)
+    return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent], child_edges
 
 
 def _longest_edge_closure(faces: np.ndarray, split: np.ndarray, longest: np.ndarray,
@@ -116,19 +143,47 @@ def _longest_edge_closure(faces: np.ndarray, split: np.ndarray, longest: np.ndar
     -------
     split : (F, 3) bool
     """
+    edges, count = _edge_ids(faces, vertex_pid, pid_count)
+    return _closure_of_edges(edges, count, split, longest)
+
+
+def _edge_ids(faces: np.ndarray, vertex_pid: np.ndarray, pid_count: int,
+              first: int = 0) -> tuple[np.ndarray, int]:
+    """Ids ``first``, ``first + 1``, ... of the geometric edges (position-id pairs) of the
+    (F, 3) int64 ``faces``: (F, 3) int64, edge k of each, and how many ids."""
     ends = vertex_pid[faces[:, EDGE_CORNERS]]  # (F, 3, 2)
-    keys = (ends.min(axis=2) * pid_count + ends.max(axis=2)).reshape(-1)
-    order = np.argsort(keys)
-    sorted_keys = keys[order]
-    longest = longest + 3 * np.arange(len(faces))  # as half-edge indices
-    marked = split.reshape(-1).copy()
-    new_keys = np.unique(keys[marked])  # first on every face: finished ones too
-    while len(new_keys):
-        low = np.searchsorted(sorted_keys, new_keys, side="left")
-        count = np.searchsorted(sorted_keys, new_keys, side="right") - low
-        half_edges = order[np.repeat(low + count - count.cumsum(), count)
-                           + np.arange(int(count.sum()))]
-        marked[half_edges] = True
-        rows = np.unique(half_edges // 3)
-        new_keys = np.unique(keys[longest[rows[~marked[longest[rows]]]]])
-    return marked.reshape(split.shape)
+    keys = np.minimum(ends[..., 0], ends[..., 1]) * pid_count + np.maximum(ends[..., 0],
+                                                                             ends[..., 1])
+    unique, inverse = np.unique(keys.reshape(-1), return_inverse=True)
+    return first + inverse.reshape(faces.shape), len(unique)
+
+
+def _new_edge_ids(faces: np.ndarray, edges: np.ndarray, vertex_pid: np.ndarray,
+                  pid_count: int, first: int) -> tuple[np.ndarray, int]:
+    """``edges`` ((F, 3) int64 geometric edge ids of ``faces``, -1 where an edge is new:
+    it ends at a vertex new this round, so no older face has it) with the new ones
+    numbered from ``first`` (:func:`_edge_ids`); returns them and how many new ids."""
+    new = edges < 0
+    if not new.any():
+        return edges, 0
+    ends = vertex_pid[faces[:, EDGE_CORNERS][new]]  # (N, 2)
+    keys = np.minimum(ends[:, 0], ends[:, 1]) * pid_count + np.maximum(ends[:, 0], ends[:, 1])
+    unique, inverse = np.unique(keys, return_inverse=True)
+    edges = edges.copy()
+    edges[new] = first + inverse
+    return edges, len(unique)
+
+
+def _closure_of_edges(edges: np.ndarray, count: int, split: np.ndarray,
+                      longest: np.ndarray) -> np.ndarray:
+    """:func:`_longest_edge_closure` over geometric edge ids: ``edges`` (F, 3) int64 in
+    ``0 .. count - 1`` (:func:`_edge_ids`; equal ids, equal position pairs), ``split``
+    (F, 3) bool, ``longest`` (F,) int64. Returns (F, 3) bool."""
+    marked = np.zeros(count, dtype=bool)  # by geometric edge: finished faces' too
+    marked[edges[split]] = True
+    longest_edge = np.take_along_axis(edges, longest[:, None], axis=1)[:, 0]
+    while True:
+        need = _any_edge(marked[edges]) & ~marked[longest_edge]
+        if not need.any():
+            return marked[edges]
+        marked[longest_edge[need]] = True

@@ -39,7 +39,14 @@ from meshprep.refine.options import (
     _check_mesh,
     _check_options,
 )
-from meshprep.refine.patterns import _COUNTS, _children, _longest_edge_closure
+from meshprep.refine.patterns import (
+    _COUNTS,
+    _any_edge,
+    _children,
+    _closure_of_edges,
+    _edge_ids,
+    _new_edge_ids,
+)
 from meshprep.refine.retriangulate import _retriangulate_blocks
 from meshprep.refine.shape import _longest_edges
 from meshprep.refine.vertices import Vertices
@@ -59,6 +66,9 @@ class Front:
     longest : (A,) int64, each face's longest edge (well-shaped), or None
     wide : (A,) bool, the cos φ measured when the face was fresh is negative
         (:mod:`meshprep.refine.wide`)
+    edges : (A, 3) int64, each face edge's geometric edge id (well-shaped, kept from
+        round to round for the closure: :func:`~meshprep.refine.patterns._edge_ids`),
+        or None
     """
 
     faces: np.ndarray
@@ -66,20 +76,23 @@ class Front:
     fresh: np.ndarray
     longest: np.ndarray | None
     wide: np.ndarray
+    edges: np.ndarray | None = None
 
     def take(self, rows: np.ndarray) -> Front:
         """The faces ``rows`` ((A,) bool) selects, with their data."""
         return Front(self.faces[rows], self.roots[rows], self.fresh[rows],
-                     None if self.longest is None else self.longest[rows], self.wide[rows])
+                     None if self.longest is None else self.longest[rows], self.wide[rows],
+                     None if self.edges is None else self.edges[rows])
 
     @staticmethod
     def join(parts: list[Front]) -> Front:
-        """The faces of ``parts`` in order (all with ``longest`` or none)."""
-        longest = [part.longest for part in parts]
-        return Front(*(np.concatenate([getattr(part, name) for part in parts])
-                       for name in ("faces", "roots", "fresh")),
-                     None if longest[0] is None else np.concatenate(longest),
-                     np.concatenate([part.wide for part in parts]))
+        """The faces of ``parts`` in order (all with ``longest`` and ``edges`` or none)."""
+        def joined(name: str) -> np.ndarray | None:
+            values = [getattr(part, name) for part in parts]
+            return None if values[0] is None else np.concatenate(values)
+
+        return Front(*(joined(name) for name in ("faces", "roots", "fresh", "longest", "wide",
+                                                 "edges")))
 
 
 def refine(
@@ -173,6 +186,9 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                   np.ones(faces_in, dtype=bool),
                   _longest_edges(mesh.positions, mesh.faces) if well_shaped else None,
                   np.zeros(faces_in, dtype=bool))
+    edge_count = 0  # geometric edge ids so far (well-shaped)
+    if well_shaped:
+        front.edges, edge_count = _edge_ids(mesh.faces, vertices.pid, vertices.pid_count)
     done: list[Front] = []  # faces no round touches any more (fewest)
     untouched = np.ones(faces_in, dtype=bool)  # input faces no round has split
     done_count = rounds = 0
@@ -212,20 +228,20 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
         candidates = np.flatnonzero(front.fresh)[(cos_phi < theta)
-                                                 | vertices.shares[checked].any(axis=1)]
+                                                 | _any_edge(vertices.shares[checked])]
         split = np.zeros(front.faces.shape, dtype=bool)
         split[candidates] = _spread_to_shared_edges(
             criterion.edges_failing(front.faces[candidates]), front.faces[candidates],
             vertices)
         if well_shaped:
-            split = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
-                                          vertices.pid_count)
-        if (front.wide & split.any(axis=1) & ~split.all(axis=1)).any():
+            split = _closure_of_edges(front.edges, edge_count, split, front.longest)
+        touched = _any_edge(split)
+        if front.wide.any() and (front.wide & touched & ~split.all(axis=1)).any():
             front, split, pulled = _widen(front, split, done, untouched, mesh.faces,
-                                          vertices, criterion, rounds)
+                                          vertices, criterion, rounds, edge_count)
             done_count -= pulled
             widened |= pulled > 0
-        touched = split.any(axis=1)
+            touched = _any_edge(split)
         untouched[front.roots[touched]] = False
         split = split[touched]
         kept = front.take(~touched)
@@ -247,11 +263,15 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         midpoints = _cut_edges(front.faces, split, vertices, curve,
                                theta if odd_cuts else None, front.wide)
         _check_cancelling(vertices.normals, front.faces[front.wide])  # after edges' own check
-        faces, roots = _children(front.faces, front.roots, midpoints, pattern,
-                                 vertices.normals, front.longest)
+        faces, roots, child_edges = _children(front.faces, front.roots, midpoints, pattern,
+                                              vertices.normals, front.longest, front.edges)
         children = Front(faces, roots, np.ones(len(faces), dtype=bool),
                          _longest_edges(vertices.positions, faces) if well_shaped else None,
                          np.zeros(len(faces), dtype=bool))
+        if well_shaped:
+            children.edges, added = _new_edge_ids(faces, child_edges, vertices.pid,
+                                                  vertices.pid_count, edge_count)
+            edge_count += added
         if well_shaped:
             kept.fresh = np.zeros(len(kept.faces), dtype=bool)
             front = Front.join([kept, children])
@@ -333,12 +353,13 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
 
 def _widen(front: Front, split: np.ndarray, done: list[Front], untouched: np.ndarray,
            input_faces: np.ndarray, vertices: Vertices, criterion: Criterion,
-           rounds: int) -> tuple[Front, np.ndarray, int]:
+           rounds: int, edge_count: int = 0) -> tuple[Front, np.ndarray, int]:
     """The round's marks with every wide face that is split at all split on all three
     edges (:func:`meshprep.refine.wide._split_wide`; well-shaped: closed under the
     longest-edge rule too), and the faces outside the front that share an edge so
     marked brought back into it (from ``done``, which it edits, and the ``untouched``
-    input faces, (F,) bool, which it clears).
+    input faces, (F,) bool, which it clears); ``edge_count``: the geometric edge ids
+    of ``front.edges`` (well-shaped).
 
     Returns
     -------
@@ -350,8 +371,7 @@ def _widen(front: Front, split: np.ndarray, done: list[Front], untouched: np.nda
     while True:
         split, keys = _split_wide(split, front.faces, front.wide, vertices)
         if front.longest is not None:  # well-shaped: every face is in the front
-            closed = _longest_edge_closure(front.faces, split, front.longest, vertices.pid,
-                                           vertices.pid_count)
+            closed = _closure_of_edges(front.edges, edge_count, split, front.longest)
             if (closed == split).all():
                 return front, split, pulled
             split = closed
