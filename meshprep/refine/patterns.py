@@ -45,17 +45,35 @@ def _pattern_table() -> tuple[np.ndarray, np.ndarray]:
     return table, counts
 
 
-def _inherited_edges(table: np.ndarray) -> np.ndarray:
-    """(16, 4, 3) int64: for edge e of each child of :data:`_TABLE` (slot e to e + 1),
-    the parent's edge it is (both ends corners), or -1 (a new edge: it ends at a
-    midpoint)."""
-    start, end = table, np.roll(table, -1, axis=2)
-    edge = np.where((end - start) % 3 == 1, start, end)  # corners k, k + 1: edge k
-    return np.where((start < 3) & (end < 3), edge, -1)
+def _child_edge_codes(table: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(16, 4, 3) int64: what edge e of each child of :data:`_TABLE` (slot e to e + 1) is.
+
+    ``k`` (0-2): the parent's edge k (both ends corners); ``-1 - (2k + end)``: the half of
+    the parent's edge k from its corner k + end (``end`` 0 or 1) to the cut; ``-7 - i``:
+    the pattern's i-th new edge inside the parent (i = 0, 1, 2, in order of appearance).
+    """
+    codes = np.zeros(table.shape, dtype=np.int64)
+    for pattern in range(len(table)):
+        inside: list[frozenset[int]] = []
+        for child in range(counts[pattern]):
+            for edge in range(3):
+                start, end = table[pattern, child, edge], table[pattern, child, (edge + 1) % 3]
+                corner, mid = min(start, end), max(start, end)
+                if mid < 3:  # corners k, k + 1: edge k
+                    codes[pattern, child, edge] = start if (end - start) % 3 == 1 else end
+                elif corner < 3 and corner in (mid - 3, (mid - 2) % 3):
+                    k = mid - 3
+                    codes[pattern, child, edge] = -1 - (2 * k + (corner != k))
+                else:
+                    pair = frozenset((start, end))
+                    if pair not in inside:
+                        inside.append(pair)
+                    codes[pattern, child, edge] = -7 - inside.index(pair)
+    return codes
 
 
 _TABLE, _COUNTS = _pattern_table()
-_INHERITED = _inherited_edges(_TABLE)
+_EDGE_CODES = _child_edge_codes(_TABLE, _COUNTS)
 
 
 def _any_edge(marks: np.ndarray) -> np.ndarray:
@@ -88,7 +106,8 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     children : (C, 3) int64, parent by parent
     child_roots : (C,) int64
     child_edges : (C, 3) int64, the parent's edge id where a child edge is a parent
-        edge, -1 where it is new; None without ``edges``
+        edge, else the negative code of :data:`_EDGE_CODES` (:func:`_new_edge_ids`); None
+        without ``edges``
     """
     slots = np.concatenate([faces, midpoints], axis=1)  # (S, 6)
     two = (pattern == 3) | (pattern == 5) | (pattern == 6)
@@ -115,9 +134,9 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     parent = np.repeat(np.arange(len(faces)), counts)
     child_edges = None
     if edges is not None:
-        inherited = _INHERITED[pattern][keep]
-        child_edges = np.where(inherited >= 0, edges.reshape(-1)[
-            parent[:, None] * 3 + np.maximum(inherited, 0)], -1)
+        codes = _EDGE_CODES[pattern][keep]
+        child_edges = np.where(codes >= 0, edges.reshape(-1)[
+            parent[:, None] * 3 + np.maximum(codes, 0)], codes)
     return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent], child_edges
 
 
@@ -158,20 +177,75 @@ def _edge_ids(faces: np.ndarray, vertex_pid: np.ndarray, pid_count: int,
     return first + inverse.reshape(faces.shape), len(unique)
 
 
-def _new_edge_ids(faces: np.ndarray, edges: np.ndarray, vertex_pid: np.ndarray,
-                  pid_count: int, first: int) -> tuple[np.ndarray, int]:
-    """``edges`` ((F, 3) int64 geometric edge ids of ``faces``, -1 where an edge is new:
-    it ends at a vertex new this round, so no older face has it) with the new ones
-    numbered from ``first`` (:func:`_edge_ids`); returns them and how many new ids."""
-    new = edges < 0
-    if not new.any():
-        return edges, 0
-    ends = vertex_pid[faces[:, EDGE_CORNERS][new]]  # (N, 2)
-    keys = np.minimum(ends[:, 0], ends[:, 1]) * pid_count + np.maximum(ends[:, 0], ends[:, 1])
-    unique, inverse = np.unique(keys, return_inverse=True)
-    edges = edges.copy()
-    edges[new] = first + inverse
-    return edges, len(unique)
+def _new_edge_ids(children: np.ndarray, child_edges: np.ndarray, parents: np.ndarray,
+                  midpoints: np.ndarray, vertex_pid: np.ndarray, new_from: int,
+                  first: int) -> tuple[np.ndarray, int]:
+    """The geometric edge ids of the ``children`` ((C, 3) int64) of the split ``parents``
+    ((S, 3) int64, in order, their children consecutive; ``midpoints`` (S, 3) int64, -1
+    where an edge is not split), new edges numbered from ``first``.
+
+    ``child_edges`` is :func:`_children`'s: an inherited edge keeps its id. A new edge
+    ends at a vertex new this round (position ids from ``new_from`` on, one per split
+    geometric edge), so no older face has it: the halves of split edge ``g`` take
+    ``first + 2g`` and ``+ 1`` (by which end has the lower position id) and the new
+    edges inside parent ``s`` take ``first + 2G + 3s + i``, unless some faces could
+    share a new edge otherwise (repeated positions in a parent, three faces on a split
+    edge, two with their opposite corners at one position: duplicate or folded faces):
+    then the new edges' position-id pairs are numbered by sorting (:func:`_edge_ids`).
+
+    Returns
+    -------
+    edges : (C, 3) int64
+    count : how many ids from ``first`` on
+    """
+    new_count = int(vertex_pid.max()) + 1 - new_from if len(vertex_pid) else 0
+    code = -1 - child_edges  # >= 0 where new
+    if not _structural(parents, midpoints, vertex_pid, new_from, new_count):
+        new = code >= 0
+        ends = vertex_pid[children[:, EDGE_CORNERS][new]]  # (N, 2)
+        keys = np.minimum(ends[:, 0], ends[:, 1]) * (new_from + new_count) + np.maximum(
+            ends[:, 0], ends[:, 1])
+        unique, inverse = np.unique(keys, return_inverse=True)
+        edges = child_edges.copy()
+        edges[new] = first + inverse
+        return edges, len(unique)
+    split = midpoints >= 0
+    parent = np.repeat(np.arange(len(parents)),
+                       _COUNTS[split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]])
+    edges = child_edges.copy()
+    half = (code >= 0) & (code < 6)
+    rows, k, end = parent[np.nonzero(half)[0]], code[half] // 2, code[half] % 2
+    corner_pid = vertex_pid[parents[rows, (k + end) % 3]]
+    other_pid = vertex_pid[parents[rows, (k + 1 - end) % 3]]
+    cut = vertex_pid[midpoints[rows, k]] - new_from
+    edges[half] = first + 2 * cut + (corner_pid > other_pid)
+    inside = code >= 6
+    edges[inside] = first + 2 * new_count + 3 * parent[np.nonzero(inside)[0]] + code[inside] - 6
+    return edges, 2 * new_count + 3 * len(parents)
+
+
+def _structural(parents: np.ndarray, midpoints: np.ndarray, vertex_pid: np.ndarray,
+                new_from: int, new_count: int) -> bool:
+    """Whether no two new edges of different faces of :func:`_new_edge_ids` can share
+    their position ids: each parent's corners at three positions, and each split
+    geometric edge on at most two faces whose opposite corners lie at two positions."""
+    corners = vertex_pid[parents]
+    if not ((corners[:, 0] != corners[:, 1]) & (corners[:, 1] != corners[:, 2])
+            & (corners[:, 2] != corners[:, 0])).all():
+        return False
+    if new_from + new_count > 1 << 26:  # (the sums below stay exact in float64)
+        return False
+    rows, k = np.nonzero(midpoints >= 0)
+    cut = vertex_pid[midpoints[rows, k]] - new_from
+    opposite = corners[rows, (k + 2) % 3].astype(np.float64)
+    count = np.bincount(cut, minlength=new_count)
+    if count.max(initial=0) > 2:
+        return False
+    # two values a, b are equal exactly when 2(a² + b²) = (a + b)²
+    total = np.bincount(cut, weights=opposite, minlength=new_count)
+    squares = np.bincount(cut, weights=opposite * opposite, minlength=new_count)
+    two = count == 2
+    return not (2 * squares[two] == total[two] ** 2).any()
 
 
 def _closure_of_edges(edges: np.ndarray, count: int, split: np.ndarray,

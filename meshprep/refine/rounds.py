@@ -260,6 +260,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi, theta)
 
+        new_from = vertices.pid_count  # the position ids of this round's new vertices
         midpoints = _cut_edges(front.faces, split, vertices, curve,
                                theta if odd_cuts else None, front.wide)
         _check_cancelling(vertices.normals, front.faces[front.wide])  # after edges' own check
@@ -269,8 +270,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                          _longest_edges(vertices.positions, faces) if well_shaped else None,
                          np.zeros(len(faces), dtype=bool))
         if well_shaped:
-            children.edges, added = _new_edge_ids(faces, child_edges, vertices.pid,
-                                                  vertices.pid_count, edge_count)
+            children.edges, added = _new_edge_ids(faces, child_edges, front.faces, midpoints,
+                                                  vertices.pid, new_from, edge_count)
             edge_count += added
         if well_shaped:
             kept.fresh = np.zeros(len(kept.faces), dtype=bool)
