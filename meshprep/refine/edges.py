@@ -35,18 +35,17 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     -------
     midpoints : (S, 3) int64, the new vertex on edge k of each face, -1 where not split
     """
-    ends = faces[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
-    low, high = ends.min(axis=1), ends.max(axis=1)
-    _, first, slot_vertex = np.unique(low * len(vertices) + high, return_index=True,
-                                      return_inverse=True)
-    a, b = low[first], high[first]  # each distinct vertex edge once, a < b
+    rows, sides = np.nonzero(split)  # the split face edges, face by face
+    start, end = faces[rows, sides], faces[rows, (sides + 1) % 3]
+    pairs, slot_vertex = np.unique(np.minimum(start, end) * len(vertices)
+                                   + np.maximum(start, end), return_inverse=True)
+    a, b = np.divmod(pairs, len(vertices))  # each distinct vertex edge once, a < b
     _check_opposite(vertices.normals, a, b, vertices.input_count)
     # pair_mark: the geometric edge (position-id pair) of each vertex edge
     pid_a, pid_b = vertices.pid[a], vertices.pid[b]
     _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * vertices.pid_count
                              + np.maximum(pid_a, pid_b), return_inverse=True)
     edge_count = int(pair_mark.max()) + 1
-    rows, sides = np.nonzero(split)  # the order of ``ends``
     opposite = (pair_mark[slot_vertex.reshape(-1)], faces[rows, (sides + 2) % 3])
     midpoint = None
     if halve is not None and halve.any():
@@ -76,7 +75,8 @@ def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray,
     """
     # An edge between two vertices that own their positions is the only vertex edge of
     # its geometric edge, and every face that has it agrees on whether it fails.
-    seam = vertices.shares[faces][:, EDGE_CORNERS].any(axis=2)
+    shares = vertices.shares[faces]
+    seam = shares | shares[:, [1, 2, 0]]  # edge k: corner k or k + 1 shares
     if not seam.any():
         return fails
     ends = vertices.pid[faces[:, EDGE_CORNERS][seam]]

@@ -53,8 +53,11 @@ def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
 def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) int64: each face's longest edge (edge k runs corner k → k + 1; ties: the
     lowest k)."""
-    sides = _sides(positions, faces)
-    return np.argmax(np.einsum("fkj,fkj->fk", sides, sides), axis=1)
+    corners = [positions[faces[:, k]] for k in range(3)]
+    # one (F, 3) einsum per edge: the squared lengths of the (F, 3, 3) one, fewer copies
+    squared = [np.einsum("ij,ij->i", side, side) for side in
+               (corners[1] - corners[0], corners[2] - corners[1], corners[0] - corners[2])]
+    return np.argmax(np.stack(squared, axis=1), axis=1)
 
 
 def _cot(positions: np.ndarray, apex: np.ndarray, left: np.ndarray,
