@@ -74,7 +74,8 @@ def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Edges shared by exactly two faces of one root, in opposite directions.
 
-    ``faces`` must come sorted by ``roots``.
+    ``faces`` must come sorted by ``roots``; the edges come root by root, by vertex pair
+    within a root.
 
     Returns
     -------
@@ -85,17 +86,24 @@ def _inner_edge_pairs(faces: np.ndarray, roots: np.ndarray
     start = faces.reshape(-1)
     end = faces[:, [1, 2, 0]].reshape(-1)
     key = np.minimum(start, end) * (int(faces.max()) + 1) + np.maximum(start, end)
-    root = np.repeat(roots, 3)
-    # faces come sorted by root, so a stable sort by edge keeps each edge's half-edges in
-    # root order, the earlier half-edge of a pair first
-    order = np.argsort(key, kind="stable")
-    key, root = key[order], root[order]
-    same = (key[1:] == key[:-1]) & (root[1:] == root[:-1])
+    # half-edges grouped by (root, edge): faces come sorted by root, so the keys come
+    # nearly sorted (and sort fast) when the root's rank leads them
+    rank = np.repeat(np.concatenate([[0], np.cumsum(roots[1:] != roots[:-1])]), 3)
+    span = int(key.max()) + 1
+    if int(rank[-1]) < (np.iinfo(np.int64).max - span) // span:
+        order = np.argsort(rank * span + key, kind="stable")
+    else:
+        order = np.lexsort((key, rank))
+    key, rank = key[order], rank[order]
+    same = (key[1:] == key[:-1]) & (rank[1:] == rank[:-1])
     # exactly two half-edges: a match whose neighbours on both sides do not match
     alone = np.ones(len(same) + 2, dtype=bool)
     alone[1:-1] = ~same
     pair = np.flatnonzero(same & alone[:-2] & alone[2:])
-    first, second = order[pair], order[pair + 1]
+    # the earlier half-edge of a pair first; pairs come root by root (a face's edges
+    # all lie in its root, so only their order within a root matters: by edge there)
+    first = np.minimum(order[pair], order[pair + 1])
+    second = np.maximum(order[pair], order[pair + 1])
     opposite = start[first] == end[second]
     first, second = first[opposite], second[opposite]
     return first // 3, second // 3, first % 3, second % 3
