@@ -48,7 +48,8 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         keep = np.flatnonzero((dot >= criterion.theta) & (c != d))
         one, two, u, v, c, d, dot = (x[keep] for x in (one, two, u, v, c, d, dot))
         with np.errstate(divide="ignore", invalid="ignore"):
-            score = _cot(positions, c, u, v) + _cot(positions, d, v, u)
+            at_u, at_v = positions[u], positions[v]
+            score = _cot(positions[c], at_u, at_v) + _cot(positions[d], at_v, at_u)
         take = np.flatnonzero(score < -FLIP_TOLERANCE)
         if not len(take):
             break

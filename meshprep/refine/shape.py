@@ -60,11 +60,11 @@ def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.argmax(np.stack(squared, axis=1), axis=1)
 
 
-def _cot(positions: np.ndarray, apex: np.ndarray, left: np.ndarray,
-         right: np.ndarray) -> np.ndarray:
-    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``."""
-    e1 = positions[left] - positions[apex]
-    e2 = positions[right] - positions[apex]
+def _cot(apex: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``
+    ((K, 3) float64 points each; (K,) float64)."""
+    e1 = left - apex
+    e2 = right - apex
     dot = np.einsum("ij,ij->i", e1, e2)
     # |e1 × e2| from Lagrange's identity; NaN or inf (never a flip) where it vanishes
     cross = np.sqrt(np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2) - dot * dot)
