@@ -711,6 +711,60 @@ def test_longest_edge_closure_propagates_to_finished_faces() -> None:
     assert not unmarked.any()
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_child_edge_ids_name_geometric_edges(seed: int) -> None:
+    """The well-shaped rounds number their children's edges from the split patterns
+    (halves by cut edge, inner edges by parent) and the closure trusts the numbers:
+    two face edges get one id exactly when their ends lie at the same two positions,
+    also with duplicate and folded faces, repeated corners and shared positions."""
+    from meshprep.refine.edges import _cut_edges
+    from meshprep.refine.patterns import (
+        _children,
+        _edge_ids,
+        _edge_slots,
+        _number_new_edges,
+    )
+    from meshprep.refine.vertices import Vertices
+
+    rng = np.random.default_rng(seed)
+    positions = rng.standard_normal((22, 3))
+    corner = (np.arange(3)[:, None] * 4 + np.arange(3)).reshape(-1)  # a 4 × 4 grid
+    faces = np.concatenate([np.stack([corner, corner + 1, corner + 5], axis=1),
+                            np.stack([corner, corner + 5, corner + 4], axis=1)])
+    if seed % 3 == 1:  # duplicate and folded faces alone, and among others
+        extra = [faces[:2], faces[4:5, ::-1]] if seed > 3 else [
+            [[16, 17, 18]] * 2, [[19, 20, 21], [21, 20, 19]]]
+        faces = np.concatenate([faces, *extra])
+    if seed % 3 == 2:
+        positions[1] = positions[0]  # two vertices at one position
+        faces[9, 1] = faces[9, 0]  # a repeated corner
+    vertices = Vertices.of(Mesh(positions, faces, unit(rng.standard_normal((22, 3)))))
+    edges, count = _edge_ids(faces, vertices.pid, vertices.pid_count)
+    ends = vertices.pid[faces[:, [[0, 1], [1, 2], [2, 0]]]]
+    split = np.zeros(faces.shape, dtype=bool)
+    chosen = rng.random(faces.shape) < 0.4
+    chosen[18:] = True
+    for key in {tuple(sorted(pair)) for pair in ends[chosen].tolist()}:
+        split |= (np.sort(ends, axis=2) == key).all(axis=2)  # closed under positions
+    touched = split.any(axis=1)
+    parents, split = faces[touched], split[touched]
+    new_from = vertices.pid_count
+    midpoints = _cut_edges(parents, split, vertices, None, None)
+    slots, added = _edge_slots(parents, midpoints, edges[touched], vertices.pid, new_from,
+                               vertices.pid_count, count)
+    pattern = split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]
+    children, _, child_edges = _children(parents, np.arange(len(parents)), midpoints,
+                                         pattern, vertices.normals, None, slots)
+    if not added:
+        child_edges, _ = _number_new_edges(children, child_edges, vertices.pid,
+                                           vertices.pid_count, count)
+    every = np.concatenate([faces[~touched], children])
+    ids = np.concatenate([edges[~touched], child_edges]).reshape(-1)
+    pairs = np.sort(vertices.pid[every[:, [[0, 1], [1, 2], [2, 0]]]], axis=2).reshape(-1, 2)
+    same_pair = (pairs[:, None] == pairs[None]).all(axis=2)
+    np.testing.assert_array_equal(ids[:, None] == ids[None], same_pair)
+
+
 @pytest.mark.parametrize("name", ["spot.obj", "duck.glb"])
 def test_flips_improve_shape_and_change_only_faces_inside_input_faces(name: str) -> None:
     (mesh,) = load(MESHES / name)

@@ -45,14 +45,15 @@ def _pattern_table() -> tuple[np.ndarray, np.ndarray]:
     return table, counts
 
 
-def _child_edge_codes(table: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """(16, 4, 3) int64: what edge e of each child of :data:`_TABLE` (slot e to e + 1) is.
+def _child_edge_slots(table: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(16, 4, 3) int64: what edge e of each child of :data:`_TABLE` (slot e to e + 1) is,
+    as a slot of :func:`_edge_slots`.
 
-    ``k`` (0-2): the parent's edge k (both ends corners); ``-1 - (2k + end)``: the half of
-    the parent's edge k from its corner k + end (``end`` 0 or 1) to the cut; ``-7 - i``:
+    ``k`` (0-2): the parent's edge k (both ends corners); ``3 + 2k + end``: the half of
+    the parent's edge k from its corner k + end (``end`` 0 or 1) to the cut; ``9 + i``:
     the pattern's i-th new edge inside the parent (i = 0, 1, 2, in order of appearance).
     """
-    codes = np.zeros(table.shape, dtype=np.int64)
+    slots = np.zeros(table.shape, dtype=np.int64)
     for pattern in range(len(table)):
         inside: list[frozenset[int]] = []
         for child in range(counts[pattern]):
@@ -60,20 +61,20 @@ def _child_edge_codes(table: np.ndarray, counts: np.ndarray) -> np.ndarray:
                 start, end = table[pattern, child, edge], table[pattern, child, (edge + 1) % 3]
                 corner, mid = min(start, end), max(start, end)
                 if mid < 3:  # corners k, k + 1: edge k
-                    codes[pattern, child, edge] = start if (end - start) % 3 == 1 else end
+                    slots[pattern, child, edge] = start if (end - start) % 3 == 1 else end
                 elif corner < 3 and corner in (mid - 3, (mid - 2) % 3):
                     k = mid - 3
-                    codes[pattern, child, edge] = -1 - (2 * k + (corner != k))
+                    slots[pattern, child, edge] = 3 + 2 * k + (corner != k)
                 else:
                     pair = frozenset((start, end))
                     if pair not in inside:
                         inside.append(pair)
-                    codes[pattern, child, edge] = -7 - inside.index(pair)
-    return codes
+                    slots[pattern, child, edge] = 9 + inside.index(pair)
+    return slots
 
 
 _TABLE, _COUNTS = _pattern_table()
-_EDGE_CODES = _child_edge_codes(_TABLE, _COUNTS)
+_EDGE_SLOTS = _child_edge_slots(_TABLE, _COUNTS)
 
 
 def _any_edge(marks: np.ndarray) -> np.ndarray:
@@ -98,16 +99,15 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     longest : (S,) int64, each face's longest edge (split whenever the face is), or None:
         then a two-split quadrilateral takes the diagonal from the longest edge's
         midpoint (longest-edge bisection), else the one with the larger normal dot
-    edges : (S, 3) int64, the geometric edge id of each face edge
-        (:func:`_edge_ids`), or None
+    edges : (S, 12) int64, the geometric edge ids of each face's edges and of its
+        children's new edges (:func:`_edge_slots`), or None
 
     Returns
     -------
     children : (C, 3) int64, parent by parent
     child_roots : (C,) int64
-    child_edges : (C, 3) int64, the parent's edge id where a child edge is a parent
-        edge, else the negative code of :data:`_EDGE_CODES` (:func:`_new_edge_ids`); None
-        without ``edges``
+    child_edges : (C, 3) int64, the ids of the children's edges (from ``edges`` by
+        :data:`_EDGE_SLOTS`); None without ``edges``
     """
     slots = np.concatenate([faces, midpoints], axis=1)  # (S, 6)
     two = (pattern == 3) | (pattern == 5) | (pattern == 6)
@@ -129,15 +129,14 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
         pattern = pattern.copy()
         pattern[rows] += 8 * second
     counts = _COUNTS[pattern]
-    keep = np.arange(4) < counts[:, None]
-    local = _TABLE[pattern][keep]  # (C, 3) slots
     parent = np.repeat(np.arange(len(faces)), counts)
+    # each child's row of the (16 · 4, 3) tables: its pattern's, then its rank there
+    row = np.arange(len(parent)) + np.repeat(4 * pattern - np.cumsum(counts) + counts, counts)
+    children = slots.reshape(-1)[parent[:, None] * 6 + _TABLE.reshape(-1, 3)[row]]
     child_edges = None
     if edges is not None:
-        codes = _EDGE_CODES[pattern][keep]
-        child_edges = np.where(codes >= 0, edges.reshape(-1)[
-            parent[:, None] * 3 + np.maximum(codes, 0)], codes)
-    return slots.reshape(-1)[parent[:, None] * 6 + local], roots[parent], child_edges
+        child_edges = edges.reshape(-1)[parent[:, None] * 12 + _EDGE_SLOTS.reshape(-1, 3)[row]]
+    return children, roots[parent], child_edges
 
 
 def _longest_edge_closure(faces: np.ndarray, split: np.ndarray, longest: np.ndarray,
@@ -177,56 +176,59 @@ def _edge_ids(faces: np.ndarray, vertex_pid: np.ndarray, pid_count: int,
     return first + inverse.reshape(faces.shape), len(unique)
 
 
-def _new_edge_ids(children: np.ndarray, child_edges: np.ndarray, parents: np.ndarray,
-                  midpoints: np.ndarray, vertex_pid: np.ndarray, new_from: int,
-                  first: int) -> tuple[np.ndarray, int]:
-    """The geometric edge ids of the ``children`` ((C, 3) int64) of the split ``parents``
-    ((S, 3) int64, in order, their children consecutive; ``midpoints`` (S, 3) int64, -1
-    where an edge is not split), new edges numbered from ``first``.
+def _edge_slots(parents: np.ndarray, midpoints: np.ndarray, edges: np.ndarray,
+                vertex_pid: np.ndarray, new_from: int, pid_count: int,
+                first: int) -> tuple[np.ndarray, int]:
+    """The geometric edge ids of the split ``parents``' ((S, 3) int64) edges and of their
+    children's new edges, as :data:`_EDGE_SLOTS` numbers them, new ones from ``first``.
 
-    ``child_edges`` is :func:`_children`'s: an inherited edge keeps its id. A new edge
-    ends at a vertex new this round (position ids from ``new_from`` on, one per split
-    geometric edge), so no older face has it: the halves of split edge ``g`` take
-    ``first + 2g`` and ``+ 1`` (by which end has the lower position id) and the new
-    edges inside parent ``s`` take ``first + 2G + 3s + i``, unless some faces could
-    share a new edge otherwise (repeated positions in a parent, three faces on a split
-    edge, two with their opposite corners at one position: duplicate or folded faces):
-    then the new edges' position-id pairs are numbered by sorting (:func:`_edge_ids`).
+    ``midpoints`` (S, 3) int64 (-1 where an edge is not split), ``edges`` (S, 3) int64
+    the parents' ids. A new edge ends at a vertex new this round (position ids
+    ``new_from .. pid_count - 1``, one per split geometric edge), so no older face has
+    it: the halves of split edge ``g`` take ``first + 2g`` and ``+ 1`` (by which end has
+    the lower position id) and the new edges inside parent ``s`` take
+    ``first + 2G + 3s + i``, unless some faces could share a new edge otherwise
+    (:func:`_structural`: duplicate or folded faces): then the new slots hold -1 and
+    :func:`_number_new_edges` numbers the children's new edges.
 
     Returns
     -------
-    edges : (C, 3) int64
-    count : how many ids from ``first`` on
+    slots : (S, 12) int64: the parent's edges 0-2, halves ``3 + 2k + end`` (of edge k,
+        from corner k + end), inner edges ``9 + i``
+    count : how many ids from ``first`` on (0 with -1 slots)
     """
-    new_count = int(vertex_pid.max()) + 1 - new_from if len(vertex_pid) else 0
-    code = -1 - child_edges  # >= 0 where new
+    slots = np.full((len(parents), 12), -1, dtype=np.int64)
+    slots[:, :3] = edges
+    new_count = pid_count - new_from
     if not _structural(parents, midpoints, vertex_pid, new_from, new_count):
-        new = code >= 0
-        ends = vertex_pid[children[:, EDGE_CORNERS][new]]  # (N, 2)
-        keys = np.minimum(ends[:, 0], ends[:, 1]) * (new_from + new_count) + np.maximum(
-            ends[:, 0], ends[:, 1])
-        unique, inverse = np.unique(keys, return_inverse=True)
-        edges = child_edges.copy()
-        edges[new] = first + inverse
-        return edges, len(unique)
-    split = midpoints >= 0
-    parent = np.repeat(np.arange(len(parents)),
-                       _COUNTS[split[:, 0] + 2 * split[:, 1] + 4 * split[:, 2]])
-    edges = child_edges.copy()
-    half = (code >= 0) & (code < 6)
-    rows, k, end = parent[np.nonzero(half)[0]], code[half] // 2, code[half] % 2
-    corner_pid = vertex_pid[parents[rows, (k + end) % 3]]
-    other_pid = vertex_pid[parents[rows, (k + 1 - end) % 3]]
-    cut = vertex_pid[midpoints[rows, k]] - new_from
-    edges[half] = first + 2 * cut + (corner_pid > other_pid)
-    inside = code >= 6
-    edges[inside] = first + 2 * new_count + 3 * parent[np.nonzero(inside)[0]] + code[inside] - 6
-    return edges, 2 * new_count + 3 * len(parents)
+        return slots, 0
+    corner = vertex_pid[parents]
+    following = corner[:, [1, 2, 0]]
+    halves = first + 2 * (vertex_pid[np.maximum(midpoints, 0)] - new_from)  # unsplit: unused
+    slots[:, 3:9:2] = halves + (corner > following)
+    slots[:, 4:9:2] = halves + (following > corner)
+    slots[:, 9:] = (first + 2 * new_count + 3 * np.arange(len(parents)))[:, None] + np.arange(3)
+    return slots, 2 * new_count + 3 * len(parents)
+
+
+def _number_new_edges(children: np.ndarray, child_edges: np.ndarray, vertex_pid: np.ndarray,
+                      pid_count: int, first: int) -> tuple[np.ndarray, int]:
+    """``child_edges`` ((C, 3) int64 ids of the ``children``'s edges, -1 where new) with
+    the new ones numbered from ``first`` by their position-id pairs; and how many."""
+    new = child_edges < 0
+    if not new.any():
+        return child_edges, 0
+    ends = vertex_pid[children[:, EDGE_CORNERS][new]]  # (N, 2)
+    keys = np.minimum(ends[:, 0], ends[:, 1]) * pid_count + np.maximum(ends[:, 0], ends[:, 1])
+    unique, inverse = np.unique(keys, return_inverse=True)
+    child_edges = child_edges.copy()
+    child_edges[new] = first + inverse
+    return child_edges, len(unique)
 
 
 def _structural(parents: np.ndarray, midpoints: np.ndarray, vertex_pid: np.ndarray,
                 new_from: int, new_count: int) -> bool:
-    """Whether no two new edges of different faces of :func:`_new_edge_ids` can share
+    """Whether no two new edges of different faces of :func:`_edge_slots` can share
     their position ids: each parent's corners at three positions, and each split
     geometric edge on at most two faces whose opposite corners lie at two positions."""
     corners = vertex_pid[parents]

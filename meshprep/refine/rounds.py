@@ -45,7 +45,8 @@ from meshprep.refine.patterns import (
     _children,
     _closure_of_edges,
     _edge_ids,
-    _new_edge_ids,
+    _edge_slots,
+    _number_new_edges,
 )
 from meshprep.refine.retriangulate import _retriangulate_blocks
 from meshprep.refine.shape import _longest_edges
@@ -264,14 +265,19 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         midpoints = _cut_edges(front.faces, split, vertices, curve,
                                theta if odd_cuts else None, front.wide)
         _check_cancelling(vertices.normals, front.faces[front.wide])  # after edges' own check
+        slots = None
+        if well_shaped:
+            slots, added = _edge_slots(front.faces, midpoints, front.edges, vertices.pid,
+                                       new_from, vertices.pid_count, edge_count)
+            edge_count += added
         faces, roots, child_edges = _children(front.faces, front.roots, midpoints, pattern,
-                                              vertices.normals, front.longest, front.edges)
+                                              vertices.normals, front.longest, slots)
         children = Front(faces, roots, np.ones(len(faces), dtype=bool),
                          _longest_edges(vertices.positions, faces) if well_shaped else None,
-                         np.zeros(len(faces), dtype=bool))
-        if well_shaped:
-            children.edges, added = _new_edge_ids(faces, child_edges, front.faces, midpoints,
-                                                  vertices.pid, new_from, edge_count)
+                         np.zeros(len(faces), dtype=bool), child_edges)
+        if well_shaped and not added:  # (faces that could share a new edge otherwise)
+            children.edges, added = _number_new_edges(faces, child_edges, vertices.pid,
+                                                      vertices.pid_count, edge_count)
             edge_count += added
         if well_shaped:
             kept.fresh = np.zeros(len(kept.faces), dtype=bool)
