@@ -135,15 +135,22 @@ def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np
         ``(1 - t)·a + t·b``; 0.5 for a midpoint
     """
     positions, normals, vertex_pid = vertices.positions, vertices.normals, vertices.pid
-    # The first vertex edge of each geometric edge represents it (pairs come sorted).
-    _, rep = np.unique(pair_mark, return_index=True)
-    ra, rb = a[rep], b[rep]
-    # Hard edge: some vertex edge has other normals at the same two positions.
-    same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
-    at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
-    at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
-    differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
-    hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
+    if len(a) == edge_count:  # one vertex edge per geometric edge: none is hard
+        rep = np.empty(edge_count, dtype=np.int64)
+        rep[pair_mark] = np.arange(edge_count)
+        ra, rb = a[rep], b[rep]
+        same_order = np.ones(len(a), dtype=bool)
+        hard = np.zeros(edge_count, dtype=bool)
+    else:
+        # The first vertex edge of each geometric edge represents it (pairs come sorted).
+        _, rep = np.unique(pair_mark, return_index=True)
+        ra, rb = a[rep], b[rep]
+        # Hard edge: some vertex edge has other normals at the same two positions.
+        same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
+        at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
+        at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
+        differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
+        hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
     halved = hard if midpoint is None else hard | midpoint
     pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
     if alpha is None:
