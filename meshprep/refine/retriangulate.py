@@ -205,8 +205,8 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
         passes &= posed >= theta
     i, k, j, triple = _triples(size)
     points = positions[polygon]
-    squared = _pairwise(points, lambda u, v: (u - v) ** 2)
-    a, b, c = squared[:, i, k], squared[:, k, j], squared[:, i, j]
+    squared = _pairwise(points, lambda u, v: (u - v) ** 2).reshape(count, -1)
+    a, b, c = squared[:, i * size + k], squared[:, k * size + j], squared[:, i * size + j]
     # sin² of the smallest angle (≤ 60°, so it orders like the angle): 4·area² over the
     # product of the two longer sides², with 16·area² by Heron from the squared sides
     area16 = 2 * (a * b + b * c + c * a) - (a * a + b * b + c * c)
@@ -215,27 +215,31 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     # (a chord failing Θ is barred in the programme itself, below)
     valid = ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
     quality = np.where(valid, sine, -np.inf)  # (R, T), triple t = (i[t], k[t], j[t])
-    best = np.full((count, size, size), -np.inf)
-    apex = np.zeros((count, size, size), dtype=np.int64)
+    # the tables (R, n, n) flat, chord (i, j) at i · n + j: one index per gather
+    best = np.full((count, size * size), -np.inf)
+    apex = np.zeros((count, size * size), dtype=np.int64)
+    passes = passes.reshape(count, -1)
     side = np.arange(size - 1)
-    best[:, side, side + 1] = np.inf  # a polygon side: nothing to triangulate
+    best[:, side * (size + 1) + 1] = np.inf  # a polygon side: nothing to triangulate
     for gap in range(2, size):
         low = np.arange(size - gap)[:, None]
         high = low + gap
         middle = low + np.arange(1, gap)[None, :]
-        candidate = np.minimum(np.minimum(best[:, low, middle], best[:, middle, high]),
+        candidate = np.minimum(np.minimum(best[:, low * size + middle],
+                                          best[:, middle * size + high]),
                                quality[:, triple[low, middle, high]])  # (R, n - gap, gap - 1)
         pick = np.argmax(candidate, axis=2)
-        best[:, low[:, 0], high[:, 0]] = np.where(  # a chord failing Θ takes no triangle
-            passes[:, low[:, 0], high[:, 0]],
-            np.take_along_axis(candidate, pick[..., None], 2)[..., 0], -np.inf)
-        apex[:, low[:, 0], high[:, 0]] = middle[np.arange(size - gap)[None, :], pick]
-    found = best[:, 0, size - 1] > -np.inf
+        chord = low[:, 0] * size + high[:, 0]
+        best[:, chord] = np.where(passes[:, chord],  # a chord failing Θ takes no triangle
+                                  candidate.max(axis=2), -np.inf)
+        apex[:, chord] = middle[np.arange(size - gap)[None, :], pick]
+    found = best[:, size - 1] > -np.inf
     # unfold the chosen apexes from the chord (0, n - 1), sub-polygon by sub-polygon
     row, low, high = np.arange(count), np.zeros(count, np.int64), np.full(count, size - 1)
     rows, triangles = [], []
+    apex = apex.reshape(-1)
     while len(row):
-        top = apex[row, low, high]
+        top = apex[row * size * size + low * size + high]
         rows.append(row)
         triangles.append(np.stack([low, top, high], axis=1))
         left, right = top - low >= 2, high - top >= 2
