@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from meshprep.refine.patterns import _rows
+
 #: Descendants per block of edge flips and re-triangulation (whole input faces per block).
 BLOCK_FACES = 1 << 15
 
@@ -38,8 +40,8 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, descendants: np.nd
     descendants, roots = descendants[order], roots[order]
     first = np.ones(len(roots), dtype=bool)
     np.not_equal(roots[1:], roots[:-1], out=first[1:])
-    out = np.concatenate([faces, descendants[~first]])
-    out[roots[first]] = descendants[first]
+    out = np.concatenate([faces, _rows(descendants, ~first)])
+    out[roots[first]] = _rows(descendants, first)
     return out, np.concatenate([groups, groups[roots[~first]]])
 
 
@@ -56,5 +58,5 @@ def _drop_unused_new(faces: np.ndarray, input_vertices: int, arrays: list[np.nda
     keep[faces.reshape(-1)] = True
     if keep.all():
         return faces, arrays, attributes
-    return ((np.cumsum(keep) - 1)[faces], [values[keep] for values in arrays],
-            {key: values[keep] for key, values in attributes.items()})
+    return ((np.cumsum(keep) - 1)[faces], [_rows(values, keep) for values in arrays],
+            {key: _rows(values, keep) for key, values in attributes.items()})

@@ -77,6 +77,12 @@ _TABLE, _COUNTS = _pattern_table()
 _EDGE_SLOTS = _child_edge_slots(_TABLE, _COUNTS)
 
 
+def _rows(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``values[mask]`` for a (N,) bool ``mask`` over the first axis, by index: a boolean
+    row selection of a 2-d array is several times slower in numpy than a take."""
+    return np.take(values, np.flatnonzero(mask), axis=0)
+
+
 def _any_edge(marks: np.ndarray) -> np.ndarray:
     """(F,) bool: any of the three columns of the (F, 3) bool ``marks`` (an or of the
     columns: ``any(axis=1)`` is slow on a length-3 axis)."""

@@ -10,6 +10,7 @@ import numpy as np
 
 from meshprep.refine.criterion import Criterion
 from meshprep.refine.descendants import _blocks
+from meshprep.refine.patterns import _rows
 
 #: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
 #: and fewer blocks mean fewer calls).
@@ -37,11 +38,11 @@ def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, on_edge: np.ndar
         block, block_roots = faces[first:stop], roots[first:stop]
         chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
         if chosen.any():
-            redone, redone_roots, done = _retriangulate(block[chosen], block_roots[chosen],
-                                                        input_faces, on_edge, positions,
-                                                        criterion)
+            redone, redone_roots, done = _retriangulate(_rows(block, chosen),
+                                                        block_roots[chosen], input_faces,
+                                                        on_edge, positions, criterion)
             replaced.append(done)
-            block = np.concatenate([block[~chosen], redone])
+            block = np.concatenate([_rows(block, ~chosen), redone])
             block_roots = np.concatenate([block_roots[~chosen], redone_roots])
             order = np.argsort(block_roots, kind="stable")
             block, block_roots = block[order], block_roots[order]
@@ -101,7 +102,7 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
     if not len(replaced):
         return faces, roots, replaced
     keep = ~np.isin(roots, replaced)
-    faces = np.concatenate([faces[keep], *new_faces])
+    faces = np.concatenate([_rows(faces, keep), *new_faces])
     roots = np.concatenate([roots[keep], *new_roots])
     order = np.argsort(roots, kind="stable")
     return faces[order], roots[order], replaced

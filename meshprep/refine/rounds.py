@@ -47,6 +47,7 @@ from meshprep.refine.patterns import (
     _edge_ids,
     _edge_slots,
     _number_new_edges,
+    _rows,
 )
 from meshprep.refine.retriangulate import _retriangulate_blocks
 from meshprep.refine.shape import _longest_edges
@@ -81,9 +82,13 @@ class Front:
 
     def take(self, rows: np.ndarray) -> Front:
         """The faces ``rows`` ((A,) bool) selects, with their data."""
-        return Front(self.faces[rows], self.roots[rows], self.fresh[rows],
-                     None if self.longest is None else self.longest[rows], self.wide[rows],
-                     None if self.edges is None else self.edges[rows])
+        index = np.flatnonzero(rows)  # (a take by index is faster than by mask)
+
+        def taken(values: np.ndarray | None) -> np.ndarray | None:
+            return None if values is None else np.take(values, index, axis=0)
+
+        return Front(*(taken(values) for values in (self.faces, self.roots, self.fresh,
+                                                    self.longest, self.wide, self.edges)))
 
     @staticmethod
     def join(parts: list[Front]) -> Front:
@@ -200,7 +205,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
     while front.fresh.any():
         criterion = Criterion([vertices.normals], theta, check_stored,
                               pose_sets(vertices, pose_normals))
-        checked = front.faces[front.fresh]
+        checked = _rows(front.faces, front.fresh)
         cos_phi = criterion.cos_phi(checked)
         front.wide[front.fresh] = cos_phi < 0
         lowest = float(cos_phi.min())
@@ -210,14 +215,14 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
             worst.append(lowest)
             break
         if rounds == 0:
-            _check_reachable(theta, vertices.normals, checked[cos_phi < theta], cos_phi)
+            _check_reachable(theta, vertices.normals, _rows(checked, cos_phi < theta), cos_phi)
         # (re-triangulation can drop inner points; later rounds bound the front once it is
         # within a round's growth, 4×, of the limit: the rounds before cost less than it)
         if rounds == 0 or (not retriangulates and 4 * len(front.faces) > limit):
             # faces meeting Θ stay one face each; only the failing (all fresh) can grow
             failing = cos_phi < theta
             least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \
-                + _least_faces(vertices.normals, checked[failing], theta, dyadic)
+                + _least_faces(vertices.normals, _rows(checked, failing), theta, dyadic)
             if least > limit:
                 raise _limit_error(
                     f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
@@ -244,7 +249,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
             widened |= pulled > 0
             touched = _any_edge(split)
         untouched[front.roots[touched]] = False
-        split = split[touched]
+        split = _rows(split, touched)
         kept = front.take(~touched)
         if not well_shaped:  # the untouched are finished; well-shaped: they stay
             done_count += len(kept.faces)
