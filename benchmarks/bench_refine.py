@@ -27,13 +27,19 @@ Contenders, each to Θ (default 31/32):
   beforehand), the time target for ``refine``.
 
 Every measurement runs in a fresh subprocess that loads its input from an ``.npz``. It
-reports the median wall time over the repeats, and the peak memory of one run as the
+reports the median wall time over the repeats (and the median CPU time of the process:
+on a loaded machine it moves less than the wall time), and the peak memory of one run as the
 rise of the process's peak resident set (``VmHWM``, reset through
 ``/proc/self/clear_refs`` just before the run) over the resident set before it: that
 counts everything the run allocates, the output included, and nothing of the input.
 
-Run:  python benchmarks/bench_refine.py [--quick] [--large] [--scaling-only] [--repeat 5]
-      [--rounds 3] [--contenders refine ...] [--theta 0.96875 0.99] [--plot angles.png]
+With ``pymeshlab-1pass`` among the contenders, the comparison also shows each one's time
+as a ratio to it: the median over the interleaved rounds of the ratio within a round,
+of wall and of CPU time.
+
+Run:  python benchmarks/bench_refine.py [--quick] [--large] [--scaling-only] [--no-scaling]
+      [--repeat 5] [--rounds 3] [--contenders refine ...] [--theta 0.96875 0.99]
+      [--plot angles.png]
       (--quick: small inputs, one repeat; --large: the scaling run also at 4M faces)
 """
 
@@ -233,18 +239,20 @@ def worker(contender: str, path: str, theta: float, repeat: int) -> dict:
     else:
         def prepare() -> Callable[[], Result]:
             return CONTENDERS[contender](positions, faces, normals, theta)
-    seconds, peak = [], 0
+    seconds, cpu, peak = [], [], 0
     for _ in range(repeat):
         run = prepare()
         before = _reset_peak()
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         faces_out, reached, output = run()
         seconds.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
         peak = max(peak, _kib("VmHWM") * 1024 - before)
         shape_out = shape(*output())  # while the run's objects are alive
         del run, output
     return {"contender": contender, "faces_in": len(faces), "faces_out": int(faces_out),
             "seconds": statistics.median(seconds), "best_seconds": min(seconds),
+            "cpu_seconds": statistics.median(cpu),
             "peak_bytes": int(peak), "reached": reached, "shape": shape_out,
             "shape_in": shape(positions, faces)}
 
@@ -287,12 +295,22 @@ COMPARED = ("refine", "refine-noflips", "refine-halving", "refine-well-shaped",
 def interleaved(folder: Path, name: str, mesh: tuple[np.ndarray, np.ndarray], theta: float,
                 repeat: int, rounds: int, contenders: Sequence[str]) -> dict[str, dict]:
     """Each contender measured ``rounds`` times in turn (A B C A B C ...), so that a change
-    of the machine's load hits all alike; ``seconds`` is the median over the rounds."""
+    of the machine's load hits all alike; ``seconds`` is the median over the rounds, and
+    with ``pymeshlab-1pass`` measured, ``ratio`` and ``cpu_ratio`` the medians over the
+    rounds of each round's ratio to it (wall and CPU time)."""
     runs: dict[str, list[dict]] = {contender: [] for contender in contenders}
     for _ in range(rounds):
         for contender in contenders:
             runs[contender].append(measure(folder, name, mesh, contender, theta, repeat))
-    return {contender: {**rows[0], "seconds": statistics.median(r["seconds"] for r in rows)}
+    base = runs.get("pymeshlab-1pass")
+
+    def ratio(rows: list[dict], key: str) -> float | None:
+        if base is None:
+            return None
+        return statistics.median(row[key] / other[key] for row, other in zip(rows, base))
+
+    return {contender: {**rows[0], "seconds": statistics.median(r["seconds"] for r in rows),
+                        "ratio": ratio(rows, "seconds"), "cpu_ratio": ratio(rows, "cpu_seconds")}
             for contender, rows in runs.items()}
 
 
@@ -302,8 +320,9 @@ def comparison(folder: Path, inputs: dict, theta: float, repeat: int, rounds: in
     print(f"\n### Θ = {theta!r}: contenders on the same inputs (median of {rounds} "
           f"interleaved rounds of {repeat} runs)\n")
     print("| input | faces in | fail Θ | contender | faces out | × in | seconds | "
-          "peak MiB | Θ reached | min angle ° (× in) | p01 min angle ° (× in) |")
-    print("|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|")
+          "× 1 pass (CPU) | peak MiB | Θ reached | min angle ° (× in) | "
+          "p01 min angle ° (× in) |")
+    print("|---|---:|---:|---|---:|---:|---:|---:|---:|---|---:|---:|")
     rows = []
     for name, mesh in inputs.items():
         measured = interleaved(folder, name, mesh, theta, repeat, rounds, contenders)
@@ -315,9 +334,12 @@ def comparison(folder: Path, inputs: dict, theta: float, repeat: int, rounds: in
             reached = "–" if contender == "pymeshlab-1pass" else (
                 "yes" if row["reached"] else "no")
             out, before = row["shape"], row["shape_in"]
+            ratio = "–" if row["ratio"] is None else (
+                f"{row['ratio']:.2f} ({row['cpu_ratio']:.2f})")
             print(f"| {name} | {row['faces_in']:,} | {failing:,} | {contender} | "
                   f"{row['faces_out']:,} | {row['faces_out'] / row['faces_in']:.3f} | "
-                  f"{row['seconds']:.4f} | {row['peak_bytes'] / 2**20:.1f} | {reached} | "
+                  f"{row['seconds']:.4f} | {ratio} | {row['peak_bytes'] / 2**20:.1f} | "
+                  f"{reached} | "
                   f"{out['min_angle']:.1f} ({out['min_angle'] / before['min_angle']:.2f}) | "
                   f"{out['p01_min_angle']:.1f} "
                   f"({out['p01_min_angle'] / before['p01_min_angle']:.2f}) |", flush=True)
@@ -378,6 +400,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small inputs, one repeat")
     parser.add_argument("--large", action="store_true", help="scaling up to 4M faces")
     parser.add_argument("--scaling-only", action="store_true", help="skip the comparison")
+    parser.add_argument("--no-scaling", action="store_true", help="skip the scaling run")
     parser.add_argument("--worker", nargs=4, metavar=("CONTENDER", "NPZ", "THETA", "REPEAT"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -401,7 +424,8 @@ def main() -> None:
                                           1 if args.quick else args.rounds, args.contenders)]
             if args.plot is not None:
                 plot_angles(rows, args.plot)
-        scaling(Path(folder), sizes, args.theta[0], repeat)
+        if not args.no_scaling:
+            scaling(Path(folder), sizes, args.theta[0], repeat)
 
 
 if __name__ == "__main__":
