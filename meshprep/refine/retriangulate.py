@@ -10,7 +10,7 @@ import numpy as np
 
 from meshprep.refine.criterion import Criterion
 from meshprep.refine.descendants import _blocks
-from meshprep.refine.patterns import _rows
+from meshprep.refine.patterns import _any_edge, _rows
 
 #: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
 #: and fewer blocks mean fewer calls).
@@ -36,7 +36,9 @@ def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, on_edge: np.ndar
     pieces, replaced = [], []
     for first, stop in _blocks(roots, RETRIANGULATE_BLOCK_FACES):
         block, block_roots = faces[first:stop], roots[first:stop]
-        chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
+        refined = np.zeros(len(input_faces), dtype=bool)  # roots with a vertex inside
+        refined[block_roots[_any_edge(inside[block])]] = True
+        chosen = refined[block_roots]
         if chosen.any():
             redone, redone_roots, done = _retriangulate(_rows(block, chosen),
                                                         block_roots[chosen], input_faces,
@@ -126,8 +128,9 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
     # a side lies on the input face's boundary when both its ends lie on one input edge
     # (two corners; a corner and a point of an edge it ends; two points of one edge)
     ends = faces[:, [1, 2, 0]]
-    start_low, start_high = on_edge[faces, 0], on_edge[faces, 1]  # (D, 3) each
-    end_low, end_high = on_edge[ends, 0], on_edge[ends, 1]
+    start_low = np.ascontiguousarray(on_edge[:, 0])[faces]  # (D, 3) each
+    start_high = np.ascontiguousarray(on_edge[:, 1])[faces]
+    end_low, end_high = start_low[:, [1, 2, 0]], start_high[:, [1, 2, 0]]
     start_corner = start_low == faces  # an input vertex is its own edge's both ends
     end_corner = end_low == ends
     on_boundary = (start_corner & (end_corner | (end_low == faces) | (end_high == faces))) \
