@@ -80,8 +80,8 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
 
     Returns
     -------
-    faces, roots : the same, sorted by roots (a re-triangulated face's new triangles in
-        its place)
+    faces, roots : the same, each root's faces together (a re-triangulated face's new
+        triangles in place of its descendants), not sorted by root
     replaced : (K,) int64, the input faces re-triangulated
     """
     replaced, new_faces, new_roots = [], [], []
@@ -103,11 +103,12 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
     replaced = np.concatenate(replaced or [np.empty(0, dtype=np.int64)])
     if not len(replaced):
         return faces, roots, replaced
-    keep = ~np.isin(roots, replaced)
-    faces = np.concatenate([_rows(faces, keep), *new_faces])
-    roots = np.concatenate([roots[keep], *new_roots])
-    order = np.argsort(roots, kind="stable")
-    return faces[order], roots[order], replaced
+    gone = np.zeros(len(input_faces), dtype=bool)
+    gone[replaced] = True
+    keep = ~gone[roots]
+    # (the caller sorts by root, stably: each root's faces keep their order)
+    return (np.concatenate([_rows(faces, keep), *new_faces]),
+            np.concatenate([roots[keep], *new_roots]), replaced)
 
 
 def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
