@@ -84,7 +84,8 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
         triangles in place of its descendants), not sorted by root
     replaced : (K,) int64, the input faces re-triangulated
     """
-    replaced, new_faces, new_roots = [], [], []
+    # per block of polygons: (K,) input faces and n - 2, (K · (n - 2), 3) faces
+    found_members, found_faces = [], []
     polygons = _boundary_polygons(faces, roots, input_faces, on_edge)
     for size, (members, polygon, masks) in polygons.items():
         block = max(1, POLYGON_BLOCK // size ** 3)
@@ -93,13 +94,21 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
             triangles, found = _best_triangulations(polygon[part], masks[part], positions,
                                                     criterion)
             local = triangles[found].reshape(-1, 3 * (size - 2))
-            chosen = np.take_along_axis(polygon[part][found], local, axis=1).reshape(-1, 3)
-            # checked as the result will be, so that rounding never lets a face below Θ
-            meets = (criterion.cos_phi(chosen) >= criterion.theta).reshape(
-                -1, size - 2).all(axis=1)
-            replaced.append(members[part][found][meets])
-            new_faces.append(chosen.reshape(-1, size - 2, 3)[meets].reshape(-1, 3))
-            new_roots.append(np.repeat(members[part][found][meets], size - 2))
+            found_members.append((members[part][found], size - 2))
+            found_faces.append(
+                np.take_along_axis(polygon[part][found], local, axis=1).reshape(-1, 3))
+    replaced, new_faces, new_roots = [], [], []
+    if found_faces:
+        # checked as the result will be, so that rounding never lets a face below Θ (one
+        # call for all: each face's cos φ is its own)
+        passing = criterion.cos_phi(np.concatenate(found_faces)) >= criterion.theta
+        stops = np.cumsum([len(chosen) for chosen in found_faces])
+        for chosen, (member, size), meets in zip(found_faces, found_members,
+                                                 np.split(passing, stops[:-1])):
+            meets = meets.reshape(-1, size).all(axis=1)  # (n - 2 faces per polygon)
+            replaced.append(member[meets])
+            new_faces.append(chosen.reshape(-1, size, 3)[meets].reshape(-1, 3))
+            new_roots.append(np.repeat(member[meets], size))
     replaced = np.concatenate(replaced or [np.empty(0, dtype=np.int64)])
     if not len(replaced):
         return faces, roots, replaced
