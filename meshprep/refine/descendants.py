@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from meshprep.refine.patterns import _rows
+from meshprep.refine.patterns import _gather, _rows
 
 #: Descendants per block of edge flips and re-triangulation (whole input faces per block).
 BLOCK_FACES = 1 << 15
@@ -37,7 +37,7 @@ def _place_descendants(faces: np.ndarray, groups: np.ndarray, descendants: np.nd
     groups : (F',) int64, each output face's group (its input face's)
     """
     order = np.argsort(roots, kind="stable")
-    descendants, roots = descendants[order], roots[order]
+    descendants, roots = _gather(descendants, order), roots[order]
     first = np.ones(len(roots), dtype=bool)
     np.not_equal(roots[1:], roots[:-1], out=first[1:])
     out = np.concatenate([faces, _rows(descendants, ~first)])

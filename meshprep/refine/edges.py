@@ -14,6 +14,7 @@ import numpy as np
 from meshprep.analysis import EDGE_CORNERS
 from meshprep.errors import MeshprepError
 from meshprep.normals import unit_length
+from meshprep.refine.patterns import _gather
 from meshprep.refine.vertices import OPPOSITE_TOLERANCE, Vertices
 
 
@@ -89,7 +90,8 @@ def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray,
 def _check_opposite(normals: np.ndarray, a: np.ndarray, b: np.ndarray,
                     input_vertices: int) -> None:
     """Refuse vertex edges whose end normals (nearly) cancel."""
-    bad = np.flatnonzero(np.linalg.norm(normals[a] + normals[b], axis=1) < OPPOSITE_TOLERANCE)
+    bad = np.flatnonzero(np.linalg.norm(_gather(normals, a) + _gather(normals, b), axis=1)
+                         < OPPOSITE_TOLERANCE)
     if not len(bad):
         return
     pairs = ", ".join(f"{a[i]}-{b[i]}" for i in bad[:5])
@@ -152,7 +154,8 @@ def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np
         differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
         hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
     halved = hard if midpoint is None else hard | midpoint
-    pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
+    pa, pb = _gather(positions, ra), _gather(positions, rb)
+    na, nb = _gather(normals, ra), _gather(normals, rb)
     if alpha is None:
         t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
             halved, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
@@ -188,7 +191,7 @@ def _better_end(normals: np.ndarray, na: np.ndarray, nb: np.ndarray, theta: floa
     local = np.full(len(t), -1)
     local[odd] = np.arange(len(odd))
     keep = local[slot_edge] >= 0
-    edge, corner_normal = local[slot_edge[keep]], normals[corner[keep]]
+    edge, corner_normal = local[slot_edge[keep]], _gather(normals, corner[keep])
     fails = []
     for cut in (t[odd], 1.0 - t[odd]):
         cut_normal = unit_length((1.0 - cut) * na[odd] + cut * nb[odd])[edge]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from meshprep.refine.criterion import Criterion
+from meshprep.refine.patterns import _gather
 from meshprep.refine.shape import _cot
 
 #: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
@@ -48,8 +49,9 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
         keep = np.flatnonzero((dot >= criterion.theta) & (c != d))
         one, two, u, v, c, d, dot = (x[keep] for x in (one, two, u, v, c, d, dot))
         with np.errstate(divide="ignore", invalid="ignore"):
-            at_u, at_v = positions[u], positions[v]
-            score = _cot(positions[c], at_u, at_v) + _cot(positions[d], at_v, at_u)
+            at_u, at_v = _gather(positions, u), _gather(positions, v)
+            score = (_cot(_gather(positions, c), at_u, at_v)
+                     + _cot(_gather(positions, d), at_v, at_u))
         take = np.flatnonzero(score < -FLIP_TOLERANCE)
         if not len(take):
             break

@@ -77,10 +77,16 @@ _TABLE, _COUNTS = _pattern_table()
 _EDGE_SLOTS = _child_edge_slots(_TABLE, _COUNTS)
 
 
+def _gather(values: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values[index]`` for an int array ``index`` over the first axis: numpy gathers the
+    rows of a 2-d array several times faster by ``take`` than by indexing."""
+    return np.take(values, index, axis=0)
+
+
 def _rows(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """``values[mask]`` for a (N,) bool ``mask`` over the first axis, by index: a boolean
-    row selection of a 2-d array is several times slower in numpy than a take."""
-    return np.take(values, np.flatnonzero(mask), axis=0)
+    """``values[mask]`` for a (N,) bool ``mask`` over the first axis (by :func:`_gather`:
+    a boolean row selection of a 2-d array is slower still)."""
+    return _gather(values, np.flatnonzero(mask))
 
 
 def _any_edge(marks: np.ndarray) -> np.ndarray:
@@ -127,8 +133,10 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
             mid_second = slots[rows, 3 + (rotation + 1) % 3]
             mid_first = slots[rows, 3 + rotation]
             corner_last = slots[rows, (rotation + 2) % 3]
-            dot_first = np.einsum("ij,ij->i", normals[corner_first], normals[mid_second])
-            dot_second = np.einsum("ij,ij->i", normals[mid_first], normals[corner_last])
+            dot_first = np.einsum("ij,ij->i", _gather(normals, corner_first),
+                                  _gather(normals, mid_second))
+            dot_second = np.einsum("ij,ij->i", _gather(normals, mid_first),
+                                   _gather(normals, corner_last))
             second = dot_second > dot_first
         else:  # the diagonal from the midpoint of the longest edge (edge ``rotation``)
             second = longest[rows] == rotation

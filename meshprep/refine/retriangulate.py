@@ -10,7 +10,7 @@ import numpy as np
 
 from meshprep.refine.criterion import Criterion
 from meshprep.refine.descendants import _blocks
-from meshprep.refine.patterns import _any_edge, _rows
+from meshprep.refine.patterns import _any_edge, _gather, _rows
 
 #: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
 #: and fewer blocks mean fewer calls).
@@ -47,7 +47,7 @@ def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, on_edge: np.ndar
             block = np.concatenate([_rows(block, ~chosen), redone])
             block_roots = np.concatenate([block_roots[~chosen], redone_roots])
             order = np.argsort(block_roots, kind="stable")
-            block, block_roots = block[order], block_roots[order]
+            block, block_roots = _gather(block, order), block_roots[order]
         pieces.append((block, block_roots))
     return (np.concatenate([block for block, _ in pieces]),
             np.concatenate([block_roots for _, block_roots in pieces]),
@@ -211,14 +211,14 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     """
     count, size = polygon.shape
     theta = criterion.theta
-    dots = criterion.lowered(_pairwise(criterion.normals[polygon], np.multiply),
+    dots = criterion.lowered(_pairwise(_gather(criterion.normals, polygon), np.multiply),
                              *np.broadcast_arrays(polygon[:, :, None], polygon[:, None, :]))
     passes = dots >= theta
     posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply))
     if posed is not None:
         passes &= posed >= theta
     i, k, j, triple = _triples(size)
-    points = positions[polygon]
+    points = _gather(positions, polygon)
     squared = _pairwise(points, lambda u, v: (u - v) ** 2).reshape(count, -1)
     a, b, c = squared[:, i * size + k], squared[:, k * size + j], squared[:, i * size + j]
     # sin² of the smallest angle (≤ 60°, so it orders like the angle): 4·area² over the

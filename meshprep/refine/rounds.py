@@ -46,6 +46,7 @@ from meshprep.refine.patterns import (
     _closure_of_edges,
     _edge_ids,
     _edge_slots,
+    _gather,
     _number_new_edges,
     _rows,
 )
@@ -236,9 +237,9 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         candidates = np.flatnonzero(front.fresh)[(cos_phi < theta)
                                                  | _any_edge(vertices.shares[checked])]
         split = np.zeros(front.faces.shape, dtype=bool)
+        candidate_faces = _gather(front.faces, candidates)
         split[candidates] = _spread_to_shared_edges(
-            criterion.edges_failing(front.faces[candidates]), front.faces[candidates],
-            vertices)
+            criterion.edges_failing(candidate_faces), candidate_faces, vertices)
         if well_shaped:
             split = _closure_of_edges(front.edges, edge_count, split, front.longest)
         touched = _any_edge(split)
@@ -324,7 +325,7 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
     positions, normals, attributes = vertices.positions, vertices.normals, vertices.attributes
     posed = pose_sets(vertices, pose_normals)
     order = np.argsort(roots, kind="stable")
-    descendants, roots = descendants[order], roots[order]
+    descendants, roots = _gather(descendants, order), roots[order]
     optimal = np.empty(0, dtype=np.int64)  # input faces already at the best shape
     if retriangulate:
         descendants, roots, optimal = _retriangulate_blocks(
@@ -341,7 +342,7 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
         # opposite side: its flip would be degenerate; a re-triangulated face has the
         # largest smallest angle its points allow
         several = np.flatnonzero((np.bincount(roots)[roots] > 2) & ~np.isin(roots, optimal))
-        flipped, flipped_roots = descendants[several], roots[several]
+        flipped, flipped_roots = _gather(descendants, several), roots[several]
         for first, stop in _blocks(flipped_roots):
             flipped[first:stop] = _flip_new_edges(
                 flipped[first:stop], flipped_roots[first:stop], positions, criterion)

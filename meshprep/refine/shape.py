@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from meshprep.mesh import Mesh
+from meshprep.refine.patterns import _gather
 
 
 def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -53,7 +54,7 @@ def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
 def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) int64: each face's longest edge (edge k runs corner k → k + 1; ties: the
     lowest k)."""
-    corners = [positions[faces[:, k]] for k in range(3)]
+    corners = [_gather(positions, faces[:, k]) for k in range(3)]
     # one (F, 3) einsum per edge: the squared lengths of the (F, 3, 3) one, fewer copies
     squared = [np.einsum("ij,ij->i", side, side) for side in
                (corners[1] - corners[0], corners[2] - corners[1], corners[0] - corners[2])]

@@ -14,6 +14,7 @@ import numpy as np
 from meshprep import skin
 from meshprep.mesh import TANGENT_KEYS, Mesh, position_ids
 from meshprep.normals import as_float32, unit_length
+from meshprep.refine.patterns import _gather
 
 #: ``|n_a + n_b|`` below this: the end normals (nearly) cancel and have no arc midpoint.
 OPPOSITE_TOLERANCE = 1e-3
@@ -71,7 +72,8 @@ class Vertices:
         edge (0 .. ``edge_count`` - 1) of each: its new vertices share one new position
         id. The normal is the float32-rounded normalized blend of the end normals.
         """
-        normals = as_float32(unit_length((1.0 - t) * self.normals[a] + t * self.normals[b]))
+        normals = as_float32(unit_length((1.0 - t) * _gather(self.normals, a)
+                                         + t * _gather(self.normals, b)))
         on_edge = _edge_of_new(self.on_edge, a, b, self.input_count)
         self.positions = np.concatenate([self.positions, positions])
         self.normals = np.concatenate([self.normals, normals])
@@ -96,7 +98,7 @@ def _edge_of_new(on_edge: np.ndarray, a: np.ndarray, b: np.ndarray,
     -------
     on_edge : (P, 2) int64
     """
-    ends_a, ends_b = on_edge[a], on_edge[b]
+    ends_a, ends_b = _gather(on_edge, a), _gather(on_edge, b)
     both_input = b < input_vertices  # then a is one too (a < b)
     a_input = a < input_vertices
     a_ends_b = (ends_b == a[:, None]).any(axis=1)
@@ -127,7 +129,7 @@ def _interpolate(key: str, values: np.ndarray, a: np.ndarray, b: np.ndarray,
     values : (P, k) float64; tangents (``(P, 4)``) normalized with ``a``'s handedness
     """
     if key not in TANGENT_KEYS or values.shape[1] != 4:
-        return (1.0 - t) * values[a] + t * values[b]
+        return (1.0 - t) * _gather(values, a) + t * _gather(values, b)
     xyz = (1.0 - t) * values[a, :3] + t * values[b, :3]
     length = np.linalg.norm(xyz, axis=1, keepdims=True)
     xyz = np.where(length > OPPOSITE_TOLERANCE, xyz / np.maximum(length, 1e-300),
