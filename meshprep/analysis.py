@@ -84,7 +84,8 @@ def face_edge_dots(normals: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     dots : (F, 3) float64, column k for edge k (see :data:`EDGE_CORNERS`)
     """
-    n0, n1, n2 = (normals[faces[:, k]] for k in range(3))
+    # (a take gathers rows several times faster than indexing)
+    n0, n1, n2 = (np.take(normals, faces[:, k], axis=0) for k in range(3))
     return np.stack(
         [np.einsum("ij,ij->i", n0, n1), np.einsum("ij,ij->i", n1, n2),
          np.einsum("ij,ij->i", n2, n0)],
