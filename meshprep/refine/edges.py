@@ -14,7 +14,7 @@ import numpy as np
 from meshprep.analysis import EDGE_CORNERS
 from meshprep.errors import MeshprepError
 from meshprep.normals import unit_length
-from meshprep.refine.patterns import _gather
+from meshprep.refine.patterns import _gather, _pick
 from meshprep.refine.vertices import OPPOSITE_TOLERANCE, Vertices
 
 
@@ -37,7 +37,7 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     midpoints : (S, 3) int64, the new vertex on edge k of each face, -1 where not split
     """
     rows, sides = np.nonzero(split)  # the split face edges, face by face
-    start, end = faces[rows, sides], faces[rows, (sides + 1) % 3]
+    start, end = _pick(faces, rows, sides), _pick(faces, rows, (sides + 1) % 3)
     pairs, slot_vertex = np.unique(np.minimum(start, end) * len(vertices)
                                    + np.maximum(start, end), return_inverse=True)
     a, b = np.divmod(pairs, len(vertices))  # each distinct vertex edge once, a < b
@@ -47,7 +47,7 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * vertices.pid_count
                              + np.maximum(pid_a, pid_b), return_inverse=True)
     edge_count = int(pair_mark.max()) + 1
-    opposite = (pair_mark[slot_vertex.reshape(-1)], faces[rows, (sides + 2) % 3])
+    opposite = (pair_mark[slot_vertex.reshape(-1)], _pick(faces, rows, (sides + 2) % 3))
     midpoint = None
     if halve is not None and halve.any():
         midpoint = np.bincount(opposite[0], weights=halve[rows], minlength=edge_count) > 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from meshprep.refine.criterion import Criterion
-from meshprep.refine.patterns import _gather
+from meshprep.refine.patterns import _gather, _pick
 from meshprep.refine.shape import _cot
 
 #: Most passes of edge flips after refinement (flat mode; see :func:`_flip_new_edges`).
@@ -41,10 +41,10 @@ def _flip_new_edges(faces: np.ndarray, roots: np.ndarray, positions: np.ndarray,
     faces = faces.copy()
     for _ in range(passes):
         one, two, k_one, k_two = _inner_edge_pairs(faces, roots)
-        u = faces[one, k_one]
-        v = faces[one, (k_one + 1) % 3]
-        c = faces[one, (k_one + 2) % 3]
-        d = faces[two, (k_two + 2) % 3]
+        u = _pick(faces, one, k_one)
+        v = _pick(faces, one, (k_one + 1) % 3)
+        c = _pick(faces, one, (k_one + 2) % 3)
+        d = _pick(faces, two, (k_two + 2) % 3)
         dot = criterion.pair_dots(c, d)
         keep = np.flatnonzero((dot >= criterion.theta) & (c != d))
         one, two, u, v, c, d, dot = (x[keep] for x in (one, two, u, v, c, d, dot))

@@ -83,6 +83,12 @@ def _gather(values: np.ndarray, index: np.ndarray) -> np.ndarray:
     return np.take(values, index, axis=0)
 
 
+def _pick(values: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """``values[rows, columns]`` of a 2-d array, by one flat index (faster in numpy than
+    indexing by two arrays)."""
+    return values.reshape(-1)[rows * values.shape[1] + columns]
+
+
 def _rows(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``values[mask]`` for a (N,) bool ``mask`` over the first axis (by :func:`_gather`:
     a boolean row selection of a 2-d array is slower still)."""
@@ -146,10 +152,11 @@ def _children(faces: np.ndarray, roots: np.ndarray, midpoints: np.ndarray,
     parent = np.repeat(np.arange(len(faces)), counts)
     # each child's row of the (16 · 4, 3) tables: its pattern's, then its rank there
     row = np.arange(len(parent)) + np.repeat(4 * pattern - np.cumsum(counts) + counts, counts)
-    children = slots.reshape(-1)[parent[:, None] * 6 + _TABLE.reshape(-1, 3)[row]]
+    children = slots.reshape(-1)[parent[:, None] * 6 + _gather(_TABLE.reshape(-1, 3), row)]
     child_edges = None
     if edges is not None:
-        child_edges = edges.reshape(-1)[parent[:, None] * 12 + _EDGE_SLOTS.reshape(-1, 3)[row]]
+        child_edges = edges.reshape(-1)[parent[:, None] * 12
+                                        + _gather(_EDGE_SLOTS.reshape(-1, 3), row)]
     return children, roots[parent], child_edges
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from meshprep.refine.criterion import Criterion
 from meshprep.refine.descendants import _blocks
-from meshprep.refine.patterns import _any_edge, _gather, _rows
+from meshprep.refine.patterns import _any_edge, _gather, _pick, _rows
 
 #: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
 #: and fewer blocks mean fewer calls).
@@ -149,9 +149,9 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
     rows, sides = np.nonzero(on_boundary)
     root = roots[rows]
     span = int(max(faces.max(), input_faces.max())) + 1
-    key = root * span + faces[rows, sides]  # boundary half-edges by (root, start)
+    key = root * span + _pick(faces, rows, sides)  # boundary half-edges by (root, start)
     order = np.argsort(key)
-    key, end = key[order], faces[rows, (sides + 1) % 3][order]
+    key, end = key[order], _pick(faces, rows, (sides + 1) % 3)[order]
     present = np.unique(root)  # the work stays in proportion to the faces given
     count = np.bincount(np.searchsorted(present, root))
     corners = input_faces[present]
