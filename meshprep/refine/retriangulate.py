@@ -211,9 +211,13 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     """
     count, size = polygon.shape
     theta = criterion.theta
-    dots = criterion.lowered(_pairwise(_gather(criterion.normals, polygon), np.multiply),
-                             *np.broadcast_arrays(polygon[:, :, None], polygon[:, None, :]))
-    passes = dots >= theta
+    # only pairs i < j are read (sides and chords): those alone are lowered to their
+    # stored forms' dots
+    first, second = np.triu_indices(size, 1)
+    dots = _pairwise(_gather(criterion.normals, polygon), np.multiply)[:, first, second]
+    passes = np.zeros((count, size, size), dtype=bool)
+    passes[:, first, second] = criterion.lowered(dots, polygon[:, first],
+                                                 polygon[:, second]) >= theta
     posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply))
     if posed is not None:
         passes &= posed >= theta
