@@ -147,11 +147,21 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
         | (end_corner & ((start_low == ends) | (start_high == ends))) \
         | ((start_low == end_low) & (start_high == end_high) & (start_low >= 0))
     rows, sides = np.nonzero(on_boundary)
+    if not len(rows):
+        return {}
     root = roots[rows]
     span = int(max(faces.max(), input_faces.max())) + 1
     key = root * span + _pick(faces, rows, sides)  # boundary half-edges by (root, start)
     order = np.argsort(key)
     key, end = key[order], _pick(faces, rows, (sides + 1) % 3)[order]
+
+    def find(wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The boundary half-edge of each (root, start) key, and whether there is one."""
+        at = np.minimum(np.searchsorted(key, wanted), len(key) - 1)
+        return at, key[at] == wanted
+
+    # each half-edge's successor (the one from its end, in its root): found once
+    following, follows = find(key - key % span + end)
     present = np.unique(root)  # the work stays in proportion to the faces given
     count = np.bincount(np.searchsorted(present, root))
     corners = input_faces[present]
@@ -165,11 +175,11 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
         corner = input_faces[members]
         walk = np.empty((len(members), size + 1), dtype=np.int64)
         walk[:, 0] = corner[:, 0]
-        simple = np.ones(len(members), dtype=bool)
-        for step in range(1, size + 1):  # follow the boundary; back at corner 0 after n
-            wanted = members * span + walk[:, step - 1]
-            at = np.minimum(np.searchsorted(key, wanted), len(key) - 1)
-            simple &= key[at] == wanted
+        at, simple = find(members * span + walk[:, 0])
+        walk[:, 1] = end[at]
+        for step in range(2, size + 1):  # follow the boundary; back at corner 0 after n
+            simple &= follows[at]
+            at = following[at]
             walk[:, step] = end[at]
         simple &= walk[:, size] == walk[:, 0]
         walk = walk[:, :size]
