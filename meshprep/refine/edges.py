@@ -14,6 +14,7 @@ import numpy as np
 from meshprep.analysis import EDGE_CORNERS
 from meshprep.errors import MeshprepError
 from meshprep.normals import unit_length
+from meshprep.refine.patterns import _gather, _pick
 from meshprep.refine.vertices import OPPOSITE_TOLERANCE, Vertices
 
 
@@ -35,19 +36,18 @@ def _cut_edges(faces: np.ndarray, split: np.ndarray, vertices: Vertices,
     -------
     midpoints : (S, 3) int64, the new vertex on edge k of each face, -1 where not split
     """
-    ends = faces[:, EDGE_CORNERS][split]  # (S, 2) vertex pairs of split face edges
-    low, high = ends.min(axis=1), ends.max(axis=1)
-    _, first, slot_vertex = np.unique(low * len(vertices) + high, return_index=True,
-                                      return_inverse=True)
-    a, b = low[first], high[first]  # each distinct vertex edge once, a < b
+    rows, sides = np.nonzero(split)  # the split face edges, face by face
+    start, end = _pick(faces, rows, sides), _pick(faces, rows, (sides + 1) % 3)
+    pairs, slot_vertex = np.unique(np.minimum(start, end) * len(vertices)
+                                   + np.maximum(start, end), return_inverse=True)
+    a, b = np.divmod(pairs, len(vertices))  # each distinct vertex edge once, a < b
     _check_opposite(vertices.normals, a, b, vertices.input_count)
     # pair_mark: the geometric edge (position-id pair) of each vertex edge
     pid_a, pid_b = vertices.pid[a], vertices.pid[b]
     _, pair_mark = np.unique(np.minimum(pid_a, pid_b) * vertices.pid_count
                              + np.maximum(pid_a, pid_b), return_inverse=True)
     edge_count = int(pair_mark.max()) + 1
-    rows, sides = np.nonzero(split)  # the order of ``ends``
-    opposite = (pair_mark[slot_vertex.reshape(-1)], faces[rows, (sides + 2) % 3])
+    opposite = (pair_mark[slot_vertex.reshape(-1)], _pick(faces, rows, (sides + 2) % 3))
     midpoint = None
     if halve is not None and halve.any():
         midpoint = np.bincount(opposite[0], weights=halve[rows], minlength=edge_count) > 0
@@ -76,7 +76,8 @@ def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray,
     """
     # An edge between two vertices that own their positions is the only vertex edge of
     # its geometric edge, and every face that has it agrees on whether it fails.
-    seam = vertices.shares[faces][:, EDGE_CORNERS].any(axis=2)
+    shares = vertices.shares[faces]
+    seam = shares | shares[:, [1, 2, 0]]  # edge k: corner k or k + 1 shares
     if not seam.any():
         return fails
     ends = vertices.pid[faces[:, EDGE_CORNERS][seam]]
@@ -89,7 +90,8 @@ def _spread_to_shared_edges(fails: np.ndarray, faces: np.ndarray,
 def _check_opposite(normals: np.ndarray, a: np.ndarray, b: np.ndarray,
                     input_vertices: int) -> None:
     """Refuse vertex edges whose end normals (nearly) cancel."""
-    bad = np.flatnonzero(np.linalg.norm(normals[a] + normals[b], axis=1) < OPPOSITE_TOLERANCE)
+    bad = np.flatnonzero(np.linalg.norm(_gather(normals, a) + _gather(normals, b), axis=1)
+                         < OPPOSITE_TOLERANCE)
     if not len(bad):
         return
     pairs = ", ".join(f"{a[i]}-{b[i]}" for i in bad[:5])
@@ -135,17 +137,25 @@ def _edge_points(vertices: Vertices, a: np.ndarray, b: np.ndarray, pair_mark: np
         ``(1 - t)·a + t·b``; 0.5 for a midpoint
     """
     positions, normals, vertex_pid = vertices.positions, vertices.normals, vertices.pid
-    # The first vertex edge of each geometric edge represents it (pairs come sorted).
-    _, rep = np.unique(pair_mark, return_index=True)
-    ra, rb = a[rep], b[rep]
-    # Hard edge: some vertex edge has other normals at the same two positions.
-    same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
-    at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
-    at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
-    differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
-    hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
+    if len(a) == edge_count:  # one vertex edge per geometric edge: none is hard
+        rep = np.empty(edge_count, dtype=np.int64)
+        rep[pair_mark] = np.arange(edge_count)
+        ra, rb = a[rep], b[rep]
+        same_order = np.ones(len(a), dtype=bool)
+        hard = np.zeros(edge_count, dtype=bool)
+    else:
+        # The first vertex edge of each geometric edge represents it (pairs come sorted).
+        _, rep = np.unique(pair_mark, return_index=True)
+        ra, rb = a[rep], b[rep]
+        # Hard edge: some vertex edge has other normals at the same two positions.
+        same_order = vertex_pid[a] == vertex_pid[ra[pair_mark]]
+        at_a = np.where(same_order, ra[pair_mark], rb[pair_mark])
+        at_b = np.where(same_order, rb[pair_mark], ra[pair_mark])
+        differs = ((normals[a] != normals[at_a]) | (normals[b] != normals[at_b])).any(axis=1)
+        hard = np.bincount(pair_mark, weights=differs, minlength=edge_count) > 0
     halved = hard if midpoint is None else hard | midpoint
-    pa, pb, na, nb = positions[ra], positions[rb], normals[ra], normals[rb]
+    pa, pb = _gather(positions, ra), _gather(positions, rb)
+    na, nb = _gather(normals, ra), _gather(normals, rb)
     if alpha is None:
         t_rep = np.full((len(ra), 1), 0.5) if theta is None else np.where(
             halved, 0.5, _odd_cut_fraction(na, nb, theta))[:, None]
@@ -181,7 +191,7 @@ def _better_end(normals: np.ndarray, na: np.ndarray, nb: np.ndarray, theta: floa
     local = np.full(len(t), -1)
     local[odd] = np.arange(len(odd))
     keep = local[slot_edge] >= 0
-    edge, corner_normal = local[slot_edge[keep]], normals[corner[keep]]
+    edge, corner_normal = local[slot_edge[keep]], _gather(normals, corner[keep])
     fails = []
     for cut in (t[odd], 1.0 - t[odd]):
         cut_normal = unit_length((1.0 - cut) * na[odd] + cut * nb[odd])[edge]

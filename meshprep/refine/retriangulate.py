@@ -10,6 +10,7 @@ import numpy as np
 
 from meshprep.refine.criterion import Criterion
 from meshprep.refine.descendants import _blocks
+from meshprep.refine.patterns import _any_edge, _gather, _pick, _rows
 
 #: Descendants per block of re-triangulation (its temporaries are mostly per chosen face,
 #: and fewer blocks mean fewer calls).
@@ -35,16 +36,18 @@ def _retriangulate_blocks(faces: np.ndarray, roots: np.ndarray, on_edge: np.ndar
     pieces, replaced = [], []
     for first, stop in _blocks(roots, RETRIANGULATE_BLOCK_FACES):
         block, block_roots = faces[first:stop], roots[first:stop]
-        chosen = np.isin(block_roots, block_roots[inside[block].any(axis=1)])
+        refined = np.zeros(len(input_faces), dtype=bool)  # roots with a vertex inside
+        refined[block_roots[_any_edge(inside[block])]] = True
+        chosen = refined[block_roots]
         if chosen.any():
-            redone, redone_roots, done = _retriangulate(block[chosen], block_roots[chosen],
-                                                        input_faces, on_edge, positions,
-                                                        criterion)
+            redone, redone_roots, done = _retriangulate(_rows(block, chosen),
+                                                        block_roots[chosen], input_faces,
+                                                        on_edge, positions, criterion)
             replaced.append(done)
-            block = np.concatenate([block[~chosen], redone])
+            block = np.concatenate([_rows(block, ~chosen), redone])
             block_roots = np.concatenate([block_roots[~chosen], redone_roots])
             order = np.argsort(block_roots, kind="stable")
-            block, block_roots = block[order], block_roots[order]
+            block, block_roots = _gather(block, order), block_roots[order]
         pieces.append((block, block_roots))
     return (np.concatenate([block for block, _ in pieces]),
             np.concatenate([block_roots for _, block_roots in pieces]),
@@ -77,11 +80,12 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
 
     Returns
     -------
-    faces, roots : the same, sorted by roots (a re-triangulated face's new triangles in
-        its place)
+    faces, roots : the same, each root's faces together (a re-triangulated face's new
+        triangles in place of its descendants), not sorted by root
     replaced : (K,) int64, the input faces re-triangulated
     """
-    replaced, new_faces, new_roots = [], [], []
+    # per block of polygons: (K,) input faces and n - 2, (K · (n - 2), 3) faces
+    found_members, found_faces = [], []
     polygons = _boundary_polygons(faces, roots, input_faces, on_edge)
     for size, (members, polygon, masks) in polygons.items():
         block = max(1, POLYGON_BLOCK // size ** 3)
@@ -90,21 +94,30 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
             triangles, found = _best_triangulations(polygon[part], masks[part], positions,
                                                     criterion)
             local = triangles[found].reshape(-1, 3 * (size - 2))
-            chosen = np.take_along_axis(polygon[part][found], local, axis=1).reshape(-1, 3)
-            # checked as the result will be, so that rounding never lets a face below Θ
-            meets = (criterion.cos_phi(chosen) >= criterion.theta).reshape(
-                -1, size - 2).all(axis=1)
-            replaced.append(members[part][found][meets])
-            new_faces.append(chosen.reshape(-1, size - 2, 3)[meets].reshape(-1, 3))
-            new_roots.append(np.repeat(members[part][found][meets], size - 2))
+            found_members.append((members[part][found], size - 2))
+            found_faces.append(
+                np.take_along_axis(polygon[part][found], local, axis=1).reshape(-1, 3))
+    replaced, new_faces, new_roots = [], [], []
+    if found_faces:
+        # checked as the result will be, so that rounding never lets a face below Θ (one
+        # call for all: each face's cos φ is its own)
+        passing = criterion.cos_phi(np.concatenate(found_faces)) >= criterion.theta
+        stops = np.cumsum([len(chosen) for chosen in found_faces])
+        for chosen, (member, size), meets in zip(found_faces, found_members,
+                                                 np.split(passing, stops[:-1])):
+            meets = meets.reshape(-1, size).all(axis=1)  # (n - 2 faces per polygon)
+            replaced.append(member[meets])
+            new_faces.append(chosen.reshape(-1, size, 3)[meets].reshape(-1, 3))
+            new_roots.append(np.repeat(member[meets], size))
     replaced = np.concatenate(replaced or [np.empty(0, dtype=np.int64)])
     if not len(replaced):
         return faces, roots, replaced
-    keep = ~np.isin(roots, replaced)
-    faces = np.concatenate([faces[keep], *new_faces])
-    roots = np.concatenate([roots[keep], *new_roots])
-    order = np.argsort(roots, kind="stable")
-    return faces[order], roots[order], replaced
+    gone = np.zeros(len(input_faces), dtype=bool)
+    gone[replaced] = True
+    keep = ~gone[roots]
+    # (the caller sorts by root, stably: each root's faces keep their order)
+    return (np.concatenate([_rows(faces, keep), *new_faces]),
+            np.concatenate([roots[keep], *new_roots]), replaced)
 
 
 def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray,
@@ -125,19 +138,30 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
     # a side lies on the input face's boundary when both its ends lie on one input edge
     # (two corners; a corner and a point of an edge it ends; two points of one edge)
     ends = faces[:, [1, 2, 0]]
-    start_low, start_high = on_edge[faces, 0], on_edge[faces, 1]  # (D, 3) each
-    end_low, end_high = on_edge[ends, 0], on_edge[ends, 1]
+    start_low = np.ascontiguousarray(on_edge[:, 0])[faces]  # (D, 3) each
+    start_high = np.ascontiguousarray(on_edge[:, 1])[faces]
+    end_low, end_high = start_low[:, [1, 2, 0]], start_high[:, [1, 2, 0]]
     start_corner = start_low == faces  # an input vertex is its own edge's both ends
     end_corner = end_low == ends
     on_boundary = (start_corner & (end_corner | (end_low == faces) | (end_high == faces))) \
         | (end_corner & ((start_low == ends) | (start_high == ends))) \
         | ((start_low == end_low) & (start_high == end_high) & (start_low >= 0))
     rows, sides = np.nonzero(on_boundary)
+    if not len(rows):
+        return {}
     root = roots[rows]
     span = int(max(faces.max(), input_faces.max())) + 1
-    key = root * span + faces[rows, sides]  # boundary half-edges by (root, start)
+    key = root * span + _pick(faces, rows, sides)  # boundary half-edges by (root, start)
     order = np.argsort(key)
-    key, end = key[order], faces[rows, (sides + 1) % 3][order]
+    key, end = key[order], _pick(faces, rows, (sides + 1) % 3)[order]
+
+    def find(wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The boundary half-edge of each (root, start) key, and whether there is one."""
+        at = np.minimum(np.searchsorted(key, wanted), len(key) - 1)
+        return at, key[at] == wanted
+
+    # each half-edge's successor (the one from its end, in its root): found once
+    following, follows = find(key - key % span + end)
     present = np.unique(root)  # the work stays in proportion to the faces given
     count = np.bincount(np.searchsorted(present, root))
     corners = input_faces[present]
@@ -151,11 +175,11 @@ def _boundary_polygons(faces: np.ndarray, roots: np.ndarray, input_faces: np.nda
         corner = input_faces[members]
         walk = np.empty((len(members), size + 1), dtype=np.int64)
         walk[:, 0] = corner[:, 0]
-        simple = np.ones(len(members), dtype=bool)
-        for step in range(1, size + 1):  # follow the boundary; back at corner 0 after n
-            wanted = members * span + walk[:, step - 1]
-            at = np.minimum(np.searchsorted(key, wanted), len(key) - 1)
-            simple &= key[at] == wanted
+        at, simple = find(members * span + walk[:, 0])
+        walk[:, 1] = end[at]
+        for step in range(2, size + 1):  # follow the boundary; back at corner 0 after n
+            simple &= follows[at]
+            at = following[at]
             walk[:, step] = end[at]
         simple &= walk[:, size] == walk[:, 0]
         walk = walk[:, :size]
@@ -197,16 +221,20 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     """
     count, size = polygon.shape
     theta = criterion.theta
-    dots = criterion.lowered(_pairwise(criterion.normals[polygon], np.multiply),
-                             *np.broadcast_arrays(polygon[:, :, None], polygon[:, None, :]))
-    passes = dots >= theta
+    # only pairs i < j are read (sides and chords): those alone are lowered to their
+    # stored forms' dots
+    first, second = np.triu_indices(size, 1)
+    dots = _pairwise(_gather(criterion.normals, polygon), np.multiply)[:, first, second]
+    passes = np.zeros((count, size, size), dtype=bool)
+    passes[:, first, second] = criterion.lowered(dots, polygon[:, first],
+                                                 polygon[:, second]) >= theta
     posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply))
     if posed is not None:
         passes &= posed >= theta
     i, k, j, triple = _triples(size)
-    points = positions[polygon]
-    squared = _pairwise(points, lambda u, v: (u - v) ** 2)
-    a, b, c = squared[:, i, k], squared[:, k, j], squared[:, i, j]
+    points = _gather(positions, polygon)
+    squared = _pairwise(points, lambda u, v: (u - v) ** 2).reshape(count, -1)
+    a, b, c = squared[:, i * size + k], squared[:, k * size + j], squared[:, i * size + j]
     # sin² of the smallest angle (≤ 60°, so it orders like the angle): 4·area² over the
     # product of the two longer sides², with 16·area² by Heron from the squared sides
     area16 = 2 * (a * b + b * c + c * a) - (a * a + b * b + c * c)
@@ -215,27 +243,31 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     # (a chord failing Θ is barred in the programme itself, below)
     valid = ((masks[:, i] & masks[:, k] & masks[:, j]) == 0) & (sine > 0)
     quality = np.where(valid, sine, -np.inf)  # (R, T), triple t = (i[t], k[t], j[t])
-    best = np.full((count, size, size), -np.inf)
-    apex = np.zeros((count, size, size), dtype=np.int64)
+    # the tables (R, n, n) flat, chord (i, j) at i · n + j: one index per gather
+    best = np.full((count, size * size), -np.inf)
+    apex = np.zeros((count, size * size), dtype=np.int64)
+    passes = passes.reshape(count, -1)
     side = np.arange(size - 1)
-    best[:, side, side + 1] = np.inf  # a polygon side: nothing to triangulate
+    best[:, side * (size + 1) + 1] = np.inf  # a polygon side: nothing to triangulate
     for gap in range(2, size):
         low = np.arange(size - gap)[:, None]
         high = low + gap
         middle = low + np.arange(1, gap)[None, :]
-        candidate = np.minimum(np.minimum(best[:, low, middle], best[:, middle, high]),
+        candidate = np.minimum(np.minimum(best[:, low * size + middle],
+                                          best[:, middle * size + high]),
                                quality[:, triple[low, middle, high]])  # (R, n - gap, gap - 1)
         pick = np.argmax(candidate, axis=2)
-        best[:, low[:, 0], high[:, 0]] = np.where(  # a chord failing Θ takes no triangle
-            passes[:, low[:, 0], high[:, 0]],
-            np.take_along_axis(candidate, pick[..., None], 2)[..., 0], -np.inf)
-        apex[:, low[:, 0], high[:, 0]] = middle[np.arange(size - gap)[None, :], pick]
-    found = best[:, 0, size - 1] > -np.inf
+        chord = low[:, 0] * size + high[:, 0]
+        best[:, chord] = np.where(passes[:, chord],  # a chord failing Θ takes no triangle
+                                  candidate.max(axis=2), -np.inf)
+        apex[:, chord] = middle[np.arange(size - gap)[None, :], pick]
+    found = best[:, size - 1] > -np.inf
     # unfold the chosen apexes from the chord (0, n - 1), sub-polygon by sub-polygon
     row, low, high = np.arange(count), np.zeros(count, np.int64), np.full(count, size - 1)
     rows, triangles = [], []
+    apex = apex.reshape(-1)
     while len(row):
-        top = apex[row, low, high]
+        top = apex[row * size * size + low * size + high]
         rows.append(row)
         triangles.append(np.stack([low, top, high], axis=1))
         left, right = top - low >= 2, high - top >= 2

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from meshprep.mesh import Mesh
+from meshprep.refine.patterns import _gather
 
 
 def smallest_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -53,15 +54,18 @@ def angle_report(meshes: Sequence[Mesh], suffix: str = "") -> dict:
 def _longest_edges(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F,) int64: each face's longest edge (edge k runs corner k → k + 1; ties: the
     lowest k)."""
-    sides = _sides(positions, faces)
-    return np.argmax(np.einsum("fkj,fkj->fk", sides, sides), axis=1)
+    corners = [_gather(positions, faces[:, k]) for k in range(3)]
+    # one (F, 3) einsum per edge: the squared lengths of the (F, 3, 3) one, fewer copies
+    squared = [np.einsum("ij,ij->i", side, side) for side in
+               (corners[1] - corners[0], corners[2] - corners[1], corners[0] - corners[2])]
+    return np.argmax(np.stack(squared, axis=1), axis=1)
 
 
-def _cot(positions: np.ndarray, apex: np.ndarray, left: np.ndarray,
-         right: np.ndarray) -> np.ndarray:
-    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``."""
-    e1 = positions[left] - positions[apex]
-    e2 = positions[right] - positions[apex]
+def _cot(apex: np.ndarray, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """Cotangent of the angle at ``apex`` between the edges to ``left`` and ``right``
+    ((K, 3) float64 points each; (K,) float64)."""
+    e1 = left - apex
+    e2 = right - apex
     dot = np.einsum("ij,ij->i", e1, e2)
     # |e1 × e2| from Lagrange's identity; NaN or inf (never a flip) where it vanishes
     cross = np.sqrt(np.einsum("ij,ij->i", e1, e1) * np.einsum("ij,ij->i", e2, e2) - dot * dot)
