@@ -85,60 +85,114 @@ def computed_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     -------
     normals : (V, 3) float64, unit length (area-weighted where angles give nothing)
     """
-    ids = position_ids(positions)
-    count = int(ids.max()) + 1
-    identity = count == len(ids)  # every position distinct: ids are 0, 1, 2 … (no gathers)
-    cross, unit, angles = _face_geometry(positions, faces)
-    normals = unit_length(_corner_sums(faces if identity else ids[faces], unit, angles, count))
-    return _fill_degenerate(normals if identity else normals[ids], positions, faces, ids, cross)
+    return _smooth_normals(position_ids(positions), faces, _Geometry(positions, faces), positions)
+
+
+#: Faces per block of the per-face arithmetic: a block's temporaries stay in the cache
+#: and are reused, where whole-array temporaries would each be new memory to fault in.
+_BLOCK = 1 << 14
+
+
+def _blocks(count: int) -> list[slice]:
+    return [slice(start, start + _BLOCK) for start in range(0, count, _BLOCK)]
+
+
+class _Geometry:
+    """Each face's unit normal as three (F,) float64 columns ``unit`` (x, y, z; zero
+    where the face is ``degenerate``, (F,) bool: no area) and its corner angles
+    ``angles`` (F, 3) in radians.
+
+    Two corners' angles are ``atan2(|cross|, dot of their two edges)`` (accurate for thin
+    triangles too), the third is what they leave of π. Computed in blocks of faces,
+    column by column (plain arrays cost a fraction of strided ones)."""
+
+    def __init__(self, positions: np.ndarray, faces: np.ndarray) -> None:
+        count = len(faces)
+        self._columns, self._faces = np.ascontiguousarray(positions.T), faces
+        self.unit = tuple(np.empty(count) for _ in range(3))
+        self.angles = np.empty((count, 3))
+        self.degenerate = np.empty(count, dtype=bool)
+        for rows in _blocks(count):
+            edge, cross = self._edges_and_cross(rows)
+            # (einsum, not a sum of columns: its rounding is what earlier outputs hold)
+            length = np.sqrt(np.einsum("fx,fx->f", cross, cross))
+            np.logical_not(length > 0, out=self.degenerate[rows])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                for axis, column in enumerate(self.unit):
+                    np.divide(cross[:, axis], length, out=column[rows])
+            angles = self.angles[rows]
+            for k in (0, 1):  # the angle between corner k's edge out and its edge in, reversed
+                np.arctan2(length, -sum(u * w for u, w in zip(edge[k], edge[k - 1])),
+                           out=angles[:, k])
+            np.subtract(np.pi - angles[:, 0], angles[:, 1], out=angles[:, 2])
+        if self.degenerate.any():
+            for column in self.unit:
+                column[self.degenerate] = 0.0
+
+    def _edges_and_cross(self, rows: slice) -> tuple[list[list[np.ndarray]], np.ndarray]:
+        """The edges (edge k, axis) (block,) of the faces ``rows`` and their cross
+        products (block, 3)."""
+        corner_ids = np.ascontiguousarray(self._faces[rows].T)
+        corner = [[self._columns[axis][corner_ids[k]] for axis in range(3)] for k in range(3)]
+        # edge k runs from corner k to corner k + 1
+        edge = [[b - a for a, b in zip(corner[k], corner[(k + 1) % 3])] for k in range(3)]
+        (ax, ay, az), (bx, by, bz) = edge[0], edge[2]  # corner 0's edge out, and in
+        return edge, np.stack([az * by - ay * bz, ax * bz - az * bx, ay * bx - ax * by], axis=1)
+
+    def cross(self) -> tuple[np.ndarray, ...]:
+        """The cross products as three (F,) columns (computed again: only a repair
+        needs them)."""
+        return tuple(self._edges_and_cross(slice(None))[1].T)
+
+    def unit_rows(self) -> np.ndarray:
+        """The unit normals as (F, 3) rows."""
+        return np.stack(self.unit, axis=1)
 
 
 def _face_geometry(positions: np.ndarray, faces: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each face's cross product (F, 3) (twice its area along its normal), unit normal
-    (F, 3) (zero for a degenerate face) and corner angles (F, 3) in radians.
-
-    Two corners' angles are ``atan2(|cross|, dot of their two edges)`` (accurate for thin
-    triangles too), the third is what they leave of π."""
-    # Plain (F,) arrays, axis by axis: edge k runs from corner k to corner k + 1.
-    columns, corner_ids = np.ascontiguousarray(positions.T), np.ascontiguousarray(faces.T)
-    corner = [[columns[axis][corner_ids[k]] for axis in range(3)] for k in range(3)]
-    edge = [[b - a for a, b in zip(corner[k], corner[(k + 1) % 3])] for k in range(3)]
-    (ax, ay, az), (bx, by, bz) = edge[0], edge[2]  # corner 0's edge out, and in
-    cross = np.stack([az * by - ay * bz, ax * bz - az * bx, ay * bx - ax * by], axis=1)
-    length = np.sqrt(np.einsum("fx,fx->f", cross, cross))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        unit = cross / length[:, None]
-    if not (length > 0).all():
-        unit[~(length > 0)] = 0.0
-    angles = np.empty((len(faces), 3))
-    for k in (0, 1):  # the angle between corner k's edge out and its edge in, reversed
-        np.arctan2(length, -sum(u * w for u, w in zip(edge[k], edge[k - 1])), out=angles[:, k])
-    np.subtract(np.pi - angles[:, 0], angles[:, 1], out=angles[:, 2])
-    return cross, unit, angles
+    """:class:`_Geometry` as (F, 3) rows: cross products, unit normals, corner angles."""
+    geometry = _Geometry(positions, faces)
+    return np.stack(geometry.cross(), axis=1), geometry.unit_rows(), geometry.angles
 
 
-def _corner_sums(corners: np.ndarray, vectors: np.ndarray, weights: np.ndarray | None,
-                 count: int) -> np.ndarray:
-    """(count, 3): the sum of each face's vector (``vectors``, (F, 3)) times its corner's
-    weight (``weights``, (F, 3), or 1), over the corners with each id (``corners``, (F, 3))."""
+def _corner_sums(corners: np.ndarray, vectors: tuple[np.ndarray, ...],
+                 weights: np.ndarray | None, count: int) -> list[np.ndarray]:
+    """Three (count,) columns: the sum of each face's vector (``vectors``: three (F,)
+    columns) times its corner's weight (``weights``, (F, 3), or 1), over the corners with
+    each id (``corners``, (F, 3))."""
     flat = corners.ravel()
-    sums = np.empty((count, 3))
-    for axis in range(3):
-        values = vectors[:, axis, None] * (1.0 if weights is None else weights)
-        sums[:, axis] = np.bincount(flat, weights=np.broadcast_to(values, corners.shape).ravel(),
-                                    minlength=count)
+    product = None if weights is None else np.empty(weights.shape)  # (one buffer for all)
+    sums = []
+    for column in vectors:  # (in corner order f, k: the order earlier outputs summed in)
+        values = np.repeat(column, 3) if weights is None else \
+            np.multiply(column[:, None], weights, out=product).ravel()
+        sums.append(np.bincount(flat, weights=values, minlength=count))
     return sums
 
 
+def _unit_columns(columns: list[np.ndarray]) -> list[np.ndarray]:
+    """Rows (three (V,) columns) scaled to unit length, as :func:`unit_length` does
+    them; rows of zero length stay zero."""
+    x, y, z = columns
+    length = np.sqrt(x * x + y * y + z * z)  # (np.linalg.norm's order, bit for bit)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = [c / length for c in columns]
+    zero = ~(length > 0)
+    if zero.any():
+        for column in unit:
+            column[zero] = 0.0
+    return unit
+
+
 def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray,
-                           ids: np.ndarray | None = None, cross: np.ndarray | None = None
+                           ids: np.ndarray | None = None, geometry: _Geometry | None = None
                            ) -> np.ndarray:
     """Sum of the (area-scaled) face normals around each position, normalized, NaN where
-    the sum is zero; (V, 3). ``ids`` and ``cross`` where already computed."""
+    the sum is zero; (V, 3). ``ids`` and ``geometry`` where already computed."""
     ids = position_ids(positions) if ids is None else ids
-    cross = _face_geometry(positions, faces)[0] if cross is None else cross
-    sums = _corner_sums(ids[faces], cross, None, int(ids.max()) + 1)
+    geometry = _Geometry(positions, faces) if geometry is None else geometry
+    sums = np.stack(_corner_sums(ids[faces], geometry.cross(), None, int(ids.max()) + 1), axis=1)
     length = np.linalg.norm(sums, axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
         unit = np.where(length > 0, sums / length, np.nan)
@@ -146,11 +200,13 @@ def _area_weighted_normals(positions: np.ndarray, faces: np.ndarray,
 
 
 def _fill_degenerate(normals: np.ndarray, positions: np.ndarray, faces: np.ndarray,
-                     ids: np.ndarray | None = None, cross: np.ndarray | None = None) -> np.ndarray:
-    """Replace non-unit rows by area-weighted normals, then by +Z where nothing is defined."""
-    bad = ~np.isfinite(normals).all(axis=1) | (np.abs(np.linalg.norm(normals, axis=1) - 1) > 1e-6)
+                     ids: np.ndarray | None = None, geometry: _Geometry | None = None) -> np.ndarray:
+    """Replace non-unit rows of ``normals`` ((V, 3), in place) by area-weighted normals,
+    then by +Z where nothing is defined."""
+    x, y, z = normals.T
+    bad = ~(np.abs(np.sqrt(x * x + y * y + z * z) - 1) <= 1e-6)  # (NaN, infinite: bad too)
     if bad.any():
-        normals[bad] = _area_weighted_normals(positions, faces, ids, cross)[bad]
+        normals[bad] = _area_weighted_normals(positions, faces, ids, geometry)[bad]
         still = ~np.isfinite(normals).all(axis=1)
         normals[still] = (0.0, 0.0, 1.0)
     return normals
@@ -202,10 +258,9 @@ def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
     they were)."""
     angle = crease_angle(mode)
     ids = position_ids(mesh.positions)
-    cross, unit, angles = _face_geometry(mesh.positions, mesh.faces)
-    smooth = _smooth_normals(ids, mesh.faces, cross, unit, angles, mesh.positions)
-    corner = None if angle is None else _corner_normals(ids[mesh.faces], unit, angles,
-                                                        smooth[mesh.faces], angle)
+    geometry = _Geometry(mesh.positions, mesh.faces)
+    smooth = _smooth_normals(ids, mesh.faces, geometry, mesh.positions)
+    corner = None if angle is None else _corner_normals(ids, mesh.faces, geometry, smooth, angle)
     if corner is None:
         mesh.normals = smooth
         result = mesh
@@ -217,43 +272,54 @@ def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
     return result
 
 
-def _corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,
+def _corner_normals(ids: np.ndarray, faces: np.ndarray, geometry: _Geometry,
                     smooth: np.ndarray, angle: float) -> np.ndarray | None:
     """(F, 3, 3) corner normals for the crease ``angle`` (0: flat), or None where every
-    corner keeps its position's ``smooth`` normal ((F, 3, 3)); ``corners``: (F, 3)
-    position ids; ``unit``, ``angles``: from :func:`_face_geometry`.
+    corner keeps its vertex's ``smooth`` normal ((V, 3)); ``ids``: (V,) position ids.
 
     Corners whose faces all lie within ``angle / 2`` of their position's smooth normal
     keep it (no two of those faces are more than ``angle`` apart); at the other positions
     the faces are grouped across the edges within the angle
-    (:func:`_creased_corner_normals`). A degenerate face's corners keep the smooth normal."""
-    own = np.broadcast_to(unit[:, None, :], smooth.shape)
-    has_own = (unit != 0).any(axis=1)
+    (:func:`_creased_corner_normals`). A degenerate face's corners keep the smooth normal.
+    The test is per corner, column by column; the (F, 3, 3) array is built only where some
+    corner is off."""
+    ux, uy, uz = geometry.unit
+    has_own = (ux != 0) | (uy != 0) | (uz != 0)
     if angle == 0:
-        corner = np.array(smooth)
-        corner[has_own] = own[has_own]
+        corner = np.take(smooth, faces, axis=0)
+        corner[has_own] = geometry.unit_rows()[has_own, None, :]
         return corner
-    off = (np.einsum("fkx,fx->fk", smooth, unit) < np.cos(np.radians(angle / 2))) & has_own[:, None]
+    limit = np.cos(np.radians(angle / 2))
+    sx, sy, sz = smooth.T
+    off = np.empty(faces.shape, dtype=bool)
+    for rows in _blocks(len(faces)):
+        for k, at in enumerate(np.ascontiguousarray(faces[rows].T)):
+            off[rows, k] = sx[at] * ux[rows] + sy[at] * uy[rows] + sz[at] * uz[rows] < limit
+    off &= has_own[:, None]
     if not off.any():  # smooth everywhere (a finely tessellated smooth surface)
         return None
+    corners = ids[faces]
     touched = np.zeros(int(corners.max()) + 1, dtype=bool)
     touched[corners[off]] = True
     at = touched[corners]
     subset = np.flatnonzero(at.any(axis=1))
-    corner = np.array(smooth)
-    creased = _creased_corner_normals(corners[subset], unit[subset], angles[subset], angle)
+    corner = np.take(smooth, faces, axis=0)
+    creased = _creased_corner_normals(corners[subset], geometry.unit_rows()[subset],
+                                      geometry.angles[subset], angle)
     replace_at = at[subset] & np.isfinite(creased).all(axis=2)
-    corner[subset[:, None], np.arange(3)] = np.where(replace_at[..., None], creased, corner[subset])
+    corner[subset] = np.where(replace_at[..., None], creased, corner[subset])
     return corner
 
 
-def _smooth_normals(ids: np.ndarray, faces: np.ndarray, cross: np.ndarray, unit: np.ndarray,
-                    angles: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """:func:`computed_normals` from what :func:`_face_geometry` gave."""
+def _smooth_normals(ids: np.ndarray, faces: np.ndarray, geometry: _Geometry,
+                    positions: np.ndarray) -> np.ndarray:
+    """:func:`computed_normals` ((V, 3)) from the faces' ``geometry``."""
     count = int(ids.max()) + 1
     identity = count == len(ids)  # every position distinct: ids are 0, 1, 2 … (no gathers)
-    normals = unit_length(_corner_sums(faces if identity else ids[faces], unit, angles, count))
-    return _fill_degenerate(normals if identity else normals[ids], positions, faces, ids, cross)
+    unit = _unit_columns(_corner_sums(faces if identity else ids[faces], geometry.unit,
+                                      geometry.angles, count))
+    normals = np.stack(unit if identity else [c[ids] for c in unit], axis=1)
+    return _fill_degenerate(normals, positions, faces, ids, geometry)
 
 
 def _creased_corner_normals(corners: np.ndarray, unit: np.ndarray, angles: np.ndarray,

@@ -121,3 +121,34 @@ def test_bad_modes_are_one_line_errors(mode, tmp_path):
         crease_angle(mode)
     result = CliRunner().invoke(main, ["inspect", str(tmp_path / "none.stl"), "--normals", mode])
     assert result.exit_code == 2 and "Invalid value for '--normals'" in result.output
+
+
+def test_normals_computed_in_blocks_match_the_reference_on_every_block():
+    """The corner arithmetic runs in blocks of faces: a mesh of several blocks, with
+    degenerate faces in each, gets the reference weighting everywhere and the crease test
+    per corner of every block (a bump on one face far from the first block splits it)."""
+    from meshprep.normals import _BLOCK
+
+    sphere = trimesh.creation.icosphere(subdivisions=6)
+    assert len(sphere.faces) > 4 * _BLOCK
+    rng = np.random.default_rng(3)
+    positions = sphere.vertices * rng.uniform(0.9, 1.1, (len(sphere.vertices), 1))
+    faces = np.array(sphere.faces)
+    last = faces[-1]
+    faces = np.r_[faces, [[last[0], last[0], last[1]]] * 3]  # zero-area faces at the end
+    cross = np.cross(positions[faces[:, 1]] - positions[faces[:, 0]],
+                     positions[faces[:, 2]] - positions[faces[:, 0]])
+    with np.errstate(invalid="ignore"):
+        unit = np.nan_to_num(cross / np.linalg.norm(cross, axis=1, keepdims=True))
+    reference = trimesh.geometry.weighted_vertex_normals(
+        len(positions), faces, unit, np.nan_to_num(trimesh.triangles.angles(positions[faces])))
+    assert np.allclose(computed_normals(positions, faces), reference, atol=1e-12)
+    assert with_computed_normals(Mesh(sphere.vertices, faces, np.empty((0, 3)))).vertex_count \
+        == len(sphere.vertices)  # smooth: nothing split
+    spike = np.array(sphere.vertices)
+    tip = faces[3 * _BLOCK + 5, 0]
+    spike[tip] *= 1.5  # a sharp tip in the fourth block: its corners split, nowhere else
+    out = with_computed_normals(Mesh(spike, faces, np.empty((0, 3))), "angle:30")
+    moved = np.flatnonzero((out.faces >= len(spike)).any(axis=1))
+    ring = np.unique(faces[(faces == tip).any(axis=1)])
+    assert len(moved) and np.isin(faces[moved], ring).any(axis=1).all()
