@@ -79,10 +79,14 @@ def read(path: Path, data: bytes) -> Scene:
     if vertex is None:
         raise MeshprepError(f"{path}: PLY file has no vertex element")
     types = {p.name: p.dtype for p in vertex.properties if p.count_dtype is None}
-    columns = {name: vertex.data[name].astype(np.float64) for name in types}
     for name in _PLY_POSITION:
-        if name not in columns:
+        if name not in types:
             raise MeshprepError(f"{path}: PLY vertices have no {name!r} property")
+    positions = np.empty((vertex.count, 3))
+    for axis, name in enumerate(_PLY_POSITION):  # (straight into place: no stacked copies)
+        positions[:, axis] = vertex.data[name]
+    columns = {name: vertex.data[name].astype(np.float64) for name in types
+               if name not in _PLY_POSITION}
     used = set(_PLY_POSITION)
     normals = np.empty((0, 3))
     if all(n in columns for n in _PLY_NORMAL):
@@ -104,7 +108,7 @@ def read(path: Path, data: bytes) -> Scene:
     faces, triangulated = _faces(path, by_name)
     corner_uv = _corner_texcoords(by_name, len(faces), triangulated)
     mesh = Mesh(
-        positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
+        positions=positions,
         faces=faces,
         normals=normals,
         attributes=attributes,
@@ -187,7 +191,8 @@ def _read_binary(path: Path, data: bytes, offset: int, elements: list[_Element],
         if uniform and available >= element.count:
             for prop in element.properties:
                 values = records[prop.name]
-                element.data[prop.name] = (values.reshape(-1), np.full(element.count, values.shape[1])) \
+                # (a list's values as (N, length) records, flattened where used: one copy)
+                element.data[prop.name] = (values, np.full(element.count, values.shape[1])) \
                     if prop.count_dtype else values
             offset += element.count * dtype.itemsize
         else:
@@ -352,7 +357,7 @@ def _faces(path: Path, elements: dict[str, _Element]) -> tuple[np.ndarray, int]:
         if key is None or not isinstance(element.data[key], tuple):
             raise MeshprepError(f"{path}: PLY {name} element has no vertex_indices list")
         flat, lengths = element.data[key]
-        flat = flat.astype(np.int64)
+        flat = flat.astype(np.int64).reshape(-1)
         if name == "face":
             return fan_triangulate_flat(flat, lengths)
         return _strip_triangles(flat, lengths), 0
@@ -400,11 +405,18 @@ def write(scene: Scene, path: Path) -> bytes:
         else:
             names = [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
             columns += [(n, values[:, i]) for i, n in enumerate(names)]
-    color = set(_PLY_COLOR) if _is_8bit(mesh.attributes.get("color")) else set()
-    dtype = [(name, "u1" if name in color else _float_type(values)) for name, values in columns]
-    vertices = np.empty(mesh.vertex_count, dtype=dtype)
+    color = _color_bytes(mesh.attributes.get("color"))
+    fields = []  # (name, type, values as written)
     for name, values in columns:
-        vertices[name] = np.rint(values * 255) if name in color else values
+        if color is not None and name in _PLY_COLOR:
+            fields.append((name, "u1", color[:, _PLY_COLOR.index(name)]))
+            continue
+        single = values.astype(np.float32)  # float32 where every value is one (bits kept)
+        fields.append((name, "<f4", single) if np.array_equal(single, values) else (name, "<f8", values))
+    dtype = [(name, kind) for name, kind, _ in fields]
+    vertices = np.empty(mesh.vertex_count, dtype=dtype)
+    for name, _, values in fields:
+        vertices[name] = values
     index_type = "<i4"
     faces = np.empty(mesh.face_count, dtype=[("n", "u1"), ("v", index_type, (3,))])
     faces["n"] = 3
@@ -424,20 +436,18 @@ def write(scene: Scene, path: Path) -> bytes:
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
     header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
                "end_header"]
-    data = ("\n".join(header) + "\n").encode("ascii", "replace") + vertices.tobytes() + faces.tobytes()
+    data = b"".join([("\n".join(header) + "\n").encode("ascii", "replace"),  # (one copy)
+                     vertices.view(np.uint8), faces.view(np.uint8)])
     return {**files, path: data} if files else data
 
 
-def _is_8bit(color: np.ndarray | None) -> bool:
-    """Whether every colour value is one of 0/255 … 255/255 as read from a ``uchar`` colour
-    (written back as ``uchar``, as it came: a quarter of the bytes, the same values)."""
+def _color_bytes(color: np.ndarray | None) -> np.ndarray | None:
+    """(V, k) uint8 colour values where every value of ``color`` is one of 0/255 … 255/255
+    as read from a ``uchar`` colour (written back as ``uchar``, as it came: a quarter of
+    the bytes, the same values), else None."""
     if color is None:
-        return False
-    scaled = color * 255
-    return bool(np.array_equal(np.rint(scaled) / 255, color) and (scaled >= 0).all()
-                and (scaled <= 255).all())
-
-
-def _float_type(values: np.ndarray) -> str:
-    """``"<f4"`` when every value is exactly a float32, else ``"<f8"`` (keeps bits)."""
-    return "<f4" if np.array_equal(values.astype(np.float32), values) else "<f8"
+        return None
+    scaled = np.rint(color * 255)
+    if not ((scaled >= 0).all() and (scaled <= 255).all() and np.array_equal(scaled / 255, color)):
+        return None
+    return scaled.astype(np.uint8)
