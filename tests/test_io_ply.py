@@ -161,3 +161,139 @@ def _png_1x1() -> bytes:
     header = struct.pack(">IIBBBBB", 1, 1, 8, 2, 0, 0, 0)
     return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
             + chunk(b"IDAT", zlib.compress(b"\x00\x09\x63\xc7")) + chunk(b"IEND", b""))
+
+
+def _face_data_ply(fmt: str = "ascii") -> bytes:
+    """A quad and a triangle with face colours (RGBA), a per-face ``quality`` and a
+    two-item ``flags`` list, as MeshLab and scanners write them."""
+    header = (f"ply\nformat {fmt} 1.0\nelement vertex 5\nproperty float x\nproperty float y\n"
+              "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+              "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+              "property float quality\nproperty list uchar short flags\nend_header\n").encode()
+    vertices = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0)]
+    records = [([0, 1, 2, 3], (255, 0, 0, 128), 0.5, (7, -8)), ([1, 4, 2], (0, 255, 0, 255), 1.5, (9, 9))]
+    if fmt == "ascii":
+        body = "".join(f"{x} {y} {z}\n" for x, y, z in vertices)
+        body += "".join(f"{len(v)} {' '.join(map(str, v))} {' '.join(map(str, c))} {q} 2 {f[0]} {f[1]}\n"
+                        for v, c, q, f in records)
+        return header + body.encode()
+    body = b"".join(struct.pack("<3f", *v) for v in vertices)
+    body += b"".join(struct.pack(f"<B{len(v)}i4BfB2h", len(v), *v, *c, q, 2, *f)
+                     for v, c, q, f in records)
+    return header + body
+
+
+def _face_records(path) -> list[tuple]:
+    """Every face's (red, green, blue, alpha, quality, flags) as read back from ``path``."""
+    mesh = io.load(path).meshes[0]
+    table = {name: values[mesh.face_groups] for name, _, _, values in mesh.info["ply_face_properties"]}
+    return [(*(int(table[c][f]) for c in ("red", "green", "blue", "alpha")),
+             float(table["quality"][f]), tuple(int(i) for i in table["flags"][f]))
+            for f in range(mesh.face_count)]
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian"])
+def test_face_colours_and_properties_survive_ply_to_ply(tmp_path, fmt):
+    (tmp_path / "m.ply").write_bytes(_face_data_ply(fmt))
+    expected = [(255, 0, 0, 128, 0.5, (7, -8))] * 2 + [(0, 255, 0, 255, 1.5, (9, 9))]
+    assert _face_records(tmp_path / "m.ply") == expected  # the quad's two triangles: its data
+    out = tmp_path / "out.ply"
+    io.save(io.load(tmp_path / "m.ply"), out)
+    header = out.read_bytes().split(b"end_header")[0]
+    for line in (b"property uchar red", b"property uchar alpha", b"property float quality",
+                 b"property list uchar short flags"):
+        assert line in header
+    assert _face_records(out) == expected
+
+
+def test_refined_faces_inherit_their_parents_face_properties(tmp_path):
+    """Faces made by refinement carry the record of the face they came from."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=1)
+    faces = sphere.faces
+    red = (np.arange(len(faces)) % 3 == 0).astype(int) * 255  # every third face red
+    header = ("ply\nformat ascii 1.0\n"
+              f"element vertex {len(sphere.vertices)}\nproperty double x\nproperty double y\n"
+              f"property double z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\n"
+              "property uchar red\nproperty int label\nend_header\n")
+    body = "".join(f"{x!r} {y!r} {z!r}\n" for x, y, z in sphere.vertices.tolist())
+    body += "".join(f"3 {a} {b} {c} {r} {i}\n" for (a, b, c), r, i in zip(faces, red, range(len(faces))))
+    source = tmp_path / "sphere.ply"
+    source.write_text(header + body)
+    from meshprep.pipeline import RefineSettings, refine_file
+
+    out = tmp_path / "refined.ply"
+    refine_file(source, out, RefineSettings(theta=0.99, normals="smooth"))
+    mesh = io.load(out).meshes[0]
+    assert mesh.face_count > len(faces)
+    table = {name: values[mesh.face_groups] for name, _, _, values in mesh.info["ply_face_properties"]}
+    label = table["label"].astype(np.int64)
+    assert sorted(set(label.tolist())) == list(range(len(faces)))  # every input face's label
+    assert np.array_equal(table["red"], red[label])  # and each its parent's colour
+    # each new face lies inside its parent: its centroid's nearest input face is the parent
+    centroids = mesh.positions[mesh.faces].mean(axis=1)
+    parent_centroids = sphere.vertices[faces].mean(axis=1)
+    nearest = np.argmax(centroids @ parent_centroids.T
+                        / np.linalg.norm(parent_centroids, axis=1), axis=1)
+    assert (nearest == label).mean() > 0.9
+
+
+def test_face_colours_become_vertex_colours_in_gltf(tmp_path):
+    """glTF has no face data: the vertices are split so that each face's colour is its
+    corners' COLOR_0 (and other properties ``_NAME`` attributes); the output is valid."""
+    from test_export import validate_gltf
+
+    (tmp_path / "m.ply").write_bytes(_face_data_ply("binary_little_endian"))
+    source = io.load(tmp_path / "m.ply").meshes[0]
+    out = tmp_path / "out.glb"
+    io.save(io.load(tmp_path / "m.ply"), out)
+    mesh = io.load(out).meshes[0]
+    color = mesh.attributes["color"][mesh.faces]  # (F, 3 corners, 4)
+    assert np.allclose(color, [[[1, 0, 0, 128 / 255]] * 3] * 2 + [[[0, 1, 0, 1]] * 3], atol=1e-6)
+    assert np.allclose(mesh.attributes["quality"][mesh.faces][..., 0], [[0.5] * 3] * 2 + [[1.5] * 3])
+    assert np.array_equal(mesh.positions[mesh.faces], source.positions[source.faces])
+    assert mesh.vertex_count == 7  # vertices 1 and 2 split: the two faces' colours differ there
+    (issues,) = validate_gltf(out)
+    assert issues["numErrors"] == 0, issues["messages"]
+
+
+def test_texture_file_becomes_a_gltf_material(tmp_path):
+    """A MeshLab PLY's ``comment TextureFile`` becomes the glTF material's
+    baseColorTexture: embedded in a GLB, copied beside a ``.gltf``; ``texnumber`` picks
+    each face's texture where there are several."""
+    import json
+
+    from test_export import validate_gltf
+
+    folder = tmp_path / "scan"
+    folder.mkdir()
+    (folder / "skin.png").write_bytes(_png_1x1())
+    (folder / "eyes.png").write_bytes(_png_1x1() + b"\0")  # another file (trailing byte)
+    header = (b"ply\nformat ascii 1.0\ncomment TextureFile skin.png\ncomment TextureFile eyes.png\n"
+              b"element vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+              b"element face 2\nproperty list uchar int vertex_indices\n"
+              b"property list uchar float texcoord\nproperty int texnumber\nend_header\n")
+    body = (b"0 0 0\n1 0 0\n1 1 0\n0 1 0\n"
+            b"3 0 1 2 6 0 0 1 0 1 1 0\n3 0 2 3 6 0 0 1 1 0 1 1\n")
+    (folder / "scan.ply").write_bytes(header + body)
+    glb, gltf = tmp_path / "out.glb", tmp_path / "out" / "out.gltf"
+    gltf.parent.mkdir()
+    io.save(io.load(folder / "scan.ply"), glb)
+    io.save(io.load(folder / "scan.ply"), gltf)
+    document = json.loads(gltf.read_text())
+    primitives = document["meshes"][0]["primitives"]
+    assert len(primitives) == 2
+    images = [document["images"][document["textures"][
+        document["materials"][p["material"]]["pbrMetallicRoughness"]["baseColorTexture"]["index"]]
+        ["source"]]["uri"] for p in primitives]
+    assert images == ["skin.png", "eyes.png"]
+    for name in images:  # beside the output, not referring back into the input's folder
+        assert (gltf.parent / name).read_bytes() == (folder / name).read_bytes()
+    data = glb.read_bytes()
+    (length,) = struct.unpack_from("<I", data, 12)
+    embedded = json.loads(data[20:20 + length])
+    assert [i.get("uri") for i in embedded["images"]] == [None, None]  # in the GLB's buffer
+    assert all(i["mimeType"] == "image/png" and "bufferView" in i for i in embedded["images"])
+    for issues in validate_gltf(glb, gltf):
+        assert issues["numErrors"] == 0, issues["messages"]

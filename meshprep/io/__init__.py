@@ -187,6 +187,10 @@ def encode(scene: Scene, path: str | os.PathLike,
         from meshprep.check import true_tags_only
 
         scene = true_tags_only(scene)  # never a tag that was not measured on this data
+    if scene.format == "ply" and fmt != "ply":  # its face data, as the output holds it
+        from meshprep.io.ply import faces_as_vertex_data
+
+        scene = faces_as_vertex_data(scene)
     written = _module(fmt).write(scene, path)
     files = dict(written) if isinstance(written, Mapping) else {path: written}
     tags = file_tags(scene)

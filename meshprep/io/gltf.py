@@ -828,7 +828,8 @@ def _new_document(scene: Scene, path: Path, images: dict[Path, bytes],
     document: dict = {"asset": {"generator": "meshprep", "version": "2.0"},
                       "meshes": [], "nodes": [], "materials": []}
     writer = _BlobWriter(document)
-    library = (scene.document or {}).get("library") if scene.format == "obj" else None
+    # an OBJ's .mtl, a PLY's TextureFile textures
+    library = (scene.document or {}).get("library") if scene.format in ("obj", "ply") else None
     made: dict[str, int] = {}
     texture = _texture_maker(document, writer, library, path, images)
     for mesh, encoding in zip(scene.meshes, encodings):

@@ -31,7 +31,7 @@ from meshprep.io.common import (
     run_starts,
     single_mesh,
 )
-from meshprep.mesh import Mesh, Scene, split_by_corner
+from meshprep.mesh import Mesh, Scene, split_by_corner, unique_rows_in_order
 
 _PLY_POSITION = ("x", "y", "z")
 _PLY_NORMAL = ("nx", "ny", "nz")
@@ -107,6 +107,10 @@ def read(path: Path, data: bytes) -> Scene:
     attributes.update(_grouped_columns({k: v for k, v in columns.items() if k not in used}))
     faces, triangulated = _faces(path, by_name)
     corner_uv = _corner_texcoords(by_name, len(faces), triangulated)
+    groups, face_properties = _face_properties(by_name, len(faces))
+    info = {"polygons_triangulated": triangulated}
+    if face_properties:
+        info[FACE_PROPERTIES] = face_properties
     mesh = Mesh(
         positions=positions,
         faces=faces,
@@ -114,7 +118,8 @@ def read(path: Path, data: bytes) -> Scene:
         attributes=attributes,
         name=path.stem,
         tags=read_tags(path, [c for c in comments if c.startswith("meshprep ")]),
-        info={"polygons_triangulated": triangulated},
+        face_groups=groups,
+        info=info,
     )
     if corner_uv is not None:  # MeshLab's wedge texture coordinates: split where they differ
         mesh = split_by_corner(mesh, "uv", corner_uv)
@@ -122,11 +127,51 @@ def read(path: Path, data: bytes) -> Scene:
     library = materials.Library()
     for line in kept:
         if line.startswith("TextureFile "):  # MeshLab's texture: an input, carried along
-            library.materials[line] = [("map_Kd", line[len("TextureFile "):].strip())]
-            library.folders[line] = path.parent
-    materials.texture_files(library)
+            reference = line[len("TextureFile "):].strip()
+            library.materials[reference] = [("map_Kd", reference)]
+            library.folders[reference] = path.parent
+    materials.texture_files(library)  # (the textures are inputs too: never overwritten)
     return Scene([mesh], source=str(path), format="ply",
                  document={"comments": kept, "library": library})
+
+
+#: ``Mesh.info`` key of a PLY mesh's face properties (other than its vertex indices and
+#: MeshLab's ``texcoord``): a list of ``(name, type, count type or None, values)``, the
+#: values of each distinct face record ((G,), or (G, n) for a list of n items); the
+#: mesh's ``face_groups`` say each face's record, so faces made by refinement inherit
+#: their parent's.
+FACE_PROPERTIES = "ply_face_properties"
+
+
+def _face_properties(elements: dict[str, _Element], triangles: int
+                     ) -> tuple[np.ndarray | None, list]:
+    """Each triangle's face record number (F,) (None where there are no face properties)
+    and the distinct records (see :data:`FACE_PROPERTIES`) of the ``face`` element's
+    properties other than its indices and ``texcoord``: scalars, and lists whose records
+    all have one length (a list of varying length is not kept)."""
+    face = elements.get("face")
+    if face is None or not face.count:
+        return None, []
+    key = next(k for k in ("vertex_indices", "vertex_index") if k in face.data)
+    found = []
+    for prop in face.properties:
+        if prop.name in (key, "texcoord"):
+            continue
+        data = face.data[prop.name]
+        if prop.count_dtype is None:
+            found.append((prop, data))
+            continue
+        values, lengths = data
+        if len(lengths) and (lengths == lengths[0]).all():
+            found.append((prop, np.asarray(values).reshape(face.count, int(lengths[0]))))
+    if not found:
+        return None, []
+    records = np.column_stack([values.astype(np.float64) for _, values in found])
+    ids, first = unique_rows_in_order(records)
+    corners = face.data[key][1]
+    if len(ids) != triangles:  # polygons: each of its triangles has its record
+        ids = np.repeat(ids, corners - 2)
+    return ids, [(prop.name, prop.dtype, prop.count_dtype, values[first]) for prop, values in found]
 
 
 def _corner_texcoords(elements: dict[str, _Element], faces: int, triangulated: int
@@ -417,10 +462,19 @@ def write(scene: Scene, path: Path) -> bytes:
     vertices = np.empty(mesh.vertex_count, dtype=dtype)
     for name, _, values in fields:
         vertices[name] = values
-    index_type = "<i4"
-    faces = np.empty(mesh.face_count, dtype=[("n", "u1"), ("v", index_type, (3,))])
-    faces["n"] = 3
-    faces["v"] = mesh.faces
+    properties = _written_face_properties(mesh)
+    face_fields = [("_n_vertex_indices", "u1"), ("vertex_indices", "<i4", (3,))]
+    for name, kind, count_kind, values in properties:
+        if count_kind is not None:
+            face_fields.append((f"_n_{name}", "<" + count_kind))
+        face_fields.append((name, "<" + kind, values.shape[1:]))
+    faces = np.empty(mesh.face_count, dtype=face_fields)
+    faces["_n_vertex_indices"] = 3
+    faces["vertex_indices"] = mesh.faces
+    for name, _, count_kind, values in properties:
+        if count_kind is not None:
+            faces[f"_n_{name}"] = values.shape[1]
+        faces[name] = values
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
     document = (scene.document or {}) if scene.format == "ply" else {}
     names, files = materials.placed_textures(document.get("library") or materials.Library(), path)
@@ -434,11 +488,63 @@ def write(scene: Scene, path: Path) -> bytes:
     header.append(f"element vertex {mesh.vertex_count}")
     ply_names = {"<f4": "float", "<f8": "double", "u1": "uchar"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
-    header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
-               "end_header"]
+    header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices"]
+    type_names = {t: name for name, t in _PLY_TYPES.items() if not name[-1].isdigit()}
+    header += [f"property list {type_names[c]} {type_names[t]} {name}" if c else
+               f"property {type_names[t]} {name}" for name, t, c, _ in properties]
+    header.append("end_header")
     data = b"".join([("\n".join(header) + "\n").encode("ascii", "replace"),  # (one copy)
                      vertices.view(np.uint8), faces.view(np.uint8)])
     return {**files, path: data} if files else data
+
+
+def faces_as_vertex_data(scene: Scene) -> Scene:
+    """A PLY input's face data as formats without face properties hold it (glTF, OBJ):
+    each face property becomes a vertex attribute, the vertices split where the faces
+    around them differ, so every face keeps its value — face colours as the ``color``
+    attribute (glTF ``COLOR_0``; ``face_color`` where the vertices have colours of their
+    own), any other property under its name (glTF ``_NAME``); a MeshLab ``texnumber``
+    picks each face's ``comment TextureFile`` texture: its face group, a material per
+    texture. ``scene`` itself where it has neither."""
+    library = (scene.document or {}).get("library") if scene.format == "ply" else None
+    textures = list(library.materials) if library is not None else []
+    if not textures and not any(m.info.get(FACE_PROPERTIES) for m in scene.meshes):
+        return scene
+    return replace(scene, meshes=[_face_data_at_vertices(m, textures) for m in scene.meshes])
+
+
+def _face_data_at_vertices(mesh: Mesh, textures: list[str]) -> Mesh:
+    properties = {name: (kind, values) for name, kind, _, values in _written_face_properties(mesh)}
+    texture = properties.pop("texnumber", (None, np.zeros(mesh.face_count, np.int64)))[1]
+    data = {}
+    color = [n for n in _PLY_COLOR if n in properties]
+    if len(color) >= 3:
+        scale = 255.0 if np.dtype(properties[color[0]][0]).kind in "ui" else 1.0
+        data["face_color" if "color" in mesh.attributes else "color"] = \
+            np.stack([properties.pop(n)[1] for n in color], axis=1) / scale
+    data.update((name, values.reshape(mesh.face_count, -1)) for name, (_, values) in properties.items())
+    info = {k: v for k, v in mesh.info.items() if k != FACE_PROPERTIES}
+    texture = np.asarray(texture).reshape(mesh.face_count).astype(np.int64)
+    mesh = replace(mesh, face_groups=np.where((texture >= 0) & (texture < max(len(textures), 1)),
+                                              texture, 0),
+                   group_names=list(textures), info=info)
+    for name, values in data.items():
+        corner = np.repeat(values.astype(np.float64)[:, None, :], 3, axis=1)
+        mesh = split_by_corner(mesh, name, corner)
+    return mesh
+
+
+def _written_face_properties(mesh: Mesh) -> list[tuple[str, str, str | None, np.ndarray]]:
+    """Each face's properties of a PLY input (:data:`FACE_PROPERTIES`) as
+    ``(name, type, count type or None, values (F,) or (F, n))``: the record its face group
+    names (a refined face's is its parent's)."""
+    records = mesh.info.get(FACE_PROPERTIES) or []
+    if not records or not mesh.face_count:
+        return []
+    groups = mesh.face_groups
+    if groups.min() < 0 or groups.max() >= len(records[0][3]):  # (not the records' numbers)
+        return []
+    return [(name, kind, count, values[groups]) for name, kind, count, values in records]
 
 
 def _color_bytes(color: np.ndarray | None) -> np.ndarray | None:
