@@ -459,22 +459,12 @@ def write(scene: Scene, path: Path) -> bytes:
         single = values.astype(np.float32)  # float32 where every value is one (bits kept)
         fields.append((name, "<f4", single) if np.array_equal(single, values) else (name, "<f8", values))
     dtype = [(name, kind) for name, kind, _ in fields]
-    vertices = np.empty(mesh.vertex_count, dtype=dtype)
-    for name, _, values in fields:
-        vertices[name] = values
     properties = _written_face_properties(mesh)
     face_fields = [("_n_vertex_indices", "u1"), ("vertex_indices", "<i4", (3,))]
     for name, kind, count_kind, values in properties:
         if count_kind is not None:
             face_fields.append((f"_n_{name}", "<" + count_kind))
         face_fields.append((name, "<" + kind, values.shape[1:]))
-    faces = np.empty(mesh.face_count, dtype=face_fields)
-    faces["_n_vertex_indices"] = 3
-    faces["vertex_indices"] = mesh.faces
-    for name, _, count_kind, values in properties:
-        if count_kind is not None:
-            faces[f"_n_{name}"] = values.shape[1]
-        faces[name] = values
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
     document = (scene.document or {}) if scene.format == "ply" else {}
     names, files = materials.placed_textures(document.get("library") or materials.Library(), path)
@@ -493,8 +483,23 @@ def write(scene: Scene, path: Path) -> bytes:
     header += [f"property list {type_names[c]} {type_names[t]} {name}" if c else
                f"property {type_names[t]} {name}" for name, t, c, _ in properties]
     header.append("end_header")
-    data = b"".join([("\n".join(header) + "\n").encode("ascii", "replace"),  # (one copy)
-                     vertices.view(np.uint8), faces.view(np.uint8)])
+    head = ("\n".join(header) + "\n").encode("ascii", "replace")
+    # The records are filled in place in the file's bytes: no copy of the body.
+    vertex_type, face_type = np.dtype(dtype), np.dtype(face_fields)
+    data = bytearray(len(head) + vertex_type.itemsize * mesh.vertex_count
+                     + face_type.itemsize * mesh.face_count)
+    data[:len(head)] = head
+    vertices = np.frombuffer(data, vertex_type, mesh.vertex_count, len(head))
+    for name, _, values in fields:
+        vertices[name] = values
+    faces = np.frombuffer(data, face_type, mesh.face_count, len(head) + vertices.nbytes)
+    faces["_n_vertex_indices"] = 3
+    faces["vertex_indices"] = mesh.faces
+    for name, _, count_kind, values in properties:
+        if count_kind is not None:
+            faces[f"_n_{name}"] = values.shape[1]
+        faces[name] = values
+    del vertices, faces  # (views of data)
     return {**files, path: data} if files else data
 
 
