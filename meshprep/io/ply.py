@@ -436,7 +436,9 @@ def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {name: np.stack(parts, axis=1) for name, parts in grouped.items()}
 
 
-def write(scene: Scene, path: Path) -> bytes:
+def write(scene: Scene, path: Path) -> memoryview | dict[Path, bytes | memoryview]:
+    """The PLY file of ``scene``'s one mesh (a bytes-like view), and the textures its
+    ``comment TextureFile`` lines name, placed beside ``path``."""
     mesh = single_mesh(scene)
     if scene.format in ("gltf", "glb"):  # v up from the image's bottom, as OBJ
         mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
@@ -484,23 +486,23 @@ def write(scene: Scene, path: Path) -> bytes:
                f"property {type_names[t]} {name}" for name, t, c, _ in properties]
     header.append("end_header")
     head = ("\n".join(header) + "\n").encode("ascii", "replace")
-    # The records are filled in place in the file's bytes: no copy of the body.
+    # The records are filled in place in the file's bytes, a numpy buffer (its memory
+    # comes in huge pages: a bytes object's would cost several times as much to fault in).
     vertex_type, face_type = np.dtype(dtype), np.dtype(face_fields)
-    data = bytearray(len(head) + vertex_type.itemsize * mesh.vertex_count
-                     + face_type.itemsize * mesh.face_count)
-    data[:len(head)] = head
-    vertices = np.frombuffer(data, vertex_type, mesh.vertex_count, len(head))
+    body = len(head) + vertex_type.itemsize * mesh.vertex_count
+    data = np.empty(body + face_type.itemsize * mesh.face_count, dtype=np.uint8)
+    data[:len(head)] = np.frombuffer(head, dtype=np.uint8)
+    vertices = data[len(head):body].view(vertex_type)
     for name, _, values in fields:
         vertices[name] = values
-    faces = np.frombuffer(data, face_type, mesh.face_count, len(head) + vertices.nbytes)
+    faces = data[body:].view(face_type)
     faces["_n_vertex_indices"] = 3
     faces["vertex_indices"] = mesh.faces
     for name, _, count_kind, values in properties:
         if count_kind is not None:
             faces[f"_n_{name}"] = values.shape[1]
         faces[name] = values
-    del vertices, faces  # (views of data)
-    return {**files, path: data} if files else data
+    return {**files, path: data.data} if files else data.data
 
 
 def faces_as_vertex_data(scene: Scene) -> Scene:
