@@ -297,3 +297,45 @@ def test_texture_file_becomes_a_gltf_material(tmp_path):
     assert all(i["mimeType"] == "image/png" and "bufferView" in i for i in embedded["images"])
     for issues in validate_gltf(glb, gltf):
         assert issues["numErrors"] == 0, issues["messages"]
+
+
+def test_face_colours_and_texture_file_reach_an_obj(tmp_path):
+    """OBJ has no face data either: face colours become `v x y z r g b` colours (vertices
+    split), a TextureFile texture an `OUT.mtl` material with `map_Kd`, copied beside."""
+    (tmp_path / "m.ply").write_bytes(_face_data_ply())
+    out = tmp_path / "out" / "c.obj"
+    out.parent.mkdir()
+    io.save(io.load(tmp_path / "m.ply"), out)
+    mesh = io.load(out).meshes[0]
+    assert np.allclose(mesh.attributes["color"][mesh.faces],
+                       [[[1, 0, 0]] * 3] * 2 + [[[0, 1, 0]] * 3])
+    folder = tmp_path / "scan"
+    folder.mkdir()
+    (folder / "skin.png").write_bytes(_png_1x1())
+    (folder / "scan.ply").write_bytes(
+        b"ply\nformat ascii 1.0\ncomment TextureFile skin.png\nelement vertex 3\n"
+        b"property float x\nproperty float y\nproperty float z\nelement face 1\n"
+        b"property list uchar int vertex_indices\nproperty list uchar float texcoord\n"
+        b"end_header\n0 0 0\n1 0 0\n1 1 0\n3 0 1 2 6 0 0 1 0 1 1\n")
+    out = tmp_path / "out" / "scan.obj"
+    io.save(io.load(folder / "scan.ply"), out)
+    assert "usemtl skin.png" in out.read_text() and "mtllib scan.mtl" in out.read_text()
+    assert "map_Kd skin.png" in (out.parent / "scan.mtl").read_text()
+    assert (out.parent / "skin.png").read_bytes() == (folder / "skin.png").read_bytes()
+
+
+def test_texture_file_without_texture_coordinates_gives_no_material(tmp_path):
+    """A TextureFile no corner maps (no ``texcoord``) stays a comment: a glTF material
+    with a texture on a primitive without TEXCOORD_0 would be invalid."""
+    from test_export import validate_gltf
+
+    (tmp_path / "skin.png").write_bytes(_png_1x1())
+    (tmp_path / "m.ply").write_bytes(
+        b"ply\nformat ascii 1.0\ncomment TextureFile skin.png\nelement vertex 3\n"
+        b"property float x\nproperty float y\nproperty float z\nelement face 1\n"
+        b"property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n3 0 1 2\n")
+    out = tmp_path / "out.glb"
+    io.save(io.load(tmp_path / "m.ply"), out)
+    (issues,) = validate_gltf(out)
+    assert issues["numErrors"] == 0, issues["messages"]
+    assert b"baseColorTexture" not in out.read_bytes()

@@ -501,7 +501,8 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
     tags = file_tags(scene)
     if tags:
         parts.append("".join(f"# {line}\n" for line in tagtext.tag_lines(tags)).encode())
-    document = (scene.document or {}) if scene.format == "obj" else {}
+    # an OBJ's .mtl library, or a PLY's TextureFile textures as materials
+    document = (scene.document or {}) if scene.format in ("obj", "ply") else {}
     library = document.get("library")
     if library is not None and library.materials:
         used = list(dict.fromkeys(name for mesh in scene.meshes for name in mesh.group_names))

@@ -512,7 +512,8 @@ def faces_as_vertex_data(scene: Scene) -> Scene:
     attribute (glTF ``COLOR_0``; ``face_color`` where the vertices have colours of their
     own), any other property under its name (glTF ``_NAME``); a MeshLab ``texnumber``
     picks each face's ``comment TextureFile`` texture: its face group, a material per
-    texture. ``scene`` itself where it has neither."""
+    texture (where the mesh has texture coordinates). ``scene`` itself where it has
+    neither."""
     library = (scene.document or {}).get("library") if scene.format == "ply" else None
     textures = list(library.materials) if library is not None else []
     if not textures and not any(m.info.get(FACE_PROPERTIES) for m in scene.meshes):
@@ -521,6 +522,8 @@ def faces_as_vertex_data(scene: Scene) -> Scene:
 
 
 def _face_data_at_vertices(mesh: Mesh, textures: list[str]) -> Mesh:
+    if "uv" not in mesh.attributes:  # a texture no corner maps (glTF would refuse it)
+        textures = []
     properties = {name: (kind, values) for name, kind, _, values in _written_face_properties(mesh)}
     texture = properties.pop("texnumber", (None, np.zeros(mesh.face_count, np.int64)))[1]
     data = {}
