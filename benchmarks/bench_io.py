@@ -9,7 +9,8 @@ shortest decimal (as exporters do), saved as
 - ``small.obj``: a UV sphere of about 50k faces, ``f a/b/c``;
 - ``big.ply`` (binary), ``big-ascii.ply``, ``big.glb``, ``big.gltf`` written by meshprep.
 
-Rows (each a median over ``--repeat`` runs, every run in a fresh process):
+Rows (each a median over ``--repeat`` runs, every run in a fresh process, the two tools'
+runs interleaved):
 
 - read: ``meshprep.io.load`` against pymeshlab's ``load_new_mesh`` (OBJ) and trimesh's
   ``load`` (PLY, GLB, glTF); tinyobjloader's ``ParseFromFile`` is shown where installed;
@@ -255,6 +256,20 @@ def run_worker(tool: str, op: str, path: Path, out: Path, repeat: int) -> dict |
             "peak": max(r["peak"] for r in runs), "produced": runs[0]["produced"]}
 
 
+def run_interleaved(tools: tuple[str, str], op: str, path: Path, outs: tuple[Path, Path],
+                    repeat: int) -> tuple[dict | None, dict | None]:
+    """:func:`run_worker` for two tools in turn, one run each at a time (a load that
+    comes and goes then falls on both alike), summarized as it does."""
+    runs: list[list[dict | None]] = [[], []]
+    for _ in range(repeat):
+        for index, (tool, out) in enumerate(zip(tools, outs)):
+            runs[index].append(run_worker(tool, op, path, out, 1))
+    return tuple(None if None in found else
+                 {"seconds": statistics.median(r["seconds"] for r in found),
+                  "peak": max(r["peak"] for r in found), "produced": found[0]["produced"]}
+                 for found in runs)
+
+
 def command_seconds(argv: list[str], repeat: int) -> float:
     """Median wall time of ``argv`` as a fresh process."""
     times = []
@@ -302,8 +317,8 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str) -> lis
             continue
         path = paths[name]
         out = folder / f"out-{name}"
-        ours = run_worker("meshprep", op, path, out, repeat)
-        theirs = run_worker(other, op, path, folder / f"out-{other}-{name}", repeat)
+        ours, theirs = run_interleaved(("meshprep", other), op, path,
+                                       (out, folder / f"out-{other}-{name}"), repeat)
         row = {"file": name, "op": op, "other": other, "meshprep_s": ours and ours["seconds"],
                "other_s": theirs and theirs["seconds"]}
         if ours and theirs:
