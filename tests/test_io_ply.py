@@ -339,3 +339,20 @@ def test_texture_file_without_texture_coordinates_gives_no_material(tmp_path):
     (issues,) = validate_gltf(out)
     assert issues["numErrors"] == 0, issues["messages"]
     assert b"baseColorTexture" not in out.read_bytes()
+
+
+def test_a_face_property_named_like_vertex_data_keeps_both(tmp_path):
+    """A face ``quality`` beside a vertex ``quality`` (and one named ``normals``) becomes
+    ``face_quality`` in a glTF: neither replaces the vertex data."""
+    (tmp_path / "m.ply").write_bytes(
+        b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        b"property float z\nproperty float quality\nelement face 1\n"
+        b"property list uchar int vertex_indices\nproperty float quality\nproperty float normals\n"
+        b"end_header\n0 0 0 1\n1 0 0 2\n1 1 0 3\n3 0 1 2 0.25 7\n")
+    out = tmp_path / "out.glb"
+    io.save(io.load(tmp_path / "m.ply"), out)
+    mesh = io.load(out).meshes[0]
+    assert mesh.attributes["quality"].ravel().tolist() == [1, 2, 3]
+    assert mesh.attributes["face_quality"].ravel().tolist() == [0.25] * 3
+    assert mesh.attributes["face_normals"].ravel().tolist() == [7] * 3
+    assert np.allclose(mesh.normals, [0, 0, 1])

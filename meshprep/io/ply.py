@@ -532,7 +532,9 @@ def _face_data_at_vertices(mesh: Mesh, textures: list[str]) -> Mesh:
         scale = 255.0 if np.dtype(properties[color[0]][0]).kind in "ui" else 1.0
         data["face_color" if "color" in mesh.attributes else "color"] = \
             np.stack([properties.pop(n)[1] for n in color], axis=1) / scale
-    data.update((name, values.reshape(mesh.face_count, -1)) for name, (_, values) in properties.items())
+    for name, (_, values) in properties.items():  # (a vertex datum's name: face_NAME)
+        taken = name in mesh.attributes or name in data or name == "normals"
+        data[f"face_{name}" if taken else name] = values.reshape(mesh.face_count, -1)
     info = {k: v for k, v in mesh.info.items() if k != FACE_PROPERTIES}
     texture = np.asarray(texture).reshape(mesh.face_count).astype(np.int64)
     mesh = replace(mesh, face_groups=np.where((texture >= 0) & (texture < max(len(textures), 1)),
