@@ -31,7 +31,7 @@ from meshprep.io.common import (
     run_starts,
     single_mesh,
 )
-from meshprep.mesh import Mesh, Scene, split_by_corner
+from meshprep.mesh import Mesh, Scene, split_by_corner, unique_rows_in_order
 
 _PLY_POSITION = ("x", "y", "z")
 _PLY_NORMAL = ("nx", "ny", "nz")
@@ -79,10 +79,14 @@ def read(path: Path, data: bytes) -> Scene:
     if vertex is None:
         raise MeshprepError(f"{path}: PLY file has no vertex element")
     types = {p.name: p.dtype for p in vertex.properties if p.count_dtype is None}
-    columns = {name: vertex.data[name].astype(np.float64) for name in types}
     for name in _PLY_POSITION:
-        if name not in columns:
+        if name not in types:
             raise MeshprepError(f"{path}: PLY vertices have no {name!r} property")
+    positions = np.empty((vertex.count, 3))
+    for axis, name in enumerate(_PLY_POSITION):  # (straight into place: no stacked copies)
+        positions[:, axis] = vertex.data[name]
+    columns = {name: vertex.data[name].astype(np.float64) for name in types
+               if name not in _PLY_POSITION}
     used = set(_PLY_POSITION)
     normals = np.empty((0, 3))
     if all(n in columns for n in _PLY_NORMAL):
@@ -103,14 +107,19 @@ def read(path: Path, data: bytes) -> Scene:
     attributes.update(_grouped_columns({k: v for k, v in columns.items() if k not in used}))
     faces, triangulated = _faces(path, by_name)
     corner_uv = _corner_texcoords(by_name, len(faces), triangulated)
+    groups, face_properties = _face_properties(by_name, len(faces))
+    info = {"polygons_triangulated": triangulated}
+    if face_properties:
+        info[FACE_PROPERTIES] = face_properties
     mesh = Mesh(
-        positions=np.stack([columns[n] for n in _PLY_POSITION], axis=1),
+        positions=positions,
         faces=faces,
         normals=normals,
         attributes=attributes,
         name=path.stem,
         tags=read_tags(path, [c for c in comments if c.startswith("meshprep ")]),
-        info={"polygons_triangulated": triangulated},
+        face_groups=groups,
+        info=info,
     )
     if corner_uv is not None:  # MeshLab's wedge texture coordinates: split where they differ
         mesh = split_by_corner(mesh, "uv", corner_uv)
@@ -118,11 +127,51 @@ def read(path: Path, data: bytes) -> Scene:
     library = materials.Library()
     for line in kept:
         if line.startswith("TextureFile "):  # MeshLab's texture: an input, carried along
-            library.materials[line] = [("map_Kd", line[len("TextureFile "):].strip())]
-            library.folders[line] = path.parent
-    materials.texture_files(library)
+            reference = line[len("TextureFile "):].strip()
+            library.materials[reference] = [("map_Kd", reference)]
+            library.folders[reference] = path.parent
+    materials.texture_files(library)  # (the textures are inputs too: never overwritten)
     return Scene([mesh], source=str(path), format="ply",
                  document={"comments": kept, "library": library})
+
+
+#: ``Mesh.info`` key of a PLY mesh's face properties (other than its vertex indices and
+#: MeshLab's ``texcoord``): a list of ``(name, type, count type or None, values)``, the
+#: values of each distinct face record ((G,), or (G, n) for a list of n items); the
+#: mesh's ``face_groups`` say each face's record, so faces made by refinement inherit
+#: their parent's.
+FACE_PROPERTIES = "ply_face_properties"
+
+
+def _face_properties(elements: dict[str, _Element], triangles: int
+                     ) -> tuple[np.ndarray | None, list]:
+    """Each triangle's face record number (F,) (None where there are no face properties)
+    and the distinct records (see :data:`FACE_PROPERTIES`) of the ``face`` element's
+    properties other than its indices and ``texcoord``: scalars, and lists whose records
+    all have one length (a list of varying length is not kept)."""
+    face = elements.get("face")
+    if face is None or not face.count:
+        return None, []
+    key = next(k for k in ("vertex_indices", "vertex_index") if k in face.data)
+    found = []
+    for prop in face.properties:
+        if prop.name in (key, "texcoord"):
+            continue
+        data = face.data[prop.name]
+        if prop.count_dtype is None:
+            found.append((prop, data))
+            continue
+        values, lengths = data
+        if len(lengths) and (lengths == lengths[0]).all():
+            found.append((prop, np.asarray(values).reshape(face.count, int(lengths[0]))))
+    if not found:
+        return None, []
+    records = np.column_stack([values.astype(np.float64) for _, values in found])
+    ids, first = unique_rows_in_order(records)
+    corners = face.data[key][1]
+    if len(ids) != triangles:  # polygons: each of its triangles has its record
+        ids = np.repeat(ids, corners - 2)
+    return ids, [(prop.name, prop.dtype, prop.count_dtype, values[first]) for prop, values in found]
 
 
 def _corner_texcoords(elements: dict[str, _Element], faces: int, triangulated: int
@@ -187,7 +236,8 @@ def _read_binary(path: Path, data: bytes, offset: int, elements: list[_Element],
         if uniform and available >= element.count:
             for prop in element.properties:
                 values = records[prop.name]
-                element.data[prop.name] = (values.reshape(-1), np.full(element.count, values.shape[1])) \
+                # (a list's values as (N, length) records, flattened where used: one copy)
+                element.data[prop.name] = (values, np.full(element.count, values.shape[1])) \
                     if prop.count_dtype else values
             offset += element.count * dtype.itemsize
         else:
@@ -352,7 +402,7 @@ def _faces(path: Path, elements: dict[str, _Element]) -> tuple[np.ndarray, int]:
         if key is None or not isinstance(element.data[key], tuple):
             raise MeshprepError(f"{path}: PLY {name} element has no vertex_indices list")
         flat, lengths = element.data[key]
-        flat = flat.astype(np.int64)
+        flat = flat.astype(np.int64).reshape(-1)
         if name == "face":
             return fan_triangulate_flat(flat, lengths)
         return _strip_triangles(flat, lengths), 0
@@ -386,7 +436,9 @@ def _grouped_columns(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {name: np.stack(parts, axis=1) for name, parts in grouped.items()}
 
 
-def write(scene: Scene, path: Path) -> bytes:
+def write(scene: Scene, path: Path) -> memoryview | dict[Path, bytes | memoryview]:
+    """The PLY file of ``scene``'s one mesh (a bytes-like view), and the textures its
+    ``comment TextureFile`` lines name, placed beside ``path``."""
     mesh = single_mesh(scene)
     if scene.format in ("gltf", "glb"):  # v up from the image's bottom, as OBJ
         mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
@@ -400,15 +452,21 @@ def write(scene: Scene, path: Path) -> bytes:
         else:
             names = [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
             columns += [(n, values[:, i]) for i, n in enumerate(names)]
-    color = set(_PLY_COLOR) if _is_8bit(mesh.attributes.get("color")) else set()
-    dtype = [(name, "u1" if name in color else _float_type(values)) for name, values in columns]
-    vertices = np.empty(mesh.vertex_count, dtype=dtype)
+    color = _color_bytes(mesh.attributes.get("color"))
+    fields = []  # (name, type, values as written)
     for name, values in columns:
-        vertices[name] = np.rint(values * 255) if name in color else values
-    index_type = "<i4"
-    faces = np.empty(mesh.face_count, dtype=[("n", "u1"), ("v", index_type, (3,))])
-    faces["n"] = 3
-    faces["v"] = mesh.faces
+        if color is not None and name in _PLY_COLOR:
+            fields.append((name, "u1", color[:, _PLY_COLOR.index(name)]))
+            continue
+        single = values.astype(np.float32)  # float32 where every value is one (bits kept)
+        fields.append((name, "<f4", single) if np.array_equal(single, values) else (name, "<f8", values))
+    dtype = [(name, kind) for name, kind, _ in fields]
+    properties = _written_face_properties(mesh)
+    face_fields = [("_n_vertex_indices", "u1"), ("vertex_indices", "<i4", (3,))]
+    for name, kind, count_kind, values in properties:
+        if count_kind is not None:
+            face_fields.append((f"_n_{name}", "<" + count_kind))
+        face_fields.append((name, "<" + kind, values.shape[1:]))
     header = ["ply", "format binary_little_endian 1.0", "comment written by meshprep"]
     document = (scene.document or {}) if scene.format == "ply" else {}
     names, files = materials.placed_textures(document.get("library") or materials.Library(), path)
@@ -422,22 +480,92 @@ def write(scene: Scene, path: Path) -> bytes:
     header.append(f"element vertex {mesh.vertex_count}")
     ply_names = {"<f4": "float", "<f8": "double", "u1": "uchar"}
     header += [f"property {ply_names[t]} {name}" for name, t in dtype]
-    header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices",
-               "end_header"]
-    data = ("\n".join(header) + "\n").encode("ascii", "replace") + vertices.tobytes() + faces.tobytes()
-    return {**files, path: data} if files else data
+    header += [f"element face {mesh.face_count}", "property list uchar int vertex_indices"]
+    type_names = {t: name for name, t in _PLY_TYPES.items() if not name[-1].isdigit()}
+    header += [f"property list {type_names[c]} {type_names[t]} {name}" if c else
+               f"property {type_names[t]} {name}" for name, t, c, _ in properties]
+    header.append("end_header")
+    head = ("\n".join(header) + "\n").encode("ascii", "replace")
+    # The records are filled in place in the file's bytes, a numpy buffer (its memory
+    # comes in huge pages: a bytes object's would cost several times as much to fault in).
+    vertex_type, face_type = np.dtype(dtype), np.dtype(face_fields)
+    body = len(head) + vertex_type.itemsize * mesh.vertex_count
+    data = np.empty(body + face_type.itemsize * mesh.face_count, dtype=np.uint8)
+    data[:len(head)] = np.frombuffer(head, dtype=np.uint8)
+    vertices = data[len(head):body].view(vertex_type)
+    for name, _, values in fields:
+        vertices[name] = values
+    faces = data[body:].view(face_type)
+    faces["_n_vertex_indices"] = 3
+    faces["vertex_indices"] = mesh.faces
+    for name, _, count_kind, values in properties:
+        if count_kind is not None:
+            faces[f"_n_{name}"] = values.shape[1]
+        faces[name] = values
+    return {**files, path: data.data} if files else data.data
 
 
-def _is_8bit(color: np.ndarray | None) -> bool:
-    """Whether every colour value is one of 0/255 … 255/255 as read from a ``uchar`` colour
-    (written back as ``uchar``, as it came: a quarter of the bytes, the same values)."""
+def faces_as_vertex_data(scene: Scene) -> Scene:
+    """A PLY input's face data as formats without face properties hold it (glTF, OBJ):
+    each face property becomes a vertex attribute, the vertices split where the faces
+    around them differ, so every face keeps its value — face colours as the ``color``
+    attribute (glTF ``COLOR_0``; ``face_color`` where the vertices have colours of their
+    own), any other property under its name (glTF ``_NAME``); a MeshLab ``texnumber``
+    picks each face's ``comment TextureFile`` texture: its face group, a material per
+    texture (where the mesh has texture coordinates). ``scene`` itself where it has
+    neither."""
+    library = (scene.document or {}).get("library") if scene.format == "ply" else None
+    textures = list(library.materials) if library is not None else []
+    if not textures and not any(m.info.get(FACE_PROPERTIES) for m in scene.meshes):
+        return scene
+    return replace(scene, meshes=[_face_data_at_vertices(m, textures) for m in scene.meshes])
+
+
+def _face_data_at_vertices(mesh: Mesh, textures: list[str]) -> Mesh:
+    if "uv" not in mesh.attributes:  # a texture no corner maps (glTF would refuse it)
+        textures = []
+    properties = {name: (kind, values) for name, kind, _, values in _written_face_properties(mesh)}
+    texture = properties.pop("texnumber", (None, np.zeros(mesh.face_count, np.int64)))[1]
+    data = {}
+    color = [n for n in _PLY_COLOR if n in properties]
+    if len(color) >= 3:
+        scale = 255.0 if np.dtype(properties[color[0]][0]).kind in "ui" else 1.0
+        data["face_color" if "color" in mesh.attributes else "color"] = \
+            np.stack([properties.pop(n)[1] for n in color], axis=1) / scale
+    for name, (_, values) in properties.items():  # (a vertex datum's name: face_NAME)
+        taken = name in mesh.attributes or name in data or name == "normals"
+        data[f"face_{name}" if taken else name] = values.reshape(mesh.face_count, -1)
+    info = {k: v for k, v in mesh.info.items() if k != FACE_PROPERTIES}
+    texture = np.asarray(texture).reshape(mesh.face_count).astype(np.int64)
+    mesh = replace(mesh, face_groups=np.where((texture >= 0) & (texture < max(len(textures), 1)),
+                                              texture, 0),
+                   group_names=list(textures), info=info)
+    for name, values in data.items():
+        corner = np.repeat(values.astype(np.float64)[:, None, :], 3, axis=1)
+        mesh = split_by_corner(mesh, name, corner)
+    return mesh
+
+
+def _written_face_properties(mesh: Mesh) -> list[tuple[str, str, str | None, np.ndarray]]:
+    """Each face's properties of a PLY input (:data:`FACE_PROPERTIES`) as
+    ``(name, type, count type or None, values (F,) or (F, n))``: the record its face group
+    names (a refined face's is its parent's)."""
+    records = mesh.info.get(FACE_PROPERTIES) or []
+    if not records or not mesh.face_count:
+        return []
+    groups = mesh.face_groups
+    if groups.min() < 0 or groups.max() >= len(records[0][3]):  # (not the records' numbers)
+        return []
+    return [(name, kind, count, values[groups]) for name, kind, count, values in records]
+
+
+def _color_bytes(color: np.ndarray | None) -> np.ndarray | None:
+    """(V, k) uint8 colour values where every value of ``color`` is one of 0/255 … 255/255
+    as read from a ``uchar`` colour (written back as ``uchar``, as it came: a quarter of
+    the bytes, the same values), else None."""
     if color is None:
-        return False
-    scaled = color * 255
-    return bool(np.array_equal(np.rint(scaled) / 255, color) and (scaled >= 0).all()
-                and (scaled <= 255).all())
-
-
-def _float_type(values: np.ndarray) -> str:
-    """``"<f4"`` when every value is exactly a float32, else ``"<f8"`` (keeps bits)."""
-    return "<f4" if np.array_equal(values.astype(np.float32), values) else "<f8"
+        return None
+    scaled = np.rint(color * 255)
+    if not ((scaled >= 0).all() and (scaled <= 255).all() and np.array_equal(scaled / 255, color)):
+        return None
+    return scaled.astype(np.uint8)
