@@ -133,7 +133,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
                       for index, gltf_mesh in enumerate(document.meshes)}
     drawing = [index for index, node in enumerate(document.nodes) if node.mesh is not None]
     rest_weights = {index: _rest_weights(document, document.nodes[index], node_weights.get(index))
-                    for index in drawing}
+                    for index in drawing if morphs_normals[document.nodes[index].mesh]}
     # what draws each mesh: its skinned nodes one by one; its other nodes and their
     # instances as one table of draws (node, instance matrix, instance label)
     rigid: dict[int, list[int]] = {}
@@ -146,6 +146,9 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
         mesh = document.nodes[index].mesh
         widths[mesh] = max(widths.get(mesh, 0), len(rest_weights[index])) \
             if morphs_normals[mesh] else 0
+    # in node order: each skinned node's poses, a mesh's rigid draws at its first node
+    order = [(index, document.nodes[index]) for index in drawing
+             if document.nodes[index].skin is not None or tables[document.nodes[index].mesh][0][0] == index]
     names = {mesh: [document.nodes[i].name or f"node {i}" for i in table[0]]
              for mesh, table in tables.items()}
     inverse_binds = [_inverse_binds(document_skin, read)[:, :3, :3]
@@ -163,8 +166,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
             world = _world_matrices(local, levels)
 
             block = (animation, at, seen, found)
-            for index in drawing:
-                node = document.nodes[index]
+            for index, node in order:
                 width = widths[node.mesh]
                 if node.skin is not None:
                     joints = document.skins[node.skin].joints
@@ -172,9 +174,7 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
                     _add_poses(block, node.mesh, linear[:, None], True,
                                _draw_weights([index], width, overrides, rest_weights, len(local)),
                                [node.name or f"node {index}"], np.array([-1]))
-                if node.skin is not None or node.mesh not in tables \
-                        or tables[node.mesh][0][0] != index:
-                    continue  # the mesh's rigid draws go together, at its first node
+                    continue
                 nodes, matrices, labels = tables[node.mesh]
                 _add_poses(block, node.mesh, world[:, nodes, :3, :3] @ matrices, False,
                            _draw_weights(nodes, width, overrides, rest_weights, len(local)),
@@ -187,7 +187,7 @@ def _draw_weights(nodes: Sequence[int], width: int, overrides: dict, rest_weight
     """(T, D, W) morph weights of the drawing ``nodes`` at ``count`` times: animated
     (``overrides``) or as stored; W = ``width`` (0: the mesh has no morph normals)."""
     out = np.zeros((count, len(nodes), width))
-    for d, index in enumerate(nodes):
+    for d, index in enumerate(nodes if width else ()):
         value = np.asarray(overrides.get((index, "weights"), rest_weights[index]), dtype=float)
         value = value[..., :width]
         out[:, d, :value.shape[-1]] = value
@@ -217,11 +217,18 @@ def _draw_table(document, nodes: Sequence[int], read) -> tuple[np.ndarray, np.nd
     """The draws of unskinned ``nodes`` (drawing one mesh) in node order, each node's
     EXT_mesh_gpu_instancing instances in turn: ``(node (D,), instance R · S (D, 3, 3),
     instance index (D,), -1 for a node without instances)``."""
-    parts = [(index, _instance_linears(document.nodes[index], read)) for index in nodes]
-    node_of = np.concatenate([np.full(max(len(m), 1), index) for index, m in parts])
-    matrices = np.concatenate([m if len(m) else np.eye(3)[None] for _, m in parts])
-    labels = np.concatenate([np.arange(len(m)) if len(m) else [-1] for _, m in parts])
-    return node_of.astype(np.int64), matrices, labels.astype(np.int64)
+    instanced = {d: _instance_linears(document.nodes[index], read) for d, index in enumerate(nodes)
+                 if (document.nodes[index].extensions or {}).get("EXT_mesh_gpu_instancing")}
+    counts = np.ones(len(nodes), dtype=np.int64)
+    for d, linears in instanced.items():
+        counts[d] = max(len(linears), 1)
+    starts = np.cumsum(counts) - counts
+    matrices = np.tile(np.eye(3), (int(counts.sum()), 1, 1))
+    labels = np.full(len(matrices), -1, dtype=np.int64)
+    for d, linears in instanced.items():
+        matrices[starts[d]:starts[d] + len(linears)] = linears
+        labels[starts[d]:starts[d] + len(linears)] = np.arange(len(linears))
+    return np.repeat(np.asarray(nodes, dtype=np.int64), counts), matrices, labels
 
 
 #: Bytes a block of poses (or keyframe times) may take while it is evaluated.
@@ -677,14 +684,16 @@ def _trs_of(node) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _rest_locals(nodes) -> np.ndarray:
-    """(N, 4, 4) local transform of every node as stored, all TRS nodes at once."""
+    """(N, 4, 4) local transform of every node as stored, all nodes at once."""
     if not nodes:
         return np.zeros((0, 4, 4))
-    translation, rotation, scale = (np.array(column) for column in zip(*map(_trs_of, nodes)))
-    local = _trs(translation, rotation, scale)
-    for index, node in enumerate(nodes):
-        if node.matrix is not None:
-            local[index] = np.asarray(node.matrix, dtype=float).reshape(4, 4).T
+    local = _trs(np.array([node.translation or (0.0, 0.0, 0.0) for node in nodes], dtype=float),
+                 np.array([node.rotation or (0.0, 0.0, 0.0, 1.0) for node in nodes], dtype=float),
+                 np.array([node.scale or (1.0, 1.0, 1.0) for node in nodes], dtype=float))
+    given = [index for index, node in enumerate(nodes) if node.matrix is not None]
+    if given:
+        local[given] = np.array([nodes[i].matrix for i in given], dtype=float
+                                ).reshape(-1, 4, 4).transpose(0, 2, 1)
     return local
 
 

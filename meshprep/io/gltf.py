@@ -34,7 +34,7 @@ import pygltflib
 
 from meshprep import quantize
 from meshprep.errors import MeshprepError
-from meshprep.io import gltf_codecs, materials
+from meshprep.io import gltf_codecs, gltf_json, materials
 from meshprep.io.common import flipped_uv, input_file, protect, read_input
 from meshprep.io.gltf_checks import check_document, check_glb
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
@@ -84,17 +84,16 @@ def read(path: Path, data: bytes) -> Scene:
     needs: ``gltf`` (the pygltflib document), ``json`` (the file's own JSON, which the
     writer edits), ``buffers`` (bytes of each buffer), ``sources`` ((mesh, primitive) of
     each mesh) and ``originals`` (the meshes as read, to tell which changed)."""
-    text = check_glb(data) if path.suffix.lower() == ".glb" else data
+    text, blob = check_glb(data) if path.suffix.lower() == ".glb" else (data, None)
     try:
-        check_document(json.loads(text))  # before pygltflib or any view sees a number of it
+        source_json = gltf_json.parse(text)
+        check_document(source_json)  # before pygltflib or any view sees a number of it
     except (ValueError, RecursionError) as error:
         raise MeshprepError(f"{path}: not a readable {path.suffix[1:].upper()} file (its JSON: "
                             f"{error})") from None
-    if path.suffix.lower() == ".glb":
-        document = pygltflib.GLTF2.load_from_bytes(data)
-    else:
-        document = pygltflib.GLTF2.gltf_from_json(data.decode("utf-8"))
-    source_json = json.loads(text)
+    document = gltf_json.document(gltf_json.parse(text))  # (shares nothing with source_json)
+    if blob is not None:
+        document.set_binary_blob(blob)
     # a meshopt fallback buffer may hold no data (its bufferViews are decoded instead)
     empty = [gltf_codecs.is_fallback(b) and "uri" not in b for b in source_json.get("buffers", [])]
     buffers = [b"" if empty[i] else _buffer_bytes(path, document, i)
@@ -105,7 +104,7 @@ def read(path: Path, data: bytes) -> Scene:
                                 f"{buffer.byteLength} declared (truncated file?)")
     codecs = gltf_codecs.decompress(path, source_json, buffers)
     if codecs is not None:  # the reader and writer see the decoded document
-        document = pygltflib.GLTF2.gltf_from_json(json.dumps(source_json))
+        document = gltf_json.document(gltf_json.parse(json.dumps(source_json)))
     for image in document.images:  # files an output may embed or point at: inputs too
         if image.uri and not image.uri.startswith("data:") and "://" not in image.uri:
             protect(path.parent / _file_name(image.uri))  # read (inside the tree) only to embed
@@ -570,7 +569,7 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
 def _json_reader(document: dict, blob: bytes):
     """``read(accessor index)``: an accessor of a document being written (JSON, one
     buffer ``blob``) as stored, for the codecs."""
-    gltf = pygltflib.GLTF2.gltf_from_json(json.dumps(document))
+    gltf = gltf_json.document(gltf_json.parse(json.dumps(document)))
     return lambda index: _stored_values(Path(""), gltf, [blob], index)
 
 

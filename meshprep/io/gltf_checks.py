@@ -13,7 +13,6 @@ number the file made up.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 from meshprep.errors import MeshprepError
 
@@ -26,9 +25,9 @@ MAX_DEPTH = 64
 _TRANSFORM_SIZES = {"matrix": 16, "translation": 3, "rotation": 4, "scale": 3}
 
 
-def check_glb(data: bytes) -> bytes:
-    """The JSON chunk of GLB ``data``, once its header and chunk lengths are consistent
-    with the bytes (a :class:`MeshprepError` otherwise)."""
+def check_glb(data: bytes) -> tuple[bytes, bytes | None]:
+    """The JSON chunk of GLB ``data`` and its BIN chunk (None: none), once its header and
+    chunk lengths are consistent with the bytes (a :class:`MeshprepError` otherwise)."""
     if data[:4] != b"glTF":
         raise MeshprepError("not a GLB file (no 'glTF' magic)")
     declared = int.from_bytes(data[8:12], "little") if len(data) >= 12 else -1
@@ -48,8 +47,9 @@ def check_glb(data: bytes) -> bytes:
         raise MeshprepError("GLB has no JSON chunk first")
     if len(chunks) > 1 and chunks[1][0] != b"BIN\0":
         raise MeshprepError("GLB's second chunk is not BIN")
-    _, start, length = chunks[0]
-    return data[start:start + length]
+    (_, start, length), *rest = chunks
+    binary = data[rest[0][1]:rest[0][1] + rest[0][2]] if rest else None
+    return data[start:start + length], binary
 
 
 def check_document(document: object) -> None:
@@ -328,21 +328,24 @@ def _int_list(item: dict, key: str, where: str) -> list:
 
 
 def _numbers(values: object, size: int | None) -> bool:
-    return (isinstance(values, list) and (size is None or len(values) == size)
-            and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in values))
+    if not isinstance(values, list) or (size is not None and len(values) != size):
+        return False
+    if {*map(type, values)} <= {int, float}:  # the JSON parser's numbers (not bool): in C
+        return all(map(math.isfinite, values))
+    return all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+               for v in values)
 
 
 def _check_depth(document: object) -> None:
-    """Refuse JSON nested deeper than :data:`MAX_DEPTH` (iteratively: no recursion here)."""
-    stack: list[tuple[object, int]] = [(document, 1)]
-    while stack:
-        value, depth = stack.pop()
+    """Refuse JSON nested deeper than :data:`MAX_DEPTH` (level by level: no recursion)."""
+    level, depth = [document], 1
+    while level:
         if depth > MAX_DEPTH:
             raise MeshprepError(f"the glTF JSON is nested deeper than {MAX_DEPTH} levels")
-        stack.extend((child, depth + 1) for child in _children(value))
+        level = [child for value in level for child in _children(value)]
+        depth += 1
 
 
-def _children(value: object) -> Iterator[object]:
-    values = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
-    yield from (v for v in values if isinstance(v, dict | list))
+def _children(value: dict | list) -> list:
+    return [v for v in (value.values() if isinstance(value, dict) else value)
+            if isinstance(v, dict | list)]
