@@ -53,3 +53,48 @@ def test_many_nodes_give_one_pose_each(tmp_path: Path):
     minima = poses.pose_minima(scene.meshes, found)[0]
     alone = [poses.pose_minima(scene.meshes, [p])[0, 0] for p in found]
     assert np.array_equal(minima, alone)
+
+
+def test_a_hundred_thousand_nodes_pose_as_the_reference_draws_them(tmp_path: Path):
+    """Issue 19: ``inspect`` of one triangle drawn by 100,000 nodes did not finish in 120 s
+    (pygltflib's JSON decoding; 10,000 took 23 s). Here 100,000 nodes in a tree 17 levels
+    deep (node i the child of node (i - 1) // 2), each with its own turn and non-uniform
+    scale, load and give one pose per node in node order, and the minima of a sample of
+    them equal the tests' own reader's, each node's world matrix multiplied up its chain."""
+    from gltf_reference import Gltf, _local, min_cos_phi
+
+    count = 100_000
+    builder = Builder()
+    leaning = np.array([[-0.2, -0.2, 1.0], [0.2, 0.0, 1.0], [0.0, 0.2, 1.0]])  # cos φ ≈ 0.96
+    primitive = pygltflib.Primitive(attributes=pygltflib.Attributes(
+        POSITION=builder.accessor(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])),
+        NORMAL=builder.accessor(leaning / np.linalg.norm(leaning, axis=1, keepdims=True))))
+    builder.document.meshes = [pygltflib.Mesh(name="t", primitives=[primitive])]
+    builder.document.nodes = [pygltflib.Node(mesh=0)]
+    builder.document.scenes, builder.document.scene = [pygltflib.Scene(nodes=[0])], 0
+    gltf = Gltf(builder.save(tmp_path / "one.glb"))
+    rng = np.random.default_rng(19)
+    turns = rng.normal(size=(count, 4))
+    scales = rng.uniform(0.5, 2.0, (count, 3))
+    gltf.json["nodes"] = [
+        {"mesh": 0, "rotation": turn.tolist(), "scale": scale.tolist(),
+         "translation": [float(i), 0.0, 0.0],
+         **({"children": [c for c in (2 * i + 1, 2 * i + 2) if c < count]} if 2 * i + 1 < count
+            else {})}
+        for i, (turn, scale) in enumerate(zip(turns / np.linalg.norm(turns, axis=1, keepdims=True),
+                                              scales))]
+    scene = io.load(gltf.save_glb(tmp_path / "nodes.glb"))
+    (found,) = poses.scene_poses(scene)
+    assert [p.label["node"] for p in found] == [f"node {i}" for i in range(count)]
+    minima = poses.pose_minima(scene.meshes, found)[0]
+    normals = gltf.accessor(gltf.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"])
+    for node in [0, 1, 2, count - 1, *rng.integers(0, count, 200)]:
+        world, up = np.eye(4), int(node)
+        while True:
+            world = _local(gltf.json["nodes"][up], {}, up) @ world
+            if up == 0:
+                break
+            up = (up - 1) // 2
+        drawn = normals @ np.linalg.inv(world[:3, :3])  # n M⁻¹ = (M⁻ᵀ nᵀ)ᵀ
+        assert minima[node] == pytest.approx(min_cos_phi(drawn, np.array([[0, 1, 2]])), abs=1e-12)
+    assert minima.min() < 0.5 < minima.max()  # the poses differ widely

@@ -12,7 +12,7 @@ dataclasses_json (with ``infer_missing``, as ``GLTF2.gltf_from_json`` and
 - ``int``/``float``/``str``/``bool`` values not of their type are converted by calling
   the type (``float(1)``, ``str(5)``), items of lists in turn; objects are shallow
   copied, their values kept as parsed (``Dict[str, Any]``);
-- a null item of a list of objects is an object of defaults;
+- a null item of a list of objects stays None;
 - a primitive's non-empty ``attributes`` become ``pygltflib.Attributes``, morph targets
   stay dicts.
 
@@ -24,19 +24,24 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import typing
 from collections.abc import Callable
 
 import orjson
 import pygltflib
 
+_LONG_NUMBER = re.compile(r"\d{19}")
 _PLANS: dict[type, tuple[dict, list, dict]] = {}
 
 
 def parse(text: bytes | str) -> object:
-    """The JSON value of ``text`` (UTF-8). orjson reads it; where orjson refuses what the
-    standard library reads (``NaN``, integers past 64 bits, lone surrogates), the standard
-    library decides, so that what is accepted or refused is unchanged.
+    """The JSON value of ``text`` (UTF-8), as the standard library reads it.
+
+    orjson reads it, unless orjson would read it otherwise: it refuses ``NaN``, infinite
+    numbers and lone surrogates, and reads integers outside [-2⁶³, 2⁶⁴) as floats, so
+    text with a run of 19 digits or more goes to the standard library, as does text
+    orjson refuses: what is accepted or refused, and as what, is unchanged.
 
     Raises
     ------
@@ -47,6 +52,8 @@ def parse(text: bytes | str) -> object:
     """
     if isinstance(text, bytes):
         text = text.decode("utf-8")  # as pygltflib decodes it (a BOM is not JSON)
+    if _LONG_NUMBER.search(text):
+        return json.loads(text)
     try:
         return orjson.loads(text)
     except orjson.JSONDecodeError:
@@ -66,13 +73,13 @@ def document(source: object) -> pygltflib.GLTF2:
 
 
 def _decode(cls: type, values: object) -> object:
-    """An instance of dataclass ``cls`` from a JSON object (None: all defaults)."""
+    """An instance of dataclass ``cls`` from a JSON object."""
     defaults, factories, converters = _PLANS.get(cls) or _plan(cls)
     kwargs = defaults.copy()
     for name, factory in factories:
         kwargs[name] = factory()
-    for name, value in ({} if values is None else values).items():  # (AttributeError where
-        convert = converters.get(name)                            # not an object)
+    for name, value in values.items():  # (AttributeError where not an object)
+        convert = converters.get(name)
         if convert is not None:
             kwargs[name] = None if value is None else convert(value)
     return cls(**kwargs)
@@ -105,7 +112,7 @@ def _converter(hint: object) -> Callable:
     if origin is dict:  # Dict[str, Any]: keys are JSON's strings, values as parsed
         return lambda value: dict(zip(value.keys(), value.values()))
     if dataclasses.is_dataclass(hint):
-        return lambda value: _decode(hint, value)
+        return lambda value: None if value is None else _decode(hint, value)
     if hint in _SCALARS:
         return lambda value: value if isinstance(value, hint) else hint(value)
     return lambda value: value  # Any, and pygltflib.Attributes (converted after)
