@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import trimesh
 from hypothesis import given, settings
@@ -45,6 +46,30 @@ def test_least_faces_never_exceeds_a_refinement(mesh: Mesh, theta: float, positi
     out, _ = refine(mesh, theta, position=position, triangles=triangles, knobs=knobs)
     dyadic = position != "flat" or triangles == "well-shaped" or not odd_cuts
     assert limits._least_faces(mesh.normals, mesh.faces, theta, dyadic) <= out.face_count
+    assert limits._least_faces_by_area(mesh.normals, mesh.faces, theta)[0] <= out.face_count
+
+
+@pytest.mark.parametrize("subdivisions", [1, 2, 3])
+@pytest.mark.parametrize("theta", [0.99, 0.999, 0.9995])
+@pytest.mark.parametrize(("triangles", "position"), [("fewest", "flat"), ("fewest", "pn"),
+                                                     ("well-shaped", "flat")])
+def test_the_solid_angle_bound_holds_and_is_close_on_spheres(subdivisions: int, theta: float,
+                                                             triangles: str, position: str
+                                                             ) -> None:
+    """Every face of a refined sphere meets Θ, so the 4π its normals span needs at least
+    the bound's faces; and the bound is within 4× of what refinement gives."""
+    mesh = sphere(subdivisions)
+    out, _ = refine(mesh, theta, triangles=triangles, position=position)
+    least, reason = limits._least_faces_by_area(mesh.normals, mesh.faces, theta)
+    assert out.face_count / 4 <= least <= out.face_count
+    assert reason.startswith("its normals span 12.57 sr")  # 4π: the whole sphere
+
+
+def test_the_solid_angle_bound_takes_no_wide_faces() -> None:
+    """Corner normals 90° apart or more may not lie in one open hemisphere: no bound."""
+    wide = Mesh([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]],
+                [[1.0, 0, 0], [0, 1, 0], [0, 0, 1]])
+    assert limits._least_faces_by_area(wide.normals, wide.faces, 0.9) == (0, "")
 
 
 @pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
@@ -60,11 +85,29 @@ def test_least_faces_is_close_on_a_sphere(triangles: str) -> None:
 def test_what_cannot_fit_is_refused_before_any_round(monkeypatch: pytest.MonkeyPatch,
                                                      triangles: str) -> None:
     mesh = sphere(3)
-    least = limits._least_faces(mesh.normals, mesh.faces, 0.9999, triangles == "well-shaped")
+    least = max(limits._least_faces(mesh.normals, mesh.faces, 0.9999, triangles == "well-shaped"),
+                limits._least_faces_by_area(mesh.normals, mesh.faces, 0.9999)[0])
     no_rounds(monkeypatch)
     with pytest.raises(MeshprepError, match=rf"limit of {least - 1:,} faces \(at least "
                                             rf"{least:,}: .* triangles still fail"):
         refine(mesh, 0.9999, triangles=triangles, max_faces=least - 1)
+
+
+def test_a_tube_is_refused_by_its_edges_pieces(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A tube's normals lie on a circle and span no solid angle: its edges' pieces bound it."""
+    angle = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
+    ring = np.stack([np.cos(angle), np.sin(angle), np.zeros(32)], axis=1)
+    positions = np.concatenate([ring, ring + [0.0, 0.0, 1.0]])
+    a, b = np.arange(32), (np.arange(32) + 1) % 32
+    tube = Mesh(positions, np.concatenate([np.stack([a, b, a + 32], 1),
+                                           np.stack([b, b + 32, a + 32], 1)]),
+                np.concatenate([ring, ring]))
+    assert limits._least_faces_by_area(tube.normals, tube.faces, 0.9999)[0] <= 1
+    least = limits._least_faces(tube.normals, tube.faces, 0.9999, False)
+    no_rounds(monkeypatch)
+    with pytest.raises(MeshprepError, match=rf"\(at least {least:,}: the angles between the "
+                                            "normals along the edges need that many pieces"):
+        refine(tube, 0.9999, max_faces=least - 1)
 
 
 def test_the_issues_sphere_is_refused_at_once_well_shaped(monkeypatch: pytest.MonkeyPatch
@@ -76,6 +119,20 @@ def test_the_issues_sphere_is_refused_at_once_well_shaped(monkeypatch: pytest.Mo
     monkeypatch.setattr(limits, "available_memory", lambda: 2**40)
     with pytest.raises(MeshprepError, match=r"limit of 5,242,880 faces \(at least 7,"):
         refine(mesh, 0.999999, triangles="well-shaped")
+
+
+def test_the_issues_sphere_is_refused_at_once_with_fewest_triangles(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 19: with ``--triangles fewest`` the same sphere ran 3 rounds (13 s, 1.6 GB)
+    before refusing at 19.9M faces: the edges' pieces bound only 4.3M. The solid angle
+    its normals span (4π) needs more than the 5.2M of the limit: refused before a round."""
+    mesh = sphere(7)
+    no_rounds(monkeypatch)
+    monkeypatch.setattr(limits, "available_memory", lambda: 2**40)
+    with pytest.raises(MeshprepError, match=r"limit of 5,242,880 faces \(at least [\d,]+: its "
+                                            r"normals span 12\.57 sr, and a triangle meeting Θ "
+                                            r"at most [\d.e-]+ sr; .*triangles still fail"):
+        refine(mesh, 0.999999, triangles="fewest")
 
 
 def test_an_allocation_refused_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:

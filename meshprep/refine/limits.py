@@ -144,6 +144,51 @@ def _least_faces(normals: np.ndarray, faces: np.ndarray, theta: float, dyadic: b
     return int(np.maximum(pieces.sum(axis=1) - 2, 1).sum())
 
 
+def _least_faces_by_area(normals: np.ndarray, faces: np.ndarray, theta: float
+                         ) -> tuple[int, str]:
+    """A lower bound of the faces the whole mesh ``faces`` becomes, refined until every
+    face meets Θ, from the solid angle its normals span; and the reason, for messages.
+
+    Each face's corner normals span a spherical triangle of signed solid angle Ω. A cut
+    puts its new normal on the arc between its edge's end normals (the normalized blend:
+    :meth:`meshprep.refine.vertices.Vertices.append`), so splits keep the sum of Ω over
+    the faces; so do flips and re-triangulations, which keep the boundary of what they
+    replace. A face meeting Θ has every side at most ``a = arccos Θ``, so spans at most
+    the equilateral triangle of side ``a``: at least ``|Σ Ω| / Ω(a)`` faces, whatever
+    the cuts. Θ is lowered and ``a`` widened as :func:`_least_faces` does (normals of any
+    accepted length, float32 rounding of the cuts). Taken where every face's corner
+    normals are pairwise less than 90° apart (all in an open hemisphere, where solid
+    angles add); otherwise the bound is 0.
+
+    Parameters
+    ----------
+    normals : (V, 3) float64; faces : (F, 3) int64, every face of the mesh
+
+    Returns
+    -------
+    faces : the bound (0: none taken); reason : what it counts
+    """
+    lengths = np.linalg.norm(normals, axis=1)
+    if theta <= 0.0 or not len(faces) or not lengths.min() > 0.0:
+        return 0, ""
+    longest = max(float(lengths.max()), 1.0 + FLOAT32_DOT_ERROR)
+    lowered = theta / (longest * longest) - LEAST_FACES_MARGIN
+    unit = normals / lengths[:, None]
+    if lowered <= 0.0 or not (face_edge_dots(unit, faces) > 0.0).all():
+        return 0, ""
+    a, b, c = unit[faces[:, 0]], unit[faces[:, 1]], unit[faces[:, 2]]
+    # (Van Oosterom and Strackee's solid angle of a triangle, signed by its winding)
+    spanned = abs(float(np.sum(2.0 * np.arctan2(
+        np.einsum("ij,ij->i", a, np.cross(b, c)),
+        1.0 + np.einsum("ij,ij->i", a, b) + np.einsum("ij,ij->i", b, c)
+        + np.einsum("ij,ij->i", c, a)))))
+    side = math.acos(lowered) + LEAST_FACES_SLACK
+    # (L'Huilier: tan(E/4) = √(tan(s/2) tan³((s - a)/2)), s = 3a/2, no cancellation)
+    most = 4.0 * math.atan(math.sqrt(math.tan(0.75 * side) * math.tan(0.25 * side) ** 3))
+    return math.ceil(spanned / most - 1e-9), (
+        f"its normals span {spanned:.4g} sr, and a triangle meeting Θ at most {most:.3g} sr")
+
+
 def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepError:
     """The error for a reached limit: how many triangles still fail, and the worst.
 

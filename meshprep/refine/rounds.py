@@ -29,6 +29,7 @@ from meshprep.refine.limits import (
     _check_max_faces,
     _check_reachable,
     _least_faces,
+    _least_faces_by_area,
     _limit_error,
     available_memory,
 )
@@ -224,11 +225,15 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
             failing = cos_phi < theta
             least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \
                 + _least_faces(vertices.normals, _rows(checked, failing), theta, dyadic)
+            why = "the angles between the normals along the edges need that many pieces"
+            if rounds == 0:  # (the solid angle spanned is the same every round)
+                spanned, reason = _least_faces_by_area(vertices.normals, checked, theta)
+                if spanned > least:
+                    least, why = spanned, reason
             if least > limit:
                 raise _limit_error(
                     f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
-                    f"(at least {least:,}: the angles between the normals along the edges "
-                    f"need that many pieces; {limit_hint})", cos_phi, theta)
+                    f"(at least {least:,}: {why}; {limit_hint})", cos_phi, theta)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
