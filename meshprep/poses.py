@@ -532,8 +532,13 @@ def scene_summary(scene: Scene, mode: str = "keyframes") -> tuple[list[dict], di
     for index, found in enumerate(mesh_poses):
         alike.setdefault(id(found), []).append(index)
     per_mesh: list[dict] = [{}] * len(scene.meshes)
+    from meshprep.refine.limits import check_pose_work  # (refine imports this module)
+
     for members in alike.values():
         found = mesh_poses[members[0]]
+        faces = sum(scene.meshes[i].face_count for i in members)
+        check_pose_work(len(found), faces, f"{faces:,} faces of mesh "
+                        f"{', '.join(scene.meshes[i].name for i in members)!r}")
         minima = pose_minima([scene.meshes[i] for i in members], found)
         for i, low in zip(members, minima):
             per_mesh[i] = _worst(scene.meshes[i], found, low)

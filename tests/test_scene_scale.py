@@ -98,3 +98,42 @@ def test_a_hundred_thousand_nodes_pose_as_the_reference_draws_them(tmp_path: Pat
         drawn = normals @ np.linalg.inv(world[:3, :3])  # n M⁻¹ = (M⁻ᵀ nᵀ)ᵀ
         assert minima[node] == pytest.approx(min_cos_phi(drawn, np.array([[0, 1, 2]])), abs=1e-12)
     assert minima.min() < 0.5 < minima.max()  # the poses differ widely
+
+
+def test_pose_work_over_the_limit_is_refused_at_once(shared_meshes, monkeypatch):
+    """Issue 19: the work (poses × faces) is planned like the face limit: over the limit,
+    refused before any measurement or round, with the numbers; within it, done."""
+    from meshprep.refine import Knobs, limits, rounds
+
+    scene = io.load(shared_meshes / RIGGED)
+    (mesh,) = scene.meshes
+    (found,) = poses.scene_poses(scene)
+    work = len(found) * mesh.face_count
+
+    def never(*_):
+        raise AssertionError("measured")
+    with monkeypatch.context() as patch:
+        patch.setattr(rounds, "Criterion", never)
+        with pytest.raises(MeshprepError, match=rf"^{len(found)} poses × {mesh.face_count:,} faces "
+                                                rf"are {work:,} face measurements, more than "
+                                                rf"the limit of {work - 1:,}: measure fewer"):
+            pipeline.refine_meshes([mesh], 0.96875, mesh_poses=[found],
+                                   knobs=Knobs(max_pose_work=work - 1))
+    # the input's faces fit, the faces refinement must reach do not: refused at round 0
+    least = max(limits._least_faces(mesh.normals, mesh.faces, 0.9999, False),
+                limits._least_faces_by_area(mesh.normals, mesh.faces, 0.9999)[0])
+    with monkeypatch.context() as patch:
+        patch.setattr(rounds, "_cut_edges", never)
+        with pytest.raises(MeshprepError, match=rf"poses × at least {least:,} faces \("):
+            pipeline.refine_meshes([mesh], 0.9999, mesh_poses=[found],
+                                   knobs=Knobs(max_pose_work=len(found) * least - 1))
+    meshes, _ = pipeline.refine_meshes([mesh], 0.96875, mesh_poses=[found],
+                                       knobs=Knobs(max_pose_work=100 * work))
+    assert meshes[0].face_count > mesh.face_count
+    # inspect plans the same work
+    monkeypatch.setattr(limits, "MAX_POSE_WORK", work - 1)
+    with pytest.raises(MeshprepError, match=rf"{len(found)} poses × {mesh.face_count:,} faces of "
+                                            rf"mesh {mesh.name!r}"):
+        poses.scene_summary(scene)
+    monkeypatch.setattr(limits, "MAX_POSE_WORK", work)
+    assert poses.scene_summary(scene)[1]["count"] == 1 + len(found)

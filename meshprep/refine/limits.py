@@ -48,6 +48,12 @@ MAX_REACHABLE_THETA = 1.0 - 2.0 ** -22
 LEAST_FACES_MARGIN = 2.0 ** -20
 LEAST_FACES_SLACK = 1e-5
 
+#: Most measurements of a face in a pose (poses × faces) that one refinement or one
+#: inspection of a mesh may plan for: every face is measured in every pose it is drawn
+#: in, a few million a second on one core (``benchmarks/bench_scene_scale.py``), so this
+#: is half an hour or more.
+MAX_POSE_WORK = 10**10
+
 #: Where the cgroup file systems and /proc are mounted (:func:`available_memory`).
 CGROUP_ROOT = Path("/sys/fs/cgroup")
 PROC = Path("/proc")
@@ -187,6 +193,17 @@ def _least_faces_by_area(normals: np.ndarray, faces: np.ndarray, theta: float
     most = 4.0 * math.atan(math.sqrt(math.tan(0.75 * side) * math.tan(0.25 * side) ** 3))
     return math.ceil(spanned / most - 1e-9), (
         f"its normals span {spanned:.4g} sr, and a triangle meeting Θ at most {most:.3g} sr")
+
+
+def check_pose_work(poses: int, faces: int, what: str, limit: int | None = None) -> None:
+    """Refuse at once work of ``poses`` × ``faces`` face measurements over ``limit``
+    (None: :data:`MAX_POSE_WORK`); ``what`` says which faces, e.g. "at least 6,556,643
+    faces"."""
+    limit = MAX_POSE_WORK if limit is None else limit
+    if poses * faces > limit:
+        raise MeshprepError(
+            f"{poses:,} poses × {what} are {poses * faces:,} face measurements, more than "
+            f"the limit of {limit:,}: measure fewer poses (--poses rest) or split the scene")
 
 
 def _limit_error(reason: str, cos_phi: np.ndarray, theta: float) -> MeshprepError:

@@ -51,6 +51,11 @@ class Knobs:
     retriangulate : with ``triangles="fewest"``, flat: triangulate refined input faces
         anew from their edge points (:mod:`meshprep.refine.retriangulate`); ``False``
         keeps the rounds' patterns
+    pose_sets : how many normal sets the ``pose_normals`` hook gives (the poses): with
+        the faces, the work each check costs
+    max_pose_work : most pose sets × faces a refinement may plan for (None:
+        :data:`meshprep.refine.limits.MAX_POSE_WORK`): more is refused at once, as faces
+        over the face limit are
     """
 
     max_rounds: int = DEFAULT_MAX_ROUNDS
@@ -59,6 +64,8 @@ class Knobs:
     flips: bool = True
     odd_cuts: bool = True
     retriangulate: bool = True
+    pose_sets: int = 0
+    max_pose_work: int | None = None
 
     def __post_init__(self) -> None:
         rounds = self.max_rounds

@@ -32,6 +32,7 @@ from meshprep.refine.limits import (
     _least_faces_by_area,
     _limit_error,
     available_memory,
+    check_pose_work,
 )
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
@@ -186,6 +187,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         max_faces, faces_in, knobs.bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns,
         knobs.memory_share)
 
+    check_pose_work(knobs.pose_sets, faces_in, f"{faces_in:,} faces", knobs.max_pose_work)
     vertices = Vertices.of(mesh)
     # Triangles must meet Θ in the normals as float32 formats store them too; new normals
     # are float32 values, so only input normals can differ.
@@ -234,6 +236,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                 raise _limit_error(
                     f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
                     f"(at least {least:,}: {why}; {limit_hint})", cos_phi, theta)
+            check_pose_work(knobs.pose_sets, least, f"at least {least:,} faces ({why})",
+                            knobs.max_pose_work)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
@@ -271,6 +275,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi, theta)
+        check_pose_work(knobs.pose_sets, expected, f"{expected:,} faces after round {rounds + 1}",
+                        knobs.max_pose_work)
 
         new_from = vertices.pid_count  # the position ids of this round's new vertices
         midpoints = _cut_edges(front.faces, split, vertices, curve,
