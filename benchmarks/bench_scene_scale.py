@@ -2,13 +2,18 @@
 
 For each kind (``scenes.scene``: one triangle drawn by N nodes each with its own
 non-uniform scale, by one node with N EXT_mesh_gpu_instancing instances, as N meshes
-sharing its accessors, or with an animation of N keyframes) and N from 10 up to
+sharing its accessors, or with an animation of N keyframes) and N = 10, 100, … up to
 ``--max``, runs ``meshprep inspect`` and ``meshprep refine --theta 0.96875`` as commands
-(wall seconds and peak resident MiB of each process, ``timeout`` past ``--timeout``)
-and, in this process, the pose evaluation alone (:func:`meshprep.poses.scene_summary`
-after loading). Growth is linear where the µs-per-item columns stay flat.
+(CPU seconds, wall seconds and peak resident MiB of each process) and, in this process,
+the pose evaluation alone (:func:`meshprep.poses.scene_summary` after loading). Growth is
+linear where the CPU µs-per-item columns stay flat.
 
-Run:  python benchmarks/bench_scene_scale.py [--max 100000] [--timeout 300]
+A command past ``--timeout`` is killed ("timeout") and not run at larger N of its kind;
+a row whose peak memory would pass ``--memory`` MiB, growing from the first row's as it
+grew to the row before, is skipped ("skip"), so that the benchmark never takes a shared
+machine's memory.
+
+Run:  python benchmarks/bench_scene_scale.py [--max 1000000] [--timeout 300] [--memory 3000]
 """
 
 from __future__ import annotations
@@ -28,8 +33,9 @@ from meshprep import io, poses
 KINDS = ("nodes", "instances", "meshes", "keyframes")
 
 
-def run_command(args: list[str], timeout: float) -> tuple[float | None, float]:
-    """Wall seconds (None past ``timeout``: killed) and peak resident MiB of ``meshprep ARGS``."""
+def run_command(args: list[str], timeout: float) -> tuple[float | None, float, float]:
+    """CPU seconds, wall seconds (None past ``timeout``: killed) and peak resident MiB
+    of ``meshprep ARGS``."""
     start = time.perf_counter()
     process = subprocess.Popen([sys.executable, "-m", "meshprep_cli", *args],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -40,40 +46,65 @@ def run_command(args: list[str], timeout: float) -> tuple[float | None, float]:
         if time.perf_counter() - start > timeout:
             process.kill()
             _, status, usage = os.wait4(process.pid, 0)
-            return None, usage.ru_maxrss / 1024
+            return None, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
         time.sleep(0.05)
     if status:
         raise SystemExit(f"meshprep {' '.join(args)} failed (status {status})")
-    return time.perf_counter() - start, usage.ru_maxrss / 1024
+    return (time.perf_counter() - start, usage.ru_utime + usage.ru_stime,
+            usage.ru_maxrss / 1024)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max", type=int, default=100_000)
+    parser.add_argument("--max", type=int, default=1_000_000)
     parser.add_argument("--timeout", type=float, default=300.0)
+    parser.add_argument("--memory", type=float, default=3000.0,
+                        help="MiB a command may be expected to peak at")
+    parser.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
     args = parser.parse_args()
     counts = [10 ** k for k in range(1, 7) if 10 ** k <= args.max]
-    print(f"{'kind':<10} {'N':>9} {'inspect s':>10} {'MiB':>6} {'refine s':>9} {'MiB':>6} "
-          f"{'load s':>7} {'poses s':>8} {'poses µs/N':>11}")
+    print(f"{'kind':<10} {'N':>9} | {'inspect CPU s':>13} {'µs/N':>7} {'wall s':>7} {'MiB':>5} | "
+          f"{'refine CPU s':>12} {'µs/N':>7} {'wall s':>7} {'MiB':>5} | {'load s':>7} "
+          f"{'poses s':>8} {'µs/N':>6}")
     with tempfile.TemporaryDirectory() as folder:
-        for kind in KINDS:
+        for kind in args.kinds:
+            stopped: set[str] = set()
+            peak: dict[str, tuple[int, float]] = {}  # command -> (N, MiB) of the row before
+            base: dict[str, float] = {}  # command -> MiB of the first row (its start-up)
             for count in counts:
                 path = scenes.scene(Path(folder) / f"{kind}.glb", **{kind: count})
                 cells = []
-                for command in (["inspect", str(path)],
-                                ["refine", str(path), str(Path(folder) / "out.glb"), "--theta",
-                                 "0.96875", "--force"]):
-                    seconds, mib = run_command(command, args.timeout)
-                    cells.append("timeout" if seconds is None else f"{seconds:.2f}")
-                    cells.append(f"{mib:.0f}")
-                start = time.perf_counter()
-                scene = io.load(path)
-                loaded = time.perf_counter()
-                poses.scene_summary(scene)
-                done = time.perf_counter()
-                print(f"{kind:<10} {count:>9,} {cells[0]:>10} {cells[1]:>6} {cells[2]:>9} "
-                      f"{cells[3]:>6} {loaded - start:>7.2f} {done - loaded:>8.3f} "
-                      f"{1e6 * (done - loaded) / count:>11.1f}", flush=True)
+                for name, command in (
+                        ("inspect", ["inspect", str(path)]),
+                        ("refine", ["refine", str(path), str(Path(folder) / "out.glb"),
+                                    "--theta", "0.96875", "--force"])):
+                    before = peak.get(name)
+                    expected = before and base[name] + (before[1] - base[name]) * count / before[0]
+                    if name in stopped or (expected and expected > args.memory):
+                        cells.append(f"{'timeout' if name in stopped else 'skip':>13} "
+                                     f"{'':>7} {'':>7} {'':>5}")
+                        stopped.add(name)
+                        continue
+                    seconds, cpu, mib = run_command(command, args.timeout)
+                    peak[name] = count, mib
+                    base.setdefault(name, mib)
+                    if seconds is None:
+                        stopped.add(name)
+                    cells.append(f"{cpu:>13.2f} {1e6 * cpu / count:>7.0f} "
+                                 f"{'timeout' if seconds is None else f'{seconds:.2f}':>7} "
+                                 f"{mib:>5.0f}")
+                if len(stopped) == 2 and "inspect" in stopped:
+                    evaluated = f"{'':>7} {'':>8} {'':>6}"
+                else:
+                    start = time.perf_counter()
+                    scene = io.load(path)
+                    loaded = time.perf_counter()
+                    poses.scene_summary(scene)
+                    done = time.perf_counter()
+                    evaluated = (f"{loaded - start:>7.2f} {done - loaded:>8.3f} "
+                                 f"{1e6 * (done - loaded) / count:>6.1f}")
+                print(f"{kind:<10} {count:>9,} | {cells[0]} | {cells[1]} | {evaluated}",
+                      flush=True)
 
 
 if __name__ == "__main__":
