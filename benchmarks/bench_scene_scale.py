@@ -4,7 +4,7 @@ For each kind (``scenes.scene``: one triangle drawn by N nodes each with its own
 non-uniform scale, by one node with N EXT_mesh_gpu_instancing instances, as N meshes
 sharing its accessors, or with an animation of N keyframes) and N = 10, 100, … up to
 ``--max``, runs ``meshprep inspect`` and ``meshprep refine --theta 0.96875`` as commands
-(CPU seconds, wall seconds and peak resident MiB of each process) and, in this process,
+(CPU seconds, wall seconds and peak resident MiB of each process, by ``/usr/bin/time``) and, in this process,
 the pose evaluation alone (:func:`meshprep.poses.scene_summary` after loading). Growth is
 linear where the CPU µs-per-item columns stay flat.
 
@@ -19,7 +19,6 @@ Run:  python benchmarks/bench_scene_scale.py [--max 1000000] [--timeout 300] [--
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -34,24 +33,20 @@ KINDS = ("nodes", "instances", "meshes", "keyframes")
 
 
 def run_command(args: list[str], timeout: float) -> tuple[float | None, float, float]:
-    """CPU seconds, wall seconds (None past ``timeout``: killed) and peak resident MiB
-    of ``meshprep ARGS``."""
-    start = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-m", "meshprep_cli", *args],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    while True:
-        pid, status, usage = os.wait4(process.pid, os.WNOHANG)
-        if pid:
-            break
-        if time.perf_counter() - start > timeout:
-            process.kill()
-            _, status, usage = os.wait4(process.pid, 0)
-            return None, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
-        time.sleep(0.05)
-    if status:
-        raise SystemExit(f"meshprep {' '.join(args)} failed (status {status})")
-    return (time.perf_counter() - start, usage.ru_utime + usage.ru_stime,
-            usage.ru_maxrss / 1024)
+    """Wall seconds (None past ``timeout``: killed), CPU seconds and peak resident MiB of
+    ``meshprep ARGS``, as ``/usr/bin/time`` reports them (a child forked from this
+    process would report this process's resident memory as its own peak: Linux keeps
+    the larger across fork and exec)."""
+    with tempfile.NamedTemporaryFile("r") as report:
+        done = subprocess.run(["/usr/bin/time", "-o", report.name, "-f", "%e %U %S %M",
+                               "timeout", "-s", "KILL", str(timeout), sys.executable, "-m",
+                               "meshprep_cli", *args],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wall, user, system, kib = report.read().split()[-4:]
+    if done.returncode not in (0, 137, -9):
+        raise SystemExit(f"meshprep {' '.join(args)} failed (status {done.returncode})")
+    return (None if done.returncode else float(wall)), float(user) + float(system), \
+        int(kib) / 1024
 
 
 def main() -> None:
@@ -90,8 +85,10 @@ def main() -> None:
                     base.setdefault(name, mib)
                     if seconds is None:
                         stopped.add(name)
-                    cells.append(f"{cpu:>13.2f} {1e6 * cpu / count:>7.0f} "
-                                 f"{'timeout' if seconds is None else f'{seconds:.2f}':>7} "
+                        cells.append(f"{f'> {args.timeout:.0f} s':>13} {'':>7} {'timeout':>7} "
+                                     f"{'':>5}")
+                        continue
+                    cells.append(f"{cpu:>13.2f} {1e6 * cpu / count:>7.0f} {seconds:>7.2f} "
                                  f"{mib:>5.0f}")
                 if len(stopped) == 2 and "inspect" in stopped:
                     evaluated = f"{'':>7} {'':>8} {'':>6}"

@@ -391,7 +391,8 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
                 write = parts[0].info.get("write") or {}
                 if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
                     hook = _StoredHook(write, joined.vertex_count, hook)
-                work = replace(knobs, pose_sets=len(unit_poses) if hook is not None else 0)
+                work = replace(options.get("knobs") or Knobs(),  # (the work limit's poses)
+                               pose_sets=len(unit_poses) if hook is not None else 0)
                 result, report = refine(joined, theta, pose_normals=hook,
                                         **{**options, "knobs": work})
             except MeshprepError as error:
