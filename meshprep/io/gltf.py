@@ -24,7 +24,6 @@ import base64
 import copy
 import json
 import struct
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from urllib.parse import quote, unquote
@@ -645,7 +644,7 @@ def _edited_document(scene: Scene, path: Path, images: dict[Path, bytes],
     output writes beside it."""
     state = scene.document
     source: pygltflib.GLTF2 = state["gltf"]
-    document = copy.deepcopy(state["json"])  # the input's own JSON, as it was written
+    document = _json_copy(state["json"])  # the input's own JSON, as it was written
     writer = _BlobWriter(document)
     _repack_views(document, state["buffers"], writer)
     _place_images(document, writer, Path(scene.source), path, images)
@@ -663,6 +662,16 @@ def _edited_document(scene: Scene, path: Path, images: dict[Path, bytes],
         _set_tags(document["meshes"][mesh_index], mesh.tags)
     _prune(document, replaced)
     return document, writer
+
+
+def _json_copy(value: object) -> object:
+    """A deep copy of a JSON tree: its objects and arrays copied (what else it holds by
+    :func:`copy.deepcopy`), several times faster than ``copy.deepcopy`` of all of it."""
+    if isinstance(value, dict):
+        return {key: _json_copy(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_json_copy(item) for item in value]
+    return value if isinstance(value, str | int | float | None) else copy.deepcopy(value)
 
 
 def _set_tags(gltf_mesh: dict, tags: dict | None) -> None:
@@ -691,36 +700,40 @@ _ACCESSOR_KEYS = {"indices", "inverseBindMatrices", "input", "output"}
 _ACCESSOR_MAPS = {"attributes"}
 
 
-def _references(node, kind: str) -> Iterator[tuple[dict, object]]:
+def _references(node, kind: str) -> list[tuple[dict, object]]:
     """Every place in a glTF JSON tree that holds an ``"accessor"`` or ``"bufferView"``
-    index, as (container, key): primitive attributes and indices, morph targets, skins,
-    animation samplers, and the same keys in any extension (e.g. the ``attributes`` of
-    ``EXT_mesh_gpu_instancing``); bufferViews of accessors, sparse data and images."""
-    if isinstance(node, list):
-        for item in node:
-            yield from _references(item, kind)
-        return
-    if not isinstance(node, dict):
-        return
-    for key, value in node.items():
-        if kind == "bufferView" and key == "bufferView" and isinstance(value, int):
-            yield node, key
-        elif kind == "accessor" and key in _ACCESSOR_KEYS and isinstance(value, int):
-            yield node, key
-        elif kind == "accessor" and key in _ACCESSOR_MAPS and isinstance(value, dict):
-            yield from ((value, k) for k, v in value.items() if isinstance(v, int))
-        elif kind == "accessor" and key == "targets" and isinstance(value, list):
-            for target in value:
-                if isinstance(target, dict):
-                    yield from ((target, k) for k, v in target.items() if isinstance(v, int))
-        else:
-            yield from _references(value, kind)
+    index, as (container, key), in no particular order: primitive attributes and
+    indices, morph targets, skins, animation samplers, and the same keys in any extension
+    (e.g. the ``attributes`` of ``EXT_mesh_gpu_instancing``); bufferViews of accessors,
+    sparse data and images. (A walk with a stack: 100,000 nodes cost no generator each.)"""
+    found: list[tuple[dict, object]] = []
+    pending = [node]
+    while pending:
+        item = pending.pop()
+        if isinstance(item, list):
+            pending.extend(item)
+            continue
+        if not isinstance(item, dict):
+            continue
+        for key, value in item.items():
+            if kind == "bufferView" and key == "bufferView" and isinstance(value, int):
+                found.append((item, key))
+            elif kind == "accessor" and key in _ACCESSOR_KEYS and isinstance(value, int):
+                found.append((item, key))
+            elif kind == "accessor" and key in _ACCESSOR_MAPS and isinstance(value, dict):
+                found.extend((value, k) for k, v in value.items() if isinstance(v, int))
+            elif kind == "accessor" and key == "targets" and isinstance(value, list):
+                found.extend((target, k) for target in value if isinstance(target, dict)
+                             for k, v in target.items() if isinstance(v, int))
+            elif isinstance(value, dict | list):
+                pending.append(value)
+    return found
 
 
 def _renumber(document: dict, kind: str, keep: list[int]) -> None:
     """Keep the listed ``kind`` items (in order) and point every reference at them."""
     remap = {old: new for new, old in enumerate(keep)}
-    for container, key in list(_references(document, kind)):
+    for container, key in _references(document, kind):
         container[key] = remap[container[key]]
     items = document["accessors" if kind == "accessor" else "bufferViews"]
     items[:] = [items[i] for i in keep]
