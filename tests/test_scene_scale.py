@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pygltflib
+import pytest
 from test_poses import SAMPLES, Builder, bend_triangle
 
 from meshprep import io, pipeline, poses
+from meshprep.errors import MeshprepError
 
 RIGGED = SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb"
 
