@@ -29,8 +29,10 @@ from meshprep.refine.limits import (
     _check_max_faces,
     _check_reachable,
     _least_faces,
+    _least_faces_by_area,
     _limit_error,
     available_memory,
+    check_pose_work,
 )
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
@@ -185,6 +187,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         max_faces, faces_in, knobs.bytes_per_face + BYTES_PER_ATTRIBUTE_COLUMN * columns,
         knobs.memory_share)
 
+    check_pose_work(knobs.pose_sets, faces_in, f"{faces_in:,} faces", knobs.max_pose_work)
     vertices = Vertices.of(mesh)
     # Triangles must meet Θ in the normals as float32 formats store them too; new normals
     # are float32 values, so only input normals can differ.
@@ -224,11 +227,17 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
             failing = cos_phi < theta
             least = done_count + len(front.faces) - int(np.count_nonzero(failing)) \
                 + _least_faces(vertices.normals, _rows(checked, failing), theta, dyadic)
+            why = "the angles between the normals along the edges need that many pieces"
+            if rounds == 0:  # (the solid angle spanned is the same every round)
+                spanned, reason = _least_faces_by_area(vertices.normals, checked, theta)
+                if spanned > least:
+                    least, why = spanned, reason
             if least > limit:
                 raise _limit_error(
                     f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
-                    f"(at least {least:,}: the angles between the normals along the edges "
-                    f"need that many pieces; {limit_hint})", cos_phi, theta)
+                    f"(at least {least:,}: {why}; {limit_hint})", cos_phi, theta)
+            check_pose_work(knobs.pose_sets, least, f"at least {least:,} faces ({why})",
+                            knobs.max_pose_work)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
@@ -266,6 +275,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                 f"refining to Θ = {theta!r} needs more than the limit of {limit:,} faces "
                 f"({expected:,} after round {rounds + 1}; {limit_hint})",
                 cos_phi, theta)
+        check_pose_work(knobs.pose_sets, expected, f"{expected:,} faces after round {rounds + 1}",
+                        knobs.max_pose_work)
 
         new_from = vertices.pid_count  # the position ids of this round's new vertices
         midpoints = _cut_edges(front.faces, split, vertices, curve,
