@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import copy
 import json
-import struct
 from collections.abc import Mapping, Sequence
 
 from meshprep.errors import MeshprepError
@@ -32,13 +31,8 @@ _NODE_KEYS = ("matrix", "translation", "rotation", "scale", "skin", "weights")
 
 def unpack_glb(data: bytes) -> tuple[dict, bytes]:
     """The JSON document and BIN chunk (b"" without one) of the GLB ``data``."""
-    text = check_glb(data)
-    offset = 12 + 8 + int.from_bytes(data[12:16], "little")
-    blob = b""
-    if offset + 8 <= len(data) and data[offset + 4:offset + 8] == b"BIN\0":
-        (length,) = struct.unpack_from("<I", data, offset)
-        blob = data[offset + 8:offset + 8 + length]
-    return json.loads(text), blob
+    text, blob = check_glb(data)
+    return json.loads(text), bytes(blob or b"")
 
 
 def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
