@@ -431,7 +431,9 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
     marks their first bytes), or an error naming the line of the first that is no number."""
     count = int(np.count_nonzero(field_starts))
     values = np.zeros(0, dtype=dtype)
-    if count:  # (numpy reads a blank text as one -1)
+    if count and dtype is np.float64:
+        values = _json_floats(run, field_starts)
+    if count and len(values) != count:  # (numpy reads a blank text as one -1)
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # it stops at unmatched data
             try:
@@ -447,6 +449,34 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
             except ValueError:
                 raise context.fail(start, "malformed number") from None
         raise context.fail(int(positions[min(len(values), count - 1)]), "malformed number")
+    return values
+
+
+#: The bytes of a text of JSON numbers and white space: where a run holds only these,
+#: orjson converts it, correctly rounded as ``float()`` and two to three times faster than
+#: :func:`numpy.fromstring`; a run that is no such text (``1.``, ``.5``, ``nan``, …) is
+#: converted by numpy, as before.
+_JSON_NUMBER = np.zeros(256, dtype=bool)
+_JSON_NUMBER[np.frombuffer(b"0123456789+-.eE \t\r\n", np.uint8)] = True
+
+
+def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
+    """The numbers of ``run`` (fields marked as in :func:`_numbers`) read as one JSON
+    array, or an empty array where the run is not one."""
+    if not _JSON_NUMBER[run].all():
+        return np.zeros(0)
+    import orjson  # (only where text numbers are read)
+
+    text = run.copy()
+    positions = np.flatnonzero(field_starts)
+    text[positions[1:] - 1] = ord(",")  # the space before each field after the first
+    try:
+        values = np.array(orjson.loads(b"[" + text.tobytes() + b"]"), dtype=np.float64)
+    except (orjson.JSONDecodeError, OverflowError):
+        return np.zeros(0)
+    zero = values == 0
+    if zero.any():  # JSON's -0 is the integer 0: the sign of a zero is the text's
+        values[zero & (run[positions] == ord("-"))] = -0.0
     return values
 
 
