@@ -7,6 +7,10 @@ shortest decimal (as exporters do), saved as
 - ``big-vtn.obj``: ``v``/``vt``/``vn``, ``f a/b/c`` (146 MB at 1.3M faces);
 - ``big-vn.obj``: ``v``/``vn``, ``f a//c`` (107 MB);
 - ``small.obj``: a UV sphere of about 50k faces, ``f a/b/c``;
+- at each of ``--obj-faces`` (default 200,000 and 1,000,000 faces: the first faces of the
+  next finer icosphere), one OBJ per other writer's layout (``OBJ_LAYOUTS``: pymeshlab's own
+  writer with and without ``vt``, trimesh's, Blender's, a ``g``/``usemtl``/``s`` switch
+  every 40 faces, vertex colours, ``v/vt/vn``), e.g. ``meshlab-200k.obj``;
 - ``big.ply`` (binary), ``big-ascii.ply``, ``big.glb``, ``big.gltf`` written by meshprep.
 
 Rows (each a median over ``--repeat`` runs, every run in a fresh process, the two tools'
@@ -29,7 +33,7 @@ The ratio is meshprep's time over the other's (target ≤ 1.0; start-up ≤ 1.5 
 The machine may be shared: the ratios, measured side by side, are what to quote.
 
 Run:  python benchmarks/bench_io.py [--quick] [--repeat 3] [--faces 1300000] [--only .obj]
-      [--no-startup] [--json FILE]
+      [--obj-faces 200000,1000000] [--no-startup] [--json FILE]
 """
 
 from __future__ import annotations
@@ -53,16 +57,20 @@ THETA = 0.875
 
 # -- inputs -------------------------------------------------------------------------------
 
-def sphere(faces: int, uv_sphere: bool = False) -> dict[str, np.ndarray]:
-    """Positions, UVs, normals (float32 values) and faces of a sphere of about ``faces``."""
+def sphere(faces: int, uv_sphere: bool = False, exact: bool = False) -> dict[str, np.ndarray]:
+    """Positions, UVs, normals (float32 values) and faces of a sphere of about ``faces``
+    (``exact``: the first ``faces`` faces of the next finer icosphere, an open cap)."""
     import trimesh
 
     if uv_sphere:
         side = int(np.sqrt(faces / 2))
         mesh = trimesh.creation.uv_sphere(count=[side, side])
     else:
-        level = max(1, int(round(np.log(faces / 20) / np.log(4))))
+        level = max(1, int((np.ceil if exact else np.round)(np.log(faces / 20) / np.log(4))))
         mesh = trimesh.creation.icosphere(subdivisions=level)
+        if exact:
+            mesh.update_faces(np.arange(faces))
+            mesh.remove_unreferenced_vertices()
     v = np.asarray(mesh.vertices, dtype=np.float32)
     n = (v / np.linalg.norm(v, axis=1, keepdims=True)).astype(np.float32)
     uv = np.c_[np.arctan2(v[:, 1], v[:, 0]) / (2 * np.pi) + 0.5,
@@ -151,26 +159,39 @@ def write_colored_obj(path: Path, data: dict[str, np.ndarray]) -> None:
     write_obj(path, colored, ("v",))
 
 
-#: The OBJ layouts of other writers, one read and one write row each.
-OBJ_LAYOUTS = ("meshlab.obj", "meshlab-vt.obj", "trimesh.obj", "blender.obj", "switches.obj",
-               "colors.obj")
+#: The OBJ layouts of other writers (one read and one write row each, at each of
+#: ``--obj-faces``), and what writes each.
+OBJ_LAYOUTS = {
+    "meshlab": lambda path, data: write_pymeshlab_obj(path, data, texture=False),
+    "meshlab-vt": lambda path, data: write_pymeshlab_obj(path, data, texture=True),
+    "trimesh": write_trimesh_obj,
+    "blender": write_blender_obj,
+    "switches": write_switching_obj,
+    "colors": write_colored_obj,
+    "vtn": lambda path, data: write_obj(path, data, ("v", "vt", "vn")),
+}
 
 
-def make_inputs(folder: Path, faces: int) -> dict[str, Path]:
+def layout_files(sizes: list[int]) -> list[str]:
+    """The file names of the OBJ layout rows, e.g. ``meshlab-200k.obj``."""
+    return [f"{name}-{size // 1000}k.obj" for size in sizes for name in OBJ_LAYOUTS]
+
+
+def make_inputs(folder: Path, faces: int, layout_sizes: list[int], only: str = "") -> dict[str, Path]:
     from meshprep import io
 
     big, small = sphere(faces), sphere(50_000, uv_sphere=True)
     paths = {name: folder / name for name in
-             ("big-vtn.obj", "big-vn.obj", "small.obj", *OBJ_LAYOUTS, "big.ply", "big-ascii.ply",
-              "big-positions.ply", "big-colors.ply", "big.glb", "big.gltf")}
+             ("big-vtn.obj", "big-vn.obj", "small.obj", "colors.obj", *layout_files(layout_sizes), "big.ply",
+              "big-ascii.ply", "big-positions.ply", "big-colors.ply", "big.glb", "big.gltf")}
     write_obj(paths["big-vtn.obj"], big, ("v", "vt", "vn"))
     write_obj(paths["big-vn.obj"], big, ("v", "vn"))
     write_obj(paths["small.obj"], small, ("v", "vt", "vn"))
-    write_pymeshlab_obj(paths["meshlab.obj"], big, texture=False)
-    write_pymeshlab_obj(paths["meshlab-vt.obj"], big, texture=True)
-    write_trimesh_obj(paths["trimesh.obj"], big)
-    write_blender_obj(paths["blender.obj"], big)
-    write_switching_obj(paths["switches.obj"], big)
+    for size in layout_sizes:
+        data = sphere(size, exact=True)  # (not written where --only leaves its rows out)
+        for name, writer in OBJ_LAYOUTS.items():
+            if only in (file := f"{name}-{size // 1000}k.obj"):
+                writer(paths[file], data)
     write_colored_obj(paths["colors.obj"], big)
     scene = io.load(paths["big-vtn.obj"])
     for name in ("big.ply", "big.glb", "big.gltf"):
@@ -298,13 +319,14 @@ meshes.save_current_mesh(sys.argv[2])
 
 # -- driver -------------------------------------------------------------------------------
 
-def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str) -> list[dict]:
+def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str,
+            layout_sizes: list[int]) -> list[dict]:
     rows = []
     plan = [
         ("big-vtn.obj", "read", "pymeshlab"), ("big-vtn.obj", "write", "pymeshlab"),
         ("big-vn.obj", "read", "pymeshlab"), ("big-vn.obj", "write", "pymeshlab"),
         ("small.obj", "read", "pymeshlab"), ("small.obj", "write", "pymeshlab"),
-        *((name, op, "pymeshlab") for name in OBJ_LAYOUTS for op in ("read", "write")),
+        *((name, op, "pymeshlab") for name in layout_files(layout_sizes) for op in ("read", "write")),
         ("big-positions.ply", "read", "pymeshlab"), ("big-colors.ply", "read", "pymeshlab"),
         ("big-colors.ply", "write", "pymeshlab"),
         ("big.ply", "read", "trimesh"), ("big.ply", "write", "pymeshlab"),
@@ -345,7 +367,7 @@ def _format(row: dict) -> str:
     def seconds(value: float | None) -> str:
         return "–" if value is None else f"{value:.3f} s"
 
-    text = (f"{row['file']:<18} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
+    text = (f"{row['file']:<20} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
             f"{row['other']} {seconds(row['other_s'])}  ratio {row.get('ratio', float('nan')):.2f}")
     if "peak_over_budget" in row:
         text += f"  peak/(2×file+arrays) {row['peak_over_budget']:.2f}"
@@ -386,17 +408,20 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="about 80k faces, one repeat")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--faces", type=int, default=1_300_000)
+    parser.add_argument("--obj-faces", default="200000,1000000",
+                        help="face counts of the OBJ writer-layout rows, comma-separated")
     parser.add_argument("--json", type=Path, help="also write the rows to this file")
     parser.add_argument("--only", default="", help="only the I/O rows of files whose name has this")
     parser.add_argument("--no-startup", action="store_true", help="leave out start-up and refine")
     args = parser.parse_args()
     faces, repeat = (80_000, 1) if args.quick else (args.faces, args.repeat)
+    layout_sizes = [20_000] if args.quick else [int(size) for size in args.obj_faces.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench_io_") as tmp:
         folder = Path(tmp)
-        paths = make_inputs(folder, faces)
-        sizes = ", ".join(f"{p.name} {_file_bytes(p) / 1e6:.0f} MB" for p in paths.values())
+        paths = make_inputs(folder, faces, layout_sizes, args.only)
+        sizes = ", ".join(f"{p.name} {_file_bytes(p) / 1e6:.0f} MB" for p in paths.values() if p.exists())
         print(f"inputs: {sizes}", flush=True)
-        result = {"io": io_rows(paths, folder, repeat, args.only)}
+        result = {"io": io_rows(paths, folder, repeat, args.only, layout_sizes)}
         if not args.no_startup:
             result.update(startup=startup_rows(max(repeat, 5)), refine=refine_row(paths, folder, repeat))
     if args.json:

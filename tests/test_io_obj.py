@@ -201,3 +201,17 @@ def obj_load_with_chunk(tmp_path, text, size):
         return io.load(_write(tmp_path, text)).meshes[0]
     finally:
         obj.CHUNK_BYTES = original
+
+
+@pytest.mark.parametrize("newline", ["\n", "\r\n"])
+def test_continued_lines_keep_the_line_numbers_after_them(tmp_path, newline):
+    """A ``\\`` continuation joins two lines into one; the lines after it keep the numbers
+    an editor shows (issue 22: every later error was one line early)."""
+    lines = ["v 0 0 \\", "0", "v 1 \\", "0 \\", "0", "v 0 1 0", "f 1 2 3", "v 1 x 0", "f 1 2 4"]
+    path = _write(tmp_path, newline.join(lines) + newline)
+    with pytest.raises(MeshprepError, match=r"line 8: malformed number: 'v 1 x 0'"):
+        io.load(path)
+    # an error in a joined line names its first line, and shows it joined
+    lines[3] = "y \\"
+    with pytest.raises(MeshprepError, match=r"line 3: malformed number: 'v 1  y  0'"):
+        io.load(_write(tmp_path, newline.join(lines) + newline))

@@ -101,9 +101,8 @@ def read(path: Path, data: bytes) -> Scene:
     data = _utf8(path, data)
     if b"\n" not in data:  # old Mac line ends (CR only)
         data = data.replace(b"\r", b"\n")
-    if b"\\\n" in data or b"\\\r\n" in data:  # lines continued with '\\' are joined (error line
-        # numbers after a continuation count the joined lines as one)
-        data = re.sub(rb"\\\r?\n", b" ", data)
+    if b"\\" in data and (b"\\\n" in data or b"\\\r\n" in data):
+        data = _joined(data)
     parsed = _Parsed()
     start = 0
     while start < len(data):
@@ -174,6 +173,21 @@ def _utf8(path: Path, data: bytes) -> bytes:
                 raise MeshprepError(f"{path}: not valid {encoding.upper()} text "
                                     f"(byte {error.start})") from None
     return data
+
+
+def _joined(data: bytes) -> bytes:
+    """``data`` with the lines continued by a ``\\`` at their end joined (with a space),
+    and one empty line after the joined line per continuation, so that the lines after it
+    keep their numbers in error messages (an error in it names its first line)."""
+    pieces = re.split(rb"\\\r?\n", data)
+    out, pending = [pieces[0]], 0
+    for piece in pieces[1:]:
+        pending += 1
+        end = piece.find(b"\n") + 1
+        if end:
+            piece, pending = piece[:end] + b"\n" * pending + piece[end:], 0
+        out += [b" ", piece]
+    return b"".join(out) + b"\n" * pending
 
 
 def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
@@ -330,7 +344,6 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
     slash = run == _SLASH
     corner_starts = run_starts(solid)
     field_starts = run_starts(solid & ~slash)
-    double = np.append(slash[1:] & slash[:-1], False)
     corners = np.flatnonzero(corner_starts)
     if _grouped(corners, line_starts, len(run), 3):  # all triangles (no searching needed)
         lengths = np.full(len(line_starts), 3)
@@ -340,6 +353,7 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
         raise context.fail(int(line_starts[np.argmax(lengths < 3)]), "face with fewer than 3 corners")
     layout = _uniform_layout(corners, np.flatnonzero(field_starts), np.flatnonzero(slash), len(run))
     if layout is None:
+        double = np.append(slash[1:] & slash[:-1], False)
         layout = np.stack([per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
     run[slash] = _SPACE
     values = _numbers(context, run, np.int64, field_starts)
@@ -452,26 +466,28 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
     return values
 
 
-#: The bytes of a text of JSON numbers and white space: where a run holds only these,
-#: orjson converts it, correctly rounded as ``float()`` and two to three times faster than
-#: :func:`numpy.fromstring`; a run that is no such text (``1.``, ``.5``, ``nan``, …) is
-#: converted by numpy, as before.
-_JSON_NUMBER = np.zeros(256, dtype=bool)
-_JSON_NUMBER[np.frombuffer(b"0123456789+-.eE \t\r\n", np.uint8)] = True
+#: The bytes without which a JSON text holds nothing but numbers (no ``true``, ``false``,
+#: ``null``, string, array or object).
+_JSON_NON_NUMBERS = tuple(bytes([c]) for c in b'tfn"[{')
 
 
 def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
     """The numbers of ``run`` (fields marked as in :func:`_numbers`) read as one JSON
-    array, or an empty array where the run is not one."""
-    if not _JSON_NUMBER[run].all():
+    array by orjson (correctly rounded as ``float()``, two to three times faster than
+    :func:`numpy.fromstring`), or an empty array where the run is no such array (``1.``,
+    ``.5``, ``nan``, …: numpy converts those, as before; a field that JSON reads as more
+    or fewer numbers than one fails the caller's count)."""
+    text = run.tobytes()
+    if any(c in text for c in _JSON_NON_NUMBERS):
         return np.zeros(0)
     import orjson  # (only where text numbers are read)
 
-    text = run.copy()
     positions = np.flatnonzero(field_starts)
-    text[positions[1:] - 1] = ord(",")  # the space before each field after the first
+    commas = run.copy()
+    commas[positions[1:] - 1] = ord(",")  # the space before each field after the first
     try:
-        values = np.array(orjson.loads(b"[" + text.tobytes() + b"]"), dtype=np.float64)
+        numbers = orjson.loads(b"[" + commas.tobytes() + b"]")
+        values = np.fromiter(numbers, np.float64, len(numbers))
     except (orjson.JSONDecodeError, OverflowError):
         return np.zeros(0)
     zero = values == 0
@@ -560,8 +576,16 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
         corner = np.stack([c[0] + 1 + o for c, o in zip(columns, offset) if c is not None], axis=1)
         offset += [len(c[1]) if c is not None else 0 for c in columns]
         layout = "/".join(["{}", "{}", "{}"] if uv is not None else ["{}", "", "{}"])
+        # All face lines at once, in group order, then cut at the groups (a file may have
+        # thousands: one conversion, not one per group)
+        order = np.argsort(mesh.face_groups, kind="stable")
+        groups, firsts = np.unique(mesh.face_groups[order], return_index=True)
+        faces = corner[mesh.faces[order]]  # (F, 3, k)
+        lines = int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1))
+        ends = np.append(0, np.flatnonzero(np.frombuffer(lines, np.uint8) == _NL) + 1)
+        cuts = np.append(ends[firsts], len(lines)).tolist()
         names, now = mesh.group_names, (None, None)
-        for group in np.unique(mesh.face_groups):
+        for group, start, stop in zip(groups.tolist(), cuts[:-1], cuts[1:]):
             named = objects[group] if group < len(objects) else (None, None)
             for head, name, before in zip(("o", "g"), named, now):
                 if name is not None and name != before:
@@ -569,8 +593,7 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
             now = named
             if names and names[group]:
                 parts.append(f"usemtl {names[group]}\n".encode())
-            faces = corner[mesh.faces[mesh.face_groups == group]]  # (F, 3, k)
-            parts.append(int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1)))
+            parts.append(lines[start:stop])
     # the companions first: the output names them, so it is renamed into place last
     return {**files, path: b"".join(parts)}
 
