@@ -215,3 +215,25 @@ def test_continued_lines_keep_the_line_numbers_after_them(tmp_path, newline):
     lines[3] = "y \\"
     with pytest.raises(MeshprepError, match=r"line 3: malformed number: 'v 1  y  0'"):
         io.load(_write(tmp_path, newline.join(lines) + newline))
+
+
+def test_every_spelling_of_a_number_reads_as_float_does(tmp_path):
+    """Numbers are read as one JSON array where the text allows (orjson) and by numpy where
+    it does not: either way each value is ``float()`` of its text, bit for bit (the sign
+    of a zero too: JSON's ``-0`` is an integer)."""
+    spellings = ["-0", "-0.0", "0", "1.", ".5", "+1", "-.5", "1E+2", "-0e0", "4.9e-324", "1e-400",
+                 "1e400", "-1e400", "inf", "nan", "18446744073709551616", "123456789012345678901",
+                 "0.30000000000000004", "007", "1e5"]
+    for chunk in (spellings, spellings[:1] + ["1", "2"], ["-0", "-0", "-0"]):  # mixed, all JSON
+        rows = [chunk[i:i + 3] + ["0"] * (3 - len(chunk[i:i + 3])) for i in range(0, len(chunk), 3)]
+        text = "".join(f"v {' '.join(row)}\n" for row in rows) + "f 1 1 1\n"
+        positions = io.load(_write(tmp_path, text)).meshes[0].positions
+        expected = np.array([float(s) for s in sum(rows, [])]).reshape(-1, 3)[:1]
+        assert positions.tobytes() == expected.tobytes(), chunk
+
+
+@pytest.mark.parametrize("token", ["true", "null", "[1]", '"1"', "1,2", "{}", "1-2", "0x10"])
+def test_json_that_is_no_number_is_a_malformed_number(tmp_path, token):
+    text = f"v 0 0 0\nv 1 0 0\nv 0 {token} 0\nf 1 2 3\n"
+    with pytest.raises(MeshprepError, match=r"line 3: malformed number"):
+        io.load(_write(tmp_path, text))

@@ -476,7 +476,7 @@ def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
     array by orjson (correctly rounded as ``float()``, two to three times faster than
     :func:`numpy.fromstring`), or an empty array where the run is no such array (``1.``,
     ``.5``, ``nan``, …: numpy converts those, as before; a field that JSON reads as more
-    or fewer numbers than one fails the caller's count)."""
+    or fewer numbers than one is no such array either)."""
     text = run.tobytes()
     if any(c in text for c in _JSON_NON_NUMBERS):
         return np.zeros(0)
@@ -487,6 +487,8 @@ def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
     commas[positions[1:] - 1] = ord(",")  # the space before each field after the first
     try:
         numbers = orjson.loads(b"[" + commas.tobytes() + b"]")
+        if len(numbers) != len(positions):  # (a field such as 1,2)
+            return np.zeros(0)
         values = np.fromiter(numbers, np.float64, len(numbers))
     except (orjson.JSONDecodeError, OverflowError):
         return np.zeros(0)
