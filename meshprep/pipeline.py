@@ -18,7 +18,7 @@ import numpy as np
 from meshprep import approx, export, interop, io, planning, poses, quantize, shaders, skin
 from meshprep.analysis import check_theta, warnings
 from meshprep.errors import MeshprepError, about
-from meshprep.io import gltf_codecs
+from meshprep.io import gltf_codecs, obj
 from meshprep.io.common import MESHLAB_FORMATS, NO_NORMAL_FORMATS, no_normals_error, read_only_error
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
@@ -169,6 +169,7 @@ def prepare(scene: Scene, settings: RefineSettings, target_format: str = "glb",
     repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
     notes = [f"{scene.source}: {repaired} vertex normal(s) were zero or not finite and were "
              "replaced by face normals"] if repaired else []
+    notes += obj.elements_not_carried(scene, target_format)
     return refined, {
         "theta": settings.theta,
         "auto": choice,

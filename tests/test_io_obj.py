@@ -237,3 +237,66 @@ def test_json_that_is_no_number_is_a_malformed_number(tmp_path, token):
     text = f"v 0 0 0\nv 1 0 0\nv 0 {token} 0\nf 1 2 3\n"
     with pytest.raises(MeshprepError, match=r"line 3: malformed number"):
         io.load(_write(tmp_path, text))
+
+
+LINES_AND_POINTS = (
+    "o wire\n"
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 2 2\nv 3 3 3\nvt 0 0\nvt 1 0\n"
+    "f 1 2 3\nf 1 3 4\n"
+    "g edges\n"
+    "l 1/1 2/2 3\n"
+    "l -2 -1\n"
+    "p 5 6\n"
+)
+
+
+def _elements(scene):
+    """The l/p elements of a read OBJ as (head, (o, g), positions as lists)."""
+    return [(head, objects, positions.tolist()) for head, objects, positions in scene.document["elements"]]
+
+
+def test_lines_and_points_survive_obj_to_obj(tmp_path):
+    source = io.load(_write(tmp_path, LINES_AND_POINTS))
+    expected = [("l", ("wire", "edges"), [[0, 0, 0], [1, 0, 0], [1, 1, 0]]),
+                ("l", ("wire", "edges"), [[2, 2, 2], [3, 3, 3]]),
+                ("p", ("wire", "edges"), [[2, 2, 2], [3, 3, 3]])]
+    assert _elements(source) == expected
+    out = tmp_path / "out.obj"
+    io.save(source, out)
+    again = io.load(out)
+    assert _elements(again) == expected
+    assert again.meshes[0].face_count == 2 and again.meshes[0].vertex_count == 4
+    text = out.read_text()
+    assert "\nl 5 6 7\n" in text and "\np 10 11\n" in text
+
+
+def test_lines_and_points_survive_refine(tmp_path, shared_meshes):
+    text = (shared_meshes / "spot.obj").read_text()
+    count = text.count("\nv ") + text.startswith("v ")
+    source = _write(tmp_path, text + f"l 1 2 3\np -1 {count}\n", "spot.obj")
+    out = tmp_path / "refined.obj"
+    result = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.875"])
+    assert result.exit_code == 0, result.output
+    # (the output names its object after the file, so the elements are in 'o spot')
+    assert [(h, pos) for h, _, pos in _elements(io.load(out))] == \
+        [(h, pos) for h, _, pos in _elements(io.load(source))]
+
+
+@pytest.mark.parametrize("line, problem", [("l 1 x", "line 5: malformed 'l' element"),
+                                           ("p -4", "line 5: 'p' element without valid vertex indices"),
+                                           ("l", "line 5: 'l' element without valid vertex indices"),
+                                           ("p 0", "line 5: 'p' element without valid vertex indices"),
+                                           ("l 1 9", "line 5: 'l' index 9 out of range")])
+def test_bad_lines_and_points_are_errors_naming_the_line(tmp_path, line, problem):
+    with pytest.raises(MeshprepError, match=problem):
+        io.load(_write(tmp_path, f"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n{line}\n"))
+
+
+def test_lines_and_points_not_carried_to_gltf_are_a_warning(tmp_path):
+    source = _write(tmp_path, LINES_AND_POINTS)
+    for suffix, warned in ((".glb", True), (".ply", True), (".obj", False)):
+        result = CliRunner().invoke(main, ["refine", str(source), str(tmp_path / f"out{suffix}"),
+                                           "--theta", "0.875"])
+        assert result.exit_code == 0, result.output
+        line = f"warning: {source}: 3 OBJ 'l'/'p' (polyline, point) element(s) not carried to {suffix}"
+        assert (line in result.stderr) == warned, result.stderr

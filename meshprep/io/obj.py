@@ -95,6 +95,8 @@ class _Parsed:
     lines: int = 0
     comments: list[str] = field(default_factory=list)
     mtllib: list[str] = field(default_factory=list)
+    #: the ``l`` and ``p`` lines: (head, (o, g), one-based absolute ``v`` indices, line)
+    elements: list[tuple[str, tuple, list[int], int]] = field(default_factory=list)
 
 
 def read(path: Path, data: bytes) -> Scene:
@@ -151,7 +153,31 @@ def read(path: Path, data: bytes) -> Scene:
     materials.texture_files(library)  # (the textures are inputs too: never overwritten)
     return Scene([mesh], source=str(path), format="obj",
                  document={"mtllib": parsed.mtllib, "library": library,
-                           "objects": [key[:2] for key in parsed.group_names]})
+                           "objects": [key[:2] for key in parsed.group_names],
+                           "elements": _elements(path, parsed.elements, v)})
+
+
+def elements_not_carried(scene: Scene, target_format: str) -> list[str]:
+    """The one-line warning for an OBJ's ``l``/``p`` elements where the output format
+    ``target_format`` (``"glb"``, ``"ply"``, …) has no place for them (none for OBJ)."""
+    elements = (scene.document or {}).get("elements") if scene.format == "obj" else None
+    if not elements or target_format == "obj":
+        return []
+    return [f"{scene.source}: {len(elements)} OBJ 'l'/'p' (polyline, point) element(s) not "
+            f"carried to .{target_format} (an .obj output keeps them)"]
+
+
+def _elements(path: Path, elements: list, v: np.ndarray) -> list[tuple[str, tuple, np.ndarray]]:
+    """The ``l`` (polyline) and ``p`` (point) elements as (head, (o, g), (k, 3) float64
+    positions): kept by position, as no face uses their vertices (an ``l``'s ``vt`` is
+    not kept)."""
+    kept = []
+    for head, objects, indices, line in elements:
+        if max(indices) > len(v):
+            raise MeshprepError(f"{path}: line {line}: '{head}' index {max(indices)} out of range "
+                                f"(file has {len(v)} 'v' lines)")
+        kept.append((head, objects, v[np.array(indices) - 1]))
+    return kept
 
 
 #: Byte order marks of the Unicode encodings an OBJ may come in (UTF-32 before UTF-16:
@@ -210,10 +236,10 @@ def _parse_chunk(path: Path, chunk: bytes, parsed: _Parsed) -> None:
     kind[vertex_like & (b1 == ord("t")) & (b2 <= _SPACE)] = _VT
     kind[vertex_like & (b1 == ord("n")) & (b2 <= _SPACE)] = _VN
     kind[(b0 == ord("f")) & (b1 <= _SPACE)] = _F
-    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#go", np.uint8)))
+    special = np.flatnonzero((kind == 0) & np.isin(b0, np.frombuffer(b"um#golp", np.uint8)))
     states = [tuple(parsed.state)]  # the (o, g, usemtl) before the chunk, then at each change
-    group_lines = _special_lines(chunk, starts, ends, special, parsed, states)
     context = _Context(path, chunk, starts, ends, parsed.lines)
+    group_lines = _special_lines(context, special, kind, parsed, states)
     parsed.lines += len(starts)
     text = buf.copy()  # heads become spaces, and '/' in faces
     text[starts[kind > 0]] = _SPACE
@@ -273,7 +299,11 @@ class _Context:
 
     def fail(self, position: int, problem: str) -> MeshprepError:
         """An error naming the line holding byte ``position`` of the gathered bytes."""
-        line = int(self.lines[np.searchsorted(self.line_starts, position, side="right") - 1])
+        return self.fail_line(int(self.lines[np.searchsorted(self.line_starts, position, side="right") - 1]),
+                              problem)
+
+    def fail_line(self, line: int, problem: str) -> MeshprepError:
+        """An error naming line ``line`` of the chunk."""
         text = self.chunk[self.starts[line]:self.ends[line]].decode("utf-8", "replace").strip()
         if len(text) > 60:
             text = text[:57] + "..."
@@ -421,13 +451,15 @@ def _uniform_layout(corners: np.ndarray, fields: np.ndarray, slashes: np.ndarray
 _STATE = {"o": 0, "g": 1, "usemtl": 2}
 
 
-def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np.ndarray,
-                   parsed: _Parsed, states: list[tuple]) -> np.ndarray:
-    """Handle ``o``, ``g``, ``usemtl``, ``mtllib`` and ``# meshprep`` lines; returns the
-    chunk's ``o``/``g``/``usemtl`` line numbers, appending the state each sets to ``states``."""
+def _special_lines(context: _Context, lines: np.ndarray, kind: np.ndarray, parsed: _Parsed,
+                   states: list[tuple]) -> np.ndarray:
+    """Handle ``o``, ``g``, ``usemtl``, ``mtllib``, ``l``, ``p`` and ``# meshprep`` lines;
+    returns the chunk's ``o``/``g``/``usemtl`` line numbers, appending the state each sets
+    to ``states``."""
     group_lines = []
+    v_before = None
     for line in lines.tolist():
-        text = chunk[starts[line]:ends[line]].decode("utf-8", "replace").strip()
+        text = context.chunk[context.starts[line]:context.ends[line]].decode("utf-8", "replace").strip()
         head, _, rest = text.partition(" ")
         if head in _STATE:  # a new (o, g, usemtl): the group of the faces after it
             parsed.state[_STATE[head]] = rest.strip() or None
@@ -435,6 +467,18 @@ def _special_lines(chunk: bytes, starts: np.ndarray, ends: np.ndarray, lines: np
             states.append(tuple(parsed.state))
         elif head == "mtllib":
             parsed.mtllib.append(rest.strip())
+        elif head in ("l", "p"):
+            if v_before is None:  # (relative indices count back from the v lines before)
+                v_before = parsed.counts[0] + np.cumsum(kind == _V)
+            try:
+                indices = [int(corner.partition("/")[0]) for corner in rest.split()]
+            except ValueError:
+                raise context.fail_line(line, f"malformed '{head}' element") from None
+            if not indices or 0 in indices or min(indices) < -v_before[line]:
+                raise context.fail_line(line, f"'{head}' element without valid vertex indices")
+            indices = [i if i > 0 else int(v_before[line]) + i + 1 for i in indices]
+            parsed.elements.append((head, tuple(parsed.state[:2]), indices,
+                                    context.line_base + line + 1))
         elif (match := re.match(r"#\s?(meshprep .*)$", text)) is not None:
             parsed.comments.append(match.group(1))
     return np.array(group_lines, dtype=np.int64)
@@ -596,8 +640,30 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
             if names and names[group]:
                 parts.append(f"usemtl {names[group]}\n".encode())
             parts.append(lines[start:stop])
+    parts += _element_lines(document.get("elements") or [], int(offset[0]),
+                            scene.meshes[-1].attributes.get("color") is not None)
     # the companions first: the output names them, so it is renamed into place last
     return {**files, path: b"".join(parts)}
+
+
+def _element_lines(elements: list, offset: int, colored: bool) -> list[bytes]:
+    """The ``v`` lines of the ``l``/``p`` elements' vertices (numbered after the
+    ``offset`` before them; white where the ``v`` lines have colours), then the elements
+    under their ``o``/``g``."""
+    if not elements:
+        return []
+    rows = np.concatenate([positions for _, _, positions in elements])
+    parts = [float_lines("v ", np.c_[rows, np.ones_like(rows)] if colored else rows)]
+    now: tuple = (None, None)
+    for head, objects, positions in elements:
+        for name, before, key in zip(objects, now, ("o", "g")):
+            if name is not None and name != before:
+                parts.append(f"{key} {name}\n".encode())
+        now = objects
+        numbers = range(offset + 1, offset + 1 + len(positions))
+        parts.append(f"{head} {' '.join(map(str, numbers))}\n".encode())
+        offset += len(positions)
+    return parts
 
 
 def _unique_values(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
