@@ -3,11 +3,14 @@ invisible, every malformed line one error naming the file and the line, partial 
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import corner_records
 from meshprep_cli.commands import main
+from test_export import error_codes, validate_gltf
 
 from meshprep import io
 from meshprep.errors import MeshprepError
@@ -300,3 +303,21 @@ def test_lines_and_points_not_carried_to_gltf_are_a_warning(tmp_path):
         assert result.exit_code == 0, result.output
         line = f"warning: {source}: 3 OBJ 'l'/'p' (polyline, point) element(s) not carried to {suffix}"
         assert (line in result.stderr) == warned, result.stderr
+
+
+@pytest.mark.parametrize("text, node, extras", [
+    ("o robot\n{v}g arm\nf 1 2 3\ng leg\nusemtl red\nf 2 4 3\n", "robot",
+     [{"object": "robot", "group": "arm"}, {"object": "robot", "group": "leg"}]),
+    ("o one\n{v}f 1 2 3\no two\nf 2 4 3\n", "m", [{"object": "one"}, {"object": "two"}]),
+    ("{v}f 1 2 3\nf 2 4 3\n", "m", [None])])
+def test_object_and_group_names_reach_gltf(tmp_path, text, node, extras):
+    """OBJ -> glTF keeps the o and g names: the one o names the node and mesh (as Blender
+    names its object), and every primitive (one per o, g, usemtl group) has its o and g
+    in extras; a file without either is named after the file."""
+    source = _write(tmp_path, text.format(v="v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n"))
+    out = tmp_path / "out.gltf"
+    io.save(io.load(source), out)
+    document = json.loads(out.read_text())
+    assert [n["name"] for n in document["nodes"]] == [node] and document["meshes"][0]["name"] == node
+    assert [p.get("extras") for p in document["meshes"][0]["primitives"]] == extras
+    assert not error_codes(validate_gltf(out)[0])

@@ -842,11 +842,17 @@ def _new_document(scene: Scene, path: Path, images: dict[Path, bytes],
     writer = _BlobWriter(document)
     # an OBJ's .mtl, a PLY's TextureFile textures
     library = (scene.document or {}).get("library") if scene.format in ("obj", "ply") else None
+    # an OBJ's (o, g) names per face group: the o names the mesh and node where there is
+    # one (as Blender names its object), and each primitive carries its o and g in extras
+    objects = ((scene.document or {}).get("objects") or []) if scene.format == "obj" else []
+    single = {o for o, _ in objects}
     made: dict[str, int] = {}
     texture = _texture_maker(document, writer, library, path, images)
     for mesh, encoding in zip(scene.meshes, encodings):
         if scene.format in ("obj", "ply"):
             mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
+        if len(single) == 1 and None not in single:
+            mesh = replace(mesh, name=next(iter(single)))
         gltf_mesh: dict = {"primitives": []}
         if mesh.name:
             gltf_mesh["name"] = mesh.name
@@ -862,6 +868,9 @@ def _new_document(scene: Scene, path: Path, images: dict[Path, bytes],
                         {"name": name} if statements is None else
                         materials.gltf_material(name, statements, texture))
                 primitive["material"] = made[name]
+            if group < len(objects) and any(objects[group]):  # the OBJ's o and g names
+                primitive["extras"] = {key: name for key, name in zip(("object", "group"), objects[group])
+                                       if name is not None}
             _encode_primitive(writer, mesh, mesh.faces[mesh.face_groups == group], primitive,
                               normals=encoding)
             gltf_mesh["primitives"].append(primitive)
