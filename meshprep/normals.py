@@ -37,11 +37,16 @@ def repair_normals(mesh: Mesh, normals: str | None = None) -> Mesh:
     says (:func:`with_computed_normals`; :data:`DEFAULT_NORMALS` where None): the mesh
     returned is then a new one where vertices were split. Non-unit normals are normalized;
     zero or non-finite ones are replaced by the area-weighted normal of the faces at that
-    position.
+    position. A reader that has normals for some vertices only marks the others
+    ``info["normals_missing"]`` ((V,) bool): those are computed as ``normals`` says
+    (:func:`fill_missing_normals`).
     """
     info = mesh.info
     if len(mesh.normals) != mesh.vertex_count:
         return with_computed_normals(mesh, normals or DEFAULT_NORMALS)
+    if info.get("normals_missing") is not None:
+        mesh = fill_missing_normals(mesh, info.pop("normals_missing"), normals or DEFAULT_NORMALS)
+        info = mesh.info
     info.setdefault("normals_source", "file")
     info.setdefault("normals_computed", 0)
     normals = mesh.normals
@@ -61,18 +66,34 @@ def repair_normals(mesh: Mesh, normals: str | None = None) -> Mesh:
     return mesh
 
 
-def fill_missing_normals(mesh: Mesh, missing: np.ndarray) -> Mesh:
-    """Compute the normals of the vertices a file gave none (``missing``: (V,) bool), in
-    place, keeping the authored ones; ``Mesh.info`` says ``normals_source:
-    "file+computed"`` and ``normals_computed``: how many were computed.
+def fill_missing_normals(mesh: Mesh, missing: np.ndarray, mode: str) -> Mesh:
+    """Compute the normals of the vertices a file gave none (``missing``: (V,) bool) as
+    ``mode`` says (:data:`NORMALS_CHOICES`, as for a file without normals: the faces
+    around each of those positions, authored or not, joined across the edges within the
+    crease angle), keeping the authored ones; ``Mesh.info`` says ``normals_source:
+    "file+computed"``, ``normals_mode`` and ``normals_computed``: how many were computed.
 
-    The computed ones are :func:`computed_normals` (angle-weighted over all faces at the
-    position), as for a file without normals.
+    In place where every missing vertex gets its position's smooth normal; otherwise a new
+    mesh whose missing vertices are split where their corners' normals differ.
     """
     missing = np.asarray(missing, dtype=bool)
-    mesh.normals[missing] = computed_normals(mesh.positions, mesh.faces)[missing]
-    mesh.info.update(normals_source="file+computed", normals_computed=int(missing.sum()))
-    return mesh
+    angle = crease_angle(mode)
+    ids = position_ids(mesh.positions)
+    cross, unit, angles = _face_geometry(mesh.positions, mesh.faces)
+    smooth = _smooth_normals(ids, mesh.faces, cross, unit, angles, mesh.positions)
+    corner = None if angle is None else _corner_normals(ids[mesh.faces], unit, angles,
+                                                        smooth[mesh.faces], angle)
+    authored = len(missing) - int(missing.sum())
+    if corner is None:
+        mesh.normals[missing] = smooth[missing]
+        result = mesh
+    else:
+        keep = ~missing[mesh.faces]  # the authored corners keep theirs (one per vertex)
+        corner[keep] = mesh.normals[mesh.faces[keep]]
+        result = split_by_corner(mesh, "normals", corner)
+    result.info.update(normals_source="file+computed", normals_mode=mode,
+                       normals_computed=result.vertex_count - authored)
+    return result
 
 
 def computed_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:

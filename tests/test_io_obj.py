@@ -139,7 +139,7 @@ def test_faces_without_vn_keep_the_authored_normals(tmp_path):
 def test_inspect_shows_authored_and_computed_normals(tmp_path):
     result = CliRunner().invoke(main, ["inspect", str(_write(tmp_path, PARTIAL_NORMALS))])
     assert result.exit_code == 0, result.output
-    assert "normals: file+computed (4 computed," in result.output
+    assert "normals: file+computed (angle:30) (4 computed," in result.output
     result = CliRunner().invoke(main, ["inspect", str(tmp_path / "m.obj"), "--json"])
     assert '"normals_computed": 4' in result.output
 
@@ -321,3 +321,34 @@ def test_object_and_group_names_reach_gltf(tmp_path, text, node, extras):
     assert [n["name"] for n in document["nodes"]] == [node] and document["meshes"][0]["name"] == node
     assert [p.get("extras") for p in document["meshes"][0]["primitives"]] == extras
     assert not error_codes(validate_gltf(out)[0])
+
+
+#: A unit cube whose top (two triangles) has authored normals, the other ten faces none.
+CUBE_TOP_NORMALS = (
+    "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nvn 0 0 1\n"
+    "f 5//1 6//1 7//1\nf 5//1 7//1 8//1\n"
+    "f 1 3 2\nf 1 4 3\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n")
+
+
+def test_corners_without_vn_follow_the_normals_mode(tmp_path):
+    """The corners a file gives no vn get normals as --normals says: at the default crease
+    angle a cube's faces without vn stay flat (their vertices split), with smooth they
+    share one normal per corner of the cube, as before; the authored ones are kept."""
+    path = _write(tmp_path, CUBE_TOP_NORMALS)
+    for mode in (None, "angle:30", "smooth"):
+        mesh = io.load(path, normals=mode).meshes[0]
+        top = np.isin(np.arange(mesh.vertex_count), mesh.faces[:2].ravel())
+        assert np.array_equal(mesh.normals[top], np.tile([0.0, 0.0, 1.0], (4, 1)))
+        corner = mesh.normals[mesh.faces[2:]]  # (10, 3, 3)
+        e1 = mesh.positions[mesh.faces[2:, 1]] - mesh.positions[mesh.faces[2:, 0]]
+        e2 = mesh.positions[mesh.faces[2:, 2]] - mesh.positions[mesh.faces[2:, 0]]
+        face = np.cross(e1, e2)
+        flat = np.allclose(corner, np.broadcast_to(face[:, None, :], corner.shape))
+        assert mesh.info["normals_source"] == "file+computed"
+        assert mesh.info["normals_mode"] == (mode or "angle:30")
+        if mode == "smooth":
+            assert not flat and mesh.vertex_count == 4 + 8 and mesh.info["normals_computed"] == 8
+            computed = computed_normals(mesh.positions, mesh.faces)
+            assert np.array_equal(mesh.normals[~top], computed[~top])
+        else:
+            assert flat and mesh.vertex_count == 4 + 5 * 4 and mesh.info["normals_computed"] == 20

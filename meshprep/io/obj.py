@@ -37,7 +37,6 @@ from meshprep.io.common import (
     run_starts,
 )
 from meshprep.mesh import Mesh, Scene, unique_rows_in_order
-from meshprep.normals import fill_missing_normals
 
 #: Bytes of file parsed per step: big enough that numpy's per-call cost vanishes, small
 #: enough that the per-byte masks (about ten times the chunk) stay small beside the file.
@@ -146,8 +145,8 @@ def read(path: Path, data: bytes) -> Scene:
         name=path.stem,
         info={"polygons_triangulated": triangulated},
     )
-    if len(normals) and not with_normal.all():  # keep the authored normals, compute the rest
-        fill_missing_normals(mesh, ~with_normal)
+    if len(normals) and not with_normal.all():  # keep the authored normals; the rest are
+        mesh.info["normals_missing"] = ~with_normal  # computed as --normals says (io.accept)
     mesh.tags = read_tags(path, parsed.comments)
     library = materials.read_library(path, parsed.mtllib)
     materials.texture_files(library)  # (the textures are inputs too: never overwritten)
