@@ -332,7 +332,7 @@ def _parse_vertex_data(context: _Context, name: str, run: np.ndarray, line_start
             expected = " or ".join(map(str, allowed)) if width in WIDTHS[name] else WIDTHS[name]
             raise context.fail(int(line_starts[line]), f"'{name}' line with {per_line[line]} "
                                f"numbers (expected {expected})")
-    values = _numbers(context, run, np.float64, field_starts)
+    values = _numbers(context, run, np.float64, fields)
     if name != "v":
         parsed.rows[name].append(values.reshape(-1, width), parsed.rest_per_chunk)
     else:
@@ -380,16 +380,17 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
         lengths = per_segment(corner_starts, line_starts)
     if (lengths < 3).any():
         raise context.fail(int(line_starts[np.argmax(lengths < 3)]), "face with fewer than 3 corners")
-    layout = _uniform_layout(corners, np.flatnonzero(field_starts), np.flatnonzero(slash), len(run))
+    fields = np.flatnonzero(field_starts)
+    layout = _uniform_layout(corners, fields, np.flatnonzero(slash), len(run))
+    uniform = layout is not None
     if layout is None:
         double = np.append(slash[1:] & slash[:-1], False)
         layout = np.stack([per_segment(mask, corners) for mask in (field_starts, slash, double)], axis=1)
+        uniform = (layout == layout[0]).all()
     run[slash] = _SPACE
-    values = _numbers(context, run, np.int64, field_starts)
-    uniform = (layout == layout[0]).all()
-    if len(values) and np.abs(values).max() >= 2**31:
-        raise context.fail(int(np.flatnonzero(field_starts)[np.argmax(np.abs(values) >= 2**31)]),
-                           "face index out of range")
+    values = _numbers(context, run, np.int64, fields)
+    if len(values) and (values.max() >= 2**31 or values.min() <= -2**31):
+        raise context.fail(int(fields[np.argmax(np.abs(values) >= 2**31)]), "face index out of range")
     triples = np.zeros((len(corners), 3), dtype=np.int32)  # (half the memory of int64)
     if uniform and tuple(layout[0]) in _LAYOUTS:
         triples[:, _LAYOUTS[tuple(layout[0])]] = values.reshape(len(corners), -1)
@@ -403,8 +404,7 @@ def _parse_faces(context: _Context, run: np.ndarray, line_starts: np.ndarray,
         within = np.arange(len(values)) - np.repeat(np.cumsum(count) - count, count)
         triples[owner, within + ((code[owner] == 221) & (within == 1))] = values
     if (values == 0).any():  # OBJ counts from 1
-        raise context.fail(int(np.flatnonzero(field_starts)[np.argmax(values == 0)]),
-                           "face index 0")
+        raise context.fail(int(fields[np.argmax(values == 0)]), "face index 0")
     negative = triples < 0
     if negative.any():  # relative indices count back from the data defined so far
         before = np.repeat(counts_before(), lengths, axis=0)
@@ -483,13 +483,14 @@ def _special_lines(context: _Context, lines: np.ndarray, kind: np.ndarray, parse
     return np.array(group_lines, dtype=np.int64)
 
 
-def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.ndarray) -> np.ndarray:
-    """The numbers of ``run``, one per field (a run of non-space bytes; ``field_starts``
-    marks their first bytes), or an error naming the line of the first that is no number."""
-    count = int(np.count_nonzero(field_starts))
+def _numbers(context: _Context, run: np.ndarray, dtype: type, positions: np.ndarray) -> np.ndarray:
+    """The numbers of ``run``, one per field (a run of non-space bytes; ``positions``: the
+    sorted indices of their first bytes), or an error naming the line of the first that is
+    no number."""
+    count = len(positions)
     values = np.zeros(0, dtype=dtype)
     if count and dtype is np.float64:
-        values = _json_floats(run, field_starts)
+        values = _json_floats(run, positions)
     if count and len(values) != count:  # (numpy reads a blank text as one -1)
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)  # it stops at unmatched data
@@ -499,7 +500,6 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
                 pass
     if len(values) != count:
         convert = float if dtype is np.float64 else int
-        positions = np.flatnonzero(field_starts)
         for start, end in zip(positions.tolist(), np.append(positions[1:], len(run)).tolist()):
             try:
                 convert(run[start:end].tobytes())
@@ -514,10 +514,10 @@ def _numbers(context: _Context, run: np.ndarray, dtype: type, field_starts: np.n
 _JSON_NON_NUMBERS = tuple(bytes([c]) for c in b'tfn"[{')
 
 
-def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
-    """The numbers of ``run`` (fields marked as in :func:`_numbers`) read as one JSON
-    array by orjson (correctly rounded as ``float()``, two to three times faster than
-    :func:`numpy.fromstring`), or an empty array where the run is no such array (``1.``,
+def _json_floats(run: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """The numbers of ``run`` (fields starting at ``positions``, as in :func:`_numbers`)
+    read as one JSON array by orjson (correctly rounded as ``float()``, two to three times
+    faster than :func:`numpy.fromstring`), or an empty array where the run is no such array (``1.``,
     ``.5``, ``nan``, …: numpy converts those, as before; a field that JSON reads as more
     or fewer numbers than one is no such array either)."""
     text = run.tobytes()
@@ -525,7 +525,6 @@ def _json_floats(run: np.ndarray, field_starts: np.ndarray) -> np.ndarray:
         return np.zeros(0)
     import orjson  # (only where text numbers are read)
 
-    positions = np.flatnonzero(field_starts)
     commas = run.copy()
     commas[positions[1:] - 1] = ord(",")  # the space before each field after the first
     try:
