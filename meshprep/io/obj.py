@@ -1,13 +1,15 @@
 """OBJ: one vertex per distinct ``v/vt/vn`` corner triple; a face group per (``o``, ``g``,
-``usemtl``) survives a round trip, and the ``.mtl`` with its textures is written beside
-the output (:mod:`meshprep.io.materials`); tags in ``# meshprep`` comments and a sidecar.
+``usemtl``) survives a round trip, and so do ``l``/``p`` elements; the ``.mtl`` with its
+textures is written beside the output (:mod:`meshprep.io.materials`); tags in
+``# meshprep`` comments and a sidecar.
 
 trimesh's OBJ loader is not used: it drops normals and UVs when the material library is
 missing and keeps quads untriangulated with ``maintain_order``. tinyobjloader reads a
 malformed number as a silent value. This reader is numpy over the file's bytes, a chunk
 of lines at a time: every line is classified by its first bytes, then the lines of each
 kind are gathered (however the kinds interleave: MeshLab writes ``vn`` and ``v`` in turn)
-and converted in one :func:`numpy.fromstring` call per kind (correctly rounded, as
+and converted in one call per kind (the floats as one JSON array by orjson, or by
+:func:`numpy.fromstring` where the text is no JSON: correctly rounded either way, as
 ``float()``), the face indices in another, and every line's count of
 numbers and every face corner's ``/`` layout is checked against what was converted, so
 that a malformed line is an error naming its line number, never a silent zero.
