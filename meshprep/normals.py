@@ -77,12 +77,7 @@ def fill_missing_normals(mesh: Mesh, missing: np.ndarray, mode: str) -> Mesh:
     mesh whose missing vertices are split where their corners' normals differ.
     """
     missing = np.asarray(missing, dtype=bool)
-    angle = crease_angle(mode)
-    ids = position_ids(mesh.positions)
-    cross, unit, angles = _face_geometry(mesh.positions, mesh.faces)
-    smooth = _smooth_normals(ids, mesh.faces, cross, unit, angles, mesh.positions)
-    corner = None if angle is None else _corner_normals(ids[mesh.faces], unit, angles,
-                                                        smooth[mesh.faces], angle)
+    smooth, corner = _mode_normals(mesh, mode)
     authored = len(missing) - int(missing.sum())
     if corner is None:
         mesh.normals[missing] = smooth[missing]
@@ -270,6 +265,17 @@ def crease_angle(mode: str) -> float | None:
     return angle
 
 
+def _mode_normals(mesh: Mesh, mode: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """The (V, 3) smooth normals of ``mesh`` and the (F, 3, 3) corner normals ``mode``
+    gives (None where every corner keeps its vertex's smooth normal)."""
+    angle = crease_angle(mode)
+    ids = position_ids(mesh.positions)
+    geometry = _Geometry(mesh.positions, mesh.faces)
+    smooth = _smooth_normals(ids, mesh.faces, geometry, mesh.positions)
+    corner = None if angle is None else _corner_normals(ids, mesh.faces, geometry, smooth, angle)
+    return smooth, corner
+
+
 def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
     """``mesh`` (without normals) with normals computed as ``mode`` says (see
     :data:`NORMALS_CHOICES`), and ``info`` saying so (``normals_source: "computed"``,
@@ -277,11 +283,7 @@ def with_computed_normals(mesh: Mesh, mode: str = DEFAULT_NORMALS) -> Mesh:
     place; otherwise a new mesh is returned whose vertices are split where their corners'
     normals differ (every attribute copied to the split vertices, faces and groups as
     they were)."""
-    angle = crease_angle(mode)
-    ids = position_ids(mesh.positions)
-    geometry = _Geometry(mesh.positions, mesh.faces)
-    smooth = _smooth_normals(ids, mesh.faces, geometry, mesh.positions)
-    corner = None if angle is None else _corner_normals(ids, mesh.faces, geometry, smooth, angle)
+    smooth, corner = _mode_normals(mesh, mode)
     if corner is None:
         mesh.normals = smooth
         result = mesh
