@@ -291,15 +291,28 @@ def _fans(faces: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.nda
     return order, starts, counts
 
 
-def _ring_min(values: np.ndarray, faces: np.ndarray, order: np.ndarray, starts: np.ndarray,
-              counts: np.ndarray) -> np.ndarray:
-    """(V,) the smallest of ``values`` over each vertex's closed 1-ring."""
-    per_face = values[faces].min(axis=1)
-    used = counts > 0
-    out = values.copy()
-    out[used] = np.minimum(out[used],
-                           np.minimum.reduceat(per_face[order // 3], starts[used]))
-    return out
+class _Rings:
+    """The 1-rings of a mesh's vertices, for repeated ring minima (:meth:`min`).
+
+    ``order``, ``starts``, ``counts`` as :func:`_fans` returns them; ``columns`` the faces'
+    three corner columns, contiguous (a gather per column is much faster than a row min).
+    """
+
+    def __init__(self, faces: np.ndarray, count: int):
+        self.order, self.starts, self.counts = _fans(faces, count)
+        self.columns = [np.ascontiguousarray(faces[:, k]) for k in range(3)]
+        self.used = self.counts > 0
+        self.face_of = self.order // 3
+        self.used_starts = self.starts[self.used]
+
+    def min(self, values: np.ndarray) -> np.ndarray:
+        """(V,) the smallest of ``values`` (V,) over each vertex's closed 1-ring."""
+        a, b, c = self.columns
+        per_face = np.minimum(np.minimum(values[a], values[b]), values[c])
+        out = values.copy()
+        out[self.used] = np.minimum(out[self.used],
+                                    np.minimum.reduceat(per_face[self.face_of], self.used_starts))
+        return out
 
 
 def _ranges(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -319,7 +332,8 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     distance failed) for some collapse.
     """
     count = len(positions)
-    order, starts, counts = _fans(faces, count)
+    rings = _Rings(faces, count)
+    order, starts, counts = rings.order, rings.starts, rings.counts
     corner_u = faces.ravel()
     corner_v = faces[:, [1, 2, 0]].ravel()
     cost = np.full(len(corner_u), np.inf)
@@ -338,11 +352,9 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     rank[live_ids[np.lexsort((live_ids, best[live_ids]))]] = np.arange(len(live_ids))
     picked = np.zeros(count, dtype=bool)
     for _ in range(MIS_ROUNDS):  # local minima, then local minima of the rest not in conflict
-        near = _ring_min(_ring_min(rank, faces, order, starts, counts), faces, order, starts,
-                         counts)
+        near = rings.min(rings.min(rank))
         picked |= live & (near == rank)
-        conflict = _ring_min(_ring_min(np.where(picked, 0.0, 1.0), faces, order, starts, counts),
-                             faces, order, starts, counts) == 0
+        conflict = rings.min(rings.min(np.where(picked, 0.0, 1.0))) == 0
         live &= ~conflict
         rank = np.where(live, rank, float(count))
         if not live.any():
@@ -364,8 +376,11 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     new[np.arange(len(new)), slot] = pv
     # topology: u and v share exactly the two neighbours across the edge (link condition)
     neighbour = corner_v[pair_corner]
-    edges = np.sort(np.minimum(pid[corner_u], pid[corner_v]) * (count + 1)
-                    + np.maximum(pid[corner_u], pid[corner_v]))
+    target = np.zeros(count, dtype=bool)  # only the edges at a target position are probed
+    target[pid[v]] = True
+    at_target = target[pid[corner_u]] | target[pid[corner_v]]
+    ends_u, ends_v = pid[corner_u[at_target]], pid[corner_v[at_target]]
+    edges = np.sort(np.minimum(ends_u, ends_v) * (count + 1) + np.maximum(ends_u, ends_v))
     probe = (np.minimum(pid[pv], pid[neighbour]) * (count + 1)
              + np.maximum(pid[pv], pid[neighbour]))
     found = np.searchsorted(edges, probe)
@@ -380,10 +395,11 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     new_normal = np.cross(positions[new[:, 1]] - positions[new[:, 0]],
                           positions[new[:, 2]] - positions[new[:, 0]])
     new_size = np.linalg.norm(new_normal, axis=1)
-    longest = (np.linalg.norm(positions[new] - positions[np.roll(new, 1, axis=1)], axis=2)
-               .max(axis=1))
+    corners = positions[new]
+    sides = corners - corners[:, [1, 2, 0]]
+    longest_squared = np.einsum("fki,fki->fk", sides, sides).max(axis=1)
     turn = np.einsum("ij,ij->i", old_normal, new_normal)
-    shape_ok = ~stay | ((new_size > MIN_AREA_RATIO * longest**2)
+    shape_ok = ~stay | ((new_size > MIN_AREA_RATIO * longest_squared)
                         & (turn >= MAX_TURN_COS * new_size * np.linalg.norm(old_normal, axis=1)))
     theta_ok = np.ones(len(new), dtype=bool)
     theta_ok[stay] = Criterion(sets, theta, True).cos_phi(new[stay]) >= theta
@@ -411,7 +427,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
         rank_v = np.full(count, np.inf)
         mixed = np.flatnonzero(~np.isnan(blended[:, 0]))
         rank_v[v[pick[mixed]]] = mixed
-        clash = _ring_min(rank_v, faces, order, starts, counts)[v[pick[mixed]]] < mixed
+        clash = rings.min(rank_v)[v[pick[mixed]]] < mixed
         alone = np.ones(len(pick), dtype=bool)
         alone[mixed[clash]] = False
         pick, blended = pick[alone], blended[alone]
