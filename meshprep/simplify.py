@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,7 @@ MIN_AREA_RATIO = 1e-6
 #: The distance bound's allowance for float64 rounding, relative to the fan's size.
 ROUNDING = 2.0**-40
 #: Rounds of choosing independent vertices per pass (each adds local minima among the
-#: candidates not within two rings of one chosen).
+#: candidates not next to one chosen).
 MIS_ROUNDS = 3
 #: Reasons a candidate collapse is rejected, as counted in the report.
 REASONS = ("theta", "distance", "topology", "shape")
@@ -215,7 +216,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     cap = 0 if target_faces is None else target_faces
     passes = 0
     while len(faces) > cap:
-        chosen = _pass(positions, faces, error, pid, quadric, alive & ~stuck, sets, theta,
+        candidates = alive & ~stuck
+        near = _near(faces, pid, candidates)
+        chosen = _pass(positions, faces[near], error[near], pid, quadric, candidates, sets, theta,
                        max_distance, len(faces) - cap, rejected, free)
         if chosen is None:
             break
@@ -262,6 +265,18 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         "rejected": rejected, "blocked": blocked_by, "binds": binds,
         "seconds": time.perf_counter() - start,
     }
+
+
+def _near(faces: np.ndarray, pid: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """(F,) bool: the faces at a position in the closed 1-ring of a candidate's. A pass
+    needs no other: the fans, links and rings it reads are those of candidates and of
+    their neighbours (faces (F, 3) int64, pid (V,) position ids, candidates (V,) bool)."""
+    mark = np.zeros(int(pid.max(initial=-1)) + 1, dtype=bool)
+    mark[pid[candidates]] = True
+    at = mark[pid[faces]].any(axis=1)
+    ring = np.zeros_like(mark)
+    ring[pid[faces[at]]] = True
+    return ring[pid[faces]].any(axis=1)
 
 
 def _quadrics(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray) -> np.ndarray:
@@ -347,66 +362,50 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     live = np.isfinite(best)
     if not live.any():
         return None
-    rank = np.full(count, float(count))
-    live_ids = np.flatnonzero(live)
-    rank[live_ids[np.lexsort((live_ids, best[live_ids]))]] = np.arange(len(live_ids))
-    picked = np.zeros(count, dtype=bool)
-    for _ in range(MIS_ROUNDS):  # local minima, then local minima of the rest not in conflict
-        near = rings.min(rings.min(rank))
-        picked |= live & (near == rank)
-        conflict = rings.min(rings.min(np.where(picked, 0.0, 1.0))) == 0
-        live &= ~conflict
-        rank = np.where(live, rank, float(count))
-        if not live.any():
+    # independent vertices on the surface (positions, so also across seams): local minima
+    # of the cost among their 1-rings, then local minima of the rest not next to one chosen
+    places = int(pid.max(initial=-1)) + 1
+    around = _Rings(pid[faces], places)
+    live_ids = np.flatnonzero(live)  # each alone at its position (removable)
+    rank = np.full(places, float(places))
+    rank[pid[live_ids[np.lexsort((live_ids, best[live_ids]))]]] = np.arange(len(live_ids))
+    open_places = np.zeros(places, dtype=bool)
+    open_places[pid[live_ids]] = True
+    picked = np.zeros(places, dtype=bool)
+    for _ in range(MIS_ROUNDS):
+        picked |= open_places & (around.min(rank) == rank)
+        open_places &= around.min(np.where(picked, 0.0, 1.0)) != 0
+        rank = np.where(open_places, rank, float(places))
+        if not open_places.any():
             break
+    picked = live & picked[pid]
     chosen = np.flatnonzero(picked)
     chosen = chosen[np.argsort(best[chosen], kind="stable")]
     # candidates: each half-edge u -> v of a chosen u; pairs: each candidate with each face of u
     cand_corner, cand_owner = _ranges(starts[chosen], counts[chosen])
     cand_corner = order[cand_corner]
     u, v = corner_u[cand_corner], corner_v[cand_corner]
-    fan = counts[chosen][cand_owner]
-    pair_at, pair_cand = _ranges(starts[chosen][cand_owner], fan)
-    pair_corner = order[pair_at]
-    old = faces[pair_corner // 3]
-    slot = pair_corner % 3
-    pv = v[pair_cand]
-    on_edge = (old == pv[:, None]).any(axis=1)
-    new = old.copy()
-    new[np.arange(len(new)), slot] = pv
-    # topology: u and v share exactly the two neighbours across the edge (link condition)
-    neighbour = corner_v[pair_corner]
-    target = np.zeros(count, dtype=bool)  # only the edges at a target position are probed
+    # the link check probes the edges at the candidates' targets only
+    target = np.zeros(count, dtype=bool)
     target[pid[v]] = True
     at_target = target[pid[corner_u]] | target[pid[corner_v]]
     ends_u, ends_v = pid[corner_u[at_target]], pid[corner_v[at_target]]
     edges = np.sort(np.minimum(ends_u, ends_v) * (count + 1) + np.maximum(ends_u, ends_v))
-    probe = (np.minimum(pid[pv], pid[neighbour]) * (count + 1)
-             + np.maximum(pid[pv], pid[neighbour]))
-    found = np.searchsorted(edges, probe)
-    shared = (edges[np.minimum(found, len(edges) - 1)] == probe) & (neighbour != pv)
-    group_starts = np.cumsum(fan) - fan
-    topology_ok = ((np.add.reduceat(shared.astype(np.int64), group_starts) == 2)
-                   & (np.add.reduceat(on_edge.astype(np.int64), group_starts) == 2) & (fan >= 4))
-    # shape, Θ and distance, on the faces that stay (replaced u by v)
-    stay = ~on_edge
-    old_normal = np.cross(positions[old[:, 1]] - positions[old[:, 0]],
-                          positions[old[:, 2]] - positions[old[:, 0]])
-    new_normal = np.cross(positions[new[:, 1]] - positions[new[:, 0]],
-                          positions[new[:, 2]] - positions[new[:, 0]])
-    new_size = np.linalg.norm(new_normal, axis=1)
-    corners = positions[new]
-    sides = corners - corners[:, [1, 2, 0]]
-    longest_squared = np.einsum("fki,fki->fk", sides, sides).max(axis=1)
-    turn = np.einsum("ij,ij->i", old_normal, new_normal)
-    shape_ok = ~stay | ((new_size > MIN_AREA_RATIO * longest_squared)
-                        & (turn >= MAX_TURN_COS * new_size * np.linalg.norm(old_normal, axis=1)))
-    theta_ok = np.ones(len(new), dtype=bool)
-    theta_ok[stay] = Criterion(sets, theta, True).cos_phi(new[stay]) >= theta
-    shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
-    theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
-    rejected["topology"] += int((~topology_ok).sum())
-    rejected["shape"] += int((topology_ok & ~shape_ok).sum())
+    check = partial(_check, positions, faces, pid, rings, edges, Criterion(sets, theta, True), theta)
+    # each u's cheapest candidate first; all the others only where it fails
+    topology_ok = np.ones(len(u), dtype=bool)
+    shape_ok = np.zeros(len(u), dtype=bool)  # False too where not checked
+    theta_ok = np.zeros(len(u), dtype=bool)
+    first = _cheapest(cost[cand_corner], cand_owner)
+    topology_ok[first], shape_ok[first], theta_ok[first] = check(u[first], v[first])
+    done = np.zeros(len(chosen), dtype=bool)
+    done[cand_owner[first[shape_ok[first] & theta_ok[first]]]] = True
+    rest = np.flatnonzero(~done[cand_owner])
+    rest = rest[~np.isin(rest, first)]
+    topology_ok[rest], shape_ok[rest], theta_ok[rest] = check(u[rest], v[rest])
+    checked = np.concatenate([first, rest])
+    rejected["topology"] += int((~topology_ok[checked]).sum())
+    rejected["shape"] += int((topology_ok & ~shape_ok)[checked].sum())
     rejected["theta"] += int((shape_ok & ~theta_ok).sum())
     owner_starts = np.cumsum(counts[chosen]) - counts[chosen]  # candidates grouped by owner
     # each chosen u's cheapest candidate meeting all but the distance, then its distance
@@ -424,18 +423,23 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     by_cost = np.argsort(cand_owner[pick], kind="stable")  # owners come cheapest first
     pick, blended = pick[by_cost], blended[by_cost]
     if free is not None:  # two new normals must not meet in a face: each was checked alone
-        rank_v = np.full(count, np.inf)
+        rank_v = np.full(places, np.inf)
         mixed = np.flatnonzero(~np.isnan(blended[:, 0]))
-        rank_v[v[pick[mixed]]] = mixed
-        clash = rings.min(rank_v)[v[pick[mixed]]] < mixed
+        rank_v[pid[v[pick[mixed]]]] = mixed
+        clash = around.min(rank_v)[pid[v[pick[mixed]]]] < mixed
         alone = np.ones(len(pick), dtype=bool)
         alone[mixed[clash]] = False
         pick, blended = pick[alone], blended[alone]
-    slots = np.arange(fan.max(initial=0))
-    rows = group_starts[pick][:, None] + slots
-    inside = slots < fan[pick][:, None]
+    at, owner = _ranges(starts[u[pick]], counts[u[pick]])  # the fan of each picked u
+    fan_corner = order[at]
+    fan_face = faces[fan_corner // 3]
+    stay = (fan_face != v[pick][owner][:, None]).all(axis=1)
+    slots = np.arange(counts[u[pick]].max(initial=1))
+    rows = (np.cumsum(counts[u[pick]]) - counts[u[pick]])[:, None] + slots
+    inside = slots < counts[u[pick]][:, None]
     rows = np.where(inside, rows, 0)
-    rotated = np.take_along_axis(old[rows], (slot[rows][..., None] + np.arange(3)) % 3, axis=2)
+    rotated = np.take_along_axis(fan_face[rows], ((fan_corner % 3)[rows][..., None] + np.arange(3)) % 3,
+                                 axis=2)
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate projections: inf
         local = _fan_distance(positions[rotated], inside, inside & stay[rows], positions[v[pick]])
     fan_error = np.maximum.reduceat(error[cand_corner // 3], owner_starts)
@@ -445,12 +449,91 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     failed = np.ones(len(chosen), dtype=bool)
     failed[cand_owner[pick[near_enough]]] = False
     why = np.zeros((len(chosen), 2), dtype=bool)
-    why[:, 0] = np.logical_or.reduceat(shape_ok & ~theta_ok, owner_starts)
-    why[cand_owner[pick[~near_enough]], 1] = True
+    why[cand_owner[pick[~near_enough]], 1] = True  # its cheapest collapse keeping Θ
+    why[:, 0] = np.logical_or.reduceat(shape_ok & ~theta_ok, owner_starts) & ~why[:, 1]
     bound, pick, blended = bound[near_enough], pick[near_enough], blended[near_enough]
+    alone = _apart(around, pid[u[pick]], pid[v[pick]])
+    bound, pick, blended = bound[alone], pick[alone], blended[alone]
     last = max(0, budget_faces) // 2 + (budget_faces % 2)  # 2 faces per collapse
     return (u[pick[:last]], v[pick[:last]], bound[:last], blended[:last], chosen[failed],
             why[failed])
+
+
+def _check(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray, rings: _Rings,
+           edges: np.ndarray, criterion: Criterion, theta: float, u: np.ndarray, v: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check the collapses ``u -> v`` ((C,) int64): (C,) bool each, the link condition
+    (topology: ``u`` and ``v`` share exactly the two neighbours across the edge, and the
+    edge has two faces), that and the shape of every new face (not degenerate, turned by
+    at most :data:`MAX_TURN_COS`), and Θ on every new face (``criterion``). ``edges``:
+    the sorted position-pair keys of the edges at every ``v``."""
+    count = len(positions)
+    fan = rings.counts[u]
+    pair_at, pair_cand = _ranges(rings.starts[u], fan)
+    pair_corner = rings.order[pair_at]
+    old = faces[pair_corner // 3]
+    slot = pair_corner % 3
+    pv = v[pair_cand]
+    on_edge = (old == pv[:, None]).any(axis=1)
+    neighbour = old[np.arange(len(old)), (slot + 1) % 3]
+    probe = (np.minimum(pid[pv], pid[neighbour]) * (count + 1)
+             + np.maximum(pid[pv], pid[neighbour]))
+    found = np.searchsorted(edges, probe)
+    shared = (edges[np.minimum(found, len(edges) - 1)] == probe) & (neighbour != pv)
+    group_starts = np.cumsum(fan) - fan
+    topology_ok = ((np.add.reduceat(shared.astype(np.int64), group_starts) == 2)
+                   & (np.add.reduceat(on_edge.astype(np.int64), group_starts) == 2) & (fan >= 4))
+    # shape and Θ on the faces that stay, (u, a, b) becoming (v, a, b)
+    stay = np.flatnonzero(~on_edge)
+    pa = positions[old[stay, (slot[stay] + 1) % 3]]
+    pb = positions[old[stay, (slot[stay] + 2) % 3]]
+    pu, pvv = positions[old[stay, slot[stay]]], positions[pv[stay]]
+    old_normal = np.cross(pa - pu, pb - pu)
+    to_a, to_b = pa - pvv, pb - pvv
+    new_normal = np.cross(to_a, to_b)
+    new_size = np.sqrt(np.einsum("ij,ij->i", new_normal, new_normal))
+    opposite = pb - pa
+    longest_squared = np.maximum(np.maximum(np.einsum("ij,ij->i", to_a, to_a),
+                                            np.einsum("ij,ij->i", to_b, to_b)),
+                                 np.einsum("ij,ij->i", opposite, opposite))
+    turn = np.einsum("ij,ij->i", old_normal, new_normal)
+    shape_ok = np.ones(len(old), dtype=bool)
+    shape_ok[stay] = ((new_size > MIN_AREA_RATIO * longest_squared)
+                      & (turn >= MAX_TURN_COS * new_size
+                         * np.sqrt(np.einsum("ij,ij->i", old_normal, old_normal))))
+    new = old[stay]
+    new[np.arange(len(new)), slot[stay]] = pv[stay]
+    theta_ok = np.ones(len(old), dtype=bool)
+    theta_ok[stay] = criterion.cos_phi(new) >= theta
+    shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
+    theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
+    return topology_ok, shape_ok, theta_ok
+
+
+def _apart(around: _Rings, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(C,) bool: which of the checked collapses ``u -> v`` (positions, (C,) int64, cheapest
+    first, the ``u`` 1-ring independent) to apply together: a set in which no ``u`` is at
+    or next to another's ``v``, so that no collapse changes another's fan, link, target
+    or normals and each stays as checked. Chosen in :data:`MIS_ROUNDS` rounds of the
+    collapses cheaper than every other left that they conflict with."""
+    rank = np.arange(len(u), dtype=float)
+    kept = np.zeros(len(u), dtype=bool)
+    left = np.ones(len(u), dtype=bool)
+    for _ in range(MIS_ROUNDS):
+        at_u = np.full(len(around.counts), np.inf)
+        at_u[u[left]] = rank[left]
+        at_v = np.full(len(around.counts), np.inf)
+        np.minimum.at(at_v, v[left], rank[left])
+        new = left & (around.min(at_u)[v] == rank) & (around.min(at_v)[u] == rank)
+        kept |= new
+        at_u[:] = np.inf
+        at_u[u[kept]] = 0.0
+        at_v[:] = np.inf
+        at_v[v[kept]] = 0.0
+        left &= ~kept & np.isinf(around.min(at_u)[v]) & np.isinf(around.min(at_v)[u])
+        if not left.any():
+            break
+    return kept
 
 
 def _cheapest(key: np.ndarray, owner: np.ndarray) -> np.ndarray:
