@@ -151,7 +151,8 @@ def _single_fan(faces: np.ndarray, count: int) -> np.ndarray:
     theirs = corners[other_face, (other_k + 1) % 3]
     graph = coo_matrix((np.ones(len(mine)), (mine, theirs)), shape=(3 * len(faces),) * 2)
     _, labels = connected_components(graph, directed=False)
-    fans = np.unique(np.stack([faces.ravel(), labels], axis=1), axis=0)[:, 0]
+    span = int(labels.max(initial=0)) + 1
+    fans = np.unique(faces.ravel().astype(np.int64) * span + labels) // span
     return np.bincount(fans, minlength=count) == 1
 
 
