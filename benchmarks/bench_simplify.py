@@ -21,6 +21,7 @@ peak memory: meshprep's numpy peak (``tracemalloc``), one run.
 
 Run:  python benchmarks/bench_simplify.py [--inputs bunny spot torus] [--repeat 3]
       [--theta 0.875 0.96875 0.99] [--share 0.0005 0.001 0.005] [--scaling 100000 400000]
+      [--scaling-input torus|bunny]
 """
 
 from __future__ import annotations
@@ -143,11 +144,23 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
                 sys.stdout.flush()
 
 
-def scaling(sizes: list[int], theta: float, share: float) -> None:
-    print("\n| input faces | out faces | time s | s per 100k faces | peak MB | MB per 100k faces |")
-    print("|---|---|---|---|---|---|")
+def subdivided_bunny(faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bunny scan Loop-subdivided (smooth, so still scan-like) until it has at least
+    ``faces`` triangles (56 k · 4ⁿ)."""
+    import trimesh
+
+    positions, triangles = bunny()
+    while len(triangles) < faces:
+        positions, triangles = trimesh.remesh.subdivide_loop(positions, triangles)
+    return positions, triangles.astype(np.int64)
+
+
+def scaling(sizes: list[int], theta: float, share: float, source: str) -> None:
+    print("\n| input faces | out faces | meshprep s | s per 100k faces | pymeshlab s "
+          "| meshprep ÷ pymeshlab time | peak MB | MB per 100k faces |")
+    print("|---|---|---|---|---|---|---|---|")
     for size in sizes:
-        positions, faces = scanned_torus(size)
+        positions, faces = scanned_torus(size) if source == "torus" else subdivided_bunny(size)
         mesh = Mesh(positions, faces, computed_normals(positions, faces))
         budget = distance_budget(f"{share * 100}%", [mesh])
         tracemalloc.start()
@@ -156,22 +169,25 @@ def scaling(sizes: list[int], theta: float, share: float) -> None:
         seconds = time.perf_counter() - start
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
+        _, theirs = timed(partial(decimate, mesh, out.face_count), 1)
         print(f"| {mesh.face_count:,} | {out.face_count:,} | {seconds:.1f} | "
-              f"{seconds / mesh.face_count * 1e5:.2f} | {peak:.0f} | {peak / mesh.face_count * 1e5:.0f} |")
+              f"{seconds / mesh.face_count * 1e5:.2f} | {theirs:.1f} | {seconds / theirs:.1f}× | "
+              f"{peak:.0f} | {peak / mesh.face_count * 1e5:.0f} |")
         sys.stdout.flush()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--inputs", nargs="+", default=["bunny", "spot", "torus"])
+    parser.add_argument("--inputs", nargs="*", default=["bunny", "spot", "torus"])
     parser.add_argument("--theta", nargs="+", type=float, default=[0.875, 0.96875, 0.99])
     parser.add_argument("--share", nargs="+", type=float, default=[0.0005, 0.001, 0.005])
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--scaling", nargs="*", type=int, default=[])
+    parser.add_argument("--scaling-input", choices=["torus", "bunny"], default="torus")
     args = parser.parse_args()
     compare(inputs(args.inputs), args.theta, args.share, args.repeat)
     if args.scaling:
-        scaling(args.scaling, 0.96875, 0.001)
+        scaling(args.scaling, 0.96875, 0.001, args.scaling_input)
 
 
 if __name__ == "__main__":

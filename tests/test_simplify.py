@@ -25,7 +25,10 @@ from meshprep.pipeline import RefineSettings, refine_file
 from meshprep.refine import refine
 from meshprep.simplify import (
     MEASURE_ROUNDING,
+    _apart,
     _fan_distance,
+    _near,
+    _Rings,
     distance_budget,
     hausdorff,
     removable,
@@ -276,3 +279,37 @@ def test_cli_simplify_refuses_encodings_it_does_not_write(shared_meshes, tmp_pat
     assert result.exit_code == 1
     assert "not supported by simplify" in result.stderr and len(result.stderr.splitlines()) == 1
     assert not out.exists()
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), share=st.floats(0.05, 1.0))
+def test_collapses_applied_together_leave_each_other_as_checked(seed, share):
+    # 1-ring independent u, each with a neighbour v: no applied u may be at or next to
+    # another applied collapse's v (else it would change the fan, link or target checked)
+    sphere = trimesh.creation.icosphere(3)
+    faces = np.asarray(sphere.faces, dtype=np.int64)
+    count = len(sphere.vertices)
+    rng = np.random.default_rng(seed)
+    neighbours = [set(n) for n in sphere.vertex_neighbors]
+    us = []
+    for w in rng.permutation(count)[: max(1, int(share * count))]:
+        if all(w not in neighbours[x] and w != x for x in us):
+            us.append(int(w))
+    u = np.array(us)
+    v = np.array([rng.choice(sorted(neighbours[w])) for w in us])
+    kept = _apart(_Rings(faces, count), u, v)
+    assert kept[0]  # the cheapest always goes
+    for i in np.flatnonzero(kept):
+        for j in np.flatnonzero(kept):
+            if i != j:
+                assert u[j] != v[i] and u[j] not in neighbours[v[i]]
+
+
+def test_a_pass_reads_only_faces_near_its_candidates():
+    sphere = trimesh.creation.icosphere(3)
+    faces = np.asarray(sphere.faces, dtype=np.int64)
+    candidates = np.zeros(len(sphere.vertices), dtype=bool)
+    candidates[[0, 100]] = True
+    near = _near(faces, np.arange(len(candidates)), candidates)
+    ring = {0, 100} | set(sphere.vertex_neighbors[0]) | set(sphere.vertex_neighbors[100])
+    assert np.array_equal(near, np.isin(faces, list(ring)).any(axis=1))
