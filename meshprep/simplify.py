@@ -70,6 +70,8 @@ ROUNDING = 2.0**-40
 #: Rounds of choosing independent vertices per pass (each adds local minima among the
 #: candidates not next to one chosen).
 MIS_ROUNDS = 3
+#: Items per part where a batch's temporaries would be large (quadric gathers, fan bounds).
+CHUNK = 1 << 13
 #: Reasons a candidate collapse is rejected, as counted in the report.
 REASONS = ("theta", "distance", "topology", "shape")
 
@@ -104,19 +106,26 @@ def removable(mesh: Mesh) -> np.ndarray:
     ok = np.bincount(pids, minlength=count)[pids] == 1
     if not len(faces):
         return np.zeros(count, dtype=bool)
-    # each edge around u twice, in opposite directions: count of (u -> w) == count of (w -> u)
+    # each edge around u twice, in opposite directions: (u -> w) once and (w -> u) once
     tails, heads = faces.ravel(), faces[:, [1, 2, 0]].ravel()
     directed = tails * count + heads
-    keys, times = np.unique(directed, return_counts=True)
-    reverse = np.searchsorted(keys, heads * count + tails)
-    reverse = np.minimum(reverse, len(keys) - 1)
-    paired = (keys[reverse] == heads * count + tails) & (times[np.searchsorted(keys, directed)] == 1)
-    paired &= times[reverse] == 1
+    order = np.argsort(directed)
+    directed = directed[order]  # sorted
+    single = np.ones(len(directed) + 1, dtype=bool)  # per sorted key: it occurs once
+    single[1:-1] = directed[1:] != directed[:-1]
+    single = single[:-1] & single[1:]
+    once = np.empty_like(single)
+    once[order] = single
+    back = heads * count + tails
+    reverse = np.minimum(np.searchsorted(directed, back), len(directed) - 1)
+    matched = directed[reverse] == back
+    del back, directed
+    paired = once & matched & single[reverse]
     bad = np.zeros(count, dtype=bool)
     bad[tails[~paired]] = True
     bad[heads[~paired]] = True
     ok &= ~bad
-    ok &= _single_fan(faces, count)
+    ok &= _single_fan(faces, count, np.flatnonzero(matched), order[reverse[matched]])
     # as many distinct neighbouring positions as faces: the fan meets no position twice
     distinct = np.unique(tails * (count + 1) + pids[heads])
     ok &= np.bincount(distinct // (count + 1), minlength=count) == np.bincount(tails, minlength=count)
@@ -129,27 +138,19 @@ def removable(mesh: Mesh) -> np.ndarray:
     return ok
 
 
-def _single_fan(faces: np.ndarray, count: int) -> np.ndarray:
+def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarray) -> np.ndarray:
     """(V,) bool: the faces around each vertex form one connected fan (joined through the
-    edges at the vertex), found as connected components of the corners."""
+    edges at the vertex), found as connected components of the corners. ``mine``,
+    ``other``: (H,) int64, half-edges (corner ids, u -> next) and the opposite half-edge
+    (w -> u) of each, in the face across."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    corners = np.arange(3 * len(faces)).reshape(-1, 3)
-    # corner (f, k) of vertex u and the corner of u in the face across edge (u, next)
-    tails, heads = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    key = tails * count + heads
-    back = heads * count + tails
-    order = np.argsort(key)
-    found = np.searchsorted(key[order], back)
-    found = np.minimum(found, len(key) - 1)
-    match = key[order][found] == back
-    other = order[found[match]]  # the half-edge (w -> u) in the neighbouring face
-    # that face's corner at u is the half-edge's head corner: next corner of `other`
-    other_face, other_k = other // 3, other % 3
-    mine = np.flatnonzero(match)
-    theirs = corners[other_face, (other_k + 1) % 3]
-    graph = coo_matrix((np.ones(len(mine)), (mine, theirs)), shape=(3 * len(faces),) * 2)
+    # corner (f, k) of vertex u and u's corner in the face across edge (u, next): the
+    # opposite half-edge's head corner, the next corner of `other`
+    theirs = other - other % 3 + (other + 1) % 3
+    graph = coo_matrix((np.ones(len(mine), dtype=np.int8), (mine, theirs)),
+                       shape=(3 * len(faces),) * 2)
     _, labels = connected_components(graph, directed=False)
     span = int(labels.max(initial=0)) + 1
     fans = np.unique(faces.ravel().astype(np.int64) * span + labels) // span
@@ -289,10 +290,11 @@ def _quadrics(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray) -> np.n
         unit = np.where(area[:, None] > 0, cross / area[:, None], 0.0)
     plane = np.concatenate([unit, -np.einsum("ij,ij->i", unit, positions[faces[:, 0]])[:, None]],
                            axis=1)
-    outer = (0.5 * area)[:, None, None] * plane[:, :, None] * plane[:, None, :]
     out = np.zeros((int(pid.max(initial=-1)) + 1, 4, 4))
-    for k in range(3):
-        np.add.at(out, pid[faces[:, k]], outer)
+    for part in _chunks(len(faces)):  # (F, 4, 4) at once would be large
+        outer = (0.5 * area[part])[:, None, None] * plane[part, :, None] * plane[part, None, :]
+        for k in range(3):
+            np.add.at(out, pid[faces[part, k]], outer)
     return out
 
 
@@ -354,9 +356,11 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     corner_v = faces[:, [1, 2, 0]].ravel()
     cost = np.full(len(corner_u), np.inf)
     open_ = np.flatnonzero(candidates[corner_u])
-    head = np.concatenate([positions[corner_v[open_]], np.ones((len(open_), 1))], axis=1)
-    cost[open_] = np.einsum("ci,cij,cj->c", head,
-                            quadric[pid[corner_u[open_]]] + quadric[pid[corner_v[open_]]], head)
+    for part in _chunks(len(open_)):  # in parts: (n, 4, 4) gathers are large
+        some = open_[part]
+        head = np.concatenate([positions[corner_v[some]], np.ones((len(some), 1))], axis=1)
+        cost[some] = np.einsum("ci,cij,cj->c", head,
+                               quadric[pid[corner_u[some]]] + quadric[pid[corner_v[some]]], head)
     used = counts > 0
     best = np.full(count, np.inf)
     best[used] = np.minimum.reduceat(cost[order], starts[used])
@@ -441,8 +445,11 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     rows = np.where(inside, rows, 0)
     rotated = np.take_along_axis(fan_face[rows], ((fan_corner % 3)[rows][..., None] + np.arange(3)) % 3,
                                  axis=2)
+    local = np.empty(len(pick))
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate projections: inf
-        local = _fan_distance(positions[rotated], inside, inside & stay[rows], positions[v[pick]])
+        for part in _chunks(len(pick)):
+            local[part] = _fan_distance(positions[rotated[part]], inside[part],
+                                        (inside & stay[rows])[part], positions[v[pick[part]]])
     fan_error = np.maximum.reduceat(error[cand_corner // 3], owner_starts)
     bound = fan_error[cand_owner[pick]] + local
     near_enough = bound <= max_distance
@@ -535,6 +542,12 @@ def _apart(around: _Rings, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         if not left.any():
             break
     return kept
+
+
+def _chunks(count: int) -> list[slice]:
+    """Slices of at most :data:`CHUNK` covering ``range(count)``: the per-item temporaries
+    of a large batch then stay bounded."""
+    return [slice(start, start + CHUNK) for start in range(0, count, CHUNK)]
 
 
 def _cheapest(key: np.ndarray, owner: np.ndarray) -> np.ndarray:
