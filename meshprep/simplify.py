@@ -20,17 +20,20 @@ is rejected when it breaks the link condition (topology; a watertight mesh stays
 when a new face is degenerate or turns by more than :data:`MAX_TURN_COS` from the face it
 replaces, when a new face fails Θ, or when it could leave the distance budget.
 
-Distance: each face carries a bound ``e`` on its two-sided distance to the input. Collapsing
-``u`` onto ``v`` maps each old face ``(u, a, b)`` affinely onto ``(v, a, b)``; the distance of
-a point of one to the other triangle is convex on the first, so it is largest at a corner:
-``dist(v, (u, a, b))`` and ``dist(u, (v, a, b))`` bound the local two-sided Hausdorff distance
-``D`` (the faces on the edge fold onto its neighbours, covered by the same ``dist(u, ·)``).
-The new faces get ``max(e of u's faces) + D``, which the triangle inequality makes a true
-bound; a collapse is kept only if that is ``≤ E``.
+Distance: each face carries a bound ``e`` on its two-sided distance to the input. For a
+collapse, the old and new faces are projected along the old fan's average normal; where
+both are graphs over the ring polygon, the vertical gap between them (largest at ``u`` or
+where an old edge crosses a new one, :func:`_fan_distance`) bounds their two-sided
+distance ``D``. The new faces get ``max(e of u's faces) + D``, which the triangle
+inequality makes a true bound; a collapse is kept only if that is ``≤ E``.
 
-Batches: each pass removes a set of vertices no two of which lie within two rings of each
-other (each the cheapest among its 2-ring), so their fans, links and quadrics are disjoint
-and all of them are checked and applied at once, vectorized.
+Batches: each pass takes vertices no two of which are neighbours on the surface (by
+position, so across seams too; each the cheapest among its neighbours, in
+:data:`MIS_ROUNDS` rounds), checks each one's cheapest collapse (all its others only where
+that fails), and applies together the valid ones of which no ``u`` is at or next to
+another's ``v`` (:func:`_apart`): then no collapse changes another's fan, link, target or
+normals, so all are checked and applied at once, vectorized. A pass reads only the faces
+near its candidates (:func:`_near`).
 """
 
 from __future__ import annotations
@@ -186,8 +189,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         (vertices a collapse may remove, :func:`removable`), ``passes``,
         ``distance_bound`` (the proven bound on the two-sided distance to the input),
         ``rejected`` (candidate collapses rejected, per reason of :data:`REASONS`),
-        ``blocked`` (removable vertices left, by the reason keeping each: a collapse
-        failing only Θ, only the distance, or neither), ``binds`` (``"faces"``: the
+        ``blocked`` (removable vertices left, by the reason keeping each: ``theta``, no
+        collapse keeping the shape keeps Θ; ``distance``, the cheapest that keeps Θ
+        leaves E; or neither), ``binds`` (``"faces"``: the
         target; ``"theta"`` or ``"distance"``: what kept more vertices; ``"topology"``:
         neither), ``seconds``
     """
@@ -342,12 +346,14 @@ def _ranges(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_distance,
           budget_faces, rejected, free):
-    """One batch: choose the independent vertices to remove, check all their collapses,
-    and pick each one's cheapest valid collapse. None when no vertex is a candidate.
+    """One batch (module docstring): choose independent vertices to remove, check their
+    collapses, pick each one's cheapest valid collapse and the picks that can be applied
+    together. None when no vertex is a candidate.
 
-    Returns ``(u, v, bound, failed, why)``: the collapses (u onto v, new faces' bound), the
-    candidates with no valid collapse and, per failed one, (only Θ failed, only the
-    distance failed) for some collapse.
+    Returns ``(u, v, bound, normal, failed, why)``: the collapses (u onto v, new faces'
+    bound, v's new normal or NaN where it keeps its own), the candidates with no valid
+    collapse and, per failed one, (Θ: no collapse keeping the shape kept Θ; distance:
+    the cheapest keeping Θ was too far).
     """
     count = len(positions)
     rings = _Rings(faces, count)
