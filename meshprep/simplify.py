@@ -376,7 +376,8 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     # independent vertices on the surface (positions, so also across seams): local minima
     # of the cost among their 1-rings, then local minima of the rest not next to one chosen
     places = int(pid.max(initial=-1)) + 1
-    around = _Rings(pid[faces], places)
+    identity = places == count and bool((pid == np.arange(count)).all())
+    around = rings if identity else _Rings(pid[faces], places)  # no shared positions: the same
     live_ids = np.flatnonzero(live)  # each alone at its position (removable)
     rank = np.full(places, float(places))
     rank[pid[live_ids[np.lexsort((live_ids, best[live_ids]))]]] = np.arange(len(live_ids))
