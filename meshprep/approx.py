@@ -494,8 +494,20 @@ def _extrema_mp(b: list, c: mpmath.mpf, eps: mpmath.mpf) -> tuple[list, list]:
         if len(h) > 1:
             points += [_polish_root(h, x) for x in _real_roots_f64(h)]
     points.sort()
-    values = [1 - mpmath.sqrt(1 + eps * t) * mpmath.polyval(q[::-1], eps * t) for t in points]
+    values = [1 - mpmath.sqrt(1 + eps * t) * _mp_horner(q, eps * t)[0] for t in points]
     return points, values
+
+
+def _mp_horner(ascending: list, x: mpmath.mpf) -> tuple[mpmath.mpf, mpmath.mpf]:
+    """``Σ a_k x^k`` and its derivative at ``x`` in mpmath, for coefficients ``a_k`` in
+    ascending order: Horner's scheme, the operations of ``mpmath.polyval`` (which takes
+    them descending before mpmath 1.4 and deprecates that order since, with no ``asc``
+    before it)."""
+    value, slope = mpmath.mpf(ascending[-1]), mpmath.mpf(0)
+    for c in reversed(ascending[:-1]):
+        slope = value + x * slope
+        value = c + x * value
+    return value, slope
 
 
 def _real_roots_f64(h: list) -> list[float]:
@@ -509,10 +521,9 @@ def _real_roots_f64(h: list) -> list[float]:
 
 def _polish_root(h: list, t: float) -> mpmath.mpf:
     """Newton's method in mpmath from ``t`` on ``Σ h_k t^k``, kept within [-1, 1]."""
-    coefficients = h[::-1]
     x = mpmath.mpf(t)
     for _ in range(60):
-        value, slope = mpmath.polyval(coefficients, x, derivative=True)
+        value, slope = _mp_horner(h, x)
         if not slope:
             break
         step = value / slope
