@@ -179,7 +179,7 @@ def test_max_rel_error_is_the_true_maximum_not_a_grid_value():
         with mpmath.workdps(30):
             grid = np.linspace(fit.d_min, 1.0, 20001)
             dense = max(
-                abs(1 - mpmath.sqrt(x) * mpmath.polyval(list(fit.coefficients[::-1]), x))
+                abs(1 - mpmath.sqrt(x) * mpmath.fsum(c * x**k for k, c in enumerate(fit.coefficients)))
                 for x in map(mpmath.mpf, grid)
             )
         assert float(dense) <= fit.max_rel_error * (1 + 1e-10)

@@ -29,7 +29,7 @@ def reference_max(coefficients: tuple[float, ...], theta: float, domain: str) ->
         b = [mpmath.mpf(x) for x in coefficients]
 
         def error(d):
-            return 1 - mpmath.sqrt(d) * mpmath.polyval(b[::-1], d)
+            return 1 - mpmath.sqrt(d) * mpmath.fsum(bk * d**k for k, bk in enumerate(b))
 
         def slope(d):  # proportional to -e'(d)
             return mpmath.fsum((2 * k + 1) * bk * d**k for k, bk in enumerate(b))
