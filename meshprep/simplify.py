@@ -817,6 +817,7 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
         "vertices_out": sum(m.vertex_count for m in meshes),
         "refined": sum(m.face_count for m in refined),
         "hausdorff": max((r["hausdorff"] for r in reports), default=0.0),
+        "hausdorff_rounding": max((r["hausdorff_rounding"] for r in reports), default=0.0),
         "distance_bound": max((r["distance_bound"] for r in reports), default=0.0),
         "theta_achieved": worst["theta"],
         "poses": worst.get("poses"),
@@ -840,7 +841,8 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
     to its input mesh measured (:func:`hausdorff`). In memory: nothing is tagged or written.
 
     Returns the simplified meshes and per mesh its :func:`simplify` report with ``name``,
-    ``faces_in``, ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``.
+    ``faces_in``, ``refined``, ``hausdorff`` (with ``hausdorff_rounding``: how far the
+    measurement's float32 rounding reaches), ``uv_stretch_in`` and ``uv_stretch_out``.
     """
     total = max(1, sum(m.face_count for m in refined))
     levels = _weight_levels(scene)
@@ -860,6 +862,7 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
         meshes.append(result)
         reports.append({"name": mesh.name, **report, "faces_in": before.face_count,
                         "refined": mesh.face_count, "hausdorff": measured,
+                        "hausdorff_rounding": slack,
                         "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
     return meshes, reports
 

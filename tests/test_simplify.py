@@ -191,6 +191,9 @@ def test_shared_scans_simplify_within_budget(shared_meshes, tmp_path, name, thet
     assert after.tags["theta"] >= theta and achieved_theta([after]) >= theta - 4 * 2.0**-53
     assert report["faces_out"] == after.face_count < report["refined"]
     assert hausdorff(before, after) <= report["max_distance"]
+    # what the line prints: the measurement within the proven bound, up to its own rounding
+    assert 0 < report["hausdorff_rounding"] < report["max_distance"] * 1e-3
+    assert report["hausdorff"] <= report["distance_bound"] + report["hausdorff_rounding"]
     assert is_watertight(after) == is_watertight(before)
     assert shared_positions(before) <= {tuple(p) for p in after.positions}
 

@@ -85,5 +85,6 @@ def _line(report: dict, level: str = "") -> str:
         f"({report['refined']:,} after refining to Θ), {report['vertices_in']:,} -> "
         f"{report['vertices_out']:,} vertices; Θ = {report['theta']!r} holds "
         f"(min cos φ ≥ {report['theta_achieved']:.6f}); distance {report['hausdorff']:.4g} "
-        f"measured, ≤ {report['distance_bound']:.4g} proven, budget {report['max_distance']:.4g}; "
+        f"measured (± {report['hausdorff_rounding']:.2g} rounding), ≤ "
+        f"{report['distance_bound']:.4g} proven, budget {report['max_distance']:.4g}; "
         f"stopped by {binds}; {report['seconds']:.2f} s")
