@@ -23,6 +23,7 @@ from meshprep.io.common import MESHLAB_FORMATS, NO_NORMAL_FORMATS, no_normals_er
 from meshprep.mesh import Mesh, Scene, join, split
 from meshprep.normals import DEFAULT_NORMALS, as_float32, crease_angle, normals_source, unit_length
 from meshprep.refine import MEMORY_SHARE, Knobs, angle_report, refine
+from meshprep.refine.criterion import ArraySets, NormalSets
 
 SHADER_LANGUAGES = ("glsl", "hlsl", "wgsl")
 #: Where ``batch`` writes STL and OFF inputs by default (PLY keeps their welded vertices).
@@ -478,25 +479,23 @@ class _StoredHook:
     """The refiner's ``pose_normals`` for a mesh written with quantized normals: the unit
     normals its reader sees (:func:`seen_normals`), as float64, float32 and float32
     scaled to unit length (the forms a tag checks, :func:`meshprep.export.achieved_theta`),
-    then the sets of ``inner`` (poses), if any. New vertices only are encoded each call
+    then the sets of ``inner`` (poses), if any, as ``inner`` gives them (posed normals, which
+    the refiner checks as the tag reads them). New vertices only are encoded each call
     (the refiner only appends vertices)."""
 
     def __init__(self, write: dict, first_new: int, inner: _PoseHook | None) -> None:
         self.write, self.first_new, self.inner = write, first_new, inner
         self.seen = np.empty((0, 0, 3))  # (readers, V, 3)
 
-    def __call__(self, mesh: Mesh) -> np.ndarray:
+    def __call__(self, mesh: Mesh) -> list[NormalSets]:
         done = self.seen.shape[1]
         if mesh.vertex_count > done:
             current = replace(mesh, info={**mesh.info, "write": self.write})
             tail = np.stack(seen_normals(current, self.first_new, done))
             self.seen = tail if not done else np.concatenate([self.seen, tail], axis=1)
         single = as_float32(self.seen)
-        sets = [self.seen, single, unit_length(single)]
-        if self.inner is not None:  # (one pose at most: held like the reader's sets)
-            sets += [block for posing in self.inner(mesh)
-                     for block in posing.blocks(np.arange(mesh.vertex_count), 0)]
-        return np.concatenate(sets)
+        seen = ArraySets(np.concatenate([self.seen, single, unit_length(single)]))
+        return [seen, *(self.inner(mesh) if self.inner is not None else ())]
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,

@@ -50,3 +50,28 @@ def test_a_gltf_node_scaled_non_uniformly_is_tagged_the_theta_asked(tmp_path, sc
     assert mesh.face_count > len(sphere.faces) and mesh.tags["theta"] >= 0.999
     checked = meshprep.check(tmp_path / "out.glb")
     assert checked["ok"] and [entry["status"] for entry in checked["meshes"]] == ["true"]
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+@pytest.mark.parametrize("scale", [3.0, 5.0])
+def test_quantized_normals_drawn_by_a_scaled_node_are_tagged_the_theta_asked(tmp_path, scale, bits):
+    """``--normal-bits`` on a mesh in one pose (a node scaled along y): the refiner got the
+    stored forms and the posed normals as one plain array, without the as-read lowering of
+    posed sets, and the tag was 0.9989988 at 0.999 (scale 3, 8 or 16 bits). A mesh drawn
+    in a pose is written with float normals (docs/compressed-gltf.md)."""
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    builder = Builder()
+    primitive = pygltflib.Primitive(attributes=pygltflib.Attributes(
+        POSITION=builder.accessor(sphere.vertices), NORMAL=builder.accessor(sphere.vertex_normals)),
+        indices=builder.accessor(np.asarray(sphere.faces).reshape(-1), pygltflib.UNSIGNED_INT))
+    builder.document.meshes = [pygltflib.Mesh(name="sphere", primitives=[primitive])]
+    builder.document.nodes = [pygltflib.Node(name="scaled", mesh=0, scale=[1.0, scale, 1.0])]
+    builder.document.scenes = [pygltflib.Scene(nodes=[0])]
+    path = builder.save(tmp_path / "scaled.glb")
+    refine_file(path, tmp_path / "out.glb", RefineSettings(theta=0.999, normal_bits=bits))
+    written = pygltflib.GLTF2().load(tmp_path / "out.glb")
+    normal = written.accessors[written.meshes[0].primitives[0].attributes.NORMAL]
+    assert normal.componentType == pygltflib.FLOAT
+    (mesh,) = meshprep.load(tmp_path / "out.glb").meshes
+    assert mesh.face_count > len(sphere.faces) and mesh.tags["theta"] >= 0.999
+    assert meshprep.check(tmp_path / "out.glb")["ok"]
