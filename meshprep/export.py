@@ -51,6 +51,9 @@ READER_MODELS = ("stored", "stored-f32", "unit", "unit-f32",
 
 #: ``Mesh.info`` key of a view whose normals are dequantized integers (:func:`achieved_theta`).
 SNORM_VIEW = "reader_snorm"
+#: ``Mesh.info`` key: the quantized normal encoding whose posed normals a tag's poses
+#: were measured on (:func:`meshprep.pipeline.tag_scene`); a writer keeps that encoding.
+POSED_ENCODING = "tag_posed_encoding"
 
 #: How far below the ``unit`` model's cos φ a float32 normalization model's can be: δ =
 #: 21·2⁻²⁴ (proof in :func:`reader_cos_phi`). Normal sets measured in the stored and unit

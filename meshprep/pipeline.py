@@ -235,21 +235,23 @@ def seen_normals(mesh: Mesh, first_new: int, start: int = 0) -> list[np.ndarray]
     return seen
 
 
-def stored_normals(mesh: Mesh, first_new: int) -> np.ndarray | None:
-    """``mesh``'s normals as its ``info["write"]`` encoding stores them, dequantized as a
-    reader does (``max(c / (2^(b-1) - 1), -1)``, not scaled to unit length: the reader
-    models of :mod:`meshprep.export` normalize them); the first ``first_new`` vertices as
-    the input stored them where the encoding is the input's own (``info["normals_decoded"]``).
-    None for float normals."""
+def stored_normals(mesh: Mesh, first_new: int) -> list[np.ndarray]:
+    """``mesh``'s normals as its ``info["write"]`` encoding stores them, as each reader
+    model dequantizes them (:func:`meshprep.quantize.decoded_readers`: ``max(c / (2^(b-1) -
+    1), -1)``, not scaled to unit length: a skin or morph target moves these, and the
+    reader models of :mod:`meshprep.export` normalize them), one (V, 3) float64 array per
+    model; the first ``first_new`` vertices as the input stored them where the encoding is
+    the input's own (``info["normals_decoded"]``). Empty for float normals."""
     write = mesh.info.get("write") or {}
     encoding = write.get("normals", quantize.FLOAT)
     if not encoding.quantized:
-        return None
-    decoded = quantize.decode(quantize.encode(mesh.normals, encoding), encoding)
+        return []
+    decoded = quantize.decoded_readers(mesh.normals, encoding)
     loaded = mesh.info.get("normals_decoded")
     if quantize.keeps_stored(encoding, write.get("own")) and loaded is not None \
             and len(loaded) >= first_new:
-        decoded[:first_new] = loaded[:first_new]
+        for reader in decoded:
+            reader[:first_new] = loaded[:first_new]
     return decoded
 
 
@@ -388,19 +390,26 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
             report = {**report, "seconds": 0.0}
         else:
             try:
-                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat)
+                stored = _stored_info(parts)
+                encoding = stored["write"].get("normals", quantize.FLOAT)
+                hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat, stored)
                         if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
-                write = parts[0].info.get("write") or {}
-                if write.get("normals", quantize.FLOAT).quantized and len(unit_poses) <= 1:
-                    hook = _StoredHook(write, joined.vertex_count, hook)
+                if encoding.quantized:
+                    hook = _StoredHook(stored["write"], joined.vertex_count, hook)
                 work = replace(options.get("knobs") or Knobs(),  # (the work limit's poses)
                                pose_sets=len(unit_poses) if hook is not None else 0)
                 result, report = refine(joined, theta, pose_normals=hook,
                                         **{**options, "knobs": work})
             except MeshprepError as error:
+                found = error
+                if encoding.quantized and isinstance(hook, _StoredHook) and hook.inner:
+                    # a pose can stretch the quantization steps past any refinement
+                    found = MeshprepError(f"{error} (its normals as stored, {encoding.bits}-bit "
+                                          f"{encoding.scheme}, in each of its poses: more "
+                                          "--normal-bits may reach Θ)")
                 if len(meshes) == 1:
-                    raise
-                raise about(f"mesh {name!r}", error) from error  # which mesh of the scene
+                    raise found from error.__cause__
+                raise about(f"mesh {name!r}", found) from error  # which mesh of the scene
             done[key] = result, report
         pieces = split(result, parts, width) if len(parts) > 1 else [_as_part(result, parts[0])]
         for i, piece, part in zip(members, pieces, parts):
@@ -408,6 +417,18 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
             refined[i].tags = None  # the input's tag is not about the refined mesh
         reports.append({"name": name, **report, "poses": len(unit_poses)})
     return refined, reports
+
+
+def _stored_info(parts: Sequence[Mesh]) -> dict:
+    """What :func:`stored_normals` reads of a unit's meshes, joined (:func:`meshprep.mesh.join`):
+    the output encoding (the first part's: a unit is one glTF mesh) and the input's stored
+    normals where every part has them."""
+    info = {"write": parts[0].info.get("write") or {}}
+    loaded = [part.info.get("normals_decoded") for part in parts]
+    if all(values is not None and len(values) == part.vertex_count
+           for values, part in zip(loaded, parts)):
+        info["normals_decoded"] = np.concatenate(loaded)
+    return info
 
 
 def _unit_key(parts: Sequence[Mesh], found: Sequence[poses.Pose], levels: int | None) -> bytes:
@@ -452,8 +473,9 @@ class _PoseHook:
     """
 
     def __init__(self, found: list[poses.Pose], first_new: int, levels: int | None,
-                 flat: np.ndarray) -> None:
+                 flat: np.ndarray, stored: dict | None = None) -> None:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
+        self.stored = stored or {}  # (:func:`_stored_info`: quantized normals posed as stored)
         self.inverses = poses._inverses(found)
         self.attributes: dict[str, np.ndarray] = {}  # as stored, vertices so far
         self.done = 0
@@ -472,7 +494,8 @@ class _PoseHook:
         fixed[:len(self.flat)] = self.flat
         return [poses.PoseNormals(posing, self.found, fixed if fixed.any() else None,
                                   self.inverses)  # the posings a tag measures (tag_scene)
-                for posing in _posings(replace(mesh, attributes=self.attributes), self.levels)]
+                for posing in _posings(replace(mesh, attributes=self.attributes, info=self.stored),
+                                       self.levels, self.first_new)]
 
 
 class _StoredHook:
@@ -531,14 +554,15 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             # the tag is about the normals as stored, as each reader decodes them
             views += [replace(scene.meshes[i], normals=seen)
                       for seen in seen_normals(scene.meshes[i], first_new[i])]
-            stored = stored_normals(scene.meshes[i], first_new[i])
-            if stored is not None:  # and dequantized, for the float32 reader models
-                views.append(replace(scene.meshes[i], normals=stored,
-                                     info={**scene.meshes[i].info, export.SNORM_VIEW: True}))
+            # and dequantized, for the float32 reader models
+            views += [replace(scene.meshes[i], normals=stored,
+                              info={**scene.meshes[i].info, export.SNORM_VIEW: True})
+                      for stored in stored_normals(scene.meshes[i], first_new[i])]
             if found:  # meshes posed alike (a glTF mesh's primitives) evaluated together
                 alike.setdefault(id(mesh_poses[i]), (found, []))[1].append(i)
         for found, indices in alike.values():
-            posings = [posing for i in indices for posing in _posings(scene.meshes[i], levels[i])]
+            posings = [posing for i in indices
+                       for posing in _posings(scene.meshes[i], levels[i], first_new[i])]
             # measured in the stored and unit models: the float32 ones are READER_SPREAD lower at most
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min())
                          - export.READER_SPREAD)
@@ -552,14 +576,20 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
+            if stored_normals(tagged[i], first_new[i]):  # (its poses measured as stored too)
+                tagged[i].info[export.POSED_ENCODING] = tagged[i].info["write"]["normals"]
             export.seal(tagged[i])  # measured on exactly this data: saved as it is
     return scene.with_meshes(tagged)
 
 
-def _posings(mesh: Mesh, levels: int | None) -> list[Mesh]:
-    """``mesh`` and, where it differs, :func:`_as_stored` of it: the data a tag poses."""
+def _posings(mesh: Mesh, levels: int | None, first_new: int = 0) -> list[Mesh]:
+    """The data a tag poses: ``mesh``, :func:`_as_stored` of it where that differs, and
+    for normals written quantized, each reader model's dequantized normals
+    (:func:`stored_normals`) as stored."""
     stored = _as_stored(mesh, levels)
-    return [mesh] if stored is mesh else [mesh, stored]
+    return [mesh, *([] if stored is mesh else [stored]),
+            *(_as_stored(replace(mesh, normals=decoded), levels)
+              for decoded in stored_normals(mesh, first_new))]
 
 
 def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:

@@ -1,9 +1,10 @@
 """Normal encodings: what a glTF file stores, and the unit normals its reader sees.
 
 A tag is about the normals a reader draws with, so refinement and tagging measure cos φ
-on :func:`seen` normals: the stored integers decoded and scaled to unit length (a
-vertex shader normalizes what it dequantizes; the interpolated normal is then the one
-the tag's polynomial normalizes). Encodings:
+on the normals each reader model sees (:func:`readers`): the stored integers decoded and
+scaled to unit length (a vertex shader normalizes what it dequantizes; the interpolated
+normal is then the one the tag's polynomial normalizes); in a pose, what the skin or morph
+targets move is the decoded normal before that scaling (:func:`decoded_readers`). Encodings:
 
 - ``float`` (32 bits): float32 components, as today (:func:`meshprep.normals.as_float32`);
 - ``snorm`` (``bits`` 8 to 16): each component rounded to the nearest multiple of
@@ -107,19 +108,20 @@ def decode(stored: np.ndarray, encoding: NormalEncoding) -> np.ndarray:
     return np.maximum(stored.astype(np.float64) / top, -1.0)
 
 
-def seen(normals: np.ndarray, encoding: NormalEncoding) -> np.ndarray:
-    """The unit normals a reader sees of ``normals`` (n, 3) float64 written with
-    ``encoding``: decoded and scaled to unit length (float64)."""
-    return unit_length(decode(encode(normals, encoding), encoding))
-
-
 def readers(normals: np.ndarray, encoding: NormalEncoding) -> list[np.ndarray]:
     """The unit normals (n, 3) float64 each modelled reader sees of ``normals`` written
-    with ``encoding``: :func:`seen`; for octahedral normals also what meshoptimizer's
-    native decoder (the ``meshopt`` package's, as native engines link it) makes of the
-    same stream, which differs from the WebAssembly one on some normals."""
+    with ``encoding``: :func:`decoded_readers` scaled to unit length."""
+    return [unit_length(decoded) for decoded in decoded_readers(normals, encoding)]
+
+
+def decoded_readers(normals: np.ndarray, encoding: NormalEncoding) -> list[np.ndarray]:
+    """The normals (n, 3) float64 each modelled reader decodes of ``normals`` written with
+    ``encoding``, before any scaling (what a skin or morph target moves): :func:`decode`
+    of :func:`encode`; for octahedral normals also what meshoptimizer's native decoder
+    (the ``meshopt`` package's, as native engines link it) makes of the same stream, which
+    differs from the WebAssembly one on some normals."""
     if encoding.scheme != "octahedral":
-        return [seen(normals, encoding)]
+        return [decode(encode(normals, encoding), encoding)]
     from meshprep.io.gltf_codecs import require_meshopt
     meshopt = require_meshopt()
     code = octahedral_code(normals, encoding)
@@ -128,4 +130,4 @@ def readers(normals: np.ndarray, encoding: NormalEncoding) -> list[np.ndarray]:
     native = meshopt.decode_gltf_buffer(meshopt.encode_gltf_buffer(rows, "ATTRIBUTES"),
                                         len(code), stride, "ATTRIBUTES", "OCTAHEDRAL")
     native = np.ascontiguousarray(native).view(encoding.dtype).reshape(len(code), 4)[:, :3]
-    return [seen(normals, encoding), unit_length(decode(native, encoding))]
+    return [decode(encode(normals, encoding), encoding), decode(native, encoding)]

@@ -436,9 +436,10 @@ def test_skinned_flat_primitives_stay_flat_in_every_pose(shared_meshes, tmp_path
 
 
 @pytest.mark.parametrize(("scale", "theta"), [([1.0, 2.0, 1.0], 0.96875), ([1.0, 3.0, 1.0], 0.875)])
-def test_quantized_normals_under_a_stretch_are_written_as_float(tmp_path, scale, theta):
+def test_quantized_normals_under_a_stretch_keep_their_encoding_and_a_true_tag(tmp_path, scale, theta):
     """int8 normals meet Θ in mesh space but, stretched by the node, missed the tag
-    measured on the posed float normals (0.9680 against a tag of 0.9688 at 31/32)."""
+    measured on the posed float normals (0.9680 against a tag of 0.9688 at 31/32); then they
+    were written as float. Now the refiner and the tag pose the int8 normals as stored."""
     from test_gltf import quantized_dome
 
     source = tmp_path / "dome.glb"
@@ -451,7 +452,7 @@ def test_quantized_normals_under_a_stretch_are_written_as_float(tmp_path, scale,
     assert result["faces_out"] > result["faces_in"]
     written = Gltf(out)
     normal = written.json["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]
-    assert written.json["accessors"][normal]["componentType"] == 5126
+    assert written.json["accessors"][normal]["componentType"] == 5120  # int8, as read
     assert reference_worst(out, "rest") >= written_mesh(out)["tag"]["theta"] >= theta
 
 

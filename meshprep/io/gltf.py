@@ -542,7 +542,7 @@ def _encode_primitive(writer: _BlobWriter, mesh: Mesh, faces: np.ndarray, primit
             # (and open seams); float32 holds the grid's values exactly and theirs closely
             kind, stored = {**kind, **_float_kind(3)}, values[used].astype(np.float32)
             kind.pop("normalized", None)
-        if name == "NORMAL" and not _keeps_tag(stored, kind, local, mesh.tags):
+        if name == "NORMAL" and not _keeps_tag(stored, kind, local, mesh, normals):
             kind, stored, code = _float_kind(3), values[used].astype(np.float32), None
         semantic = name.split(":", 1)[-1]
         index = writer.accessor(stored, kind, _ARRAY_BUFFER, bounds=semantic == "POSITION")
@@ -591,18 +591,22 @@ def _require_quantization(document: dict) -> None:
         gltf_codecs.list_extension(document, _QUANTIZATION)
 
 
-def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, tags: dict | None) -> bool:
-    """Whether quantized normals ``stored`` still meet the Θ that ``tags`` promise (the
-    client normalizes them); float normals are what the tag was measured on. A tag that
-    covers poses besides mesh space (node transforms, skins, morphs) was measured on the
-    posed float normals, which the quantized ones need not meet: never kept then. The
-    integers are measured as every reader model of :mod:`meshprep.export` sees them."""
+def _keeps_tag(stored: np.ndarray, kind: dict, faces: np.ndarray, mesh: Mesh,
+               normals: quantize.NormalEncoding) -> bool:
+    """Whether quantized normals ``stored`` (``normals``) still meet the Θ that
+    ``mesh.tags`` promise (the client normalizes them); float normals are what the tag was
+    measured on. A tag that covers poses besides mesh space (node transforms, skins,
+    morphs) holds for the quantized ones only if its poses were measured on them
+    (:data:`meshprep.export.POSED_ENCODING`, on a sealed tag). The integers are measured as
+    every reader model of :mod:`meshprep.export` sees them."""
+    tags = mesh.tags
     if stored.dtype.kind == "f" or not tags:
         return True
-    if (tags.get("poses") or {}).get("count", 1) > 1:
-        return False
-    from meshprep.export import reader_cos_phi
+    from meshprep.export import POSED_ENCODING, is_sealed, reader_cos_phi
 
+    if (tags.get("poses") or {}).get("count", 1) > 1 and not (
+            mesh.info.get(POSED_ENCODING) == normals and is_sealed(mesh)):
+        return False
     low, margin, _ = reader_cos_phi(_decoded(stored, bool(kind.get("normalized"))), faces,
                                      snorm=True)
     return low - margin >= tags["theta"]
