@@ -34,7 +34,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 from meshprep import __version__, io
-from meshprep.errors import MeshprepError
+from meshprep.errors import MeshprepError, out_of_memory
 from meshprep.pipeline import RefineSettings, output_suffix, refine_file, shader_path
 
 MANIFEST_NAME = "meshprep-manifest.json"
@@ -136,6 +136,8 @@ def run_job(source: str, target: str, settings: RefineSettings, force: bool,
         message = str(error)
     except OSError as error:
         message = f"{error.filename or source}: {error.strerror or error}"
+    except MemoryError:
+        message = str(out_of_memory(source))
     except Exception as error:  # noqa: BLE001 - one bad file must not stop the batch
         message = f"{source}: internal error: {type(error).__name__}: {error}"
     return {"status": "failed", "file": source, "output": target, "error": message,

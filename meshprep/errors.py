@@ -20,3 +20,12 @@ def about(path: object, error: Exception, *also: object) -> MeshprepError:
     if any(str(name) in message for name in (path, *also) if name):
         return error if isinstance(error, MeshprepError) else MeshprepError(message)
     return MeshprepError(f"{path}: {message}")
+
+
+def out_of_memory(path: object | None) -> MeshprepError:
+    """The one line for an allocation refused while working on ``path`` (a file whose
+    data, decompressed, is larger than the memory left), with the memory available now."""
+    from meshprep.refine.limits import available_memory  # (errors is imported by everything)
+
+    message = f"ran out of memory ({available_memory() / 2**30:.2f} GiB available now)"
+    return MeshprepError(f"{path}: {message}" if path else message)

@@ -58,3 +58,37 @@ def glb_bytes(document: dict, blob: bytes = TRI_BLOB) -> bytes:
 
 def data_uri(blob: bytes = TRI_BLOB) -> str:
     return "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+
+
+def meshopt_bomb(vertices: int) -> bytes:
+    """A GLB whose ``EXT_meshopt_compression`` data decodes to ``vertices`` × 12 bytes of
+    positions (all but three zero, which meshopt packs about 64 to 1) and one triangle."""
+    import meshopt
+
+    positions = np.zeros((vertices, 3), np.float32)
+    positions[1:3] = [[1, 0, 0], [0, 1, 0]]
+    streams = [(meshopt.encode_gltf_buffer(positions.view(np.uint8).reshape(vertices, 12),
+                                           "ATTRIBUTES"), vertices, 12, "ATTRIBUTES"),
+               (meshopt.encode_gltf_buffer(np.arange(3, dtype=np.uint32), "TRIANGLES"),
+                3, 4, "TRIANGLES")]
+    blob, views, fallback = b"", [], 0
+    for data, count, stride, mode in streams:
+        data = bytes(data)
+        views.append({"buffer": 1, "byteOffset": fallback, "byteLength": count * stride,
+                      **({"byteStride": stride} if mode == "ATTRIBUTES" else {}),
+                      "extensions": {"EXT_meshopt_compression": {
+                          "buffer": 0, "byteOffset": len(blob), "byteLength": len(data),
+                          "byteStride": stride, "count": count, "mode": mode}}})
+        fallback += count * stride
+        blob += data + b"\0" * (-len(data) % 4)
+    used = ["EXT_meshopt_compression"]
+    return glb_bytes({
+        "asset": {"version": "2.0"}, "extensionsUsed": used, "extensionsRequired": used,
+        "buffers": [{"byteLength": len(blob)}, {"byteLength": fallback, "extensions": {
+            "EXT_meshopt_compression": {"fallback": True}}}],
+        "bufferViews": views,
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": vertices, "type": "VEC3",
+                       "min": [0, 0, 0], "max": [1, 1, 0]},
+                      {"bufferView": 1, "componentType": 5125, "count": 3, "type": "SCALAR"}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0}, blob)

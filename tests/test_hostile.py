@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from hostile_files import TRI_BLOB, data_uri, glb_bytes, tri_document, write_gltf
+from hostile_files import TRI_BLOB, data_uri, glb_bytes, meshopt_bomb, tri_document, write_gltf
 from meshprep_cli.commands import main
 
 from meshprep import io
@@ -428,3 +428,59 @@ def test_refinement_is_the_same_at_both_ends_of_float32s_range(tmp_path: Path) -
         assert np.isfinite(scene.meshes[0].positions).all()
         faces[scale] = scene.meshes[0].face_count
     assert len(set(faces.values())) == 1 and faces[1.0] > 320, faces
+
+
+# --- memory --------------------------------------------------------------------------------
+
+def test_compressed_data_that_decodes_past_memory_is_refused_before_decoding(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A 376 KB meshopt file declares 24 MB of positions: with less memory left than the
+    decoding needs it is one line, before any allocation (a 28 MB file of 1.8 GB
+    decoded, under a 2 GB address-space limit, read 'not a readable GLB file ()')."""
+    from meshprep.refine import limits
+
+    path = tmp_path / "bomb.glb"
+    path.write_bytes(meshopt_bomb(2_000_000))
+    assert path.stat().st_size < 24_000_000 / 50
+    assert cli("inspect", str(path))[0] == 0  # with the memory it needs, it reads
+    monkeypatch.setattr(limits, "available_memory", lambda *args: 50_000_000)
+    status, err = cli("inspect", str(path))
+    assert status == 1 and one_line_naming(err, str(path))
+    assert "decodes to 24,000,012 bytes" in err
+
+
+@pytest.mark.parametrize("command", [["inspect"], ["refine", "{dir}/out.glb", "--theta", "0.9"]])
+def test_running_out_of_memory_is_one_line_not_a_malformed_file(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: list[str]) -> None:
+    """An allocation refused while reading (a MemoryError) said 'not a readable GLB file
+    ()', as if the file were broken; elsewhere it was an 'internal error'."""
+    from meshprep.io import gltf
+
+    path = tmp_path / "tri.glb"
+    path.write_bytes(glb_bytes(tri_document()))
+
+    def refused(*args: object) -> None:
+        raise MemoryError
+
+    monkeypatch.setattr(gltf, "read", refused)
+    status, err = cli(command[0], str(path), *(a.format(dir=tmp_path) for a in command[1:]))
+    assert status == 1 and one_line_naming(err, str(path))
+    assert "ran out of memory" in err and "GiB available" in err
+    assert not (tmp_path / "out.glb").exists()
+
+
+def test_a_batch_job_out_of_memory_fails_alone_with_its_line(tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    from meshprep.batch import run_job
+    from meshprep.io import gltf
+    from meshprep.pipeline import RefineSettings
+
+    path = tmp_path / "tri.glb"
+    path.write_bytes(glb_bytes(tri_document()))
+
+    def refused(*args: object) -> None:
+        raise MemoryError
+
+    monkeypatch.setattr(gltf, "read", refused)
+    result = run_job(str(path), str(tmp_path / "out.glb"), RefineSettings(theta=0.9), force=False)
+    assert result["status"] == "failed" and result["error"].startswith(f"{path}: ran out of memory")

@@ -16,7 +16,7 @@ from typing import Any
 import click
 
 from meshprep import __version__
-from meshprep.errors import MeshprepError, about
+from meshprep.errors import MeshprepError, about, out_of_memory
 
 
 class OneLineErrors(click.Group):
@@ -124,6 +124,8 @@ def reports_errors(command: Callable[..., Any]) -> Callable[..., Any]:
             elif isinstance(error, OSError):
                 name = error.filename or (files[0] if files else "")
                 message = f"{name}: {error.strerror or error}"
+            elif isinstance(error, MemoryError):
+                message = str(out_of_memory(files[0] if files else None))
             else:
                 message = f"internal error: {type(error).__name__}: {error}"
                 if files:

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from meshprep.errors import MeshprepError, about
+from meshprep.errors import MeshprepError, about, out_of_memory
 from meshprep.io.common import (
     MESHLAB_FORMATS,
     SIDECAR_FORMATS,
@@ -111,6 +111,8 @@ def load(path: str | os.PathLike, normals: str | None = None) -> Scene:
         scene = _module(fmt).read(path, data)
     except MeshprepError as error:
         raise about(path, error) from error
+    except MemoryError:  # (a compressed file can hold more than memory: not malformed)
+        raise out_of_memory(path) from None
     except Exception as error:  # a parser's own failure means a malformed file
         # A lookup or import failure deep in a parser says nothing about the file.
         detail = ("malformed or truncated data" if isinstance(

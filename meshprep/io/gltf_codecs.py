@@ -128,6 +128,8 @@ def _decode_meshopt(path: Path, document: dict, buffers: list[bytes], name: str,
         if required or not _fallbacks_hold_data(document, buffers, name):
             raise MeshprepError(f"{path}: {name} needs the meshopt package: {_EXTRA}") from None
         meshopt = None
+    if meshopt is not None:
+        _check_decoded_size(path, document, name)
     packer, filters = _Packer(), {}
     for index, view in enumerate(document.get("bufferViews") or []):
         spec = (view.get("extensions") or {}).get(name)
@@ -144,6 +146,30 @@ def _decode_meshopt(path: Path, document: dict, buffers: list[bytes], name: str,
         packer.place(view, _meshopt_view(meshopt, spec, buffers, view, name, where))
     packer.append(document, buffers)
     return filters
+
+
+#: Bytes held per decoded byte while the compressed views are decoded and packed (the
+#: decoder's array, its bytes, the packed buffer).
+_DECODING_COPIES = 3
+
+
+def _check_decoded_size(path: Path, document: dict, name: str) -> None:
+    """Refuse, before decoding, compressed views that decode to more than the memory
+    available can hold (a few MB of meshopt data can declare gigabytes, and an
+    allocation the system overcommits ends in the OOM killer, not an error)."""
+    from meshprep.refine.limits import available_memory
+
+    total = 0
+    for view in document.get("bufferViews") or []:
+        spec = (view.get("extensions") or {}).get(name) or {}
+        count, stride = spec.get("count"), spec.get("byteStride")
+        if isinstance(count, int) and isinstance(stride, int) and count > 0 and stride > 0:
+            total += count * stride
+    available = available_memory()
+    if _DECODING_COPIES * total > available:
+        raise MeshprepError(f"{path}: its {name} data decodes to {total:,} bytes, more than "
+                            f"the {available / 2**30:.2f} GiB of memory available can hold "
+                            "while decoding")
 
 
 def _fallbacks_hold_data(document: dict, buffers: list[bytes], name: str) -> bool:
@@ -265,6 +291,8 @@ def _draco_mesh(DracoPy, spec: dict, document: dict, buffers: list[bytes], where
     blob = buffers[view.get("buffer", 0)][start:start + view.get("byteLength", 0)]
     try:
         decoded = DracoPy.decode(blob)
+    except MemoryError:
+        raise
     except Exception as error:  # DracoPy raises its own and ValueError/TypeError types
         raise MeshprepError(f"{where}: cannot decode: {error}") from None
     if not hasattr(decoded, "faces"):
