@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import struct
+from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
@@ -78,3 +79,19 @@ def test_a_quantized_skinned_input_keeps_its_encoding(tmp_path):
     tags = meshprep.load(again).meshes[0].tags
     assert tags["theta"] >= 0.95 and reference_worst(again, tags["poses"]["mode"]) >= tags["theta"]
     assert meshprep.check(again)["ok"]
+
+
+def test_gltfpack_s_skinned_output_refined_keeps_its_octahedral_normals(tmp_path):
+    """``gltfpack -cc`` of RiggedSimple (meshopt, 8-bit octahedral normals, a skin): refined
+    with no options, its normals stay as gltfpack stored them and the tag holds."""
+    source = Path(__file__).parent / "data" / "compressed" / "rigged_gltfpack_cc.glb"
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(cli, ["refine", str(source), str(out), "--theta", "0.95"])
+    assert result.exit_code == 0, result.output
+    document = _document(out)
+    primitive = document["meshes"][0]["primitives"][0]
+    view = document["bufferViews"][document["accessors"][primitive["attributes"]["NORMAL"]]["bufferView"]]
+    assert view["extensions"]["EXT_meshopt_compression"]["filter"] == "OCTAHEDRAL"
+    tags = meshprep.load(out).meshes[0].tags
+    assert tags["poses"]["count"] > 1 and tags["theta"] >= 0.95
+    assert meshprep.check(out)["ok"]
