@@ -389,9 +389,10 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
             result, report = done[key]
             report = {**report, "seconds": 0.0}
         else:
+            stored = _stored_info(parts)
+            encoding = stored["write"].get("normals", quantize.FLOAT)
+            hook = None
             try:
-                stored = _stored_info(parts)
-                encoding = stored["write"].get("normals", quantize.FLOAT)
                 hook = (_PoseHook(unit_poses, joined.vertex_count, levels, flat, stored)
                         if unit_poses and not flat.all() else None)  # flat: no pose changes cos φ
                 if encoding.quantized:
@@ -402,11 +403,11 @@ def refine_meshes(meshes: Sequence[Mesh], theta: float,
                                         **{**options, "knobs": work})
             except MeshprepError as error:
                 found = error
-                if encoding.quantized and isinstance(hook, _StoredHook) and hook.inner:
-                    # a pose can stretch the quantization steps past any refinement
-                    found = MeshprepError(f"{error} (its normals as stored, {encoding.bits}-bit "
-                                          f"{encoding.scheme}, in each of its poses: more "
-                                          "--normal-bits may reach Θ)")
+                if isinstance(hook, _StoredHook) and hook.inner:
+                    # (a pose can stretch the quantization steps past any refinement)
+                    found = MeshprepError(f"{error} (measured on its normals as stored, "
+                                          f"{encoding.bits}-bit {encoding.scheme}, in each of "
+                                          f"its {len(unit_poses)} poses)")
                 if len(meshes) == 1:
                     raise found from error.__cause__
                 raise about(f"mesh {name!r}", found) from error  # which mesh of the scene

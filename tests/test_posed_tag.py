@@ -80,14 +80,14 @@ def test_quantized_normals_drawn_by_a_scaled_node_are_tagged_the_theta_asked(tmp
 def test_quantized_normals_a_pose_stretches_past_theta_give_one_line_saying_so(tmp_path):
     """Squashed 5:1 by its node, a sphere's 8-bit normals stay up to 0.99845 apart however
     fine it gets (a pose stretches the quantization steps): one line that names the
-    encoding and the way out, nothing written; 16 bits reach Θ = 0.999."""
+    encoding it was measured on, nothing written; 16 bits reach Θ = 0.999."""
     path = _sphere_glb(tmp_path / "squashed.glb", {"squashed": 5.0})
     with pytest.raises(meshprep.MeshprepError) as caught:
         refine_file(path, tmp_path / "out.glb", RefineSettings(theta=0.999, normal_bits=8,
                                                                max_faces=400_000))
     message = str(caught.value)
     assert "\n" not in message and str(path) in message
-    assert "8-bit snorm" in message and "--normal-bits" in message
+    assert "8-bit snorm" in message and "poses" in message
     assert not (tmp_path / "out.glb").exists()
     refine_file(path, tmp_path / "out16.glb", RefineSettings(theta=0.999, normal_bits=16))
     assert meshprep.load(tmp_path / "out16.glb").meshes[0].tags["theta"] >= 0.999

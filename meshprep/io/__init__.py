@@ -409,3 +409,7 @@ def _validate(path: object, mesh: Mesh) -> None:
     for key, values in mesh.attributes.items():
         if not np.isfinite(values).all():
             raise MeshprepError(f"{label}: vertex attribute {key!r} has NaN or infinite values")
+        reach = float(np.abs(values).max(initial=0.0))
+        if reach > FLOAT32_EXTENT[1]:  # a glTF output would store it as infinity
+            raise MeshprepError(f"{label}: vertex attribute {key!r} reaches {reach:.3g}, beyond "
+                                f"the {FLOAT32_EXTENT[1]:.3g} that float32 (glTF) holds")

@@ -252,6 +252,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         if well_shaped:
             split = _closure_of_edges(front.edges, edge_count, split, front.longest)
         touched = _any_edge(split)
+        measured = front.fresh  # the rows of cos_phi (_widen appends the faces it brings back)
         if front.wide.any() and (front.wide & touched & ~split.all(axis=1)).any():
             front, split, pulled = _widen(front, split, done, untouched, mesh.faces,
                                           vertices, criterion, rounds, edge_count)
@@ -263,7 +264,8 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         kept = front.take(~touched)
         if not well_shaped:  # the untouched are finished; well-shaped: they stay
             done_count += len(kept.faces)
-            worst.append(float(np.min(cos_phi, where=~touched[front.fresh], initial=np.inf)))
+            worst.append(float(np.min(cos_phi, where=~touched[:len(measured)][measured],
+                                      initial=np.inf)))
             if rounds:  # untouched input faces stay where they are in ``mesh.faces``
                 done.append(kept)
         front = front.take(touched)
