@@ -236,3 +236,23 @@ def test_the_issues_sphere_in_700_mib_is_refused_with_one_line(tmp_path: Path) -
     assert len(lines) == 1 and lines[0].startswith(f"meshprep: error: {source}: ")
     assert "GiB of memory available" in lines[0] and "--max-faces" in lines[0]
     assert not target.exists()
+
+
+@pytest.mark.parametrize("triangles", ["fewest", "well-shaped"])
+def test_normals_no_split_brings_closer_stop_after_the_stall_rounds(triangles):
+    """A pose that flips one input vertex's normal (a broken skin does) leaves its edges
+    failing however often they are split: refinement stops once the worst cos φ has not
+    risen in STALL_ROUNDS rounds, not after all 64 (a fuzz mutant of RiggedSimple took
+    64 rounds, over 60 s on a loaded machine)."""
+    from meshprep.refine.criterion import ArraySets
+
+    mesh = sphere(1)
+
+    def flipped(current: Mesh) -> list:
+        normals = current.normals.copy()
+        normals[0] = -normals[0]
+        return [ArraySets([normals])]
+
+    with pytest.raises(MeshprepError, match=f"has not risen in {rounds.STALL_ROUNDS} rounds"):
+        refine(mesh, 0.9, pose_normals=flipped, triangles=triangles)
+    assert rounds.STALL_ROUNDS < Knobs().max_rounds

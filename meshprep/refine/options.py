@@ -24,6 +24,10 @@ TRIANGLE_MODES = ("fewest", "well-shaped")
 #: Rounds before :func:`~meshprep.refine.refine` gives up. The worst failing angle roughly halves per
 #: round, so real inputs need a handful; 64 only stops inputs that can never meet Θ.
 DEFAULT_MAX_ROUNDS = 64
+#: Rounds in a row without the worst cos φ rising after which refinement stops: a split
+#: halves the angle along an edge, so only broken data (normals a pose flips, antipodal
+#: ends at one position) stalls, and each such round is wasted work.
+STALL_ROUNDS = 12
 
 #: The PN-triangle edge midpoint is the Phong tessellation one with this shape factor.
 PN_SHAPE_FACTOR = 0.5

@@ -37,6 +37,7 @@ from meshprep.refine.limits import (
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
     PN_SHAPE_FACTOR,
+    STALL_ROUNDS,
     Knobs,
     _check_mesh,
     _check_options,
@@ -205,6 +206,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
     widened = False  # faces left finished were split after all (wide neighbours)
     worst_in: float | None = None
     worst: list[float] = []  # the smallest cos φ of each batch of finished faces
+    best, stalled = -np.inf, 0  # the highest round minimum so far, rounds since it rose
 
     while front.fresh.any():
         criterion = Criterion([vertices.normals], theta, check_stored,
@@ -240,6 +242,11 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
                             knobs.max_pose_work)
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
+                               cos_phi, theta)
+        best, stalled = (lowest, 0) if lowest > best else (best, stalled + 1)
+        if stalled == STALL_ROUNDS:
+            raise _limit_error(f"Θ = {theta!r} not reached: the worst cos φ has not risen in "
+                               f"{STALL_ROUNDS} rounds (normals no split brings closer)",
                                cos_phi, theta)
         # Only a failing face, or one with a vertex that shares its position (a seam or
         # hard edge partner of a failing face), can have an edge to split.
