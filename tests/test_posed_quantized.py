@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -95,3 +96,29 @@ def test_gltfpack_s_skinned_output_refined_keeps_its_octahedral_normals(tmp_path
     tags = meshprep.load(out).meshes[0].tags
     assert tags["poses"]["count"] > 1 and tags["theta"] >= 0.95
     assert meshprep.check(out)["ok"]
+
+
+def test_check_and_the_independent_reader_agree_on_quantized_normals_in_a_pose(tmp_path):
+    """The squashed sphere refined to 0.999 with float normals, then quantized to 8 bits by
+    glTF-Transform (the tag kept in extras): ``check`` measures the stored integers posed by
+    the 5:1 node as the independent reader does (the lowest cos φ over mesh space and the
+    pose within the reader models' float32 spread), and finds the tag false."""
+    from test_posed_tag import _sphere_glb
+    from test_shipping import tool, truth
+
+    from meshprep.export import READER_SPREAD
+    from meshprep.pipeline import RefineSettings, refine_file
+
+    source = _sphere_glb(tmp_path / "squashed.glb", {"squashed": 5.0})
+    refined = tmp_path / "refined.glb"
+    refine_file(source, refined, RefineSettings(theta=0.999))
+    quantized = tmp_path / "int8.glb"
+    subprocess.run([tool("gltf-transform"), "quantize", str(refined), str(quantized),
+                    "--quantize-normal", "8"], check=True, capture_output=True, timeout=300)
+    document = _document(quantized)
+    normal = document["accessors"][document["meshes"][0]["primitives"][0]["attributes"]["NORMAL"]]
+    assert normal["componentType"] == 5120
+    tag, low = truth(quantized, tmp_path)
+    (checked,) = meshprep.check(quantized)["meshes"]
+    assert checked["status"] == "false" and tag["theta"] >= 0.999 > low
+    assert low - 2 * READER_SPREAD <= checked["measured"] <= low
