@@ -50,7 +50,9 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
     """Whether each tag of ``scene`` is true for the data a reader of its file sees.
 
     Primitives of one glTF mesh share its tag and are measured together; each level mesh
-    of a glTF ``MSFT_lod`` chain is one such unit. ``as_written``:
+    of a glTF ``MSFT_lod`` chain is one such unit, posed as the extension's readers draw
+    it (:func:`meshprep.io.gltf_lod.reader_view`: in level 0's place, its parents and
+    their animations included). ``as_written``:
     measure the meshes' own normals as a writer stores them (float), not as loaded.
 
     Returns
@@ -67,11 +69,13 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
     for index, mesh in enumerate(scene.meshes):
         units.setdefault(mesh.info.get("source_mesh", ("alone", index)), []).append(index)
     pose_cache: dict[str, list[list[poses.Pose]]] = {}
-    chains = {}
+    chains, posing = {}, scene
     if scene.format in ("gltf", "glb") and scene.document:
-        from meshprep.io.gltf_lod import level_meshes  # (a glTF was read: its module is loaded)
+        from meshprep.io import gltf_lod  # (a glTF was read: its module is loaded)
 
-        chains = level_meshes(scene.document["json"])
+        chains = gltf_lod.level_meshes(scene.document["json"])
+        if chains:  # level nodes posed where and as the MSFT_lod readers draw them
+            posing = replace(scene, document=gltf_lod.reader_view(scene.document))
     names = {key: scene.meshes[members[0]].name.rsplit("/", 1)[0] if len(members) > 1
              else scene.meshes[members[0]].name for key, members in units.items()}
     entries = []
@@ -86,7 +90,7 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
             continue
         mode = (tags.get("poses") or {}).get("mode")
         if mode is not None and mode not in pose_cache:
-            pose_cache[mode] = poses.scene_poses(scene, mode)
+            pose_cache[mode] = poses.scene_poses(posing, mode)
         found = [pose_cache[mode][i] if mode else [] for i in members]
         entries.append({**entry, **check_tag(tags, parts, found, as_written)})
     return entries

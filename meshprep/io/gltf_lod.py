@@ -6,9 +6,28 @@ node's ``extras.MSFT_screencoverage`` holds one switching hint per level: level 
 drawn while the object covers at least ``coverage[k]`` of the screen. It is listed in
 ``extensionsUsed`` only: a reader that does not know it draws level 0 and ignores the rest.
 
-:func:`add_levels` builds such a file from level files written alone (each a GLB of the
-same scene, the same materials): the level meshes' accessors are copied byte for byte, so
-each level mesh keeps the tag measured on exactly its data.
+How readers draw a level node (the spec says only "used as the lower LOD level"):
+Babylon.js (``loaders/src/glTF/2.0/Extensions/MSFT_lod.ts``) loads each level node with its
+own transform, skin, morph weights and children in level 0's place (under level 0's
+parent), and animates it only by channels that target it (``glTFLoader.ts`` resolves a
+channel's node to that node's own Babylon node). three.js with takahirox's
+``three-gltf-extensions`` ``MSFT_lod.js`` puts a ``THREE.LOD`` in level 0's place whose
+levels are the level nodes, each with its own transform and children; a channel at level
+0 moves the ``LOD`` (translation, rotation, scale: on top of each level's own transform)
+and its weights reach no mesh; a channel at a level node moves that level. Both share
+skins by index (the same joints) and keep ``EXT_mesh_gpu_instancing`` per node.
+
+So that every level is drawn where and how level 0 is in both, :func:`add_levels` puts the
+chain on a node that nothing animates but morph weights and that has no children: where
+the level-0 node has children or animated translation, rotation or scale, its mesh moves
+to a new child ``NAME LOD0`` (a new sibling for a skinned mesh, whose node transform is
+ignored) with its skin, weights and instancing, and the level nodes copy that node. Every
+weights channel of the chain's node is repeated for each level node (the same sampler).
+
+It builds such a file from level files written alone (each a GLB of the same scene, the
+same materials): the level meshes' accessors are copied byte for byte, so each level mesh
+keeps the tag measured on exactly its data. :func:`reader_view` is the document as these
+readers draw its levels, for posing them.
 """
 
 from __future__ import annotations
@@ -24,9 +43,12 @@ from meshprep.io.gltf_checks import check_document, check_glb
 EXTENSION = "MSFT_lod"
 COVERAGE = "MSFT_screencoverage"
 #: What a level node takes over from the node of level 0: where it is, how it is skinned
-#: and morphed, and its extensions (instancing); its children, camera and animations stay
-#: with level 0.
+#: and morphed; its children and camera stay with level 0.
 _NODE_KEYS = ("matrix", "translation", "rotation", "scale", "skin", "weights")
+#: What moves with a mesh to its own node: how it is skinned, morphed and instanced.
+_MESH_KEYS = ("mesh", "skin", "weights")
+_INSTANCING = "EXT_mesh_gpu_instancing"
+_TRS = ("translation", "rotation", "scale")
 
 
 def unpack_glb(data: bytes) -> tuple[dict, bytes]:
@@ -72,18 +94,22 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
             meshes.append(mesh)
         added.append(indices)
     nodes = document.get("nodes", [])
-    for index, node in enumerate(list(nodes)):
-        if "mesh" not in node:
-            continue
+    moved = _animated(document, _TRS)
+    for index in [i for i, node in enumerate(nodes) if "mesh" in node]:
+        name = nodes[index].get("name") or f"node{index}"
+        if nodes[index].get("children") or index in moved:
+            index = _own_node(document, index, f"{name} LOD0")
+        node = nodes[index]
         ids = []
         for level, indices in enumerate(added, start=1):
             ids.append(len(nodes))
-            lod = {"name": f"{node.get('name') or f'node{index}'} LOD{level}",
+            lod = {"name": f"{name} LOD{level}",
                    "mesh": indices[node["mesh"]],
                    **{k: copy.deepcopy(node[k]) for k in _NODE_KEYS if k in node}}
             if node.get("extensions"):  # e.g. EXT_mesh_gpu_instancing: drawn as often
                 lod["extensions"] = copy.deepcopy(node["extensions"])
             nodes.append(lod)
+        _repeat_channels(document, index, ids, "weights")
         node.setdefault("extensions", {})[EXTENSION] = {"ids": ids}
     used = document.setdefault("extensionsUsed", [])
     if EXTENSION not in used:
@@ -94,6 +120,53 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
         document.pop("bufferViews", None)
     check_document(document)  # what the reader checks first
     return document, blob
+
+
+def _animated(document: dict, paths: Sequence[str]) -> set[int]:
+    """The nodes a channel of ``document`` animates along one of ``paths``."""
+    return {c["target"]["node"] for a in document.get("animations", [])
+            for c in a.get("channels", []) if c.get("target", {}).get("path") in paths
+            and "node" in c["target"]}
+
+
+def _own_node(document: dict, index: int, name: str) -> int:
+    """Move the mesh of node ``index`` (with its skin, weights, instancing and weights
+    channels) to a new node drawn as it was: a child without a transform, or for a skinned
+    mesh (whose node transform no reader applies) a sibling. Returns the new node's index."""
+    nodes = document["nodes"]
+    node = nodes[index]
+    mesh = {"name": name, **{k: node.pop(k) for k in _MESH_KEYS if k in node}}
+    extensions = node.get("extensions") or {}
+    if _INSTANCING in extensions:
+        mesh["extensions"] = {_INSTANCING: extensions.pop(_INSTANCING)}
+        if not extensions:
+            del node["extensions"]
+    nodes.append(mesh)
+    new = len(nodes) - 1
+    if "skin" not in mesh:
+        node.setdefault("children", []).append(new)
+    else:
+        holders = [n.setdefault("children", []) for n in nodes if index in n.get("children", [])]
+        holders += [s["nodes"] for s in document.get("scenes", []) if index in s.get("nodes", [])]
+        for holder in holders:
+            holder.append(new)
+    for animation in document.get("animations", []):
+        for channel in animation.get("channels", []):
+            target = channel.get("target", {})
+            if target.get("node") == index and target.get("path") == "weights":
+                target["node"] = new
+    return new
+
+
+def _repeat_channels(document: dict, index: int, others: Sequence[int], path: str) -> None:
+    """Repeat every ``path`` channel of node ``index`` for each of ``others`` (same sampler)."""
+    for animation in document.get("animations", []):
+        channels = animation.get("channels", [])
+        for channel in [c for c in channels if c.get("target", {}).get("node") == index
+                        and c["target"].get("path") == path]:
+            channels += [{**copy.deepcopy(channel),
+                          "target": {**copy.deepcopy(channel["target"]), "node": other}}
+                         for other in others]
 
 
 def _copy_accessor(writer: _BlobWriter, document: dict, blob: bytes, index: int) -> int:
@@ -123,19 +196,81 @@ def set_coverage(document: dict, coverage: Mapping[int, Sequence[float]]) -> Non
 def level_meshes(document: dict) -> dict[int, tuple[int, int]]:
     """Per mesh index that an ``MSFT_lod`` chain names: (its level, level 0's mesh index);
     level 0 is the mesh of the node that holds the extension."""
-    nodes = [n if isinstance(n, dict) else {} for n in document.get("nodes") or []]
+    nodes = document.get("nodes") or []
     found: dict[int, tuple[int, int]] = {}
-    for node in nodes:  # (any file may name the extension: anything malformed is no chain)
-        extension = _dict(_dict(node.get("extensions")).get(EXTENSION))
-        ids = extension.get("ids")
-        if not isinstance(node.get("mesh"), int) or not isinstance(ids, list):
-            continue
-        found.setdefault(node["mesh"], (0, node["mesh"]))
-        for level, other in enumerate(ids, start=1):
-            if isinstance(other, int) and 0 <= other < len(nodes) and \
-                    isinstance(nodes[other].get("mesh"), int):
-                found.setdefault(nodes[other]["mesh"], (level, node["mesh"]))
+    for chain in chain_nodes(document):
+        for level, index in enumerate(chain):
+            found.setdefault(nodes[index]["mesh"], (level, nodes[chain[0]]["mesh"]))
     return found
+
+
+def chain_nodes(document: dict) -> list[list[int]]:
+    """Each ``MSFT_lod`` chain of ``document`` (its JSON) as node indices, level 0 first;
+    only levels that are nodes with a mesh count."""
+    nodes = [n if isinstance(n, dict) else {} for n in document.get("nodes") or []]
+    chains = []
+    for index, node in enumerate(nodes):  # (any file may name the extension: anything
+        ids = _dict(_dict(node.get("extensions")).get(EXTENSION)).get("ids")  # malformed is no chain)
+        if isinstance(node.get("mesh"), int) and isinstance(ids, list):
+            chains.append([index] + [i for i in ids if isinstance(i, int) and 0 <= i < len(nodes)
+                                     and isinstance(nodes[i].get("mesh"), int)])
+    return chains
+
+
+def reader_view(document: dict) -> dict:
+    """A loaded glTF's ``Scene.document`` (``gltf``: pygltflib, ``json``: its JSON; not
+    changed) with its ``MSFT_lod`` levels drawn as the readers draw them (module
+    docstring), for :mod:`meshprep.poses`: each level node also a child of level 0's
+    parent (Babylon.js), and where a channel moves level 0's translation, rotation or scale,
+    a copy of every level of the chain (level 0 included) under a new node in level 0's
+    place that those channels move, each level copy moved by its own level's channels
+    (three.js: the copies keep their own transforms, without children)."""
+    from pygltflib import Node  # (a glTF was read: pygltflib is loaded)
+
+    gltf, json_nodes = copy.copy(document["gltf"]), list(document["json"].get("nodes", []))
+    gltf.nodes = [copy.copy(node) for node in gltf.nodes]
+    gltf.animations = [copy.copy(animation) for animation in gltf.animations]
+    for node in gltf.nodes:
+        node.children = list(node.children or [])
+    for animation in gltf.animations:
+        animation.channels = list(animation.channels)
+    parents = {child: index for index, node in enumerate(gltf.nodes) for child in node.children}
+    moved = {c.target.node for a in gltf.animations for c in a.channels if c.target.path in _TRS}
+
+    def add(node, like: int | None, parent: int | None) -> int:
+        gltf.nodes.append(node)
+        json_nodes.append({} if like is None else json_nodes[like])
+        if parent is not None:
+            gltf.nodes[parent].children.append(len(gltf.nodes) - 1)
+        return len(gltf.nodes) - 1
+
+    for chain in chain_nodes(document["json"]):
+        parent = parents.get(chain[0])
+        for index in chain[1:]:
+            if parent is not None and index not in parents:
+                gltf.nodes[parent].children.append(index)
+        if chain[0] not in moved:
+            continue
+        holder = add(Node(), None, parent)
+        _repeat_pygltf(gltf, chain[0], holder, _TRS)
+        for level, index in enumerate(chain):
+            twin = add(copy.copy(gltf.nodes[index]), index, holder)
+            gltf.nodes[twin].children = []
+            if level:
+                _repeat_pygltf(gltf, index, twin, _TRS + ("weights",))
+    return {**document, "gltf": gltf, "json": {**document["json"], "nodes": json_nodes}}
+
+
+def _repeat_pygltf(gltf, index: int, other: int, paths: Sequence[str]) -> None:
+    """Repeat the channels of pygltflib ``gltf`` at node ``index`` along ``paths`` for
+    node ``other``."""
+    for animation in gltf.animations:
+        for channel in [c for c in animation.channels
+                        if c.target.node == index and c.target.path in paths]:
+            twin = copy.copy(channel)
+            twin.target = copy.copy(channel.target)
+            twin.target.node = other
+            animation.channels.append(twin)
 
 
 def _dict(value: object) -> dict:

@@ -1,0 +1,159 @@
+"""MSFT_lod levels as the extension's readers draw them (Babylon.js, three.js with
+three-gltf-extensions): every level where and how level 0 is in every pose, each level's
+tag true in those poses, and `meshprep check` posing a level node in level 0's place."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from meshprep_cli.commands import main
+from test_export import validate_gltf
+
+from meshprep import io, poses
+from meshprep.check import check_file, check_scene
+from meshprep.io import gltf, gltf_lod
+from meshprep.pipeline import RefineSettings
+from meshprep.simplify import simplify_file
+
+SAMPLES = {"morph": "gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb",
+           "skin": "gltf-samples/RiggedSimple/glTF-Binary/RiggedSimple.glb"}
+TRS = ("translation", "rotation", "scale")
+
+
+def animated_spot(shared_meshes, path, squash: float = 0.25):
+    """spot as a GLB whose mesh node has a child (a marker) and an animation "squash" of
+    its scale from 1 to (1, 1, ``squash``) and back: a pose no refinement in mesh space
+    covers (none with ``squash`` 1)."""
+    plain = path.with_name(f"{path.stem}-plain.glb")
+    io.save(io.load(shared_meshes / "spot.obj"), plain)
+    document, blob = gltf_lod.unpack_glb(plain.read_bytes())
+    document["nodes"].append({"name": "marker", "translation": [0.0, 1.0, 0.0]})
+    document["nodes"][0]["children"] = [len(document["nodes"]) - 1]
+    blob += b"\0" * (-len(blob) % 4)
+    times = np.array([0, 1, 2], np.float32)
+    scales = np.array([[1, 1, 1], [1, 1, squash], [1, 1, 1]], np.float32)
+    for data, kind in ((times, "SCALAR"), (scales, "VEC3")):
+        document["bufferViews"].append({"buffer": 0, "byteOffset": len(blob),
+                                        "byteLength": data.nbytes})
+        document["accessors"].append({"bufferView": len(document["bufferViews"]) - 1,
+                                      "componentType": 5126, "count": len(data), "type": kind,
+                                      **({"min": [0.0], "max": [2.0]} if kind == "SCALAR" else {})})
+        blob += data.tobytes()
+    document["buffers"][0]["byteLength"] = len(blob)
+    count = len(document["accessors"])
+    document["animations"] = [{"name": "squash", "samplers": [
+        {"input": count - 2, "output": count - 1}], "channels": [
+        {"sampler": 0, "target": {"node": 0, "path": "scale"}}]}]
+    path.write_bytes(gltf.serialized(document, blob, path))
+    return path
+
+
+def drawn(path) -> dict[int, list[tuple]]:
+    """Per glTF mesh, its poses as the readers draw them: (animation, time, linear map or
+    joint matrices, morph weights), rounded, sorted."""
+    scene = io.load(path)
+    view = gltf_lod.reader_view(scene.document)
+    found = poses.document_poses(view["gltf"], scene.document["buffers"], "keyframes", path,
+                                 view["json"])
+    return {mesh: sorted((str(p.label["animation"]), p.label["time"] or 0.0, p.linear.round(9).tobytes(),
+                          p.morph_weights.round(9).tobytes()) for p in listed)
+            for mesh, listed in found.items()}
+
+
+def chains_of(document) -> list[list[int]]:
+    chains = gltf_lod.chain_nodes(document)
+    assert chains
+    return chains
+
+
+@pytest.mark.parametrize("name", ["generated", "morph", "skin"])
+def test_every_level_is_drawn_where_and_as_level_0_in_every_pose(shared_meshes, tmp_path, name):
+    source = animated_spot(shared_meshes, tmp_path / "in.glb") if name == "generated" \
+        else shared_meshes / SAMPLES[name]
+    target = tmp_path / "out.glb"
+    result = CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta", "0.875",
+                                       "--lod", "0.5%,2%", "--json"])
+    assert result.exit_code == 0, result.output
+    issues = validate_gltf(target, source)  # the Khronos validator: nothing the input lacks
+    severe = [{(m["code"], m.get("pointer")) for m in i["messages"] if m["severity"] <= 1}
+              for i in issues]
+    assert severe[0] <= severe[1] and issues[0]["numErrors"] == 0
+    document = gltf_lod.unpack_glb(target.read_bytes())[0]
+    nodes = document["nodes"]
+    channels = [c for a in document.get("animations", []) for c in a["channels"]]
+    for chain in chains_of(document):
+        top = nodes[chain[0]]
+        # no reader moves a level by level 0's transform channels or draws level 0's
+        # children with a level: the chain's node has neither
+        assert not top.get("children")
+        assert not [c for c in channels if c["target"]["node"] in chain and c["target"]["path"] in TRS]
+        weights = [[c["sampler"] for c in channels if c["target"] == {"node": n, "path": "weights"}]
+                   for n in chain]
+        assert all(w == weights[0] for w in weights)  # each level morphs as level 0
+        assert (name == "morph") == bool(weights[0])
+    levels = drawn(target)
+    for chain in chains_of(document):
+        meshes = [nodes[n]["mesh"] for n in chain]
+        assert levels[meshes[0]] and all(levels[m] == levels[meshes[0]] for m in meshes)
+    checked = check_file(target)
+    assert checked["ok"]
+    report = json.loads(result.output)
+    for entry in checked["meshes"]:  # each level's tag names the poses check measures
+        level = report["levels"][entry["lod"]["level"]]
+        assert entry["poses"]["count"] == level["poses"]["count"] > 1
+    if name == "generated":  # level 0's mesh moved to a node of its own under the animated one
+        moved = chains_of(document)[0][0]
+        assert moved in nodes[0]["children"] and "mesh" not in nodes[0]
+        assert nodes[moved]["name"] == "spot LOD0" and not set(TRS) & set(nodes[moved])
+
+
+def test_a_level_true_alone_but_false_where_the_readers_draw_it_fails_check(shared_meshes,
+                                                                             tmp_path):
+    """A level simplified where its animation does not squash (its tag, for the keyframes
+    of "squash", true there) put under a node that "squash" does squash: check poses it
+    there and finds it false; level 0 true."""
+    settings = RefineSettings(theta=0.875)
+    moving = animated_spot(shared_meshes, tmp_path / "moving.glb")
+    still = animated_spot(shared_meshes, tmp_path / "still.glb", squash=1.0)
+    parts = []
+    for source, budget in ((moving, "0.5%"), (still, "2%")):
+        out = tmp_path / f"{source.stem}-out.glb"
+        report = simplify_file(source, out, settings, budget, unwritten=True)
+        parts.append(gltf_lod.unpack_glb(report["files"][out]))
+    alone = tmp_path / "alone.glb"
+    alone.write_bytes(gltf.serialized(*parts[1], alone))
+    assert check_file(alone)["ok"]  # the level's tag is true as the level stands alone
+    merged = tmp_path / "merged.glb"
+    merged.write_bytes(gltf.serialized(*gltf_lod.add_levels(parts[0], parts[1:]), merged))
+    entries = check_scene(io.load(merged))
+    assert [(e["lod"]["level"], e["status"]) for e in entries] == [(0, "true"), (1, "false")]
+    assert entries[1]["below"] > 0 and entries[1]["poses"]["count"] > 1
+    result = CliRunner().invoke(main, ["check", str(merged)])
+    assert result.exit_code == 1 and "'spot LOD1' (LOD level 1): tag Θ" in result.output
+
+
+def test_check_poses_a_foreign_chain_as_both_readers_draw_it(shared_meshes, tmp_path):
+    """A chain on a node whose scale is animated, its level a copy of the node (as three.js
+    draws it: the LOD moved by the channel on top of the level's own transform; as
+    Babylon.js draws it: the level alone at its own transform): check measures both."""
+    source = animated_spot(shared_meshes, tmp_path / "in.glb")
+    document, blob = gltf_lod.unpack_glb(source.read_bytes())
+    document["nodes"][0].pop("children")
+    document["nodes"][0]["scale"] = [1.0, 1.0, 0.5]
+    document["nodes"].append({"name": "spot LOD1", "mesh": 0, "scale": [1.0, 1.0, 0.5]})
+    document["nodes"][0]["extensions"] = {"MSFT_lod": {"ids": [len(document["nodes"]) - 1]}}
+    document["extensionsUsed"] = ["MSFT_lod"]
+    path = tmp_path / "foreign.glb"
+    path.write_bytes(gltf.serialized(document, blob, path))
+    scene = io.load(path)
+    view = gltf_lod.reader_view(scene.document)
+    found = poses.document_poses(view["gltf"], scene.document["buffers"], "keyframes", path,
+                                 view["json"])[0]
+    scales = {tuple(np.round(np.diag(p.linear), 6)) for p in found}
+    assert (1.0, 1.0, 0.5) in scales  # the level at its own transform (Babylon.js)
+    assert (1.0, 1.0, 0.125) in scales  # the squash on top of it (three.js): 0.25 · 0.5
+    alone = poses.scene_poses(scene)[0]
+    assert (1.0, 1.0, 0.125) not in {tuple(np.round(np.diag(p.linear), 6)) for p in alone}
