@@ -20,9 +20,10 @@ skins by index (the same joints) and keep ``EXT_mesh_gpu_instancing`` per node.
 So that every level is drawn where and how level 0 is in both, :func:`add_levels` puts the
 chain on a node that nothing animates but morph weights and that has no children: where
 the level-0 node has children or animated translation, rotation or scale, its mesh moves
-to a new child ``NAME LOD0`` (a new sibling for a skinned mesh, whose node transform is
-ignored) with its skin, weights and instancing, and the level nodes copy that node. Every
-weights channel of the chain's node is repeated for each level node (the same sampler).
+to a new child ``NAME LOD0`` (for a skinned mesh, whose node transform and parents are
+ignored: a root) with its skin, weights and instancing, and the level nodes copy that
+node. Every weights channel of the chain's node is repeated for each level node (the same
+sampler).
 
 It builds such a file from level files written alone (each a GLB of the same scene, the
 same materials): the level meshes' accessors are copied byte for byte, so each level mesh
@@ -61,7 +62,9 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
                ) -> tuple[dict, bytes]:
     """``base`` (document, buffer) with the meshes of each of ``levels`` added as lower
     levels of detail: every node of ``base`` that has a mesh gets one node per level (the
-    level's mesh of the same index, named ``NAME LODk``), listed in its ``MSFT_lod`` ids.
+    level's mesh of the same index, named ``NAME LODk``), listed in its ``MSFT_lod`` ids,
+    drawn as level 0 is (the module docstring: a node with children or animated
+    translation, rotation or scale first gets its mesh on a node ``NAME LOD0`` of its own).
 
     Each level must be the same scene as ``base`` (same meshes in the same order, the
     same materials), and ``base`` must have no ``MSFT_lod`` chain yet: a
@@ -132,7 +135,8 @@ def _animated(document: dict, paths: Sequence[str]) -> set[int]:
 def _own_node(document: dict, index: int, name: str) -> int:
     """Move the mesh of node ``index`` (with its skin, weights, instancing and weights
     channels) to a new node drawn as it was: a child without a transform, or for a skinned
-    mesh (whose node transform no reader applies) a sibling. Returns the new node's index."""
+    mesh (whose node transform and parents no reader applies) a root of the scenes that
+    draw the node. Returns the new node's index."""
     nodes = document["nodes"]
     node = nodes[index]
     mesh = {"name": name, **{k: node.pop(k) for k in _MESH_KEYS if k in node}}
@@ -145,11 +149,14 @@ def _own_node(document: dict, index: int, name: str) -> int:
     new = len(nodes) - 1
     if "skin" not in mesh:
         node.setdefault("children", []).append(new)
-    else:
-        holders = [n.setdefault("children", []) for n in nodes if index in n.get("children", [])]
-        holders += [s["nodes"] for s in document.get("scenes", []) if index in s.get("nodes", [])]
-        for holder in holders:
-            holder.append(new)
+    else:  # a root in the scenes that draw the node
+        parents = {c: i for i, n in enumerate(nodes) for c in n.get("children", [])}
+        root = index
+        while root in parents:
+            root = parents[root]
+        for scene in document.get("scenes", []):
+            if root in scene.get("nodes", []):
+                scene["nodes"].append(new)
     for animation in document.get("animations", []):
         for channel in animation.get("channels", []):
             target = channel.get("target", {})
