@@ -2,7 +2,8 @@
 tag, written as one glTF with ``MSFT_lod`` nodes or as separate files, all or none.
 
 Each level is :func:`meshprep.simplify.simplify_file` of the input within its budget (from
-the input, not from the level before, so each level's distance is to the input). A glTF
+the input, not from the level before, so each level's distance is to the input), the input
+loaded and refined once for all (:func:`meshprep.simplify.simplify_levels`). A glTF
 output holds them all (:mod:`meshprep.io.gltf_lod`): level 0 as the scene's own meshes and
 nodes, level ``k`` as meshes ``NAME LODk`` on nodes listed in the level-0 node's
 ``MSFT_lod`` ids, with screen-coverage hints (:func:`screen_coverage`). The merged file is
@@ -12,15 +13,16 @@ anything is written.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from meshprep import io
-from meshprep.errors import MeshprepError, about
+from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings, shader_path
-from meshprep.simplify import distance_budget, outputs, simplify_file
+from meshprep.simplify import outputs, simplify_levels
 
 #: The screen the coverage hints assume: this many pixels high, a level's distance budget
 #: allowed to show as at most :data:`PIXEL_ERROR` pixels.
@@ -60,9 +62,10 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
                    budgets: Sequence[float | str], target_faces: int | None = None,
                    ratio: float | None = None, force: bool = False,
                    separate: bool = False) -> dict:
-    """A level of detail per distance budget (:func:`simplify_file` of ``source`` within
-    each of ``budgets``), written all or none: one ``MSFT_lod`` glTF at ``target`` where
-    :func:`one_file` (the budgets must then increase), else :func:`lod_path` files.
+    """A level of detail per distance budget (:func:`meshprep.simplify.simplify_file` of
+    ``source`` within each of ``budgets``, the input loaded and refined once:
+    :func:`simplify_levels`), written all or none: one ``MSFT_lod`` glTF at ``target`` where :func:`one_file` (the
+    budgets must then increase), else :func:`lod_path` files.
 
     Returns ``{"output", "layout" ("MSFT_lod" or "files"), "outputs" (SHA-256 by path),
     "levels": [the simplify report of each level, with its ``level``]}``; with
@@ -75,34 +78,26 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     finals = [target] if single else [lod_path(target, k) for k in range(len(budgets))]
     for path in finals:  # before any work
         io.check_targets(outputs(path, settings), force=force)
-    lengths = None
-    if single:
-        try:
-            scene = io.load(source, settings.normals)
-            lengths = [distance_budget(b, scene.meshes) for b in budgets]
-            if scene.format in ("gltf", "glb") and scene.document:
-                from meshprep.io.gltf_lod import level_meshes
-
-                if level_meshes(scene.document["json"]):  # before any work
-                    raise MeshprepError("it has MSFT_lod levels already: make a chain from a "
-                                        "file without")
-        except MeshprepError as error:
-            raise about(source, error, target) from error
-        if any(b >= a for a, b in zip(lengths[1:], lengths)):
-            raise MeshprepError(f"{target}: the MSFT_lod levels go from fine to coarse: their "
-                                f"distance budgets must increase, not {', '.join(map(str, budgets))}")
-    reports, files = [], {}
-    for level, budget in enumerate(budgets):
-        # an MSFT_lod level is a GLB in memory, never written as such
-        path = lod_path(target, level).with_suffix(".glb") if single else finals[level]
-        report = simplify_file(source, path, settings, budget, target_faces, ratio,
-                               force=force or single, unwritten=True)
+    if single and _has_levels(source):
+        raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from a "
+                            "file without")
+    # an MSFT_lod level is a GLB in memory, never written as such
+    paths = [lod_path(target, k).with_suffix(".glb") for k in range(len(budgets))] \
+        if single else finals
+    reports = simplify_levels(source, [(path, budget, None) for path, budget in zip(paths, budgets)],
+                              settings, target_faces, ratio, force=force or single,
+                              unwritten=True)
+    lengths = [report["max_distance"] for report in reports]
+    if single and any(b >= a for a, b in zip(lengths[1:], lengths)):
+        raise MeshprepError(f"{target}: the MSFT_lod levels go from fine to coarse: their "
+                            f"distance budgets must increase, not {', '.join(map(str, budgets))}")
+    files = {}
+    for level, report in enumerate(reports):
         report["level"] = level
         if single:  # its place is in the one output
             report["output"] = str(target)
             del report["outputs"]
         files[level] = report.pop("files")
-        reports.append(report)
     result = {"output": str(target), "layout": "MSFT_lod" if single else "files",
               "levels": reports}
     if single:
@@ -112,6 +107,21 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     io.write_atomic_group(written, force=force)
     result["outputs"] = {str(path): digest for path, digest in io.digests(written).items()}
     return result
+
+
+def _has_levels(source: Path) -> bool:
+    """Whether the glTF ``source`` has ``MSFT_lod`` levels (its JSON alone is read)."""
+    suffix = source.suffix.lower()
+    if suffix not in (".gltf", ".glb") or not source.is_file():
+        return False  # (a missing or unreadable file is the load's to report)
+    from meshprep.io.gltf_lod import level_meshes, unpack_glb
+
+    try:
+        data = source.read_bytes()
+        document = unpack_glb(data)[0] if suffix == ".glb" else json.loads(data)
+    except (MeshprepError, ValueError):
+        return False
+    return isinstance(document, dict) and bool(level_meshes(document))
 
 
 def _merged(target: Path, settings: RefineSettings, reports: list[dict],

@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -769,19 +770,36 @@ def simplify_file(source: str | Path, target: str | Path, settings: RefineSettin
         ``unwritten`` nothing is written: ``report["files"]`` holds the files (path ->
         bytes) for the caller to write (:mod:`meshprep.lod` writes a chain at once)
     """
-    source, target = Path(source), Path(target)
+    return simplify_levels(source, [(target, max_distance, None)], settings, target_faces,
+                           ratio, force, unwritten)[0]
+
+
+def simplify_levels(source: str | Path,
+                    levels: Sequence[tuple[str | Path, float | str, float | None]],
+                    settings: RefineSettings, target_faces: int | None = None,
+                    ratio: float | None = None, force: bool = False,
+                    unwritten: bool = False) -> list[dict]:
+    """:func:`simplify_file` of ``source`` for each of ``levels`` ``(target, max_distance,
+    theta)`` (``theta`` None: ``settings.theta``), the input loaded once and refined once
+    per Θ (and target format): each level's files and report are what :func:`simplify_file`
+    alone gives it. Without ``unwritten`` all levels are written together, after all are
+    made. A level's ``seconds`` is its own part: the first includes the load, a level
+    with a new Θ its refinement, the last the writing.
+    """
+    source = Path(source)
+    levels = [(Path(target), budget, settings.theta if theta is None else theta)
+              for target, budget, theta in levels]
     try:
-        return _simplify_file(source, target, settings, max_distance, target_faces, ratio, force,
-                              unwritten)
+        return _simplify_levels(source, levels, settings, target_faces, ratio, force, unwritten)
     except MeshprepError as error:
-        raise about(source, error, target) from error
+        raise about(source, error, *[target for target, _, _ in levels]) from error
 
 
-def _simplify_file(source: Path, target: Path, settings: RefineSettings,
-                   max_distance: float | str, target_faces: int | None, ratio: float | None,
-                   force: bool, unwritten: bool) -> dict:
+def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float | str]],
+                     settings: RefineSettings, target_faces: int | None, ratio: float | None,
+                     force: bool, unwritten: bool) -> list[dict]:
     started = time.perf_counter()
-    if settings.theta == "auto" or settings.position != "flat":
+    if any(theta == "auto" for _, _, theta in levels) or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
     if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
         # its collapse checks measure float normals: an encoding would need them as stored
@@ -789,47 +807,62 @@ def _simplify_file(source: Path, target: Path, settings: RefineSettings,
                             "--normal-bits are not supported by simplify yet")
     if ratio is not None and not 0 < ratio <= 1:
         raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
-    target_format = check_target(target)
-    snippet_path = shader_path(target, settings.shader) if settings.shader else None
-    io.check_targets(outputs(target, settings), force=force)  # before any work
+    formats = [check_target(target) for target, _, _ in levels]
+    for target, _, _ in levels:
+        io.check_targets(outputs(target, settings), force=force)  # before any work
     scene = io.load(source, normals=settings.normals)
-    budget = distance_budget(max_distance, scene.meshes)
+    budgets = [distance_budget(max_distance, scene.meshes) for _, max_distance, _ in levels]
     mesh_poses = poses.scene_poses(scene, settings.poses)
-    refined, _ = scene_refiner(scene, settings, mesh_poses, BYTES_PER_FACE[target_format])(
-        settings.theta)
     faces_in = sum(m.face_count for m in scene.meshes)
     cap = target_faces if ratio is None else max(1, math.ceil(ratio * faces_in))
     if target_faces is not None and ratio is not None:
         cap = min(target_faces, cap)
-    meshes, reports = simplify_refined(scene, refined, float(settings.theta), budget, cap,
-                                       mesh_poses)
-    tagged = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
-    worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
-    snippet = ({snippet_path: shaders.snippet(export.recommended(worst), settings.shader).encode()}
-               if snippet_path else {})
-    files = io.encode(tagged, target, snippet)
-    io.check_targets(files, force=force)
-    report = {
-        "file": str(source), "output": str(target), "theta": settings.theta,
-        "max_distance": budget, "faces_in": faces_in,
-        "faces_out": sum(m.face_count for m in meshes),
-        "vertices_in": sum(m.vertex_count for m in scene.meshes),
-        "vertices_out": sum(m.vertex_count for m in meshes),
-        "refined": sum(m.face_count for m in refined),
-        "hausdorff": max((r["hausdorff"] for r in reports), default=0.0),
-        "hausdorff_rounding": max((r["hausdorff_rounding"] for r in reports), default=0.0),
-        "distance_bound": max((r["distance_bound"] for r in reports), default=0.0),
-        "theta_achieved": worst["theta"],
-        "poses": worst.get("poses"),
-        "outputs": {str(path): digest for path, digest in io.digests(files).items()},
-        "meshes": reports,
-    }
-    if unwritten:
-        report["files"] = files
-    else:
-        io.write_atomic_group(files, force=force)  # the last step
-    report["seconds"] = time.perf_counter() - started
-    return report
+    refinements: dict[tuple, list[Mesh]] = {}
+    reports, written, laps = [], {}, []
+    for (target, _, theta), target_format, budget in zip(levels, formats, budgets):
+        level_settings = replace(settings, theta=theta)
+        key = (theta, BYTES_PER_FACE[target_format])
+        if key not in refinements:
+            refinements[key], _ = scene_refiner(scene, level_settings, mesh_poses,
+                                                BYTES_PER_FACE[target_format])(theta)
+        refined = refinements[key]
+        snippet_path = shader_path(target, settings.shader) if settings.shader else None
+        meshes, mesh_reports = simplify_refined(scene, refined, float(theta), budget, cap,
+                                                mesh_poses)
+        tagged = tag_scene(scene.with_meshes(meshes), level_settings, target_format, mesh_poses)
+        worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
+        snippet = ({snippet_path: shaders.snippet(export.recommended(worst),
+                                                  settings.shader).encode()}
+                   if snippet_path else {})
+        files = io.encode(tagged, target, snippet)
+        io.check_targets(files, force=force)
+        report = {
+            "file": str(source), "output": str(target), "theta": theta,
+            "max_distance": budget, "faces_in": faces_in,
+            "faces_out": sum(m.face_count for m in meshes),
+            "vertices_in": sum(m.vertex_count for m in scene.meshes),
+            "vertices_out": sum(m.vertex_count for m in meshes),
+            "refined": sum(m.face_count for m in refined),
+            "hausdorff": max((r["hausdorff"] for r in mesh_reports), default=0.0),
+            "hausdorff_rounding": max((r["hausdorff_rounding"] for r in mesh_reports),
+                                      default=0.0),
+            "distance_bound": max((r["distance_bound"] for r in mesh_reports), default=0.0),
+            "theta_achieved": worst["theta"],
+            "poses": worst.get("poses"),
+            "outputs": {str(path): digest for path, digest in io.digests(files).items()},
+            "meshes": mesh_reports,
+        }
+        if unwritten:
+            report["files"] = files
+        written.update(files)
+        reports.append(report)
+        laps.append(time.perf_counter())
+    if not unwritten:
+        io.write_atomic_group(written, force=force)  # the last step
+        laps[-1] = time.perf_counter()
+    for report, lap, before in zip(reports, laps, [started] + laps):
+        report["seconds"] = lap - before
+    return reports
 
 
 def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget: float,
