@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from meshprep import io
+from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings, shader_path
 from meshprep.simplify import outputs, simplify_levels
@@ -61,11 +62,13 @@ def screen_coverage(diagonal: float, budgets: Sequence[float]) -> list[float]:
 def simplify_chain(source: str | Path, target: str | Path, settings: RefineSettings,
                    budgets: Sequence[float | str], target_faces: int | None = None,
                    ratio: float | None = None, force: bool = False,
-                   separate: bool = False) -> dict:
+                   separate: bool = False, thetas: Sequence[float] | None = None) -> dict:
     """A level of detail per distance budget (:func:`meshprep.simplify.simplify_file` of
-    ``source`` within each of ``budgets``, the input loaded and refined once:
-    :func:`simplify_levels`), written all or none: one ``MSFT_lod`` glTF at ``target`` where :func:`one_file` (the
-    budgets must then increase), else :func:`lod_path` files.
+    ``source`` within each of ``budgets``, the input loaded once and refined once per Θ:
+    :func:`simplify_levels`), written all or none: one ``MSFT_lod`` glTF at ``target``
+    where :func:`one_file` (the budgets must then increase), else :func:`lod_path` files.
+    ``thetas``: one Θ per level instead of ``settings.theta`` (a coarser level may need a
+    looser Θ to get coarser), each level tagged with its own.
 
     Returns ``{"output", "layout" ("MSFT_lod" or "files"), "outputs" (SHA-256 by path),
     "levels": [the simplify report of each level, with its ``level``]}``; with
@@ -74,6 +77,11 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     source, target = Path(source), Path(target)
     if not budgets:
         raise MeshprepError("a level-of-detail chain needs at least one distance budget")
+    if thetas is not None:
+        if len(thetas) != len(budgets):
+            raise MeshprepError(f"{len(thetas)} Θ for {len(budgets)} levels: give one Θ per "
+                                "distance budget")
+        thetas = [check_theta(theta) for theta in thetas]
     single = one_file(target, separate)
     finals = [target] if single else [lod_path(target, k) for k in range(len(budgets))]
     for path in finals:  # before any work
@@ -84,7 +92,7 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     # an MSFT_lod level is a GLB in memory, never written as such
     paths = [lod_path(target, k).with_suffix(".glb") for k in range(len(budgets))] \
         if single else finals
-    reports = simplify_levels(source, [(path, budget, None) for path, budget in zip(paths, budgets)],
+    reports = simplify_levels(source, list(zip(paths, budgets, thetas or [None] * len(budgets))),
                               settings, target_faces, ratio, force=force or single,
                               unwritten=True)
     lengths = [report["max_distance"] for report in reports]

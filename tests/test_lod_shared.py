@@ -3,10 +3,13 @@ and gives every level exactly what simplifying the input alone within its budget
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from click.testing import CliRunner
 from meshprep_cli.commands import main
 
+from meshprep.check import check_file
 from meshprep.lod import lod_path, simplify_chain
 from meshprep.pipeline import RefineSettings
 from meshprep.simplify import simplify_file, simplify_levels
@@ -35,27 +38,34 @@ def test_each_level_is_what_simplify_alone_gives_it(shared_meshes, tmp_path, nam
     assert [r["faces_out"] for r in merged["levels"]] == [r["faces_out"] for r in chain["levels"]]
 
 
-def test_levels_in_memory_match_and_the_refinement_is_shared(shared_meshes, tmp_path,
-                                                             monkeypatch):
+@pytest.fixture
+def refinements(monkeypatch) -> list[float]:
+    """The Θ of every refinement simplify makes (its scene_refiner's calls), in order."""
     import meshprep.simplify as simplify
 
-    calls = []
+    calls: list[float] = []
     refiner = simplify.scene_refiner
 
     def counted(*args, **kwargs):
-        calls.append(1)
+        calls.append(args[1].theta)
         return refiner(*args, **kwargs)
 
+    monkeypatch.setattr(simplify, "scene_refiner", counted)
+    return calls
+
+
+def test_levels_in_memory_match_and_the_refinement_is_shared(shared_meshes, tmp_path,
+                                                             refinements):
     source, settings = shared_meshes / "spot.obj", RefineSettings(theta=0.875)
     targets = [tmp_path / f"l{k}.glb" for k in range(3)]
-    monkeypatch.setattr(simplify, "scene_refiner", counted)
-    reports = simplify_levels(source, [(t, b, None) for t, b in zip(targets, ["0.1%", "1%", "3%"])],
+    budgets = ["0.1%", "1%", "3%"]
+    reports = simplify_levels(source, [(t, b, None) for t, b in zip(targets, budgets)],
                               settings, unwritten=True)
-    assert len(calls) == 1 and not any(t.exists() for t in targets)
-    monkeypatch.setattr(simplify, "scene_refiner", refiner)
-    for target, budget, report in zip(targets, ["0.1%", "1%", "3%"], reports):
-        alone = simplify_file(source, target, settings, budget, unwritten=True)
+    assert refinements == [0.875] and not any(t.exists() for t in targets)
+    for target, budget, report in zip(targets, budgets, reports):
+        alone = simplify_file(source, target, settings, budget, unwritten=True)  # refines anew
         assert report["files"] == alone["files"]
+    assert refinements == [0.875] * 4
 
 
 def test_a_chain_names_its_error_in_one_line_and_writes_nothing(shared_meshes, tmp_path):
@@ -64,3 +74,49 @@ def test_a_chain_names_its_error_in_one_line_and_writes_nothing(shared_meshes, t
                                        "--theta", "auto", "--lod", "0.1%,1%"])
     assert result.exit_code == 1 and "a number for Θ" in result.output
     assert len(result.output.strip().splitlines()) == 1 and not list(tmp_path.iterdir())
+
+
+def test_a_theta_per_level_tags_each_level_with_its_own(shared_meshes, tmp_path):
+    source = shared_meshes / "spot.obj"
+    one = simplify_chain(source, tmp_path / "one.glb", RefineSettings(theta=31 / 32),
+                         ["0.1%", "2%"])
+    result = CliRunner().invoke(main, ["simplify", str(source), str(tmp_path / "two.glb"),
+                                       "--theta", "31/32", "--lod", "0.1%,2%",
+                                       "--lod-theta", "31/32,7/8", "--json"])
+    assert result.exit_code == 0, result.output
+    two = json.loads(result.output)
+    assert [r["theta"] for r in two["levels"]] == [31 / 32, 0.875]
+    assert two["levels"][0]["faces_out"] == one["levels"][0]["faces_out"]
+    assert two["levels"][1]["faces_out"] < one["levels"][1]["faces_out"]  # looser: coarser
+    checked = check_file(tmp_path / "two.glb")
+    assert checked["ok"]
+    tags = {e["lod"]["level"]: e["theta"] for e in checked["meshes"]}
+    assert tags[0] >= 31 / 32 > tags[1] >= 0.875
+    for level, (budget, theta) in enumerate([("0.1%", 31 / 32), ("2%", 0.875)]):
+        alone = simplify_file(source, tmp_path / f"alone{level}.glb", RefineSettings(theta=theta),
+                              budget, unwritten=True)
+        assert alone["faces_out"] == two["levels"][level]["faces_out"]
+        assert alone["theta_achieved"] == tags[level]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9"], "1 Θ for 2 levels"),
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9,0.8,0.7"], "3 Θ for 2 levels"),
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9,x"], "not a list of numbers"),
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9,auto"], "not a list of numbers"),
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9,2"], "not a number in [-1, 1]"),
+    (["--lod", "0.1%,2%", "--lod-theta", "0.9,nan"], "not a number in [-1, 1]"),
+    (["--max-distance", "1%", "--lod-theta", "0.9"], "--lod-theta needs --lod")])
+def test_a_bad_theta_list_is_a_one_line_error_and_writes_nothing(shared_meshes, tmp_path, args,
+                                                                 message):
+    result = CliRunner().invoke(main, ["simplify", str(shared_meshes / "spot.obj"),
+                                       str(tmp_path / "o.glb"), "--theta", "0.875", *args])
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1 and "Traceback" not in result.output
+    assert not list(tmp_path.iterdir())
+
+
+def test_levels_of_one_theta_share_one_refinement(shared_meshes, tmp_path, refinements):
+    simplify_chain(shared_meshes / "spot.obj", tmp_path / "c.glb", RefineSettings(theta=0.9),
+                   ["0.1%", "0.5%", "2%"], thetas=[31 / 32, 0.875, 0.875])
+    assert refinements == [31 / 32, 0.875]

@@ -12,7 +12,7 @@ from meshprep.errors import MeshprepError
 from meshprep.lod import simplify_chain
 from meshprep.simplify import simplify_file
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import settings_options
+from meshprep_cli.options import parse_number, settings_options
 
 
 @main.command("simplify")
@@ -25,6 +25,9 @@ from meshprep_cli.options import settings_options
                    "each level meeting Θ with its own tag; a .gltf/.glb OUT holds them all as "
                    "MSFT_lod nodes (budgets increasing), other formats get OUT.lod0.ext, "
                    "OUT.lod1.ext, ….")
+@click.option("--lod-theta", default=None,
+              help="With --lod: one Θ per level T1,T2,… (like --theta, which it replaces), each "
+                   "level tagged with its own; a coarser level may need a looser Θ to get coarser.")
 @click.option("--lod-files", is_flag=True,
               help="With --lod and a glTF OUT: separate files OUT.lod0.glb, … instead of MSFT_lod.")
 @click.option("--max-distance", default=None,
@@ -37,8 +40,9 @@ from meshprep_cli.options import settings_options
 @click.option("--json", "as_json", is_flag=True, help="Print the report as one JSON object.")
 @click.option("--force", is_flag=True, help="Overwrite OUT (and its sidecar) if they exist.")
 def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: str | None,
-                     lod_files: bool, max_distance: str | None, target_faces: int | None, ratio: float | None,
-                     as_json: bool, force: bool) -> None:
+                     lod_theta: str | None, lod_files: bool, max_distance: str | None,
+                     target_faces: int | None, ratio: float | None, as_json: bool,
+                     force: bool) -> None:
     """Remove triangles from IN while every one keeps cos φ ≥ Θ (as stored, in every pose)
     and the surface stays within --max-distance of IN; tag it and write it to OUT.
 
@@ -55,14 +59,17 @@ def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: 
       meshprep simplify spot.obj spot-s.glb --theta 0.875 --max-distance 0.5% --ratio 0.25
       meshprep simplify spot.obj spot.glb --theta 31/32 --lod 0.1%,0.5%,2%
       meshprep simplify spot.obj spot.ply --theta 31/32 --lod 0.1%,1%   # spot.lod0.ply, …
+      meshprep simplify spot.obj spot.glb --theta 31/32 --lod 0.1%,2% --lod-theta 31/32,7/8
     """
     if (lod is None) == (max_distance is None):
         raise MeshprepError("give one of --max-distance E and --lod E1,E2,…")
-    if lod_files and lod is None:
-        raise MeshprepError("--lod-files needs --lod E1,E2,…")
+    for flag, given in (("--lod-files", lod_files), ("--lod-theta", lod_theta is not None)):
+        if given and lod is None:
+            raise MeshprepError(f"{flag} needs --lod E1,E2,…")
     if lod is not None:
         chain = simplify_chain(source, target, settings, [b for b in lod.split(",") if b.strip()],
-                               target_faces, ratio, force=force, separate=lod_files)
+                               target_faces, ratio, force=force, separate=lod_files,
+                               thetas=None if lod_theta is None else _thetas(lod_theta))
         if as_json:
             click.echo(json.dumps(chain, indent=2, allow_nan=False))
         for report in [] if as_json else chain["levels"]:
@@ -72,6 +79,15 @@ def simplify_command(source: Path, target: Path, settings: RefineSettings, lod: 
     report = simplify_file(source, target, settings, max_distance, target_faces, ratio,
                            force=force)
     click.echo(json.dumps(report, indent=2, allow_nan=False) if as_json else _line(report))
+
+
+def _thetas(text: str) -> list[float]:
+    """The Θ list of ``--lod-theta``: numbers or fractions, one per level."""
+    try:
+        return [parse_number(item) for item in text.split(",") if item.strip()]
+    except (ValueError, ZeroDivisionError):
+        raise MeshprepError(f"--lod-theta {text!r} is not a list of numbers like "
+                            "31/32,0.875") from None
 
 
 def _line(report: dict, level: str = "") -> str:
