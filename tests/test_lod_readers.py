@@ -23,10 +23,10 @@ SAMPLES = {"morph": "gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphS
 TRS = ("translation", "rotation", "scale")
 
 
-def animated_spot(shared_meshes, path, squash: float = 0.25):
+def animated_spot(shared_meshes, path, squash: float = 0.25, pointer: bool = False):
     """spot as a GLB whose mesh node has a child (a marker) and an animation "squash" of
-    its scale from 1 to (1, 1, ``squash``) and back: a pose no refinement in mesh space
-    covers (none with ``squash`` 1)."""
+    its scale from 1 to (1, 1, ``squash``) and back (a pose no refinement in mesh space
+    covers; none with ``squash`` 1), with ``pointer`` as a KHR_animation_pointer."""
     plain = path.with_name(f"{path.stem}-plain.glb")
     io.save(io.load(shared_meshes / "spot.obj"), plain)
     document, blob = gltf_lod.unpack_glb(plain.read_bytes())
@@ -44,11 +44,36 @@ def animated_spot(shared_meshes, path, squash: float = 0.25):
         blob += data.tobytes()
     document["buffers"][0]["byteLength"] = len(blob)
     count = len(document["accessors"])
+    target = {"path": "pointer", "extensions": {"KHR_animation_pointer": {
+        "pointer": "/nodes/0/scale"}}} if pointer else {"node": 0, "path": "scale"}
     document["animations"] = [{"name": "squash", "samplers": [
-        {"input": count - 2, "output": count - 1}], "channels": [
-        {"sampler": 0, "target": {"node": 0, "path": "scale"}}]}]
+        {"input": count - 2, "output": count - 1}], "channels": [{"sampler": 0, "target": target}]}]
+    if pointer:
+        document["extensionsUsed"] = ["KHR_animation_pointer"]
     path.write_bytes(gltf.serialized(document, blob, path))
     return path
+
+
+def as_pointers(source, path):
+    """``source`` with every channel a KHR_animation_pointer at ``/nodes/N/PATH``."""
+    document, blob = gltf_lod.unpack_glb(source.read_bytes())
+    for animation in document["animations"]:
+        for channel in animation["channels"]:
+            target = channel["target"]
+            channel["target"] = {"path": "pointer", "extensions": {"KHR_animation_pointer": {
+                "pointer": f"/nodes/{target['node']}/{target['path']}"}}}
+    document["extensionsUsed"] = [*document.get("extensionsUsed", []), "KHR_animation_pointer"]
+    path.write_bytes(gltf.serialized(document, blob, path))
+    return path
+
+
+def aimed(channel) -> tuple[int, str]:
+    """(node, path) of a channel, by its pointer if it has one."""
+    pointer = channel["target"].get("extensions", {}).get("KHR_animation_pointer")
+    if pointer:
+        node, path = pointer["pointer"].split("/")[2:]
+        return int(node), path
+    return channel["target"]["node"], channel["target"]["path"]
 
 
 def drawn(path) -> dict[int, list[tuple]]:
@@ -69,10 +94,11 @@ def chains_of(document) -> list[list[int]]:
     return chains
 
 
-@pytest.mark.parametrize("name", ["generated", "morph", "skin"])
+@pytest.mark.parametrize("name", ["generated", "pointer", "morph", "morph pointer", "skin"])
 def test_every_level_is_drawn_where_and_as_level_0_in_every_pose(shared_meshes, tmp_path, name):
-    source = animated_spot(shared_meshes, tmp_path / "in.glb") if name == "generated" \
-        else shared_meshes / SAMPLES[name]
+    source = shared_meshes / SAMPLES[name] if name in SAMPLES else \
+        as_pointers(shared_meshes / SAMPLES["morph"], tmp_path / "in.glb") if name == "morph pointer" \
+        else animated_spot(shared_meshes, tmp_path / "in.glb", pointer=name == "pointer")
     target = tmp_path / "out.glb"
     result = CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta", "0.875",
                                        "--lod", "0.5%,2%", "--json"])
@@ -89,11 +115,10 @@ def test_every_level_is_drawn_where_and_as_level_0_in_every_pose(shared_meshes, 
         # no reader moves a level by level 0's transform channels or draws level 0's
         # children with a level: the chain's node has neither
         assert not top.get("children")
-        assert not [c for c in channels if c["target"]["node"] in chain and c["target"]["path"] in TRS]
-        weights = [[c["sampler"] for c in channels if c["target"] == {"node": n, "path": "weights"}]
-                   for n in chain]
+        assert not [c for c in channels if aimed(c)[0] in chain and aimed(c)[1] in TRS]
+        weights = [[c["sampler"] for c in channels if aimed(c) == (n, "weights")] for n in chain]
         assert all(w == weights[0] for w in weights)  # each level morphs as level 0
-        assert (name == "morph") == bool(weights[0])
+        assert name.startswith("morph") == bool(weights[0])
     levels = drawn(target)
     for chain in chains_of(document):
         meshes = [nodes[n]["mesh"] for n in chain]
@@ -104,7 +129,7 @@ def test_every_level_is_drawn_where_and_as_level_0_in_every_pose(shared_meshes, 
     for entry in checked["meshes"]:  # each level's tag names the poses check measures
         level = report["levels"][entry["lod"]["level"]]
         assert entry["poses"]["count"] == level["poses"]["count"] > 1
-    if name == "generated":  # level 0's mesh moved to a node of its own under the animated one
+    if name in ("generated", "pointer"):  # level 0's mesh on a node of its own, under the animated one
         moved = chains_of(document)[0][0]
         assert moved in nodes[0]["children"] and "mesh" not in nodes[0]
         assert nodes[moved]["name"] == "spot LOD0" and not set(TRS) & set(nodes[moved])

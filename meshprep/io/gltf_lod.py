@@ -23,7 +23,8 @@ the level-0 node has children or animated translation, rotation or scale, its me
 to a new child ``NAME LOD0`` (for a skinned mesh, whose node transform and parents are
 ignored: a root) with its skin, weights and instancing, and the level nodes copy that
 node. Every weights channel of the chain's node is repeated for each level node (the same
-sampler).
+sampler); ``KHR_animation_pointer`` channels at ``/nodes/N/…`` count as channels at N
+(those at ``/meshes/M/weights`` are not repeated for the level meshes).
 
 It builds such a file from level files written alone (each a GLB of the same scene, the
 same materials): the level meshes' accessors are copied byte for byte, so each level mesh
@@ -35,7 +36,8 @@ from __future__ import annotations
 
 import copy
 import json
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Iterator, Mapping, Sequence
 
 from meshprep.errors import MeshprepError
 from meshprep.io.gltf import _BlobWriter, _references, _repack_views
@@ -49,6 +51,8 @@ _NODE_KEYS = ("matrix", "translation", "rotation", "scale", "skin", "weights")
 #: What moves with a mesh to its own node: how it is skinned, morphed and instanced.
 _MESH_KEYS = ("mesh", "skin", "weights")
 _INSTANCING = "EXT_mesh_gpu_instancing"
+_POINTER = "KHR_animation_pointer"
+_NODE_POINTER = re.compile(r"/nodes/(\d+)/(translation|rotation|scale|weights)")
 _TRS = ("translation", "rotation", "scale")
 
 
@@ -127,9 +131,33 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
 
 def _animated(document: dict, paths: Sequence[str]) -> set[int]:
     """The nodes a channel of ``document`` animates along one of ``paths``."""
-    return {c["target"]["node"] for a in document.get("animations", [])
-            for c in a.get("channels", []) if c.get("target", {}).get("path") in paths
-            and "node" in c["target"]}
+    return {node for _, _, node, path in _node_channels(document) if path in paths}
+
+
+def _node_channels(document: dict) -> Iterator[tuple[list, dict, int, str]]:
+    """Every channel of ``document`` at a node (``KHR_animation_pointer`` at
+    ``/nodes/N/…`` too): ``(its animation's channels, the channel, node, path)``."""
+    for animation in document.get("animations", []):
+        channels = animation.get("channels", [])
+        for channel in list(channels):
+            target = _dict(channel.get("target"))
+            pointer = _dict(_dict(target.get("extensions")).get(_POINTER)).get("pointer")
+            found = _NODE_POINTER.fullmatch(pointer) if isinstance(pointer, str) else None
+            if found:
+                yield channels, channel, int(found[1]), found[2]
+            elif isinstance(target.get("node"), int):
+                yield channels, channel, target["node"], target.get("path")
+
+
+def _aim(channel: dict, node: int) -> dict:
+    """``channel`` (changed) aimed at ``node`` instead, by its pointer if it has one."""
+    target = channel["target"]
+    pointer = _dict(_dict(target.get("extensions")).get(_POINTER))
+    if isinstance(pointer.get("pointer"), str) and _NODE_POINTER.fullmatch(pointer["pointer"]):
+        pointer["pointer"] = re.sub(r"^/nodes/\d+/", f"/nodes/{node}/", pointer["pointer"])
+    else:
+        target["node"] = node
+    return channel
 
 
 def _own_node(document: dict, index: int, name: str) -> int:
@@ -157,23 +185,17 @@ def _own_node(document: dict, index: int, name: str) -> int:
         for scene in document.get("scenes", []):
             if root in scene.get("nodes", []):
                 scene["nodes"].append(new)
-    for animation in document.get("animations", []):
-        for channel in animation.get("channels", []):
-            target = channel.get("target", {})
-            if target.get("node") == index and target.get("path") == "weights":
-                target["node"] = new
+    for _, channel, node, path in list(_node_channels(document)):
+        if node == index and path == "weights":
+            _aim(channel, new)
     return new
 
 
 def _repeat_channels(document: dict, index: int, others: Sequence[int], path: str) -> None:
     """Repeat every ``path`` channel of node ``index`` for each of ``others`` (same sampler)."""
-    for animation in document.get("animations", []):
-        channels = animation.get("channels", [])
-        for channel in [c for c in channels if c.get("target", {}).get("node") == index
-                        and c["target"].get("path") == path]:
-            channels += [{**copy.deepcopy(channel),
-                          "target": {**copy.deepcopy(channel["target"]), "node": other}}
-                         for other in others]
+    for channels, channel, node, kind in list(_node_channels(document)):
+        if node == index and kind == path:
+            channels += [_aim(copy.deepcopy(channel), other) for other in others]
 
 
 def _copy_accessor(writer: _BlobWriter, document: dict, blob: bytes, index: int) -> int:
@@ -242,7 +264,8 @@ def reader_view(document: dict) -> dict:
     for animation in gltf.animations:
         animation.channels = list(animation.channels)
     parents = {child: index for index, node in enumerate(gltf.nodes) for child in node.children}
-    moved = {c.target.node for a in gltf.animations for c in a.channels if c.target.path in _TRS}
+    moved = {_pygltf_target(c)[0] for a in gltf.animations for c in a.channels
+             if _pygltf_target(c)[1] in _TRS}
 
     def add(node, like: int | None, parent: int | None) -> int:
         gltf.nodes.append(node)
@@ -272,12 +295,25 @@ def _repeat_pygltf(gltf, index: int, other: int, paths: Sequence[str]) -> None:
     """Repeat the channels of pygltflib ``gltf`` at node ``index`` along ``paths`` for
     node ``other``."""
     for animation in gltf.animations:
-        for channel in [c for c in animation.channels
-                        if c.target.node == index and c.target.path in paths]:
+        for channel in [c for c in animation.channels if _pygltf_target(c) in
+                        [(index, path) for path in paths]]:
             twin = copy.copy(channel)
             twin.target = copy.copy(channel.target)
-            twin.target.node = other
+            if channel.target.node is None:  # by its pointer
+                twin.target.extensions = copy.deepcopy(channel.target.extensions)
+                _aim({"target": {"extensions": twin.target.extensions}}, other)
+            else:
+                twin.target.node = other
             animation.channels.append(twin)
+
+
+def _pygltf_target(channel) -> tuple[int | None, str | None]:
+    """(node, path) a pygltflib channel animates, by its node or its pointer."""
+    return next(((node, path) for _, _, node, path in _node_channels(
+        {"animations": [{"channels": [{"target": {"node": channel.target.node,
+                                                  "path": channel.target.path,
+                                                  "extensions": channel.target.extensions}}]}]})),
+                (None, None))
 
 
 def _dict(value: object) -> dict:
