@@ -5,12 +5,14 @@ tag true in those poses, and `meshprep check` posing a level node in level 0's p
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 from meshprep_cli.commands import main
-from test_export import validate_gltf
+from test_export import JS_TOOLS, validate_gltf
 
 from meshprep import io, poses
 from meshprep.check import check_file, check_scene
@@ -182,3 +184,55 @@ def test_check_poses_a_foreign_chain_as_both_readers_draw_it(shared_meshes, tmp_
     assert (1.0, 1.0, 0.125) in scales  # the squash on top of it (three.js): 0.25 · 0.5
     alone = poses.scene_poses(scene)[0]
     assert (1.0, 1.0, 0.125) not in {tuple(np.round(np.diag(p.linear), 6)) for p in alone}
+
+
+def three_js(path) -> dict:
+    """What three.js with three-gltf-extensions' MSFT_lod loader draws (tests/js/three_lod.mjs)."""
+    node = shutil.which("node")
+    assert node and (JS_TOOLS / "node_modules" / "three-gltf-extensions").is_dir(), \
+        "run `npm ci --prefix tests/js` first (.ci/run does)"
+    result = subprocess.run([node, str(JS_TOOLS / "three_lod.mjs"), str(path)],
+                            capture_output=True, text=True, check=True, timeout=120)
+    return json.loads(result.stdout)
+
+
+@pytest.mark.parametrize("name", ["generated", "morph"])
+def test_three_js_draws_each_level_in_poses_its_tag_covers(shared_meshes, tmp_path, name):
+    """Loaded by three.js's MSFT_lod loader and animated: every level's mesh is where level
+    0's is in every pose, and every level's transform and morph weights are ones `check`
+    (and the level's tag) measured for it."""
+    source = shared_meshes / SAMPLES[name] if name in SAMPLES else \
+        animated_spot(shared_meshes, tmp_path / "in.glb")
+    target = tmp_path / "out.glb"
+    assert CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta", "0.875",
+                                     "--lod", "0.5%,2%"]).exit_code == 0
+    drawn_by_three = three_js(target)
+    assert drawn_by_three["lods"] == len(chains_of(gltf_lod.unpack_glb(target.read_bytes())[0]))
+    scene = io.load(target)
+    view = gltf_lod.reader_view(scene.document)
+    measured = poses.document_poses(view["gltf"], scene.document["buffers"], "keyframes", target,
+                                    view["json"])
+    rest = {m.info["source_mesh"]: np.asarray(
+        scene.document["json"]["meshes"][m.info["source_mesh"]].get("weights", []))
+        for m in scene.meshes}
+    seen_linear, seen_weights = set(), set()
+    for pose in drawn_by_three["poses"]:
+        for levels in pose["lods"]:
+            first = [m["world"] for m in levels[0]]
+            for level in levels:
+                assert np.allclose([m["world"] for m in level], first, atol=1e-6)
+                for drawn_mesh in level:
+                    mesh, linear = drawn_mesh["mesh"], np.reshape(drawn_mesh["world"], (4, 4)).T[:3, :3]
+                    size = np.abs(linear).max()  # (three.js computes in float32)
+                    gram = linear @ linear.T / size**2
+                    if not np.allclose(gram, gram[0, 0] * np.eye(3), atol=1e-5):  # not rigid
+                        assert any(np.allclose(linear, p.linear, atol=1e-5 * size)
+                                   for p in measured[mesh])
+                        seen_linear.add(mesh)
+                    weights = np.asarray(drawn_mesh["influences"])
+                    if weights.size and not np.allclose(weights, 0):
+                        assert any(np.allclose(weights, p.morph_weights, atol=1e-6)
+                                   for p in measured[mesh]) or np.allclose(weights, rest[mesh])
+                        seen_weights.add(mesh)
+    # the poses were there to see: the squash on every level, the morphs on a level
+    assert (len(seen_linear) == 2, len(seen_weights) >= 1) == (name == "generated", name == "morph")
