@@ -23,7 +23,7 @@ from meshprep import io
 from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
 from meshprep.pipeline import RefineSettings, shader_path
-from meshprep.simplify import outputs, simplify_levels
+from meshprep.simplify import distance_budget, outputs, simplify_levels
 
 #: The screen the coverage hints assume: this many pixels high, a level's distance budget
 #: allowed to show as at most :data:`PIXEL_ERROR` pixels.
@@ -89,6 +89,8 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     if single and _has_levels(source):
         raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from a "
                             "file without")
+    if single:  # budgets of one kind (all lengths or all shares) compare before any work
+        _check_order(target, budgets, _comparable(budgets))
     # an MSFT_lod level is a GLB in memory, never written as such
     paths = [lod_path(target, k).with_suffix(".glb") for k in range(len(budgets))] \
         if single else finals
@@ -96,9 +98,8 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
                               settings, target_faces, ratio, force=force or single,
                               unwritten=True)
     lengths = [report["max_distance"] for report in reports]
-    if single and any(b >= a for a, b in zip(lengths[1:], lengths)):
-        raise MeshprepError(f"{target}: the MSFT_lod levels go from fine to coarse: their "
-                            f"distance budgets must increase, not {', '.join(map(str, budgets))}")
+    if single:
+        _check_order(target, budgets, lengths)
     files = {}
     for level, report in enumerate(reports):
         report["level"] = level
@@ -115,6 +116,25 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     io.write_atomic_group(written, force=force)
     result["outputs"] = {str(path): digest for path, digest in io.digests(written).items()}
     return result
+
+
+def _comparable(budgets: Sequence[float | str]) -> list[float] | None:
+    """The budgets as numbers that order them without the input (all lengths, or all
+    shares of the diagonal), else None (mixed, or one the simplify run will refuse)."""
+    shares = {isinstance(b, str) and b.strip().endswith("%") for b in budgets}
+    try:
+        return [distance_budget(str(b).strip().removesuffix("%"), ()) for b in budgets] \
+            if len(shares) == 1 else None
+    except MeshprepError:
+        return None
+
+
+def _check_order(target: Path, budgets: Sequence[float | str], lengths: list[float] | None
+                 ) -> None:
+    """A one-line error unless ``lengths`` (of ``budgets``; None: not known yet) increase."""
+    if lengths is not None and any(b >= a for a, b in zip(lengths[1:], lengths)):
+        raise MeshprepError(f"{target}: the MSFT_lod levels go from fine to coarse: their "
+                            f"distance budgets must increase, not {', '.join(map(str, budgets))}")
 
 
 def _has_levels(source: Path) -> bool:

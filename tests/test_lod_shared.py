@@ -120,3 +120,21 @@ def test_levels_of_one_theta_share_one_refinement(shared_meshes, tmp_path, refin
     simplify_chain(shared_meshes / "spot.obj", tmp_path / "c.glb", RefineSettings(theta=0.9),
                    ["0.1%", "0.5%", "2%"], thetas=[31 / 32, 0.875, 0.875])
     assert refinements == [31 / 32, 0.875]
+
+
+@pytest.mark.parametrize("budgets,before", [("1%,0.1%", True), ("0.01,0.001", True),
+                                            ("1%,0.0001", False)])
+def test_budgets_out_of_order_are_refused_before_any_work_where_they_compare(
+        shared_meshes, tmp_path, monkeypatch, budgets, before):
+    """Budgets of one kind compare as given; a share against a length needs the input's
+    diagonal, so a mixed list is refused after the levels are made (nothing written)."""
+    import meshprep.lod as lod
+
+    made = []
+    levels = lod.simplify_levels
+    monkeypatch.setattr(lod, "simplify_levels", lambda *a, **k: made.append(1) or levels(*a, **k))
+    result = CliRunner().invoke(main, ["simplify", str(shared_meshes / "spot.obj"),
+                                       str(tmp_path / "o.glb"), "--theta", "0.875", "--lod", budgets])
+    assert result.exit_code == 1 and "must increase" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not list(tmp_path.iterdir())
+    assert bool(made) != before
