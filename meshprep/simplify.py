@@ -61,7 +61,7 @@ from meshprep.pipeline import (
     tag_scene,
 )
 from meshprep.refine import Criterion
-from meshprep.refine.criterion import _stored_forms
+from meshprep.refine.criterion import ArraySets
 
 #: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
 #: and no folds that shading would show.
@@ -78,24 +78,6 @@ MIS_ROUNDS = 3
 CHUNK = 1 << 13
 #: Reasons a candidate collapse is rejected, as counted in the report.
 REASONS = ("theta", "distance", "topology", "shape")
-
-
-def stored_normal_sets(normals: np.ndarray, posed: Sequence[np.ndarray] = ()) -> list[np.ndarray]:
-    """The (V, 3) normal sets whose cos φ a tag states (:func:`meshprep.export.achieved_theta`):
-    the mesh's own first (:class:`meshprep.refine.Criterion` lowers it to its float32 forms),
-    its unit-length scaling, and each posed set with its float32 rounding and that rounding
-    rescaled to unit length.
-
-    Parameters
-    ----------
-    normals : (V, 3) float64, the mesh's normals
-    posed : (V, 3) float64 arrays, the normals in each pose (as posed from the data in
-        float64 and as stored, :func:`meshprep.poses.posed_normals`)
-    """
-    sets = [normals, unit_length(normals)]
-    for one in posed:
-        sets += [one, *_stored_forms(one)]
-    return sets
 
 
 def removable(mesh: Mesh) -> np.ndarray:
@@ -162,7 +144,7 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
 
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
-             normal_sets: Sequence[np.ndarray] | None = None, blend_normals: bool = True
+             posed: Sequence[np.ndarray] = (), blend_normals: bool = True
              ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
     stays within ``max_distance`` of the input (module docstring).
@@ -173,11 +155,14 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     theta : Θ in [-1, 1]
     max_distance : E, the two-sided distance budget, absolute, finite, ≥ 0
     target_faces : stop once at most this many faces are left (None: as few as possible)
-    normal_sets : (V, 3) float64 arrays Θ must hold in (:func:`stored_normal_sets`); the
-        first is the mesh's own. Default: the mesh's normals, as stored
+    posed : (V, 3) float64 normal sets Θ must hold in too: the mesh's normals in each pose
+        (:func:`meshprep.poses.posed_normals`, posed from the data and as stored), checked
+        as a tag reads posed normals (their float32 and unit forms near Θ, less the float32
+        normalizations' spread: :func:`meshprep.refine.criterion._as_read`). The mesh's own
+        normals are checked as stored and at unit length
     blend_normals : where a collapse fails Θ with ``v``'s normal, try ``v`` with the
         normalized sum of both ends' normals, then of the normals around it (the first
-        that keeps Θ on every face at ``v``). Only without ``normal_sets`` (mesh space
+        that keeps Θ on every face at ``v``). Only without ``posed`` (mesh space
         only: a posed normal would change too), without tangents, and for a ``v`` alone
         at its position
 
@@ -200,9 +185,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {max_distance!r}")
     start = time.perf_counter()
     normals = mesh.normals.copy()
-    sets = list(normal_sets) if normal_sets is not None else stored_normal_sets(normals)
-    sets[0] = normals
-    sets[1] = unit_length(normals) if normal_sets is None else sets[1]
+    sets = [normals, unit_length(normals)]
+    posed_sets = [ArraySets(list(posed), as_read=True)] if len(posed) else []
     positions, count = mesh.positions, mesh.vertex_count
     faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
     error = np.zeros(len(faces))
@@ -213,7 +197,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     # a normal may be blended where nothing else depends on it: mesh space only, no
     # tangents, one vertex at the position (not a seam, whose copies share their normal)
     free = None
-    if blend_normals and normal_sets is None and not any(k in TANGENT_KEYS for k in mesh.attributes):
+    if blend_normals and not len(posed) and not any(k in TANGENT_KEYS for k in mesh.attributes):
         free = np.bincount(pid)[pid] == 1
     blends = 0
     stuck = np.zeros(count, dtype=bool)
@@ -225,8 +209,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     while len(faces) > cap:
         candidates = alive & ~stuck
         near = _near(faces, pid, candidates)
-        chosen = _pass(positions, faces[near], error[near], pid, quadric, candidates, sets, theta,
-                       max_distance, len(faces) - cap, rejected, free)
+        chosen = _pass(positions, faces[near], error[near], pid, quadric, candidates,
+                       Criterion(sets, theta, True, posed_sets), max_distance,
+                       len(faces) - cap, rejected, free)
         if chosen is None:
             break
         passes += 1
@@ -345,7 +330,7 @@ def _ranges(starts: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.nda
     return starts[owner] + np.arange(len(owner)) - first[owner], owner
 
 
-def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_distance,
+def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_distance,
           budget_faces, rejected, free):
     """One batch (module docstring): choose independent vertices to remove, check their
     collapses, pick each one's cheapest valid collapse and the picks that can be applied
@@ -404,7 +389,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
     at_target = target[pid[corner_u]] | target[pid[corner_v]]
     ends_u, ends_v = pid[corner_u[at_target]], pid[corner_v[at_target]]
     edges = np.sort(np.minimum(ends_u, ends_v) * (count + 1) + np.maximum(ends_u, ends_v))
-    check = partial(_check, positions, faces, pid, rings, edges, Criterion(sets, theta, True), theta)
+    check = partial(_check, positions, faces, pid, rings, edges, criterion, criterion.theta)
     # each u's cheapest candidate first; all the others only where it fails
     topology_ok = np.ones(len(u), dtype=bool)
     shape_ok = np.zeros(len(u), dtype=bool)  # False too where not checked
@@ -429,7 +414,8 @@ def _pass(positions, faces, error, pid, quadric, candidates, sets, theta, max_di
         left[cand_owner[pick]] = False
         again = _cheapest(np.where(shape_ok & left[cand_owner] & free[v], cost[cand_corner], np.inf),
                           cand_owner)
-        normal, passing = _blend(sets, theta, faces, order, starts, counts, u[again], v[again])
+        normal, passing = _blend(criterion.normal_sets, criterion.theta, faces, order, starts,
+                                 counts, u[again], v[again])
         pick = np.concatenate([pick, again[passing]])
         blended = np.concatenate([blended, normal[passing]])
         rejected["theta"] -= int(passing.sum())
@@ -886,7 +872,7 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
                  for n in poses.posed_normals(posing, found)] if found else []
         share = None if cap is None else max(1, round(cap * mesh.face_count / total))
         result, report = simplify(mesh, theta, budget, share,
-                                  stored_normal_sets(mesh.normals, posed) if posed else None)
+                                  posed)
         measured = hausdorff(before, result)
         slack = MEASURE_ROUNDING * float(np.abs(before.positions).max(initial=0.0))
         if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped
