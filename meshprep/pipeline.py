@@ -133,8 +133,10 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     io.check_targets(files, force=force)
     report = {"file": str(source), "output": str(target), **prepared,
               "shader": str(snippet_path) if snippet_path else None,
-              "outputs": {str(path): digest for path, digest in io.digests(files).items()}}
-    report["staged"] = io.stage(files)  # the last step: nothing can fail between it and commit
+              "outputs": {}}
+    digests: dict[Path, str] = {}
+    report["staged"] = io.stage(files, digests)  # the last step: nothing can fail between it and commit
+    report["outputs"].update((str(path), digest) for path, digest in digests.items())
     if not keep_staged:
         io.commit(report.pop("staged"))
     report["seconds_total"] = time.perf_counter() - started

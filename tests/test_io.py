@@ -258,6 +258,31 @@ def test_failed_save_leaves_no_partial_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_failed_sync_to_disk_fails_the_save_and_leaves_nothing(tmp_path, monkeypatch):
+    """fsync runs beside the digests: its error (a full disk reported at the flush) still
+    fails the save, naming the target, with no file or temporary file left."""
+    import errno
+
+    synced = []
+
+    def full_disk(fd):
+        synced.append(fd)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(io.os, "fsync", full_disk)
+    path = tmp_path / "out.obj"
+    with pytest.raises(MeshprepError, match="out.obj: cannot write: No space left on device"):
+        io.save(Scene([hard_edged_quad_strip()]), path)
+    assert synced and list(tmp_path.iterdir()) == []
+
+
+def test_save_returns_the_digests_of_the_bytes_it_wrote(tmp_path):
+    path = tmp_path / "out.gltf"
+    written = io.save(Scene([hard_edged_quad_strip()]), path)
+    assert set(written) == {path, path.with_suffix(".bin")}  # (two files, one unit)
+    assert written == io.digests({p: p.read_bytes() for p in written})
+
+
 def _bad_inputs(tmp_path, shared_meshes):
     glb = (shared_meshes / "boxtextured.glb").read_bytes()
     ply = (shared_meshes / "spot.ply").read_bytes()
