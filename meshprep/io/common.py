@@ -203,9 +203,11 @@ def float_lines(prefix: str, rows: np.ndarray) -> bytes:
         return ((line * len(rows)) % tuple(rows.ravel().tolist())).encode()
     import orjson  # only where text numbers are written
 
-    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2]
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)
     head = prefix.encode()
-    return head + text.replace(b"],[", b"\n" + head).replace(b",", b" ") + b"\n"
+    # (one join, not concatenations: each + would copy the whole text once more)
+    body = text.replace(b"],[", b"\n" + head).replace(b",", b" ")
+    return b"".join([head, memoryview(body)[2:-2], b"\n"])
 
 
 def int_lines(layout: str, rows: np.ndarray) -> bytes:
@@ -225,7 +227,12 @@ def int_lines(layout: str, rows: np.ndarray) -> bytes:
     if len(separators) != rows.shape[1] - 1:
         raise ValueError(f"int_lines: layout {layout!r} does not have {rows.shape[1]} numbers")
     stand_ins = {sep: bytes([1 + i]) for i, sep in enumerate(sorted(set(separators))) if len(sep) != 1}
-    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY)[2:-2].replace(b"],[", b"\n")
+    # The line ends go in at once where the commas left are then the separators' (one
+    # pass over the text fewer); the brackets around the rows are cut off only by the last
+    # join (a slice would copy, and so would each +).
+    at_once = b"," not in prefix + suffix
+    text = orjson.dumps(rows, option=orjson.OPT_SERIALIZE_NUMPY).replace(
+        b"],[", suffix + b"\n" + prefix if at_once else b"\n")
     if separators:
         chars = np.frombuffer(text, dtype=np.uint8).copy()
         pattern = np.frombuffer(b"".join(stand_ins.get(sep, sep) for sep in separators), np.uint8)
@@ -233,7 +240,9 @@ def int_lines(layout: str, rows: np.ndarray) -> bytes:
         text = chars.tobytes()
     for sep, stand_in in stand_ins.items():
         text = text.replace(stand_in, sep)
-    return prefix + text.replace(b"\n", suffix + b"\n" + prefix) + suffix + b"\n"
+    if not at_once:
+        text = text.replace(b"\n", suffix + b"\n" + prefix)
+    return b"".join([prefix, memoryview(text)[2:-2], suffix, b"\n"])
 
 
 def flipped_uv(attributes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -630,6 +630,7 @@ def write(scene: Scene, path: Path) -> dict[Path, bytes]:
         lines = int_lines("f " + " ".join([layout] * 3), faces.reshape(len(faces), -1))
         ends = np.append(0, np.flatnonzero(np.frombuffer(lines, np.uint8) == _NL) + 1)
         cuts = np.append(ends[firsts], len(lines)).tolist()
+        lines = memoryview(lines)  # (its slices are views: the join below copies once)
         names, now = mesh.group_names, (None, None)
         for group, start, stop in zip(groups.tolist(), cuts[:-1], cuts[1:]):
             named = objects[group] if group < len(objects) else (None, None)
