@@ -176,14 +176,23 @@ def _corner_sums(corners: np.ndarray, vectors: tuple[np.ndarray, ...],
                  weights: np.ndarray | None, count: int) -> list[np.ndarray]:
     """Three (count,) columns: the sum of each face's vector (``vectors``: three (F,)
     columns) times its corner's weight (``weights``, (F, 3), or 1), over the corners with
-    each id (``corners``, (F, 3))."""
-    flat = corners.ravel()
-    product = None if weights is None else np.empty(weights.shape)  # (one buffer for all)
-    sums = []
-    for column in vectors:  # (in corner order f, k: the order earlier outputs summed in)
-        values = np.repeat(column, 3) if weights is None else \
-            np.multiply(column[:, None], weights, out=product).ravel()
-        sums.append(np.bincount(flat, weights=values, minlength=count))
+    each id (``corners``, (F, 3)).
+
+    Block by block, each block's products added in place by ``np.add.at`` (in corner
+    order f, k over all blocks: the order of one ``bincount`` over all corners, which
+    earlier outputs summed in, so the same bits), from one small buffer that the blocks
+    reuse: no (F, 3) array of products to fault in (a third less time in a fresh process)."""
+    sums = [np.zeros(count) for _ in vectors]
+    product = np.empty((min(_BLOCK, len(corners)), 3))
+    for rows in _blocks(len(corners)):
+        at = corners[rows].ravel()
+        buffer = product[:len(at) // 3]
+        for column, total in zip(vectors, sums):
+            if weights is None:
+                buffer[:] = column[rows, None]
+            else:
+                np.multiply(column[rows, None], weights[rows], out=buffer)
+            np.add.at(total, at, buffer.ravel())
     return sums
 
 

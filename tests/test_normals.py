@@ -152,3 +152,21 @@ def test_normals_computed_in_blocks_match_the_reference_on_every_block():
     moved = np.flatnonzero((out.faces >= len(spike)).any(axis=1))
     ring = np.unique(faces[(faces == tip).any(axis=1)])
     assert len(moved) and np.isin(faces[moved], ring).any(axis=1).all()
+
+
+def test_corner_sums_in_blocks_add_in_the_order_of_one_pass():
+    """The weighted corner sums go block by block, in place: each id's sum must still add
+    its corners in corner order over the whole mesh, as one ``bincount`` does (the bits
+    that earlier outputs hold); values of wildly different scales make any other order
+    round differently."""
+    from meshprep.normals import _BLOCK, _corner_sums
+
+    rng = np.random.default_rng(7)
+    faces = rng.integers(0, 1000, (3 * _BLOCK + 17, 3))  # every id in every block
+    vectors = tuple(rng.standard_normal(len(faces)) * 10.0 ** rng.integers(-8, 8, len(faces))
+                    for _ in range(3))
+    weights = rng.uniform(0, np.pi, faces.shape)
+    for weight in (weights, None):
+        for column, total in zip(vectors, _corner_sums(faces, vectors, weight, 1003)):
+            values = np.repeat(column, 3) if weight is None else (column[:, None] * weight).ravel()
+            assert np.array_equal(total, np.bincount(faces.ravel(), values, minlength=1003))
