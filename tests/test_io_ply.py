@@ -356,3 +356,37 @@ def test_a_face_property_named_like_vertex_data_keeps_both(tmp_path):
     assert mesh.attributes["face_quality"].ravel().tolist() == [0.25] * 3
     assert mesh.attributes["face_normals"].ravel().tolist() == [7] * 3
     assert np.allclose(mesh.normals, [0, 0, 1])
+
+
+def test_each_column_gets_its_own_type_and_the_record_layout_of_the_header(tmp_path):
+    """Columns of one array are filled together where they share a type: a position whose
+    x and z are float32 values but y is not, normals as float32, a float64 UV, uchar
+    colours and a two-column attribute come back bit for bit, each property typed as its
+    own column needs, and the bytes are where the header says (read back by numpy)."""
+    from meshprep.mesh import Mesh, Scene
+
+    positions = np.array(VERTICES[:4], float) + [0.5, 1e-9, 0.25]  # y: no float32 value
+    normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+    attributes = {"uv": np.array([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [0.7, 0.8]]),
+                  "color": np.array([[255, 0, 7, 255], [1, 128, 254, 0], [0, 0, 0, 9],
+                                     [9, 9, 9, 9]]) / 255,
+                  "weight": np.array([[0.5, 2.0], [0.25, 1.0], [1.5, 3.0], [0.75, 4.0]])}
+    mesh = Mesh(positions, np.array([[0, 1, 2], [2, 1, 3]]), normals, attributes)
+    out = tmp_path / "out.ply"
+    io.save(Scene([mesh]), out)
+    data = out.read_bytes()
+    head, body = data.split(b"end_header\n")
+    types = dict(line.split()[:0:-1] for line in head.decode().splitlines()
+                 if line.startswith("property ") and " list " not in line)
+    assert types == {"x": "float", "y": "double", "z": "float", "nx": "float", "ny": "float",
+                     "nz": "float", "s": "double", "t": "double", "red": "uchar",
+                     "green": "uchar", "blue": "uchar", "alpha": "uchar",
+                     "weight_0": "float", "weight_1": "float"}
+    codes = {"float": "<f4", "double": "<f8", "uchar": "u1"}
+    records = np.frombuffer(body, np.dtype([(n, codes[t]) for n, t in types.items()]), 4)
+    assert np.array_equal(records["y"], positions[:, 1])
+    assert np.array_equal(records["weight_1"], attributes["weight"][:, 1])
+    back = io.load(out).meshes[0]
+    assert np.array_equal(back.positions, positions) and np.array_equal(back.normals, normals)
+    for key, values in attributes.items():
+        assert np.array_equal(back.attributes[key], values), key

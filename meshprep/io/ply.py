@@ -442,25 +442,26 @@ def write(scene: Scene, path: Path) -> memoryview | dict[Path, bytes | memoryvie
     mesh = single_mesh(scene)
     if scene.format in ("gltf", "glb"):  # v up from the image's bottom, as OBJ
         mesh = replace(mesh, attributes=flipped_uv(mesh.attributes))
-    columns = [(name, mesh.positions[:, i]) for i, name in enumerate(_PLY_POSITION)]
-    columns += [(name, mesh.normals[:, i]) for i, name in enumerate(_PLY_NORMAL)]
+    sources = [(_PLY_POSITION, mesh.positions), (_PLY_NORMAL, mesh.normals)]
     for key, values in mesh.attributes.items():
-        if key == "uv":
-            columns += [("s", values[:, 0]), ("t", values[:, 1])]
-        elif key == "color":
-            columns += [(n, values[:, i]) for i, n in enumerate(_PLY_COLOR[: values.shape[1]])]
-        else:
-            names = [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
-            columns += [(n, values[:, i]) for i, n in enumerate(names)]
+        names = ("s", "t") if key == "uv" else _PLY_COLOR[: values.shape[1]] if key == "color" \
+            else [key] if values.shape[1] == 1 else [f"{key}_{i}" for i in range(values.shape[1])]
+        sources.append((names, values))
     color = _color_bytes(mesh.attributes.get("color"))
-    fields = []  # (name, type, values as written)
-    for name, values in columns:
-        if color is not None and name in _PLY_COLOR:
-            fields.append((name, "u1", color[:, _PLY_COLOR.index(name)]))
+    columns = []  # (name, type, the (V, k) values it is written from, its column there)
+    for names, values in sources:
+        if color is not None and all(name in _PLY_COLOR for name in names):
+            columns += [(name, "u1", color, _PLY_COLOR.index(name)) for name in names]
             continue
         single = values.astype(np.float32)  # float32 where every value is one (bits kept)
-        fields.append((name, "<f4", single) if np.array_equal(single, values) else (name, "<f8", values))
-    dtype = [(name, kind) for name, kind, _ in fields]
+        same = single == values
+        # (all at once first: a reduction along the rows of a few columns is slow)
+        exact = [True] * len(names) if same.all() else [bool(same[:, i].all()) for i in range(len(names))]
+        for i, name in enumerate(names):
+            columns.append((name, "u1", color, _PLY_COLOR.index(name))
+                           if color is not None and name in _PLY_COLOR
+                           else (name, "<f4", single, i) if exact[i] else (name, "<f8", values, i))
+    dtype = [(name, kind) for name, kind, _, _ in columns]
     properties = _written_face_properties(mesh)
     face_fields = [("_n_vertex_indices", "u1"), ("vertex_indices", "<i4", (3,))]
     for name, kind, count_kind, values in properties:
@@ -492,9 +493,19 @@ def write(scene: Scene, path: Path) -> memoryview | dict[Path, bytes | memoryvie
     body = len(head) + vertex_type.itemsize * mesh.vertex_count
     data = np.empty(body + face_type.itemsize * mesh.face_count, dtype=np.uint8)
     data[:len(head)] = np.frombuffer(head, dtype=np.uint8)
-    vertices = data[len(head):body].view(vertex_type)
-    for name, _, values in fields:
-        vertices[name] = values
+    # Columns of one array written side by side with one type are filled as one (k,)
+    # field (a third of the time of one field each).
+    runs: list[list] = []  # [first name, type, values, first column, columns]
+    for name, kind, values, column in columns:
+        if runs and runs[-1][1] == kind and runs[-1][2] is values and sum(runs[-1][3:]) == column:
+            runs[-1][4] += 1
+        else:
+            runs.append([name, kind, values, column, 1])
+    vertices = data[len(head):body].view(np.dtype({
+        "names": [run[0] for run in runs], "formats": [(run[1], (run[4],)) for run in runs],
+        "offsets": [vertex_type.fields[run[0]][1] for run in runs], "itemsize": vertex_type.itemsize}))
+    for name, _, values, column, count in runs:
+        vertices[name] = values[:, column:column + count]
     faces = data[body:].view(face_type)
     faces["_n_vertex_indices"] = 3
     faces["vertex_indices"] = mesh.faces
