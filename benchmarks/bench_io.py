@@ -19,7 +19,9 @@ runs interleaved):
 - read: ``meshprep.io.load`` against pymeshlab's ``load_new_mesh`` (OBJ) and trimesh's
   ``load`` (PLY, GLB, glTF); tinyobjloader's ``ParseFromFile`` is shown where installed;
 - write: ``meshprep.io.save`` against pymeshlab's ``save_current_mesh`` (OBJ, PLY) and
-  trimesh's ``export`` (GLB, glTF);
+  trimesh's ``export`` (GLB, glTF); for pymeshlab also its write followed by an ``fsync``
+  of the file, as meshprep's atomic unit does before the rename (the cost of an output
+  that survives a power cut, which a plain write leaves to the kernel's later writeback);
 - peak memory of a meshprep read: the rise of the peak resident set (``VmHWM``, reset just
   before) over the resident set before, against the target 2 × the file's size plus the
   arrays the read produces;
@@ -252,6 +254,12 @@ ACTIONS = {
     ("pymeshlab", "write"): ("import pymeshlab\nmeshes = pymeshlab.MeshSet()\n"
                              "meshes.load_new_mesh(str(PATH))",
                              "meshes.save_current_mesh(str(OUT))"),
+    # The same, then on disk as meshprep's outputs are (its atomic unit fsyncs each file):
+    # the reference for what durability costs.
+    ("pymeshlab", "write+fsync"): ("import os, pymeshlab\nmeshes = pymeshlab.MeshSet()\n"
+                                   "meshes.load_new_mesh(str(PATH))",
+                                   "meshes.save_current_mesh(str(OUT))\n"
+                                   "fd = os.open(OUT, os.O_RDONLY)\nos.fsync(fd)\nos.close(fd)"),
     ("trimesh", "read"): ("import trimesh", "trimesh.load(PATH)"),
     ("trimesh", "write"): ("import trimesh\nscene = trimesh.load(PATH)",
                            "scene.export(OUT)"),
@@ -277,14 +285,15 @@ def run_worker(tool: str, op: str, path: Path, out: Path, repeat: int) -> dict |
             "peak": max(r["peak"] for r in runs), "produced": runs[0]["produced"]}
 
 
-def run_interleaved(tools: tuple[str, str], op: str, path: Path, outs: tuple[Path, Path],
-                    repeat: int) -> tuple[dict | None, dict | None]:
-    """:func:`run_worker` for two tools in turn, one run each at a time (a load that
-    comes and goes then falls on both alike), summarized as it does."""
-    runs: list[list[dict | None]] = [[], []]
+def run_interleaved(tools: tuple[str, ...], op: str, path: Path, outs: tuple[Path, ...],
+                    repeat: int, ops: tuple[str, ...] | None = None) -> tuple[dict | None, ...]:
+    """:func:`run_worker` for several tools in turn (``ops``: each one's step, ``op`` for
+    all where None), one run each at a time (a load that comes and goes then falls on all
+    alike), summarized as it does."""
+    runs: list[list[dict | None]] = [[] for _ in tools]
     for _ in range(repeat):
-        for index, (tool, out) in enumerate(zip(tools, outs)):
-            runs[index].append(run_worker(tool, op, path, out, 1))
+        for index, (tool, step, out) in enumerate(zip(tools, ops or (op,) * len(tools), outs)):
+            runs[index].append(run_worker(tool, step, path, out, 1))
     return tuple(None if None in found else
                  {"seconds": statistics.median(r["seconds"] for r in found),
                   "peak": max(r["peak"] for r in found), "produced": found[0]["produced"]}
@@ -339,12 +348,18 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str,
             continue
         path = paths[name]
         out = folder / f"out-{name}"
-        ours, theirs = run_interleaved(("meshprep", other), op, path,
-                                       (out, folder / f"out-{other}-{name}"), repeat)
+        synced = op == "write" and other == "pymeshlab"
+        ours, theirs, *durable = run_interleaved(
+            ("meshprep", other) + (other,) * synced, op, path,
+            (out, folder / f"out-{other}-{name}", folder / f"out-{other}-synced-{name}"),
+            repeat, ("write", "write", "write+fsync") if synced else None)
         row = {"file": name, "op": op, "other": other, "meshprep_s": ours and ours["seconds"],
                "other_s": theirs and theirs["seconds"]}
         if ours and theirs:
             row["ratio"] = ours["seconds"] / theirs["seconds"]
+        if ours and durable and durable[0]:
+            row["other_fsync_s"] = durable[0]["seconds"]
+            row["ratio_to_fsynced"] = ours["seconds"] / durable[0]["seconds"]
         if op == "read" and ours:
             budget = 2 * _file_bytes(path) + ours["produced"]
             row["peak_over_budget"] = ours["peak"] / budget
@@ -369,6 +384,9 @@ def _format(row: dict) -> str:
 
     text = (f"{row['file']:<20} {row['op']:<6} meshprep {seconds(row['meshprep_s'])}  "
             f"{row['other']} {seconds(row['other_s'])}  ratio {row.get('ratio', float('nan')):.2f}")
+    if "ratio_to_fsynced" in row:
+        text += (f"  ({row['other']} + fsync {seconds(row['other_fsync_s'])}: "
+                 f"ratio {row['ratio_to_fsynced']:.2f})")
     if "peak_over_budget" in row:
         text += f"  peak/(2×file+arrays) {row['peak_over_budget']:.2f}"
     if row.get("tinyobjloader_s"):
