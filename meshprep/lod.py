@@ -113,8 +113,8 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
         written, result["coverage"] = _merged(target, settings, reports, files, lengths)
     else:
         written = {path: data for level in files.values() for path, data in level.items()}
-    io.write_atomic_group(written, force=force)
-    result["outputs"] = {str(path): digest for path, digest in io.digests(written).items()}
+    digests = io.write_atomic_group(written, force=force)
+    result["outputs"] = {str(path): digest for path, digest in digests.items()}
     return result
 
 
