@@ -19,9 +19,15 @@ Every route's Hausdorff distance to the input is measured the same way
 route (meshprep: refine + simplify; pymeshlab: one decimation at meshprep's face count);
 peak memory: meshprep's numpy peak (``tracemalloc``), one run.
 
+``--certify``: instead, per input, Θ and E, how far the simplifier's summed bound (its
+``distance_bound``) lies above the distance: against pymeshlab's measurement and the
+certified bound of :mod:`meshprep.hausdorff` (both ways; the largest, and per face on
+``--certify-faces`` random output faces for the direction output → input), with the time
+of each.
+
 Run:  python benchmarks/bench_simplify.py [--inputs bunny spot torus] [--repeat 3]
       [--theta 0.875 0.96875 0.99] [--share 0.0005 0.001 0.005] [--scaling 100000 400000]
-      [--scaling-input torus|bunny]
+      [--scaling-input torus|bunny] [--certify [--certify-faces 300]]
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from pathlib import Path
 import numpy as np
 from bench_refine import bunny, scanned_torus
 
+from meshprep import hausdorff as certified
 from meshprep import io
 from meshprep.analysis import face_cos_phi
 from meshprep.mesh import Mesh
@@ -144,6 +151,42 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
                 sys.stdout.flush()
 
 
+def certify(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], sample: int) -> None:
+    """The summed bound against the measured and the certified distance (module docstring)."""
+    print("| input | Θ | E | faces | summed bound / E | certified / E | measured / E "
+          "| certified s | measured s | per face: summed / E, certified / E, summed ÷ certified "
+          "(medians) | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, mesh in meshes.items():
+        for theta in thetas:
+            for share in shares:
+                budget = distance_budget(f"{share * 100}%", [mesh])
+                refined, _ = refine(mesh, theta)
+                ours, report = simplify(refined, theta, budget, face_bounds=True)
+                tolerance = 0.05 * budget
+                start = time.perf_counter()
+                proven = certified.bound(ours.positions, ours.faces, mesh.positions, mesh.faces,
+                                         tolerance)
+                proven_time = time.perf_counter() - start
+                start = time.perf_counter()
+                found = hausdorff(mesh, ours)
+                found_time = time.perf_counter() - start
+                faces = np.random.default_rng(0).choice(ours.face_count, min(sample, ours.face_count),
+                                                        replace=False)
+                start = time.perf_counter()
+                there = certified.directed(ours.positions, ours.faces[faces], mesh.positions,
+                                           mesh.faces, tolerance)
+                face_time = time.perf_counter() - start
+                summed = report["face_bounds"][faces]
+                ratio = np.median(summed / np.maximum(there.face_bound, np.finfo(float).tiny))
+                print(f"| {name} | {theta} | {share * 100:g} % | {ours.face_count:,} | "
+                      f"{report['distance_bound'] / budget:.4f} | {proven / budget:.4f} | "
+                      f"{found / budget:.4f} | {proven_time:.1f} | {found_time:.1f} | "
+                      f"{np.median(summed) / budget:.3f}, {np.median(there.face_bound) / budget:.3f}, "
+                      f"{ratio:.2f}× | {face_time:.1f} ({len(faces)} faces) |")
+                sys.stdout.flush()
+
+
 def subdivided_bunny(faces: int) -> tuple[np.ndarray, np.ndarray]:
     """The bunny scan Loop-subdivided (smooth, so still scan-like) until it has at least
     ``faces`` triangles (56 k · 4ⁿ)."""
@@ -184,7 +227,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--scaling", nargs="*", type=int, default=[])
     parser.add_argument("--scaling-input", choices=["torus", "bunny"], default="torus")
+    parser.add_argument("--certify", action="store_true")
+    parser.add_argument("--certify-faces", type=int, default=300)
     args = parser.parse_args()
+    if args.certify:
+        certify(inputs(args.inputs), args.theta, args.share, args.certify_faces)
+        return
     compare(inputs(args.inputs), args.theta, args.share, args.repeat)
     if args.scaling:
         scaling(args.scaling, 0.96875, 0.001, args.scaling_input)

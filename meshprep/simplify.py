@@ -144,8 +144,8 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
 
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
-             posed: Sequence[np.ndarray] = (), blend_normals: bool = True
-             ) -> tuple[Mesh, dict]:
+             posed: Sequence[np.ndarray] = (), blend_normals: bool = True,
+             face_bounds: bool = False) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
     stays within ``max_distance`` of the input (module docstring).
 
@@ -165,6 +165,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         that keeps Θ on every face at ``v``). Only without ``posed`` (mesh space
         only: a posed normal would change too), without tangents, and for a ``v`` alone
         at its position
+    face_bounds : also report each output face's bound ``e`` (module docstring)
 
     Returns
     -------
@@ -179,7 +180,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         collapse keeping the shape keeps Θ; ``distance``, the cheapest that keeps Θ
         leaves E; or neither), ``binds`` (``"faces"``: the
         target; ``"theta"`` or ``"distance"``: what kept more vertices; ``"topology"``:
-        neither), ``seconds``
+        neither), ``seconds``; with ``face_bounds``, ``face_bounds`` (F',) float64: per
+        output face its bound ``e`` (``distance_bound`` is the largest)
     """
     if not np.isfinite(max_distance) or max_distance < 0:
         raise MeshprepError(f"the distance budget must be a finite number ≥ 0, not {max_distance!r}")
@@ -249,8 +251,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         binds = "theta" if blocked_by["theta"] > blocked_by["distance"] else "distance"
     else:
         binds = "topology"
+    extra = {"face_bounds": error} if face_bounds else {}
     return simplified, {
-        "faces_in": mesh.face_count, "faces_out": len(faces),
+        **extra, "faces_in": mesh.face_count, "faces_out": len(faces),
         "vertices_in": count, "vertices_out": len(keep), "removable": movable,
         "normals_blended": blends, "passes": passes,
         "distance_bound": float(error.max(initial=0.0)),
