@@ -120,71 +120,67 @@ def timed(run, repeat: int) -> tuple[object, float]:
     return result, statistics.median(times)
 
 
-def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], repeat: int) -> None:
-    print("| input | Θ | E | route | faces | failing Θ | Hausdorff / E | angles min/p1/median ° "
-          "| time s | meshprep ÷ pymeshlab time | peak MB |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+def cases(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], header: str):
+    """Print the table's ``header`` and yield each (name, mesh, Θ, share of the diagonal, E)."""
+    print(header)
+    print("|---" * (header.count("|") - 1) + "|")
     for name, mesh in meshes.items():
         for theta in thetas:
             for share in shares:
-                budget = distance_budget(f"{share * 100}%", [mesh])
-                tracemalloc.start()
-                (ours, report), ours_time = timed(partial(meshprep_route, mesh, theta, budget), 1)
-                peak = tracemalloc.get_traced_memory()[1] / 2**20
-                tracemalloc.stop()
-                if repeat > 1:
-                    _, ours_time = timed(partial(meshprep_route, mesh, theta, budget), repeat)
-                theirs, theirs_time = timed(partial(decimate, mesh, ours.face_count), repeat)
-                fewest, fewest_distance = fewest_within(mesh, budget)
-                repaired, _ = refine(fewest, theta)
-                head = f"| {name} | {theta} | {share * 100:g} % |"
-                print(f"{head} meshprep ({report['binds']}) | {ours.face_count:,} | "
-                      f"{failing_share(ours, theta):.1%} | {hausdorff(mesh, ours) / budget:.2f} | "
-                      f"{angles(ours)} | {ours_time:.2f} | {ours_time / theirs_time:.1f}× | "
-                      f"{peak:.0f} |")
-                print(f"{head} pymeshlab | {theirs.face_count:,} | {failing_share(theirs, theta):.1%} | "
-                      f"{hausdorff(mesh, theirs) / budget:.2f} | {angles(theirs)} | "
-                      f"{theirs_time:.2f} | | |")
-                print(f"{head} pml+refine | {repaired.face_count:,} (pml {fewest.face_count:,}) | "
-                      f"{failing_share(repaired, theta):.1%} | {fewest_distance / budget:.2f} | "
-                      f"{angles(repaired)} | | | |")
-                sys.stdout.flush()
+                yield name, mesh, theta, share, distance_budget(f"{share * 100}%", [mesh])
+
+
+def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], repeat: int) -> None:
+    header = ("| input | Θ | E | route | faces | failing Θ | Hausdorff / E | angles min/p1/median ° "
+              "| time s | meshprep ÷ pymeshlab time | peak MB |")
+    for name, mesh, theta, share, budget in cases(meshes, thetas, shares, header):
+        tracemalloc.start()
+        (ours, report), ours_time = timed(partial(meshprep_route, mesh, theta, budget), 1)
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        if repeat > 1:
+            _, ours_time = timed(partial(meshprep_route, mesh, theta, budget), repeat)
+        theirs, theirs_time = timed(partial(decimate, mesh, ours.face_count), repeat)
+        fewest, fewest_distance = fewest_within(mesh, budget)
+        repaired, _ = refine(fewest, theta)
+        head = f"| {name} | {theta} | {share * 100:g} % |"
+        print(f"{head} meshprep ({report['binds']}) | {ours.face_count:,} | "
+              f"{failing_share(ours, theta):.1%} | {hausdorff(mesh, ours) / budget:.2f} | "
+              f"{angles(ours)} | {ours_time:.2f} | {ours_time / theirs_time:.1f}× | "
+              f"{peak:.0f} |")
+        print(f"{head} pymeshlab | {theirs.face_count:,} | {failing_share(theirs, theta):.1%} | "
+              f"{hausdorff(mesh, theirs) / budget:.2f} | {angles(theirs)} | "
+              f"{theirs_time:.2f} | | |")
+        print(f"{head} pml+refine | {repaired.face_count:,} (pml {fewest.face_count:,}) | "
+              f"{failing_share(repaired, theta):.1%} | {fewest_distance / budget:.2f} | "
+              f"{angles(repaired)} | | | |")
+        sys.stdout.flush()
 
 
 def certify(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], sample: int) -> None:
     """The summed bound against the measured and the certified distance (module docstring)."""
-    print("| input | Θ | E | faces | summed bound / E | certified / E | measured / E "
-          "| certified s | measured s | per face: summed / E, certified / E, summed ÷ certified "
-          "(medians) | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, mesh in meshes.items():
-        for theta in thetas:
-            for share in shares:
-                budget = distance_budget(f"{share * 100}%", [mesh])
-                refined, _ = refine(mesh, theta)
-                ours, report = simplify(refined, theta, budget, face_bounds=True)
-                tolerance = 0.05 * budget
-                start = time.perf_counter()
-                proven = certified.bound(ours.positions, ours.faces, mesh.positions, mesh.faces,
-                                         tolerance)
-                proven_time = time.perf_counter() - start
-                start = time.perf_counter()
-                found = hausdorff(mesh, ours)
-                found_time = time.perf_counter() - start
-                faces = np.random.default_rng(0).choice(ours.face_count, min(sample, ours.face_count),
-                                                        replace=False)
-                start = time.perf_counter()
-                there = certified.directed(ours.positions, ours.faces[faces], mesh.positions,
-                                           mesh.faces, tolerance)
-                face_time = time.perf_counter() - start
-                summed = report["face_bounds"][faces]
-                ratio = np.median(summed / np.maximum(there.face_bound, np.finfo(float).tiny))
-                print(f"| {name} | {theta} | {share * 100:g} % | {ours.face_count:,} | "
-                      f"{report['distance_bound'] / budget:.4f} | {proven / budget:.4f} | "
-                      f"{found / budget:.4f} | {proven_time:.1f} | {found_time:.1f} | "
-                      f"{np.median(summed) / budget:.3f}, {np.median(there.face_bound) / budget:.3f}, "
-                      f"{ratio:.2f}× | {face_time:.1f} ({len(faces)} faces) |")
-                sys.stdout.flush()
+    header = ("| input | Θ | E | faces | summed bound / E | certified / E | measured / E "
+              "| certified s | measured s | per face: summed / E, certified / E, summed ÷ certified "
+              "(medians) | s |")
+    for name, mesh, theta, share, budget in cases(meshes, thetas, shares, header):
+        refined, _ = refine(mesh, theta)
+        ours, report = simplify(refined, theta, budget, face_bounds=True)
+        tolerance = 0.05 * budget
+        proven, proven_time = timed(partial(certified.bound, ours.positions, ours.faces,
+                                            mesh.positions, mesh.faces, tolerance), 1)
+        found, found_time = timed(partial(hausdorff, mesh, ours), 1)
+        faces = np.random.default_rng(0).choice(ours.face_count, min(sample, ours.face_count),
+                                                replace=False)
+        there, face_time = timed(partial(certified.directed, ours.positions, ours.faces[faces],
+                                         mesh.positions, mesh.faces, tolerance), 1)
+        summed = report["face_bounds"][faces]
+        ratio = np.median(summed / np.maximum(there.face_bound, np.finfo(float).tiny))
+        print(f"| {name} | {theta} | {share * 100:g} % | {ours.face_count:,} | "
+              f"{report['distance_bound'] / budget:.4f} | {proven / budget:.4f} | "
+              f"{found / budget:.4f} | {proven_time:.1f} | {found_time:.1f} | "
+              f"{np.median(summed) / budget:.3f}, {np.median(there.face_bound) / budget:.3f}, "
+              f"{ratio:.2f}× | {face_time:.1f} ({len(faces)} faces) |")
+        sys.stdout.flush()
 
 
 def subdivided_bunny(faces: int) -> tuple[np.ndarray, np.ndarray]:

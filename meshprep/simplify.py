@@ -27,6 +27,19 @@ where an old edge crosses a new one, :func:`_fan_distance`) bounds their two-sid
 distance ``D``. The new faces get ``max(e of u's faces) + D``, which the triangle
 inequality makes a true bound; a collapse is kept only if that is ``≤ E``.
 
+What ``e`` means: every point of the face is within ``e`` of the input, and every point ``x``
+of the input is assigned to a face ``f`` with ``d(x, f) ≤ e_f``. A collapse keeps both: a
+point of a new face is within ``D`` of the old fan, so within ``max e + D`` of the input; an
+input point assigned to an old face ``g`` is within ``e_g`` of a point of ``g``, which is
+within ``D`` of some new face. Bounds grow along chains of collapses, so with ``recertify``
+the passes, where they stop, re-base every ``e`` against the input (:func:`recertified`):
+``max(min(e_f, c_f), r_f)``, ``c_f`` a certified bound on the distance from ``f`` to the input
+(a true forward bound, as ``e_f`` is: the smaller of two still is) and ``r_f`` the largest
+certified bound of the input pieces bounded against ``f`` (:mod:`meshprep.hausdorff`: the
+pieces cover the input, so every input point gets a new assignment). Both halves of the
+meaning hold again, so the passes go on under the same rule. A re-base whose largest bound
+would exceed ``E`` is not taken (the result keeps its proof ``≤ E``).
+
 Batches: each pass takes vertices no two of which are neighbours on the surface (by
 position, so across seams too; each the cheapest among its neighbours, in
 :data:`MIS_ROUNDS` rounds), checks each one's cheapest collapse (all its others only where
@@ -76,6 +89,8 @@ ROUNDING = 2.0**-40
 MIS_ROUNDS = 3
 #: Items per part where a batch's temporaries would be large (quadric gathers, fan bounds).
 CHUNK = 1 << 13
+#: The certified bound's tolerance when re-baselining (:func:`recertified`), a share of E.
+CERTIFY_TOLERANCE = 0.05
 #: Reasons a candidate collapse is rejected, as counted in the report.
 REASONS = ("theta", "distance", "topology", "shape")
 
@@ -145,7 +160,8 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
              posed: Sequence[np.ndarray] = (), blend_normals: bool = True,
-             face_bounds: bool = False) -> tuple[Mesh, dict]:
+             face_bounds: bool = False, bounds: np.ndarray | None = None, recertify: int = 0
+             ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
     stays within ``max_distance`` of the input (module docstring).
 
@@ -166,6 +182,14 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         only: a posed normal would change too), without tangents, and for a ``v`` alone
         at its position
     face_bounds : also report each output face's bound ``e`` (module docstring)
+    bounds : (F,) float64, each face's ``e`` to start from (default 0: the distance is to
+        ``mesh`` itself). A face's ``e`` must be true in the module docstring's sense against
+        some surface (every point of the face within ``e`` of it, and every point of it
+        assigned to a face within that face's ``e``); the result is then within
+        ``max_distance`` of that surface
+    recertify : where the passes stop, up to this many times: re-baseline every face's ``e``
+        against ``mesh`` with the certified bound (:func:`recertified`) and go on (costly:
+        about a minute on spot's 3 k faces on a loaded 2-core machine, docs/simplify.md)
 
     Returns
     -------
@@ -191,7 +215,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     posed_sets = [ArraySets(list(posed), as_read=True)] if len(posed) else []
     positions, count = mesh.positions, mesh.vertex_count
     faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
-    error = np.zeros(len(faces))
+    error = np.zeros(len(faces)) if bounds is None else np.asarray(bounds, dtype=np.float64).copy()
     pid = position_ids(positions)
     quadric = _quadrics(positions, faces, pid)
     alive = removable(mesh)
@@ -207,7 +231,53 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     blocked = np.zeros((count, 2), dtype=bool)  # (theta only, distance only) per stuck vertex
     rejected = dict.fromkeys(REASONS, 0)
     cap = 0 if target_faces is None else target_faces
-    passes = 0
+    passes = rounds = 0
+    while True:
+        before = len(faces)
+        faces, groups, error, passes, blends = _passes(
+            positions, faces, groups, error, pid, quadric, alive, stuck, removed, blocked,
+            rejected, sets, posed_sets, normals, theta, max_distance, cap, free, passes, blends)
+        if rounds >= recertify or len(faces) <= cap or (rounds and len(faces) == before):
+            break
+        rebased = recertified(positions, faces, mesh.faces, error, CERTIFY_TOLERANCE * max_distance)
+        if rebased.max(initial=0.0) > max_distance:  # looser than E somewhere: keep the proof
+            break
+        rounds += 1
+        error = rebased
+        stuck &= ~blocked[:, 1]  # the vertices the distance kept may go now
+    keep = np.flatnonzero(~removed)
+    remap = np.full(count, -1, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    simplified = Mesh(positions=positions[keep], faces=remap[faces], normals=normals[keep],
+                      attributes={k: a[keep] for k, a in mesh.attributes.items()},
+                      face_groups=groups, group_names=list(mesh.group_names), name=mesh.name,
+                      info=dict(mesh.info))
+    left = alive & stuck
+    blocked_by = {"theta": int((blocked[left, 0]).sum()), "distance": int((blocked[left, 1]).sum())}
+    if target_faces is not None and len(faces) <= target_faces:
+        binds = "faces"
+    elif blocked_by["theta"] or blocked_by["distance"]:
+        binds = "theta" if blocked_by["theta"] > blocked_by["distance"] else "distance"
+    else:
+        binds = "topology"
+    extra = {"face_bounds": error} if face_bounds else {}
+    return simplified, {
+        **extra, "faces_in": mesh.face_count, "faces_out": len(faces),
+        "vertices_in": count, "vertices_out": len(keep), "removable": movable,
+        "normals_blended": blends, "passes": passes, "recertified": rounds,
+        "distance_bound": float(error.max(initial=0.0)),
+        "rejected": rejected, "blocked": blocked_by, "binds": binds,
+        "seconds": time.perf_counter() - start,
+    }
+
+
+def _passes(positions, faces, groups, error, pid, quadric, alive, stuck, removed, blocked,
+            rejected, sets, posed_sets, normals, theta, max_distance, cap, free, passes,
+            blends):
+    """Passes (:func:`_pass`, each applied) until no vertex is a candidate or ``cap`` faces
+    are left; ``alive``, ``stuck``, ``removed``, ``blocked``, ``rejected``, ``normals`` and
+    ``sets[1]`` are updated in place. Returns the faces, groups, bounds, passes and blends."""
+    count = len(positions)
     while len(faces) > cap:
         candidates = alive & ~stuck
         near = _near(faces, pid, candidates)
@@ -236,30 +306,28 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         dirty = np.zeros(count, dtype=bool)
         dirty[faces[touched[faces].any(axis=1)].ravel()] = True  # their fans changed
         stuck &= ~dirty
-    keep = np.flatnonzero(~removed)
-    remap = np.full(count, -1, dtype=np.int64)
-    remap[keep] = np.arange(len(keep))
-    simplified = Mesh(positions=positions[keep], faces=remap[faces], normals=normals[keep],
-                      attributes={k: a[keep] for k, a in mesh.attributes.items()},
-                      face_groups=groups, group_names=list(mesh.group_names), name=mesh.name,
-                      info=dict(mesh.info))
-    left = alive & stuck
-    blocked_by = {"theta": int((blocked[left, 0]).sum()), "distance": int((blocked[left, 1]).sum())}
-    if target_faces is not None and len(faces) <= target_faces:
-        binds = "faces"
-    elif blocked_by["theta"] or blocked_by["distance"]:
-        binds = "theta" if blocked_by["theta"] > blocked_by["distance"] else "distance"
-    else:
-        binds = "topology"
-    extra = {"face_bounds": error} if face_bounds else {}
-    return simplified, {
-        **extra, "faces_in": mesh.face_count, "faces_out": len(faces),
-        "vertices_in": count, "vertices_out": len(keep), "removable": movable,
-        "normals_blended": blends, "passes": passes,
-        "distance_bound": float(error.max(initial=0.0)),
-        "rejected": rejected, "blocked": blocked_by, "binds": binds,
-        "seconds": time.perf_counter() - start,
-    }
+    return faces, groups, error, passes, blends
+
+
+def recertified(positions: np.ndarray, faces: np.ndarray, input_faces: np.ndarray,
+                bounds: np.ndarray, tolerance: float) -> np.ndarray:
+    """(F,) float64: each face's bound ``e`` re-based against the input (module docstring):
+    ``max(min(bounds, h(f → input)), the bounds of the input pieces assigned to f)``, both
+    certified (:func:`meshprep.hausdorff.directed`, to ``tolerance``).
+
+    Parameters
+    ----------
+    positions : (V, 3) float64, shared by both meshes
+    faces, input_faces : (F, 3), (FI, 3) int64, the current faces and the input's
+    bounds : (F,) float64, the current faces' bounds
+    """
+    from meshprep import hausdorff as certified
+
+    there = certified.directed(positions, faces, positions, input_faces, tolerance)
+    back = certified.directed(positions, input_faces, positions, faces, tolerance)
+    out = np.minimum(bounds, there.face_bound)
+    np.maximum.at(out, back.piece_target, back.piece_bound)
+    return out
 
 
 def _near(faces: np.ndarray, pid: np.ndarray, candidates: np.ndarray) -> np.ndarray:

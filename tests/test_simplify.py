@@ -316,3 +316,16 @@ def test_a_pass_reads_only_faces_near_its_candidates():
     near = _near(faces, np.arange(len(candidates)), candidates)
     ring = {0, 100} | set(sphere.vertex_neighbors[0]) | set(sphere.vertex_neighbors[100])
     assert np.array_equal(near, np.isin(faces, list(ring)).any(axis=1))
+
+
+def test_recertifying_goes_on_within_the_budget_and_theta():
+    mesh, _ = refine(scan_like("icosphere", 3, 1, 0.02), 0.875)
+    budget = distance_budget("1%", [mesh])
+    once, first = simplify(mesh, 0.875, budget)
+    again, second = simplify(mesh, 0.875, budget, recertify=1)
+    assert second["recertified"] == 1 and first["recertified"] == 0
+    assert again.face_count < once.face_count  # the re-based bounds let more collapses through
+    assert achieved_theta([again]) >= 0.875 - 4 * 2.0**-53
+    assert hausdorff(mesh, again) <= second["distance_bound"] + MEASURE_ROUNDING * 4
+    assert second["distance_bound"] <= budget
+    assert is_watertight(again) == is_watertight(mesh)
