@@ -160,7 +160,7 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
              posed: Sequence[np.ndarray] = (), blend_normals: bool = True,
-             face_bounds: bool = False, bounds: np.ndarray | None = None, recertify: int = 0
+             face_bounds: bool = False, recertify: int = 0
              ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
     stays within ``max_distance`` of the input (module docstring).
@@ -182,11 +182,6 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
         only: a posed normal would change too), without tangents, and for a ``v`` alone
         at its position
     face_bounds : also report each output face's bound ``e`` (module docstring)
-    bounds : (F,) float64, each face's ``e`` to start from (default 0: the distance is to
-        ``mesh`` itself). A face's ``e`` must be true in the module docstring's sense against
-        some surface (every point of the face within ``e`` of it, and every point of it
-        assigned to a face within that face's ``e``); the result is then within
-        ``max_distance`` of that surface
     recertify : where the passes stop, up to this many times: re-baseline every face's ``e``
         against ``mesh`` with the certified bound (:func:`recertified`) and go on (costly:
         about a minute on spot's 3 k faces on a loaded 2-core machine, docs/simplify.md)
@@ -215,7 +210,7 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     posed_sets = [ArraySets(list(posed), as_read=True)] if len(posed) else []
     positions, count = mesh.positions, mesh.vertex_count
     faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
-    error = np.zeros(len(faces)) if bounds is None else np.asarray(bounds, dtype=np.float64).copy()
+    error = np.zeros(len(faces))
     pid = position_ids(positions)
     quadric = _quadrics(positions, faces, pid)
     alive = removable(mesh)
