@@ -11,9 +11,9 @@ for every triangle ``T`` of a mesh ``B``. So for any cover of mesh ``A`` by tria
 whatever ``T_s`` is: the candidate search (a :class:`scipy.spatial.cKDTree` over points
 spread on ``B``'s triangles) only decides how tight the bound is, never whether it holds.
 Each piece ``s`` takes, among the triangles of the :data:`CANDIDATES` points nearest its
-centroid, the one
-giving the smallest bound; a piece whose bound is looser than ``tolerance`` against its
-centroid's distance is split in four (edge midpoints), down to :data:`MAX_DEPTH` levels.
+centroid, the one giving the smallest bound; a piece whose bound is looser than
+``tolerance`` against its centroid's distance is split in four (edge midpoints), down to
+:data:`MAX_DEPTH` levels.
 
 Point–triangle distances (:func:`point_triangle_distance`) are each ``|p - q|`` for a point
 ``q`` of the triangle (on an edge, or the foot of the perpendicular where it falls inside a
