@@ -436,7 +436,7 @@ def test_compressed_data_that_decodes_past_memory_is_refused_before_decoding(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A 376 KB meshopt file declares 24 MB of positions: with less memory left than the
     decoding needs it is one line, before any allocation (a 28 MB file of 1.8 GB
-    decoded, under a 2 GB address-space limit, read 'not a readable GLB file ()')."""
+    decoded, under a 3 GB address-space limit, read 'not a readable GLB file ()')."""
     from meshprep.refine import limits
 
     path = tmp_path / "bomb.glb"
