@@ -901,17 +901,20 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
             "distance_bound": max((r["distance_bound"] for r in mesh_reports), default=0.0),
             "theta_achieved": worst["theta"],
             "poses": worst.get("poses"),
-            "outputs": {str(path): digest for path, digest in io.digests(files).items()},
+            "outputs": dict.fromkeys(map(str, files)),  # (the SHA-256 of each, below)
             "meshes": mesh_reports,
         }
         if unwritten:
             report["files"] = files
+            report["outputs"] = {str(path): digest for path, digest in io.digests(files).items()}
         written.update(files)
         reports.append(report)
         laps.append(time.perf_counter())
     if not unwritten:
-        io.write_atomic_group(written, force=force)  # the last step
+        digests = io.write_atomic_group(written, force=force)  # the last step
         laps[-1] = time.perf_counter()
+        for report in reports:
+            report["outputs"] = {path: digests[Path(path)] for path in report["outputs"]}
     for report, lap, before in zip(reports, laps, [started] + laps):
         report["seconds"] = lap - before
     return reports

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -329,3 +330,17 @@ def test_recertifying_goes_on_within_the_budget_and_theta():
     assert hausdorff(mesh, again) <= second["distance_bound"] + MEASURE_ROUNDING * 4
     assert second["distance_bound"] <= budget
     assert is_watertight(again) == is_watertight(mesh)
+
+
+def test_the_report_gives_the_sha256_of_every_file_written(shared_meshes, tmp_path):
+    import hashlib
+
+    from meshprep.simplify import simplify_file
+
+    out = tmp_path / "spot.glb"
+    report = simplify_file(shared_meshes / "spot.obj", out, RefineSettings(theta=0.875, shader="glsl"),
+                           "0.5%")
+    written = {out, out.with_name("spot.glb.glsl")}
+    assert {Path(p) for p in report["outputs"]} == written
+    for path in written:
+        assert report["outputs"][str(path)] == hashlib.sha256(path.read_bytes()).hexdigest()
