@@ -256,3 +256,20 @@ def test_normals_no_split_brings_closer_stop_after_the_stall_rounds(triangles):
     with pytest.raises(MeshprepError, match=f"has not risen in {rounds.STALL_ROUNDS} rounds"):
         refine(mesh, 0.9, pose_normals=flipped, triangles=triangles)
     assert rounds.STALL_ROUNDS < Knobs().max_rounds
+
+
+def test_rounding_jitter_of_the_worst_cos_phi_is_no_progress():
+    """A gltfpack RiggedSimple whose node matrix entry is 2⁶⁴ (a fuzz mutant) jittered
+    between -0.99999 and -1 for 16 rounds, each tiny rise restarting the count, until the
+    face limit: a rise counts only when the gap to Θ shrinks by STALL_GAIN, which halving
+    the angles along the edges does every round."""
+    best, stalled = -np.inf, 0
+    for lowest in [-0.9999998, -0.9999987, -0.9999973, -0.9999786, -0.9999384, -0.9998296,
+                   -0.9991241, -0.9990013, -0.9999477, -0.9999416, -0.9999999, -0.99999998,
+                   -0.99999999, -0.9999999]:  # (the mutant's first rounds)
+        best, stalled = rounds._progress(best, stalled, lowest, 0.9)
+    assert stalled == 13
+    best, stalled = -np.inf, 0
+    for angle in np.pi / 2.0 ** np.arange(8):  # a split halves the angle along an edge
+        best, stalled = rounds._progress(best, stalled, float(np.cos(angle)), 0.999)
+        assert stalled == 0

@@ -28,6 +28,9 @@ DEFAULT_MAX_ROUNDS = 64
 #: halves the angle along an edge, so only broken data (normals a pose flips, antipodal
 #: ends at one position) stalls, and each such round is wasted work.
 STALL_ROUNDS = 12
+#: A round's worst cos φ counts as risen when its gap to Θ is this share smaller than the
+#: best gap so far (a split shrinks it far more; broken data jitters by rounding).
+STALL_GAIN = 2.0**-6
 
 #: The PN-triangle edge midpoint is the Phong tessellation one with this shape factor.
 PN_SHAPE_FACTOR = 0.5

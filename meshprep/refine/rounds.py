@@ -37,6 +37,7 @@ from meshprep.refine.limits import (
 from meshprep.refine.options import (
     DEFAULT_KNOBS,
     PN_SHAPE_FACTOR,
+    STALL_GAIN,
     STALL_ROUNDS,
     Knobs,
     _check_mesh,
@@ -243,7 +244,7 @@ def _refine(mesh: Mesh, theta: float, position: str, shape_factor: float,
         if rounds == knobs.max_rounds:
             raise _limit_error(f"Θ = {theta!r} not reached after {knobs.max_rounds} rounds",
                                cos_phi, theta)
-        best, stalled = (lowest, 0) if lowest > best else (best, stalled + 1)
+        best, stalled = _progress(best, stalled, lowest, theta)
         if stalled == STALL_ROUNDS:
             raise _limit_error(f"Θ = {theta!r} not reached: the worst cos φ has not risen in "
                                f"{STALL_ROUNDS} rounds (normals no split brings closer)",
@@ -382,6 +383,15 @@ def _finish(mesh: Mesh, vertices: Vertices, parts: list[Front], worst: list[floa
                       tags=None if mesh.tags is None else dict(mesh.tags),
                       info=dict(mesh.info))
     return refined, worst
+
+
+def _progress(best: float, stalled: int, lowest: float, theta: float) -> tuple[float, int]:
+    """The highest round minimum of cos φ so far and the rounds since it last rose, after
+    a round whose minimum is ``lowest``: risen only when the gap to Θ shrinks by
+    :data:`~meshprep.refine.options.STALL_GAIN` (rounding jitter of broken data does not
+    count)."""
+    rose = theta - lowest < (1 - STALL_GAIN) * (theta - best)
+    return max(best, lowest), 0 if rose else stalled + 1
 
 
 def _widen(front: Front, split: np.ndarray, done: list[Front], untouched: np.ndarray,
