@@ -101,7 +101,7 @@ class Criterion:
     Attributes
     ----------
     normal_sets : (V, 3) float64 normal sets of the vertices so far: the mesh's own
-        first, then any more (e.g. :func:`meshprep.simplify.stored_normal_sets`)
+        first, then any more (e.g. its unit-length scaling, as :func:`meshprep.simplify.simplify` gives)
     theta : Θ
     check_stored : whether the mesh's own normals can differ from their stored forms
         (:func:`_stored_forms`); without it the stored checks are skipped
