@@ -259,8 +259,8 @@ def test_failed_save_leaves_no_partial_file(tmp_path, monkeypatch):
 
 
 def test_a_failed_sync_to_disk_fails_the_save_and_leaves_nothing(tmp_path, monkeypatch):
-    """fsync runs beside the digests: its error (a full disk reported at the flush) still
-    fails the save, naming the target, with no file or temporary file left."""
+    """An fsync error (a full disk reported only at the flush) fails the save, naming the
+    target, with no file or temporary file left."""
     import errno
 
     synced = []

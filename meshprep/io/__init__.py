@@ -312,67 +312,27 @@ def stage(files: Mapping[Path, bytes], digests: dict[Path, str] | None = None) -
     """Write every payload to a temporary file beside its target, on disk (``fsync``:
     a power cut after the rename leaves the new content, not an empty file); target ->
     temporary file. ``digests``, where given, is filled with the SHA-256 of every payload
-    (as :func:`digests`), computed while the disk takes the data.
+    (as :func:`digests`).
 
-    On any failure the temporary files written so far are removed.
+    On any failure the temporary files written so far are removed. (The ``fsync`` stays in
+    the calling thread: a batch's Ctrl-C lands there, and a join it interrupts can hang.)
     """
     staged: dict[Path, Path] = {}
-    syncs: list[_Sync] = []
     try:
         for path, payload in files.items():
             staged[path] = _temp_beside(path)
-            syncs.append(_Sync(path, staged[path], payload))
+            with open(staged[path], "wb") as handle:
+                handle.write(payload)
+                handle.flush()
+                os.fsync(handle.fileno())
             if digests is not None:
                 digests[path] = _sha256(payload)
-        for sync in syncs:
-            path = sync.path
-            sync.wait()
     except BaseException as error:
-        for sync in syncs:
-            sync.close()
         discard(staged)
         if isinstance(error, OSError):
             raise MeshprepError(f"{path}: cannot write: {error.strerror or error}") from error
         raise
     return staged
-
-
-class _Sync:
-    """One payload written to ``temp`` (for target ``path``), then flushed to disk by
-    ``fsync`` in a thread of its own: the wait for the disk overlaps the rest of the
-    staging (the next files, the digests; ``fsync`` and SHA-256 release the GIL)."""
-
-    def __init__(self, path: Path, temp: Path, payload: bytes) -> None:
-        import threading
-
-        self.path, self.error = path, None
-        self.handle = open(temp, "wb")
-        try:
-            self.handle.write(payload)
-            self.handle.flush()
-        except BaseException:
-            self.handle.close()
-            raise
-        self.thread = threading.Thread(target=self._fsync, daemon=True)
-        self.thread.start()
-
-    def _fsync(self) -> None:
-        try:
-            os.fsync(self.handle.fileno())
-        except OSError as error:
-            self.error = error
-
-    def close(self) -> None:
-        """Wait for the disk, then close the file (either way)."""
-        self.thread.join()
-        self.handle.close()
-
-    def wait(self) -> None:
-        """:meth:`close`, raising what ``fsync`` raised (e.g. a full disk that the file
-        system reports only now)."""
-        self.close()
-        if self.error is not None:
-            raise self.error
 
 
 def commit(staged: Mapping[Path, Path]) -> None:
