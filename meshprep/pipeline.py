@@ -579,8 +579,9 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
         for i in members:
             tagged[i] = scene.meshes[i].copy()
             tagged[i].tags = tags
-            if stored_normals(tagged[i], first_new[i]):  # (its poses measured as stored too)
-                tagged[i].info[export.POSED_ENCODING] = tagged[i].info["write"]["normals"]
+            encoding = (tagged[i].info.get("write") or {}).get("normals", quantize.FLOAT)
+            if encoding.quantized:  # (its poses were measured as stored too: _posings)
+                tagged[i].info[export.POSED_ENCODING] = encoding
             export.seal(tagged[i])  # measured on exactly this data: saved as it is
     return scene.with_meshes(tagged)
 
