@@ -179,35 +179,56 @@ def layout_files(sizes: list[int]) -> list[str]:
     return [f"{name}-{size // 1000}k.obj" for size in sizes for name in OBJ_LAYOUTS]
 
 
-def make_inputs(folder: Path, faces: int, layout_sizes: list[int], only: str = "") -> dict[str, Path]:
+def make_inputs(folder: Path, faces: int, layout_sizes: list[int], only: str = "",
+                refine: bool = True) -> dict[str, Path]:
+    """The input files, by name; only those whose name has ``only`` are written (and the
+    files they are made from), ``big-vn.obj`` also for the ``refine`` row."""
     from meshprep import io
 
-    big, small = sphere(faces), sphere(50_000, uv_sphere=True)
     paths = {name: folder / name for name in
              ("big-vtn.obj", "big-vn.obj", "small.obj", "colors.obj", *layout_files(layout_sizes), "big.ply",
               "big-ascii.ply", "big-positions.ply", "big-colors.ply", "big.glb", "big.gltf")}
-    write_obj(paths["big-vtn.obj"], big, ("v", "vt", "vn"))
-    write_obj(paths["big-vn.obj"], big, ("v", "vn"))
-    write_obj(paths["small.obj"], small, ("v", "vt", "vn"))
+    wanted = {name for name in paths if only in name} | ({"big-vn.obj"} if refine else set())
+    # what each file is made from (the big sphere's OBJs are read and written again)
+    sources = {"big.ply": "big-vtn.obj", "big.glb": "big-vtn.obj", "big.gltf": "big-vtn.obj",
+               "big-ascii.ply": "big.ply", "big-positions.ply": "big.ply",
+               "big-colors.ply": "colors.obj"}
+    for name in list(wanted):
+        while name in sources:
+            name = sources[name]
+            wanted.add(name)
+    big = sphere(faces) if wanted & {"big-vtn.obj", "big-vn.obj", "colors.obj"} else None
+    for name, kinds in (("big-vtn.obj", ("v", "vt", "vn")), ("big-vn.obj", ("v", "vn"))):
+        if name in wanted:
+            write_obj(paths[name], big, kinds)
+    if "small.obj" in wanted:
+        write_obj(paths["small.obj"], sphere(50_000, uv_sphere=True), ("v", "vt", "vn"))
     for size in layout_sizes:
-        data = sphere(size, exact=True)  # (not written where --only leaves its rows out)
-        for name, writer in OBJ_LAYOUTS.items():
-            if only in (file := f"{name}-{size // 1000}k.obj"):
-                writer(paths[file], data)
-    write_colored_obj(paths["colors.obj"], big)
-    scene = io.load(paths["big-vtn.obj"])
-    for name in ("big.ply", "big.glb", "big.gltf"):
-        io.save(scene, paths[name])
+        layouts = {name: writer for name, writer in OBJ_LAYOUTS.items()
+                   if f"{name}-{size // 1000}k.obj" in wanted}
+        data = sphere(size, exact=True) if layouts else None
+        for name, writer in layouts.items():
+            writer(paths[f"{name}-{size // 1000}k.obj"], data)
+    if "colors.obj" in wanted:
+        write_colored_obj(paths["colors.obj"], big)
+    if wanted & {"big.ply", "big.glb", "big.gltf"}:
+        scene = io.load(paths["big-vtn.obj"])
+        for name in wanted & {"big.ply", "big.glb", "big.gltf"}:
+            io.save(scene, paths[name])
     import pymeshlab
 
     meshes = pymeshlab.MeshSet()
-    meshes.load_new_mesh(str(paths["big.ply"]))
-    meshes.save_current_mesh(str(paths["big-ascii.ply"]), binary=False)
-    meshes.save_current_mesh(str(paths["big-positions.ply"]), save_vertex_normal=False,
-                             save_wedge_texcoord=False, save_vertex_color=False)
-    meshes.load_new_mesh(str(paths["colors.obj"]))
-    meshes.save_current_mesh(str(paths["big-colors.ply"]), save_vertex_normal=False)
-    return paths
+    if wanted & {"big-ascii.ply", "big-positions.ply"}:
+        meshes.load_new_mesh(str(paths["big.ply"]))
+        if "big-ascii.ply" in wanted:
+            meshes.save_current_mesh(str(paths["big-ascii.ply"]), binary=False)
+        if "big-positions.ply" in wanted:
+            meshes.save_current_mesh(str(paths["big-positions.ply"]), save_vertex_normal=False,
+                                     save_wedge_texcoord=False, save_vertex_color=False)
+    if "big-colors.ply" in wanted:
+        meshes.load_new_mesh(str(paths["colors.obj"]))
+        meshes.save_current_mesh(str(paths["big-colors.ply"]), save_vertex_normal=False)
+    return {name: path for name, path in paths.items() if name in wanted}
 
 
 # -- one measurement in a fresh process ---------------------------------------------------
@@ -344,7 +365,7 @@ def io_rows(paths: dict[str, Path], folder: Path, repeat: int, only: str,
         ("big.gltf", "read", "trimesh"), ("big.gltf", "write", "trimesh"),
     ]
     for name, op, other in plan:
-        if only not in name:
+        if only not in name or name not in paths:
             continue
         path = paths[name]
         out = folder / f"out-{name}"
@@ -436,7 +457,7 @@ def main() -> None:
     layout_sizes = [20_000] if args.quick else [int(size) for size in args.obj_faces.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench_io_") as tmp:
         folder = Path(tmp)
-        paths = make_inputs(folder, faces, layout_sizes, args.only)
+        paths = make_inputs(folder, faces, layout_sizes, args.only, not args.no_startup)
         sizes = ", ".join(f"{p.name} {_file_bytes(p) / 1e6:.0f} MB" for p in paths.values() if p.exists())
         print(f"inputs: {sizes}", flush=True)
         result = {"io": io_rows(paths, folder, repeat, args.only, layout_sizes)}

@@ -207,6 +207,101 @@ def test_a_corrupt_buffer_is_one_line_exit_1_nothing_written(tmp_path, name, cor
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bad.glb"]
 
 
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while True:
+        out.append(value & 0x7F | (0x80 if value > 0x7F else 0))
+        value >>= 7
+        if not value:
+            return bytes(out)
+
+
+def _draco_counts_set(faces: int):
+    """An edit giving the Draco stream of the first primitive new header counts (version
+    2.2 edgebreaker: vertices, faces, attribute data, symbols, split symbols) that
+    Draco's own sanity checks accept: ``faces`` triangles, 3/4 as many symbols."""
+    def edit(document: dict, blob: bytearray) -> bytearray:
+        view = document["bufferViews"][document["meshes"][0]["primitives"][0]["extensions"][
+            "KHR_draco_mesh_compression"]["bufferView"]]
+        start, length = view.get("byteOffset", 0), view["byteLength"]
+        stream = bytes(blob[start:start + length])
+        assert stream[:11] == b"DRACO\x02\x02\x01\x01\x00\x00"
+        at = 12
+        for _ in range(2):  # past the vertex and face varints
+            while stream[at] & 0x80:
+                at += 1
+            at += 1
+        patched = stream[:12] + _varint(faces) + _varint(faces) + stream[at:at + 1] \
+            + _varint(faces * 3 // 4) + stream[at + 3:]  # (spot's symbol count: 2 bytes)
+        view["byteOffset"], view["byteLength"] = len(blob), len(patched)
+        return blob + patched + b"\0" * (-len(patched) % 4)
+    return edit
+
+
+def test_a_draco_header_declaring_more_triangles_than_its_accessor_is_refused_undecoded(
+        tmp_path, monkeypatch):
+    """A 3 KB edgebreaker stream whose header declares 200 M triangles made DracoPy touch
+    4.8 GB before failing (9.6 GB for 400 M): the count is read from the header and
+    compared with the indices accessor first."""
+    import DracoPy
+
+    path = _rewritten(DATA / "spot_draco.glb", tmp_path / "bomb.glb", _draco_counts_set(200_000_000))
+    monkeypatch.setattr(DracoPy, "decode", lambda blob: pytest.fail("decoded"))
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(cli, ["refine", str(path), str(out), "--theta", "0.9"])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 1 and len(lines) == 1 and str(path) in lines[0], result.output
+    assert "declares 200,000,000 triangles, its indices accessor 2106 indices" in lines[0]
+    assert not out.exists()
+
+
+def test_a_draco_stream_needing_more_memory_than_there_is_is_refused_undecoded(
+        tmp_path, monkeypatch):
+    import DracoPy
+
+    from meshprep.refine import limits
+
+    path = DATA / "spot_draco.glb"
+    monkeypatch.setattr(limits, "available_memory", lambda *args: 10_000)
+    monkeypatch.setattr(DracoPy, "decode", lambda blob: pytest.fail("decoded"))
+    result = CliRunner().invoke(cli, ["inspect", str(path)])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 1 and len(lines) == 1 and str(path) in lines[0], result.output
+    assert "declares 702 triangles, more than the 0.00 GiB" in lines[0]
+
+
+def test_the_draco_header_count_is_the_decoders_with_and_without_metadata():
+    """The header parse agrees with DracoPy on every fixture's streams, and on one given
+    nested metadata (attribute and file metadata, sub-elements), which DracoPy decodes."""
+    import DracoPy
+
+    streams = []
+    for name in ("spot_draco", "rigged_draco"):
+        document, blob = _glb_parts(DATA / f"{name}.glb")
+        for mesh in document["meshes"]:
+            for primitive in mesh["primitives"]:
+                view = document["bufferViews"][
+                    primitive["extensions"]["KHR_draco_mesh_compression"]["bufferView"]]
+                start = view.get("byteOffset", 0)
+                streams.append(bytes(blob[start:start + view["byteLength"]]))
+
+    def named(text: bytes) -> bytes:
+        return bytes([len(text)]) + text
+
+    def element(entries: list, children: list) -> bytes:
+        return bytes([len(entries)]) + b"".join(named(k) + bytes([len(v)]) + v for k, v in entries) \
+            + bytes([len(children)]) + b"".join(named(k) + c for k, c in children)
+
+    deep = element([(b"k", b"vv")], [(b"deeper", element([(b"x", b"y")], []))])
+    metadata = bytes([1, 0]) + element([(b"name", b"abc")], [(b"sub", deep), (b"sib", element([], []))]) \
+        + element([(b"file", b"meta")], [(b"c", element([(b"q", b"r")], []))])
+    first = streams[0]
+    streams.append(first[:9] + (0x8000).to_bytes(2, "little") + metadata + first[11:])
+    for stream in streams:
+        assert gltf_codecs._draco_edgebreaker_faces(stream) == len(DracoPy.decode(stream).faces)
+    assert gltf_codecs._draco_edgebreaker_faces(first[:13]) is None  # cut short: the decoder's to say
+
+
 def test_a_view_whose_size_disagrees_with_its_count_is_refused(tmp_path):
     def edit(document, blob):
         for view in document["bufferViews"]:

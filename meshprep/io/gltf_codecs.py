@@ -261,7 +261,7 @@ def _decode_draco(path: Path, document: dict, buffers: list[bytes]) -> None:
             if not primitive["extensions"]:
                 primitive.pop("extensions")
             where = f"{path}: mesh {mesh.get('name') or f'mesh{m}'!r}: {DRACO}"
-            decoded = _draco_mesh(DracoPy, spec, document, buffers, where)
+            decoded = _draco_mesh(DracoPy, spec, primitive, document, buffers, where)
             faces = np.asarray(decoded.faces).reshape(-1)
             ids = spec.get("attributes") or {}
             for semantic, unique_id in ids.items():
@@ -281,7 +281,8 @@ def _decode_draco(path: Path, document: dict, buffers: list[bytes]) -> None:
     packer.append(document, buffers)
 
 
-def _draco_mesh(DracoPy, spec: dict, document: dict, buffers: list[bytes], where: str):
+def _draco_mesh(DracoPy, spec: dict, primitive: dict, document: dict, buffers: list[bytes],
+                where: str):
     view_index = spec.get("bufferView")
     views = document.get("bufferViews") or []
     if not isinstance(view_index, int) or not 0 <= view_index < len(views):
@@ -289,6 +290,7 @@ def _draco_mesh(DracoPy, spec: dict, document: dict, buffers: list[bytes], where
     view = views[view_index]
     start = view.get("byteOffset", 0)
     blob = buffers[view.get("buffer", 0)][start:start + view.get("byteLength", 0)]
+    _check_draco_faces(blob, primitive, document, where)
     try:
         decoded = DracoPy.decode(blob)
     except MemoryError:
@@ -298,6 +300,113 @@ def _draco_mesh(DracoPy, spec: dict, document: dict, buffers: list[bytes], where
     if not hasattr(decoded, "faces"):
         raise MeshprepError(f"{where}: the Draco data is a point cloud, not a mesh")
     return decoded
+
+
+#: Bytes Draco's decoder allocates per triangle an edgebreaker stream declares, before it
+#: reads one (its corner table; measured: 4.8 GB for a 3 KB stream declaring 200 M).
+_DRACO_BYTES_PER_FACE = 24
+
+
+def _check_draco_faces(blob: bytes, primitive: dict, document: dict, where: str) -> None:
+    """Refuse, before decoding, an edgebreaker stream whose declared triangle count is not
+    its indices accessor's (the decoded faces must match it, so such a file is refused
+    anyway, but only after the decoder has allocated for the declared count) or needs more
+    memory than is available."""
+    from meshprep.refine.limits import available_memory
+
+    faces = _draco_edgebreaker_faces(blob)
+    if faces is None:
+        return
+    accessors = document.get("accessors") or []
+    index = primitive.get("indices")
+    if isinstance(index, int) and 0 <= index < len(accessors):
+        count = accessors[index].get("count")
+        if count != 3 * faces:
+            raise MeshprepError(f"{where}: its Draco data declares {faces:,} triangles, its "
+                                f"indices accessor {count!r} indices")
+    available = available_memory()
+    if faces * _DRACO_BYTES_PER_FACE > available:
+        raise MeshprepError(f"{where}: its Draco data declares {faces:,} triangles, more than "
+                            f"the {available / 2**30:.2f} GiB of memory available can decode")
+
+
+def _draco_edgebreaker_faces(blob: bytes) -> int | None:
+    """The triangle count a Draco edgebreaker mesh stream declares in its header, or None
+    for any other stream or one too short to say (the decoder then reports it).
+
+    The layout is the Draco bitstream specification's (versions 1.x and 2.x): header,
+    metadata (from 1.3, when flagged), the traversal type, then the connectivity counts,
+    varints from 2.0 (before that uint32), ``num_new_vertices`` first below 2.2."""
+    reader = _Bytes(blob)
+    try:
+        if reader.take(5) != b"DRACO":
+            return None
+        major, minor, encoder_type, method = reader.take(4)
+        flags = int.from_bytes(reader.take(2), "little")
+        if encoder_type != 1 or method != 1:  # a triangular mesh, edgebreaker
+            return None
+        version = (major, minor)
+        if version >= (1, 3) and flags & 0x8000:
+            reader.skip_metadata()
+        reader.take(1)  # the traversal decoder type
+        count = reader.varint if version >= (2, 0) else reader.uint32
+        if version < (2, 2):
+            count()  # new vertices
+        count()  # encoded vertices
+        return count()
+    except IndexError:
+        return None
+
+
+class _Bytes:
+    """A cursor over bytes reading Draco's integer forms; IndexError past the end."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data, self.at = data, 0
+
+    def take(self, size: int) -> bytes:
+        if self.at + size > len(self.data):
+            raise IndexError
+        self.at += size
+        return self.data[self.at - size:self.at]
+
+    def uint32(self) -> int:
+        return int.from_bytes(self.take(4), "little")
+
+    def varint(self) -> int:
+        value, shift = 0, 0
+        while True:
+            byte = self.take(1)[0]
+            value |= (byte & 0x7F) << shift
+            if not byte & 0x80 or shift > 28:
+                return value
+            shift += 7
+
+    def skip_metadata(self) -> None:
+        """Past the geometry metadata: attribute metadata, then the file's, each a tree of
+        named entries."""
+        pending = self.varint()  # attribute metadata, each after its attribute id
+        for _ in range(pending):
+            self.varint()
+            self._skip_element()
+        self._skip_element()
+
+    def _skip_element(self) -> None:
+        """One metadata element and its children, depth first (each child a name, then
+        an element: so a count of the elements still to read is enough)."""
+        pending, named = 1, False
+        while pending:
+            pending -= 1
+            if named:
+                self.take(self.take(1)[0])
+            named = True
+            for _ in range(self.varint()):  # entries: a name, then sized data
+                self.take(self.take(1)[0])
+                self.take(self.varint())
+            children = self.varint()
+            if children > len(self.data) - self.at:
+                raise IndexError
+            pending += children
 
 
 def _accessor_values(data, accessor: dict, semantic: str, where: str) -> np.ndarray:
