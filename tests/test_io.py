@@ -276,6 +276,45 @@ def test_a_failed_sync_to_disk_fails_the_save_and_leaves_nothing(tmp_path, monke
     assert synced and list(tmp_path.iterdir()) == []
 
 
+def test_the_folder_is_synced_after_the_renames(tmp_path, monkeypatch):
+    """The files are synced before they are renamed, their folder after (else a power cut
+    can leave the old file, or none, under the output's name)."""
+    import stat
+
+    order = []
+    real_fsync, real_replace = io.os.fsync, io.os.replace
+
+    def fsync(fd):
+        order.append("folder" if stat.S_ISDIR(io.os.fstat(fd).st_mode) else "file")
+        real_fsync(fd)
+
+    def replace(source, target):
+        order.append("rename")
+        real_replace(source, target)
+
+    monkeypatch.setattr(io.os, "fsync", fsync)
+    monkeypatch.setattr(io.os, "replace", replace)
+    io.save(Scene([hard_edged_quad_strip()]), tmp_path / "out.gltf")
+    assert order == ["file", "file", "rename", "rename", "folder"]
+
+
+def test_a_folder_that_cannot_be_synced_still_gets_its_outputs(tmp_path, monkeypatch):
+    import errno
+    import stat
+
+    real_fsync = io.os.fsync
+
+    def fsync(fd):
+        if stat.S_ISDIR(io.os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "Invalid argument")
+        real_fsync(fd)
+
+    monkeypatch.setattr(io.os, "fsync", fsync)
+    io.save(Scene([hard_edged_quad_strip()]), tmp_path / "out.ply")
+    assert io.load(tmp_path / "out.ply").meshes[0].face_count == hard_edged_quad_strip().face_count
+    assert [p.name for p in tmp_path.iterdir()] == ["out.ply"]
+
+
 def test_save_returns_the_digests_of_the_bytes_it_wrote(tmp_path):
     path = tmp_path / "out.gltf"
     written = io.save(Scene([hard_edged_quad_strip()]), path)

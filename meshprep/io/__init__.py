@@ -336,7 +336,8 @@ def stage(files: Mapping[Path, bytes], digests: dict[Path, str] | None = None) -
 
 
 def commit(staged: Mapping[Path, Path]) -> None:
-    """Rename staged temporary files over their targets, all or none."""
+    """Rename staged temporary files over their targets, all or none, then sync their
+    folders."""
     backups: dict[Path, Path] = {}
     renamed: list[Path] = []
     try:
@@ -361,6 +362,24 @@ def commit(staged: Mapping[Path, Path]) -> None:
         raise
     finally:
         discard(backups)
+    for folder in dict.fromkeys(path.parent for path in staged):
+        _sync_folder(folder)
+
+
+def _sync_folder(folder: Path) -> None:
+    """Put a folder's renames on disk, so that after a power cut its outputs are the new
+    files (the files themselves were synced before the renames). Best effort: the outputs
+    are in place already, and some file systems cannot sync a folder."""
+    try:
+        handle = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(handle)
+    except OSError:
+        pass
+    finally:
+        os.close(handle)
 
 
 def discard(staged: Mapping[Path, Path]) -> None:
