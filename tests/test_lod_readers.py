@@ -137,6 +137,50 @@ def test_every_level_is_drawn_where_and_as_level_0_in_every_pose(shared_meshes, 
         assert nodes[moved]["name"] == "spot LOD0" and not set(TRS) & set(nodes[moved])
 
 
+def test_mesh_weights_pointers_morph_every_level_as_level_0(shared_meshes, tmp_path):
+    """AnimatedMorphSphere's weights animated by ``KHR_animation_pointer`` at
+    ``/meshes/M/weights``: the chain repeats those channels for each level mesh (before,
+    only level 0's mesh morphed), so every level is drawn in level 0's poses, and check
+    measures each level's tag in them."""
+    source = tmp_path / "in.glb"
+    document, blob = gltf_lod.unpack_glb((shared_meshes / SAMPLES["morph"]).read_bytes())
+    for animation in document["animations"]:
+        for channel in animation["channels"]:
+            mesh = document["nodes"][channel["target"]["node"]]["mesh"]
+            channel["target"] = {"path": "pointer", "extensions": {"KHR_animation_pointer": {
+                "pointer": f"/meshes/{mesh}/weights"}}}
+    document["extensionsUsed"] = [*document.get("extensionsUsed", []), "KHR_animation_pointer"]
+    source.write_bytes(gltf.serialized(document, blob, source))
+    target = tmp_path / "out.glb"
+    result = CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta", "0.875",
+                                       "--lod", "0.5%,2%"])
+    assert result.exit_code == 0, result.output
+    issues = validate_gltf(target, source)
+    assert issues[0]["numErrors"] == 0
+    document = gltf_lod.unpack_glb(target.read_bytes())[0]
+    pointers = {}
+    for animation in document["animations"]:
+        for channel in animation["channels"]:
+            pointer = channel["target"]["extensions"]["KHR_animation_pointer"]["pointer"]
+            pointers.setdefault(pointer, []).append(channel["sampler"])
+    levels = drawn(target)
+    for chain in chains_of(document):
+        meshes = [document["nodes"][n]["mesh"] for n in chain]
+        assert len(set(meshes)) == len(meshes) == 2  # (two budgets: two levels)
+        samplers = [pointers.get(f"/meshes/{m}/weights") for m in meshes]
+        assert samplers[0] and all(s == samplers[0] for s in samplers)
+        assert len({p.morph_weights.tobytes() for p in poses.document_poses(
+            *_view(target), "keyframes", target)[meshes[0]]}) > 1  # level 0 does morph
+        assert all(levels[m] == levels[meshes[0]] for m in meshes)
+    assert check_file(target)["ok"]
+
+
+def _view(path):
+    scene = io.load(path)
+    view = gltf_lod.reader_view(scene.document)
+    return view["gltf"], scene.document["buffers"]
+
+
 def test_a_level_true_alone_but_false_where_the_readers_draw_it_fails_check(shared_meshes,
                                                                              tmp_path):
     """A level simplified where its animation does not squash (its tag, for the keyframes

@@ -23,8 +23,8 @@ the level-0 node has children or animated translation, rotation or scale, its me
 to a new child ``NAME LOD0`` (for a skinned mesh, whose node transform and parents are
 ignored: a root) with its skin, weights and instancing, and the level nodes copy that
 node. Every weights channel of the chain's node is repeated for each level node (the same
-sampler); ``KHR_animation_pointer`` channels at ``/nodes/N/…`` count as channels at N
-(those at ``/meshes/M/weights`` are not repeated for the level meshes).
+sampler); ``KHR_animation_pointer`` channels at ``/nodes/N/…`` count as channels at N,
+and those at ``/meshes/M/weights`` are repeated for each level mesh of M.
 
 It builds such a file from level files written alone (each a GLB of the same scene, the
 same materials): the level meshes' accessors are copied byte for byte, so each level mesh
@@ -53,6 +53,7 @@ _MESH_KEYS = ("mesh", "skin", "weights")
 _INSTANCING = "EXT_mesh_gpu_instancing"
 _POINTER = "KHR_animation_pointer"
 _NODE_POINTER = re.compile(r"/nodes/(\d+)/(translation|rotation|scale|weights)")
+_MESH_POINTER = re.compile(r"/meshes/(\d+)/weights")
 _TRS = ("translation", "rotation", "scale")
 
 
@@ -100,6 +101,7 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
             indices.append(len(meshes))
             meshes.append(mesh)
         added.append(indices)
+    _repeat_mesh_weights(document, added)
     nodes = document.get("nodes", [])
     moved = _animated(document, _TRS)
     for index in [i for i, node in enumerate(nodes) if "mesh" in node]:
@@ -196,6 +198,23 @@ def _repeat_channels(document: dict, index: int, others: Sequence[int], path: st
     for channels, channel, node, kind in list(_node_channels(document)):
         if node == index and kind == path:
             channels += [_aim(copy.deepcopy(channel), other) for other in others]
+
+
+def _repeat_mesh_weights(document: dict, added: Sequence[Sequence[int]]) -> None:
+    """Repeat every ``KHR_animation_pointer`` channel at ``/meshes/M/weights`` for each
+    level mesh of M (``added``: per level, the level mesh of each mesh), same sampler."""
+    for animation in document.get("animations", []):
+        channels = animation.get("channels", [])
+        for channel in list(channels):
+            pointer = _dict(_dict(_dict(channel.get("target")).get("extensions")).get(_POINTER))
+            found = _MESH_POINTER.fullmatch(pointer["pointer"]) \
+                if isinstance(pointer.get("pointer"), str) else None
+            if found and int(found[1]) < len(added[0] if added else ()):
+                for indices in added:
+                    repeated = copy.deepcopy(channel)
+                    repeated["target"]["extensions"][_POINTER]["pointer"] = \
+                        f"/meshes/{indices[int(found[1])]}/weights"
+                    channels.append(repeated)
 
 
 def _copy_accessor(writer: _BlobWriter, document: dict, blob: bytes, index: int) -> int:
