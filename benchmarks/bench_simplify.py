@@ -2,7 +2,8 @@
 
 Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted): the bunny
 scan shipped with pymeshlab (:func:`bench_refine.bunny`), ``spot`` (``../shared/meshes``,
-its own normals) and a scan-like torus (:func:`bench_refine.scanned_torus`).
+its own normals), a scan-like torus (:func:`bench_refine.scanned_torus`), and any mesh
+file named by its path (smooth computed normals where it has none, as the bunny's).
 
 For each Θ and E (a share of the bounding-box diagonal), three routes:
 
@@ -64,6 +65,8 @@ def inputs(names: list[str]) -> dict[str, Mesh]:
         elif name == "torus":
             positions, faces = scanned_torus(60_000)
             found[name] = Mesh(positions, faces, computed_normals(positions, faces))
+        elif Path(name).is_file():  # a held-out scan: smooth normals, as the bunny's
+            found[Path(name).stem] = io.load(name, normals="smooth").meshes[0]
     return found
 
 

@@ -17,6 +17,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from gltf_reference import Gltf
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from meshprep_cli.commands import main as cli
 from test_export import error_codes, validate_gltf
 
@@ -300,6 +302,16 @@ def test_the_draco_header_count_is_the_decoders_with_and_without_metadata():
     for stream in streams:
         assert gltf_codecs._draco_edgebreaker_faces(stream) == len(DracoPy.decode(stream).faces)
     assert gltf_codecs._draco_edgebreaker_faces(first[:13]) is None  # cut short: the decoder's to say
+
+
+@settings(max_examples=300, deadline=None)
+@given(version=st.sampled_from([b"\x01\x02", b"\x01\x03", b"\x02\x00", b"\x02\x01", b"\x02\x02"]),
+       flags=st.sampled_from([b"\x00\x00", b"\x00\x80"]), rest=st.binary(max_size=64))
+def test_any_bytes_after_a_draco_header_give_a_count_or_none(version, flags, rest):
+    """Hostile bytes never make the header parse raise or loop: a count, or None (and the
+    decoder then says what is wrong)."""
+    found = gltf_codecs._draco_edgebreaker_faces(b"DRACO" + version + b"\x01\x01" + flags + rest)
+    assert found is None or (isinstance(found, int) and found >= 0)
 
 
 def test_a_view_whose_size_disagrees_with_its_count_is_refused(tmp_path):
