@@ -75,8 +75,11 @@ def save(data: Any, path: str | os.PathLike, force: bool = False) -> dict[Path, 
 
 
 def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
-            poses: str = "keyframes") -> dict:
+            poses: str = "keyframes", between: int = 0) -> dict:
     """The convexity report ``meshprep inspect --json`` prints, for ``data``.
+
+    ``between``: also measure this many times sampled inside each interval between
+    keyframes (``inspect --between``; a measurement, not a bound).
 
     Returns
     -------
@@ -89,7 +92,11 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
     thetas = tuple(check_theta(t) for t in thetas)
     scene, _ = interop.as_scene(data)
     report = scene_report(scene.meshes, thetas, bins)
-    per_mesh, report["poses"], drawn = posing.scene_summary(scene, _pose_mode(poses))
+    if not isinstance(between, int) or between < 0:
+        raise MeshprepError(f"between {between!r}: expected a count of times, 0 or more")
+    if between and poses != "keyframes":
+        raise MeshprepError("between: sampling between keyframes needs poses 'keyframes'")
+    per_mesh, report["poses"], drawn = posing.scene_summary(scene, _pose_mode(poses), between)
     report["warnings"] += drawn
     for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
         entry["tags"] = mesh.tags

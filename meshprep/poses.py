@@ -517,17 +517,22 @@ def describe(poses: Sequence[Pose], mode: str) -> dict:
 WARN_MARGIN = 1e-6
 
 
-def scene_summary(scene: Scene, mode: str = "keyframes") -> tuple[list[dict], dict, list[str]]:
+def scene_summary(scene: Scene, mode: str = "keyframes", between: int = 0
+                  ) -> tuple[list[dict], dict, list[str]]:
     """The worst pose of each mesh of ``scene``, of the scene, and the warnings they call for.
+
+    ``between``: also sample this many times inside each interval between keyframes
+    (:func:`scene_poses`): a measurement of the interpolated motion, not a bound.
 
     Returns
     -------
     per_mesh : one :func:`worst_pose` result per mesh
     summary : :func:`describe` of every pose measured, plus ``worst`` (the lowest of
-        ``per_mesh``, with its ``mesh`` name; None without faces)
-    warnings : one line per mesh whose drawn cos φ is below its mesh-space one
+        ``per_mesh``, with its ``mesh`` name; None without faces) and ``between``
+    warnings : one line per mesh whose drawn cos φ is below its mesh-space one, and per
+        tagged mesh whose sampled motion between keyframes goes below its tag's Θ
     """
-    mesh_poses = scene_poses(scene, mode)
+    mesh_poses = scene_poses(scene, mode, between)
     alike: dict[int, list[int]] = {}  # meshes posed alike (one pose list): evaluated together
     for index, found in enumerate(mesh_poses):
         alike.setdefault(id(found), []).append(index)
@@ -546,13 +551,22 @@ def scene_summary(scene: Scene, mode: str = "keyframes") -> tuple[list[dict], di
     measured = [w for w in named if w["cos_phi"] is not None]
     distinct = {id(found): found for found in mesh_poses}.values()
     summary = {**describe([p for found in distinct for p in found], covered(scene, mode)),
-               "worst": min(measured, key=lambda w: w["cos_phi"]) if measured else None}
+               "worst": min(measured, key=lambda w: w["cos_phi"]) if measured else None,
+               "between": between}
     rest = [_min_cos_phi(m.normals, m.faces) for m in scene.meshes]
     warnings = [
         f"mesh {w['mesh']!r} reaches only cos φ = {w['cos_phi']:.6f} as drawn "
         f"({format_pose(w)}); the statistics below are in mesh space"
         for w, low in zip(named, rest)
         if w["node"] is not None and low is not None and w["cos_phi"] < low - WARN_MARGIN]
+    if between:
+        warnings += [
+            f"mesh {w['mesh']!r}: its tag's Θ = {m.tags['theta']:.6g} holds at the keyframes; "
+            f"between them ({between} times sampled per interval) cos φ reaches "
+            f"{w['cos_phi']:.6f} ({format_pose(w)})"
+            for w, m in zip(named, scene.meshes)
+            if m.tags and isinstance(m.tags.get("theta"), float) and w["cos_phi"] is not None
+            and w["cos_phi"] < m.tags["theta"] - WARN_MARGIN]
     return per_mesh, summary, warnings
 
 

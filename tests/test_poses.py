@@ -554,3 +554,67 @@ def test_sampling_between_keyframes_adds_the_times_inside_each_interval(tmp_path
     low = poses.worst_pose(scene.meshes[0], dense)
     assert low == poses.worst_pose(scene.meshes[0], keyframes)
     assert low["time"] == 1.0 and low["cos_phi"] == pytest.approx(math.cos(ALPHA))
+
+
+def swinging_morph_file(path: Path) -> Path:
+    """A flat triangle whose one morph target turns every normal from +z to +x as its
+    weight goes 0 -> 1 in 1 s, corner 1's twice as long: parallel at both keyframes, but
+    in between corner 1's turns ahead (at w = 1/2, 63.4° against 45°: cos φ 0.949)."""
+    builder = Builder()
+    positions = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    delta = np.array([[1.0, 0, -1], [2, 0, -1], [1, 0, -1]])
+    primitive = pygltflib.Primitive(
+        attributes=pygltflib.Attributes(POSITION=builder.accessor(positions),
+                                        NORMAL=builder.accessor(np.tile([0.0, 0, 1], (3, 1)))),
+        indices=builder.accessor(np.array([0, 1, 2]), pygltflib.UNSIGNED_SHORT),
+        targets=[{"NORMAL": builder.accessor(delta, kind="VEC3")}])
+    document = builder.document
+    document.meshes = [pygltflib.Mesh(name="swing", primitives=[primitive], weights=[0.0])]
+    document.nodes = [pygltflib.Node(name="morphed", mesh=0)]
+    document.animations = [pygltflib.Animation(
+        name="swing", samplers=[pygltflib.AnimationSampler(
+            input=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"),
+            output=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"))],
+        channels=[pygltflib.AnimationChannel(
+            sampler=0, target=pygltflib.AnimationChannelTarget(node=0, path="weights"))])]
+    document.scenes, document.scene = [pygltflib.Scene(nodes=[0])], 0
+    return builder.save(path)
+
+
+def test_inspect_between_measures_the_motion_the_keyframes_miss(tmp_path):
+    """At both keyframes the swinging morph's normals are parallel (cos φ 1): only the
+    sampled motion between them shows the dip, at a time inside the interval; a tag true
+    at the keyframes gets a warning line naming it."""
+    source = swinging_morph_file(tmp_path / "swing.glb")
+    plain = inspect_json(source)
+    assert plain["poses"]["worst"]["cos_phi"] == pytest.approx(1.0)
+    assert plain["poses"]["between"] == 0 and not plain["warnings"]
+    dense = inspect_json(source, "--between", "15")  # t = 1/16 ... 15/16
+    worst = dense["poses"]["worst"]
+    times = np.arange(1, 16) / 16  # the weight is t: corner 1 at atan2(2t, 1 - t), the others atan2(t, 1 - t)
+    expected = np.cos(np.arctan2(2 * times, 1 - times) - np.arctan2(times, 1 - times))
+    assert worst["cos_phi"] == pytest.approx(expected.min(), abs=1e-6)
+    assert worst["time"] == pytest.approx(times[np.argmin(expected)])
+    assert dense["poses"]["between"] == 15
+    assert dense["poses"]["count"] > plain["poses"]["count"]
+    tagged = tmp_path / "tagged.glb"
+    assert CliRunner().invoke(main, ["refine", str(source), str(tagged), "--theta", "0.99"]
+                              ).exit_code == 0
+    result = CliRunner().invoke(main, ["inspect", str(tagged), "--between", "15"])
+    assert result.exit_code == 0, result.output
+    warning = [line for line in result.output.splitlines() if "holds at the keyframes" in line]
+    assert len(warning) == 1 and "'swing'" in warning[0] and f"{worst['cos_phi']:.6f}" in warning[0]
+    assert "and 15 between each" in result.output
+    assert "holds at the keyframes" not in CliRunner().invoke(main, ["inspect", str(tagged)]).output
+
+
+def test_between_needs_keyframes(tmp_path):
+    source = swinging_morph_file(tmp_path / "swing.glb")
+    result = CliRunner().invoke(main, ["inspect", str(source), "--poses", "rest", "--between", "4"])
+    assert result.exit_code == 2 and "--poses keyframes" in result.output
+    import meshprep
+
+    with pytest.raises(MeshprepError, match="between"):
+        meshprep.analyze(io.load(source), poses="rest", between=4)
+    with pytest.raises(MeshprepError, match="between -1"):
+        meshprep.analyze(io.load(source), between=-1)

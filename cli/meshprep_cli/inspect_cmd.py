@@ -29,10 +29,14 @@ BAR_WIDTH = 40
               help="Histogram bins over [-1, 1].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
 @poses_option
+@click.option("--between", type=click.IntRange(0, 1024), default=0, show_default=True,
+              help="Also measure this many evenly spaced times inside each interval between "
+                   "keyframes, as a player interpolates them (a sample, not a bound; "
+                   "with --poses keyframes).")
 @normals_option
 @reports_errors
 def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: Path | None,
-                    bins: int, force: bool, pose_mode: str, normals: str) -> None:
+                    bins: int, force: bool, pose_mode: str, between: int, normals: str) -> None:
     """Report the convexity cos φ of every triangle of PATH.
 
     cos φ is the smallest pairwise dot product of a triangle's unit vertex normals; a
@@ -43,19 +47,27 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
     that reach the rasterizer have the lowest cos φ, and that cos φ. A meshprep tag
     that is false for the data (see 'meshprep check') gets a warning line.
 
+    --between N also measures N times inside each interval between keyframes, where a
+    player interpolates (tags and refinement cover the keyframes): a warning names a
+    tagged mesh whose sampled motion goes below its Θ.
+
     \b
     Example:
       meshprep inspect examples/spot.obj --theta 0.875 --theta 0.96875
       meshprep inspect scene.glb --json --plot convexity.png
+      meshprep inspect character.glb --between 16
     """
     thetas = tuple(check_theta(t) for t in thetas) or PAPER_THETAS
+    if between and pose_mode != "keyframes":
+        raise click.UsageError("--between samples the motion between keyframes: use it with "
+                               "--poses keyframes")
     if plot is not None:
         from meshprep.plot import check_png_path
 
         check_png_path(plot)
         io.check_targets([plot], force=force)  # before the work
     scene = io.load(path, normals=normals)
-    report = {"file": str(path), **meshprep.analyze(scene, thetas, bins, pose_mode)}
+    report = {"file": str(path), **meshprep.analyze(scene, thetas, bins, pose_mode, between)}
     if any(mesh.tags for mesh in scene.meshes):
         from meshprep.check import check_scene, format_entry
 
@@ -79,7 +91,8 @@ def format_report(report: dict) -> str:
     lines += _format_one(report, indent="  ")
     covered, worst = report["poses"], report["poses"]["worst"]
     if worst is not None:
-        lines.append(f"  worst pose ({covered['count']} measured, {covered['mode']}): mesh "
+        sampled = f" and {covered['between']} between each" if covered.get("between") else ""
+        lines.append(f"  worst pose ({covered['count']} measured, {covered['mode']}{sampled}): mesh "
                      f"{worst['mesh']!r}, {poses.format_pose(worst)}: cos φ {worst['cos_phi']:.6f}")
     for mesh in report["meshes"]:
         if len(report["meshes"]) > 1:
