@@ -175,6 +175,33 @@ def test_mesh_weights_pointers_morph_every_level_as_level_0(shared_meshes, tmp_p
     assert check_file(target)["ok"]
 
 
+def test_a_skinned_mesh_node_with_children_gets_its_chain_on_a_root(shared_meshes, tmp_path):
+    """RiggedSimple with a child under its skinned mesh node: the mesh moves to a node of
+    its own at the scene's root (a skinned mesh's node transform and parents are ignored),
+    the child stays where it was, and every level is drawn as level 0 in every pose."""
+    document, blob = gltf_lod.unpack_glb((shared_meshes / SAMPLES["skin"]).read_bytes())
+    skinned = next(i for i, n in enumerate(document["nodes"]) if "skin" in n)
+    document["nodes"].append({"name": "marker", "translation": [0.0, 0.0, 1.0]})
+    document["nodes"][skinned]["children"] = [len(document["nodes"]) - 1]
+    source = tmp_path / "in.glb"
+    source.write_bytes(gltf.serialized(document, blob, source))
+    target = tmp_path / "out.glb"
+    result = CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta", "0.875",
+                                       "--lod", "0.5%,2%"])
+    assert result.exit_code == 0, result.output
+    assert validate_gltf(target, source)[0]["numErrors"] == 0
+    out = gltf_lod.unpack_glb(target.read_bytes())[0]
+    nodes = out["nodes"]
+    (chain,) = chains_of(out)
+    assert "mesh" not in nodes[skinned] and nodes[skinned]["children"] == [len(document["nodes"]) - 1]
+    assert chain[0] in out["scenes"][0]["nodes"]  # a root: its parents would be ignored anyway
+    assert all(nodes[n]["skin"] == nodes[chain[0]]["skin"] for n in chain)
+    levels = drawn(target)
+    meshes = [nodes[n]["mesh"] for n in chain]
+    assert len(levels[meshes[0]]) > 1 and all(levels[m] == levels[meshes[0]] for m in meshes)
+    assert check_file(target)["ok"]
+
+
 def _view(path):
     scene = io.load(path)
     view = gltf_lod.reader_view(scene.document)
