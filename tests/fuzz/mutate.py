@@ -14,7 +14,10 @@ Kinds:
 - ``int32``: four bytes of it overwritten with an integer at a limit;
 - ``truncate``: the file cut short;
 - ``token``: a number of a text format (OBJ, PLY, OFF, ASCII STL) replaced;
-- ``line``: a line of a text format deleted or repeated.
+- ``line``: a line of a text format deleted or repeated;
+- ``draco``: one count of a Draco stream's header (edgebreaker: encoded vertices, faces,
+  attribute data, symbols, split symbols) set to an integer at a limit, the stream
+  rewritten at the end of the GLB's buffer.
 """
 
 from __future__ import annotations
@@ -91,6 +94,8 @@ def random_mutation(rng: random.Random) -> dict:
     kinds = ["flip", "int32", "truncate"]
     if suffix in (".gltf", ".glb"):
         kinds += ["json"] * 6 + ["delete"] * 2
+    if "draco" in seed:
+        kinds += ["draco"] * 4
     elif is_text(path):
         kinds += ["token"] * 5 + ["line"] * 2
     kind = rng.choice(kinds)
@@ -102,6 +107,9 @@ def random_mutation(rng: random.Random) -> dict:
         mutation["path"] = field_path
         if kind == "json":
             mutation["value"] = _value_for(rng, field_path, value, document)
+    elif kind == "draco":
+        mutation.update(field=rng.randrange(len(DRACO_FIELDS)),
+                        value=rng.choice([v for v in LIMITS if 0 <= v < 2**35] + [2**28]))
     elif kind in ("flip", "int32", "truncate"):
         target = _binary_target(path, rng)
         size = len(target[1])
@@ -150,6 +158,8 @@ def apply(mutation: dict, folder: Path) -> Path:
         else:
             node[last] = mutation["value"]
         write_json(target, document, source)
+    elif kind == "draco":
+        _set_draco_count(source, target, mutation["field"], mutation["value"])
     elif kind in ("flip", "int32", "truncate"):
         file = inside / mutation["target"]
         data = bytearray(file.read_bytes())
@@ -174,6 +184,54 @@ def apply(mutation: dict, folder: Path) -> Path:
             lines.insert(line, lines[line])
         target.write_text("".join(lines))
     return target
+
+
+#: The header counts of a Draco 2.2 edgebreaker stream after its 12 bytes of header and
+#: traversal type, in order (each a varint but the attribute data's byte).
+DRACO_FIELDS = ("vertices", "faces", "attribute data", "symbols", "split symbols")
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while True:
+        out.append(value & 0x7F | (0x80 if value > 0x7F else 0))
+        value >>= 7
+        if not value:
+            return bytes(out)
+
+
+def _set_draco_count(source: Path, target: Path, field: int, value: int) -> None:
+    """``source`` (a GLB) with header count ``field`` of its first Draco stream set to
+    ``value`` (the attribute data's byte to its low 8 bits), the stream appended to the
+    buffer and its bufferView moved there."""
+    data = source.read_bytes()
+    length = struct.unpack_from("<I", data, 12)[0]
+    document = json.loads(data[20:20 + length])
+    blob = bytearray(data[28 + length:28 + length + struct.unpack_from("<I", data, 20 + length)[0]])
+    primitive = document["meshes"][0]["primitives"][0]
+    view = document["bufferViews"][primitive["extensions"]["KHR_draco_mesh_compression"]["bufferView"]]
+    start = view.get("byteOffset", 0)
+    stream = bytes(blob[start:start + view["byteLength"]])
+    at, fields = 12, []
+    for index in range(len(DRACO_FIELDS)):  # each field's (start, end) in the stream
+        end = at + 1
+        if index != 2:
+            while stream[end - 1] & 0x80:
+                end += 1
+        fields.append((at, end))
+        at = end
+    first, end = fields[field]
+    encoded = bytes([value & 0xFF]) if field == 2 else _varint(value)
+    stream = stream[:first] + encoded + stream[end:]
+    blob += b"\0" * (-len(blob) % 4)
+    view.update(byteOffset=len(blob), byteLength=len(stream))
+    blob += stream + b"\0" * (-len(stream) % 4)
+    document["buffers"][0]["byteLength"] = len(blob)
+    text = json.dumps(document).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<I4s", len(text), b"JSON") + text \
+        + struct.pack("<I4s", len(blob), b"BIN\0") + bytes(blob)
+    target.write_bytes(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
 
 
 #: What ``outside/canary.bin`` holds: a file nothing may read.

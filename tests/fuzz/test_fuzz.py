@@ -46,7 +46,7 @@ def test_the_mutator_makes_every_kind_from_every_seed() -> None:
     mutants = run.mutants(CHUNK * CHUNKS, seed=0)
     assert {m["seed"] for m in mutants} == set(mutate.SEEDS)
     assert {m["kind"] for m in mutants} == {"json", "delete", "flip", "int32", "truncate",
-                                            "token", "line"}
+                                            "token", "line", "draco"}
     assert any(m.get("value") in mutate.OUTSIDE for m in mutants)
 
 
