@@ -79,7 +79,10 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
     """The convexity report ``meshprep inspect --json`` prints, for ``data``.
 
     ``between``: also measure this many times sampled inside each interval between
-    keyframes (``inspect --between``; a measurement, not a bound).
+    keyframes (``inspect --between``; a measurement, not a bound). ``poses="animation"``:
+    the keyframes, and a proven lower bound on cos φ at every time between them
+    (:func:`meshprep.motion.between_bounds`; ``inspect --poses animation``), as
+    ``between_proven`` per mesh and for the scene.
 
     Returns
     -------
@@ -94,13 +97,31 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
     report = scene_report(scene.meshes, thetas, bins)
     if not isinstance(between, int) or between < 0:
         raise MeshprepError(f"between {between!r}: expected a count of times, 0 or more")
-    if between and poses != "keyframes":
+    proven = poses == "animation"
+    if between and poses not in ("keyframes", "animation"):
         raise MeshprepError("between: sampling between keyframes needs poses 'keyframes'")
-    per_mesh, report["poses"], drawn = posing.scene_summary(scene, _pose_mode(poses), between)
+    per_mesh, report["poses"], drawn = posing.scene_summary(
+        scene, "keyframes" if proven else _pose_mode(poses), between)
     report["warnings"] += drawn
     for entry, mesh, worst in zip(report["meshes"], scene.meshes, per_mesh):
         entry["tags"] = mesh.tags
         entry["worst_pose"] = worst
+    if proven:
+        from meshprep.motion import between_bounds
+
+        bounds = between_bounds(scene)
+        named = [b | {"mesh": m.name} for b, m in zip(bounds, scene.meshes) if b is not None]
+        for entry, bound in zip(report["meshes"], bounds):
+            entry["between_proven"] = bound
+        report["poses"]["mode"] = "animation"
+        report["poses"]["between_proven"] = min(named, key=lambda b: b["cos_phi"]) if named else None
+        report["warnings"] += [
+            f"mesh {m.name!r}: its tag's Θ = {m.tags['theta']:.6g} holds at the keyframes; "
+            f"between them only cos φ ≥ {b['cos_phi']:.6f} is proven (animation "
+            f"{b['animation']!r}, near t = {b['time']:.4g} s)"
+            for b, m in zip(bounds, scene.meshes)
+            if b is not None and m.tags and isinstance(m.tags.get("theta"), float)
+            and b["cos_phi"] < m.tags["theta"]]
     return report
 
 

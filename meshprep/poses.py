@@ -112,74 +112,99 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
         (a node's own rest morph weights, which take precedence over its mesh's)
     between : times sampled inside each interval between keyframes, besides them
     """
-    from meshprep.io.gltf import read_accessor  # pygltflib only where a glTF is posed
-
-    json_nodes = (source_json or {}).get("nodes", [])
-    node_weights = {i: node["weights"] for i, node in enumerate(json_nodes) if "weights" in node}
-    read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
-    levels = _node_levels(document, path)
-    rest_local = _rest_locals(document.nodes)
+    drawing = _Drawing(document, buffers, path, source_json)
     samples: list[tuple[str | None, np.ndarray | None, list]] = [(None, None, [])]
     if mode == "keyframes":
         for number, animation in enumerate(document.animations):
-            channels = _channels(document, animation, read, path, frozenset(node_weights))
+            channels = drawing.channels(animation)
             times = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
             inside = np.arange(1, between + 1) / (between + 1)
             times = np.unique(np.concatenate(
                 [times, (times[:-1, None] + np.diff(times)[:, None] * inside).reshape(-1)]))
             samples.append((animation.name or f"animation {number}", times, channels))
-    morphs_normals = {index: any("NORMAL" in target for p in gltf_mesh.primitives
-                                 for target in p.targets or [])
-                      for index, gltf_mesh in enumerate(document.meshes)}
-    drawing = [index for index, node in enumerate(document.nodes) if node.mesh is not None]
-    rest_weights = {index: _rest_weights(document, document.nodes[index], node_weights.get(index))
-                    for index in drawing if morphs_normals[document.nodes[index].mesh]}
-    # what draws each mesh: its skinned nodes one by one; its other nodes and their
-    # instances as one table of draws (node, instance matrix, instance label)
-    rigid: dict[int, list[int]] = {}
-    for index in drawing:
-        if document.nodes[index].skin is None:
-            rigid.setdefault(document.nodes[index].mesh, []).append(index)
-    tables = {mesh: _draw_table(document, nodes, read) for mesh, nodes in rigid.items()}
-    widths: dict[int, int] = {}  # morph weights per draw of each mesh (0: no morph normals)
-    for index in drawing:
-        mesh = document.nodes[index].mesh
-        widths[mesh] = max(widths.get(mesh, 0), len(rest_weights[index])) \
-            if morphs_normals[mesh] else 0
-    # in node order: each skinned node's poses, a mesh's rigid draws at its first node
-    order = [(index, document.nodes[index]) for index in drawing
-             if document.nodes[index].skin is not None or tables[document.nodes[index].mesh][0][0] == index]
-    names = {mesh: [document.nodes[i].name or f"node {i}" for i in table[0]]
-             for mesh, table in tables.items()}
-    inverse_binds = [_inverse_binds(document_skin, read)[:, :3, :3]
-                     for document_skin in document.skins]
     found: dict[int, list[Pose]] = {}
     seen: set[bytes] = set()
-    per_time = 3 * 16 * 8 * len(document.nodes) + sum(
-        8 * 8 * 9 * len(table[0]) for table in tables.values())
     for animation, times, channels in samples:
         count = 1 if times is None else len(times)
-        step = max(1, BLOCK_BYTES // max(per_time, 1))
+        step = max(1, BLOCK_BYTES // max(drawing.per_time, 1))
         for first in range(0, count, step):
             at = None if times is None else times[first:first + step]
-            local, overrides = _animated_locals(document, rest_local, channels, at)
-            world = _world_matrices(local, levels)
-
             block = (animation, at, seen, found)
-            for index, node in order:
-                width = widths[node.mesh]
-                if node.skin is not None:
-                    joints = document.skins[node.skin].joints
-                    linear = world[:, joints, :3, :3] @ inverse_binds[node.skin]  # (T, J, 3, 3)
-                    _add_poses(block, node.mesh, linear[:, None], True,
-                               _draw_weights([index], width, overrides, rest_weights, len(local)),
-                               [node.name or f"node {index}"], np.array([-1]))
-                    continue
-                nodes, matrices, labels = tables[node.mesh]
-                _add_poses(block, node.mesh, world[:, nodes, :3, :3] @ matrices, False,
-                           _draw_weights(nodes, width, overrides, rest_weights, len(local)),
-                           names[node.mesh], labels)
+            for mesh, linear, skinned, weights, names, labels in drawing.draws(channels, at):
+                _add_poses(block, mesh, linear, skinned, weights, names, labels)
     return found
+
+
+class _Drawing:
+    """What draws each glTF mesh of ``document``, and its linear maps at given times: each
+    skinned node's joint matrices, a mesh's other nodes and their instances as one table
+    of draws (node, instance matrix, instance label)."""
+
+    def __init__(self, document, buffers: list[bytes], path: Path = Path(""),
+                 source_json: dict | None = None) -> None:
+        from meshprep.io.gltf import read_accessor  # pygltflib only where a glTF is posed
+
+        self.document, self.path = document, path
+        json_nodes = (source_json or {}).get("nodes", [])
+        self.node_weights = {i: node["weights"] for i, node in enumerate(json_nodes)
+                             if "weights" in node}
+        self.read = lambda index: read_accessor(path, document, buffers, index)  # noqa: E731
+        self.levels = _node_levels(document, path)
+        self.rest_local = _rest_locals(document.nodes)
+        morphs_normals = {index: any("NORMAL" in target for p in gltf_mesh.primitives
+                                     for target in p.targets or [])
+                          for index, gltf_mesh in enumerate(document.meshes)}
+        drawing = [index for index, node in enumerate(document.nodes) if node.mesh is not None]
+        self.rest_weights = {index: _rest_weights(document, document.nodes[index],
+                                                  self.node_weights.get(index))
+                             for index in drawing if morphs_normals[document.nodes[index].mesh]}
+        rigid: dict[int, list[int]] = {}
+        for index in drawing:
+            if document.nodes[index].skin is None:
+                rigid.setdefault(document.nodes[index].mesh, []).append(index)
+        self.tables = {mesh: _draw_table(document, nodes, self.read) for mesh, nodes in rigid.items()}
+        self.widths: dict[int, int] = {}  # morph weights per draw of each mesh (0: no morph normals)
+        for index in drawing:
+            mesh = document.nodes[index].mesh
+            self.widths[mesh] = max(self.widths.get(mesh, 0), len(self.rest_weights[index])) \
+                if morphs_normals[mesh] else 0
+        # in node order: each skinned node's poses, a mesh's rigid draws at its first node
+        self.order = [(index, document.nodes[index]) for index in drawing
+                      if document.nodes[index].skin is not None
+                      or self.tables[document.nodes[index].mesh][0][0] == index]
+        self.names = {mesh: [document.nodes[i].name or f"node {i}" for i in table[0]]
+                      for mesh, table in self.tables.items()}
+        self.inverse_binds = [_inverse_binds(document_skin, self.read)[:, :3, :3]
+                              for document_skin in document.skins]
+        #: bytes one time of :meth:`draws` takes
+        self.per_time = 3 * 16 * 8 * len(document.nodes) + sum(
+            8 * 8 * 9 * len(table[0]) for table in self.tables.values())
+
+    def channels(self, animation) -> list:
+        """:func:`_channels` of ``animation``."""
+        return _channels(self.document, animation, self.read, self.path,
+                         frozenset(self.node_weights))
+
+    def draws(self, channels: list, at: np.ndarray | None) -> Iterator[tuple]:
+        """Per drawing node in node order, at the times ``at`` (T,) of ``channels`` (None:
+        the rest pose): ``(mesh, linear (T, D, 3, 3) or joint matrices (T, 1, J, 3, 3),
+        skinned, morph weights (T, D, W), node names, instance labels (D,))``."""
+        document = self.document
+        local, overrides = _animated_locals(document, self.rest_local, channels, at)
+        world = _world_matrices(local, self.levels)
+        for index, node in self.order:
+            width = self.widths[node.mesh]
+            if node.skin is not None:
+                joints = document.skins[node.skin].joints
+                linear = world[:, joints, :3, :3] @ self.inverse_binds[node.skin]  # (T, J, 3, 3)
+                yield (node.mesh, linear[:, None], True,
+                       _draw_weights([index], width, overrides, self.rest_weights, len(local)),
+                       [node.name or f"node {index}"], np.array([-1]))
+                continue
+            nodes, matrices, labels = self.tables[node.mesh]
+            yield (node.mesh, world[:, nodes, :3, :3] @ matrices, False,
+                   _draw_weights(nodes, width, overrides, self.rest_weights, len(local)),
+                   self.names[node.mesh], labels)
 
 
 def _draw_weights(nodes: Sequence[int], width: int, overrides: dict, rest_weights: dict,
@@ -321,29 +346,35 @@ def _posing_part(mesh: Mesh, vertices: np.ndarray) -> Mesh:
                 attributes={key: values[vertices] for key, values in mesh.attributes.items()})
 
 
-def _posed_components(mesh: Mesh, poses: Sequence[Pose],
-                      inverses: Sequence[np.ndarray] | None = None, skin_weights=None) -> np.ndarray:
-    """(3, V, P) float64: the x, y and z of ``mesh``'s unit normals in each pose.
+def _posed_components(mesh: Mesh, poses: Sequence[Pose] | None,
+                      inverses: Sequence[np.ndarray] | None = None, skin_weights=None,
+                      unit: bool = True, morph_weights: np.ndarray | None = None) -> np.ndarray:
+    """(3, V, P) float64: the x, y and z of ``mesh``'s unit normals in each pose (``unit``
+    False: before they are scaled to unit length).
 
     ``inverses``: :func:`_inverses` of ``poses``, where the caller poses several meshes
     alike; ``skin_weights``: :func:`_weight_matrix` of ``mesh``, where the caller poses it in
-    several blocks.
+    several blocks; ``morph_weights`` (P, W): the poses' target weights, with ``inverses``,
+    instead of ``poses`` (None).
 
     Morph targets as one sum over targets for all poses; skins as one sparse product of
     the (V, J) vertex weights with the joint normal matrices ``J_k⁻ᵀ`` of every pose;
     node and instance maps as one product. Components apart, so that every later step
     runs over contiguous (V, P) arrays.
     """
-    count = max((len(pose.morph_weights) for pose in poses), default=0)
-    weights = np.zeros((len(poses), count))
-    for p, pose in enumerate(poses):
-        weights[p, :len(pose.morph_weights)] = pose.morph_weights
+    if morph_weights is None:
+        count = max((len(pose.morph_weights) for pose in poses), default=0)
+        weights = np.zeros((len(poses), count))
+        for p, pose in enumerate(poses):
+            weights[p, :len(pose.morph_weights)] = pose.morph_weights
+    else:
+        weights, count = morph_weights, morph_weights.shape[1]
     normals = mesh.normals.T[:, :, None]  # (3, V, 1), broadcast over poses
     for t in range(count):
         delta = mesh.attributes.get(f"target{t}:NORMAL")
         if delta is not None and weights[:, t].any():
             normals = normals + delta.T[:, :, None] * weights[:, t]
-    out = np.empty((3, mesh.vertex_count, len(poses)))
+    out = np.empty((3, mesh.vertex_count, len(weights)))
     for kind, (which, inverse) in zip((False, True), inverses or _inverses(poses)):
         if not len(which):
             continue
@@ -362,7 +393,7 @@ def _posed_components(mesh: Mesh, poses: Sequence[Pose],
             for a in range(3):
                 out[a][:, which] = (part[0] * inverse[:, 0, a] + part[1] * inverse[:, 1, a]
                                     + part[2] * inverse[:, 2, a])
-    return _unit_components(out)
+    return _unit_components(out) if unit else out
 
 
 def _inverses(poses: Sequence[Pose]) -> list[tuple[np.ndarray, np.ndarray]]:

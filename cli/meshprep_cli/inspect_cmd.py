@@ -12,7 +12,7 @@ import meshprep
 from meshprep import io, poses
 from meshprep.analysis import PAPER_THETAS, check_theta
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import THETA, normals_option, poses_option
+from meshprep_cli.options import THETA, normals_option
 
 BAR_WIDTH = 40
 
@@ -28,7 +28,12 @@ BAR_WIDTH = 40
 @click.option("--bins", type=click.IntRange(1, 1000), default=20, show_default=True,
               help="Histogram bins over [-1, 1].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
-@poses_option
+@click.option("--poses", "pose_mode", type=click.Choice(("rest", "keyframes", "animation")),
+              default="keyframes", show_default=True,
+              help="Where cos φ is measured besides mesh space: every node and GPU instance "
+                   "that draws the mesh ('rest'), also every keyframe of every glTF animation "
+                   "('keyframes'), and also a proven lower bound at every time between them "
+                   "('animation').")
 @click.option("--between", type=click.IntRange(0, 1024), default=0, show_default=True,
               help="Also measure this many evenly spaced times inside each interval between "
                    "keyframes, as a player interpolates them (a sample, not a bound; "
@@ -58,7 +63,7 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
       meshprep inspect character.glb --between 16
     """
     thetas = tuple(check_theta(t) for t in thetas) or PAPER_THETAS
-    if between and pose_mode != "keyframes":
+    if between and pose_mode == "rest":
         raise click.UsageError("--between samples the motion between keyframes: use it with "
                                "--poses keyframes")
     if plot is not None:
@@ -92,8 +97,16 @@ def format_report(report: dict) -> str:
     covered, worst = report["poses"], report["poses"]["worst"]
     if worst is not None:
         sampled = f" and {covered['between']} between each" if covered.get("between") else ""
-        lines.append(f"  worst pose ({covered['count']} measured, {covered['mode']}{sampled}): mesh "
+        mode = "keyframes" if covered["mode"] == "animation" else covered["mode"]
+        lines.append(f"  worst pose ({covered['count']} measured, {mode}{sampled}): mesh "
                      f"{worst['mesh']!r}, {poses.format_pose(worst)}: cos φ {worst['cos_phi']:.6f}")
+    proven = covered.get("between_proven")
+    if proven is not None:
+        lines.append(f"  between keyframes (proven, {proven['samples']:,} samples): cos φ ≥ "
+                     f"{proven['cos_phi']:.6f}, mesh {proven['mesh']!r}, animation "
+                     f"{proven['animation']!r} near t = {proven['time']:.4g} s")
+    elif covered["mode"] == "animation":
+        lines.append("  between keyframes (proven): nothing animated changes cos φ")
     for mesh in report["meshes"]:
         if len(report["meshes"]) > 1:
             lines.append(f"  mesh {mesh['name']!r}:")
