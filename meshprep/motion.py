@@ -43,9 +43,13 @@ from meshprep.mesh import Mesh, Scene
 
 #: The direction change a sample's allowance aims at, in radians (the bound is below the
 #: true lowest cos φ by about ``2 · MARGIN · sin φ``).
-MARGIN = 2.0 ** -8
-#: Most samples per interval between keyframes.
-MAX_STEPS = 1024
+MARGIN = 2.0 ** -5
+#: Most steps an interval between keyframes starts with.
+MAX_STEPS = 256
+#: How far a step's bound may stay below the lowest cos φ sampled before it is halved.
+TOLERANCE = 2.0 ** -12
+#: Most halvings of a step.
+MAX_HALVINGS = 12
 #: Taken off the bound for the float32 rounding of a reader's vertex stage and
 #: normalization (as :data:`meshprep.export.READER_SPREAD`, twice).
 READER_ROUNDING = 2 * READER_SPREAD
@@ -213,45 +217,92 @@ def _morph_bounds(drawing: posing._Drawing, rates: _Rates, node: int, normals: n
 def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys: np.ndarray,
                     rates: dict[int, np.ndarray], sources: Sequence[int], margin: float
                     ) -> dict[int, dict]:
-    """Samples every interval as the fastest mesh needs, each block of times posed once for
-    all meshes, and bounds each mesh's cos φ around each sample."""
+    """Bounds each mesh's cos φ over the intervals between ``keys`` by refining steps where
+    they could hold the lowest (each block of times posed once for all meshes).
+
+    Every interval starts with steps whose allowances the rates put near ``margin`` at
+    the lengths the normals have at the interval's ends; a step is halved again while
+    its bound for some mesh is more than :data:`TOLERANCE` below the lowest cos φ sampled
+    so far in any mesh (a value the motion reaches), up to :data:`MAX_HALVINGS` times.
+    Each step's bound holds for all of it, so the lowest over the steps kept is a mesh's
+    bound: within the tolerance of its true lowest for the mesh that reaches the scene's,
+    at least the scene's lowest less the tolerance for the others."""
+    meshes = list(rates)
     span = np.diff(keys)
-    turn = np.zeros(len(span))  # radians per second, the largest over vertices and meshes
-    for m, at_keys in _posed_blocks(scene, drawing, channels, keys[:-1], rates, sources,
-                                    lengths_only=True):
-        reach = at_keys - span[:, None] * rates[m]  # a lower bound on |n| over the interval
+    ends = {m: np.minimum(at[:-1], at[1:]) for m, at in
+            _posed_blocks(scene, drawing, channels, keys, meshes, sources, lengths_only=True)}
+    turn = np.zeros(len(span))  # radians per second, as the ends' lengths suggest
+    for m in meshes:
         with np.errstate(divide="ignore", invalid="ignore"):
-            turn = np.maximum(turn, np.where(reach > 0, rates[m] / reach, np.inf).max(axis=1))
-    steps = np.clip(np.ceil(span * np.minimum(turn, 1e300) / (2 * margin)), 1, MAX_STEPS
-                    ).astype(np.int64)
+            turn = np.maximum(turn, np.where(ends[m] > 0, rates[m] / ends[m], 0.0).max(axis=1))
+    steps = np.clip(np.ceil(span * turn / (2 * margin)), 1, MAX_STEPS).astype(np.int64)
     interval = np.repeat(np.arange(len(span)), steps)
-    offset = np.arange(len(interval)) - np.repeat(np.cumsum(steps) - steps, steps)
-    step = span[interval] / steps[interval]
-    times = keys[interval] + (offset + 0.5) * step
-    out = {m: {"cos_phi": np.inf, "samples": int(len(times)), "time": 0.0} for m in rates}
+    width = span[interval] / steps[interval]
+    left = keys[interval] + (np.arange(len(interval)) - np.repeat(np.cumsum(steps) - steps, steps)) * width
+    active = np.ones((len(interval), len(meshes)), dtype=bool)  # steps still refined, per mesh
+    lowest = np.full(len(meshes), np.inf)  # the lowest cos φ sampled, per mesh
+    bound = np.full(len(meshes), np.inf)  # the lowest bound of the steps finished, per mesh
+    where = np.zeros(len(meshes))
+    samples = 0
     edges = {m: np.unique(np.sort(scene.meshes[m].faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2),
-                                  axis=1), axis=0) for m in rates}  # a face's lowest is an edge's
-    for m, posed, first in _posed_blocks(scene, drawing, channels, times, rates, sources):
-        chosen = slice(first, first + posed[0].shape[2])
-        half = (step[chosen] / 2)[:, None] * rates[m][interval[chosen]]  # (T, V)
-        for components in posed:
-            length = np.sqrt(np.sum(components**2, axis=0)).T  # (T, V)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                allowance = np.where(length > half, half / (length - half), np.pi)
-                unit = components / length.T[None]
-            low = _edge_bounds(edges[m], unit, np.minimum(allowance, np.pi))
-            if low.min() < out[m]["cos_phi"]:
-                out[m].update(cos_phi=float(low.min()), time=float(times[first + int(np.argmin(low))]))
-    for found in out.values():
-        found["cos_phi"] -= READER_ROUNDING
-    return out
+                                  axis=1), axis=0) for m in meshes}  # a face's lowest is an edge's
+    # An edge whose bound over a step is at least the threshold (the lowest sampled, less
+    # the tolerance: it only falls) stays so over the step's halves: later passes skip it,
+    # its lowest such bound kept as a floor under the mesh's bound.
+    floor = np.full(len(meshes), np.inf)
+    for halving in range(MAX_HALVINGS + 1):
+        times = left + width / 2
+        samples += len(times)
+        step_bound = np.full((len(times), len(meshes)), np.inf)
+        open_meshes = [m for k, m in enumerate(meshes) if active[:, k].any()]
+        kept = {m: np.zeros(len(edges[m]), dtype=bool) for m in open_meshes}
+        for m, posed, first in _posed_blocks(scene, drawing, channels, times, open_meshes,
+                                             sources):
+            k = meshes.index(m)
+            chosen = slice(first, first + posed[0].shape[2])
+            half = (width[chosen] / 2)[:, None] * rates[m][interval[chosen]]  # (T, V)
+            for components in posed:
+                length = np.sqrt(np.sum(components**2, axis=0)).T  # (T, V)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    allowance = np.where(length > half, half / (length - half), np.pi)
+                    unit = components / length.T[None]
+                low, value = _edge_bounds(edges[m], unit, np.minimum(allowance, np.pi))  # (E, T)
+                step_bound[chosen, k] = np.minimum(step_bound[chosen, k], low.min(axis=0))
+                lowest[k] = min(lowest[k], float(value.min()))
+                skipped = low.min(axis=1) >= lowest.min() - TOLERANCE
+                kept[m] |= ~skipped
+                if skipped.any():
+                    floor[k] = min(floor[k], float(low[skipped].min()))
+        step_bound[~active] = np.inf  # (those steps' parents hold the bound for that mesh)
+        again = active & (step_bound < lowest.min() - TOLERANCE)  # (the scene's lowest)
+        finished = np.where(again, np.inf, step_bound)
+        better = finished.min(axis=0) < bound
+        where[better] = times[np.argmin(finished, axis=0)][better]
+        bound = np.minimum(bound, finished.min(axis=0))
+        refine = again.any(axis=1)
+        if not refine.any():
+            break
+        if halving == MAX_HALVINGS:  # the steps still open keep their bounds
+            worst = np.where(again, step_bound, np.inf)
+            lower = worst.min(axis=0) < bound
+            where[lower] = times[np.argmin(worst, axis=0)][lower]
+            bound = np.minimum(bound, worst.min(axis=0))
+            break
+        edges = {m: edges[m][kept[m]] if m in kept else edges[m] for m in edges}
+        # each open step in two halves, open for the meshes it was open for
+        interval, width = np.repeat(interval[refine], 2), np.repeat(width[refine] / 2, 2)
+        left = np.repeat(left[refine], 2) + np.tile([0.0, 1.0], int(refine.sum())) * width
+        active = np.repeat(again[refine], 2, axis=0)
+    return {m: {"cos_phi": float(min(bound[k], floor[k])) - READER_ROUNDING, "samples": samples,
+                "time": float(where[k])} for k, m in enumerate(meshes)}
 
 
-def _edge_bounds(edges: np.ndarray, unit: np.ndarray, allowance: np.ndarray) -> np.ndarray:
-    """(T,) the lowest over ``edges`` (E, 2) of the cosine of each edge's angle plus both
-    ends' ``allowance`` (T, V) in [0, π]; ``unit`` (3, V, T). Without trigonometry per
-    edge: ``cos(θ + β)`` from ``cos θ``, ``sin θ`` and the ends' ``cos α``, ``sin α``, −1
-    once the sum reaches π."""
+def _edge_bounds(edges: np.ndarray, unit: np.ndarray, allowance: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(E, T) the cosine of each of ``edges``' (E, 2) angle plus both ends' ``allowance``
+    (T, V) in [0, π], and (T,) the lowest dot itself; ``unit`` (3, V, T).
+    Without trigonometry per edge: ``cos(θ + β)`` from ``cos θ``, ``sin θ`` and the ends'
+    ``cos α``, ``sin α``, −1 once the sum reaches π."""
     cos_a, sin_a = np.cos(allowance).T, np.sin(allowance).T  # (V, T)
     a, b = edges[:, 0], edges[:, 1]
     dot = np.clip(np.sum(unit[:, a] * unit[:, b], axis=0), -1.0, 1.0)  # (E, T)
@@ -261,7 +312,7 @@ def _edge_bounds(edges: np.ndarray, unit: np.ndarray, allowance: np.ndarray) -> 
     sin_beta = sin_a[a] * cos_a[b] + cos_a[a] * sin_a[b]
     low = dot * cos_beta - sin * sin_beta
     past = (sin * cos_beta + dot * sin_beta < 0) | (allowance.T[a] + allowance.T[b] >= np.pi)
-    return np.where(past, -1.0, low).min(axis=0)
+    return np.where(past, -1.0, low), dot.min(axis=0)
 
 
 def _posed_blocks(scene: Scene, drawing: posing._Drawing, channels: list, at: np.ndarray,
