@@ -20,10 +20,13 @@ at ``B = Σ_k w_k G_k (Λ_k |m|max + |m'|max)`` per second, and its direction by
 angle there is at most its angle at the sample plus both ends' allowances, so the cosine
 of that sum bounds its cos φ at every such time.
 
-Samples sit at the middles of ``K`` equal steps of each interval (inside it, where STEP
-channels hold their left value), ``K`` chosen from the rates so that each allowance is
-about :data:`MARGIN`, at most :data:`MAX_STEPS`; where a normal's length can reach zero
-within a step (a blend of joints turned apart) its allowance is π and the bound says so.
+Samples sit at the middles of equal steps of each interval (inside it, where STEP
+channels hold their left value), first as many as put each allowance near
+:data:`MARGIN` (at most :data:`MAX_STEPS`); then, branch and bound, a step is halved
+while its bound is more than :data:`TOLERANCE` below the lowest cos φ sampled anywhere
+(a value the motion reaches), and an edge whose bound over a step clears that is not
+evaluated in its halves. Where a normal's length can reach zero within a step (a blend
+of joints turned apart) its allowance is π and the bound says so.
 The keyframes themselves, and the clamped times before the first and after the last, are
 the keyframe poses. The arithmetic is float64 as the vertex stage's model in
 :mod:`meshprep.poses`; :data:`READER_ROUNDING` is taken off for a float32 reader.
@@ -41,8 +44,7 @@ from meshprep.errors import MeshprepError
 from meshprep.export import READER_SPREAD
 from meshprep.mesh import Mesh, Scene
 
-#: The direction change a sample's allowance aims at, in radians (the bound is below the
-#: true lowest cos φ by about ``2 · MARGIN · sin φ``).
+#: The direction change a first sample's allowance aims at, in radians.
 MARGIN = 2.0 ** -5
 #: Most steps an interval between keyframes starts with.
 MAX_STEPS = 256

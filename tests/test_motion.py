@@ -63,9 +63,8 @@ def dense_lowest(scene, between: int = 1023) -> float:
 @pytest.mark.parametrize("name", ["swing", "skin", "morph", "turn", "turn step", "scale",
                                   "flatten", "rigged", "morph sphere"])
 def test_the_bound_is_never_above_the_motion_and_close_to_it(shared_meshes, tmp_path, name):
-    """Close: within 0.01, except where the sampling reaches its limit (flattening to 6 %
-    of the height in 1 s: the rate bound, the largest over the interval, is taken at
-    every sample)."""
+    """Close: within 2⁻¹¹ (the refinement stops at 2⁻¹² below the lowest it samples), 2⁻¹⁰
+    for the flattening to 6 % of the height in 1 s (the halvings reach their limit)."""
     if name in SAMPLES:
         path = shared_meshes / SAMPLES[name]
     else:
@@ -80,7 +79,7 @@ def test_the_bound_is_never_above_the_motion_and_close_to_it(shared_meshes, tmp_
     truth = dense_lowest(scene)
     assert bound is not None and bound["samples"] > 0
     assert bound["cos_phi"] <= truth
-    assert bound["cos_phi"] >= truth - (0.05 if name == "flatten" else 0.01), (bound, truth)
+    assert bound["cos_phi"] >= truth - (2**-10 if name == "flatten" else 2**-11), (bound, truth)
 
 
 def test_a_dip_between_keyframes_is_below_the_bound_s_keyframes(tmp_path):
