@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from fuzz.mutate import varint
 from gltf_reference import Gltf
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -209,15 +210,6 @@ def test_a_corrupt_buffer_is_one_line_exit_1_nothing_written(tmp_path, name, cor
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bad.glb"]
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while True:
-        out.append(value & 0x7F | (0x80 if value > 0x7F else 0))
-        value >>= 7
-        if not value:
-            return bytes(out)
-
-
 def _draco_counts_set(faces: int):
     """An edit giving the Draco stream of the first primitive new header counts (version
     2.2 edgebreaker: vertices, faces, attribute data, symbols, split symbols) that
@@ -233,8 +225,8 @@ def _draco_counts_set(faces: int):
             while stream[at] & 0x80:
                 at += 1
             at += 1
-        patched = stream[:12] + _varint(faces) + _varint(faces) + stream[at:at + 1] \
-            + _varint(faces * 3 // 4) + stream[at + 3:]  # (spot's symbol count: 2 bytes)
+        patched = stream[:12] + varint(faces) + varint(faces) + stream[at:at + 1] \
+            + varint(faces * 3 // 4) + stream[at + 3:]  # (spot's symbol count: 2 bytes)
         view["byteOffset"], view["byteLength"] = len(blob), len(patched)
         return blob + patched + b"\0" * (-len(patched) % 4)
     return edit

@@ -106,11 +106,18 @@ def bent_morph_file(path: Path) -> Path:
     """The morph target tilts corner 1's normal by ALPHA; its weight goes 0 -> 1 in 1 s."""
     builder = Builder()
     primitive, _ = bend_triangle(builder, morph=True)
+    return morphed_in_one_second(builder, primitive, "bent", "bend", path)
+
+
+def morphed_in_one_second(builder: Builder, primitive: pygltflib.Primitive, mesh: str,
+                          animation: str, path: Path) -> Path:
+    """``primitive`` as mesh ``mesh`` on node "morphed", its one target weight animated
+    0 -> 1 in 1 s (LINEAR) by ``animation``; saved to ``path``."""
     document = builder.document
-    document.meshes = [pygltflib.Mesh(name="bent", primitives=[primitive], weights=[0.0])]
+    document.meshes = [pygltflib.Mesh(name=mesh, primitives=[primitive], weights=[0.0])]
     document.nodes = [pygltflib.Node(name="morphed", mesh=0)]
     document.animations = [pygltflib.Animation(
-        name="bend", samplers=[pygltflib.AnimationSampler(
+        name=animation, samplers=[pygltflib.AnimationSampler(
             input=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"),
             output=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"))],
         channels=[pygltflib.AnimationChannel(
@@ -568,17 +575,7 @@ def swinging_morph_file(path: Path) -> Path:
                                         NORMAL=builder.accessor(np.tile([0.0, 0, 1], (3, 1)))),
         indices=builder.accessor(np.array([0, 1, 2]), pygltflib.UNSIGNED_SHORT),
         targets=[{"NORMAL": builder.accessor(delta, kind="VEC3")}])
-    document = builder.document
-    document.meshes = [pygltflib.Mesh(name="swing", primitives=[primitive], weights=[0.0])]
-    document.nodes = [pygltflib.Node(name="morphed", mesh=0)]
-    document.animations = [pygltflib.Animation(
-        name="swing", samplers=[pygltflib.AnimationSampler(
-            input=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"),
-            output=builder.accessor(np.array([0.0, 1.0]), kind="SCALAR"))],
-        channels=[pygltflib.AnimationChannel(
-            sampler=0, target=pygltflib.AnimationChannelTarget(node=0, path="weights"))])]
-    document.scenes, document.scene = [pygltflib.Scene(nodes=[0])], 0
-    return builder.save(path)
+    return morphed_in_one_second(builder, primitive, "swing", "swing", path)
 
 
 def test_inspect_between_measures_the_motion_the_keyframes_miss(tmp_path):

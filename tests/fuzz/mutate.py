@@ -191,7 +191,8 @@ def apply(mutation: dict, folder: Path) -> Path:
 DRACO_FIELDS = ("vertices", "faces", "attribute data", "symbols", "split symbols")
 
 
-def _varint(value: int) -> bytes:
+def varint(value: int) -> bytes:
+    """``value`` as Draco writes a varint (7 bits a byte, low first)."""
     out = bytearray()
     while True:
         out.append(value & 0x7F | (0x80 if value > 0x7F else 0))
@@ -221,7 +222,7 @@ def _set_draco_count(source: Path, target: Path, field: int, value: int) -> None
         fields.append((at, end))
         at = end
     first, end = fields[field]
-    encoded = bytes([value & 0xFF]) if field == 2 else _varint(value)
+    encoded = bytes([value & 0xFF]) if field == 2 else varint(value)
     stream = stream[:first] + encoded + stream[end:]
     blob += b"\0" * (-len(blob) % 4)
     view.update(byteOffset=len(blob), byteLength=len(stream))
