@@ -176,8 +176,8 @@ def _mesh_rate(mesh: Mesh, drawing: posing._Drawing, rates: _Rates, mesh_index: 
             continue
         if node.skin is None:
             nodes, matrices, _ = drawing.tables[mesh_index]
-            draws = [(rates.G[:, n] * _inverse_norm(mat), rates.L[:, n], n)
-                     for n, mat in zip(nodes, matrices)]
+            draws = [(rates.G[:, n] * norm, rates.L[:, n], n)
+                     for n, norm in zip(nodes, _inverse_norm(matrices))]
         else:
             joints = document.skins[node.skin].joints
             binds = _inverse_norm(drawing.inverse_binds[node.skin])  # (J,)
@@ -328,10 +328,13 @@ def _posed_blocks(scene: Scene, drawing: posing._Drawing, channels: list, at: np
         + 64 * max(len(scene.meshes[m].faces) for m in meshes)
     block = max(1, posing.BLOCK_BYTES // per_time)
     lengths: dict[int, list[np.ndarray]] = {m: [] for m in meshes}
+    wanted = {sources[m] for m in meshes}
     for first in range(0, len(at), block):
         times = at[first:first + block]
         draws: dict[int, list] = {}  # per glTF mesh, per draw: (inverses, morph weights)
         for index, linear, skinned, weights, _, _ in drawing.draws(channels, times):
+            if index not in wanted:
+                continue
             which, none = np.arange(len(times)), np.zeros(0, dtype=np.int64)
             for d in range(linear.shape[1]):
                 inverse = posing._inverse(linear[:, d])
