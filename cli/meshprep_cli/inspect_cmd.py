@@ -52,15 +52,16 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
     that reach the rasterizer have the lowest cos φ, and that cos φ. A meshprep tag
     that is false for the data (see 'meshprep check') gets a warning line.
 
-    --between N also measures N times inside each interval between keyframes, where a
-    player interpolates (tags and refinement cover the keyframes): a warning names a
-    tagged mesh whose sampled motion goes below its Θ.
+    Tags and refinement cover the keyframes. --poses animation also proves a lower
+    bound on cos φ at every time between them, as a player interpolates; --between N
+    samples N times inside each interval (a measurement, not a bound). Either warns of
+    a tagged mesh whose motion between keyframes goes below its Θ.
 
     \b
     Example:
       meshprep inspect examples/spot.obj --theta 0.875 --theta 0.96875
       meshprep inspect scene.glb --json --plot convexity.png
-      meshprep inspect character.glb --between 16
+      meshprep inspect character.glb --poses animation
     """
     thetas = tuple(check_theta(t) for t in thetas) or PAPER_THETAS
     if between and pose_mode == "rest":
