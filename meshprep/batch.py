@@ -222,16 +222,22 @@ def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: di
     if start is not None:
         start(len(entries) + len(jobs))
     started = time.perf_counter()
-    # Outputs of earlier batches into this folder that this one does not touch stay known.
+    # Outputs of earlier batches into this folder that this one does not touch stay known;
+    # so do the records of files this one redoes, until their new records replace them
+    # (a batch killed before redoing one leaves its files known to the next --resume).
+    redone = {job[0]["output"] for job in jobs}
     earlier = [entry for output, entry in sorted(previous.items())
-               if output not in entries and output not in {job[0]["output"] for job in jobs}]
+               if output not in entries and output not in redone]
+    until_redone = {output: previous[output] for output in redone
+                    if previous.get(output, {}).get("status") in WRITTEN}
     manifest = {"generator": {"name": "meshprep", "version": __version__},
                 "settings": settings.to_dict(), "files": [], "earlier": earlier}
 
     def record(entry: dict | None = None) -> None:
         if entry is not None:
             entries[entry["output"]] = entry
-        manifest["files"] = [entries[k] for k in sorted(entries)]
+        known = {**until_redone, **entries}
+        manifest["files"] = [known[k] for k in sorted(known)]
         _write_json(manifest_path, manifest)
 
     record()

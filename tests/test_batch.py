@@ -228,6 +228,34 @@ def test_resume_replaces_only_unchanged_outputs_it_recorded(tmp_path):
     assert forced["summary"]["ok"] == 1
 
 
+def test_a_batch_killed_before_redoing_a_file_leaves_its_record_for_resume(tmp_path,
+                                                                          monkeypatch):
+    """A resumed batch redoes a file its manifest recorded (here: new settings) and is
+    killed before that file is done: its old record stays in the manifest, so the next
+    --resume may still replace those files. (It used to drop the record at the start,
+    and the next --resume refused the files as "exists; use --force": a CI run of
+    test_batch_kill met it.)"""
+    from meshprep import batch
+
+    folder, out = tmp_path / "in", tmp_path / "out"
+    folder.mkdir()
+    (folder / "mine.obj").write_bytes(TRI)
+    first = run_batch([str(folder)], out, SETTINGS, workers=1)
+    recorded = first["files"][0]["outputs"]
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(batch, "_run_jobs", killed)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch([str(folder)], out, RefineSettings(theta=0.6), workers=1, resume=True)
+    kept = json.loads((out / MANIFEST_NAME).read_text())["files"]
+    assert [entry["outputs"] for entry in kept] == [recorded]
+    monkeypatch.undo()
+    again = run_batch([str(folder)], out, RefineSettings(theta=0.6), workers=1, resume=True)
+    assert again["summary"]["ok"] == 1 and again["summary"]["failed"] == 0
+
+
 def test_a_batch_removes_its_own_stale_temporaries_only(tmp_path):
     folder, out = tmp_path / "in", tmp_path / "out"
     folder.mkdir()
