@@ -115,13 +115,10 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
             entry["between_proven"] = bound
         report["poses"]["mode"] = "animation"
         report["poses"]["between_proven"] = min(named, key=lambda b: b["cos_phi"]) if named else None
-        report["warnings"] += [
-            f"mesh {m.name!r}: its tag's Θ = {m.tags['theta']:.6g} holds at the keyframes; "
-            f"between them only cos φ ≥ {b['cos_phi']:.6f} is proven (animation "
-            f"{b['animation']!r}, near t = {b['time']:.4g} s)"
-            for b, m in zip(bounds, scene.meshes)
-            if b is not None and m.tags and isinstance(m.tags.get("theta"), float)
-            and b["cos_phi"] < m.tags["theta"]]
+        report["warnings"] += posing.between_warnings(
+            scene.meshes, [b and b["cos_phi"] for b in bounds],
+            [b and f"only cos φ ≥ {b['cos_phi']:.6f} is proven (animation {b['animation']!r}, "
+                   f"near t = {b['time']:.4g} s)" for b in bounds])
     return report
 
 

@@ -174,25 +174,20 @@ def _mesh_rate(mesh: Mesh, drawing: posing._Drawing, rates: _Rates, mesh_index: 
     for index, node in drawing.order:
         if node.mesh != mesh_index:
             continue
-        if node.skin is None:
+        if node.skin is None:  # each draw: G (Λ |m| + |m'|)
             nodes, matrices, _ = drawing.tables[mesh_index]
-            draws = [(rates.G[:, n] * norm, rates.L[:, n], n)
-                     for n, norm in zip(nodes, _inverse_norm(matrices))]
-        else:
+            found = [rates.G[:, n, None] * norm
+                     * (rates.L[:, n, None] * size + speed)
+                     for n, norm in zip(nodes, _inverse_norm(matrices))
+                     for size, speed in [_morph_bounds(drawing, rates, n, normals, deltas)]]
+        else:  # Σ_k w_k G_k (Λ_k |m| + |m'|) over the skin's joints k
             joints = document.skins[node.skin].joints
-            binds = _inverse_norm(drawing.inverse_binds[node.skin])  # (J,)
             weights = abs(posing._weight_matrix(mesh, len(joints)))  # (a negative weight adds too)
-            G = rates.G[:, joints] * binds  # (I, J)
-            draws = [(G, rates.L[:, joints], index, weights)]
-        for draw in draws:
-            size, speed = _morph_bounds(drawing, rates, draw[2], normals, deltas)
-            if len(draw) == 4:  # skinned: Σ_k w_k G_k (Λ_k |m| + |m'|)
-                G, L, _, weights = draw
-                found = (weights @ (G * L).T).T * size + (weights @ G.T).T * speed
-            else:
-                G, L, _ = draw
-                found = G[:, None] * (L[:, None] * size + speed)
-            rate = found if rate is None else np.maximum(rate, found)
+            G = rates.G[:, joints] * _inverse_norm(drawing.inverse_binds[node.skin])  # (I, J)
+            size, speed = _morph_bounds(drawing, rates, index, normals, deltas)
+            found = [(weights @ (G * rates.L[:, joints]).T).T * size + (weights @ G.T).T * speed]
+        for each in found:
+            rate = each if rate is None else np.maximum(rate, each)
     return rate
 
 
@@ -231,8 +226,11 @@ def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys
     at least the scene's lowest less the tolerance for the others."""
     meshes = list(rates)
     span = np.diff(keys)
+    at_keys: dict[int, list[np.ndarray]] = {m: [] for m in meshes}  # (T, V) blocks
+    for m, posed, _ in _posed_blocks(scene, drawing, channels, keys, meshes, sources):
+        at_keys[m].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
     ends = {m: np.minimum(at[:-1], at[1:]) for m, at in
-            _posed_blocks(scene, drawing, channels, keys, meshes, sources, lengths_only=True)}
+            ((m, np.concatenate(parts)) for m, parts in at_keys.items())}
     turn = np.zeros(len(span))  # radians per second, as the ends' lengths suggest
     for m in meshes:
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -318,16 +316,14 @@ def _edge_bounds(edges: np.ndarray, unit: np.ndarray, allowance: np.ndarray
 
 
 def _posed_blocks(scene: Scene, drawing: posing._Drawing, channels: list, at: np.ndarray,
-                  meshes: Sequence[int], sources: Sequence[int], lengths_only: bool = False):
+                  meshes: Sequence[int], sources: Sequence[int]):
     """The posed normals before normalization of ``meshes`` at the times ``at``, a block of
-    times at a time (each block's node matrices evaluated once for all): per mesh and
-    block, ``(mesh, [(3, V, T) per draw], first time)``, or with ``lengths_only``
-    ``(mesh, (T, V) the smallest length over its draws)`` for all times."""
+    times at a time (each block's node matrices evaluated once for all): per block and
+    mesh, ``(mesh, [(3, V, T) per draw], first time)``."""
     # per time: each mesh's posed normals (3 × V, a few arrays) and its faces' edge terms
     per_time = 64 * sum(scene.meshes[m].vertex_count for m in meshes) \
         + 64 * max(len(scene.meshes[m].faces) for m in meshes)
     block = max(1, posing.BLOCK_BYTES // per_time)
-    lengths: dict[int, list[np.ndarray]] = {m: [] for m in meshes}
     wanted = {sources[m] for m in meshes}
     for first in range(0, len(at), block):
         times = at[first:first + block]
@@ -343,13 +339,6 @@ def _posed_blocks(scene: Scene, drawing: posing._Drawing, channels: list, at: np
                     ([(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)],
                      weights[:, d]))
         for m in meshes:
-            posed = [posing._posed_components(scene.meshes[m], None, inverses, unit=False,
-                                              morph_weights=weights)
-                     for inverses, weights in draws.get(sources[m], [])]
-            if lengths_only:
-                lengths[m].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
-            else:
-                yield m, posed, first
-    if lengths_only:
-        for m in meshes:
-            yield m, np.concatenate(lengths[m])
+            yield m, [posing._posed_components(scene.meshes[m], None, inverses, unit=False,
+                                               morph_weights=weights)
+                      for inverses, weights in draws.get(sources[m], [])], first

@@ -591,14 +591,23 @@ def scene_summary(scene: Scene, mode: str = "keyframes", between: int = 0
         for w, low in zip(named, rest)
         if w["node"] is not None and low is not None and w["cos_phi"] < low - WARN_MARGIN]
     if between:
-        warnings += [
-            f"mesh {w['mesh']!r}: its tag's Θ = {m.tags['theta']:.6g} holds at the keyframes; "
-            f"between them ({between} times sampled per interval) cos φ reaches "
-            f"{w['cos_phi']:.6f} ({format_pose(w)})"
-            for w, m in zip(named, scene.meshes)
-            if m.tags and isinstance(m.tags.get("theta"), float) and w["cos_phi"] is not None
-            and w["cos_phi"] < m.tags["theta"] - WARN_MARGIN]
+        warnings += between_warnings(
+            scene.meshes, [w["cos_phi"] for w in named],
+            [f"({between} times sampled per interval) cos φ reaches {w['cos_phi']:.6f} "
+             f"({format_pose(w)})" if w["cos_phi"] is not None else "" for w in named])
     return per_mesh, summary, warnings
+
+
+def between_warnings(meshes: Sequence[Mesh], lowest: Sequence[float | None],
+                     found: Sequence[str]) -> list[str]:
+    """One line per tagged mesh whose ``lowest`` cos φ between keyframes (None: not
+    measured) is below its tag's Θ, which holds at the keyframes; ``found`` says how it
+    was measured and where, per mesh."""
+    return [f"mesh {mesh.name!r}: its tag's Θ = {mesh.tags['theta']:.6g} holds at the "
+            f"keyframes; between them {text}"
+            for mesh, low, text in zip(meshes, lowest, found)
+            if mesh.tags and isinstance(mesh.tags.get("theta"), float) and low is not None
+            and low < mesh.tags["theta"] - WARN_MARGIN]
 
 
 def format_pose(worst: dict) -> str:
