@@ -115,8 +115,16 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
             entry["between_proven"] = bound
         report["poses"]["mode"] = "animation"
         report["poses"]["between_proven"] = min(named, key=lambda b: b["cos_phi"]) if named else None
+        # a bound within its tolerance of the lowest can sit below a tag's Θ that a proof
+        # of Θ itself still reaches: only a failed proof of the tag's Θ is worth a warning
+        targets = [mesh.tags["theta"] if b and mesh.tags and isinstance(mesh.tags.get("theta"), float)
+                   and b["cos_phi"] < mesh.tags["theta"] else None
+                   for mesh, b in zip(scene.meshes, bounds)]
+        proofs = (between_bounds(scene, target=[-2.0 if t is None else t for t in targets])
+                  if any(t is not None for t in targets) else bounds)
+        failed = [t is not None and p["cos_phi"] < t for p, t in zip(proofs, targets)]
         report["warnings"] += posing.between_warnings(
-            scene.meshes, [b and b["cos_phi"] for b in bounds],
+            scene.meshes, [b["cos_phi"] if fails else None for b, fails in zip(bounds, failed)],
             [b and f"only cos φ ≥ {b['cos_phi']:.6f} is proven (animation {b['animation']!r}, "
                    f"near t = {b['time']:.4g} s)" for b in bounds])
     return report

@@ -9,7 +9,8 @@ measures the normals as the file stores them (decoded, dequantized: ``normals_de
 and ``normals_encoding`` of ``Mesh.info``), in every reader model of
 :data:`meshprep.export.READER_MODELS`, mesh space and every pose of the tag's
 ``poses.mode`` (:mod:`meshprep.poses`), exactly as :func:`meshprep.export.make_tags`
-measured them, and recomputes the fit for the tag's Θ.
+measured them (for ``animation``, every time between keyframes too, by the proof of
+:mod:`meshprep.motion`), and recomputes the fit for the tag's Θ.
 """
 
 from __future__ import annotations
@@ -78,6 +79,7 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
             posing = replace(scene, document=gltf_lod.reader_view(scene.document))
     names = {key: scene.meshes[members[0]].name.rsplit("/", 1)[0] if len(members) > 1
              else scene.meshes[members[0]].name for key, members in units.items()}
+    between = _between(posing, as_written)
     entries = []
     for key, members in units.items():
         parts = [scene.meshes[i] for i in members]
@@ -92,8 +94,38 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
         if mode is not None and mode not in pose_cache:
             pose_cache[mode] = poses.scene_poses(posing, mode)
         found = [pose_cache[mode][i] if mode else [] for i in members]
-        entries.append({**entry, **check_tag(tags, parts, found, as_written)})
+        checked = check_tag(tags, parts, found, as_written)
+        proven = [between[i] for i in members if between[i] is not None]
+        if mode == "animation" and proven and checked["theta"] is not None:
+            worst = min(proven, key=lambda bound: bound["cos_phi"])
+            checked["measured"] = min(checked["measured"], worst["cos_phi"])
+            if worst["cos_phi"] < checked["theta"]:
+                checked["status"] = "false"
+                checked["problems"].append(
+                    f"tag Θ = {checked['theta']!r} between keyframes: only cos φ ≥ "
+                    f"{worst['cos_phi']:.6f} is proven (animation {worst['animation']!r} "
+                    f"near t = {worst['time']:.4g} s)")
+        entries.append({**entry, **checked})
     return entries
+
+
+def _between(scene: Scene, as_written: bool) -> list[dict | None]:
+    """Per mesh: the proof of its tag's Θ at every time between keyframes
+    (:func:`meshprep.motion.between_bounds`) where its tag's ``poses.mode`` is
+    ``animation``, on the normals a reader sees; None elsewhere."""
+    targets = []
+    for mesh in scene.meshes:
+        tags = mesh.tags or {}
+        animated = (tags.get("poses") or {}).get("mode") == "animation"
+        targets.append(float(tags["theta"]) if animated and not _tag_problems(tags) else None)
+    if all(target is None for target in targets):
+        return [None] * len(scene.meshes)
+    from meshprep.motion import between_bounds  # (only for tags that cover the motion)
+
+    read = scene.with_meshes([mesh if as_written else replace(mesh, normals=reader_data(mesh)[0])
+                              for mesh in scene.meshes])
+    found = between_bounds(read, target=[-2.0 if t is None else t for t in targets])
+    return [None if t is None else bound for t, bound in zip(targets, found)]
 
 
 def check_tag(tags: dict, meshes: Sequence[Mesh],

@@ -22,11 +22,12 @@ of that sum bounds its cos φ at every such time.
 
 Samples sit at the middles of equal steps of each interval (inside it, where STEP
 channels hold their left value), first as many as put each allowance near
-:data:`MARGIN` (at most :data:`MAX_STEPS`); then, branch and bound, a step is halved
-while its bound is more than :data:`TOLERANCE` below the lowest cos φ sampled anywhere
-(a value the motion reaches), and an edge whose bound over a step clears that is not
-evaluated in its halves. Where a normal's length can reach zero within a step (a blend
-of joints turned apart) its allowance is π and the bound says so.
+:data:`MARGIN` (at most :data:`MAX_STEPS`); then, branch and bound, each (step, edge)
+pair is halved while its bound is more than :data:`TOLERANCE` below the lowest cos φ
+sampled anywhere (a value the motion reaches), or, proving a target, while it is below
+the target; a pair that clears it is not evaluated in the step's halves. Where a
+normal's length can reach zero within a step (a blend of joints turned apart) its
+allowance is π and the bound says so.
 The keyframes themselves, and the clamped times before the first and after the last, are
 the keyframe poses. The arithmetic is float64 as the vertex stage's model in
 :mod:`meshprep.poses`; :data:`READER_ROUNDING` is taken off for a float32 reader.
@@ -44,8 +45,10 @@ from meshprep.errors import MeshprepError
 from meshprep.export import READER_SPREAD
 from meshprep.mesh import Mesh, Scene
 
-#: The direction change a first sample's allowance aims at, in radians.
+#: The direction change a first sample's allowance aims at, in radians (bounding the
+#: lowest closely, and proving a target, where most pairs clear far above it).
 MARGIN = 2.0 ** -5
+PROOF_MARGIN = 2.0 ** -4
 #: Most steps an interval between keyframes starts with.
 MAX_STEPS = 256
 #: How far a step's bound may stay below the lowest cos φ sampled before it is halved.
@@ -57,14 +60,22 @@ MAX_HALVINGS = 12
 READER_ROUNDING = 2 * READER_SPREAD
 
 
-def between_bounds(scene: Scene, margin: float = MARGIN) -> list[dict | None]:
+def between_bounds(scene: Scene, margin: float | None = None,
+                   target: float | Sequence[float] | None = None) -> list[dict | None]:
     """Per mesh of ``scene``: a proven lower bound on its cos φ at every time between the
     keyframes of every animation (module docstring), or None where nothing is animated.
+
+    ``margin``: the first samples' aim (None: :data:`MARGIN`, or :data:`PROOF_MARGIN`
+    with a target). ``target`` (one, or one per mesh): prove ``cos φ ≥ target`` instead of bounding the
+    lowest closely: a step is
+    halved only while its bound is below ``target``, and one whose sample is below it (or
+    that stays unproven after :data:`MAX_HALVINGS`) is a failure, not halved further.
 
     Returns
     -------
     per mesh: ``{"cos_phi": bound, "samples": count, "animation": name, "time": the sample
-    nearest the lowest bound}`` (the bound without the keyframes themselves), or None
+    nearest the lowest bound, "failing": {animation index: (F,) sample times of the steps
+    that failed ``target``}}`` (the bound without the keyframes themselves), or None
     """
     out: list[dict | None] = [None] * len(scene.meshes)
     if scene.format not in ("gltf", "glb") or not scene.document:
@@ -75,6 +86,10 @@ def between_bounds(scene: Scene, margin: float = MARGIN) -> list[dict | None]:
     measured = [m for m, mesh in enumerate(scene.meshes)
                 if mesh.info.get("normals_source") != "flat" and len(mesh.faces)]
     sources = [scene.document["sources"][m][0] for m in range(len(scene.meshes))]
+    if margin is None:
+        margin = MARGIN if target is None else PROOF_MARGIN
+    targets = None if target is None else np.broadcast_to(
+        np.asarray(target, dtype=float), (len(scene.meshes),))
     for number, animation in enumerate(document.animations):
         name = animation.name or f"animation {number}"
         channels = drawing.channels(animation)
@@ -90,12 +105,18 @@ def between_bounds(scene: Scene, margin: float = MARGIN) -> list[dict | None]:
             moving = {m: rate for m in measured if (
                 rate := _mesh_rate(scene.meshes[m], drawing, rates, sources[m])) is not None}
             for m, found in (_sampled_bounds(scene, drawing, channels, part, moving, sources,
-                                             margin) if moving else {}).items():
+                                             margin, targets) if moving else {}).items():
                 found["animation"] = name
+                failing = found.pop("failing")
                 if out[m] is not None:
                     samples = out[m]["samples"] + found["samples"]
+                    failed = out[m]["failing"]
                     found = min(out[m], found, key=lambda entry: entry["cos_phi"])
-                    found["samples"] = samples
+                    found["samples"], found["failing"] = samples, failed
+                found.setdefault("failing", {})
+                if len(failing):
+                    found["failing"][number] = np.concatenate(
+                        [found["failing"].get(number, np.zeros(0)), failing])
                 out[m] = found
     return out
 
@@ -212,133 +233,288 @@ def _morph_bounds(drawing: posing._Drawing, rates: _Rates, node: int, normals: n
 
 
 def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys: np.ndarray,
-                    rates: dict[int, np.ndarray], sources: Sequence[int], margin: float
-                    ) -> dict[int, dict]:
-    """Bounds each mesh's cos φ over the intervals between ``keys`` by refining steps where
-    they could hold the lowest (each block of times posed once for all meshes).
+                    rates: dict[int, np.ndarray], sources: Sequence[int], margin: float,
+                    targets: np.ndarray | None = None) -> dict[int, dict]:
+    """Bounds each mesh's cos φ over the intervals between ``keys`` by halving steps where
+    an edge could hold the lowest.
 
     Every interval starts with steps whose allowances the rates put near ``margin`` at
-    the lengths the normals have at the interval's ends; a step is halved again while
-    its bound for some mesh is more than :data:`TOLERANCE` below the lowest cos φ sampled
-    so far in any mesh (a value the motion reaches), up to :data:`MAX_HALVINGS` times.
-    Each step's bound holds for all of it, so the lowest over the steps kept is a mesh's
-    bound: within the tolerance of its true lowest for the mesh that reaches the scene's,
-    at least the scene's lowest less the tolerance for the others."""
+    the lengths the normals have at the interval's ends. Each (step, edge) pair is then
+    halved again while its bound is more than :data:`TOLERANCE` below the lowest cos φ
+    sampled so far in any mesh (a value the motion reaches), up to :data:`MAX_HALVINGS`
+    times; only those pairs are evaluated in the halves (a bound over a step holds over
+    its halves). The lowest bound of the pairs closed is a mesh's bound: within the
+    tolerance of its true lowest for the mesh that reaches the scene's, at least the
+    scene's lowest less the tolerance for the others. With ``targets`` (per mesh of the
+    scene, as :func:`between_bounds` takes them) a mesh's threshold is its target plus
+    the readers' rounding instead, and a pair whose sample is below it fails at once."""
     meshes = list(rates)
     span = np.diff(keys)
-    at_keys: dict[int, list[np.ndarray]] = {m: [] for m in meshes}  # (T, V) blocks
-    for m, posed, _ in _posed_blocks(scene, drawing, channels, keys, meshes, sources):
-        at_keys[m].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
-    ends = {m: np.minimum(at[:-1], at[1:]) for m, at in
-            ((m, np.concatenate(parts)) for m, parts in at_keys.items())}
+    proof = _Proof(scene, drawing, channels, rates, sources,
+                   None if targets is None else targets[meshes])
+    at_keys: dict[int, list[np.ndarray]] = {k: [] for k in range(len(meshes))}  # (T, V) blocks
+    whole = [(*part, None) for part in proof.whole]
+    for k, posed, _ in _posed_blocks(drawing, channels, keys, whole, proof.skin_weights):
+        at_keys[k].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
     turn = np.zeros(len(span))  # radians per second, as the ends' lengths suggest
-    for m in meshes:
+    for k, m in enumerate(meshes):
+        at = np.concatenate(at_keys[k])
+        ends = np.minimum(at[:-1], at[1:])
         with np.errstate(divide="ignore", invalid="ignore"):
-            turn = np.maximum(turn, np.where(ends[m] > 0, rates[m] / ends[m], 0.0).max(axis=1))
+            turn = np.maximum(turn, np.where(ends > 0, rates[m] / ends, 0.0).max(axis=1))
     steps = np.clip(np.ceil(span * turn / (2 * margin)), 1, MAX_STEPS).astype(np.int64)
     interval = np.repeat(np.arange(len(span)), steps)
     width = span[interval] / steps[interval]
     left = keys[interval] + (np.arange(len(interval)) - np.repeat(np.cumsum(steps) - steps, steps)) * width
-    active = np.ones((len(interval), len(meshes)), dtype=bool)  # steps still refined, per mesh
-    lowest = np.full(len(meshes), np.inf)  # the lowest cos φ sampled, per mesh
-    bound = np.full(len(meshes), np.inf)  # the lowest bound of the steps finished, per mesh
-    where = np.zeros(len(meshes))
-    samples = 0
-    edges = {m: np.unique(np.sort(scene.meshes[m].faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2),
-                                  axis=1), axis=0) for m in meshes}  # a face's lowest is an edge's
-    # An edge whose bound over a step is at least the threshold (the lowest sampled, less
-    # the tolerance: it only falls) stays so over the step's halves: later passes skip it,
-    # its lowest such bound kept as a floor under the mesh's bound.
-    floor = np.full(len(meshes), np.inf)
-    for halving in range(MAX_HALVINGS + 1):
-        times = left + width / 2
-        samples += len(times)
-        step_bound = np.full((len(times), len(meshes)), np.inf)
-        open_meshes = [m for k, m in enumerate(meshes) if active[:, k].any()]
-        kept = {m: np.zeros(len(edges[m]), dtype=bool) for m in open_meshes}
-        for m, posed, first in _posed_blocks(scene, drawing, channels, times, open_meshes,
-                                             sources):
-            k = meshes.index(m)
-            chosen = slice(first, first + posed[0].shape[2])
-            half = (width[chosen] / 2)[:, None] * rates[m][interval[chosen]]  # (T, V)
-            for components in posed:
+    group = max(1, OPEN_PAIRS // max(sum(len(e) for e in proof.edges), 1))
+    for first in range(0, len(interval), group):  # (steps in groups: their pairs fit)
+        part = slice(first, first + group)
+        proof.run(left[part], width[part], interval[part])
+    return {m: {"cos_phi": float(proof.bound[k]) - READER_ROUNDING, "samples": proof.samples,
+                "time": float(proof.where[k]),
+                "failing": np.concatenate(proof.failing[k]) if proof.failing[k] else np.zeros(0)}
+            for k, m in enumerate(meshes)}
+
+
+#: Open pairs are evaluated as whole rows of every edge at their steps where at least
+#: one in this many is open (else gathered one by one).
+DENSE_SHARE = 8
+#: Most (step, edge) pairs a group of first steps holds, and that stay open for halving
+#: (past it, the pairs still open keep the bounds they have: valid, if looser).
+OPEN_PAIRS = 1 << 22
+
+
+class _Proof:
+    """The (step, edge) pairs of :func:`_sampled_bounds` for the meshes ``rates`` names,
+    halved while their bounds are below the threshold, and what they found: per mesh
+    ``lowest`` (the lowest cos φ sampled), ``bound`` (the lowest bound of the pairs
+    closed), ``where`` (its time) and ``failing`` (times of the pairs that failed a
+    target)."""
+
+    def __init__(self, scene: Scene, drawing: posing._Drawing, channels: list,
+                 rates: dict[int, np.ndarray], sources: Sequence[int], target: np.ndarray | None):
+        self.drawing, self.channels, self.target = drawing, channels, target
+        self.meshes = [scene.meshes[m] for m in rates]
+        self.rates = list(rates.values())
+        self.sources = [sources[m] for m in rates]
+        self.edges = [np.unique(np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1),
+                                axis=0) for mesh in self.meshes]  # a face's lowest is an edge's
+        #: every mesh whole: ``(index, glTF mesh, mesh, vertices, pairs per time)`` as
+        #: :func:`_posed_blocks` takes them
+        self.whole = [(k, source, mesh, None, len(edges)) for k, (source, mesh, edges)
+                      in enumerate(zip(self.sources, self.meshes, self.edges))]
+        self.skin_weights: dict = {}
+        count = len(self.meshes)
+        self.lowest, self.bound = np.full(count, np.inf), np.full(count, np.inf)
+        self.where = np.zeros(count)
+        self.failing: list[list[np.ndarray]] = [[] for _ in range(count)]
+        self.samples = 0
+
+    def run(self, left: np.ndarray, width: np.ndarray, interval: np.ndarray) -> None:
+        """Prove the steps ``[left, left + width)`` of intervals ``interval`` (S,)."""
+        opened: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(self.meshes)  # None: all
+        for halving in range(MAX_HALVINGS + 1):
+            times = left + width / 2
+            self.samples += len(times)
+            found = list(self._evaluate(times, width, interval, opened))
+            threshold = _threshold(self.lowest, self.target)
+            split = np.zeros(len(times), dtype=bool)
+            kept = []
+            for k, step, edge, low, dot in found:  # (pairs open as they were evaluated)
+                still = low < threshold[k]
+                stop = np.zeros_like(still) if self.target is None else still & (dot < threshold[k])
+                if halving == MAX_HALVINGS:
+                    stop = still
+                if self.target is not None and stop.any():
+                    self.failing[k].append(np.unique(times[step[stop]]))
+                self._close(k, low, times[step], ~still | stop)
+                keep = still & ~stop
+                split[step[keep]] = True
+                kept.append((k, step[keep], edge[keep], low[keep]))
+            if sum(len(step) for _, step, _, _ in kept) > OPEN_PAIRS:
+                for k, step, _, low in kept:  # too many to halve: their bounds stand
+                    self._close(k, low, times[step], np.ones(len(low), dtype=bool))
+                return
+            if not split.any():
+                return
+            # each split step in two halves, its open pairs in both
+            rank = np.cumsum(split) - 1
+            none = np.zeros(0, dtype=np.int64)
+            opened = [(none, none)] * len(self.meshes)
+            for k, step, edge, _ in kept:
+                halves = np.concatenate([2 * rank[step], 2 * rank[step] + 1])
+                order = np.argsort(halves, kind="stable")
+                opened[k] = (halves[order], np.concatenate([edge, edge])[order])
+            width = np.repeat(width[split] / 2, 2)
+            left = np.repeat(left[split], 2) + np.tile([0.0, 1.0], int(split.sum())) * width
+            interval = np.repeat(interval[split], 2)
+
+    def _close(self, k: int, low: np.ndarray, at: np.ndarray, closed: np.ndarray) -> None:
+        """Pairs of mesh ``k`` closed (where ``closed``) with their bounds ``low`` over the
+        steps sampled at ``at`` (broadcast to ``low``): the lowest lowers the mesh's bound."""
+        if closed.any():
+            lowest = int(np.argmin(np.where(closed, low, np.inf)))
+            if low.flat[lowest] < self.bound[k]:
+                self.bound[k] = low.flat[lowest]
+                self.where[k] = np.broadcast_to(at, low.shape).flat[lowest]
+
+    def _evaluate(self, times: np.ndarray, width: np.ndarray, interval: np.ndarray,
+                  opened: list[tuple[np.ndarray, np.ndarray] | None]):
+        """Per mesh with open pairs: ``(k, step, edge, low, dot)`` of each pair still
+        below the threshold, its bound over the step and its dot at the step's sample (all
+        pairs where ``opened[k]`` is None). Every mesh is posed at the steps its pairs
+        name only, all in one evaluation of the nodes per block of times; a mesh with
+        few open pairs, at the vertices they need only."""
+        parts, pairs = [], {}
+        for k, found in enumerate(opened):
+            if found is None:
+                parts.append((*self.whole[k], None))
+                pairs[k] = None
+                continue
+            step, edge = found
+            if not len(step):
+                continue
+            steps = np.unique(step)
+            if len(edge) * DENSE_SHARE >= len(self.edges[k]) * len(steps):  # whole rows are cheaper
+                mask = np.zeros((len(self.edges[k]), len(steps)), dtype=bool)
+                mask[edge, np.searchsorted(steps, step)] = True
+                parts.append((*self.whole[k], steps))
+                pairs[k] = mask
+                continue
+            vertices, ends = np.unique(self.edges[k][edge], return_inverse=True)
+            parts.append((k, self.sources[k], posing._posing_part(self.meshes[k], vertices),
+                          vertices, len(self.edges[k]), steps))
+            pairs[k] = (step, ends.reshape(-1, 2), edge)
+        if not parts:
+            return
+        collected: dict[int, list] = {k: [] for k in pairs}
+        for k, posed, columns in _posed_blocks(self.drawing, self.channels, times, parts,
+                                               self.skin_weights):
+            vertices, need = next((v, n) for j, _, _, v, _, n in parts if j == k)
+            rate = self.rates[k][interval[columns]]  # (T, V)
+            half = (width[columns] / 2)[:, None] * (rate if vertices is None else rate[:, vertices])
+            every = not isinstance(pairs[k], tuple)  # every edge at every step of the block
+            mask = t = None
+            if every:
+                ends = self.edges[k]
+                if pairs[k] is not None:
+                    mask = pairs[k][:, np.searchsorted(need, columns)]
+            else:
+                all_steps, all_ends, all_edges = pairs[k]
+                chosen = slice(*np.searchsorted(all_steps, [columns[0], columns[-1] + 1]))
+                t = np.searchsorted(columns, all_steps[chosen])
+                ends, edge = all_ends[chosen], all_edges[chosen]
+            low = dot = None
+            for components in posed:  # the lowest over a mesh's draws
                 length = np.sqrt(np.sum(components**2, axis=0)).T  # (T, V)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     allowance = np.where(length > half, half / (length - half), np.pi)
                     unit = components / length.T[None]
-                low, value = _edge_bounds(edges[m], unit, np.minimum(allowance, np.pi))  # (E, T)
-                step_bound[chosen, k] = np.minimum(step_bound[chosen, k], low.min(axis=0))
-                lowest[k] = min(lowest[k], float(value.min()))
-                skipped = low.min(axis=1) >= lowest.min() - TOLERANCE
-                kept[m] |= ~skipped
-                if skipped.any():
-                    floor[k] = min(floor[k], float(low[skipped].min()))
-        step_bound[~active] = np.inf  # (those steps' parents hold the bound for that mesh)
-        again = active & (step_bound < lowest.min() - TOLERANCE)  # (the scene's lowest)
-        finished = np.where(again, np.inf, step_bound)
-        better = finished.min(axis=0) < bound
-        where[better] = times[np.argmin(finished, axis=0)][better]
-        bound = np.minimum(bound, finished.min(axis=0))
-        refine = again.any(axis=1)
-        if not refine.any():
-            break
-        if halving == MAX_HALVINGS:  # the steps still open keep their bounds
-            worst = np.where(again, step_bound, np.inf)
-            lower = worst.min(axis=0) < bound
-            where[lower] = times[np.argmin(worst, axis=0)][lower]
-            bound = np.minimum(bound, worst.min(axis=0))
-            break
-        edges = {m: edges[m][kept[m]] if m in kept else edges[m] for m in edges}
-        # each open step in two halves, open for the meshes it was open for
-        interval, width = np.repeat(interval[refine], 2), np.repeat(width[refine] / 2, 2)
-        left = np.repeat(left[refine], 2) + np.tile([0.0, 1.0], int(refine.sum())) * width
-        active = np.repeat(again[refine], 2, axis=0)
-    return {m: {"cos_phi": float(min(bound[k], floor[k])) - READER_ROUNDING, "samples": samples,
-                "time": float(where[k])} for k, m in enumerate(meshes)}
+                one_low, one_dot = _edge_bounds(unit, np.minimum(allowance, np.pi), ends, t)
+                low = one_low if low is None else np.minimum(low, one_low)
+                dot = one_dot if dot is None else np.minimum(dot, one_dot)
+            if low is None:
+                continue
+            self.lowest[k] = min(self.lowest[k], float(dot.min(initial=np.inf)))
+            # pairs that meet the threshold now meet it at the pass's end (it only falls)
+            still = low < _threshold(self.lowest, self.target)[k]
+            closed = ~still
+            if mask is not None:  # (the others were closed before)
+                still &= mask
+                closed &= mask
+            self._close(k, low, times[columns][None] if every else times[columns[t]], closed)
+            if every:  # the open ones of (E, T) as pairs
+                edge, t = np.nonzero(still)
+                collected[k].append((columns[t], edge, low[edge, t], dot[edge, t]))
+            else:
+                collected[k].append((columns[t][still], edge[still], low[still], dot[still]))
+        for k, found in collected.items():
+            if found:
+                yield (k, *(np.concatenate(column) for column in zip(*found)))
 
 
-def _edge_bounds(edges: np.ndarray, unit: np.ndarray, allowance: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(E, T) the cosine of each of ``edges``' (E, 2) angle plus both ends' ``allowance``
-    (T, V) in [0, π], and (T,) the lowest dot itself; ``unit`` (3, V, T).
-    Without trigonometry per edge: ``cos(θ + β)`` from ``cos θ``, ``sin θ`` and the ends'
-    ``cos α``, ``sin α``, −1 once the sum reaches π."""
-    cos_a, sin_a = np.cos(allowance).T, np.sin(allowance).T  # (V, T)
-    a, b = edges[:, 0], edges[:, 1]
-    dot = np.clip(np.sum(unit[:, a] * unit[:, b], axis=0), -1.0, 1.0)  # (E, T)
+def _threshold(lowest: np.ndarray, target: np.ndarray | None) -> np.ndarray:
+    """(M,) the level a step's bound must reach per mesh: its ``target`` and the readers'
+    rounding, or within :data:`TOLERANCE` of the lowest cos φ sampled in any mesh."""
+    if target is None:
+        return np.full(len(lowest), lowest.min() - TOLERANCE)
+    return target + READER_ROUNDING
+
+
+def _edge_bounds(unit: np.ndarray, allowance: np.ndarray, ends: np.ndarray,
+                 t: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The cosine of each edge's angle plus both ends' ``allowance`` (T, V) in [0, π], and
+    the dot itself; ``unit`` (3, V, T), ``ends`` (E, 2) vertex indices: (E, T) for every
+    edge at every time, or (E,) with ``t`` (E,), each edge at its own time. Without
+    trigonometry per edge: ``cos(θ + β)`` from ``cos θ``, ``sin θ`` and the ends' ``cos α``,
+    ``sin α``, −1 once the sum reaches π."""
+    a, b = ends[:, 0], ends[:, 1]
+    if t is None:  # rows of (V, T) arrays, gathered whole
+        cos_a, sin_a, allowed = np.cos(allowance).T, np.sin(allowance).T, allowance.T
+        dot = np.sum(unit[:, a] * unit[:, b], axis=0)
+
+        def pick(values, v):
+            return values[v]
+    else:
+        cos_a, sin_a, allowed = np.cos(allowance), np.sin(allowance), allowance
+        dot = np.sum(unit[:, a, t] * unit[:, b, t], axis=0)
+
+        def pick(values, v):
+            return values[t, v]
+    dot = np.clip(dot, -1.0, 1.0)
     dot = np.where(np.isnan(dot), -1.0, dot)
     sin = np.sqrt(1.0 - dot * dot)
-    cos_beta = cos_a[a] * cos_a[b] - sin_a[a] * sin_a[b]
-    sin_beta = sin_a[a] * cos_a[b] + cos_a[a] * sin_a[b]
+    ca, cb, sa, sb = pick(cos_a, a), pick(cos_a, b), pick(sin_a, a), pick(sin_a, b)
+    cos_beta = ca * cb - sa * sb
+    sin_beta = sa * cb + ca * sb
     low = dot * cos_beta - sin * sin_beta
-    past = (sin * cos_beta + dot * sin_beta < 0) | (allowance.T[a] + allowance.T[b] >= np.pi)
-    return np.where(past, -1.0, low), dot.min(axis=0)
+    past = (sin * cos_beta + dot * sin_beta < 0) | (pick(allowed, a) + pick(allowed, b) >= np.pi)
+    return np.where(past, -1.0, low), dot
 
 
-def _posed_blocks(scene: Scene, drawing: posing._Drawing, channels: list, at: np.ndarray,
-                  meshes: Sequence[int], sources: Sequence[int]):
-    """The posed normals before normalization of ``meshes`` at the times ``at``, a block of
+def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, parts: list,
+                  skin_weights: dict):
+    """The posed normals before normalization of ``parts`` at times of ``at``, a block of
     times at a time (each block's node matrices evaluated once for all): per block and
-    mesh, ``(mesh, [(3, V, T) per draw], first time)``."""
-    # per time: each mesh's posed normals (3 × V, a few arrays) and its faces' edge terms
-    per_time = 64 * sum(scene.meshes[m].vertex_count for m in meshes) \
-        + 64 * max(len(scene.meshes[m].faces) for m in meshes)
-    block = max(1, posing.BLOCK_BYTES // per_time)
-    wanted = {sources[m] for m in meshes}
+    part, ``(index, [(3, V, T) per draw], the indices in at of those T times)``.
+
+    ``parts``: ``(index, glTF mesh, mesh, vertices, pairs per time, times)``: vertices
+    None for the whole mesh (whose sparse skin weights ``skin_weights`` keeps by
+    ``(index, joints)``), else the part of it they are; the most pairs evaluated per
+    time, for the block size; the sorted indices in ``at`` of the times it is posed at
+    (None: all)."""
+    # per time: every part's posed normals (3 × V, a few arrays), one part's pair terms
+    per_time = sum(64 * mesh.vertex_count for _, _, mesh, *_ in parts) \
+        + 160 * max(pairs for *_, pairs, _ in parts)
+    block = max(1, posing.BLOCK_BYTES // max(per_time, 1))
+    wanted = {source for _, source, *_ in parts}
     for first in range(0, len(at), block):
         times = at[first:first + block]
         draws: dict[int, list] = {}  # per glTF mesh, per draw: (inverses, morph weights)
         for index, linear, skinned, weights, _, _ in drawing.draws(channels, times):
-            if index not in wanted:
+            if index in wanted:
+                draws.setdefault(index, []).extend(
+                    (posing._inverse(linear[:, d]), skinned, weights[:, d])
+                    for d in range(linear.shape[1]))
+        for k, source, mesh, vertices, _, need in parts:
+            if need is None:
+                columns = np.arange(first, first + len(times))
+            else:
+                columns = need[np.searchsorted(need, first):np.searchsorted(need, first + len(times))]
+            if not len(columns):
                 continue
-            which, none = np.arange(len(times)), np.zeros(0, dtype=np.int64)
-            for d in range(linear.shape[1]):
-                inverse = posing._inverse(linear[:, d])
+            which, none = np.arange(len(columns)), np.zeros(0, dtype=np.int64)
+            posed = []
+            for inverse, skinned, weights in draws.get(source, []):
+                inverse, weights = inverse[columns - first], weights[columns - first]
                 empty = np.zeros((0, *inverse.shape[1:]))
-                draws.setdefault(index, []).append(
-                    ([(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)],
-                     weights[:, d]))
-        for m in meshes:
-            yield m, [posing._posed_components(scene.meshes[m], None, inverses, unit=False,
-                                               morph_weights=weights)
-                      for inverses, weights in draws.get(sources[m], [])], first
+                inverses = [(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)]
+                joints = inverse.shape[1] if skinned else 0
+                cached = None
+                if joints and vertices is None:
+                    if (k, joints) not in skin_weights:
+                        skin_weights[k, joints] = posing._weight_matrix(mesh, joints)
+                    cached = skin_weights[k, joints]
+                posed.append(posing._posed_components(mesh, None, inverses, cached, unit=False,
+                                                      morph_weights=weights))
+            yield k, posed, columns

@@ -166,7 +166,8 @@ def prepare(scene: Scene, settings: RefineSettings, target_format: str = "glb",
         settings = replace(settings, theta=choice["theta"], degrees=(choice["degree"],))
     else:
         meshes, reports = refine_scene(settings.theta)
-    refined = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
+    refined = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses,
+                        _last_proof(refine_scene, meshes, settings.theta))
     worst = min((m.tags for m in refined.meshes), key=lambda tags: tags["theta"])  # safe for all
     chosen = export.recommended(worst)
     repaired = sum(m.info.get("normals_repaired", 0) for m in scene.meshes)
@@ -185,8 +186,9 @@ def prepare(scene: Scene, settings: RefineSettings, target_format: str = "glb",
         "max_rel_error": chosen.max_rel_error,
         "max_rel_error_f32": chosen.max_rel_error_f32,
         "theta_achieved": worst["theta"],
-        "poses": poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
-                                 for p in found], worst["poses"]["mode"]),
+        "poses": {**poses.describe([p for found in {id(f): f for f in mesh_poses}.values()
+                                    for p in found], worst["poses"]["mode"]),
+                  **({"samples": worst["poses"]["samples"]} if "samples" in worst["poses"] else {})},
         "normals_repaired": repaired,
         "warnings": warnings(scene.meshes) + notes,
         "meshes": reports,
@@ -290,14 +292,107 @@ def scene_refiner(scene: Scene, settings: RefineSettings,
     levels = (skin.weight_levels(scene.document["gltf"], scene.document["sources"])
               if scene.format in ("gltf", "glb") and scene.document else None)
 
-    def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
-        return refine_meshes(scene.meshes, theta, mesh_poses=mesh_poses, weight_levels=levels,
+    def refine_with(theta: float, found: Sequence[Sequence[poses.Pose]] | None
+                    ) -> tuple[list[Mesh], list[dict]]:
+        return refine_meshes(scene.meshes, theta, mesh_poses=found, weight_levels=levels,
                              position=settings.position, shape_factor=settings.shape_factor,
                              triangles=settings.triangles,
                              max_faces=settings.max_faces,
                              knobs=Knobs(bytes_per_face=bytes_per_face,
                                          memory_share=MEMORY_SHARE * memory_share))
+
+    def refine_scene(theta: float) -> tuple[list[Mesh], list[dict]]:
+        if poses.covered(scene, settings.poses) != "animation":
+            return refine_with(theta, mesh_poses)
+        meshes, reports, proven = _refine_animated(
+            scene, theta, refine_with, mesh_poses or [[] for _ in scene.meshes],
+            levels or [None] * len(scene.meshes))
+        refine_scene.last_proof = (meshes, theta, proven)  # type: ignore[attr-defined]
+        return meshes, reports
+    refine_scene.last_proof = None  # type: ignore[attr-defined]  # (for tag_scene: see prepare)
     return refine_scene
+
+
+def _last_proof(refine_scene: planning.RefineScene, meshes: Sequence[Mesh], theta: float
+                ) -> list[dict | None] | None:
+    """The proof ``refine_scene`` (:func:`scene_refiner`) made for exactly ``meshes`` at
+    ``theta``, if it made one (``--poses animation``), for :func:`tag_scene`."""
+    last = getattr(refine_scene, "last_proof", None)
+    if last is None or last[1] != theta or len(last[0]) != len(meshes) \
+            or not all(a is b for a, b in zip(last[0], meshes)):
+        return None
+    return last[2]
+
+
+#: ``--poses animation`` refines this far above Θ (at most a quarter of 1 − Θ) in the
+#: poses it measures, so that the proof between them closes within its halvings.
+ANIMATION_MARGIN = 2.0 ** -14
+#: Most refinements ``--poses animation`` makes, each with the poses its proof failed at.
+MAX_PROOF_ROUNDS = 8
+
+
+def _refine_animated(scene: Scene, theta: float, refine_with, mesh_poses: Sequence[Sequence[poses.Pose]],
+                     levels: Sequence[int | None]) -> tuple[list[Mesh], list[dict], list]:
+    """``scene``'s meshes refined until ``cos φ ≥ theta`` is proven at every time of its
+    animations (:func:`proven_between`), through ``refine_with(Θ, poses)``; with their
+    refine reports and the proof.
+
+    Refined to Θ plus :data:`ANIMATION_MARGIN` at the keyframes, then again from the
+    input with the poses at every sample time where the proof failed added, until it
+    holds (at most :data:`MAX_PROOF_ROUNDS` times; one line if it never does)."""
+    aim = theta + min(ANIMATION_MARGIN, (1.0 - theta) / 4)
+    found, added = mesh_poses, {}
+    for _ in range(MAX_PROOF_ROUNDS):
+        meshes, reports = refine_with(aim, found)
+        bounds = proven_between(scene.with_meshes(meshes), levels, _first_new(scene), theta)
+        failing = [(number, times) for bound in bounds if bound
+                   for number, times in bound["failing"].items()]
+        if not failing:
+            return meshes, reports, bounds
+        for number, times in failing:
+            added[number] = np.unique(np.concatenate([added.get(number, np.zeros(0)), times]))
+        timed, joined = poses.scene_poses(scene, "animation", at=added), {}
+        found = [joined.setdefault((id(own), id(more)), [*own, *more])  # (shared as before)
+                 for own, more in zip(mesh_poses, timed)]
+    worst = min((b for b in bounds if b), key=lambda b: b["cos_phi"])
+    raise MeshprepError(f"cos φ ≥ {theta:.6g} between keyframes is still not proven after "
+                        f"{MAX_PROOF_ROUNDS} refinements (only cos φ ≥ {worst['cos_phi']:.6f}, "
+                        f"animation {worst['animation']!r} near t = {worst['time']:.4g} s); "
+                        "use --poses keyframes")
+
+
+def proven_between(scene: Scene, levels: Sequence[int | None], first_new: Sequence[int],
+                   target: float | None = None) -> list[dict | None]:
+    """Per mesh of ``scene``: :func:`meshprep.motion.between_bounds` (proving ``target``)
+    over the data readers pose (:func:`_posings` but the float64 data where a file stores
+    other values: as stored, as each reader dequantizes it), the lowest bound with every
+    failing time."""
+    from meshprep.motion import between_bounds  # (the bound is needed in this mode only)
+
+    variants = [found[1:] or found for found in
+                (_posings(mesh, level, new) for mesh, level, new in zip(scene.meshes, levels, first_new))]
+    out: list[dict | None] = [None] * len(scene.meshes)
+    for k in range(max((len(v) for v in variants), default=0)):
+        found = between_bounds(scene.with_meshes([v[min(k, len(v) - 1)] for v in variants]),
+                               target=target)
+        for i, bound in enumerate(found):
+            if bound is None:
+                continue
+            if out[i] is not None:
+                failing = out[i]["failing"]
+                for number, times in bound["failing"].items():
+                    failing[number] = np.concatenate([failing.get(number, np.zeros(0)), times])
+                samples = out[i]["samples"] + bound["samples"]
+                bound = {**min(out[i], bound, key=lambda b: b["cos_phi"]), "failing": failing,
+                         "samples": samples}
+            out[i] = bound
+    return out
+
+
+def _first_new(scene: Scene) -> list[int]:
+    """Per mesh: the index of its first vertex that refinement added (0: unknown, all)."""
+    originals = (scene.document or {}).get("originals") if scene.format in ("gltf", "glb") else None
+    return [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
 
 
 def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[int],
@@ -316,11 +411,17 @@ def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[in
     refine_scene = scene_refiner(scene, settings, mesh_poses)
     coarsen, extra = None, {}
     if max_distance is not None:
-        from meshprep.simplify import distance_budget, simplify_refined  # (it imports this module)
+        from meshprep.simplify import (  # (it imports this module)
+            ANIMATION_REFUSED,
+            distance_budget,
+            simplify_refined,
+        )
 
         if settings.position != "flat":
             raise MeshprepError(f"{source}: simplifying needs flat positions, not "
                                 f"{settings.position!r} (the distance bound assumes them)")
+        if settings.poses == "animation":
+            raise MeshprepError(f"{source}: {ANIMATION_REFUSED}")
         try:
             budget = distance_budget(max_distance, scene.meshes)
         except MeshprepError as error:
@@ -525,7 +626,8 @@ class _StoredHook:
 
 
 def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
-              mesh_poses: Sequence[Sequence[poses.Pose]] | None = None) -> Scene:
+              mesh_poses: Sequence[Sequence[poses.Pose]] | None = None,
+              proven: Sequence[dict | None] | None = None) -> Scene:
     """``scene`` with every mesh tagged for writing as ``target_format``.
 
     glTF to glTF: one tag per glTF mesh (over its primitives); a new glTF gets one per
@@ -533,7 +635,9 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     in mesh space and in every pose of ``mesh_poses`` (per mesh), posed from the float64
     data and from the data as a file stores it (:func:`_as_stored`), all poses of a block
     at once (:func:`meshprep.poses.pose_minima`), and its ``poses`` says
-    which.
+    which. For ``animation``, also at every time between keyframes
+    (:func:`proven_between`; ``proven``: that proof of ``settings.theta``, where the
+    caller made it for these meshes).
     """
     gltf_out = target_format in ("gltf", "glb")
     sources = (scene.document or {}).get("sources") if scene.format in ("gltf", "glb") else None
@@ -547,8 +651,10 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
     mode = poses.covered(scene, settings.poses) if gltf_out else "rest"
     levels = (skin.weight_levels(scene.document["gltf"], sources)
               if sources and scene.document else [None] * len(scene.meshes))
-    originals = (scene.document or {}).get("originals") if sources else None
-    first_new = [m.vertex_count for m in originals] if originals else [0] * len(scene.meshes)
+    first_new = _first_new(scene)
+    between = [None] * len(scene.meshes)
+    if mode == "animation":
+        between = proven or proven_between(scene, levels, first_new, settings.theta)
     for members in groups.values():
         views, measured, alike, lowest = [], {}, {}, 1.0
         for i in members:
@@ -569,10 +675,15 @@ def tag_scene(scene: Scene, settings: RefineSettings, target_format: str,
             # measured in the stored and unit models: the float32 ones are READER_SPREAD lower at most
             lowest = min(lowest, float(poses.pose_minima(posings, found, as_read=True).min())
                          - export.READER_SPREAD)
+        bounds = [between[i] for i in members if between[i] is not None]
+        lowest = min([lowest, *(bound["cos_phi"] for bound in bounds)])
+        # (one proof samples the scene's times for all its meshes)
+        samples = {"samples": max((b["samples"] for b in bounds), default=0)} if mode == "animation" else {}
         tags = export.make_tags([*(scene.meshes[i] for i in members), *views], settings.theta,
                                 settings.degrees, settings.max_error, settings.method,
                                 settings.domain, poses={**poses.describe(list(measured.values()), mode),
-                                                        **({} if gltf_out else {"animations": []})},
+                                                        **({} if gltf_out else {"animations": []}),
+                                                        **samples},
                                 lowest=lowest)
         sources = {normals_source(scene.meshes[i].info) for i in members}
         tags["normals_source"] = sources.pop() if len(sources) == 1 else "mixed"

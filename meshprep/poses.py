@@ -10,9 +10,10 @@ Which poses (``mode``)
     ``rest``: the scene as stored, every node and instance that draws the mesh, no
     animation. ``keyframes``: those, and again at every keyframe time of every glTF
     animation (each animation alone, its channels sampled as the spec interpolates them:
-    STEP, LINEAR with slerp for rotations, CUBICSPLINE). Between keyframes nothing is
-    sampled. The mesh's own (mesh-space) normals always count too, so a file without
-    nodes measures as before.
+    STEP, LINEAR with slerp for rotations, CUBICSPLINE). ``animation``: the keyframes'
+    poses, and every time between them as a proven bound (:mod:`meshprep.motion`). The
+    mesh's own (mesh-space) normals always count too, so a file without nodes measures
+    as before.
 
 The vertex stage, per the glTF 2.0 specification
     Morph targets first: ``n' = n + Σ w_i ΔN_i`` (targets without ``NORMAL`` leave
@@ -50,7 +51,7 @@ from meshprep.mesh import Mesh, Scene
 from meshprep.normals import as_float32
 
 #: Accepted values of ``mode``.
-POSE_MODES = ("rest", "keyframes")
+POSE_MODES = ("rest", "keyframes", "animation")
 
 #: Matrices and weights are compared rounded to this many decimals when poses are deduplicated.
 _KEY_DECIMALS = 9
@@ -76,12 +77,14 @@ class Pose:
     morph_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
-def scene_poses(scene: Scene, mode: str = "keyframes", between: int = 0) -> list[list[Pose]]:
+def scene_poses(scene: Scene, mode: str = "keyframes", between: int = 0,
+                at: dict[int, np.ndarray] | None = None) -> list[list[Pose]]:
     """The poses of every mesh of ``scene`` (one list per mesh; empty outside glTF).
 
     Primitives of one glTF mesh get the same list. ``between``: also sample this many
     evenly spaced times inside each interval between keyframes (the motion a player
-    draws between them; see ``benchmarks/bench_between.py``). A scene made in
+    draws between them; see ``benchmarks/bench_between.py``). ``at``: instead, the
+    poses at these times (animation index -> (T,) seconds) only. A scene made in
     memory may bring its own (``document["poses"]``: a trimesh scene's nodes,
     :mod:`meshprep.interop`).
     """
@@ -92,12 +95,13 @@ def scene_poses(scene: Scene, mode: str = "keyframes", between: int = 0) -> list
     if scene.format not in ("gltf", "glb") or not scene.document:
         return [[] for _ in scene.meshes]
     by_mesh = document_poses(scene.document["gltf"], scene.document["buffers"], mode,
-                             Path(scene.source), scene.document.get("json"), between)
+                             Path(scene.source), scene.document.get("json"), between, at)
     return [by_mesh.get(index, []) for index, _ in scene.document["sources"]]
 
 
 def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(""),
-                   source_json: dict | None = None, between: int = 0) -> dict[int, list[Pose]]:
+                   source_json: dict | None = None, between: int = 0,
+                   at: dict[int, np.ndarray] | None = None) -> dict[int, list[Pose]]:
     """glTF mesh index -> its poses that can change cos φ (see the module docstring).
 
     Every keyframe time of an animation is evaluated at once (in blocks of
@@ -111,10 +115,16 @@ def document_poses(document, buffers: list[bytes], mode: str, path: Path = Path(
     source_json : the file's own JSON, for what pygltflib drops on reading: ``node.weights``
         (a node's own rest morph weights, which take precedence over its mesh's)
     between : times sampled inside each interval between keyframes, besides them
+    at : instead of the rest pose and keyframes, the poses at these times (animation
+        index -> (T,) seconds)
     """
     drawing = _Drawing(document, buffers, path, source_json)
     samples: list[tuple[str | None, np.ndarray | None, list]] = [(None, None, [])]
-    if mode == "keyframes":
+    if at is not None:
+        samples = [(animation.name or f"animation {number}", np.unique(at[number]),
+                    drawing.channels(animation))
+                   for number, animation in enumerate(document.animations) if number in at]
+    elif mode != "rest":
         for number, animation in enumerate(document.animations):
             channels = drawing.channels(animation)
             times = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
@@ -522,9 +532,10 @@ def _worst(mesh: Mesh, poses: Sequence[Pose], minima: np.ndarray) -> dict:
 
 
 def covered(scene: Scene, mode: str) -> str:
-    """The poses ``mode`` covers in ``scene``: ``keyframes`` only where it has animations."""
+    """The poses ``mode`` covers in ``scene``: ``keyframes`` or ``animation`` only where it
+    has animations."""
     document = (scene.document or {}).get("gltf") if scene.format in ("gltf", "glb") else None
-    return "keyframes" if mode == "keyframes" and document and document.animations else "rest"
+    return mode if mode != "rest" and document and document.animations else "rest"
 
 
 def describe(poses: Sequence[Pose], mode: str) -> dict:
@@ -536,7 +547,7 @@ def describe(poses: Sequence[Pose], mode: str) -> dict:
 
     Returns
     -------
-    ``{"mode": "rest" | "keyframes", "count": distinct normal sets measured (mesh space
+    ``{"mode": "rest" | "keyframes" | "animation", "count": distinct normal sets measured (mesh space
     included), "animations": names of the animations with a pose that changes cos φ}``
     """
     animations = sorted({p.label["animation"] for p in poses} - {None})

@@ -847,12 +847,19 @@ def simplify_levels(source: str | Path,
         raise about(source, error, *[target for target, _, _ in levels]) from error
 
 
+#: Why simplify and plan's coarsening side refuse ``--poses animation``.
+ANIMATION_REFUSED = ("simplify checks its collapses at the keyframes, not between them: use "
+                     "--poses keyframes, or 'refine --poses animation' without simplifying")
+
+
 def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float | str]],
                      settings: RefineSettings, target_faces: int | None, ratio: float | None,
                      force: bool, unwritten: bool) -> list[dict]:
     started = time.perf_counter()
     if any(theta == "auto" for _, _, theta in levels) or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
+    if settings.poses == "animation":
+        raise MeshprepError(ANIMATION_REFUSED)
     if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
         # its collapse checks measure float normals: an encoding would need them as stored
         raise MeshprepError("simplify writes float32 normals, uncompressed: --compress and "

@@ -12,7 +12,7 @@ import meshprep
 from meshprep import io, poses
 from meshprep.analysis import PAPER_THETAS, check_theta
 from meshprep_cli.app import main, reports_errors
-from meshprep_cli.options import THETA, normals_option
+from meshprep_cli.options import THETA, normals_option, poses_option
 
 BAR_WIDTH = 40
 
@@ -28,12 +28,7 @@ BAR_WIDTH = 40
 @click.option("--bins", type=click.IntRange(1, 1000), default=20, show_default=True,
               help="Histogram bins over [-1, 1].")
 @click.option("--force", is_flag=True, help="Overwrite an existing --plot file.")
-@click.option("--poses", "pose_mode", type=click.Choice(("rest", "keyframes", "animation")),
-              default="keyframes", show_default=True,
-              help="Where cos φ is measured besides mesh space: every node and GPU instance "
-                   "that draws the mesh ('rest'), also every keyframe of every glTF animation "
-                   "('keyframes'), and also a proven lower bound at every time between them "
-                   "('animation').")
+@poses_option
 @click.option("--between", type=click.IntRange(0, 1024), default=0, show_default=True,
               help="Also measure this many evenly spaced times inside each interval between "
                    "keyframes, as a player interpolates them (a sample, not a bound; "
@@ -52,10 +47,11 @@ def inspect_command(path: Path, thetas: tuple[float, ...], as_json: bool, plot: 
     that reach the rasterizer have the lowest cos φ, and that cos φ. A meshprep tag
     that is false for the data (see 'meshprep check') gets a warning line.
 
-    Tags and refinement cover the keyframes. --poses animation also proves a lower
-    bound on cos φ at every time between them, as a player interpolates; --between N
-    samples N times inside each interval (a measurement, not a bound). Either warns of
-    a tagged mesh whose motion between keyframes goes below its Θ.
+    --poses animation also proves a lower bound on cos φ at every time between
+    keyframes, as a player interpolates; --between N samples N times inside each
+    interval (a measurement, not a bound). Either warns of a tagged mesh whose motion
+    between keyframes goes below its Θ (a tag of 'refine --poses animation' covers that
+    motion; one of --poses keyframes, the keyframes only).
 
     \b
     Example:

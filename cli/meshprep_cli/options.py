@@ -112,7 +112,9 @@ poses_option = click.option(
     "--poses", "pose_mode", type=click.Choice(POSE_MODES), default="keyframes", show_default=True,
     help="Where cos φ is measured besides mesh space: every node and GPU instance that draws "
          "the mesh ('rest'), and also every keyframe of every glTF animation (skins, morph "
-         "weights, node motion; 'keyframes', the same as 'rest' without animations).")
+         "weights, node motion; 'keyframes', the same as 'rest' without animations), and "
+         "also every time between keyframes as a player interpolates them, proven "
+         "('animation'; slower: LINEAR and STEP motion only).")
 
 
 def _normals_mode(value: str) -> str:

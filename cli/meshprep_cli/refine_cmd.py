@@ -36,6 +36,7 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
       meshprep refine duck.glb duck-pn.glb --theta 0.875 --position pn --shader glsl --json
       meshprep refine spot.obj spot-d1.obj --theta auto --degree 1 --max-error 0.5/255
       meshprep refine spot.obj spot-shaped.glb --theta 0.99 --triangles well-shaped
+      meshprep refine character.glb character-refined.glb --theta 0.875 --poses animation
     """
     report = refine_file(source, target, settings, force=force)
     for warning in report["warnings"]:
@@ -51,7 +52,14 @@ def refine_command(source: Path, target: Path, settings: RefineSettings, as_json
             f"{', auto' if report['auto'] else ''}); "
             f"degree {report['degree']} bound {report['max_rel_error_f32']:.3g} (float32); "
             f"{report['seconds']:.3f} s; Θ holds in {report['poses']['count']} pose(s) "
-            f"({report['poses']['mode']}){_angles(report)}")
+            f"({report['poses']['mode']}){_between(report)}{_angles(report)}")
+
+
+def _between(report: dict) -> str:
+    """The proof between keyframes of ``--poses animation``, as the text report shows it."""
+    if report["poses"].get("samples") is None:
+        return ""
+    return f" and at every time between keyframes (proven, {report['poses']['samples']:,} samples)"
 
 
 def _angles(report: dict) -> str:
