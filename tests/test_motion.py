@@ -155,3 +155,24 @@ def test_a_file_without_animation_proves_nothing_to_bound(shared_meshes):
                                        "animation"])
     assert result.exit_code == 0 and "nothing animated changes cos φ" in result.output
     assert motion.between_bounds(io.load(shared_meshes / "duck.glb")) == [None]
+
+
+@pytest.mark.parametrize("name", ["swing", "skin", "turn", "scale", "rigged"])
+def test_a_target_is_proven_below_the_motion_and_fails_above_it(shared_meshes, tmp_path, name):
+    """Proving a target (refine's and check's use): a target 2⁻⁹ under the close bound is
+    proven, with a bound at or above it and no failing time; one 2⁻⁹ above the lowest of
+    1,023 samples per interval fails, naming times inside the animation."""
+    if name == "rigged":
+        path = shared_meshes / SAMPLES["rigged"]
+    else:
+        path = {"swing": swinging_morph_file, "skin": bent_skin_file,
+                "turn": turning_under_a_squash,
+                "scale": lambda p: turning_under_a_squash(p, scale_to=0.5)}[name](tmp_path / "in.glb")
+    scene = io.load(path)
+    (close,) = motion.between_bounds(scene)[:1]
+    (proven,) = motion.between_bounds(scene, target=close["cos_phi"] - 2**-9)[:1]
+    assert proven["cos_phi"] >= close["cos_phi"] - 2**-9 and not proven["failing"]
+    truth = dense_lowest(scene)
+    (failed,) = motion.between_bounds(scene, target=truth + 2**-9)[:1]
+    times = np.concatenate(list(failed["failing"].values()))
+    assert failed["cos_phi"] < truth + 2**-9 and len(times) and (times >= 0).all()
