@@ -334,6 +334,8 @@ class _Proof:
             if sum(len(step) for _, step, _, _ in kept) > OPEN_PAIRS:
                 for k, step, _, low in kept:  # too many to halve: their bounds stand
                     self._close(k, low, times[step], np.ones(len(low), dtype=bool))
+                    if self.target is not None and len(step):  # (unproven: failed)
+                        self.failing[k].append(np.unique(times[step]))
                 return
             if not split.any():
                 return

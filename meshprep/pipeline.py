@@ -341,14 +341,17 @@ def _refine_animated(scene: Scene, theta: float, refine_with, mesh_poses: Sequen
     input with the poses at every sample time where the proof failed added, until it
     holds (at most :data:`MAX_PROOF_ROUNDS` times; one line if it never does)."""
     aim = theta + min(ANIMATION_MARGIN, (1.0 - theta) / 4)
-    found, added = mesh_poses, {}
-    for _ in range(MAX_PROOF_ROUNDS):
+    found, added, rounds = mesh_poses, {}, 0
+    while rounds < MAX_PROOF_ROUNDS:
+        rounds += 1
         meshes, reports = refine_with(aim, found)
         bounds = proven_between(scene.with_meshes(meshes), levels, _first_new(scene), theta)
         failing = [(number, times) for bound in bounds if bound
                    for number, times in bound["failing"].items()]
-        if not failing:
+        if not failing and all(b is None or b["cos_phi"] >= theta for b in bounds):
             return meshes, reports, bounds
+        if not failing:  # (a bound below Θ names the times it failed at)
+            break
         for number, times in failing:
             added[number] = np.unique(np.concatenate([added.get(number, np.zeros(0)), times]))
         timed, joined = poses.scene_poses(scene, "animation", at=added), {}
@@ -356,7 +359,7 @@ def _refine_animated(scene: Scene, theta: float, refine_with, mesh_poses: Sequen
                  for own, more in zip(mesh_poses, timed)]
     worst = min((b for b in bounds if b), key=lambda b: b["cos_phi"])
     raise MeshprepError(f"cos φ ≥ {theta:.6g} between keyframes is still not proven after "
-                        f"{MAX_PROOF_ROUNDS} refinements (only cos φ ≥ {worst['cos_phi']:.6f}, "
+                        f"{rounds} refinement(s) (only cos φ ≥ {worst['cos_phi']:.6f}, "
                         f"animation {worst['animation']!r} near t = {worst['time']:.4g} s); "
                         "use --poses keyframes")
 

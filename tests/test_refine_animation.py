@@ -120,3 +120,16 @@ def test_motion_it_cannot_prove_is_one_line_and_nothing_is_written(tmp_path, com
     assert result.exit_code == 1 and len(lines) == 1 and str(source) in lines[0], result.output
     assert ("through 0" if command == "refine" else "--poses keyframes") in lines[0]
     assert not target.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["in.glb"]
+
+
+def test_a_proof_still_failing_after_the_last_round_is_one_line(tmp_path, monkeypatch):
+    """The swinging morph needs a second refinement (with the poses where the first proof
+    failed); allowed one, refine says what is proven and where, and writes nothing."""
+    monkeypatch.setattr(pipeline, "MAX_PROOF_ROUNDS", 1)
+    source, target = swinging_morph_file(tmp_path / "swing.glb"), tmp_path / "out.glb"
+    result = CliRunner().invoke(main, ["refine", str(source), str(target), "--theta", "0.99",
+                                       "--poses", "animation"])
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 1 and len(lines) == 1 and str(source) in lines[0], result.output
+    assert "not proven after 1 refinement(s)" in lines[0] and "animation 'swing'" in lines[0]
+    assert not target.exists()
