@@ -19,6 +19,7 @@ from click.testing import CliRunner
 from gltf_reference import Gltf
 from meshprep_cli.commands import main
 from test_corpus import gltf_meshes, pose_cos_phi
+from test_export import error_codes, validate_gltf
 
 from meshprep.pipeline import RefineSettings, refine_file
 
@@ -165,3 +166,17 @@ def test_a_gltfpack_output_refined_is_tagged_true_for_a_float32_reader(shared_me
                  for n in (decoded, as_float32(decoded))) - 4 * 2.0**-53
     tag = io.load(out).meshes[0].tags["theta"]
     assert former > reader >= tag >= THETA
+
+
+def test_a_draco_input_written_uncompressed_has_the_bounds_of_its_decoded_data(shared_meshes, tmp_path):
+    """glTF-Transform's Draco keeps POSITION's bounds from before its quantization; Draco
+    holds no morph targets, so refining AnimatedMorphSphere writes that primitive
+    uncompressed, and its accessors must bound what they now hold (the validator's
+    ACCESSOR_MAX_MISMATCH otherwise): valid wherever the input was."""
+    source = shared_meshes / "gltf-samples/AnimatedMorphSphere/glTF-Binary/AnimatedMorphSphere.glb"
+    compressed = shipped("draco", source, tmp_path / "draco.glb")
+    out = tmp_path / "refined.glb"
+    result = run("refine", compressed, out, "--theta", "0.99")
+    assert result.exit_code == 0, result.output
+    before, after = map(error_codes, validate_gltf(compressed, out))
+    assert after <= before, (before, after)

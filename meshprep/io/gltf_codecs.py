@@ -252,6 +252,10 @@ def _decode_draco(path: Path, document: dict, buffers: list[bytes]) -> None:
         views.append({})
         packer.place(views[-1], values.astype(values.dtype.newbyteorder("<")).tobytes())
         accessor["bufferView"], accessor["byteOffset"] = len(views) - 1, 0
+        if values.dtype.kind == "f" and len(values) and "min" in accessor and "max" in accessor:
+            # an encoder states the bounds of its input, not of what its quantization decodes
+            # to; the accessor now holds the decoded values (written as they are, uncompressed)
+            accessor["min"], accessor["max"] = values.min(axis=0).tolist(), values.max(axis=0).tolist()
 
     for m, mesh in enumerate(document.get("meshes") or []):
         for primitive in mesh.get("primitives") or []:
