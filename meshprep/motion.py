@@ -88,6 +88,7 @@ def between_bounds(scene: Scene, margin: float | None = None,
     sources = [scene.document["sources"][m][0] for m in range(len(scene.meshes))]
     if margin is None:
         margin = MARGIN if target is None else PROOF_MARGIN
+    cache = _MeshCache()  # (every chunk of intervals poses the same meshes)
     targets = None if target is None else np.broadcast_to(
         np.asarray(target, dtype=float), (len(scene.meshes),))
     for number, animation in enumerate(document.animations):
@@ -105,7 +106,7 @@ def between_bounds(scene: Scene, margin: float | None = None,
             moving = {m: rate for m in measured if (
                 rate := _mesh_rate(scene.meshes[m], drawing, rates, sources[m])) is not None}
             for m, found in (_sampled_bounds(scene, drawing, channels, part, moving, sources,
-                                             margin, targets) if moving else {}).items():
+                                             margin, targets, cache) if moving else {}).items():
                 found["animation"] = name
                 failing = found.pop("failing")
                 if out[m] is not None:
@@ -234,7 +235,7 @@ def _morph_bounds(drawing: posing._Drawing, rates: _Rates, node: int, normals: n
 
 def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys: np.ndarray,
                     rates: dict[int, np.ndarray], sources: Sequence[int], margin: float,
-                    targets: np.ndarray | None = None) -> dict[int, dict]:
+                    targets: np.ndarray | None, cache: _MeshCache) -> dict[int, dict]:
     """Bounds each mesh's cos φ over the intervals between ``keys`` by halving steps where
     an edge could hold the lowest.
 
@@ -251,10 +252,10 @@ def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys
     meshes = list(rates)
     span = np.diff(keys)
     proof = _Proof(scene, drawing, channels, rates, sources,
-                   None if targets is None else targets[meshes])
+                   None if targets is None else targets[meshes], cache)
     at_keys: dict[int, list[np.ndarray]] = {k: [] for k in range(len(meshes))}  # (T, V) blocks
     whole = [(*part, None) for part in proof.whole]
-    for k, posed, _ in _posed_blocks(drawing, channels, keys, whole, proof.skin_weights):
+    for k, posed, _ in _posed_blocks(drawing, channels, keys, whole, cache):
         at_keys[k].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
     turn = np.zeros(len(span))  # radians per second, as the ends' lengths suggest
     for k, m in enumerate(meshes):
@@ -284,6 +285,28 @@ DENSE_SHARE = 8
 OPEN_PAIRS = 1 << 22
 
 
+class _MeshCache:
+    """What the proof reads of a scene's meshes, made once for all chunks of intervals:
+    each mesh's edges and its sparse skin weights (by the mesh, which the scene holds)."""
+
+    def __init__(self) -> None:
+        self._edges: dict[int, np.ndarray] = {}
+        self._weights: dict[tuple[int, int], object] = {}
+
+    def edges(self, mesh: Mesh) -> np.ndarray:
+        """(E, 2) the mesh's distinct edges (a face's lowest cos φ is an edge's)."""
+        if id(mesh) not in self._edges:
+            pairs = mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+            self._edges[id(mesh)] = np.unique(np.sort(pairs, axis=1), axis=0)
+        return self._edges[id(mesh)]
+
+    def skin_weights(self, mesh: Mesh, joints: int):
+        """:func:`meshprep.poses._weight_matrix` of the mesh for a skin of ``joints``."""
+        if (id(mesh), joints) not in self._weights:
+            self._weights[id(mesh), joints] = posing._weight_matrix(mesh, joints)
+        return self._weights[id(mesh), joints]
+
+
 class _Proof:
     """The (step, edge) pairs of :func:`_sampled_bounds` for the meshes ``rates`` names,
     halved while their bounds are below the threshold, and what they found: per mesh
@@ -292,18 +315,18 @@ class _Proof:
     target)."""
 
     def __init__(self, scene: Scene, drawing: posing._Drawing, channels: list,
-                 rates: dict[int, np.ndarray], sources: Sequence[int], target: np.ndarray | None):
+                 rates: dict[int, np.ndarray], sources: Sequence[int], target: np.ndarray | None,
+                 cache: _MeshCache):
         self.drawing, self.channels, self.target = drawing, channels, target
         self.meshes = [scene.meshes[m] for m in rates]
         self.rates = list(rates.values())
         self.sources = [sources[m] for m in rates]
-        self.edges = [np.unique(np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1),
-                                axis=0) for mesh in self.meshes]  # a face's lowest is an edge's
+        self.edges = [cache.edges(mesh) for mesh in self.meshes]
         #: every mesh whole: ``(index, glTF mesh, mesh, vertices, pairs per time)`` as
         #: :func:`_posed_blocks` takes them
         self.whole = [(k, source, mesh, None, len(edges)) for k, (source, mesh, edges)
                       in enumerate(zip(self.sources, self.meshes, self.edges))]
-        self.skin_weights: dict = {}
+        self.cache = cache
         count = len(self.meshes)
         self.lowest, self.bound = np.full(count, np.inf), np.full(count, np.inf)
         self.where = np.zeros(count)
@@ -391,7 +414,7 @@ class _Proof:
             return
         collected: dict[int, list] = {k: [] for k in pairs}
         for k, posed, columns in _posed_blocks(self.drawing, self.channels, times, parts,
-                                               self.skin_weights):
+                                               self.cache):
             vertices, need = next((v, n) for j, _, _, v, _, n in parts if j == k)
             rate = self.rates[k][interval[columns]]  # (T, V)
             half = (width[columns] / 2)[:, None] * (rate if vertices is None else rate[:, vertices])
@@ -475,14 +498,14 @@ def _edge_bounds(unit: np.ndarray, allowance: np.ndarray, ends: np.ndarray,
 
 
 def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, parts: list,
-                  skin_weights: dict):
+                  cache: _MeshCache):
     """The posed normals before normalization of ``parts`` at times of ``at``, a block of
     times at a time (each block's node matrices evaluated once for all): per block and
     part, ``(index, [(3, V, T) per draw], the indices in at of those T times)``.
 
     ``parts``: ``(index, glTF mesh, mesh, vertices, pairs per time, times)``: vertices
-    None for the whole mesh (whose sparse skin weights ``skin_weights`` keeps by
-    ``(index, joints)``), else the part of it they are; the most pairs evaluated per
+    None for the whole mesh (its sparse skin weights from ``cache``), else the part of it
+    they are; the most pairs evaluated per
     time, for the block size; the sorted indices in ``at`` of the times it is posed at
     (None: all)."""
     # per time: every part's posed normals (3 × V, a few arrays), one part's pair terms
@@ -512,11 +535,7 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
                 empty = np.zeros((0, *inverse.shape[1:]))
                 inverses = [(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)]
                 joints = inverse.shape[1] if skinned else 0
-                cached = None
-                if joints and vertices is None:
-                    if (k, joints) not in skin_weights:
-                        skin_weights[k, joints] = posing._weight_matrix(mesh, joints)
-                    cached = skin_weights[k, joints]
+                cached = cache.skin_weights(mesh, joints) if joints and vertices is None else None
                 posed.append(posing._posed_components(mesh, None, inverses, cached, unit=False,
                                                       morph_weights=weights))
             yield k, posed, columns
