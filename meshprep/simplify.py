@@ -490,7 +490,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     if free is not None:  # two new normals must not meet in a face: each was checked alone
         rank_v = np.full(places, np.inf)
         mixed = np.flatnonzero(~np.isnan(blended[:, 0]))
-        rank_v[pid[v[pick[mixed]]]] = mixed
+        np.minimum.at(rank_v, pid[v[pick[mixed]]], mixed)  # (two u may share a v)
         clash = around.min(rank_v)[pid[v[pick[mixed]]]] < mixed
         alone = np.ones(len(pick), dtype=bool)
         alone[mixed[clash]] = False

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from meshprep_cli.commands import main
 from test_export import error_codes, validate_gltf
@@ -80,6 +80,8 @@ def shared_positions(mesh: Mesh) -> set[tuple]:
 @given(base=st.sampled_from(["icosphere", "torus", "sheet"]), seed=st.integers(0, 2**32 - 1),
        charts=st.sampled_from([1, 2]), noise=st.floats(0.0, 0.05),
        theta=st.sampled_from([0.875, 0.96875, 0.99]), share=st.sampled_from([5e-4, 2e-3, 1e-2]))
+# two blended collapses onto one v hid a third's clash with it: two new normals met in a face
+@example(base="icosphere", seed=95, charts=1, noise=0.0, theta=0.96875, share=2e-3)
 def test_simplified_meshes_keep_theta_distance_topology_and_attributes(base, seed, charts, noise,
                                                                        theta, share):
     mesh = scan_like(base, seed, charts, noise)
