@@ -22,17 +22,21 @@ replaces, when a new face fails Θ, or when it could leave the distance budget.
 
 Distance: each face carries a bound ``e`` on its two-sided distance to the input. For a
 collapse, the old and new faces are projected along the old fan's average normal; where
-both are graphs over the ring polygon, the vertical gap between them (largest at ``u`` or
-where an old edge crosses a new one, :func:`_fan_distance`) bounds their two-sided
-distance ``D``. The new faces get ``max(e of u's faces) + D``, which the triangle
-inequality makes a true bound; a collapse is kept only if that is ``≤ E``.
+both are graphs over the ring polygon, each new face's vertical gap to the old faces under
+it (largest at ``u`` or where an old edge crosses one of its edges, :func:`_fan_distance`)
+bounds their distance both ways. A new face gets the largest ``e`` of the old faces under it
+plus its own gap, which the triangle inequality makes a true bound; a collapse is kept only
+if every new face's is ``≤ E``. (Bounding each new face by the old faces under it, not by
+the whole fan, leaves 14–26 % fewer faces on the bunny where the distance binds.)
 
 What ``e`` means: every point of the face is within ``e`` of the input, and every point ``x``
 of the input is assigned to a face ``f`` with ``d(x, f) ≤ e_f``. A collapse keeps both: a
-point of a new face is within ``D`` of the old fan, so within ``max e + D`` of the input; an
-input point assigned to an old face ``g`` is within ``e_g`` of a point of ``g``, which is
-within ``D`` of some new face. Bounds grow along chains of collapses, so with ``recertify``
-the passes, where they stop, re-base every ``e`` against the input (:func:`recertified`):
+point of a new face ``k`` is within its gap of a point of an old face ``g`` under it, so
+within ``e_g + gap_k`` of the input; an input point assigned to an old face ``g`` is within
+``e_g`` of a point of ``g``, which is within ``gap_k`` of a new face ``k`` over it (the new
+faces over ``g`` cover it), and is assigned to ``k``. Bounds grow along chains of
+collapses, so with ``recertify`` the passes, where they stop, re-base every ``e`` against
+the input (:func:`recertified`):
 ``max(min(e_f, c_f), r_f)``, ``c_f`` a certified bound on the distance from ``f`` to the input
 (a true forward bound, as ``e_f`` is: the smaller of two still is) and ``r_f`` the largest
 certified bound of the input pieces bounded against ``f`` (:mod:`meshprep.hausdorff`: the
@@ -282,7 +286,7 @@ def _passes(positions, faces, groups, error, pid, quadric, alive, stuck, removed
         if chosen is None:
             break
         passes += 1
-        u, v, bound, normal, failed, why = chosen
+        u, v, bounds, normal, failed, why = chosen
         changed = ~np.isnan(normal[:, 0])
         if changed.any():  # v takes the blended normal: in the mesh and in its unit form
             normals[v[changed]] = normal[changed]
@@ -292,7 +296,7 @@ def _passes(positions, faces, groups, error, pid, quadric, alive, stuck, removed
         blocked[failed] = why
         if not len(u):
             continue
-        faces, groups, error = _collapse(faces, groups, error, u, v, bound, count)
+        faces, groups, error = _collapse(faces, groups, error, u, v, bounds, count)
         quadric[pid[v]] += quadric[pid[u]]
         alive[u] = False
         removed[u] = True
@@ -402,8 +406,9 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     collapses, pick each one's cheapest valid collapse and the picks that can be applied
     together. None when no vertex is a candidate.
 
-    Returns ``(u, v, bound, normal, failed, why)``: the collapses (u onto v, new faces'
-    bound, v's new normal or NaN where it keeps its own), the candidates with no valid
+    Returns ``(u, v, bounds, normal, failed, why)``: the collapses (u onto v), the new
+    faces' bounds (``(u, a, e)``: the face that was ``(u, a, b)`` gets ``e``), v's new
+    normal or NaN where it keeps its own, the candidates with no valid
     collapse and, per failed one, (Θ: no collapse keeping the shape kept Θ; distance:
     the cheapest keeping Θ was too far).
     """
@@ -505,13 +510,15 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     rows = np.where(inside, rows, 0)
     rotated = np.take_along_axis(fan_face[rows], ((fan_corner % 3)[rows][..., None] + np.arange(3)) % 3,
                                  axis=2)
-    local = np.empty(len(pick))
+    fan_error = np.where(inside, error[fan_corner // 3][rows], -np.inf)  # (P, K) old faces' e
+    face_bound = np.empty(inside.shape)  # (P, K): each new face's e
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate projections: inf
         for part in _chunks(len(pick)):
-            local[part] = _fan_distance(positions[rotated[part]], inside[part],
-                                        (inside & stay[rows])[part], positions[v[pick[part]]])
-    fan_error = np.maximum.reduceat(error[cand_corner // 3], owner_starts)
-    bound = fan_error[cand_owner[pick]] + local
+            gap, overlap = _fan_distance(positions, rotated[part], inside[part],
+                                         (inside & stay[rows])[part], v[pick[part]])
+            face_bound[part] = np.where(overlap, fan_error[part][:, None, :], -np.inf).max(axis=2) + gap
+    face_bound = np.where(inside & stay[rows], face_bound, -np.inf)
+    bound = face_bound.max(axis=1)
     near_enough = bound <= max_distance
     rejected["distance"] += int((~near_enough).sum())
     failed = np.ones(len(chosen), dtype=bool)
@@ -519,11 +526,14 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     why = np.zeros((len(chosen), 2), dtype=bool)
     why[cand_owner[pick[~near_enough]], 1] = True  # its cheapest collapse keeping Θ
     why[:, 0] = np.logical_or.reduceat(shape_ok & ~theta_ok, owner_starts) & ~why[:, 1]
-    bound, pick, blended = bound[near_enough], pick[near_enough], blended[near_enough]
-    alone = _apart(around, pid[u[pick]], pid[v[pick]])
-    bound, pick, blended = bound[alone], pick[alone], blended[alone]
-    last = max(0, budget_faces) // 2 + (budget_faces % 2)  # 2 faces per collapse
-    return (u[pick[:last]], v[pick[:last]], bound[:last], blended[:last], chosen[failed],
+    kept = np.flatnonzero(near_enough)
+    kept = kept[_apart(around, pid[u[pick[kept]]], pid[v[pick[kept]]])]
+    kept = kept[:max(0, budget_faces) // 2 + (budget_faces % 2)]  # 2 faces per collapse
+    # each new face (v, a, b) by its old one's (u, a): u's next corner a names it in u's fan
+    new = (inside & stay[rows])[kept]
+    bounds = (np.repeat(u[pick[kept]], new.sum(axis=1)), rotated[kept][new][:, 1],
+              face_bound[kept][new])
+    return (u[pick[kept]], v[pick[kept]], bounds, blended[kept], chosen[failed],
             why[failed])
 
 
@@ -651,33 +661,45 @@ def _blend(sets: list[np.ndarray], theta: float, faces: np.ndarray, order: np.nd
     return chosen, found
 
 
-def _fan_distance(old: np.ndarray, inside: np.ndarray, stay: np.ndarray, target: np.ndarray
-                  ) -> np.ndarray:
-    """(M,) a bound on the two-sided Hausdorff distance between fans before and after
-    collapses u -> v; ``inf`` where none is proven.
+def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray,
+                  stay: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per new face of collapses u -> v, a bound on its vertical gap to the old fan, and
+    which old faces lie under it; the gap is ``inf`` where none is proven.
 
     Both fans are projected along the old fan's area-weighted normal. When every triangle
     of both projects with positive area and the old fan winds once around ``u``, both are
     graphs over the same polygon (the ring), so each point of one lies straight above or
     below a point of the other: the vertical gap bounds the distance both ways. The gap
-    is linear on each cell of the two triangulations' overlay, so it is largest at an
-    overlay vertex: a ring vertex or ``v`` (gap 0), ``u``, or where an old edge (u, a)
-    crosses a new edge (v, b).
+    is linear on each cell of the two triangulations' overlay, so over a new face it is
+    largest at an overlay vertex in it: a ring vertex or ``v`` (gap 0), ``u`` if it
+    projects into the face, or where an old edge (u, a) crosses one of the face's edges
+    from ``v``. So a point of new face ``k`` is within ``gap[k]`` of a point of an old face
+    whose projection overlaps ``k``'s, and a point of old face ``j`` within ``gap[k]`` of a
+    point of a new face ``k`` that overlaps it.
 
     Parameters
     ----------
-    old : (M, K, 3, 3) float64, each fan's old triangles (padded), corner 0 being ``u``
+    positions : (V, 3) float64
+    corners : (M, K, 3) int64, each fan's old triangles (padded), corner 0 being ``u``
     inside : (M, K) bool, which triangles exist
-    stay : (M, K) bool, those not on the edge (they become (v, a, b))
-    target : (M, 3) float64, the position of ``v``
+    stay : (M, K) bool, those not on the edge (they become (v, a, b), new face k)
+    target : (M,) int64, ``v``
+
+    Returns
+    -------
+    gap : (M, K) float64, per new face (meaningless where not ``stay``), rounding included
+    overlap : (M, K, K) bool, ``[m, k, j]``: the projections of new face ``k`` and old face
+        ``j`` share more than a boundary (up to rounding, which ``gap`` allows for: a
+        missed overlap is within rounding of one found)
     """
+    old = positions[corners]
     u = old[:, 0, 0]
     sides = np.cross(old[:, :, 1] - old[:, :, 0], old[:, :, 2] - old[:, :, 0])
     up = unit_length(np.where(inside[..., None], sides, 0.0).sum(axis=1))
     first = unit_length(np.cross(up, np.where(np.abs(up[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])))
     frame = np.stack([first, np.cross(up, first), up], axis=1)  # (M, 3, 3) rows: x, y, height
     local = np.einsum("mij,mk...j->mk...i", frame, old - u[:, None, None])  # u at the origin
-    flat_v = np.einsum("mij,mj->mi", frame, target - u)
+    flat_v = np.einsum("mij,mj->mi", frame, positions[target] - u)
     a, b = local[:, :, 1], local[:, :, 2]
     old_area = _cross2(a, b)
     new_area = _cross2(a - flat_v[:, None], b - flat_v[:, None])
@@ -691,21 +713,35 @@ def _fan_distance(old: np.ndarray, inside: np.ndarray, stay: np.ndarray, target:
     weight_b = 1 - weight_v - weight_a
     within = stay & (np.minimum(np.minimum(weight_v, weight_a), weight_b) >= -1e-9)
     height = weight_v * flat_v[:, None, 2] + weight_a * a[..., 2] + weight_b * b[..., 2]
-    gap_u = np.where(within, np.abs(height), -np.inf).max(axis=1)  # u's own height is 0
-    graphs &= np.isfinite(gap_u)
-    # old edges s·a_j (from u) against new edges v + t·(a_i - v): every new edge from v
-    # ends at the a of some new triangle
-    along = a[:, None, :, :] - flat_v[:, None, None, :]  # (M, 1, K, 3) new edge directions
-    old_edge = a[:, :, None, :]  # (M, K, 1, 3)
-    det = _cross2(old_edge, along)
-    s_old = _cross2(flat_v[:, None, None], along) / det
-    t_new = _cross2(flat_v[:, None, None], old_edge) / det
-    crossing = ((s_old >= 0) & (s_old <= 1) & (t_new >= 0) & (t_new <= 1)
-                & inside[:, :, None] & stay[:, None, :])
-    gap = np.abs(s_old * old_edge[..., 2] - flat_v[:, None, None, 2] - t_new * along[..., 2])
-    gap_cross = np.where(crossing, gap, 0.0).max(axis=(1, 2), initial=0.0)
+    gap = np.where(within, np.abs(height), 0.0)  # u's own height is 0
+    graphs &= within.any(axis=1)
+    # old edges s·a_j (from u: every spoke is some old face's a) against new face k's edges
+    # v + t·(a_k - v) and v + t·(b_k - v)
+    old_edge = a[:, :, None, :]  # (M, J, 1, 3)
+    crosses = np.zeros(inside.shape + inside.shape[1:], dtype=bool)  # (M, J, K)
+    spoke = corners[:, :, 1]  # (M, J): the spokes' ends
+    for corner, end in ((a, spoke), (b, corners[:, :, 2])):
+        along = corner[:, None, :, :] - flat_v[:, None, None, :]  # (M, 1, K, 3)
+        det = _cross2(old_edge, along)
+        s_old = _cross2(flat_v[:, None, None], along) / det
+        t_new = _cross2(flat_v[:, None, None], old_edge) / det
+        crossing = ((s_old >= 0) & (s_old <= 1) & (t_new >= 0) & (t_new <= 1)
+                    & inside[:, :, None] & stay[:, None, :])
+        height = np.abs(s_old * old_edge[..., 2] - flat_v[:, None, None, 2] - t_new * along[..., 2])
+        gap = np.maximum(gap, np.where(crossing, height, 0.0).max(axis=1, initial=0.0))
+        # (a spoke meeting the edge only at an end they share, v or a ring vertex, stays
+        # outside the face)
+        crosses |= crossing & (spoke[:, :, None] != end[:, None, :]) & (spoke != target[:, None])[..., None]
     margin = ROUNDING * np.where(inside[..., None, None], np.abs(local), 0.0).max(axis=(1, 2, 3))
-    return np.where(graphs, np.maximum(gap_u, gap_cross) + margin, np.inf)
+    gap = np.where(graphs[:, None], gap + margin[:, None], np.inf)
+    # Old face j is the ring polygon's part in the sector between its spokes to a_j and
+    # b_j, so a new face overlaps it when it is the face on the same ring side, holds u,
+    # or is crossed by one of those spokes (a spoke enters it through an edge from v)
+    after = np.argmax((corners[:, :, None, 2] == corners[:, None, :, 1]) & inside[:, None, :], axis=2)
+    crossed = crosses | np.take_along_axis(crosses, after[..., None], axis=1)  # spokes to a_j, b_j
+    overlap = (crossed.transpose(0, 2, 1) | within[:, :, None]
+               | np.eye(inside.shape[1], dtype=bool)) & stay[:, :, None] & inside[:, None, :]
+    return gap, overlap
 
 
 def _cross2(p: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -714,17 +750,23 @@ def _cross2(p: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 
 def _collapse(faces: np.ndarray, groups: np.ndarray, error: np.ndarray, u: np.ndarray,
-              v: np.ndarray, bound: np.ndarray, count: int
+              v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray, np.ndarray], count: int
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Apply independent collapses ``u -> v``: ``u``'s faces use ``v`` and get ``bound``,
-    the two on the edge are dropped."""
+    """Apply independent collapses ``u -> v``: ``u``'s faces use ``v``, each taking its
+    bound from ``bounds`` ((N,) each: ``u``, the corner ``a`` after ``u`` in the face, its
+    new ``e``), and the two on the edge are dropped."""
     target = np.full(count, -1, dtype=np.int64)
     target[u] = v
-    limit = np.zeros(count)
-    limit[u] = bound
     moved = target[faces]  # (F, 3): where a corner's vertex goes, -1 if it stays
-    error = np.where((moved >= 0).any(axis=1),
-                     np.where(moved >= 0, limit[faces], 0.0).max(axis=1), error)
+    rows = np.flatnonzero((moved >= 0).any(axis=1))  # one u per face: the u are apart
+    slot = np.argmax(moved[rows] >= 0, axis=1)
+    key = faces[rows, slot] * count + faces[rows, (slot + 1) % 3]
+    known = bounds[0] * count + bounds[1]
+    order = np.argsort(known)
+    at = np.minimum(np.searchsorted(known[order], key), max(len(known) - 1, 0))
+    error = error.copy()
+    # the two faces on the edge have no bound: they are dropped below
+    error[rows] = np.where(known[order][at] == key, bounds[2][order][at], np.inf) if len(known) else np.inf
     faces = np.where(moved >= 0, moved, faces)
     keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
     return faces[keep], groups[keep], error[keep]

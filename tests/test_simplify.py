@@ -20,6 +20,7 @@ from test_refine import is_watertight, unit
 from meshprep import export, io, shaders
 from meshprep.errors import MeshprepError
 from meshprep.export import achieved_theta
+from meshprep.hausdorff import point_triangle_distance
 from meshprep.lod import lod_path
 from meshprep.mesh import Mesh, Scene, position_ids
 from meshprep.pipeline import RefineSettings, refine_file
@@ -112,27 +113,52 @@ def test_a_fine_sphere_loses_most_faces_and_each_collapse_is_proven():
     assert hausdorff(mesh, out) <= report["distance_bound"] <= 0.01
 
 
-@settings(max_examples=30, deadline=None)
+def triangle_samples(triangles: np.ndarray, steps: int = 24) -> np.ndarray:
+    """(T, S, 3): points on a barycentric grid of each triangle (T, 3, 3), corners and edges
+    included."""
+    i, j = np.triu_indices(steps + 1)
+    weights = np.stack([(steps - j) / steps, (j - i) / steps, i / steps], axis=1)
+    return np.einsum("sk,tkd->tsd", weights, triangles)
+
+
+@settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), valence=st.integers(4, 9), bump=st.floats(0.0, 0.5),
-       wobble=st.floats(0.0, 0.5))
-def test_the_fan_distance_bound_is_never_beaten_by_sampled_points(seed, valence, bump, wobble):
+       wobble=st.floats(0.0, 0.5), to=st.integers(0, 8))
+def test_the_fan_distance_bound_is_never_beaten_by_sampled_points(seed, valence, bump, wobble, to):
+    """Each new face's gap bounds, both ways, its distance to the old faces said to lie
+    under it: every point of new face k is that close to one of them, and every point of
+    an old face that close to a new face over it."""
     rng = np.random.default_rng(seed)
     angles = np.sort(rng.uniform(0, 2 * np.pi, valence))
     if np.diff(np.concatenate([angles, [angles[0] + 2 * np.pi]])).max() > np.pi * 0.9:
         angles = np.linspace(0, 2 * np.pi, valence, endpoint=False)
     ring = np.c_[np.cos(angles), np.sin(angles), bump * rng.normal(size=valence)]
     u = np.r_[wobble * rng.uniform(-0.5, 0.5, 2), bump * rng.normal()]
+    v = to % valence
     old = np.array([[u, ring[i], ring[(i + 1) % valence]] for i in range(valence)])
-    stay = np.array([0 not in (i, (i + 1) % valence) for i in range(valence)])
+    stay = np.array([v not in (i, (i + 1) % valence) for i in range(valence)])
     with np.errstate(divide="ignore", invalid="ignore"):
-        bound = _fan_distance(old[None], np.ones((1, valence), bool), stay[None], ring[0][None])[0]
-    if not math.isfinite(bound):
+        corners = np.array([[valence, i, (i + 1) % valence] for i in range(valence)])
+        gap, overlap = _fan_distance(np.concatenate([ring, [u]]), corners[None],
+                                     np.ones((1, valence), bool), stay[None], np.array([v]))
+    gap, overlap = gap[0], overlap[0]
+    if not np.isfinite(gap[stay]).all():
         return  # not proven: the collapse is rejected
-    new = np.array([[ring[0], ring[i], ring[(i + 1) % valence]] for i in range(valence) if stay[i]])
-    one = Mesh(old.reshape(-1, 3), np.arange(3 * len(old)).reshape(-1, 3), np.zeros((3 * len(old), 3)))
-    two = Mesh(new.reshape(-1, 3), np.arange(3 * len(new)).reshape(-1, 3), np.zeros((3 * len(new), 3)))
-    # pymeshlab measures in float32: allow its rounding at this size (about 2)
-    assert hausdorff(one, two, samples=20_000) <= bound + MEASURE_ROUNDING * 4
+    new = old.copy()
+    new[:, 0] = ring[v]
+    old_points, new_points = triangle_samples(old), triangle_samples(new)
+    slack = 1e-12
+    for k in np.flatnonzero(stay):
+        under = np.flatnonzero(overlap[k])
+        assert len(under)
+        to_old = point_triangle_distance(new_points[k][:, None], old[under][None]).min(axis=1)
+        assert to_old.max() <= gap[k] + slack
+    for j in range(valence):
+        over = np.flatnonzero(overlap[:, j])
+        assert len(over)  # the new faces cover the old ones
+        excess = point_triangle_distance(old_points[j][:, None], new[over][None]) - gap[over]
+        assert excess.min(axis=1).max() <= slack
+    assert not overlap[~stay].any()
 
 
 def test_removable_leaves_borders_seams_and_non_manifold_vertices():
