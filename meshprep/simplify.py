@@ -698,7 +698,9 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
     up = unit_length(np.where(inside[..., None], sides, 0.0).sum(axis=1))
     first = unit_length(np.cross(up, np.where(np.abs(up[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])))
     frame = np.stack([first, np.cross(up, first), up], axis=1)  # (M, 3, 3) rows: x, y, height
-    local = np.einsum("mij,mk...j->mk...i", frame, old - u[:, None, None])  # u at the origin
+    count, slots = inside.shape
+    local = np.matmul((old - u[:, None, None]).reshape(count, -1, 3),
+                      frame.transpose(0, 2, 1)).reshape(old.shape)  # u at the origin
     flat_v = np.einsum("mij,mj->mi", frame, positions[target] - u)
     a, b = local[:, :, 1], local[:, :, 2]
     old_area = _cross2(a, b)
@@ -717,17 +719,18 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
     graphs &= within.any(axis=1)
     # old edges s·a_j (from u: every spoke is some old face's a) against new face k's edges
     # v + t·(a_k - v) and v + t·(b_k - v)
-    old_edge = a[:, :, None, :]  # (M, J, 1, 3)
-    crosses = np.zeros(inside.shape + inside.shape[1:], dtype=bool)  # (M, J, K)
+    ax, ay, az = (np.ascontiguousarray(a[..., i]) for i in range(3))  # (M, J) each
+    vx, vy, vz = (flat_v[:, i, None] for i in range(3))
+    crosses = np.zeros((count, slots, slots), dtype=bool)  # (M, J, K)
     spoke = corners[:, :, 1]  # (M, J): the spokes' ends
     for corner, end in ((a, spoke), (b, corners[:, :, 2])):
-        along = corner[:, None, :, :] - flat_v[:, None, None, :]  # (M, 1, K, 3)
-        det = _cross2(old_edge, along)
-        s_old = _cross2(flat_v[:, None, None], along) / det
-        t_new = _cross2(flat_v[:, None, None], old_edge) / det
+        lx, ly, lz = (corner[..., i] - flat_v[:, i, None] for i in range(3))  # (M, K) edge from v
+        det = ax[:, :, None] * ly[:, None, :] - ay[:, :, None] * lx[:, None, :]
+        s_old = (vx * ly - vy * lx)[:, None, :] / det
+        t_new = (vx * ay - vy * ax)[:, :, None] / det
         crossing = ((s_old >= 0) & (s_old <= 1) & (t_new >= 0) & (t_new <= 1)
                     & inside[:, :, None] & stay[:, None, :])
-        height = np.abs(s_old * old_edge[..., 2] - flat_v[:, None, None, 2] - t_new * along[..., 2])
+        height = np.abs(s_old * az[:, :, None] - vz[:, :, None] - t_new * lz[:, None, :])
         gap = np.maximum(gap, np.where(crossing, height, 0.0).max(axis=1, initial=0.0))
         # (a spoke meeting the edge only at an end they share, v or a ring vertex, stays
         # outside the face)
@@ -740,7 +743,7 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
     after = np.argmax((corners[:, :, None, 2] == corners[:, None, :, 1]) & inside[:, None, :], axis=2)
     crossed = crosses | np.take_along_axis(crosses, after[..., None], axis=1)  # spokes to a_j, b_j
     overlap = (crossed.transpose(0, 2, 1) | within[:, :, None]
-               | np.eye(inside.shape[1], dtype=bool)) & stay[:, :, None] & inside[:, None, :]
+               | np.eye(slots, dtype=bool)) & stay[:, :, None] & inside[:, None, :]
     return gap, overlap
 
 
