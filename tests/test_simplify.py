@@ -372,3 +372,27 @@ def test_the_report_gives_the_sha256_of_every_file_written(shared_meshes, tmp_pa
     assert {Path(p) for p in report["outputs"]} == written
     for path in written:
         assert report["outputs"][str(path)] == hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_path, monkeypatch):
+    """The last guard before writing: were a collapse ever to let a face below Θ, the file
+    is refused (one line), not tagged with the lower Θ."""
+    import meshprep.simplify as simplifier
+
+    sphere = trimesh.creation.icosphere(3)
+    source = tmp_path / "sphere.ply"
+    io.save(Scene([Mesh(sphere.vertices, sphere.faces, sphere.vertex_normals)]), source)
+    honest = simplifier.simplify
+
+    def tilted(mesh, *args, **kwargs):
+        out, report = honest(mesh, *args, **kwargs)
+        normals = out.normals.copy()
+        normals[out.faces[0, 0]] = unit(normals[out.faces[0, 0]] + [0.5, 0.0, 0.0])
+        return Mesh(out.positions, out.faces, normals, out.attributes), report
+
+    monkeypatch.setattr(simplifier, "simplify", tilted)
+    target = tmp_path / "out.ply"
+    with pytest.raises(MeshprepError, match="below Θ"):
+        simplify_file(source, target, RefineSettings(theta=0.96875), "0.5%")
+    assert not target.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sphere.ply"]
