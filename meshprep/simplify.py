@@ -511,13 +511,18 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     rotated = np.take_along_axis(fan_face[rows], ((fan_corner % 3)[rows][..., None] + np.arange(3)) % 3,
                                  axis=2)
     fan_error = np.where(inside, error[fan_corner // 3][rows], -np.inf)  # (P, K) old faces' e
-    face_bound = np.empty(inside.shape)  # (P, K): each new face's e
+    new = inside & stay[rows]
+    face_bound = np.full(inside.shape, -np.inf)  # (P, K): each new face's e
+    valence = counts[u[pick]]
     with np.errstate(divide="ignore", invalid="ignore"):  # degenerate projections: inf
-        for part in _chunks(len(pick)):
-            gap, overlap = _fan_distance(positions, rotated[part], inside[part],
-                                         (inside & stay[rows])[part], v[pick[part]])
-            face_bound[part] = np.where(overlap, fan_error[part][:, None, :], -np.inf).max(axis=2) + gap
-    face_bound = np.where(inside & stay[rows], face_bound, -np.inf)
+        for size in np.unique(valence):  # fans of one valence together: (n, K, K) unpadded
+            members = np.flatnonzero(valence == size)
+            for part in _chunks(len(members)):
+                at = members[part]
+                gap, overlap = _fan_distance(positions, rotated[at, :size], inside[at, :size],
+                                             new[at, :size], v[pick[at]])
+                face_bound[at, :size] = np.where(new[at, :size], np.where(
+                    overlap, fan_error[at, None, :size], -np.inf).max(axis=2) + gap, -np.inf)
     bound = face_bound.max(axis=1)
     near_enough = bound <= max_distance
     rejected["distance"] += int((~near_enough).sum())
@@ -530,7 +535,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
     kept = kept[_apart(around, pid[u[pick[kept]]], pid[v[pick[kept]]])]
     kept = kept[:max(0, budget_faces) // 2 + (budget_faces % 2)]  # 2 faces per collapse
     # each new face (v, a, b) by its old one's (u, a): u's next corner a names it in u's fan
-    new = (inside & stay[rows])[kept]
+    new = new[kept]
     bounds = (np.repeat(u[pick[kept]], new.sum(axis=1)), rotated[kept][new][:, 1],
               face_bound[kept][new])
     return (u[pick[kept]], v[pick[kept]], bounds, blended[kept], chosen[failed],
