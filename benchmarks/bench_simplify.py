@@ -13,7 +13,8 @@ For each Θ and E (a share of the bounding-box diagonal), three routes:
   (normals recomputed from the result, as pymeshlab does): its share of triangles failing Θ;
 - ``pml+refine``: the fewest faces pymeshlab reaches within the same E (a bisection over
   its target, each result measured), then refined to Θ (flat: the surface, so the
-  distance, is unchanged).
+  distance, is unchanged); its *failing Θ* also gives the share of pymeshlab's own output
+  that fails Θ (where that is ≤ 1 %, the geometric budget binds: the issue's 1.1× rows).
 
 Every route's Hausdorff distance to the input is measured the same way
 (:func:`meshprep.simplify.hausdorff`, both sides). Time: median over ``--repeat`` runs of the
@@ -155,7 +156,8 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
               f"{hausdorff(mesh, theirs) / budget:.2f} | {angles(theirs)} | "
               f"{theirs_time:.2f} | | |")
         print(f"{head} pml+refine | {repaired.face_count:,} (pml {fewest.face_count:,}) | "
-              f"{failing_share(repaired, theta):.1%} | {fewest_distance / budget:.2f} | "
+              f"{failing_share(repaired, theta):.1%} (pml {failing_share(fewest, theta):.1%}) | "
+              f"{fewest_distance / budget:.2f} | "
               f"{angles(repaired)} | | | |")
         sys.stdout.flush()
 
