@@ -780,9 +780,6 @@ def _collapse(faces: np.ndarray, groups: np.ndarray, error: np.ndarray, u: np.nd
     return faces[keep], groups[keep], error[keep]
 
 
-#: How far the reader models' margins may put a simplified mesh's measured Θ under its
-#: input's where every face still meets the check (:func:`simplify_refined`'s guard).
-THETA_ROUNDING = 4 * 2.0**-53
 #: pymeshlab measures distances in float32: a measured distance is within this share of
 #: the meshes' size (their largest absolute coordinate) of the exact one.
 MEASURE_ROUNDING = 2.0**-21
@@ -1007,11 +1004,6 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
         if measured > budget + slack:  # the bound is proven: this would be a bug, never shipped
             raise MeshprepError(f"mesh {mesh.name!r}: measured distance {measured:.6g} exceeds the "
                                 f"budget {budget:.6g}")
-        # every collapse keeps Θ as stored: a face below it would be a bug, never shipped
-        floor = min(theta, export.achieved_theta([mesh])) - THETA_ROUNDING
-        if (reached := export.achieved_theta([result])) < floor:
-            raise MeshprepError(f"mesh {mesh.name!r}: simplified to cos φ {reached:.6f}, below "
-                                f"Θ = {theta:.6f} (a bug: nothing is written)")
         meshes.append(result)
         reports.append({"name": mesh.name, **report, "faces_in": before.face_count,
                         "refined": mesh.face_count, "hausdorff": measured,

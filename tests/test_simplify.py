@@ -375,8 +375,8 @@ def test_the_report_gives_the_sha256_of_every_file_written(shared_meshes, tmp_pa
 
 
 def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_path, monkeypatch):
-    """The last guard before writing: were a collapse ever to let a face below Θ, the file
-    is refused (one line), not tagged with the lower Θ."""
+    """The tag's own measurement is the last guard before writing: were a collapse ever to
+    let a face below Θ, the file is refused (one line), not tagged with the lower Θ."""
     import meshprep.simplify as simplifier
 
     sphere = trimesh.creation.icosphere(3)
@@ -392,7 +392,7 @@ def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_pa
 
     monkeypatch.setattr(simplifier, "simplify", tilted)
     target = tmp_path / "out.ply"
-    with pytest.raises(MeshprepError, match="below Θ"):
+    with pytest.raises(MeshprepError, match="below the requested"):
         simplify_file(source, target, RefineSettings(theta=0.96875), "0.5%")
     assert not target.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sphere.ply"]
