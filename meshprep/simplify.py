@@ -83,6 +83,10 @@ from meshprep.refine.criterion import ArraySets
 #: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
 #: and no folds that shading would show.
 MAX_TURN_COS = 0.25
+#: A new face's smallest angle may be no smaller than 1°, or than that of the face it
+#: replaces where that one is already thinner (no slivers made: they shade badly and cost
+#: next to no faces to avoid, +0.3 % at most on the bunny).
+MIN_ANGLE_SINE = math.sin(math.radians(1.0))
 #: A new face whose doubled area is below this share of its longest side squared is
 #: degenerate and rejected.
 MIN_AREA_RATIO = 1e-6
@@ -581,9 +585,11 @@ def _check(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray, rings: _Ri
                                  np.einsum("ij,ij->i", opposite, opposite))
     turn = np.einsum("ij,ij->i", old_normal, new_normal)
     shape_ok = np.ones(len(old), dtype=bool)
-    shape_ok[stay] = ((new_size > MIN_AREA_RATIO * longest_squared)
-                      & (turn >= MAX_TURN_COS * new_size
-                         * np.sqrt(np.einsum("ij,ij->i", old_normal, old_normal))))
+    old_size = np.sqrt(np.einsum("ij,ij->i", old_normal, old_normal))
+    thin = _sine_squared(new_size, to_a, to_b, opposite) < np.minimum(
+        MIN_ANGLE_SINE**2, _sine_squared(old_size, pa - pu, pb - pu, opposite))
+    shape_ok[stay] = ((new_size > MIN_AREA_RATIO * longest_squared) & ~thin
+                      & (turn >= MAX_TURN_COS * new_size * old_size))
     new = old[stay]
     new[np.arange(len(new)), slot[stay]] = pv[stay]
     theta_ok = np.ones(len(old), dtype=bool)
@@ -591,6 +597,16 @@ def _check(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray, rings: _Ri
     shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
     theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
     return topology_ok, shape_ok, theta_ok
+
+
+def _sine_squared(size: np.ndarray, p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """(N,) sin² of each triangle's smallest angle, from twice its area ``size`` (N,) and its
+    sides ``p``, ``q``, ``r`` (N, 3): the angle opposite the shortest side, between the other
+    two (``size`` = their lengths' product times its sine)."""
+    squared = np.sort(np.stack([np.einsum("ij,ij->i", side, side) for side in (p, q, r)], axis=1),
+                      axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.nan_to_num(size**2 / (squared[:, 1] * squared[:, 2]))
 
 
 def _apart(around: _Rings, u: np.ndarray, v: np.ndarray) -> np.ndarray:

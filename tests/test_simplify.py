@@ -25,6 +25,7 @@ from meshprep.lod import lod_path
 from meshprep.mesh import Mesh, Scene, position_ids
 from meshprep.pipeline import RefineSettings, refine_file
 from meshprep.refine import refine
+from meshprep.refine.shape import smallest_angles
 from meshprep.simplify import (
     MEASURE_ROUNDING,
     _apart,
@@ -111,6 +112,20 @@ def test_a_fine_sphere_loses_most_faces_and_each_collapse_is_proven():
     assert out.face_count < mesh.face_count / 3
     assert report["binds"] in ("theta", "distance")
     assert hausdorff(mesh, out) <= report["distance_bound"] <= 0.01
+
+
+def test_no_sliver_is_made():
+    """A collapse may not make a face thinner than 1° (nor than the face it replaces): on a
+    slightly noisy fine sphere, whose own faces are far from that, none of the output is."""
+    sphere = trimesh.creation.icosphere(5)
+    rng = np.random.default_rng(0)
+    shape = trimesh.Trimesh(sphere.vertices * (1 + 0.003 * rng.normal(size=(len(sphere.vertices), 1))),
+                            sphere.faces)
+    mesh = Mesh(shape.vertices, shape.faces, shape.vertex_normals)
+    assert smallest_angles(mesh.positions, mesh.faces).min() > 20
+    out, report = simplify(mesh, 0.96875, 0.01)
+    assert out.face_count < mesh.face_count / 2
+    assert smallest_angles(out.positions, out.faces).min() >= 1.0
 
 
 def triangle_samples(triangles: np.ndarray, steps: int = 24) -> np.ndarray:
