@@ -811,19 +811,77 @@ def hausdorff(a: Mesh, b: Mesh, samples: int | None = None) -> float:
     other surface (pymeshlab's ``get_hausdorff_distance``, exact point-to-surface
     distances of ``samples`` points per side; default :data:`SAMPLES_PER_FACE` per face).
     A lower estimate of the true distance; :func:`simplify`'s ``distance_bound`` is an
-    upper one."""
-    import pymeshlab
+    upper one.
 
+    pymeshlab measures in float32 and crashes the process on a surface whose area is 0
+    there: both meshes are handed to it moved to their joint centre and scaled by a power of
+    two to unit size (the same distances, scaled back exactly), and a surface without area
+    (every face a point or a segment) is measured here instead (:func:`_sampled_distance`).
+    """
     if not len(a.faces) or not len(b.faces):
         return 0.0 if len(a.faces) == len(b.faces) else math.inf
+    both = np.concatenate([a.positions[a.faces].reshape(-1, 3), b.positions[b.faces].reshape(-1, 3)])
+    centre = (both.min(axis=0) + both.max(axis=0)) / 2
+    size = float(np.abs(both - centre).max())
+    scale = 2.0 ** math.ceil(math.log2(size)) if size > 0 else 1.0
+    frames = [((mesh.positions - centre) / scale, mesh.faces) for mesh in (a, b)]
+    if min(_area32(*frame) for frame in frames) <= AREA_FLOOR:
+        return scale * max(_sampled_distance(*frames[i], *frames[1 - i]) for i in (0, 1))
+    import pymeshlab
+
     meshes = pymeshlab.MeshSet()
-    for mesh in (a, b):
-        meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.positions, face_matrix=mesh.faces))
+    for positions, faces in frames:
+        meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=positions, face_matrix=faces))
     count = samples or max(MIN_SAMPLES, SAMPLES_PER_FACE * max(len(a.faces), len(b.faces)))
     far = pymeshlab.PercentageValue(100)  # the whole diagonal: no distance is left out
-    return max(float(meshes.get_hausdorff_distance(
+    return scale * max(float(meshes.get_hausdorff_distance(
         sampledmesh=i, targetmesh=1 - i, samplevert=True, sampleedge=True, sampleface=True,
         samplenum=count, maxdist=far)["max"]) for i in (0, 1))
+
+
+#: A surface of unit size whose float32 area is at most this has none for pymeshlab's
+#: sampling (its area-weighted choice of faces divides by it).
+AREA_FLOOR = 1e-20
+
+
+def _area32(positions: np.ndarray, faces: np.ndarray) -> float:
+    """The total area of the faces (F, 3) over ``positions`` (V, 3) in float32, as pymeshlab
+    computes it."""
+    corners = positions.astype(np.float32)[faces]
+    return float(np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]),
+                                axis=1).sum(dtype=np.float64) / 2)
+
+
+def _sampled_distance(positions: np.ndarray, faces: np.ndarray, other_positions: np.ndarray,
+                      other_faces: np.ndarray) -> float:
+    """The largest distance from the vertices, edge midpoints and centroids of one mesh's
+    faces to the other's surface, exact (a lower estimate of ``h(A → B)``): each point
+    against every triangle whose centroid could be nearer than the triangle of its nearest
+    centroid (within that distance plus the largest centroid-to-corner radius)."""
+    from scipy.spatial import cKDTree
+
+    from meshprep.hausdorff import point_triangle_distance
+
+    corners = positions[faces]
+    points = np.concatenate([corners.reshape(-1, 3), (corners + corners[:, [1, 2, 0]]).reshape(-1, 3) / 2,
+                             corners.mean(axis=1)])
+    triangles = other_positions[other_faces]
+    centroids = triangles.mean(axis=1)
+    radius = float(np.linalg.norm(triangles - centroids[:, None], axis=2).max())
+    tree = cKDTree(centroids)
+    _, nearest = tree.query(points)
+    first = point_triangle_distance(points, triangles[nearest])
+    reach = (first + radius) * (1 + 2.0**-20)  # (the tree's rounding is not the distance's)
+    worst = 0.0
+    for start in range(0, len(points), CHUNK):
+        part = slice(start, start + CHUNK)
+        found = tree.query_ball_point(points[part], reach[part])
+        owner = np.repeat(np.arange(len(found)), [len(f) for f in found])
+        near = np.concatenate([np.asarray(f, dtype=np.int64) for f in found] + [np.zeros(0, np.int64)])
+        distance = first[part].copy()
+        np.minimum.at(distance, owner, point_triangle_distance(points[part][owner], triangles[near]))
+        worst = max(worst, float(distance.max(initial=0.0)))
+    return worst
 
 
 def distance_budget(value: float | str, meshes: Sequence[Mesh]) -> float:

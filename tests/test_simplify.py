@@ -411,3 +411,49 @@ def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_pa
         simplify_file(source, target, RefineSettings(theta=0.96875), "0.5%")
     assert not target.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sphere.ply"]
+
+
+def test_hausdorff_measures_surfaces_pymeshlab_cannot():
+    """pymeshlab measures in float32 and crashed the process on a surface of no area there:
+    such surfaces (a point, a segment, a mesh scaled to 1e-150) are measured all the same,
+    and the measurement scales with the meshes."""
+    sphere = trimesh.creation.icosphere(2)
+    mesh = Mesh(sphere.vertices, sphere.faces, sphere.vertex_normals)
+    farther = Mesh(sphere.vertices * 1.25, sphere.faces, sphere.vertex_normals)
+    distance = hausdorff(mesh, farther)
+    assert 0.24 < distance <= 0.25 + 1e-6
+    for scale in (1e-150, 1e150):  # float32 underflows and overflows there
+        small = [Mesh(m.positions * scale, m.faces, m.normals) for m in (mesh, farther)]
+        assert hausdorff(*small) == pytest.approx(distance * scale, rel=1e-6)
+    point = Mesh(np.zeros((3, 3)), np.array([[0, 1, 2]]), unit(np.ones((3, 3))))
+    assert hausdorff(point, point) == 0.0
+    assert hausdorff(point, mesh) == pytest.approx(1.0)  # the centre to the sphere, and back
+    segment = Mesh(np.array([[0.0, 0, 0], [2, 0, 0], [1, 0, 0]]), np.array([[0, 1, 2]]),
+                   unit(np.ones((3, 3))))
+    assert hausdorff(segment, Mesh(segment.positions + [0, 0.5, 0], segment.faces,
+                                   segment.normals)) == pytest.approx(0.5)
+
+
+def test_a_gltf_whose_positions_read_as_zeros_simplifies_without_a_crash(shared_meshes, tmp_path):
+    """The fuzz's find: an accessor without a bufferView reads as zeros, so every vertex of
+    SimpleMorph sits at the origin; simplify measured it with pymeshlab and the process died
+    (SIGSEGV). Now it is written, its surface unchanged, or refused in one line."""
+    import shutil
+    import subprocess
+    import sys
+
+    folder = shutil.copytree(shared_meshes / "gltf-samples" / "SimpleMorph" / "glTF", tmp_path / "in")
+    document = json.loads((folder / "SimpleMorph.gltf").read_text())
+    position = document["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+    del document["accessors"][position]["bufferView"]
+    (folder / "SimpleMorph.gltf").write_text(json.dumps(document))
+    target = tmp_path / "out.glb"
+    done = subprocess.run([sys.executable, "-m", "meshprep_cli", "simplify",
+                           str(folder / "SimpleMorph.gltf"), str(target), "--theta", "0.9",
+                           "--max-distance", "0.5%"], capture_output=True, text=True)
+    assert done.returncode in (0, 1), done.stderr[-500:]
+    if done.returncode:
+        assert len(done.stderr.strip().splitlines()) == 1 and not target.exists()
+    else:
+        out = io.load(target).meshes[0]
+        assert np.all(out.positions == 0) and out.face_count == 1
