@@ -86,9 +86,19 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     finals = [target] if single else [lod_path(target, k) for k in range(len(budgets))]
     for path in finals:  # before any work
         io.check_targets(outputs(path, settings), force=force)
-    if single and _has_levels(source):
-        raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from a "
-                            "file without")
+    document = _document(source) if single else None
+    if document is not None:
+        from meshprep.io.gltf_codecs import DRACO, MESHOPT
+        from meshprep.io.gltf_lod import level_meshes
+
+        if level_meshes(document):
+            raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from "
+                                "a file without")
+        for codec in (c for c in document.get("extensionsUsed", []) if c in (*MESHOPT, DRACO)):
+            # the merge copies plain bufferViews and accessors, not compressed ones
+            raise MeshprepError(f"{source}: an MSFT_lod chain in one glTF cannot keep its "
+                                f"{codec} yet: write the levels as files of their own "
+                                "(--lod-files), each compressed as the input")
     if single:  # budgets of one kind (all lengths or all shares) compare before any work
         _check_order(target, budgets, _comparable(budgets))
     # an MSFT_lod level is a GLB in memory, never written as such
@@ -137,19 +147,20 @@ def _check_order(target: Path, budgets: Sequence[float | str], lengths: list[flo
                             f"distance budgets must increase, not {', '.join(map(str, budgets))}")
 
 
-def _has_levels(source: Path) -> bool:
-    """Whether the glTF ``source`` has ``MSFT_lod`` levels (its JSON alone is read)."""
+def _document(source: Path) -> dict | None:
+    """The JSON of the glTF ``source`` (its JSON alone is read); None for another format or
+    a file that does not read (the load's to report)."""
     suffix = source.suffix.lower()
     if suffix not in (".gltf", ".glb") or not source.is_file():
-        return False  # (a missing or unreadable file is the load's to report)
-    from meshprep.io.gltf_lod import level_meshes, unpack_glb
+        return None
+    from meshprep.io.gltf_lod import unpack_glb
 
     try:
         data = source.read_bytes()
         document = unpack_glb(data)[0] if suffix == ".glb" else json.loads(data)
     except (MeshprepError, ValueError):
-        return False
-    return isinstance(document, dict) and bool(level_meshes(document))
+        return None
+    return document if isinstance(document, dict) else None
 
 
 def _merged(target: Path, settings: RefineSettings, reports: list[dict],

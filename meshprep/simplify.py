@@ -994,6 +994,11 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
     for target, _, _ in levels:
         io.check_targets(outputs(target, settings), force=force)  # before any work
     scene = io.load(source, normals=settings.normals)
+    codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
+    if codecs and (settings.compress == "none" or settings.normal_bits == 32):
+        raise MeshprepError(f"{source}: simplify writes the input's own compression: "
+                            "--compress none and --normal-bits 32 are not supported by simplify "
+                            "yet for a compressed input")
     budgets = [distance_budget(max_distance, scene.meshes) for _, max_distance, _ in levels]
     mesh_poses = poses.scene_poses(scene, settings.poses)
     faces_in = sum(m.face_count for m in scene.meshes)

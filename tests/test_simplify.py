@@ -457,3 +457,49 @@ def test_a_gltf_whose_positions_read_as_zeros_simplifies_without_a_crash(shared_
     else:
         out = io.load(target).meshes[0]
         assert np.all(out.positions == 0) and out.face_count == 1
+
+
+COMPRESSED = Path(__file__).parent / "data" / "compressed"
+
+
+@pytest.mark.parametrize("name", ["spot_draco.glb", "spot_meshopt.glb", "spot_gltfpack_khr.glb",
+                                  "rigged_gltfpack_cc.glb"])
+def test_a_compressed_input_makes_lod_files_not_a_broken_merge(tmp_path, name):
+    """The fuzz's find: merging the levels of a Draco or meshopt input into one MSFT_lod glTF
+    failed (an internal IndexError, or a Draco error naming the output). It is refused in one
+    line before any work; --lod-files writes each level compressed as the input, tags true."""
+    source = COMPRESSED / name
+    merged = tmp_path / "chain.glb"
+    result = CliRunner().invoke(main, ["simplify", str(source), str(merged), "--theta", "0.9",
+                                       "--lod", "0.1%,1%"])
+    assert result.exit_code == 1 and len(result.stderr.strip().splitlines()) == 1
+    assert str(source) in result.stderr and "--lod-files" in result.stderr
+    assert list(tmp_path.iterdir()) == []
+    result = CliRunner().invoke(main, ["simplify", str(source), str(merged), "--theta", "0.9",
+                                       "--lod", "0.1%,1%", "--lod-files"])
+    assert result.exit_code == 0, result.stderr
+    used = set(json.loads(source.read_bytes()[20:20 + int.from_bytes(source.read_bytes()[12:16],
+                                                                     "little")])["extensionsUsed"])
+    for level in (0, 1):
+        path = lod_path(merged, level)
+        data = path.read_bytes()
+        document = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])
+        for family in ({"EXT_meshopt_compression", "KHR_meshopt_compression"},
+                       {"KHR_draco_mesh_compression"}):  # (meshopt is written as EXT_)
+            assert bool(used & family) == bool(set(document["extensionsUsed"]) & family)
+        assert CliRunner().invoke(main, ["check", str(path)]).exit_code == 0
+
+
+def test_simplify_refuses_to_ignore_compress_none_on_a_compressed_input(tmp_path, shared_meshes):
+    """simplify writes the input's own compression: --compress none on a compressed input was
+    silently ignored; it is refused. On an uncompressed input it is what happens anyway."""
+    out = tmp_path / "s.glb"
+    result = CliRunner().invoke(main, ["simplify", str(COMPRESSED / "spot_draco.glb"), str(out),
+                                       "--theta", "0.9", "--max-distance", "0.5%",
+                                       "--compress", "none"])
+    assert result.exit_code == 1 and "not supported by simplify" in result.stderr
+    assert not out.exists()
+    result = CliRunner().invoke(main, ["simplify", str(shared_meshes / "duck.glb"), str(out),
+                                       "--theta", "0.9", "--max-distance", "0.5%",
+                                       "--compress", "none"])
+    assert result.exit_code == 0, result.stderr
