@@ -108,6 +108,9 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
                               settings, target_faces, ratio, force=force or single,
                               unwritten=True)
     lengths = [report["max_distance"] for report in reports]
+    if single and len(lengths) > 1 and max(lengths) == 0:  # shares of a diagonal of 0
+        raise MeshprepError(f"{source}: its bounding box has no size, so every distance budget "
+                            "is 0: an MSFT_lod chain needs budgets that increase")
     if single:
         _check_order(target, budgets, lengths)
     files = {}
@@ -158,7 +161,7 @@ def _document(source: Path) -> dict | None:
     try:
         data = source.read_bytes()
         document = unpack_glb(data)[0] if suffix == ".glb" else json.loads(data)
-    except (MeshprepError, ValueError):
+    except (MeshprepError, ValueError, RecursionError):  # (JSON nested too deep)
         return None
     return document if isinstance(document, dict) else None
 

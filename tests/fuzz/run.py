@@ -43,6 +43,8 @@ COMMANDS = [
     ("refine-gltf", ["refine", "{in}", "{out}", "--theta", "0.9", "--shader", "glsl"], "o.gltf"),
     ("refine-ply", ["refine", "{in}", "{out}", "--theta", "0.9"], "o.ply"),
     ("refine-obj", ["refine", "{in}", "{out}", "--theta", "0.9"], "o.obj"),
+    # simplify, its Hausdorff measurement (pymeshlab) and the MSFT_lod merge
+    ("simplify-lod", ["simplify", "{in}", "{out}", "--theta", "0.9", "--lod", "0.1%,1%"], "o.glb"),
 ]
 
 
