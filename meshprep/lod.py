@@ -94,8 +94,10 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
         if level_meshes(document):
             raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from "
                                 "a file without")
-        for codec in (c for c in document.get("extensionsUsed", []) if c in (*MESHOPT, DRACO)):
-            # the merge copies plain bufferViews and accessors, not compressed ones
+        used = document.get("extensionsUsed")
+        codec = next((c for c in used if c in (*MESHOPT, DRACO)), None) \
+            if isinstance(used, list) else None
+        if codec is not None:  # the merge copies plain bufferViews and accessors only
             raise MeshprepError(f"{source}: an MSFT_lod chain in one glTF cannot keep its "
                                 f"{codec} yet: write the levels as files of their own "
                                 "(--lod-files), each compressed as the input")
