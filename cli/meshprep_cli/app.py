@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import functools
 import logging
@@ -54,11 +55,31 @@ def run() -> None:
     (a batch's pool, ``atexit``). A SIGINT or SIGTERM landing there would print a traceback
     from wherever it landed; it now ends the process as the signal's default does.
     """
+    sys.unraisablehook = _deliver_again
     try:
         main()
     finally:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, signal.SIG_DFL)
+
+
+def _deliver_again(unraisable: Any) -> None:
+    """A Ctrl-C or SIGTERM that lands in a finalizer or a weakref callback, where Python can
+    only print a traceback and drop it, is delivered again, to the code that runs next;
+    any other exception there is Python's to report."""
+    error = unraisable.exc_value
+    if isinstance(error, KeyboardInterrupt):
+        signum = signal.SIGINT
+    elif isinstance(error, SystemExit) and error.code == 128 + signal.SIGTERM:  # (_interrupted)
+        signum = signal.SIGTERM
+    else:
+        sys.__unraisablehook__(unraisable)
+        return
+    if signal.getsignal(signum) == signal.SIG_DFL:  # shutting down (run): as the default does
+        os.kill(os.getpid(), signum)
+    # Raised in this hook, it would be dropped again: another thread raises it in the main
+    # thread, which holds the GIL until it has left the finalizer.
+    _thread.start_new_thread(_thread.interrupt_main, (signum,))
 
 
 def _interrupted(signum: int, frame: object) -> None:
