@@ -218,6 +218,15 @@ def achieved_theta(meshes: Sequence[Mesh], lowest: float = 1.0) -> float:
     return max(-1.0, low - margin)
 
 
+class BelowTheta(MeshprepError):
+    """The meshes to tag meet only ``theta``, below the requested ``requested``."""
+
+    def __init__(self, theta: float, requested: float) -> None:
+        super().__init__(f"the mesh meets only Θ = {theta!r}, below the requested "
+                         f"{requested!r}: refine it first")
+        self.theta, self.requested = theta, requested
+
+
 def make_tags(
     meshes: Sequence[Mesh],
     theta_requested: float,
@@ -248,8 +257,7 @@ def make_tags(
     # Refinement reaches Θ in float64 and float32 as stored; a float32 normalization can
     # land up to 21·2⁻²⁴ < 2⁻¹⁹ lower (reader_cos_phi). The tag then states that lower Θ, and its fit.
     if theta + _MODEL_SPREAD < theta_requested:  # the measurement itself falls short
-        raise MeshprepError(f"the mesh meets only Θ = {theta!r}, below the requested "
-                            f"{theta_requested!r}: refine it first")
+        raise BelowTheta(theta, theta_requested)
     if degrees == "auto":
         chosen = next((f for f in (approx.fit(theta, n, method, domain)
                                    for n in range(approx.MAX_DEGREE + 1))

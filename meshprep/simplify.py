@@ -1017,7 +1017,13 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
         snippet_path = shader_path(target, settings.shader) if settings.shader else None
         meshes, mesh_reports = simplify_refined(scene, refined, float(theta), budget, cap,
                                                 mesh_poses)
-        tagged = tag_scene(scene.with_meshes(meshes), level_settings, target_format, mesh_poses)
+        try:
+            tagged = tag_scene(scene.with_meshes(meshes), level_settings, target_format,
+                               mesh_poses)
+        except export.BelowTheta as error:  # its input met Θ: the collapses' checks failed
+            raise MeshprepError(f"simplify left a triangle at Θ = {error.theta!r}, below the "
+                                f"requested {error.requested!r}: a bug in meshprep, please "
+                                "report it with this input") from error
         worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
         snippet = ({snippet_path: shaders.snippet(export.recommended(worst),
                                                   settings.shader).encode()}

@@ -391,7 +391,8 @@ def test_the_report_gives_the_sha256_of_every_file_written(shared_meshes, tmp_pa
 
 def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_path, monkeypatch):
     """The tag's own measurement is the last guard before writing: were a collapse ever to
-    let a face below Θ, the file is refused (one line), not tagged with the lower Θ."""
+    let a face below Θ, the file is refused (one line, calling it meshprep's bug, not the
+    input's), not tagged with the lower Θ."""
     import meshprep.simplify as simplifier
 
     sphere = trimesh.creation.icosphere(3)
@@ -407,8 +408,9 @@ def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_pa
 
     monkeypatch.setattr(simplifier, "simplify", tilted)
     target = tmp_path / "out.ply"
-    with pytest.raises(MeshprepError, match="below the requested"):
+    with pytest.raises(MeshprepError, match="below the requested .*a bug in meshprep") as raised:
         simplify_file(source, target, RefineSettings(theta=0.96875), "0.5%")
+    assert "refine it first" not in str(raised.value)  # the input met Θ: not the user's fault
     assert not target.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sphere.ply"]
 
