@@ -20,7 +20,11 @@
 Commands report wall and CPU seconds (user + system: what the process itself cost on a
 loaded machine) and peak resident memory.
 
-Run:  python benchmarks/bench_poses.py [--repeat 5] [--quick]
+4. ``--files``: instead, characters from other tools (the Khronos BrainStem, exported by
+   three.js, 59 primitives and 1,309 keyframes, is the issue's character): the three
+   commands (``refine --theta`` from ``--theta``) and ns per (face × pose).
+
+Run:  python benchmarks/bench_poses.py [--repeat 5] [--quick] [--files F.glb ... [--theta 0.875]]
 """
 
 from __future__ import annotations
@@ -141,11 +145,11 @@ def run_command(*args: str) -> tuple[float, float, float, str]:
                 int(Path(peak.name).read_text()) / 1024, output)
 
 
-def commands(path: Path, folder: Path, count: int) -> None:
-    """``inspect --poses rest``, ``inspect`` and ``refine --theta 0.9`` of ``path`` (the first
-    ``count``), one line each."""
+def commands(path: Path, folder: Path, count: int, theta: str = "0.9") -> None:
+    """``inspect --poses rest``, ``inspect`` and ``refine --theta THETA`` of ``path`` (the
+    first ``count``), one line each."""
     for args in (["inspect", str(path), "--poses", "rest"], ["inspect", str(path)],
-                 ["refine", str(path), str(folder / "out.glb"), "--theta", "0.9",
+                 ["refine", str(path), str(folder / "out.glb"), "--theta", theta,
                   "--force"])[:count]:
         seconds, cpu, mib, _ = run_command(*args)
         print(f"  meshprep {' '.join(a if '/' not in a else Path(a).name for a in args):<44} "
@@ -198,6 +202,20 @@ def character(repeat: int, quick: bool) -> None:
             ((15, 1309), (30, 1309), (59, 1309), (59, 327), (59, 654)), max(1, repeat // 2))
 
 
+def characters(paths: list[str], theta: str, repeat: int) -> None:
+    """Characters written by other tools (e.g. the Khronos BrainStem as three.js exports
+    it): the three commands, and every pose measured in ns per (face × pose)."""
+    for path in map(Path, paths):
+        scene = io.load(path)
+        pairs = face_poses(scene)
+        print(f"\n{path.name}: {len(scene.meshes)} meshes, "
+              f"{sum(m.face_count for m in scene.meshes):,} faces, {pairs:,} (face × pose) pairs")
+        with tempfile.TemporaryDirectory() as folder:
+            commands(path, Path(folder), 3, theta)
+        seconds = median_seconds(functools.partial(measure_all, scene), repeat)
+        print(f"  every pose measured: {seconds:.3f} s, {1e9 * seconds / pairs:.1f} ns/(face×pose)")
+
+
 def growth(what: str, make, sizes, repeat: int) -> None:
     """ns per (face × pose) of measuring every pose of ``make(count, keyframes)`` for each
     ``(count, keyframes)`` of ``sizes``: a flat column is growth linear in both."""
@@ -225,7 +243,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--quick", action="store_true", help="no refine of the character")
+    parser.add_argument("--files", nargs="*", default=[],
+                        help="characters from other tools: measure only these")
+    parser.add_argument("--theta", default="0.875", help="refine --theta for --files")
     args = parser.parse_args()
+    if args.files:
+        characters(args.files, args.theta, args.repeat)
+        return
     samples(args.repeat)
     character(args.repeat, args.quick)
     animated_nodes(args.repeat, args.quick)

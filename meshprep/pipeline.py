@@ -584,6 +584,7 @@ class _PoseHook:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
         self.stored = stored or {}  # (:func:`_stored_info`: quantized normals posed as stored)
         self.inverses = poses._inverses(found)
+        self.turns: dict[bytes, float] = {}  # (poses.rigid_turns: kept from round to round)
         self.attributes: dict[str, np.ndarray] = {}  # as stored, vertices so far
         self.done = 0
 
@@ -600,7 +601,7 @@ class _PoseHook:
         fixed = np.zeros(mesh.vertex_count, dtype=bool)
         fixed[:len(self.flat)] = self.flat
         return [poses.PoseNormals(posing, self.found, fixed if fixed.any() else None,
-                                  self.inverses)  # the posings a tag measures (tag_scene)
+                                  self.inverses, self.turns)  # the posings a tag measures (tag_scene)
                 for posing in _posings(replace(mesh, attributes=self.attributes, info=self.stored),
                                        self.levels, self.first_new)]
 

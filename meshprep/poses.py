@@ -318,9 +318,28 @@ class PoseNormals:
     as_read = True  # a tag reads posed normals in the stored and unit forms (pose_minima)
 
     def __init__(self, mesh: Mesh, poses: Sequence[Pose], fixed: np.ndarray | None = None,
-                 inverses: list[tuple[np.ndarray, np.ndarray]] | None = None) -> None:
+                 inverses: list[tuple[np.ndarray, np.ndarray]] | None = None,
+                 turns: dict[bytes, float] | None = None) -> None:
         self.mesh, self.poses, self.fixed = mesh, list(poses), fixed
         self.inverses = _inverses(self.poses) if inverses is None else inverses
+        self.turns = {} if turns is None else turns  # (:func:`rigid_turns`, by influences)
+
+    def rigid(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """How far the poses can turn the (K,) int64 ``vertices``' normals apart
+        (:func:`rigid_turns`): (K,) int64 groups (-1: none), (K,) float64 each group's
+        angle, and (K, 3) float64 the unit normals they are posed from; None where
+        morph targets change the normals."""
+        if any(key.endswith(":NORMAL") for key in self.mesh.attributes):
+            return None
+        part = _posing_part(self.mesh, vertices)
+        group, turn = rigid_turns(part, self.inverses, self.turns)
+        if self.fixed is not None:  # (posed as stored, not normalized: not bounded here)
+            group[self.fixed[vertices]] = -1
+        normals = part.normals
+        length = np.sqrt(np.einsum("ij,ij->i", normals, normals))[:, None]
+        unit = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+        group[length[:, 0] == 0] = -1
+        return group, turn, unit
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         """(B, K, 3) float64 normals of the (K,) int64 ``vertices`` in consecutive blocks
@@ -345,7 +364,76 @@ class PoseNormals:
     def take(self, kept: np.ndarray) -> PoseNormals:
         """The posed normals of the vertices ``kept`` (int64 indices), in that order."""
         return PoseNormals(_posing_part(self.mesh, kept), self.poses,
-                           None if self.fixed is None else self.fixed[kept], self.inverses)
+                           None if self.fixed is None else self.fixed[kept], self.inverses,
+                           self.turns)
+
+
+def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
+                known: dict[bytes, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Groups of ``mesh``'s vertices that every pose maps by one matrix, and how far the
+    poses can turn two unit normals of a group apart.
+
+    Vertices with the same skin influences (joints and weights) are posed by the same
+    matrix ``A`` in each pose (``Σ_k w_k J_k⁻ᵀ``, or a node's normal matrix). Its polar
+    form ``A = Q · c(I + F)`` has ``Q`` orthogonal (dots kept) and ``F`` symmetric with
+    ``‖F‖ ≤ δ = (σ₁ − σ₃)/(σ₁ + σ₃)`` (singular values), so ``A n`` lies within
+    ``arcsin δ`` of ``Q n`` for a unit ``n``; the angle between two posed unit normals is
+    at most their angle at rest plus ``2 arcsin δ`` (the *turn*, the largest over the
+    poses). A morph target changes the normals themselves: not covered here.
+
+    Parameters
+    ----------
+    inverses : :func:`_inverses` of the poses
+    known : turns found so far, by a group's influences (filled in)
+
+    Returns
+    -------
+    group : (V,) int64, equal for vertices of one group
+    turn : (V,) float64 radians, the turn of each vertex's group (π: no bound)
+    """
+    (_, plain), (skinned_poses, skinned) = inverses
+    if len(skinned):
+        joints, weights = skin.influences(mesh.attributes)
+        joints = np.where(weights != 0, joints, -1)
+        order = np.argsort(joints, axis=1, kind="stable")
+        weights = np.take_along_axis(np.where(weights != 0, weights, 0.0), order, axis=1)
+        rows = np.concatenate([np.take_along_axis(joints, order, axis=1),
+                               weights.view(np.int64)], axis=1)
+    else:
+        rows = np.zeros((mesh.vertex_count, 0), dtype=np.int64)
+    keys, group = np.unique(rows, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    turns = np.empty(len(keys))
+    for g, key in enumerate(keys):
+        found = known.get(key.tobytes())
+        if found is None:
+            width = len(key) // 2
+            maps = [plain] if len(plain) else []
+            if len(skinned):
+                chosen, blend = key[:width], key[width:].view(np.float64)
+                used = chosen >= 0
+                maps.append(np.einsum("k,pkij->pij", blend[used], skinned[:, chosen[used]]))
+            found = known[key.tobytes()] = _turn(np.concatenate(maps) if maps
+                                                 else np.eye(3)[None])
+        turns[g] = found
+    return group, turns[group]
+
+
+def _turn(maps: np.ndarray) -> float:
+    """``2 arcsin δ`` over the (P, 3, 3) ``maps`` (:func:`rigid_turns`); π where one is
+    singular or not finite. δ gets 1e-12 for the eigenvalues' own rounding."""
+    if not np.isfinite(maps).all():
+        return float(np.pi)
+    with np.errstate(all="ignore"):
+        # δ does not depend on scale: each map scaled to entries ≤ 1 first (no overflow)
+        largest = np.abs(maps).max(axis=(1, 2))[:, None, None]
+        maps = maps / np.where(largest > 0, largest, 1.0)
+        squares = np.linalg.eigvalsh(maps.swapaxes(-1, -2) @ maps)  # σ², ascending
+        if not np.isfinite(squares).all() or (squares[:, 0] <= 0).any():
+            return float(np.pi)
+        low, high = np.sqrt(squares[:, 0]), np.sqrt(squares[:, 2])
+        spread = float(((high - low) / (high + low)).max()) + 1e-12
+    return float(np.pi) if spread >= 1 else 2.0 * float(np.arcsin(spread))
 
 
 def _posing_part(mesh: Mesh, vertices: np.ndarray) -> Mesh:
@@ -443,7 +531,8 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
 
     Meshes drawn alike (a glTF mesh's primitives) share each block's pose matrices.
     Evaluated in blocks of poses whose posed normals and gathered corners stay within
-    :data:`BLOCK_BYTES`, faces in blocks of :data:`meshprep.analysis.CHUNK_FACES`.
+    :data:`BLOCK_BYTES`, edges (each once, :func:`_edges_that_can_be_lowest`) in blocks of
+    :data:`meshprep.analysis.CHUNK_FACES`.
     """
     out = np.ones((len(meshes), len(poses)))
     posed = [m for m, mesh in enumerate(meshes)
@@ -453,31 +542,66 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
             out[m] = _min_cos_phi(mesh.normals, mesh.faces)  # flat: as in mesh space
     if not posed or not len(poses):
         return out
-    per_pose = max(200 * meshes[m].vertex_count + 64 * min(len(meshes[m].faces), CHUNK_FACES)
-                   for m in posed)
+    # each mesh's edges that can matter, over the vertices they use (posed alone: a
+    # vertex's posed normal is the same numbers whatever is posed with it)
+    parts = {}
+    for m in posed:
+        used, local = np.unique(_edges_that_can_be_lowest(meshes[m], poses), return_inverse=True)
+        parts[m] = _posing_part(meshes[m], used), local.reshape(-1, 2)
+    per_pose = max(200 * part.vertex_count + 64 * min(len(edges), CHUNK_FACES)
+                   for part, edges in parts.values())
     step = max(1, BLOCK_BYTES // per_pose)
     for first in range(0, len(poses), step):
         block = poses[first:first + step]
         inverses = _inverses(block)
         for m in posed:
-            x, y, z = components = _posed_components(meshes[m], block, inverses)
+            part, edges = parts[m]
+            x, y, z = components = _posed_components(part, block, inverses)
             low = out[m, first:first + step]
             near = []  # (first corners, second corners, poses) of edges near their pose's lowest
-            for start in range(0, len(meshes[m].faces), CHUNK_FACES):
-                corners = meshes[m].faces[start:start + CHUNK_FACES].T
-                for i, j in ((0, 1), (1, 2), (2, 0)):
-                    a, b = corners[i], corners[j]
-                    dot = x[a] * x[b]
-                    dot += y[a] * y[b]
-                    dot += z[a] * z[b]
-                    np.minimum(low, dot.min(axis=0), out=low)
-                    if as_read:  # (the lowest only falls: this keeps every edge that can matter)
-                        rows, at = np.nonzero(dot < low + _AS_READ_WINDOW)
-                        near.append((a[rows], b[rows], at))
+            for start in range(0, len(edges), CHUNK_FACES):
+                a, b = edges[start:start + CHUNK_FACES].T
+                dot = x[a] * x[b]
+                dot += y[a] * y[b]
+                dot += z[a] * z[b]
+                np.minimum(low, dot.min(axis=0), out=low)
+                if as_read:  # (the lowest only falls: this keeps every edge that can matter)
+                    rows, at = np.nonzero(dot < low + _AS_READ_WINDOW)
+                    near.append((a[rows], b[rows], at))
             if near:
                 a, b, at = (np.concatenate(part) for part in zip(*near))
                 np.minimum.at(low, at, _read_dots(components[:, a, at], components[:, b, at]))
     return out
+
+
+def _edges_that_can_be_lowest(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
+    """(E, 2) int64: ``mesh``'s edges, each once, less those no pose can make the lowest.
+
+    Rigidly posed edges (:func:`rigid_turns`) have a posed dot within
+    ``[cos(α + turn), cos(max(α − turn, 0))]`` in every pose. Each pose's lowest dot is
+    then at most the smallest upper end ``U``, so an edge whose lower end clears ``U`` by
+    the forms' window (:data:`_AS_READ_WINDOW`) and 1e-7 for rounding is neither a pose's
+    lowest nor near it (:func:`pose_minima` gives the same minima without it). The dot of
+    ``(a, b)`` is the dot of ``(b, a)``, bit for bit: each edge once.
+    """
+    pairs = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    pairs = np.unique(pairs, axis=0)
+    if any(key.endswith(":NORMAL") for key in mesh.attributes) or not len(pairs):
+        return pairs
+    group, turn = rigid_turns(mesh, _inverses(poses), {})
+    length = np.sqrt(np.einsum("ij,ij->i", mesh.normals, mesh.normals))
+    a, b = pairs.T
+    rigid = (group[a] == group[b]) & (length[a] > 0) & (length[b] > 0)
+    if not rigid.any():
+        return pairs
+    a, b, spread = a[rigid], b[rigid], turn[a[rigid]]
+    rest = np.einsum("ij,ij->i", mesh.normals[a], mesh.normals[b]) / (length[a] * length[b])
+    angle = np.arccos(np.clip(rest, -1.0, 1.0))
+    lower = np.cos(np.minimum(angle + spread, np.pi))
+    upper = np.cos(np.maximum(angle - spread, 0.0))
+    cleared = np.zeros(len(pairs), dtype=bool)
+    cleared[np.flatnonzero(rigid)] = lower >= upper.min() + _AS_READ_WINDOW + 1e-7
+    return pairs[~cleared]
 
 
 #: The float32 rounding of unit vectors moves their dot by at most 2⁻²³ and scaling the

@@ -57,7 +57,11 @@ STORED_DOT_WINDOW = 2.0**-19
 
 
 class NormalSets(Protocol):
-    """Normal sets of a mesh's vertices (one per pose), given a block of sets at a time."""
+    """Normal sets of a mesh's vertices (one per pose), given a block of sets at a time.
+
+    Posed sets may also say which vertices every pose maps alike, and how far apart it can
+    turn their normals (``rigid``, as :meth:`meshprep.poses.PoseNormals.rigid`): rows of
+    those are bounded from rest where the bound clears Θ (:func:`_rigid_bounds`)."""
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         """(B, K, 3) float64 normals of the (K,) int64 ``vertices`` in consecutive blocks
@@ -140,7 +144,7 @@ class Criterion:
         dots = face_edge_dots(self.normals, faces)
         if self.check_stored:
             dots = _lowered_to_stored(dots, self.normals, faces, self.theta)
-        low = self.lowest(faces, _edge_dots)
+        low = self.lowest(faces, _edge_dots, ignored=dots < self.theta)
         return edges_failing([dots] if low is None else [dots, low], self.theta)
 
     def lowered(self, dots: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -156,11 +160,12 @@ class Criterion:
         dots = self.lowered(np.einsum("ij,ij->i", self.normals[first], self.normals[second]),
                             first, second)
         low = self.lowest(np.stack([first, second], axis=1),
-                          lambda pairs: np.einsum("ij,ij->i", pairs[:, 0], pairs[:, 1]))
+                          lambda pairs: np.einsum("ij,ij->i", pairs[:, 0], pairs[:, 1]),
+                          ignored=dots < self.theta)
         return dots if low is None else np.minimum(dots, low)
 
-    def lowest(self, index: np.ndarray, measure: Callable[[np.ndarray], np.ndarray]
-               ) -> np.ndarray | None:
+    def lowest(self, index: np.ndarray, measure: Callable[[np.ndarray], np.ndarray],
+               ignored: np.ndarray | None = None) -> np.ndarray | None:
         """The smallest over every normal set but the mesh's own of ``measure`` of the
         normals of the vertices ``index`` (None: no such set), all sets of a block at once.
 
@@ -168,7 +173,10 @@ class Criterion:
         ----------
         index : (N, …) int64 vertex indices
         measure : maps (M, …, 3) float64 gathered normals (the N rows of each set of a
-            block stacked) to (M, …) values, row by row
+            block stacked) to (M, …) values, row by row: dot products of pairs of them
+            (so that rows posed rigidly can be bounded from rest, :func:`_rigid_bounds`)
+        ignored : (N, …) bool, values the caller fails on the mesh's own normals already:
+            only a lower bound of those is given where that saves posing their rows
 
         Returns
         -------
@@ -178,19 +186,77 @@ class Criterion:
             return None
         if not len(index):
             return measure(np.zeros((0, *index.shape[1:], 3)))
+        low = None
+        for sets in self.more:
+            least, posed = _rigid_bounds(sets, index, measure, max(self.theta, 0.0), ignored)
+            if len(posed):
+                least[posed] = self._least(sets, index[posed], measure)
+            low = least if low is None else np.minimum(low, least)
+        return low
+
+    def _least(self, sets: NormalSets, index: np.ndarray,
+               measure: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """:meth:`lowest` over the sets of ``sets`` alone, every one evaluated."""
         used, local = np.unique(index, return_inverse=True)
         local = local.reshape(index.shape)
         low = None
-        for sets in self.more:
-            for block in sets.blocks(used, index.size):
-                # (np.take gives the (B, N, …, 3) gather C-ordered: stacking B and N is free)
-                gathered = np.take(block, local, axis=1).reshape(-1, *index.shape[1:], 3)
-                values = measure(gathered)
-                if sets.as_read:
-                    values = _as_read(values, gathered, measure, self.theta)
-                least = values.reshape(len(block), len(index), *values.shape[1:]).min(axis=0)
-                low = least if low is None else np.minimum(low, least)
+        for block in sets.blocks(used, index.size):
+            # (np.take gives the (B, N, …, 3) gather C-ordered: stacking B and N is free)
+            gathered = np.take(block, local, axis=1).reshape(-1, *index.shape[1:], 3)
+            values = measure(gathered)
+            if sets.as_read:
+                values = _as_read(values, gathered, measure, self.theta)
+            least = values.reshape(len(block), len(index), *values.shape[1:]).min(axis=0)
+            low = least if low is None else np.minimum(low, least)
         return low
+
+
+#: What a bound from the rest normals (:func:`_rigid_bounds`) must clear above Θ: the
+#: stored forms' window, so that the posed values are left as they are (:func:`_as_read`),
+#: and 1e-7 for the rounding of the values and of the bound itself.
+_RIGID_MARGIN = STORED_DOT_WINDOW + 1e-7
+
+
+def _rigid_bounds(sets: NormalSets, index: np.ndarray,
+                  measure: Callable[[np.ndarray], np.ndarray], floor: float,
+                  ignored: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Lower bounds of ``measure`` over the sets of ``sets`` for the rows of ``index`` that
+    need no posing, and the rows left to evaluate in every set.
+
+    A row whose vertices every pose maps by one matrix (:func:`meshprep.poses.rigid_turns`)
+    has each of its posed dots at least ``cos(α + turn)``, ``α`` the angle at rest. A
+    value whose bound clears ``floor`` (max(Θ, 0)) by :data:`_RIGID_MARGIN` passes in every
+    pose, as it would when evaluated; a value ``ignored`` needs none (a bound of -1 where
+    nothing better is known). A row is evaluated unless every value is one or the other,
+    so every decision is the one an evaluation gives, and the bounds stand for the values
+    (below the exact ones, so a reported minimum stays true).
+
+    Returns
+    -------
+    least : (N, …) float64, the bounds (filled where a row is not evaluated)
+    posed : (R,) int64 rows of ``index`` to evaluate in every set
+    """
+    count = len(index)
+    shape = measure(np.zeros((0, *index.shape[1:], 3))).shape[1:]
+    least = np.full((count, *shape), -1.0)
+    needed = np.ones((count, *shape), dtype=bool) if ignored is None else ~ignored
+    rigid = getattr(sets, "rigid", None)
+    found = None
+    if rigid is not None:
+        used, local = np.unique(index, return_inverse=True)
+        found = rigid(used)
+    if found is not None:
+        local = local.reshape(count, -1)
+        group, turn, unit = found
+        groups = group[local]
+        rows = np.flatnonzero((groups == groups[:, :1]).all(axis=1) & (groups[:, 0] >= 0))
+        if len(rows):
+            rest = measure(np.take(unit, local[rows], axis=0).reshape(len(rows), *index.shape[1:], 3))
+            angle = np.arccos(np.clip(rest, -1.0, 1.0)) + turn[local[rows, 0]].reshape(
+                -1, *([1] * len(shape)))
+            least[rows] = np.cos(np.minimum(angle, np.pi))
+            needed[rows] &= least[rows] < floor + _RIGID_MARGIN
+    return least, np.flatnonzero(needed.reshape(count, -1).any(axis=1))
 
 
 def _edge_dots(corners: np.ndarray) -> np.ndarray:

@@ -228,7 +228,8 @@ def _best_triangulations(polygon: np.ndarray, masks: np.ndarray, positions: np.n
     passes = np.zeros((count, size, size), dtype=bool)
     passes[:, first, second] = criterion.lowered(dots, polygon[:, first],
                                                  polygon[:, second]) >= theta
-    posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply))
+    posed = criterion.lowest(polygon, lambda normals: _pairwise(normals, np.multiply),
+                             ignored=~passes)
     if posed is not None:
         passes &= posed >= theta
     i, k, j, triple = _triples(size)
