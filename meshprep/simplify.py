@@ -167,7 +167,7 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
 
 
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
-             posed: Sequence[np.ndarray] = (), blend_normals: bool = True,
+             posed: Sequence[np.ndarray | ArraySets] = (), blend_normals: bool = True,
              face_bounds: bool = False, recertify: int = 0
              ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
@@ -179,8 +179,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     theta : Θ in [-1, 1]
     max_distance : E, the two-sided distance budget, absolute, finite, ≥ 0
     target_faces : stop once at most this many faces are left (None: as few as possible)
-    posed : (V, 3) float64 normal sets Θ must hold in too: the mesh's normals in each pose
-        (:func:`meshprep.poses.posed_normals`, posed from the data and as stored), checked
+    posed : (V, 3) float64 normal sets Θ must hold in too, or sets of them as
+        :class:`~meshprep.refine.criterion.ArraySets` (:func:`posed_sets`): the mesh's
+        normals in each pose (posed from the data and as stored), checked
         as a tag reads posed normals (their float32 and unit forms near Θ, less the float32
         normalizations' spread: :func:`meshprep.refine.criterion._as_read`). The mesh's own
         normals are checked as stored and at unit length
@@ -215,7 +216,9 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     start = time.perf_counter()
     normals = mesh.normals.copy()
     sets = [normals, unit_length(normals)]
-    posed_sets = [ArraySets(list(posed), as_read=True)] if len(posed) else []
+    arrays = [normals for normals in posed if isinstance(normals, np.ndarray)]
+    posed_sets = [*([ArraySets(arrays, as_read=True)] if arrays else []),
+                  *(sets for sets in posed if not isinstance(sets, np.ndarray))]
     positions, count = mesh.positions, mesh.vertex_count
     faces, groups = mesh.faces.copy(), mesh.face_groups.copy()
     error = np.zeros(len(faces))
@@ -593,7 +596,7 @@ def _check(positions: np.ndarray, faces: np.ndarray, pid: np.ndarray, rings: _Ri
     new = old[stay]
     new[np.arange(len(new)), slot[stay]] = pv[stay]
     theta_ok = np.ones(len(old), dtype=bool)
-    theta_ok[stay] = criterion.cos_phi(new) >= theta
+    theta_ok[stay] = criterion.cos_phi(new, decisions=True) >= theta
     shape_ok = np.logical_and.reduceat(shape_ok, group_starts) & topology_ok
     theta_ok = np.logical_and.reduceat(theta_ok, group_starts)
     return topology_ok, shape_ok, theta_ok
@@ -1079,8 +1082,8 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
     meshes, reports = [], []
     for index, (mesh, before) in enumerate(zip(refined, scene.meshes)):
         found = list(mesh_poses[index]) if mesh_poses else []
-        posed = [n for posing in (mesh, _as_stored(mesh, levels[index]))
-                 for n in poses.posed_normals(posing, found)] if found else []
+        posed = [posed_sets(posing, found) for posing in (mesh, _as_stored(mesh, levels[index]))
+                 ] if found else []
         share = None if cap is None else max(1, round(cap * mesh.face_count / total))
         result, report = simplify(mesh, theta, budget, share,
                                   posed)
@@ -1095,6 +1098,14 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
                         "hausdorff_rounding": slack,
                         "uv_stretch_in": uv_stretch(before), "uv_stretch_out": uv_stretch(result)})
     return meshes, reports
+
+
+def posed_sets(mesh: Mesh, found: Sequence[poses.Pose]) -> ArraySets:
+    """``mesh``'s normals in each pose of ``found`` (:func:`meshprep.poses.posed_normals`),
+    with which of its vertices the poses turn alike (rows of those are bounded from rest,
+    :func:`meshprep.refine.criterion._rigid_bounds`)."""
+    return ArraySets(poses.posed_normals(mesh, found), as_read=True,
+                     turns=poses.PoseNormals(mesh, found).rigid(np.arange(mesh.vertex_count)))
 
 
 def outputs(target: Path, settings: RefineSettings) -> list[Path]:

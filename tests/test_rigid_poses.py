@@ -168,3 +168,21 @@ def test_a_blended_skin_refines_to_the_same_bytes(shared_meshes, tmp_path, monke
     unbounded(monkeypatch)
     refine_file(source, tmp_path / "posed.glb", settings)
     assert (tmp_path / "bounded.glb").read_bytes() == (tmp_path / "posed.glb").read_bytes()
+
+
+@pytest.mark.parametrize("theta", [0.875, 0.96875])
+def test_a_rigid_character_simplifies_to_the_same_bytes(tmp_path, monkeypatch, theta):
+    """simplify checks every collapse in every pose: rows of one joint are bounded there
+    too (``simplify.posed_sets``), with the same result."""
+    from meshprep.simplify import simplify_file
+
+    source = rigid_limbs_file(tmp_path / "limbs.glb")
+    settings = RefineSettings(theta=theta, poses="keyframes")
+    simplify_file(source, tmp_path / "bounded.glb", settings, "1%")
+    unbounded(monkeypatch)
+    simplify_file(source, tmp_path / "posed.glb", settings, "1%")
+    bounded = (tmp_path / "bounded.glb").read_bytes()
+    assert bounded == (tmp_path / "posed.glb").read_bytes()
+    refine_file(source, tmp_path / "refined.glb", settings)
+    faces = [len(io.load(tmp_path / name).meshes[0].faces) for name in ("bounded.glb", "refined.glb")]
+    assert faces[0] < faces[1]  # it did simplify

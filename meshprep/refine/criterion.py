@@ -82,10 +82,17 @@ class NormalSets(Protocol):
 @dataclass(frozen=True)
 class ArraySets:
     """:class:`NormalSets` held as arrays: ``sets`` a (S, V, 3) float64 array or a sequence
-    of (V, 3) float64 arrays; ``as_read``: as :class:`NormalSets` (posed normals)."""
+    of (V, 3) float64 arrays; ``as_read``: as :class:`NormalSets` (posed normals);
+    ``turns``: where the sets are poses, what :meth:`meshprep.poses.PoseNormals.rigid`
+    says of all V vertices (for :meth:`rigid`)."""
 
     sets: Sequence[np.ndarray] | np.ndarray
     as_read: bool = False
+    turns: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def rigid(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``turns`` of the (K,) int64 ``vertices`` (None without)."""
+        return None if self.turns is None else tuple(part[vertices] for part in self.turns)
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         step = max(1, BLOCK_BYTES // (24 * (len(vertices) + 2 * rows) + 1))
@@ -95,7 +102,7 @@ class ArraySets:
                    else np.stack([normals[vertices] for normals in part]))
 
     def take(self, kept: np.ndarray) -> ArraySets:
-        return ArraySets([normals[kept] for normals in self.sets], self.as_read)
+        return ArraySets([normals[kept] for normals in self.sets], self.as_read, self.rigid(kept))
 
 
 @dataclass(frozen=True)
@@ -128,13 +135,16 @@ class Criterion:
         held = [ArraySets(self.normal_sets[1:])] if len(self.normal_sets) > 1 else []
         return held + list(self.posed)
 
-    def cos_phi(self, faces: np.ndarray) -> np.ndarray:
+    def cos_phi(self, faces: np.ndarray, decisions: bool = False) -> np.ndarray:
         """(F,) float64 cos φ of the (F, 3) int64 ``faces``: the smallest over every
-        normal set, the first as stored too (:func:`_lowered_to_stored`)."""
+        normal set, the first as stored too (:func:`_lowered_to_stored`). ``decisions``:
+        the caller asks only which faces meet Θ, so faces failing on the mesh's own
+        normals are not posed (their values are then bounds below)."""
         cos_phi = face_cos_phi(self.normals, faces)[0]
         if self.check_stored:
             cos_phi = _lowered_to_stored(cos_phi, self.normals, faces, self.theta)
-        low = self.lowest(faces, _edge_dots)
+        ignored = np.broadcast_to((cos_phi < self.theta)[:, None], faces.shape) if decisions else None
+        low = self.lowest(faces, _edge_dots, ignored=ignored)
         if low is not None:  # (as face_cos_phi: a rounding below -1 is -1)
             cos_phi = np.minimum(cos_phi, np.maximum(low.min(axis=1), -1.0))
         return cos_phi

@@ -101,7 +101,7 @@ def _retriangulate(faces: np.ndarray, roots: np.ndarray, input_faces: np.ndarray
     if found_faces:
         # checked as the result will be, so that rounding never lets a face below Θ (one
         # call for all: each face's cos φ is its own)
-        passing = criterion.cos_phi(np.concatenate(found_faces)) >= criterion.theta
+        passing = criterion.cos_phi(np.concatenate(found_faces), decisions=True) >= criterion.theta
         stops = np.cumsum([len(chosen) for chosen in found_faces])
         for chosen, (member, size), meets in zip(found_faces, found_members,
                                                  np.split(passing, stops[:-1])):
