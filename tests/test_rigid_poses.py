@@ -127,13 +127,17 @@ def test_a_rigid_character_refines_to_the_same_bytes_posing_few_rows(tmp_path, m
         return least, posed
 
     monkeypatch.setattr(criterion, "_rigid_bounds", counted)
-    refine_file(source, tmp_path / "bounded.glb", settings)
+    report = refine_file(source, tmp_path / "bounded.glb", settings)
     bounded, rows = map(sum, zip(*bounded_rows))
-    assert bounded > 0.25 * rows  # many rows need no posing (41–78 % here)
+    assert bounded > 0.25 * rows  # many rows need no posing
     monkeypatch.undo()
     unbounded(monkeypatch)
-    refine_file(source, tmp_path / "posed.glb", settings)
+    exact = refine_file(source, tmp_path / "posed.glb", settings)
     assert (tmp_path / "bounded.glb").read_bytes() == (tmp_path / "posed.glb").read_bytes()
+    # the reported least cos φ is the exact one too: the least of all rows is always
+    # evaluated (a least over finished faces alone may be a bound below it, not here)
+    assert (report["min_cos_phi_in"], report["min_cos_phi_out"]) == (
+        exact["min_cos_phi_in"], exact["min_cos_phi_out"])
     # and the tag is true by the tests' own vertex stage and by check
     tags = io.load(tmp_path / "bounded.glb").meshes[0].tags
     assert reference_worst(tmp_path / "bounded.glb") >= tags["theta"] >= theta - 2**-19

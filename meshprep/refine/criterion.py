@@ -144,7 +144,7 @@ class Criterion:
         if self.check_stored:
             cos_phi = _lowered_to_stored(cos_phi, self.normals, faces, self.theta)
         ignored = np.broadcast_to((cos_phi < self.theta)[:, None], faces.shape) if decisions else None
-        low = self.lowest(faces, _edge_dots, ignored=ignored)
+        low = self.lowest(faces, _edge_dots, ignored=ignored, own=None if decisions else cos_phi)
         if low is not None:  # (as face_cos_phi: a rounding below -1 is -1)
             cos_phi = np.minimum(cos_phi, np.maximum(low.min(axis=1), -1.0))
         return cos_phi
@@ -175,7 +175,8 @@ class Criterion:
         return dots if low is None else np.minimum(dots, low)
 
     def lowest(self, index: np.ndarray, measure: Callable[[np.ndarray], np.ndarray],
-               ignored: np.ndarray | None = None) -> np.ndarray | None:
+               ignored: np.ndarray | None = None, own: np.ndarray | None = None
+               ) -> np.ndarray | None:
         """The smallest over every normal set but the mesh's own of ``measure`` of the
         normals of the vertices ``index`` (None: no such set), all sets of a block at once.
 
@@ -187,6 +188,10 @@ class Criterion:
             (so that rows posed rigidly can be bounded from rest, :func:`_rigid_bounds`)
         ignored : (N, …) bool, values the caller fails on the mesh's own normals already:
             only a lower bound of those is given where that saves posing their rows
+        own : (N,) float64, where the caller takes each row's smallest value and then the
+            smaller of that and this (cos φ) and reads only whether each meets Θ, its
+            sign and the smallest of all: rows whose result none of that can change are
+            given as bounds (:func:`_rigid_bounds`)
 
         Returns
         -------
@@ -198,7 +203,7 @@ class Criterion:
             return measure(np.zeros((0, *index.shape[1:], 3)))
         low = None
         for sets in self.more:
-            least, posed = _rigid_bounds(sets, index, measure, max(self.theta, 0.0), ignored)
+            least, posed = _rigid_bounds(sets, index, measure, self.theta, ignored, own)
             if len(posed):
                 least[posed] = self._least(sets, index[posed], measure)
             low = least if low is None else np.minimum(low, least)
@@ -228,18 +233,29 @@ _RIGID_MARGIN = STORED_DOT_WINDOW + 1e-7
 
 
 def _rigid_bounds(sets: NormalSets, index: np.ndarray,
-                  measure: Callable[[np.ndarray], np.ndarray], floor: float,
-                  ignored: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  measure: Callable[[np.ndarray], np.ndarray], theta: float,
+                  ignored: np.ndarray | None = None, own: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Lower bounds of ``measure`` over the sets of ``sets`` for the rows of ``index`` that
     need no posing, and the rows left to evaluate in every set.
 
     A row whose vertices every pose maps by one matrix (:func:`meshprep.poses.rigid_turns`)
-    has each of its posed dots at least ``cos(α + turn)``, ``α`` the angle at rest. A
-    value whose bound clears ``floor`` (max(Θ, 0)) by :data:`_RIGID_MARGIN` passes in every
-    pose, as it would when evaluated; a value ``ignored`` needs none (a bound of -1 where
-    nothing better is known). A row is evaluated unless every value is one or the other,
-    so every decision is the one an evaluation gives, and the bounds stand for the values
-    (below the exact ones, so a reported minimum stays true).
+    has each of its posed dots within ``[cos(α + turn), cos(max(α − turn, 0))]``, ``α``
+    the angle at rest. A row is bounded (not posed) where what the caller reads of it is
+    the same for any value in there, less :data:`_RIGID_MARGIN` (the float32 forms'
+    window, :func:`_as_read`, and rounding):
+
+    - every value's lower end clears max(Θ, 0), or the value is ``ignored``: it passes
+      (or the caller fails it anyway);
+    - with ``own`` (cos φ: the caller takes the smaller of ``own`` and the row's
+      smallest value, and reads whether it meets Θ, its sign and the least over all
+      rows), also a row whose ``own`` fails Θ, whose sign is settled (``own`` below 0,
+      or every lower end above it) and whose lower end is above the least upper end of
+      all rows (so it is not the least).
+
+    Other rows (and all rows of other sets) are evaluated; where nothing better is known a
+    bound is -1. So every decision and reported least is the one an evaluation gives, and
+    the bounds, below the exact values, stand for them.
 
     Returns
     -------
@@ -262,10 +278,20 @@ def _rigid_bounds(sets: NormalSets, index: np.ndarray,
         rows = np.flatnonzero((groups == groups[:, :1]).all(axis=1) & (groups[:, 0] >= 0))
         if len(rows):
             rest = measure(np.take(unit, local[rows], axis=0).reshape(len(rows), *index.shape[1:], 3))
-            angle = np.arccos(np.clip(rest, -1.0, 1.0)) + turn[local[rows, 0]].reshape(
-                -1, *([1] * len(shape)))
-            least[rows] = np.cos(np.minimum(angle, np.pi))
-            needed[rows] &= least[rows] < floor + _RIGID_MARGIN
+            angle = np.arccos(np.clip(rest, -1.0, 1.0))
+            spread = turn[local[rows, 0]].reshape(-1, *([1] * len(shape)))
+            lower = np.cos(np.minimum(angle + spread, np.pi))
+            least[rows] = lower
+            needed[rows] &= lower < max(theta, 0.0) + _RIGID_MARGIN
+            if own is not None:
+                flat = lower.reshape(len(rows), -1)
+                upper = np.cos(np.maximum(angle - spread, 0.0)).reshape(len(rows), -1)
+                ceiling = own.copy()  # each row's result is at most this
+                ceiling[rows] = np.minimum(ceiling[rows], upper.min(axis=1))
+                low = flat.min(axis=1) - _RIGID_MARGIN
+                settled = ((own[rows] < theta) & ((own[rows] < 0) | (low >= 0))
+                           & (np.minimum(own[rows], low) > ceiling.min()))
+                needed[rows[settled]] = False
     return least, np.flatnonzero(needed.reshape(count, -1).any(axis=1))
 
 
