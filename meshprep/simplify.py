@@ -78,7 +78,7 @@ from meshprep.pipeline import (
     tag_scene,
 )
 from meshprep.refine import Criterion
-from meshprep.refine.criterion import ArraySets
+from meshprep.refine.criterion import ArraySets, NormalSets
 
 #: A new face may turn at most this far from the face it replaces (cos of 75°): no flips,
 #: and no folds that shading would show.
@@ -166,8 +166,12 @@ def _single_fan(faces: np.ndarray, count: int, mine: np.ndarray, other: np.ndarr
     return np.bincount(fans, minlength=count) == 1
 
 
+#: The most bytes a mesh's normals in every pose take as arrays in :func:`posed_sets`.
+POSED_ARRAY_BYTES = 1 << 26
+
+
 def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | None = None,
-             posed: Sequence[np.ndarray | ArraySets] = (), blend_normals: bool = True,
+             posed: Sequence[np.ndarray | NormalSets] = (), blend_normals: bool = True,
              face_bounds: bool = False, recertify: int = 0
              ) -> tuple[Mesh, dict]:
     """Remove vertices of ``mesh`` while every face keeps ``cos φ ≥ theta`` and the surface
@@ -179,8 +183,8 @@ def simplify(mesh: Mesh, theta: float, max_distance: float, target_faces: int | 
     theta : Θ in [-1, 1]
     max_distance : E, the two-sided distance budget, absolute, finite, ≥ 0
     target_faces : stop once at most this many faces are left (None: as few as possible)
-    posed : (V, 3) float64 normal sets Θ must hold in too, or sets of them as
-        :class:`~meshprep.refine.criterion.ArraySets` (:func:`posed_sets`): the mesh's
+    posed : (V, 3) float64 normal sets Θ must hold in too, or sets of them
+        (:class:`~meshprep.refine.criterion.NormalSets`, :func:`posed_sets`): the mesh's
         normals in each pose (posed from the data and as stored), checked
         as a tag reads posed normals (their float32 and unit forms near Θ, less the float32
         normalizations' spread: :func:`meshprep.refine.criterion._as_read`). The mesh's own
@@ -1100,12 +1104,19 @@ def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget
     return meshes, reports
 
 
-def posed_sets(mesh: Mesh, found: Sequence[poses.Pose]) -> ArraySets:
-    """``mesh``'s normals in each pose of ``found`` (:func:`meshprep.poses.posed_normals`),
-    with which of its vertices the poses turn alike (rows of those are bounded from rest,
-    :func:`meshprep.refine.criterion._rigid_bounds`)."""
+def posed_sets(mesh: Mesh, found: Sequence[poses.Pose]) -> ArraySets | poses.PoseNormals:
+    """``mesh``'s normals in each pose of ``found``, with which of its vertices the poses
+    turn alike (rows of those are bounded from rest,
+    :func:`meshprep.refine.criterion._rigid_bounds`): held as arrays
+    (:func:`meshprep.poses.posed_normals`) up to :data:`POSED_ARRAY_BYTES`, beyond that
+    posed for the vertices each check asks for (:class:`meshprep.poses.PoseNormals`: the
+    same numbers)."""
+    flat = mesh.info.get("normals_source") == "flat"  # (posed_normals: no pose moves them)
+    on_demand = poses.PoseNormals(mesh, found, np.ones(mesh.vertex_count, bool) if flat else None)
+    if 24 * len(found) * mesh.vertex_count > POSED_ARRAY_BYTES:
+        return on_demand
     return ArraySets(poses.posed_normals(mesh, found), as_read=True,
-                     turns=poses.PoseNormals(mesh, found).rigid(np.arange(mesh.vertex_count)))
+                     turns=on_demand.rigid(np.arange(mesh.vertex_count)))
 
 
 def outputs(target: Path, settings: RefineSettings) -> list[Path]:

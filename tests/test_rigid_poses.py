@@ -5,7 +5,7 @@ normal by one matrix, so two such normals can only move apart by that matrix's d
 (``poses.rigid_turns``). The refiner bounds those rows from rest where the bound clears Θ,
 and ``pose_minima`` leaves out the edges that cannot be a pose's lowest. The characters
 people have are often rigid: the Khronos BrainStem (59 primitives, 1,309 keyframes) has a
-single joint per vertex, and refining it to Θ = 7/8 went from 151 s to 28 s, to the same
+single joint per vertex, and refining it to Θ = 7/8 went from 160 s to 11 s, to the same
 bytes.
 """
 
@@ -190,3 +190,20 @@ def test_a_rigid_character_simplifies_to_the_same_bytes(tmp_path, monkeypatch, t
     refine_file(source, tmp_path / "refined.glb", settings)
     faces = [len(io.load(tmp_path / name).meshes[0].faces) for name in ("bounded.glb", "refined.glb")]
     assert faces[0] < faces[1]  # it did simplify
+
+
+@pytest.mark.parametrize("sample", ["rigid", "RiggedSimple/glTF-Binary/RiggedSimple.glb",
+                                    "Fox/glTF-Binary/Fox.glb"])
+def test_posed_checks_posed_on_demand_simplify_as_the_arrays_do(shared_meshes, tmp_path,
+                                                              monkeypatch, sample):
+    """A mesh whose normals in every pose would take more than POSED_ARRAY_BYTES is posed
+    for the vertices each check asks for instead: the same numbers, the same file."""
+    import meshprep.simplify as simplifier
+
+    source = (rigid_limbs_file(tmp_path / "limbs.glb") if sample == "rigid"
+              else shared_meshes / SAMPLES / sample)
+    settings = RefineSettings(theta=0.96875, poses="keyframes")
+    simplifier.simplify_file(source, tmp_path / "arrays.glb", settings, "1%")
+    monkeypatch.setattr(simplifier, "POSED_ARRAY_BYTES", 0)
+    simplifier.simplify_file(source, tmp_path / "on-demand.glb", settings, "1%")
+    assert (tmp_path / "arrays.glb").read_bytes() == (tmp_path / "on-demand.glb").read_bytes()
