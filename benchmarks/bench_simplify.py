@@ -3,7 +3,9 @@
 Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted): the bunny
 scan shipped with pymeshlab (:func:`bench_refine.bunny`), ``spot`` (``../shared/meshes``,
 its own normals), a scan-like torus (:func:`bench_refine.scanned_torus`), and any mesh
-file named by its path (smooth computed normals where it has none, as the bunny's).
+file named by its path (smooth computed normals where it has none, as the bunny's; a glTF
+character keeps its own normals, its primitives joined in mesh space, and is measured
+in that pose only: pymeshlab's output has no skin to pose).
 
 For each Θ and E (a share of the bounding-box diagonal), three routes:
 
@@ -48,7 +50,7 @@ from bench_refine import bunny, scanned_torus
 from meshprep import hausdorff as certified
 from meshprep import io
 from meshprep.analysis import face_cos_phi
-from meshprep.mesh import Mesh
+from meshprep.mesh import Mesh, join
 from meshprep.normals import computed_normals
 from meshprep.refine import refine, smallest_angles
 from meshprep.simplify import distance_budget, hausdorff, simplify
@@ -66,6 +68,10 @@ def inputs(names: list[str]) -> dict[str, Mesh]:
         elif name == "torus":
             positions, faces = scanned_torus(60_000)
             found[name] = Mesh(positions, faces, computed_normals(positions, faces))
+        elif Path(name).suffix in (".glb", ".gltf"):  # a character: its own normals, its
+            # primitives joined in mesh space (a skin's bind pose), no poses (pymeshlab
+            # keeps no skin to pose)
+            found[Path(name).stem] = join(io.load(name).meshes)[0]
         elif Path(name).is_file():  # a held-out scan: smooth normals, as the bunny's
             found[Path(name).stem] = io.load(name, normals="smooth").meshes[0]
     return found

@@ -584,7 +584,7 @@ class _PoseHook:
         self.found, self.first_new, self.levels, self.flat = found, first_new, levels, flat
         self.stored = stored or {}  # (:func:`_stored_info`: quantized normals posed as stored)
         self.inverses = poses._inverses(found)
-        self.turns: dict[bytes, float] = {}  # (poses.rigid_turns: kept from round to round)
+        self.turns: dict[str, np.ndarray] = {}  # (poses.rigid_turns: kept from round to round)
         self.attributes: dict[str, np.ndarray] = {}  # as stored, vertices so far
         self.done = 0
 

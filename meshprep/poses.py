@@ -319,10 +319,10 @@ class PoseNormals:
 
     def __init__(self, mesh: Mesh, poses: Sequence[Pose], fixed: np.ndarray | None = None,
                  inverses: list[tuple[np.ndarray, np.ndarray]] | None = None,
-                 turns: dict[bytes, float] | None = None) -> None:
+                 turns: dict[str, np.ndarray] | None = None) -> None:
         self.mesh, self.poses, self.fixed = mesh, list(poses), fixed
         self.inverses = _inverses(self.poses) if inverses is None else inverses
-        self.turns = {} if turns is None else turns  # (:func:`rigid_turns`, by influences)
+        self.turns = {} if turns is None else turns  # (:func:`rigid_turns`: its poses' turns)
 
     def rigid(self, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """How far the poses can turn the (K,) int64 ``vertices``' normals apart
@@ -369,54 +369,48 @@ class PoseNormals:
 
 
 def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
-                known: dict[bytes, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Groups of ``mesh``'s vertices that every pose maps by one matrix, and how far the
-    poses can turn two unit normals of a group apart.
+                known: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Groups of ``mesh``'s vertices that every pose maps by one matrix up to a positive
+    scale, and how far the poses can turn two unit normals of a group apart.
 
-    Vertices with the same skin influences (joints and weights) are posed by the same
-    matrix ``A`` in each pose (``Σ_k w_k J_k⁻ᵀ``, or a node's normal matrix). Its polar
-    form ``A = Q · c(I + F)`` has ``Q`` orthogonal (dots kept) and ``F`` symmetric with
-    ``‖F‖ ≤ δ = (σ₁ − σ₃)/(σ₁ + σ₃)`` (singular values), so ``A n`` lies within
-    ``arcsin δ`` of ``Q n`` for a unit ``n``; the angle between two posed unit normals is
-    at most their angle at rest plus ``2 arcsin δ`` (the *turn*, the largest over the
-    poses). A morph target changes the normals themselves: not covered here.
+    A node's poses map all vertices by one matrix; a skin's, the vertices bound to one
+    joint alone (by weights of one sign) by that joint's ``J⁻ᵀ`` times their weight. For
+    such a matrix ``A = Q · c(I + F)`` (polar form: ``Q`` orthogonal, dots kept; ``F``
+    symmetric, ``‖F‖ ≤ δ = (σ₁ − σ₃)/(σ₁ + σ₃)`` from the singular values), ``A n`` lies
+    within ``arcsin δ`` of ``Q n`` for a unit ``n``, so the angle between two posed unit
+    normals is at most their angle at rest plus ``2 arcsin δ``: the *turn* (the largest
+    over the poses). Blends of several joints, and morph targets (which change the
+    normals themselves), are not covered: their vertices are in no group.
 
     Parameters
     ----------
     inverses : :func:`_inverses` of the poses
-    known : turns found so far, by a group's influences (filled in)
+    known : the turns of the poses' maps found so far (filled in)
 
     Returns
     -------
-    group : (V,) int64, equal for vertices of one group
-    turn : (V,) float64 radians, the turn of each vertex's group (π: no bound)
+    group : (V,) int64, equal for vertices of one group, -1 for none
+    turn : (V,) float64 radians, each vertex's group's turn (π for none)
     """
-    (_, plain), (skinned_poses, skinned) = inverses
-    if len(skinned):
-        joints, weights = skin.influences(mesh.attributes)
-        joints = np.where(weights != 0, joints, -1)
-        order = np.argsort(joints, axis=1, kind="stable")
-        weights = np.take_along_axis(np.where(weights != 0, weights, 0.0), order, axis=1)
-        rows = np.concatenate([np.take_along_axis(joints, order, axis=1),
-                               weights.view(np.int64)], axis=1)
-    else:
-        rows = np.zeros((mesh.vertex_count, 0), dtype=np.int64)
-    keys, group = np.unique(rows, axis=0, return_inverse=True)
-    group = group.reshape(-1)
-    turns = np.empty(len(keys))
-    for g, key in enumerate(keys):
-        found = known.get(key.tobytes())
-        if found is None:
-            width = len(key) // 2
-            maps = [plain] if len(plain) else []
-            if len(skinned):
-                chosen, blend = key[:width], key[width:].view(np.float64)
-                used = chosen >= 0
-                maps.append(np.einsum("k,pkij->pij", blend[used], skinned[:, chosen[used]]))
-            found = known[key.tobytes()] = _turn(np.concatenate(maps) if maps
-                                                 else np.eye(3)[None])
-        turns[g] = found
-    return group, turns[group]
+    (_, plain), (_, skinned) = inverses
+    if "plain" not in known:
+        known["plain"] = np.array(_turn(plain) if len(plain) else 0.0)
+        known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])]
+                                   if len(skinned) else [])
+    count = mesh.vertex_count
+    if not len(skinned):
+        return np.zeros(count, dtype=np.int64), np.full(count, float(known["plain"]))
+    joints, weights = skin.influences(mesh.attributes)
+    nonzero = weights != 0
+    first = joints[np.arange(count), np.argmax(nonzero, axis=1)] if joints.shape[1] else \
+        np.zeros(count, dtype=np.int64)
+    total = np.where(nonzero, weights, 0.0).sum(axis=1)
+    alone = ((joints == first[:, None]) | ~nonzero).all(axis=1) & nonzero.any(axis=1) \
+        & np.isfinite(total) & (total != 0) & (first >= 0) & (first < skinned.shape[1])
+    group = np.where(alone, 2 * first + (total < 0), -1)
+    turn = np.full(count, np.pi)
+    turn[alone] = np.maximum(known["joints"][first[alone]], known["plain"])
+    return group, turn
 
 
 def _turn(maps: np.ndarray) -> float:

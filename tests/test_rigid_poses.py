@@ -207,3 +207,25 @@ def test_posed_checks_posed_on_demand_simplify_as_the_arrays_do(shared_meshes, t
     monkeypatch.setattr(simplifier, "POSED_ARRAY_BYTES", 0)
     simplifier.simplify_file(source, tmp_path / "on-demand.glb", settings, "1%")
     assert (tmp_path / "arrays.glb").read_bytes() == (tmp_path / "on-demand.glb").read_bytes()
+
+
+def test_a_skin_naming_a_joint_it_lacks_is_one_line(tmp_path):
+    """The bounds look at the joints before posing does: a joint index past the skin's
+    joints is still the posing's one-line error, not an internal one."""
+    from click.testing import CliRunner
+    from meshprep_cli.commands import main
+    from test_poses import bent_skin_file
+
+    path = bent_skin_file(tmp_path / "bent.glb")
+    data = bytearray(path.read_bytes())
+    joints = np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]], np.uint8).tobytes()
+    at = data.find(joints)
+    data[at + 4] = 9  # vertex 1 names joint 9 of a 2-joint skin
+    path.write_bytes(bytes(data))
+    for command in (["inspect", str(path)], ["refine", str(path), str(tmp_path / "out.glb"),
+                                             "--theta", "0.9"]):
+        result = CliRunner().invoke(main, command)
+        assert result.exit_code == 1
+        assert "names joint 9, its skin has 2" in result.output
+        assert "internal error" not in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "out.glb").exists()
