@@ -395,8 +395,6 @@ def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
     (_, plain), (_, skinned) = inverses
     if "plain" not in known:
         known["plain"] = np.array(_turn(plain) if len(plain) else 0.0)
-        known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])]
-                                   if len(skinned) else [])
     count = mesh.vertex_count
     if not len(skinned):
         return np.zeros(count, dtype=np.int64), np.full(count, float(known["plain"]))
@@ -409,7 +407,10 @@ def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
         & np.isfinite(total) & (total != 0) & (first >= 0) & (first < skinned.shape[1])
     group = np.where(alone, 2 * first + (total < 0), -1)
     turn = np.full(count, np.pi)
-    turn[alone] = np.maximum(known["joints"][first[alone]], known["plain"])
+    if alone.any():
+        if "joints" not in known:
+            known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])])
+        turn[alone] = np.maximum(known["joints"][first[alone]], known["plain"])
     return group, turn
 
 
@@ -538,9 +539,10 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
         return out
     # each mesh's edges that can matter, over the vertices they use (posed alone: a
     # vertex's posed normal is the same numbers whatever is posed with it)
-    parts = {}
+    parts, inverses, turns = {}, _inverses(poses), {}
     for m in posed:
-        used, local = np.unique(_edges_that_can_be_lowest(meshes[m], poses), return_inverse=True)
+        used, local = np.unique(_edges_that_can_be_lowest(meshes[m], inverses, turns),
+                                return_inverse=True)
         parts[m] = _posing_part(meshes[m], used), local.reshape(-1, 2)
     per_pose = max(200 * part.vertex_count + 64 * min(len(edges), CHUNK_FACES)
                    for part, edges in parts.values())
@@ -568,21 +570,25 @@ def pose_minima(meshes: Sequence[Mesh], poses: Sequence[Pose], as_read: bool = F
     return out
 
 
-def _edges_that_can_be_lowest(mesh: Mesh, poses: Sequence[Pose]) -> np.ndarray:
+def _edges_that_can_be_lowest(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
+                              turns: dict[str, np.ndarray]) -> np.ndarray:
     """(E, 2) int64: ``mesh``'s edges, each once, less those no pose can make the lowest.
 
     Rigidly posed edges (:func:`rigid_turns`) have a posed dot within
-    ``[cos(α + turn), cos(max(α − turn, 0))]`` in every pose. Each pose's lowest dot is
+    ``[cos(α + turn), cos(max(α − turn, 0))]`` in every pose (``inverses``, ``turns``:
+    the poses' :func:`_inverses` and their turns so far). Each pose's lowest dot is
     then at most the smallest upper end ``U``, so an edge whose lower end clears ``U`` by
     the forms' window (:data:`_AS_READ_WINDOW`) and 1e-7 for rounding is neither a pose's
     lowest nor near it (:func:`pose_minima` gives the same minima without it). The dot of
     ``(a, b)`` is the dot of ``(b, a)``, bit for bit: each edge once.
     """
-    pairs = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    pairs = np.unique(pairs, axis=0)
-    if any(key.endswith(":NORMAL") for key in mesh.attributes) or not len(pairs):
+    ends = mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    low, high = ends.min(axis=1), ends.max(axis=1)
+    key = np.unique(low * max(mesh.vertex_count, 1) + high)
+    pairs = np.stack([key // max(mesh.vertex_count, 1), key % max(mesh.vertex_count, 1)], axis=1)
+    if any(name.endswith(":NORMAL") for name in mesh.attributes) or not len(pairs):
         return pairs
-    group, turn = rigid_turns(mesh, _inverses(poses), {})
+    group, turn = rigid_turns(mesh, inverses, turns)
     length = np.sqrt(np.einsum("ij,ij->i", mesh.normals, mesh.normals))
     a, b = pairs.T
     rigid = (group[a] == group[b]) & (length[a] > 0) & (length[b] > 0)

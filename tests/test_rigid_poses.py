@@ -1,7 +1,7 @@
 """Rows posed rigidly are bounded from rest: the same refinement and minima, far less posing.
 
-A vertex bound to one joint (or to one blend of joints) turns with it: every pose maps its
-normal by one matrix, so two such normals can only move apart by that matrix's distortion
+A vertex bound to one joint alone turns with it: every pose maps its normal by that
+joint's matrix, so two such normals can only move apart by the matrix's distortion
 (``poses.rigid_turns``). The refiner bounds those rows from rest where the bound clears Θ,
 and ``pose_minima`` leaves out the edges that cannot be a pose's lowest. The characters
 people have are often rigid: the Khronos BrainStem (59 primitives, 1,309 keyframes) has a
@@ -107,7 +107,7 @@ def rigid_limbs_file(path, stretch: float = 0.03, keyframes: int = 24):
 def unbounded(monkeypatch):
     """Every row posed in every pose, every edge measured (the code before the bounds)."""
     monkeypatch.setattr(poses.PoseNormals, "rigid", lambda self, vertices: None)
-    monkeypatch.setattr(poses, "_edges_that_can_be_lowest", lambda mesh, found: np.unique(
+    monkeypatch.setattr(poses, "_edges_that_can_be_lowest", lambda mesh, *_: np.unique(
         np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0))
 
 
@@ -164,8 +164,8 @@ def test_pose_minima_are_the_same_numbers_with_edges_left_out(shared_meshes, tmp
 
 
 def test_a_blended_skin_refines_to_the_same_bytes(shared_meshes, tmp_path, monkeypatch):
-    """RiggedSimple blends two joints along its length: only rows of equal blends (a ring
-    of the cylinder) are bounded, and the result is the same."""
+    """RiggedSimple blends two joints along most of its length: only its vertices bound to
+    one joint alone are bounded, and the result is the same."""
     source = shared_meshes / SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb"
     settings = RefineSettings(theta=0.99, poses="keyframes")
     refine_file(source, tmp_path / "bounded.glb", settings)
