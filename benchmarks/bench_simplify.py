@@ -50,6 +50,7 @@ from bench_refine import bunny, scanned_torus
 from meshprep import hausdorff as certified
 from meshprep import io
 from meshprep.analysis import face_cos_phi
+from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, join
 from meshprep.normals import computed_normals
 from meshprep.refine import refine, smallest_angles
@@ -152,7 +153,11 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
             _, ours_time = timed(partial(meshprep_route, mesh, theta, budget), repeat)
         theirs, theirs_time = timed(partial(decimate, mesh, ours.face_count), repeat)
         fewest, fewest_distance = fewest_within(mesh, budget)
-        repaired, _ = refine(fewest, theta)
+        try:
+            repaired, _ = refine(fewest, theta)
+        except MeshprepError as error:  # (pymeshlab's normals can cancel inside a face)
+            repaired = None
+            print(f"<!-- pml+refine: refine refused pymeshlab's output: {error} -->")
         head = f"| {name} | {theta} | {share * 100:g} % |"
         print(f"{head} meshprep ({report['binds']}) | {ours.face_count:,} | "
               f"{failing_share(ours, theta):.1%} | {hausdorff(mesh, ours) / budget:.2f} | "
@@ -161,10 +166,13 @@ def compare(meshes: dict[str, Mesh], thetas: list[float], shares: list[float], r
         print(f"{head} pymeshlab | {theirs.face_count:,} | {failing_share(theirs, theta):.1%} | "
               f"{hausdorff(mesh, theirs) / budget:.2f} | {angles(theirs)} | "
               f"{theirs_time:.2f} | | |")
-        print(f"{head} pml+refine | {repaired.face_count:,} (pml {fewest.face_count:,}) | "
-              f"{failing_share(repaired, theta):.1%} (pml {failing_share(fewest, theta):.1%}) | "
-              f"{fewest_distance / budget:.2f} | "
-              f"{angles(repaired)} | | | |")
+        if repaired is None:
+            print(f"{head} pml+refine | refused (pml {fewest.face_count:,}) | "
+                  f"(pml {failing_share(fewest, theta):.1%}) | {fewest_distance / budget:.2f} | | | | |")
+        else:
+            print(f"{head} pml+refine | {repaired.face_count:,} (pml {fewest.face_count:,}) | "
+                  f"{failing_share(repaired, theta):.1%} (pml {failing_share(fewest, theta):.1%}) | "
+                  f"{fewest_distance / budget:.2f} | {angles(repaired)} | | | |")
         sys.stdout.flush()
 
 
