@@ -84,7 +84,8 @@ def test_refining_in_many_poses_holds_no_pose_by_vertex_array(monkeypatch):
 
 def test_the_batched_checks_are_the_set_by_set_checks():
     """cos φ, the split decision and pair dots over sets in blocks equal the minimum of
-    face_cos_phi, face_edge_dots and the pair dots of each set alone, exactly."""
+    face_cos_phi, face_edge_dots and the pair dots of each set alone, exactly (pair dots
+    where the mesh's own normals meet Θ)."""
     rng = np.random.default_rng(3)
     sets = rng.normal(size=(7, 400, 3))
     sets /= np.linalg.norm(sets, axis=2, keepdims=True)
@@ -97,8 +98,14 @@ def test_the_batched_checks_are_the_set_by_set_checks():
                           np.min([c.cos_phi(faces) for c in one_by_one], axis=0))
     assert np.array_equal(batched.edges_failing(faces),
                           np.any([face_edge_dots(n, faces) < theta for n in sets], axis=0))
-    assert np.array_equal(batched.pair_dots(first, second),
-                          np.min([c.pair_dots(first, second) for c in one_by_one], axis=0))
+    # pair dots: exact where the mesh's own pair meets Θ; where it fails, the pair is not
+    # posed (only a bound below is given) and fails all the same
+    dots, exact = batched.pair_dots(first, second), np.min(
+        [c.pair_dots(first, second) for c in one_by_one], axis=0)
+    own = one_by_one[0].pair_dots(first, second) >= theta
+    assert 0 < own.sum() < len(own)
+    assert np.array_equal(dots[own], exact[own])
+    assert (dots[~own] <= exact[~own]).all() and (dots[~own] < theta).all()
 
 
 def _every_form_minima(mesh: Mesh, found: list[poses.Pose]) -> np.ndarray:

@@ -244,7 +244,7 @@ def set_coverage(document: dict, coverage: Mapping[int, Sequence[float]]) -> Non
 def level_meshes(document: dict) -> dict[int, tuple[int, int]]:
     """Per mesh index that an ``MSFT_lod`` chain names: (its level, level 0's mesh index);
     level 0 is the mesh of the node that holds the extension."""
-    nodes = document.get("nodes") or []
+    nodes = _list(document.get("nodes"))
     found: dict[int, tuple[int, int]] = {}
     for chain in chain_nodes(document):
         for level, index in enumerate(chain):
@@ -255,7 +255,7 @@ def level_meshes(document: dict) -> dict[int, tuple[int, int]]:
 def chain_nodes(document: dict) -> list[list[int]]:
     """Each ``MSFT_lod`` chain of ``document`` (its JSON) as node indices, level 0 first;
     only levels that are nodes with a mesh count."""
-    nodes = [n if isinstance(n, dict) else {} for n in document.get("nodes") or []]
+    nodes = [_dict(n) for n in _list(document.get("nodes"))]
     chains = []
     for index, node in enumerate(nodes):  # (any file may name the extension: anything
         ids = _dict(_dict(node.get("extensions")).get(EXTENSION)).get("ids")  # malformed is no chain)
@@ -337,3 +337,7 @@ def _pygltf_target(channel) -> tuple[int | None, str | None]:
 
 def _dict(value: object) -> dict:
     return value if isinstance(value, dict) else {}
+
+
+def _list(value: object) -> list:
+    return value if isinstance(value, list) else []

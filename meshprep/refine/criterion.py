@@ -166,7 +166,8 @@ class Criterion:
 
     def pair_dots(self, first: np.ndarray, second: np.ndarray) -> np.ndarray:
         """(K,) float64: the smallest dot of the (K,) int64 vertex pairs' normals over
-        every normal set, the mesh's own as stored too."""
+        every normal set, the mesh's own as stored too; where the mesh's own dot fails Θ
+        already, a bound below it (the pair is not posed: it fails all the same)."""
         dots = self.lowered(np.einsum("ij,ij->i", self.normals[first], self.normals[second]),
                             first, second)
         low = self.lowest(np.stack([first, second], axis=1),
