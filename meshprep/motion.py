@@ -516,11 +516,15 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
     for first in range(0, len(at), block):
         times = at[first:first + block]
         draws: dict[int, list] = {}  # per glTF mesh, per draw: (inverses, morph weights)
+        inverted: dict[int, tuple] = {}  # by the maps' id: nodes of one skin share them
         for index, linear, skinned, weights, _, _ in drawing.draws(channels, times):
             if index in wanted:
+                if id(linear) not in inverted:  # (the maps are held: their id stays theirs)
+                    inverted[id(linear)] = (linear, [posing._inverse(linear[:, d])
+                                                     for d in range(linear.shape[1])])
                 draws.setdefault(index, []).extend(
-                    (posing._inverse(linear[:, d]), skinned, weights[:, d])
-                    for d in range(linear.shape[1]))
+                    (inverse, skinned, weights[:, d])
+                    for d, inverse in enumerate(inverted[id(linear)][1]))
         for k, source, mesh, vertices, _, need in parts:
             if need is None:
                 columns = np.arange(first, first + len(times))

@@ -186,6 +186,11 @@ class _Drawing:
                       for mesh, table in self.tables.items()}
         self.inverse_binds = [_inverse_binds(document_skin, self.read)[:, :3, :3]
                               for document_skin in document.skins]
+        # skins of the same joints and inverse binds pose alike: each stands for the first
+        first: dict[tuple, int] = {}
+        self.same_skin = [first.setdefault((tuple(document_skin.joints), binds.tobytes()), k)
+                          for k, (document_skin, binds) in enumerate(zip(document.skins,
+                                                                         self.inverse_binds))]
         #: bytes one time of :meth:`draws` takes
         self.per_time = 3 * 16 * 8 * len(document.nodes) + sum(
             8 * 8 * 9 * len(table[0]) for table in self.tables.values())
@@ -202,12 +207,16 @@ class _Drawing:
         document = self.document
         local, overrides = _animated_locals(document, self.rest_local, channels, at)
         world = _world_matrices(local, self.levels)
+        skins: dict[int, np.ndarray] = {}  # (T, 1, J, 3, 3) per skin: nodes often share one
         for index, node in self.order:
             width = self.widths[node.mesh]
             if node.skin is not None:
-                joints = document.skins[node.skin].joints
-                linear = world[:, joints, :3, :3] @ self.inverse_binds[node.skin]  # (T, J, 3, 3)
-                yield (node.mesh, linear[:, None], True,
+                skin_index = self.same_skin[node.skin]
+                if skin_index not in skins:
+                    joints = document.skins[skin_index].joints
+                    skins[skin_index] = (world[:, joints, :3, :3]
+                                         @ self.inverse_binds[skin_index])[:, None]
+                yield (node.mesh, skins[skin_index], True,
                        _draw_weights([index], width, overrides, self.rest_weights, len(local)),
                        [node.name or f"node {index}"], np.array([-1]))
                 continue

@@ -229,3 +229,25 @@ def test_a_skin_naming_a_joint_it_lacks_is_one_line(tmp_path):
         assert "names joint 9, its skin has 2" in result.output
         assert "internal error" not in result.output and "Traceback" not in result.output
     assert not (tmp_path / "out.glb").exists()
+
+
+def test_skins_of_the_same_joints_and_binds_are_posed_once_and_alike(shared_meshes, tmp_path):
+    """BrainStem gives each of its 59 nodes a skin of its own, all of the same joints and
+    inverse binds: those are posed once (``_Drawing.same_skin``), to the same poses."""
+    import pygltflib
+
+    source = shared_meshes / SAMPLES / "RiggedSimple/glTF-Binary/RiggedSimple.glb"
+    document = pygltflib.GLTF2().load(str(source))
+    document.skins.append(pygltflib.Skin(**{k: v for k, v in vars(document.skins[0]).items()
+                                            if k in ("joints", "inverseBindMatrices", "skeleton")}))
+    skinned = next(node for node in document.nodes if node.skin is not None)
+    skinned.skin = 1
+    copy = tmp_path / "two-skins.glb"
+    document.save(str(copy))
+    scene, twin = io.load(source), io.load(copy)
+    drawing = poses._Drawing(twin.document["gltf"], twin.document["buffers"], copy)
+    assert drawing.same_skin == [0, 0]
+    mine, theirs = poses.scene_poses(scene, "keyframes"), poses.scene_poses(twin, "keyframes")
+    assert [len(p) for p in mine] == [len(p) for p in theirs]
+    for ours, copied in zip(mine[0], theirs[0]):
+        assert np.array_equal(ours.linear, copied.linear) and ours.label == copied.label
