@@ -296,8 +296,7 @@ class _MeshCache:
     def edges(self, mesh: Mesh) -> np.ndarray:
         """(E, 2) the mesh's distinct edges (a face's lowest cos φ is an edge's)."""
         if id(mesh) not in self._edges:
-            pairs = mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-            self._edges[id(mesh)] = np.unique(np.sort(pairs, axis=1), axis=0)
+            self._edges[id(mesh)] = posing.edges_of(mesh.faces, mesh.vertex_count)
         return self._edges[id(mesh)]
 
     def skin_weights(self, mesh: Mesh, joints: int):

@@ -48,7 +48,7 @@ from meshprep import skin
 from meshprep.analysis import CHUNK_FACES, face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Mesh, Scene
-from meshprep.normals import as_float32
+from meshprep.normals import as_float32, unit_length
 
 #: Accepted values of ``mode``.
 POSE_MODES = ("rest", "keyframes", "animation")
@@ -344,10 +344,8 @@ class PoseNormals:
         group, turn = rigid_turns(part, self.inverses, self.turns)
         if self.fixed is not None:  # (posed as stored, not normalized: not bounded here)
             group[self.fixed[vertices]] = -1
-        normals = part.normals
-        length = np.sqrt(np.einsum("ij,ij->i", normals, normals))[:, None]
-        unit = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
-        group[length[:, 0] == 0] = -1
+        unit = unit_length(part.normals)
+        group[~unit.any(axis=1)] = -1
         return group, turn, unit
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
@@ -421,6 +419,23 @@ def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
             known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])])
         turn[alone] = np.maximum(known["joints"][first[alone]], known["plain"])
     return group, turn
+
+
+def turned_dots(rest: np.ndarray, turn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The range ``[cos(α + turn), cos(max(α − turn, 0))]`` of a posed dot of unit normals
+    whose dot at rest is ``rest`` (``α`` its angle), ``turn`` as :func:`rigid_turns` gives
+    it (arrays that broadcast)."""
+    angle = np.arccos(np.clip(rest, -1.0, 1.0))
+    return np.cos(np.minimum(angle + turn, np.pi)), np.cos(np.maximum(angle - turn, 0.0))
+
+
+def edges_of(faces: np.ndarray, count: int) -> np.ndarray:
+    """(E, 2) int64 the distinct edges of the (F, 3) ``faces`` over ``count`` vertices,
+    lower index first, in order."""
+    ends = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    span = max(count, 1)
+    key = np.unique(ends.min(axis=1) * span + ends.max(axis=1))
+    return np.stack([key // span, key % span], axis=1)
 
 
 def _turn(maps: np.ndarray) -> float:
@@ -591,23 +606,18 @@ def _edges_that_can_be_lowest(mesh: Mesh, inverses: list[tuple[np.ndarray, np.nd
     lowest nor near it (:func:`pose_minima` gives the same minima without it). The dot of
     ``(a, b)`` is the dot of ``(b, a)``, bit for bit: each edge once.
     """
-    ends = mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    low, high = ends.min(axis=1), ends.max(axis=1)
-    key = np.unique(low * max(mesh.vertex_count, 1) + high)
-    pairs = np.stack([key // max(mesh.vertex_count, 1), key % max(mesh.vertex_count, 1)], axis=1)
+    pairs = edges_of(mesh.faces, mesh.vertex_count)
     if any(name.endswith(":NORMAL") for name in mesh.attributes) or not len(pairs):
         return pairs
     group, turn = rigid_turns(mesh, inverses, turns)
-    length = np.sqrt(np.einsum("ij,ij->i", mesh.normals, mesh.normals))
+    unit = unit_length(mesh.normals)
+    group[~unit.any(axis=1)] = -1
     a, b = pairs.T
-    rigid = (group[a] == group[b]) & (length[a] > 0) & (length[b] > 0)
+    rigid = (group[a] == group[b]) & (group[a] >= 0)
     if not rigid.any():
         return pairs
-    a, b, spread = a[rigid], b[rigid], turn[a[rigid]]
-    rest = np.einsum("ij,ij->i", mesh.normals[a], mesh.normals[b]) / (length[a] * length[b])
-    angle = np.arccos(np.clip(rest, -1.0, 1.0))
-    lower = np.cos(np.minimum(angle + spread, np.pi))
-    upper = np.cos(np.maximum(angle - spread, 0.0))
+    a, b = a[rigid], b[rigid]
+    lower, upper = turned_dots(np.einsum("ij,ij->i", unit[a], unit[b]), turn[a])
     cleared = np.zeros(len(pairs), dtype=bool)
     cleared[np.flatnonzero(rigid)] = lower >= upper.min() + _AS_READ_WINDOW + 1e-7
     return pairs[~cleared]

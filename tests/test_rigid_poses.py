@@ -107,8 +107,8 @@ def rigid_limbs_file(path, stretch: float = 0.03, keyframes: int = 24):
 def unbounded(monkeypatch):
     """Every row posed in every pose, every edge measured (the code before the bounds)."""
     monkeypatch.setattr(poses.PoseNormals, "rigid", lambda self, vertices: None)
-    monkeypatch.setattr(poses, "_edges_that_can_be_lowest", lambda mesh, *_: np.unique(
-        np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0))
+    monkeypatch.setattr(poses, "_edges_that_can_be_lowest",
+                        lambda mesh, *_: poses.edges_of(mesh.faces, mesh.vertex_count))
 
 
 @pytest.mark.parametrize("theta", [0.9, 0.96875, 0.99])

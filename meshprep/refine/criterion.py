@@ -42,7 +42,7 @@ from meshprep.analysis import EDGE_CORNERS, face_cos_phi, face_edge_dots
 from meshprep.export import READER_SPREAD, reader_normals
 from meshprep.mesh import Mesh
 from meshprep.normals import as_float32, unit_length
-from meshprep.poses import BLOCK_BYTES
+from meshprep.poses import BLOCK_BYTES, turned_dots
 
 if TYPE_CHECKING:
     from meshprep.refine.vertices import Vertices
@@ -279,14 +279,12 @@ def _rigid_bounds(sets: NormalSets, index: np.ndarray,
         rows = np.flatnonzero((groups == groups[:, :1]).all(axis=1) & (groups[:, 0] >= 0))
         if len(rows):
             rest = measure(np.take(unit, local[rows], axis=0).reshape(len(rows), *index.shape[1:], 3))
-            angle = np.arccos(np.clip(rest, -1.0, 1.0))
-            spread = turn[local[rows, 0]].reshape(-1, *([1] * len(shape)))
-            lower = np.cos(np.minimum(angle + spread, np.pi))
+            lower, upper = turned_dots(rest, turn[local[rows, 0]].reshape(-1, *([1] * len(shape))))
             least[rows] = lower
             needed[rows] &= lower < max(theta, 0.0) + _RIGID_MARGIN
             if own is not None:
                 flat = lower.reshape(len(rows), -1)
-                upper = np.cos(np.maximum(angle - spread, 0.0)).reshape(len(rows), -1)
+                upper = upper.reshape(len(rows), -1)
                 ceiling = own.copy()  # each row's result is at most this
                 ceiling[rows] = np.minimum(ceiling[rows], upper.min(axis=1))
                 low = flat.min(axis=1) - _RIGID_MARGIN
