@@ -7,9 +7,11 @@ memory, loading not counted) with ``--poses keyframes`` and ``--poses animation`
 each, and their ratio. Files: RiggedSimple and AnimatedMorphSphere from
 ``../shared/meshes/gltf-samples``, the swinging morph of ``tests/test_poses.py`` (parallel
 at its keyframes, lower between them), the nodes scene and a 15-primitive character of
-``scenes.py``; ``--full`` adds the 59-primitive, 1,309-keyframe character.
+``scenes.py``; ``--full`` adds the 59-primitive, 1,309-keyframe character; ``--files``
+adds files from other tools (the Khronos BrainStem and three.js's RobotExpressive, not in
+this repository: see docs/poses.md for where to get them).
 
-Run:  python benchmarks/bench_motion.py [--theta 0.875 --theta 0.9] [--full]
+Run:  python benchmarks/bench_motion.py [--theta 0.875 --theta 0.9] [--full] [--files F.glb ...]
 """
 
 from __future__ import annotations
@@ -54,13 +56,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--theta", type=float, action="append")
     parser.add_argument("--full", action="store_true")
+    parser.add_argument("--files", nargs="*", default=[], type=Path,
+                        help="animated glTF files written by other tools, added to the table")
     args = parser.parse_args()
     thetas = args.theta or [0.875, 0.9]
     print("| file | keyframes: lowest (CPU s) | proven between: cos φ ≥ (samples, CPU s) | "
           + " | ".join(f"Θ = {t}: faces keyframes → animation, CPU s (ratio)" for t in thetas) + " |")
     print("|---|---|---|" + "---|" * len(thetas))
     with tempfile.TemporaryDirectory() as folder:
-        for name, path in files(Path(folder), args.full).items():
+        chosen = files(Path(folder), args.full) | {path.name: path for path in args.files}
+        for name, path in chosen.items():
             scene = io.load(path)
             (_, summary, _), keyframes = cpu(poses.scene_summary, scene, "keyframes")
             bounds, between = cpu(motion.between_bounds, scene)

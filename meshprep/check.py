@@ -144,16 +144,8 @@ def check_tag(tags: dict, meshes: Sequence[Mesh],
         count = max(count, 1 + len(found))
         one_low, one_margin, failing = export.reader_cos_phi(values, mesh.faces, snorm, theta)
         low, margin = min(low, one_low), max(margin, one_margin)
-        posing = replace(mesh, normals=values)
-        step = max(1, POSED_VERTICES // max(mesh.vertex_count, 1))
-        for start in range(0, len(found), step):  # poses side by side, as one mesh each
-            posed = poses.posed_normals(posing, found[start:start + step])
-            offsets = mesh.vertex_count * np.arange(len(posed))[:, None, None]
-            one_low, one_margin, posed_failing = export.reader_cos_phi(
-                posed.reshape(-1, 3), (mesh.faces[None] + offsets).reshape(-1, 3), False, theta)
-            low, margin = min(low, one_low), max(margin, one_margin)
-            if failing is not None:
-                failing |= posed_failing.reshape(len(posed), -1).any(axis=0)
+        one_low, one_margin = _posed_cos_phi(replace(mesh, normals=values), found, theta, failing)
+        low, margin = min(low, one_low), max(margin, one_margin)
         below += 0 if failing is None else int(np.count_nonzero(failing))
     measured = 1.0 if low >= 1.0 else max(-1.0, low - margin)
     if theta is not None:
@@ -165,6 +157,32 @@ def check_tag(tags: dict, meshes: Sequence[Mesh],
             "measured": measured, "below": below,
             "poses": {"mode": (tags.get("poses") or {}).get("mode", "mesh"), "count": count},
             "problems": problems}
+
+
+def _posed_cos_phi(mesh: Mesh, found: Sequence[poses.Pose], theta: float | None,
+                   failing: np.ndarray | None) -> tuple[float, float]:
+    """:func:`meshprep.export.reader_cos_phi` of ``mesh`` over the poses ``found``: the
+    least cos φ and its margin; the faces below ``theta`` in some pose are marked in
+    ``failing`` (F,). Only the faces that can be a pose's lowest or below Θ in some
+    reader are posed, at the vertices they use (the others turn rigidly and stay clear of
+    both: :func:`meshprep.poses.faces_that_can_be_low`); the same numbers."""
+    chosen = poses.faces_that_can_be_low(mesh, found, theta, export.READER_SPREAD) \
+        if found else np.zeros(0, dtype=np.int64)
+    low, margin = 1.0, export.DOT_ROUNDING
+    if not len(chosen):
+        return low, margin
+    used, local = np.unique(mesh.faces[chosen], return_inverse=True)
+    part, local = poses._posing_part(mesh, used), local.reshape(-1, 3)
+    step = max(1, POSED_VERTICES // len(used))
+    for start in range(0, len(found), step):  # poses side by side, as one mesh each
+        posed = poses.posed_normals(part, found[start:start + step])
+        offsets = len(used) * np.arange(len(posed))[:, None, None]
+        one_low, one_margin, posed_failing = export.reader_cos_phi(
+            posed.reshape(-1, 3), (local[None] + offsets).reshape(-1, 3), False, theta)
+        low, margin = min(low, one_low), max(margin, one_margin)
+        if failing is not None:
+            failing[chosen] |= posed_failing.reshape(len(posed), -1).any(axis=0)
+    return low, margin
 
 
 def reader_data(mesh: Mesh) -> tuple[np.ndarray, bool]:

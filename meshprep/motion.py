@@ -28,6 +28,12 @@ sampled anywhere (a value the motion reaches), or, proving a target, while it is
 the target; a pair that clears it is not evaluated in the step's halves. Where a
 normal's length can reach zero within a step (a blend of joints turned apart) its
 allowance is π and the bound says so.
+Edges turning with one joint (both ends bound to it alone) or one node are not sampled
+where a bound from rest clears the threshold: such a normal's map is one matrix up to a
+positive scale, whose distortion the node tree's scales bound over the whole motion
+(:func:`_node_conditions`), so the edge's angle is at most its angle at rest plus a turn
+(:func:`_rigid_lows`). Rigid characters (the Khronos BrainStem: every vertex on one
+joint) are then proven without a sample.
 The keyframes themselves, and the clamped times before the first and after the last, are
 the keyframe poses. The arithmetic is float64 as the vertex stage's model in
 :mod:`meshprep.poses`; :data:`READER_ROUNDING` is taken off for a float32 reader.
@@ -44,6 +50,7 @@ from meshprep import poses as posing
 from meshprep.errors import MeshprepError
 from meshprep.export import READER_SPREAD
 from meshprep.mesh import Mesh, Scene
+from meshprep.normals import unit_length
 
 #: The direction change a first sample's allowance aims at, in radians (bounding the
 #: lowest closely, and proving a target, where most pairs clear far above it).
@@ -88,38 +95,172 @@ def between_bounds(scene: Scene, margin: float | None = None,
     sources = [scene.document["sources"][m][0] for m in range(len(scene.meshes))]
     if margin is None:
         margin = MARGIN if target is None else PROOF_MARGIN
-    cache = _MeshCache()  # (every chunk of intervals poses the same meshes)
     targets = None if target is None else np.broadcast_to(
         np.asarray(target, dtype=float), (len(scene.meshes),))
+    edges = {m: posing.edges_of(scene.meshes[m].faces, scene.meshes[m].vertex_count)
+             for m in measured}
     for number, animation in enumerate(document.animations):
         name = animation.name or f"animation {number}"
         channels = drawing.channels(animation)
         keys = np.unique(np.concatenate([c[2] for c in channels] or [np.zeros(0)]))
         if len(keys) < 2:
             continue
+        parts, rigid = _rigid_split(scene, drawing, channels, keys, edges, sources, targets)
+        for m, low in rigid.items():
+            _merge(out, m, {"cos_phi": low - READER_ROUNDING, "samples": 0,
+                            "time": float(keys[0]), "failing": np.zeros(0)}, name, number)
         # intervals in chunks, so that the (intervals × vertices) rates stay within a block
-        vertices = sum(scene.meshes[m].vertex_count for m in measured)
+        vertices = sum(part.mesh.vertex_count for part in parts.values())
         chunk = max(1, posing.BLOCK_BYTES // (64 * max(vertices, 1)))
         for start in range(0, len(keys) - 1, chunk):
             part = keys[start:start + chunk + 1]
             rates = _Rates(drawing, channels, part, name)
-            moving = {m: rate for m in measured if (
-                rate := _mesh_rate(scene.meshes[m], drawing, rates, sources[m])) is not None}
-            for m, found in (_sampled_bounds(scene, drawing, channels, part, moving, sources,
-                                             margin, targets, cache) if moving else {}).items():
-                found["animation"] = name
-                failing = found.pop("failing")
-                if out[m] is not None:
-                    samples = out[m]["samples"] + found["samples"]
-                    failed = out[m]["failing"]
-                    found = min(out[m], found, key=lambda entry: entry["cos_phi"])
-                    found["samples"], found["failing"] = samples, failed
-                found.setdefault("failing", {})
-                if len(failing):
-                    found["failing"][number] = np.concatenate(
-                        [found["failing"].get(number, np.zeros(0)), failing])
-                out[m] = found
+            moving = {m: rate for m, each in parts.items() if (
+                rate := _mesh_rate(each.mesh, drawing, rates, sources[m])) is not None}
+            for m, found in (_sampled_bounds(parts, drawing, channels, part, moving, sources,
+                                             margin, targets) if moving else {}).items():
+                _merge(out, m, found, name, number)
     return out
+
+
+def proof_words(samples: int) -> str:
+    """How a bound of :func:`between_bounds` was proven, for a report: its sample count,
+    or, with none, that every edge turns with one joint or node (its rigid bound)."""
+    return f"proven, {samples:,} samples" if samples else \
+        "proven from rest: every edge turns with one joint or node"
+
+
+def _merge(out: list[dict | None], m: int, found: dict, name: str, number: int) -> None:
+    """Fold one bound of mesh ``m`` over part of animation ``number`` into ``out[m]``:
+    the lower bound, the samples of both, the failing times of every animation."""
+    found["animation"] = name
+    failing = found.pop("failing")
+    if out[m] is not None:
+        samples = out[m]["samples"] + found["samples"]
+        failed = out[m]["failing"]
+        found = min(out[m], found, key=lambda entry: entry["cos_phi"])
+        found["samples"], found["failing"] = samples, failed
+    found.setdefault("failing", {})
+    if len(failing):
+        found["failing"][number] = np.concatenate(
+            [found["failing"].get(number, np.zeros(0)), failing])
+    out[m] = found
+
+
+#: Taken off a rigid bound for the float64 rounding of the dots it bounds and of its own.
+RIGID_ROUNDING = 1e-9
+
+
+def _rigid_split(scene: Scene, drawing: posing._Drawing, channels: list, keys: np.ndarray,
+                 edges: dict[int, np.ndarray], sources: Sequence[int],
+                 targets: np.ndarray | None) -> tuple[dict[int, _Part], dict[int, float]]:
+    """Per mesh of ``edges``: the part whose edges the proof must sample, and the lowest
+    rigid bound (:func:`_rigid_lows`) of the edges left out, those whose bound meets the
+    threshold: a mesh's target and the readers' rounding, or (bounding the lowest)
+    within :data:`TOLERANCE` of the lowest cos φ of the scene at the first keyframe, a
+    value the motion reaches. A mesh all of whose edges are left out has no part."""
+    conditions = _node_conditions(drawing, channels)
+    lows = {m: low for m in edges if (low := _rigid_lows(scene.meshes[m], sources[m], drawing,
+                                                          conditions, edges[m])) is not None}
+    whole = {m: _Part(scene.meshes[m], each) for m, each in edges.items()}
+    if targets is not None:
+        threshold = {m: targets[m] + READER_ROUNDING for m in lows}
+    elif lows:
+        first = [(k, sources[m], whole[m], None, len(edges[m]), None) for k, m in enumerate(whole)]
+        seed = np.inf
+        for k, posed, _ in _posed_blocks(drawing, channels, keys[:1], first):
+            ends = first[k][2].edges
+            for components in posed:
+                unit = posing._unit_components(components)
+                seed = min(seed, float(np.sum(unit[:, ends[:, 0]] * unit[:, ends[:, 1]],
+                                              axis=0).min(initial=np.inf)))
+        threshold = dict.fromkeys(lows, seed - TOLERANCE)
+    parts, rigid = {}, {}
+    for m in edges:
+        closed = lows[m] >= threshold[m] if m in lows else np.zeros(len(edges[m]), dtype=bool)
+        if closed.any():
+            rigid[m] = float(lows[m][closed].min())
+        if not closed.all():
+            parts[m] = whole[m] if not closed.any() else _Part(scene.meshes[m], edges[m][~closed])
+    return parts, rigid
+
+
+def _node_conditions(drawing: posing._Drawing, channels: list) -> np.ndarray:
+    """(N,) a bound on the condition number ``σ₁/σ₃`` of every node's world linear map at
+    every time of the animation of ``channels``: the product of its own and its
+    ancestors' local ones (``κ(AB) ≤ κ(A) κ(B)``). A TRS node's ``R S`` has ``S``'s
+    (rotations, slerped and normalized, keep lengths); a LINEAR scale's components are
+    linear and of one sign between keyframes, so each ratio of two is monotone there and
+    the largest is at a keyframe value; STEP holds keyframe values; CUBICSPLINE scales
+    (and LINEAR ones through a change of sign) are not bounded (inf)."""
+    document = drawing.document
+    local = np.ones(len(document.nodes))
+    for n, node in enumerate(document.nodes):
+        if node.matrix is not None:
+            linear = np.array(node.matrix, dtype=float).reshape(4, 4).T[:3, :3]
+            local[n] = posing.condition_numbers(linear[None])[0]
+        else:
+            local[n] = _scale_condition(posing._trs_of(node)[2][None])
+    for node, kind, _, values, interpolation in channels:
+        if kind != "scale" or document.nodes[node].matrix is not None:
+            continue  # (a node with a matrix is not animated: glTF 2.0, 3.7.2.1)
+        crossing = interpolation == "LINEAR" and bool(np.any(np.sign(values[1:]) != np.sign(values[:-1])))
+        local[node] = np.inf if interpolation == "CUBICSPLINE" or crossing else \
+            max(local[node], _scale_condition(values))
+    world = local.copy()
+    for nodes, parents in drawing.levels:  # roots first, as world matrices are composed
+        world[nodes] = world[parents] * local[nodes]
+    return world
+
+
+def _scale_condition(scales: np.ndarray) -> float:
+    """The largest ``max |s| / min |s|`` of (K, 3) scales (inf for a 0 or not finite)."""
+    size = np.abs(np.asarray(scales, dtype=float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = size.max(axis=1) / size.min(axis=1)
+    return float(ratio.max()) if np.isfinite(ratio).all() else np.inf
+
+
+def _rigid_lows(mesh: Mesh, mesh_index: int, drawing: posing._Drawing, conditions: np.ndarray,
+                edges: np.ndarray) -> np.ndarray | None:
+    """(E,) a lower bound on each edge's dot of posed unit normals at every time of the
+    animation whose node condition numbers are ``conditions`` (:func:`_node_conditions`),
+    -inf where there is none; None for none at all (morph normals, or no draws).
+
+    Each draw maps a vertex bound to one joint alone (or every vertex, for a node's
+    draws) by one matrix ``A(t)`` up to a positive scale, whose condition number ``κ``
+    the node tree bounds over the whole motion: two such normals of one group are at
+    most ``2 arcsin δ``, ``δ = (κ − 1)/(κ + 1)``, further apart than at rest
+    (:func:`meshprep.poses.rigid_turns`), in every draw; less :data:`RIGID_ROUNDING`."""
+    if drawing.widths[mesh_index]:
+        return None
+    unit = unit_length(mesh.normals)
+    a, b = edges[:, 0], edges[:, 1]
+    rest = np.sum(unit[a] * unit[b], axis=1)
+    low = None
+    for _, node in drawing.order:
+        if node.mesh != mesh_index:
+            continue
+        if node.skin is None:
+            nodes, matrices, _ = drawing.tables[mesh_index]
+            kappa = np.max(conditions[nodes] * posing.condition_numbers(matrices))
+            group = np.zeros(mesh.vertex_count, dtype=np.int64)
+            turn = np.full(mesh.vertex_count, _turn_of_condition(kappa))
+        else:
+            joints = drawing.document.skins[node.skin].joints
+            kappa = conditions[joints] * posing.condition_numbers(drawing.inverse_binds[node.skin])
+            group, joint = posing.joint_groups(mesh, len(joints))
+            turn = np.append([_turn_of_condition(k) for k in kappa], np.pi)[joint]  # (-1: π)
+        group[~unit.any(axis=1)] = -1
+        same = (group[a] == group[b]) & (group[a] >= 0)
+        one = np.where(same, posing.turned_dots(rest, turn[a])[0], -np.inf)
+        low = one if low is None else np.minimum(low, one)
+    return None if low is None else low - RIGID_ROUNDING
+
+
+def _turn_of_condition(kappa: float) -> float:
+    """:func:`meshprep.poses.turn_of_spread` of a map whose condition number is ``kappa``."""
+    return posing.turn_of_spread((kappa - 1) / (kappa + 1) if np.isfinite(kappa) else 1.0)
 
 
 class _Rates:
@@ -233,9 +374,9 @@ def _morph_bounds(drawing: posing._Drawing, rates: _Rates, node: int, normals: n
     return size, speed
 
 
-def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys: np.ndarray,
-                    rates: dict[int, np.ndarray], sources: Sequence[int], margin: float,
-                    targets: np.ndarray | None, cache: _MeshCache) -> dict[int, dict]:
+def _sampled_bounds(parts: dict[int, _Part], drawing: posing._Drawing, channels: list,
+                    keys: np.ndarray, rates: dict[int, np.ndarray], sources: Sequence[int],
+                    margin: float, targets: np.ndarray | None) -> dict[int, dict]:
     """Bounds each mesh's cos φ over the intervals between ``keys`` by halving steps where
     an edge could hold the lowest.
 
@@ -251,11 +392,11 @@ def _sampled_bounds(scene: Scene, drawing: posing._Drawing, channels: list, keys
     the readers' rounding instead, and a pair whose sample is below it fails at once."""
     meshes = list(rates)
     span = np.diff(keys)
-    proof = _Proof(scene, drawing, channels, rates, sources,
-                   None if targets is None else targets[meshes], cache)
+    proof = _Proof(parts, drawing, channels, rates, sources,
+                   None if targets is None else targets[meshes])
     at_keys: dict[int, list[np.ndarray]] = {k: [] for k in range(len(meshes))}  # (T, V) blocks
     whole = [(*part, None) for part in proof.whole]
-    for k, posed, _ in _posed_blocks(drawing, channels, keys, whole, cache):
+    for k, posed, _ in _posed_blocks(drawing, channels, keys, whole):
         at_keys[k].append(np.min([np.sqrt(np.sum(c**2, axis=0)).T for c in posed], axis=0))
     turn = np.zeros(len(span))  # radians per second, as the ends' lengths suggest
     for k, m in enumerate(meshes):
@@ -285,25 +426,24 @@ DENSE_SHARE = 8
 OPEN_PAIRS = 1 << 22
 
 
-class _MeshCache:
-    """What the proof reads of a scene's meshes, made once for all chunks of intervals:
-    each mesh's edges and its sparse skin weights (by the mesh, which the scene holds)."""
+class _Part:
+    """The part of a mesh that the proof of one animation samples: the vertices of the
+    ``edges`` it must sample (all of them: the mesh itself), as a mesh, those edges in
+    its indices, and its sparse skin weights, made once for all chunks of intervals."""
 
-    def __init__(self) -> None:
-        self._edges: dict[int, np.ndarray] = {}
-        self._weights: dict[tuple[int, int], object] = {}
+    def __init__(self, mesh: Mesh, edges: np.ndarray) -> None:
+        used = np.unique(edges)
+        whole = len(used) == mesh.vertex_count
+        self.mesh = mesh if whole else posing._posing_part(mesh, used)
+        self.edges = edges if whole else np.searchsorted(used, edges)
+        self._weights: dict[int, object] = {}
 
-    def edges(self, mesh: Mesh) -> np.ndarray:
-        """(E, 2) the mesh's distinct edges (a face's lowest cos φ is an edge's)."""
-        if id(mesh) not in self._edges:
-            self._edges[id(mesh)] = posing.edges_of(mesh.faces, mesh.vertex_count)
-        return self._edges[id(mesh)]
-
-    def skin_weights(self, mesh: Mesh, joints: int):
-        """:func:`meshprep.poses._weight_matrix` of the mesh for a skin of ``joints``."""
-        if (id(mesh), joints) not in self._weights:
-            self._weights[id(mesh), joints] = posing._weight_matrix(mesh, joints)
-        return self._weights[id(mesh), joints]
+    def skin_weights(self, joints: int, vertices: np.ndarray | None = None):
+        """:func:`meshprep.poses._weight_matrix` of the part for a skin of ``joints``, of
+        its ``vertices`` only where given (its rows: the same numbers)."""
+        if joints not in self._weights:
+            self._weights[joints] = posing._weight_matrix(self.mesh, joints)
+        return self._weights[joints] if vertices is None else self._weights[joints][vertices]
 
 
 class _Proof:
@@ -313,20 +453,18 @@ class _Proof:
     closed), ``where`` (its time) and ``failing`` (times of the pairs that failed a
     target)."""
 
-    def __init__(self, scene: Scene, drawing: posing._Drawing, channels: list,
-                 rates: dict[int, np.ndarray], sources: Sequence[int], target: np.ndarray | None,
-                 cache: _MeshCache):
+    def __init__(self, parts: dict[int, _Part], drawing: posing._Drawing, channels: list,
+                 rates: dict[int, np.ndarray], sources: Sequence[int], target: np.ndarray | None):
         self.drawing, self.channels, self.target = drawing, channels, target
-        self.meshes = [scene.meshes[m] for m in rates]
+        self.parts = [parts[m] for m in rates]
         self.rates = list(rates.values())
         self.sources = [sources[m] for m in rates]
-        self.edges = [cache.edges(mesh) for mesh in self.meshes]
+        self.edges = [part.edges for part in self.parts]
         #: every mesh whole: ``(index, glTF mesh, mesh, vertices, pairs per time)`` as
         #: :func:`_posed_blocks` takes them
-        self.whole = [(k, source, mesh, None, len(edges)) for k, (source, mesh, edges)
-                      in enumerate(zip(self.sources, self.meshes, self.edges))]
-        self.cache = cache
-        count = len(self.meshes)
+        self.whole = [(k, source, part, None, len(part.edges)) for k, (source, part)
+                      in enumerate(zip(self.sources, self.parts))]
+        count = len(self.parts)
         self.lowest, self.bound = np.full(count, np.inf), np.full(count, np.inf)
         self.where = np.zeros(count)
         self.failing: list[list[np.ndarray]] = [[] for _ in range(count)]
@@ -334,7 +472,7 @@ class _Proof:
 
     def run(self, left: np.ndarray, width: np.ndarray, interval: np.ndarray) -> None:
         """Prove the steps ``[left, left + width)`` of intervals ``interval`` (S,)."""
-        opened: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(self.meshes)  # None: all
+        opened: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(self.parts)  # None: all
         for halving in range(MAX_HALVINGS + 1):
             times = left + width / 2
             self.samples += len(times)
@@ -364,7 +502,7 @@ class _Proof:
             # each split step in two halves, its open pairs in both
             rank = np.cumsum(split) - 1
             none = np.zeros(0, dtype=np.int64)
-            opened = [(none, none)] * len(self.meshes)
+            opened = [(none, none)] * len(self.parts)
             for k, step, edge, _ in kept:
                 halves = np.concatenate([2 * rank[step], 2 * rank[step] + 1])
                 order = np.argsort(halves, kind="stable")
@@ -406,14 +544,13 @@ class _Proof:
                 pairs[k] = mask
                 continue
             vertices, ends = np.unique(self.edges[k][edge], return_inverse=True)
-            parts.append((k, self.sources[k], posing._posing_part(self.meshes[k], vertices),
+            parts.append((k, self.sources[k], self.parts[k],
                           vertices, len(self.edges[k]), steps))
             pairs[k] = (step, ends.reshape(-1, 2), edge)
         if not parts:
             return
         collected: dict[int, list] = {k: [] for k in pairs}
-        for k, posed, columns in _posed_blocks(self.drawing, self.channels, times, parts,
-                                               self.cache):
+        for k, posed, columns in _posed_blocks(self.drawing, self.channels, times, parts):
             vertices, need = next((v, n) for j, _, _, v, _, n in parts if j == k)
             rate = self.rates[k][interval[columns]]  # (T, V)
             half = (width[columns] / 2)[:, None] * (rate if vertices is None else rate[:, vertices])
@@ -496,19 +633,21 @@ def _edge_bounds(unit: np.ndarray, allowance: np.ndarray, ends: np.ndarray,
     return np.where(past, -1.0, low), dot
 
 
-def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, parts: list,
-                  cache: _MeshCache):
+def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, parts: list):
     """The posed normals before normalization of ``parts`` at times of ``at``, a block of
     times at a time (each block's node matrices evaluated once for all): per block and
     part, ``(index, [(3, V, T) per draw], the indices in at of those T times)``.
 
-    ``parts``: ``(index, glTF mesh, mesh, vertices, pairs per time, times)``: vertices
-    None for the whole mesh (its sparse skin weights from ``cache``), else the part of it
-    they are; the most pairs evaluated per
-    time, for the block size; the sorted indices in ``at`` of the times it is posed at
-    (None: all)."""
+    ``parts``: ``(index, glTF mesh, part (:class:`_Part`), vertices, pairs per time,
+    times)``: vertices None for the whole part, else those of it; the most pairs
+    evaluated per time, for the block size; the sorted indices in ``at`` of the times it
+    is posed at (None: all)."""
+    chosen = [(part.mesh, None) if vertices is None else
+              (posing._posing_part(part.mesh, vertices), vertices)
+              for _, _, part, vertices, _, _ in parts]
+    weights_of: dict[tuple[int, int], object] = {}  # (part, joints): its rows, sliced once
     # per time: every part's posed normals (3 × V, a few arrays), one part's pair terms
-    per_time = sum(64 * mesh.vertex_count for _, _, mesh, *_ in parts) \
+    per_time = sum(64 * mesh.vertex_count for mesh, _ in chosen) \
         + 160 * max(pairs for *_, pairs, _ in parts)
     block = max(1, posing.BLOCK_BYTES // max(per_time, 1))
     wanted = {source for _, source, *_ in parts}
@@ -524,7 +663,7 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
                 draws.setdefault(index, []).extend(
                     (inverse, skinned, weights[:, d])
                     for d, inverse in enumerate(inverted[id(linear)][1]))
-        for k, source, mesh, vertices, _, need in parts:
+        for number, ((k, source, part, _, _, need), (mesh, vertices)) in enumerate(zip(parts, chosen)):
             if need is None:
                 columns = np.arange(first, first + len(times))
             else:
@@ -538,7 +677,11 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
                 empty = np.zeros((0, *inverse.shape[1:]))
                 inverses = [(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)]
                 joints = inverse.shape[1] if skinned else 0
-                cached = cache.skin_weights(mesh, joints) if joints and vertices is None else None
+                cached = None
+                if joints:
+                    if (number, joints) not in weights_of:
+                        weights_of[number, joints] = part.skin_weights(joints, vertices)
+                    cached = weights_of[number, joints]
                 posed.append(posing._posed_components(mesh, None, inverses, cached, unit=False,
                                                       morph_weights=weights))
             yield k, posed, columns

@@ -405,20 +405,35 @@ def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
     count = mesh.vertex_count
     if not len(skinned):
         return np.zeros(count, dtype=np.int64), np.full(count, float(known["plain"]))
+    group, joint = joint_groups(mesh, skinned.shape[1])
+    alone = joint >= 0
+    turn = np.full(count, np.pi)
+    if alone.any():
+        if "joints" not in known:
+            known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])])
+        turn[alone] = np.maximum(known["joints"][joint[alone]], known["plain"])
+    return group, turn
+
+
+def joint_groups(mesh: Mesh, joint_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices of ``mesh`` a skin of ``joint_count`` joints maps by one joint alone,
+    by weights of one sign (so by that joint's normal matrix times their sum).
+
+    Returns
+    -------
+    group : (V,) int64, ``2 · joint + (the weights' sum < 0)``, -1 for a blend of joints,
+        no weight, or a joint past the skin
+    joint : (V,) int64, that joint (-1 for none)
+    """
+    count = mesh.vertex_count
     joints, weights = skin.influences(mesh.attributes)
     nonzero = weights != 0
     first = joints[np.arange(count), np.argmax(nonzero, axis=1)] if joints.shape[1] else \
         np.zeros(count, dtype=np.int64)
     total = np.where(nonzero, weights, 0.0).sum(axis=1)
     alone = ((joints == first[:, None]) | ~nonzero).all(axis=1) & nonzero.any(axis=1) \
-        & np.isfinite(total) & (total != 0) & (first >= 0) & (first < skinned.shape[1])
-    group = np.where(alone, 2 * first + (total < 0), -1)
-    turn = np.full(count, np.pi)
-    if alone.any():
-        if "joints" not in known:
-            known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])])
-        turn[alone] = np.maximum(known["joints"][first[alone]], known["plain"])
-    return group, turn
+        & np.isfinite(total) & (total != 0) & (first >= 0) & (first < joint_count)
+    return np.where(alone, 2 * first + (total < 0), -1), np.where(alone, first, -1)
 
 
 def turned_dots(rest: np.ndarray, turn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -440,26 +455,46 @@ def edges_of(faces: np.ndarray, count: int) -> np.ndarray:
 
 def _turn(maps: np.ndarray) -> float:
     """``2 arcsin δ`` over the (P, 3, 3) ``maps`` (:func:`rigid_turns`); π where one is
-    singular or not finite. δ gets 1e-12 for the eigenvalues' own rounding."""
-    if not np.isfinite(maps).all():
+    singular or not finite."""
+    low, high = _singular_extremes(maps)
+    if not (low > 0).all():
         return float(np.pi)
+    return turn_of_spread(float(((high - low) / (high + low)).max()))
+
+
+def condition_numbers(maps: np.ndarray) -> np.ndarray:
+    """(P,) ``σ₁ / σ₃`` of the (P, 3, 3) ``maps``; inf where one is singular or not finite."""
+    low, high = _singular_extremes(maps)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(low > 0, high / low, np.inf)
+
+
+def turn_of_spread(spread: float) -> float:
+    """``2 arcsin δ`` for ``δ = (σ₁ − σ₃)/(σ₁ + σ₃)`` (:func:`rigid_turns`), π from δ = 1; δ
+    gets 1e-12 for the eigenvalues' own rounding."""
+    spread += 1e-12
+    return float(np.pi) if not spread < 1 else 2.0 * float(np.arcsin(spread))
+
+
+def _singular_extremes(maps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) the smallest and largest singular values of (P, 3, 3) ``maps``, each map
+    scaled to entries ≤ 1 first (no overflow; ratios do not depend on scale); NaN
+    where a map is not finite."""
     with np.errstate(all="ignore"):
-        # δ does not depend on scale: each map scaled to entries ≤ 1 first (no overflow)
         largest = np.abs(maps).max(axis=(1, 2))[:, None, None]
-        maps = maps / np.where(largest > 0, largest, 1.0)
-        squares = np.linalg.eigvalsh(maps.swapaxes(-1, -2) @ maps)  # σ², ascending
-        if not np.isfinite(squares).all() or (squares[:, 0] <= 0).any():
-            return float(np.pi)
-        low, high = np.sqrt(squares[:, 0]), np.sqrt(squares[:, 2])
-        spread = float(((high - low) / (high + low)).max()) + 1e-12
-    return float(np.pi) if spread >= 1 else 2.0 * float(np.arcsin(spread))
+        scaled = maps / np.where(largest > 0, largest, 1.0)
+        finite = np.isfinite(scaled).all(axis=(1, 2))
+        squares = np.linalg.eigvalsh(np.where(finite[:, None, None], scaled, 0.0).swapaxes(-1, -2)
+                                     @ np.where(finite[:, None, None], scaled, 0.0))  # σ², ascending
+        squares[~finite] = np.nan
+        return np.sqrt(squares[:, 0]), np.sqrt(squares[:, 2])
 
 
 def _posing_part(mesh: Mesh, vertices: np.ndarray) -> Mesh:
     """The vertices ``vertices`` of ``mesh`` with what posing reads (normals, attributes),
     no faces."""
     return Mesh(positions=mesh.positions[vertices], faces=np.empty((0, 3), dtype=np.int64),
-                normals=mesh.normals[vertices],
+                normals=mesh.normals[vertices], name=mesh.name,
                 attributes={key: values[vertices] for key, values in mesh.attributes.items()})
 
 
@@ -621,6 +656,40 @@ def _edges_that_can_be_lowest(mesh: Mesh, inverses: list[tuple[np.ndarray, np.nd
     cleared = np.zeros(len(pairs), dtype=bool)
     cleared[np.flatnonzero(rigid)] = lower >= upper.min() + _AS_READ_WINDOW + 1e-7
     return pairs[~cleared]
+
+
+def faces_that_can_be_low(mesh: Mesh, poses: Sequence[Pose], theta: float | None,
+                          window: float) -> np.ndarray:
+    """(F',) int64: the faces of ``mesh`` that can be, in some pose of ``poses``, the
+    lowest of that pose or below ``theta`` (None: no level) by a reader whose cos φ is
+    within ``window`` of the float64 one; in order.
+
+    A face of one rigid group (:func:`rigid_turns`) has its cos φ, the least of its
+    edges' dots, within ``[L, U]`` in every pose (the least of its edges' turned ranges,
+    :func:`turned_dots`), so every pose's lowest is at most the smallest ``U`` of such
+    faces. One whose ``L`` clears that and ``theta`` by ``window`` and 1e-7 (rounding) is
+    neither, in any reader's rounding; the others are kept.
+    """
+    faces = mesh.faces
+    every = np.arange(len(faces))
+    if any(name.endswith(":NORMAL") for name in mesh.attributes) or not len(faces) or not len(poses):
+        return every
+    group, turn = rigid_turns(mesh, _inverses(poses), {})
+    unit = unit_length(mesh.normals)
+    group[~unit.any(axis=1)] = -1
+    corners = group[faces]
+    rigid = np.flatnonzero((corners[:, 0] == corners[:, 1]) & (corners[:, 1] == corners[:, 2])
+                           & (corners[:, 0] >= 0))
+    if not len(rigid):
+        return every
+    a, b, c = (unit[faces[rigid, k]] for k in range(3))
+    rest = np.stack([np.einsum("ij,ij->i", a, b), np.einsum("ij,ij->i", b, c),
+                     np.einsum("ij,ij->i", c, a)], axis=1)
+    lower, upper = turned_dots(rest, turn[faces[rigid, :1]])
+    floor = float(upper.min()) if theta is None else max(float(upper.min()), theta)
+    kept = np.ones(len(faces), dtype=bool)
+    kept[rigid[lower.min(axis=1) >= floor + window + 1e-7]] = False
+    return np.flatnonzero(kept)
 
 
 #: The float32 rounding of unit vectors moves their dot by at most 2⁻²³ and scaling the

@@ -11,6 +11,8 @@ bytes.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -62,12 +64,14 @@ def test_a_singular_or_broken_map_has_no_bound():
     assert poses._turn(np.eye(3)[None] * 1e300) < 1e-11  # nor a huge one
 
 
-def rigid_limbs_file(path, stretch: float = 0.03, keyframes: int = 24):
+def rigid_limbs_file(path, stretch: float = 0.03, keyframes: int = 24, bands: bool = True):
     """A smooth sphere cut into three bands by height, each vertex bound to one joint of a
     chain: the middle joint swings about z, the top one also stretches by up to
-    ``stretch`` along y (so its band's turn is not 0)."""
+    ``stretch`` along y (so its band's turn is not 0). ``bands`` False: every vertex
+    bound to the middle joint."""
     sphere = trimesh.creation.icosphere(3)
-    band = np.digitize(sphere.vertices[:, 1], [-0.35, 0.35])
+    band = np.digitize(sphere.vertices[:, 1], [-0.35, 0.35]) if bands else \
+        np.ones(len(sphere.vertices), dtype=np.int64)
     builder = Builder()
     import pygltflib
 
@@ -251,3 +255,192 @@ def test_skins_of_the_same_joints_and_binds_are_posed_once_and_alike(shared_mesh
     assert [len(p) for p in mine] == [len(p) for p in theirs]
     for ours, copied in zip(mine[0], theirs[0]):
         assert np.array_equal(ours.linear, copied.linear) and ours.label == copied.label
+
+
+# Between the keyframes (``--poses animation``): the proof leaves out edges of one joint
+
+
+def dense_edge_dots(scene, between: int = 63) -> np.ndarray:
+    """(E,) the lowest dot of each edge's posed unit normals at the keyframes and
+    ``between`` times inside every interval, in the order of ``poses.edges_of``."""
+    mesh = scene.meshes[0]
+    edges = poses.edges_of(mesh.faces, mesh.vertex_count)
+    normals = poses.posed_normals(mesh, poses.scene_poses(scene, "keyframes", between)[0])
+    return np.einsum("pij,pij->pi", normals[:, edges[:, 0]], normals[:, edges[:, 1]]).min(axis=0)
+
+
+def rigid_lows(scene) -> np.ndarray:
+    from meshprep import motion
+
+    document = scene.document["gltf"]
+    drawing = poses._Drawing(document, scene.document["buffers"], Path(scene.source))
+    channels = drawing.channels(document.animations[0])
+    mesh = scene.meshes[0]
+    return motion._rigid_lows(mesh, 0, drawing, motion._node_conditions(drawing, channels),
+                              poses.edges_of(mesh.faces, mesh.vertex_count))
+
+
+def test_the_node_tree_bounds_every_joint_s_distortion_between_keyframes(tmp_path):
+    """A joint's condition number at 16 times in every interval (its scale stretching
+    by up to 20 %, under a swinging parent) stays within the bound of the tree's scales,
+    and reaches it where the stretch peaks."""
+    from meshprep import motion
+
+    scene = io.load(rigid_limbs_file(tmp_path / "limbs.glb", stretch=0.2))
+    document = scene.document["gltf"]
+    drawing = poses._Drawing(document, scene.document["buffers"], Path(scene.source))
+    channels = drawing.channels(document.animations[0])
+    bound = motion._node_conditions(drawing, channels)
+    keys = np.unique(np.concatenate([c[2] for c in channels]))
+    times = np.concatenate([np.linspace(a, b, 16, endpoint=False) for a, b in zip(keys, keys[1:])])
+    (_, joints, *_), = list(drawing.draws(channels, times))
+    world = joints[:, 0] @ np.linalg.inv(drawing.inverse_binds[0])  # (T, J, 3, 3) joints' world maps
+    kappa = np.linalg.cond(world.reshape(-1, 3, 3)).reshape(len(times), -1)
+    assert (kappa <= bound[document.skins[0].joints] * (1 + 1e-12)).all()
+    assert kappa[:, 2].max() > bound[document.skins[0].joints[2]] * (1 - 1e-3)
+    assert bound[1] == pytest.approx(1.0) and bound[2] == pytest.approx(1.0)  # turns alone
+
+
+@pytest.mark.parametrize("stretch", [0.0, 0.03, 0.2])
+def test_an_edge_of_one_joint_stays_above_its_rigid_bound_between_keyframes(tmp_path, stretch):
+    """Every edge whose ends are bound to one joint alone is, at every time sampled 64 per
+    interval, at or above its bound from rest; on joints that only turn the bound is
+    that rest dot (within 10⁻⁸); edges across two joints have none."""
+    scene = io.load(rigid_limbs_file(tmp_path / "limbs.glb", stretch=stretch))
+    lows, dense = rigid_lows(scene), dense_edge_dots(scene)
+    mesh = scene.meshes[0]
+    edges = poses.edges_of(mesh.faces, mesh.vertex_count)
+    group, _ = poses.joint_groups(mesh, 3)
+    same = group[edges[:, 0]] == group[edges[:, 1]]
+    assert same.mean() > 0.8 and np.isneginf(lows[~same]).all()
+    assert (lows[same] <= dense[same]).all()
+    turning = same & (group[edges[:, 0]] < 4)  # joints 0 and 1: no scale
+    assert np.abs(lows[turning] - dense[turning]).max() < 1e-8
+    if stretch:
+        top = same & ~turning
+        assert (dense[top] - lows[top]).max() > 1e-3 * stretch  # the stretch costs bound
+
+
+@pytest.mark.parametrize("bands", [True, False])
+def test_the_proof_between_keyframes_leaves_out_rigid_edges_to_the_same_verdicts(
+        tmp_path, monkeypatch, bands):
+    """With the rigid bound, the proof between keyframes samples only the edges across
+    joints (none on a mesh of one joint, where the bound is the lowest's or a target is
+    proven), and says what it says without it: a bound at
+    most the motion's lowest, within 2⁻¹¹ of it, and a target 2⁻⁹ below it proven, 2⁻⁹
+    above it failed."""
+    from meshprep import motion
+
+    scene = io.load(rigid_limbs_file(tmp_path / "limbs.glb", stretch=0.03, bands=bands))
+    truth = float(dense_edge_dots(scene, 255).min())
+    found, pairs, honest = {}, [], motion._edge_bounds
+
+    def counted(*args, **kwargs):
+        low, dot = honest(*args, **kwargs)
+        pairs.append(low.size)
+        return low, dot
+
+    monkeypatch.setattr(motion, "_edge_bounds", counted)
+    for kind in ("bounded", "sampled"):
+        pairs.clear()
+        (close,) = motion.between_bounds(scene)
+        (proven,) = motion.between_bounds(scene, target=truth - 2**-9)
+        found[kind] = sum(pairs)  # (step, edge) pairs evaluated
+        (failed,) = motion.between_bounds(scene, target=truth + 2**-9)  # (samples its edges)
+        assert truth - 2**-11 <= close["cos_phi"] <= truth
+        assert proven["cos_phi"] >= truth - 2**-9 and not proven["failing"]
+        assert failed["failing"] and failed["cos_phi"] < truth + 2**-9
+        monkeypatch.setattr(motion, "_rigid_lows", lambda *_: None)
+    assert found["bounded"] < found["sampled"] / 3
+    if not bands:
+        assert found["bounded"] == 0
+
+
+def test_a_rigid_character_refines_for_its_motion_to_the_same_mesh(tmp_path, monkeypatch):
+    """``refine --poses animation`` of the rigid character: the same mesh with and without
+    the rigid bound in its proof; the tag's Θ, the proven bound, is at least as high
+    with it (a closer bound), and true at 255 times per interval."""
+    from meshprep import motion
+
+    source = rigid_limbs_file(tmp_path / "limbs.glb")
+    settings = RefineSettings(theta=0.96875, poses="animation")
+    refine_file(source, tmp_path / "bounded.glb", settings)
+    monkeypatch.setattr(motion, "_rigid_lows", lambda *_: None)
+    refine_file(source, tmp_path / "sampled.glb", settings)
+    bounded, sampled = (io.load(tmp_path / name) for name in ("bounded.glb", "sampled.glb"))
+    for field in ("positions", "normals", "faces"):
+        assert np.array_equal(getattr(bounded.meshes[0], field), getattr(sampled.meshes[0], field))
+    tags, theirs = bounded.meshes[0].tags, sampled.meshes[0].tags
+    assert tags["poses"]["mode"] == "animation"
+    assert dense_edge_dots(bounded, 255).min() >= tags["theta"] >= theirs["theta"] >= 0.96875
+
+
+def test_a_part_s_skin_weight_rows_are_those_it_would_build(tmp_path):
+    """The proof's halvings pose a few vertices at a time from rows of the weights made
+    once: the same sparse rows as weights built for those vertices alone."""
+    from meshprep import motion
+
+    mesh = io.load(rigid_limbs_file(tmp_path / "limbs.glb")).meshes[0]
+    part = motion._Part(mesh, poses.edges_of(mesh.faces, mesh.vertex_count)[::3])
+    vertices = np.random.default_rng(1).choice(part.mesh.vertex_count, 40, replace=False)
+    rows = part.skin_weights(3, vertices)
+    built = poses._weight_matrix(poses._posing_part(part.mesh, vertices), 3)
+    for field in ("data", "indices", "indptr"):
+        assert np.array_equal(getattr(rows, field), getattr(built, field))
+
+
+def test_a_proof_from_rest_alone_says_so(tmp_path):
+    """A character of one joint is proven between keyframes without a sample: ``refine``
+    and ``inspect`` say it was proven from rest, and ``check`` calls the tag true."""
+    from click.testing import CliRunner
+    from meshprep_cli.commands import main
+
+    source = rigid_limbs_file(tmp_path / "limbs.glb", bands=False)
+    out = tmp_path / "out.glb"
+    result = CliRunner().invoke(main, ["refine", str(source), str(out), "--theta", "0.96875",
+                                       "--poses", "animation"])
+    assert result.exit_code == 0, result.output
+    assert "between keyframes (proven from rest: every edge turns with one joint" in result.output
+    text = CliRunner().invoke(main, ["inspect", str(out), "--poses", "animation"]).output
+    assert "between keyframes (proven from rest" in text
+    assert check_file(out)["ok"]
+
+
+@pytest.mark.parametrize("case", ["rigid", "rigid tilted", "rigid quantized", "RiggedSimple", "Fox"])
+def test_check_measures_only_faces_that_can_be_low_to_the_same_verdict(shared_meshes, tmp_path,
+                                                                       monkeypatch, case):
+    """``check`` poses only the faces that can be a pose's lowest or below the tag's Θ in
+    some reader (``poses.faces_that_can_be_low``): its entries are the same as when it
+    poses every face, for a true tag, a false one (a normal tilted after refining: the
+    same count below), normals stored as snorm16, a blended skin and a faceted one (no
+    face posed)."""
+    from meshprep.check import check_scene
+
+    source = (shared_meshes / SAMPLES / f"{case}/glTF-Binary/{case}.glb"
+              if case in ("RiggedSimple", "Fox") else rigid_limbs_file(tmp_path / "limbs.glb"))
+    refined = tmp_path / "refined.glb"
+    extra = {"normal_bits": 16} if case == "rigid quantized" else {}
+    refine_file(source, refined, RefineSettings(theta=0.96875, poses="keyframes", **extra))
+    scene = io.load(refined)
+    if case == "rigid tilted":
+        mesh = scene.meshes[0]
+        tilted = mesh.normals.copy()
+        tilted[np.argmax(mesh.positions[:, 1])] = trimesh.unitize([0.3, 1.0, 0.0])  # (top band)
+        scene = scene.with_meshes([type(mesh)(**{**vars(mesh), "normals": tilted})])
+    chosen, honest = [], poses.faces_that_can_be_low
+
+    def counted(mesh, *args):
+        found = honest(mesh, *args)
+        chosen.append((len(found), len(mesh.faces)))
+        return found
+
+    monkeypatch.setattr(poses, "faces_that_can_be_low", counted)
+    fewer = check_scene(scene)
+    monkeypatch.setattr(poses, "faces_that_can_be_low", lambda mesh, *_: np.arange(len(mesh.faces)))
+    assert fewer == check_scene(scene)
+    assert fewer[0]["status"] == ("false" if case == "rigid tilted" else "true")
+    if case == "rigid tilted":
+        assert fewer[0]["below"] > 0
+    if case.startswith("rigid"):  # (the icosphere's many faces tied at its lowest are kept)
+        kept, faces = map(sum, zip(*chosen))
+        assert kept < 0.6 * faces

@@ -99,7 +99,9 @@ def format_report(report: dict) -> str:
                      f"{worst['mesh']!r}, {poses.format_pose(worst)}: cos φ {worst['cos_phi']:.6f}")
     proven = covered.get("between_proven")
     if proven is not None:
-        lines.append(f"  between keyframes (proven, {proven['samples']:,} samples): cos φ ≥ "
+        from meshprep import motion  # (only for --poses animation)
+
+        lines.append(f"  between keyframes ({motion.proof_words(proven['samples'])}): cos φ ≥ "
                      f"{proven['cos_phi']:.6f}, mesh {proven['mesh']!r}, animation "
                      f"{proven['animation']!r} near t = {proven['time']:.4g} s")
     elif covered["mode"] == "animation":

@@ -59,7 +59,9 @@ def _between(report: dict) -> str:
     """The proof between keyframes of ``--poses animation``, as the text report shows it."""
     if report["poses"].get("samples") is None:
         return ""
-    return f" and at every time between keyframes (proven, {report['poses']['samples']:,} samples)"
+    from meshprep import motion  # (only for --poses animation)
+
+    return f" and at every time between keyframes ({motion.proof_words(report['poses']['samples'])})"
 
 
 def _angles(report: dict) -> str:
