@@ -646,6 +646,26 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
               (posing._posing_part(part.mesh, vertices), vertices)
               for _, _, part, vertices, _, _ in parts]
     weights_of: dict[tuple[int, int], object] = {}  # (part, joints): its rows, sliced once
+
+    def weight_rows(number: int, joints: int):
+        if (number, joints) not in weights_of:
+            weights_of[number, joints] = parts[number][2].skin_weights(joints, chosen[number][1])
+        return weights_of[number, joints]
+
+    def inverses_of(linear: np.ndarray, skinned: bool, sources: set) -> list[np.ndarray]:
+        """Each draw's inverse maps; of a skin, only the joints the parts of ``sources``
+        weigh (zero for the others, which their rows never read)."""
+        if not skinned:
+            return [posing._inverse(linear[:, d]) for d in range(linear.shape[1])]
+        maps = linear[:, 0]
+        weighed = [weight_rows(number, maps.shape[1]).indices
+                   for number, (_, source, *_) in enumerate(parts) if source in sources]
+        used = np.unique(np.concatenate(weighed))
+        inverse = np.zeros_like(maps)
+        if len(used):
+            inverse[:, used] = posing._inverse(maps[:, used])
+        return [inverse]
+
     # per time: every part's posed normals (3 × V, a few arrays), one part's pair terms
     per_time = sum(64 * mesh.vertex_count for mesh, _ in chosen) \
         + 160 * max(pairs for *_, pairs, _ in parts)
@@ -653,17 +673,19 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
     wanted = {source for _, source, *_ in parts}
     for first in range(0, len(at), block):
         times = at[first:first + block]
+        found = [(index, linear, skinned, weights) for index, linear, skinned, weights, _, _
+                 in drawing.draws(channels, times, frozenset(wanted)) if index in wanted]
+        drawn_by: dict[int, set] = {}  # by the maps' id: nodes of one skin share them
+        for index, linear, _, _ in found:
+            drawn_by.setdefault(id(linear), set()).add(index)
         draws: dict[int, list] = {}  # per glTF mesh, per draw: (inverses, morph weights)
-        inverted: dict[int, tuple] = {}  # by the maps' id: nodes of one skin share them
-        for index, linear, skinned, weights, _, _ in drawing.draws(channels, times):
-            if index in wanted:
-                if id(linear) not in inverted:  # (the maps are held: their id stays theirs)
-                    inverted[id(linear)] = (linear, [posing._inverse(linear[:, d])
-                                                     for d in range(linear.shape[1])])
-                draws.setdefault(index, []).extend(
-                    (inverse, skinned, weights[:, d])
-                    for d, inverse in enumerate(inverted[id(linear)][1]))
-        for number, ((k, source, part, _, _, need), (mesh, vertices)) in enumerate(zip(parts, chosen)):
+        inverted: dict[int, list] = {}
+        for index, linear, skinned, weights in found:  # (the maps are held: ids stay theirs)
+            if id(linear) not in inverted:
+                inverted[id(linear)] = inverses_of(linear, skinned, drawn_by[id(linear)])
+            draws.setdefault(index, []).extend(
+                (inverse, skinned, weights[:, d]) for d, inverse in enumerate(inverted[id(linear)]))
+        for number, ((k, source, _, _, _, need), (mesh, _)) in enumerate(zip(parts, chosen)):
             if need is None:
                 columns = np.arange(first, first + len(times))
             else:
@@ -676,12 +698,7 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
                 inverse, weights = inverse[columns - first], weights[columns - first]
                 empty = np.zeros((0, *inverse.shape[1:]))
                 inverses = [(none, empty), (which, inverse)] if skinned else [(which, inverse), (none, empty)]
-                joints = inverse.shape[1] if skinned else 0
-                cached = None
-                if joints:
-                    if (number, joints) not in weights_of:
-                        weights_of[number, joints] = part.skin_weights(joints, vertices)
-                    cached = weights_of[number, joints]
+                cached = weight_rows(number, inverse.shape[1]) if skinned else None
                 posed.append(posing._posed_components(mesh, None, inverses, cached, unit=False,
                                                       morph_weights=weights))
             yield k, posed, columns

@@ -191,6 +191,7 @@ class _Drawing:
         self.same_skin = [first.setdefault((tuple(document_skin.joints), binds.tobytes()), k)
                           for k, (document_skin, binds) in enumerate(zip(document.skins,
                                                                          self.inverse_binds))]
+        self._read_by: dict[frozenset[int], tuple[np.ndarray, list]] = {}  # (:meth:`_reading`)
         #: bytes one time of :meth:`draws` takes
         self.per_time = 3 * 16 * 8 * len(document.nodes) + sum(
             8 * 8 * 9 * len(table[0]) for table in self.tables.values())
@@ -200,15 +201,22 @@ class _Drawing:
         return _channels(self.document, animation, self.read, self.path,
                          frozenset(self.node_weights))
 
-    def draws(self, channels: list, at: np.ndarray | None) -> Iterator[tuple]:
+    def draws(self, channels: list, at: np.ndarray | None,
+              meshes: frozenset[int] | None = None) -> Iterator[tuple]:
         """Per drawing node in node order, at the times ``at`` (T,) of ``channels`` (None:
         the rest pose): ``(mesh, linear (T, D, 3, 3) or joint matrices (T, 1, J, 3, 3),
-        skinned, morph weights (T, D, W), node names, instance labels (D,))``."""
+        skinned, morph weights (T, D, W), node names, instance labels (D,))``; of the
+        glTF meshes ``meshes`` only, where given (only the nodes those draws read are
+        evaluated: the same numbers)."""
         document = self.document
-        local, overrides = _animated_locals(document, self.rest_local, channels, at)
-        world = _world_matrices(local, self.levels)
+        needed, levels = (None, self.levels) if meshes is None else self._reading(meshes)
+        local, overrides = _animated_locals(document, self.rest_local, channels, at, needed)
+        count = len(local)
+        world = _world_matrices(local, levels, in_place=at is not None)  # (a copy of the rest's)
         skins: dict[int, np.ndarray] = {}  # (T, 1, J, 3, 3) per skin: nodes often share one
         for index, node in self.order:
+            if meshes is not None and node.mesh not in meshes:
+                continue
             width = self.widths[node.mesh]
             if node.skin is not None:
                 skin_index = self.same_skin[node.skin]
@@ -217,13 +225,29 @@ class _Drawing:
                     skins[skin_index] = (world[:, joints, :3, :3]
                                          @ self.inverse_binds[skin_index])[:, None]
                 yield (node.mesh, skins[skin_index], True,
-                       _draw_weights([index], width, overrides, self.rest_weights, len(local)),
+                       _draw_weights([index], width, overrides, self.rest_weights, count),
                        [node.name or f"node {index}"], np.array([-1]))
                 continue
             nodes, matrices, labels = self.tables[node.mesh]
             yield (node.mesh, world[:, nodes, :3, :3] @ matrices, False,
-                   _draw_weights(nodes, width, overrides, self.rest_weights, len(local)),
+                   _draw_weights(nodes, width, overrides, self.rest_weights, count),
                    self.names[node.mesh], labels)
+
+    def _reading(self, meshes: frozenset[int]) -> tuple[np.ndarray, list]:
+        """The nodes the draws of the glTF ``meshes`` read, (N,) bool (their drawing
+        nodes, joints and every ancestor), and the node tree's levels cut to them."""
+        if meshes not in self._read_by:
+            needed = np.zeros(len(self.document.nodes), dtype=bool)
+            for index, node in self.order:
+                if node.mesh in meshes:  # (a skinned node for its morph weights)
+                    needed[self.document.skins[self.same_skin[node.skin]].joints
+                           if node.skin is not None else self.tables[node.mesh][0]] = True
+                    needed[index] = True
+            for nodes, parents in reversed(self.levels):  # deepest first: up to the roots
+                needed[parents[needed[nodes]]] = True
+            self._read_by[meshes] = needed, [(nodes[needed[nodes]], parents[needed[nodes]])
+                                             for nodes, parents in self.levels]
+        return self._read_by[meshes]
 
 
 def _draw_weights(nodes: Sequence[int], width: int, overrides: dict, rest_weights: dict,
@@ -979,9 +1003,10 @@ def _rest_locals(nodes) -> np.ndarray:
     return local
 
 
-def _animated_locals(document, rest_local: np.ndarray, channels: list, at: np.ndarray | None
-                     ) -> tuple[np.ndarray, dict]:
-    """Every node's local matrix at each time of ``at`` (None: the rest pose alone).
+def _animated_locals(document, rest_local: np.ndarray, channels: list, at: np.ndarray | None,
+                     needed: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+    """Every node's local matrix at each time of ``at`` (None: the rest pose alone); the
+    channels of the nodes ``needed`` (N,) bool only, where given (the others as stored).
 
     Returns
     -------
@@ -990,7 +1015,8 @@ def _animated_locals(document, rest_local: np.ndarray, channels: list, at: np.nd
     if at is None:
         return rest_local[None], {}
     overrides = {(node, path): _interpolate(times, values, interpolation, at, path == "rotation")
-                 for node, path, times, values, interpolation in channels}
+                 for node, path, times, values, interpolation in channels
+                 if needed is None or needed[node]}
     local = np.repeat(rest_local[None], len(at), axis=0)
     for node in {node for node, path in overrides if path != "weights"}:
         if document.nodes[node].matrix is not None:
@@ -1038,9 +1064,11 @@ def _node_levels(document, path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     return levels
 
 
-def _world_matrices(local: np.ndarray, levels: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """(T, N, 4, 4) world matrix of every node at each time, level by level."""
-    world = local.copy()
+def _world_matrices(local: np.ndarray, levels: list[tuple[np.ndarray, np.ndarray]],
+                    in_place: bool = False) -> np.ndarray:
+    """(T, N, 4, 4) world matrix of every node at each time, level by level (``in_place``:
+    into ``local``, which the caller no longer needs)."""
+    world = local if in_place else local.copy()
     for nodes, parents in levels:
         world[:, nodes] = world[:, parents] @ local[:, nodes]
     return world

@@ -444,3 +444,46 @@ def test_check_measures_only_faces_that_can_be_low_to_the_same_verdict(shared_me
     if case.startswith("rigid"):  # (the icosphere's many faces tied at its lowest are kept)
         kept, faces = map(sum, zip(*chosen))
         assert kept < 0.6 * faces
+
+
+def test_draws_of_some_meshes_evaluate_only_the_nodes_they_read(tmp_path):
+    """The proof between keyframes asks for the draws of the meshes it poses: only their
+    nodes, joints and ancestors are evaluated, to the same numbers as the whole tree."""
+    import pygltflib
+
+    document = pygltflib.GLTF2().load(str(rigid_limbs_file(tmp_path / "limbs.glb")))
+    document.meshes.append(pygltflib.Mesh(name="hat", primitives=document.meshes[0].primitives))
+    document.nodes.append(pygltflib.Node(name="hat", mesh=1))
+    document.nodes[3].children = [4]  # the hat rides on the neck, unskinned
+    path = tmp_path / "hat.glb"
+    document.save(str(path))
+    scene = io.load(path)
+    drawing = poses._Drawing(scene.document["gltf"], scene.document["buffers"], path)
+    channels = drawing.channels(scene.document["gltf"].animations[0])
+    at = np.linspace(0.0, 2.3, 37)
+    whole = list(drawing.draws(channels, at))
+    for mesh, nodes in ((0, [0, 1, 2, 3]), (1, [1, 2, 3, 4])):
+        needed, _ = drawing._reading(frozenset([mesh]))
+        assert np.flatnonzero(needed).tolist() == nodes
+        (mine,) = drawing.draws(channels, at, frozenset([mesh]))
+        (theirs,) = [draw for draw in whole if draw[0] == mesh]
+        assert np.array_equal(mine[1], theirs[1]) and np.array_equal(mine[3], theirs[3])
+
+
+def test_a_few_vertices_are_posed_by_the_joints_they_weigh_to_the_same_numbers(tmp_path):
+    """The proof's halvings pose a few vertices at a time, inverting only the joint
+    matrices their weights read: the same normals as posing the whole mesh."""
+    from meshprep import motion
+
+    scene = io.load(rigid_limbs_file(tmp_path / "limbs.glb"))
+    mesh = scene.meshes[0]
+    drawing = poses._Drawing(scene.document["gltf"], scene.document["buffers"], Path(scene.source))
+    channels = drawing.channels(scene.document["gltf"].animations[0])
+    part = motion._Part(mesh, poses.edges_of(mesh.faces, mesh.vertex_count))
+    _, joint = poses.joint_groups(mesh, 3)
+    at = np.linspace(0.0, 2.3, 29)
+    for band in range(3):
+        few = np.flatnonzero(joint == band)[:7]
+        ((_, (mine,), _),) = motion._posed_blocks(drawing, channels, at, [(0, 0, part, few, 1, None)])
+        ((_, (whole,), _),) = motion._posed_blocks(drawing, channels, at, [(0, 0, part, None, 1, None)])
+        assert np.array_equal(mine, whole[:, few])

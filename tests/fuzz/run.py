@@ -45,6 +45,10 @@ COMMANDS = [
     ("refine-obj", ["refine", "{in}", "{out}", "--theta", "0.9"], "o.obj"),
     # simplify, its Hausdorff measurement (pymeshlab) and the MSFT_lod merge
     ("simplify-lod", ["simplify", "{in}", "{out}", "--theta", "0.9", "--lod", "0.1%,1%"], "o.glb"),
+    # the proof between keyframes (its rigid bounds read the node tree and the skins)
+    ("inspect-animation", ["inspect", "{in}", "--poses", "animation"], None),
+    ("refine-animation", ["refine", "{in}", "{out}", "--theta", "0.9", "--poses", "animation"],
+     "o.glb"),
 ]
 
 
