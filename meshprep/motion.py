@@ -652,15 +652,18 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
             weights_of[number, joints] = parts[number][2].skin_weights(joints, chosen[number][1])
         return weights_of[number, joints]
 
+    def weighed(sources: set, joints: int) -> np.ndarray:
+        """The joints of a skin of ``joints`` that the parts of ``sources`` weigh."""
+        return np.unique(np.concatenate([weight_rows(number, joints).indices for number, (_, source, *_)
+                                         in enumerate(parts) if source in sources]))
+
     def inverses_of(linear: np.ndarray, skinned: bool, sources: set) -> list[np.ndarray]:
         """Each draw's inverse maps; of a skin, only the joints the parts of ``sources``
         weigh (zero for the others, which their rows never read)."""
         if not skinned:
             return [posing._inverse(linear[:, d]) for d in range(linear.shape[1])]
         maps = linear[:, 0]
-        weighed = [weight_rows(number, maps.shape[1]).indices
-                   for number, (_, source, *_) in enumerate(parts) if source in sources]
-        used = np.unique(np.concatenate(weighed))
+        used = weighed(sources, maps.shape[1])
         inverse = np.zeros_like(maps)
         if len(used):
             inverse[:, used] = posing._inverse(maps[:, used])
@@ -671,10 +674,16 @@ def _posed_blocks(drawing: posing._Drawing, channels: list, at: np.ndarray, part
         + 160 * max(pairs for *_, pairs, _ in parts)
     block = max(1, posing.BLOCK_BYTES // max(per_time, 1))
     wanted = {source for _, source, *_ in parts}
+    drawn: dict[int, set] = {}  # per skin (its same_skin index): the glTF meshes it draws
+    for _, node in drawing.order:
+        if node.skin is not None and node.mesh in wanted:
+            drawn.setdefault(drawing.same_skin[node.skin], set()).add(node.mesh)
+    joints = {skin: weighed(sources, len(drawing.document.skins[skin].joints))
+              for skin, sources in drawn.items()}  # (only these joints' nodes evaluated)
     for first in range(0, len(at), block):
         times = at[first:first + block]
         found = [(index, linear, skinned, weights) for index, linear, skinned, weights, _, _
-                 in drawing.draws(channels, times, frozenset(wanted)) if index in wanted]
+                 in drawing.draws(channels, times, frozenset(wanted), joints) if index in wanted]
         drawn_by: dict[int, set] = {}  # by the maps' id: nodes of one skin share them
         for index, linear, _, _ in found:
             drawn_by.setdefault(id(linear), set()).add(index)

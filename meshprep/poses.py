@@ -191,7 +191,7 @@ class _Drawing:
         self.same_skin = [first.setdefault((tuple(document_skin.joints), binds.tobytes()), k)
                           for k, (document_skin, binds) in enumerate(zip(document.skins,
                                                                          self.inverse_binds))]
-        self._read_by: dict[frozenset[int], tuple[np.ndarray, list]] = {}  # (:meth:`_reading`)
+        self._read_by: dict[frozenset[int], tuple] = {}  # (:meth:`_reading`)
         #: bytes one time of :meth:`draws` takes
         self.per_time = 3 * 16 * 8 * len(document.nodes) + sum(
             8 * 8 * 9 * len(table[0]) for table in self.tables.values())
@@ -202,14 +202,17 @@ class _Drawing:
                          frozenset(self.node_weights))
 
     def draws(self, channels: list, at: np.ndarray | None,
-              meshes: frozenset[int] | None = None) -> Iterator[tuple]:
+              meshes: frozenset[int] | None = None,
+              joints: dict[int, np.ndarray] | None = None) -> Iterator[tuple]:
         """Per drawing node in node order, at the times ``at`` (T,) of ``channels`` (None:
         the rest pose): ``(mesh, linear (T, D, 3, 3) or joint matrices (T, 1, J, 3, 3),
         skinned, morph weights (T, D, W), node names, instance labels (D,))``; of the
-        glTF meshes ``meshes`` only, where given (only the nodes those draws read are
-        evaluated: the same numbers)."""
+        glTF meshes ``meshes`` only, where given, and of each skin (by its
+        :attr:`same_skin` index) in ``joints`` only the joints at those (K,) positions
+        (the others zero). Only the nodes those draws read are evaluated: the same
+        numbers."""
         document = self.document
-        needed, levels = (None, self.levels) if meshes is None else self._reading(meshes)
+        needed, levels = (None, self.levels) if meshes is None else self._reading(meshes, joints)
         local, overrides = _animated_locals(document, self.rest_local, channels, at, needed)
         count = len(local)
         world = _world_matrices(local, levels, in_place=at is not None)  # (a copy of the rest's)
@@ -221,9 +224,11 @@ class _Drawing:
             if node.skin is not None:
                 skin_index = self.same_skin[node.skin]
                 if skin_index not in skins:
-                    joints = document.skins[skin_index].joints
-                    skins[skin_index] = (world[:, joints, :3, :3]
-                                         @ self.inverse_binds[skin_index])[:, None]
+                    nodes = np.asarray(document.skins[skin_index].joints)
+                    chosen = (joints or {}).get(skin_index, slice(None))
+                    skins[skin_index] = np.zeros((count, 1, len(nodes), 3, 3))
+                    skins[skin_index][:, 0, chosen] = (world[:, nodes[chosen], :3, :3]
+                                                       @ self.inverse_binds[skin_index][chosen])
                 yield (node.mesh, skins[skin_index], True,
                        _draw_weights([index], width, overrides, self.rest_weights, count),
                        [node.name or f"node {index}"], np.array([-1]))
@@ -233,21 +238,30 @@ class _Drawing:
                    _draw_weights(nodes, width, overrides, self.rest_weights, count),
                    self.names[node.mesh], labels)
 
-    def _reading(self, meshes: frozenset[int]) -> tuple[np.ndarray, list]:
+    def _reading(self, meshes: frozenset[int], joints: dict[int, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, list]:
         """The nodes the draws of the glTF ``meshes`` read, (N,) bool (their drawing
-        nodes, joints and every ancestor), and the node tree's levels cut to them."""
-        if meshes not in self._read_by:
-            needed = np.zeros(len(self.document.nodes), dtype=bool)
-            for index, node in self.order:
-                if node.mesh in meshes:  # (a skinned node for its morph weights)
-                    needed[self.document.skins[self.same_skin[node.skin]].joints
-                           if node.skin is not None else self.tables[node.mesh][0]] = True
-                    needed[index] = True
-            for nodes, parents in reversed(self.levels):  # deepest first: up to the roots
-                needed[parents[needed[nodes]]] = True
-            self._read_by[meshes] = needed, [(nodes[needed[nodes]], parents[needed[nodes]])
-                                             for nodes, parents in self.levels]
-        return self._read_by[meshes]
+        nodes, the joints ``joints`` names of their skins (all where it names none) and
+        every ancestor), and the node tree's levels cut to them."""
+        if joints is None and meshes in self._read_by:  # (joints differ call to call)
+            return self._read_by[meshes]
+        needed = np.zeros(len(self.document.nodes), dtype=bool)
+        for index, node in self.order:
+            if node.mesh in meshes:  # (a skinned node for its morph weights)
+                if node.skin is None:
+                    needed[self.tables[node.mesh][0]] = True
+                else:
+                    skin_index = self.same_skin[node.skin]
+                    nodes = np.asarray(self.document.skins[skin_index].joints)
+                    needed[nodes[(joints or {}).get(skin_index, slice(None))]] = True
+                needed[index] = True
+        for nodes, parents in reversed(self.levels):  # deepest first: up to the roots
+            needed[parents[needed[nodes]]] = True
+        found = needed, [(nodes[needed[nodes]], parents[needed[nodes]])
+                         for nodes, parents in self.levels]
+        if joints is None:
+            self._read_by[meshes] = found
+        return found
 
 
 def _draw_weights(nodes: Sequence[int], width: int, overrides: dict, rest_weights: dict,

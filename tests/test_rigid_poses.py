@@ -447,8 +447,9 @@ def test_check_measures_only_faces_that_can_be_low_to_the_same_verdict(shared_me
 
 
 def test_draws_of_some_meshes_evaluate_only_the_nodes_they_read(tmp_path):
-    """The proof between keyframes asks for the draws of the meshes it poses: only their
-    nodes, joints and ancestors are evaluated, to the same numbers as the whole tree."""
+    """The proof between keyframes asks for the draws of the meshes it poses, and of a
+    skin for the joints their vertices weigh: only those nodes and their ancestors are
+    evaluated, to the same numbers as the whole tree."""
     import pygltflib
 
     document = pygltflib.GLTF2().load(str(rigid_limbs_file(tmp_path / "limbs.glb")))
@@ -468,6 +469,13 @@ def test_draws_of_some_meshes_evaluate_only_the_nodes_they_read(tmp_path):
         (mine,) = drawing.draws(channels, at, frozenset([mesh]))
         (theirs,) = [draw for draw in whole if draw[0] == mesh]
         assert np.array_equal(mine[1], theirs[1]) and np.array_equal(mine[3], theirs[3])
+    # of a skin, only the joints asked for (the hip alone: the rest of the chain not read)
+    needed, _ = drawing._reading(frozenset([0]), {0: np.array([0])})
+    assert np.flatnonzero(needed).tolist() == [0, 1]
+    (mine,) = drawing.draws(channels, at, frozenset([0]), {0: np.array([0, 2])})
+    (theirs,) = [draw for draw in whole if draw[0] == 0]
+    assert np.array_equal(mine[1][:, :, [0, 2]], theirs[1][:, :, [0, 2]])
+    assert not mine[1][:, :, 1].any()
 
 
 def test_a_few_vertices_are_posed_by_the_joints_they_weigh_to_the_same_numbers(tmp_path):
