@@ -184,7 +184,8 @@ class _Drawing:
                       or self.tables[document.nodes[index].mesh][0][0] == index]
         self.names = {mesh: [document.nodes[i].name or f"node {i}" for i in table[0]]
                       for mesh, table in self.tables.items()}
-        self.inverse_binds = [_inverse_binds(document_skin, self.read)[:, :3, :3]
+        # (an accessor may hold more matrices than the skin has joints: glTF 2.0, 5.28)
+        self.inverse_binds = [_inverse_binds(document_skin, self.read)[:len(document_skin.joints), :3, :3]
                               for document_skin in document.skins]
         # skins of the same joints and inverse binds pose alike: each stands for the first
         first: dict[tuple, int] = {}

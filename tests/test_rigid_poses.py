@@ -495,3 +495,34 @@ def test_a_few_vertices_are_posed_by_the_joints_they_weigh_to_the_same_numbers(t
         ((_, (mine,), _),) = motion._posed_blocks(drawing, channels, at, [(0, 0, part, few, 1, None)])
         ((_, (whole,), _),) = motion._posed_blocks(drawing, channels, at, [(0, 0, part, None, 1, None)])
         assert np.array_equal(mine, whole[:, few])
+
+
+def test_inverse_bind_matrices_past_the_skin_s_joints_are_not_read(tmp_path):
+    """glTF lets a skin's inverseBindMatrices accessor hold more matrices than it has
+    joints (count ≥ joints): the extra ones are not read. A character of one joint whose
+    skin loses its last joint (three matrices, two joints) poses, and is proven between
+    keyframes, as before (it was an internal error: the matrices were broadcast)."""
+    import pygltflib
+
+    from meshprep import motion
+
+    document = pygltflib.GLTF2().load(str(rigid_limbs_file(tmp_path / "limbs.glb", bands=False)))
+    blob = document.binary_blob()
+    binds = np.tile(np.diag([1.0, 2.0, 1.0, 1.0]).astype(np.float32), (3, 1, 1))
+    document.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob),
+                                                     byteLength=binds.nbytes))
+    document.accessors.append(pygltflib.Accessor(bufferView=len(document.bufferViews) - 1,
+                                                 componentType=pygltflib.FLOAT, count=3,
+                                                 type="MAT4"))
+    document.skins[0].inverseBindMatrices = len(document.accessors) - 1
+    document.set_binary_blob(blob + binds.tobytes())
+    document.buffers[0].byteLength = len(document.binary_blob())
+    paths = [tmp_path / "three.glb", tmp_path / "two.glb"]
+    document.save(str(paths[0]))
+    document.skins[0].joints = document.skins[0].joints[:2]  # every vertex is on joint 1
+    document.save(str(paths[1]))
+    scenes = [io.load(path) for path in paths]
+    minima = [poses.pose_minima(scene.meshes, poses.scene_poses(scene)[0]) for scene in scenes]
+    assert np.array_equal(*minima) and minima[0].min() < 0.99  # (the bind's stretch shows)
+    bounds = [motion.between_bounds(scene)[0]["cos_phi"] for scene in scenes]
+    assert bounds[0] == bounds[1]
