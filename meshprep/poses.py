@@ -377,15 +377,10 @@ class PoseNormals:
         (:func:`rigid_turns`): (K,) int64 groups (-1: none), (K,) float64 each group's
         angle, and (K, 3) float64 the unit normals they are posed from; None where
         morph targets change the normals."""
-        if any(key.endswith(":NORMAL") for key in self.mesh.attributes):
-            return None
-        part = _posing_part(self.mesh, vertices)
-        group, turn = rigid_turns(part, self.inverses, self.turns)
-        if self.fixed is not None:  # (posed as stored, not normalized: not bounded here)
-            group[self.fixed[vertices]] = -1
-        unit = unit_length(part.normals)
-        group[~unit.any(axis=1)] = -1
-        return group, turn, unit
+        found = rigid_groups(self.mesh, self.inverses, self.turns, vertices)
+        if found is not None and self.fixed is not None:  # (posed as stored: not bounded here)
+            found[0][self.fixed[vertices]] = -1
+        return found
 
     def blocks(self, vertices: np.ndarray, rows: int) -> Iterator[np.ndarray]:
         """(B, K, 3) float64 normals of the (K,) int64 ``vertices`` in consecutive blocks
@@ -452,6 +447,28 @@ def rigid_turns(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
             known["joints"] = np.array([_turn(skinned[:, j]) for j in range(skinned.shape[1])])
         turn[alone] = np.maximum(known["joints"][joint[alone]], known["plain"])
     return group, turn
+
+
+def rigid_groups(mesh: Mesh, inverses: list[tuple[np.ndarray, np.ndarray]],
+                 known: dict[str, np.ndarray], vertices: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`rigid_turns` of ``mesh`` (of its ``vertices`` only, where given) with the
+    unit normals the bounds start from: (V,) int64 groups (-1 also where a normal is
+    zero), (V,) float64 turns, (V, 3) float64 unit normals; None where morph targets
+    change the normals."""
+    if _morphs_normals(mesh):
+        return None
+    if vertices is not None:
+        mesh = _posing_part(mesh, vertices)
+    group, turn = rigid_turns(mesh, inverses, known)
+    unit = unit_length(mesh.normals)
+    group[~unit.any(axis=1)] = -1
+    return group, turn, unit
+
+
+def _morphs_normals(mesh: Mesh) -> bool:
+    """Whether morph targets of ``mesh`` change its normals (no rigid bound then)."""
+    return any(name.endswith(":NORMAL") for name in mesh.attributes)
 
 
 def joint_groups(mesh: Mesh, joint_count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -681,11 +698,10 @@ def _edges_that_can_be_lowest(mesh: Mesh, inverses: list[tuple[np.ndarray, np.nd
     ``(a, b)`` is the dot of ``(b, a)``, bit for bit: each edge once.
     """
     pairs = edges_of(mesh.faces, mesh.vertex_count)
-    if any(name.endswith(":NORMAL") for name in mesh.attributes) or not len(pairs):
+    found = rigid_groups(mesh, inverses, turns) if len(pairs) else None
+    if found is None:
         return pairs
-    group, turn = rigid_turns(mesh, inverses, turns)
-    unit = unit_length(mesh.normals)
-    group[~unit.any(axis=1)] = -1
+    group, turn, unit = found
     a, b = pairs.T
     rigid = (group[a] == group[b]) & (group[a] >= 0)
     if not rigid.any():
@@ -711,11 +727,9 @@ def faces_that_can_be_low(mesh: Mesh, poses: Sequence[Pose], theta: float | None
     """
     faces = mesh.faces
     every = np.arange(len(faces))
-    if any(name.endswith(":NORMAL") for name in mesh.attributes) or not len(faces) or not len(poses):
+    if not len(faces) or not len(poses) or _morphs_normals(mesh):  # (before inverting the poses)
         return every
-    group, turn = rigid_turns(mesh, _inverses(poses), {})
-    unit = unit_length(mesh.normals)
-    group[~unit.any(axis=1)] = -1
+    group, turn, unit = rigid_groups(mesh, _inverses(poses), {})
     corners = group[faces]
     rigid = np.flatnonzero((corners[:, 0] == corners[:, 1]) & (corners[:, 1] == corners[:, 2])
                            & (corners[:, 0] >= 0))
