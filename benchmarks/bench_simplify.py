@@ -1,7 +1,8 @@
 """Θ-aware simplification against pymeshlab's quadric edge collapse, side by side.
 
 Inputs (normals from :func:`meshprep.normals.computed_normals`, angle-weighted): the bunny
-scan shipped with pymeshlab (:func:`bench_refine.bunny`), ``spot`` (``../shared/meshes``,
+scan shipped with pymeshlab (:func:`bench_refine.bunny`), ``bunny-loop`` (that scan
+Loop-subdivided once, 225 k faces: smoother and finer than Θ needs), ``spot`` (``../shared/meshes``,
 its own normals), a scan-like torus (:func:`bench_refine.scanned_torus`), and any mesh
 file named by its path (smooth computed normals where it has none, as the bunny's; a glTF
 character keeps its own normals, its primitives joined in mesh space, and is measured
@@ -64,6 +65,9 @@ def inputs(names: list[str]) -> dict[str, Mesh]:
     for name in names:
         if name == "bunny" and (scan := bunny()) is not None:
             found[name] = Mesh(scan[0], scan[1], computed_normals(*scan))
+        elif name == "bunny-loop" and bunny() is not None:  # smooth and finer than Θ needs
+            positions, faces = subdivided_bunny(200_000)
+            found[name] = Mesh(positions, faces, computed_normals(positions, faces))
         elif name == "spot":
             found[name] = io.load(SHARED / "spot.obj").meshes[0]
         elif name == "torus":

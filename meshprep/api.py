@@ -107,7 +107,7 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
         entry["tags"] = mesh.tags
         entry["worst_pose"] = worst
     if proven:
-        from meshprep.motion import between_bounds
+        from meshprep.motion import between_bounds, where_words
 
         bounds = between_bounds(scene)
         named = [b | {"mesh": m.name} for b, m in zip(bounds, scene.meshes) if b is not None]
@@ -125,8 +125,8 @@ def analyze(data: Any, thetas: Sequence[float] = PAPER_THETAS, bins: int = 20,
         failed = [t is not None and p["cos_phi"] < t for p, t in zip(proofs, targets)]
         report["warnings"] += posing.between_warnings(
             scene.meshes, [b["cos_phi"] if fails else None for b, fails in zip(bounds, failed)],
-            [b and f"only cos φ ≥ {b['cos_phi']:.6f} is proven (animation {b['animation']!r}, "
-                   f"near t = {b['time']:.4g} s)" for b in bounds])
+            [b and f"only cos φ ≥ {b['cos_phi']:.6f} is proven ({where_words(b)})"
+             for b in bounds])
     return report
 
 

@@ -97,14 +97,15 @@ def check_scene(scene: Scene, as_written: bool = False) -> list[dict]:
         checked = check_tag(tags, parts, found, as_written)
         proven = [between[i] for i in members if between[i] is not None]
         if mode == "animation" and proven and checked["theta"] is not None:
+            from meshprep.motion import where_words  # (loaded by _between already)
+
             worst = min(proven, key=lambda bound: bound["cos_phi"])
             checked["measured"] = min(checked["measured"], worst["cos_phi"])
             if worst["cos_phi"] < checked["theta"]:
                 checked["status"] = "false"
                 checked["problems"].append(
                     f"tag Θ = {checked['theta']!r} between keyframes: only cos φ ≥ "
-                    f"{worst['cos_phi']:.6f} is proven (animation {worst['animation']!r} "
-                    f"near t = {worst['time']:.4g} s)")
+                    f"{worst['cos_phi']:.6f} is proven ({where_words(worst)})")
         entries.append({**entry, **checked})
     return entries
 

@@ -88,19 +88,11 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
         io.check_targets(outputs(path, settings), force=force)
     document = _document(source) if single else None
     if document is not None:
-        from meshprep.io.gltf_codecs import DRACO, MESHOPT
         from meshprep.io.gltf_lod import level_meshes
 
         if level_meshes(document):
             raise MeshprepError(f"{source}: it has MSFT_lod levels already: make a chain from "
                                 "a file without")
-        used = document.get("extensionsUsed")
-        codec = next((c for c in used if c in (*MESHOPT, DRACO)), None) \
-            if isinstance(used, list) else None
-        if codec is not None:  # the merge copies plain bufferViews and accessors only
-            raise MeshprepError(f"{source}: an MSFT_lod chain in one glTF cannot keep its "
-                                f"{codec} yet: write the levels as files of their own "
-                                "(--lod-files), each compressed as the input")
     if single:  # budgets of one kind (all lengths or all shares) compare before any work
         _check_order(target, budgets, _comparable(budgets))
     # an MSFT_lod level is a GLB in memory, never written as such

@@ -81,7 +81,8 @@ def between_bounds(scene: Scene, margin: float | None = None,
     Returns
     -------
     per mesh: ``{"cos_phi": bound, "samples": count, "animation": name, "time": the sample
-    nearest the lowest bound, "failing": {animation index: (F,) sample times of the steps
+    nearest the lowest bound (None where the lowest is a rigid bound, which holds at every
+    time of the animation), "failing": {animation index: (F,) sample times of the steps
     that failed ``target``}}`` (the bound without the keyframes themselves), or None
     """
     out: list[dict | None] = [None] * len(scene.meshes)
@@ -108,7 +109,7 @@ def between_bounds(scene: Scene, margin: float | None = None,
         parts, rigid = _rigid_split(scene, drawing, channels, keys, edges, sources, targets)
         for m, low in rigid.items():
             _merge(out, m, {"cos_phi": low - READER_ROUNDING, "samples": 0,
-                            "time": float(keys[0]), "failing": np.zeros(0)}, name, number)
+                            "time": None, "failing": np.zeros(0)}, name, number)
         # intervals in chunks, so that the (intervals × vertices) rates stay within a block
         vertices = sum(part.mesh.vertex_count for part in parts.values())
         chunk = max(1, posing.BLOCK_BYTES // (64 * max(vertices, 1)))
@@ -128,6 +129,14 @@ def proof_words(samples: int) -> str:
     or, with none, that every edge turns with one joint or node (its rigid bound)."""
     return f"proven, {samples:,} samples" if samples else \
         "proven from rest: every edge turns with one joint or node"
+
+
+def where_words(bound: dict) -> str:
+    """Where a bound of :func:`between_bounds` lies, for a report: its animation, and the
+    time near its lowest sample (a rigid bound holds over the whole animation)."""
+    if bound["time"] is None:
+        return f"animation {bound['animation']!r}, over its whole motion"
+    return f"animation {bound['animation']!r} near t = {bound['time']:.4g} s"
 
 
 def _merge(out: list[dict | None], m: int, found: dict, name: str, number: int) -> None:

@@ -357,10 +357,12 @@ def _refine_animated(scene: Scene, theta: float, refine_with, mesh_poses: Sequen
         timed, joined = poses.scene_poses(scene, "animation", at=added), {}
         found = [joined.setdefault((id(own), id(more)), [*own, *more])  # (shared as before)
                  for own, more in zip(mesh_poses, timed)]
+    from meshprep.motion import where_words  # (loaded by proven_between already)
+
     worst = min((b for b in bounds if b), key=lambda b: b["cos_phi"])
     raise MeshprepError(f"cos φ ≥ {theta:.6g} between keyframes is still not proven after "
                         f"{rounds} refinement(s) (only cos φ ≥ {worst['cos_phi']:.6f}, "
-                        f"animation {worst['animation']!r} near t = {worst['time']:.4g} s); "
+                        f"{where_words(worst)}); "
                         "use --poses keyframes")
 
 

@@ -11,6 +11,7 @@ bytes.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -391,7 +392,8 @@ def test_a_part_s_skin_weight_rows_are_those_it_would_build(tmp_path):
 
 def test_a_proof_from_rest_alone_says_so(tmp_path):
     """A character of one joint is proven between keyframes without a sample: ``refine``
-    and ``inspect`` say it was proven from rest, and ``check`` calls the tag true."""
+    and ``inspect`` say it was proven from rest, over the whole motion (the JSON gives no
+    time: the bound holds at every one), and ``check`` calls the tag true."""
     from click.testing import CliRunner
     from meshprep_cli.commands import main
 
@@ -402,7 +404,12 @@ def test_a_proof_from_rest_alone_says_so(tmp_path):
     assert result.exit_code == 0, result.output
     assert "between keyframes (proven from rest: every edge turns with one joint" in result.output
     text = CliRunner().invoke(main, ["inspect", str(out), "--poses", "animation"]).output
-    assert "between keyframes (proven from rest" in text
+    assert "between keyframes (proven from rest" in text and "over its whole motion" in text
+    assert " near t = " not in text.split("between keyframes (proven from rest")[1].splitlines()[0]
+    report = json.loads(CliRunner().invoke(main, ["inspect", str(out), "--poses", "animation",
+                                                  "--json"]).output)
+    proven = report["poses"]["between_proven"]
+    assert proven["samples"] == 0 and proven["time"] is None
     assert check_file(out)["ok"]
 
 

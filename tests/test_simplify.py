@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 from click.testing import CliRunner
+from gltf_reference import Gltf
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from meshprep_cli.commands import main
@@ -464,32 +466,57 @@ def test_a_gltf_whose_positions_read_as_zeros_simplifies_without_a_crash(shared_
 COMPRESSED = Path(__file__).parent / "data" / "compressed"
 
 
+def _decoded_meshes(path: Path, work: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per glTF mesh of ``path``: corner positions and corner normals, decoded by
+    glTF-Transform (``gltf-transform copy`` writes the data plain) and read by the tests'
+    own reader."""
+    from test_corpus import gltf_meshes
+    from test_shipping import tool
+
+    plain = work / f"{path.stem}.plain.glb"
+    subprocess.run([tool("gltf-transform"), "copy", str(path), str(plain)], check=True,
+                   capture_output=True, timeout=300)
+    return [(mesh["positions"][mesh["faces"]], np.concatenate(mesh["corner_normals"]))
+            for mesh in gltf_meshes(Gltf(plain))]
+
+
 @pytest.mark.parametrize("name", ["spot_draco.glb", "spot_meshopt.glb", "spot_gltfpack_khr.glb",
                                   "rigged_gltfpack_cc.glb"])
-def test_a_compressed_input_makes_lod_files_not_a_broken_merge(tmp_path, name):
-    """The fuzz's find: merging the levels of a Draco or meshopt input into one MSFT_lod glTF
-    failed (an internal IndexError, or a Draco error naming the output). It is refused in one
-    line before any work; --lod-files writes each level compressed as the input, tags true."""
+def test_a_compressed_inputs_lod_chain_in_one_file_keeps_its_compression(tmp_path, name):
+    """A Draco or meshopt input's MSFT_lod chain in one glTF keeps the input's compression:
+    each level's compressed bytes are copied from the level written alone, so a reader
+    decodes the very data each tag was measured on. (The merge used to fail, with an
+    internal IndexError or a Draco error naming the output, then was refused in one line.)
+    Checked with the readers' tools: the Khronos validator, and glTF-Transform's decoders
+    giving each level mesh of the chain the data of that level's own file."""
     source = COMPRESSED / name
-    merged = tmp_path / "chain.glb"
-    result = CliRunner().invoke(main, ["simplify", str(source), str(merged), "--theta", "0.9",
-                                       "--lod", "0.1%,1%"])
-    assert result.exit_code == 1 and len(result.stderr.strip().splitlines()) == 1
-    assert str(source) in result.stderr and "--lod-files" in result.stderr
-    assert list(tmp_path.iterdir()) == []
-    result = CliRunner().invoke(main, ["simplify", str(source), str(merged), "--theta", "0.9",
-                                       "--lod", "0.1%,1%", "--lod-files"])
-    assert result.exit_code == 0, result.stderr
-    used = set(json.loads(source.read_bytes()[20:20 + int.from_bytes(source.read_bytes()[12:16],
-                                                                     "little")])["extensionsUsed"])
-    for level in (0, 1):
-        path = lod_path(merged, level)
+    merged, files = tmp_path / "chain.glb", tmp_path / "files" / "chain.glb"
+    files.parent.mkdir()
+    for target, extra in ((merged, []), (files, ["--lod-files"])):
+        result = CliRunner().invoke(main, ["simplify", str(source), str(target), "--theta",
+                                           "0.9", "--lod", "0.1%,1%", *extra])
+        assert result.exit_code == 0, result.stderr
+
+    def used(path: Path) -> set[str]:
         data = path.read_bytes()
-        document = json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])
+        return set(json.loads(data[20:20 + int.from_bytes(data[12:16], "little")])["extensionsUsed"])
+
+    for path in (merged, lod_path(files, 0), lod_path(files, 1)):
         for family in ({"EXT_meshopt_compression", "KHR_meshopt_compression"},
                        {"KHR_draco_mesh_compression"}):  # (meshopt is written as EXT_)
-            assert bool(used & family) == bool(set(document["extensionsUsed"]) & family)
-        assert CliRunner().invoke(main, ["check", str(path)]).exit_code == 0
+            assert bool(used(source) & family) == bool(used(path) & family), (path, family)
+    assert "MSFT_lod" in used(merged)
+    assert not error_codes(validate_gltf(merged)[0]) - error_codes(validate_gltf(source)[0])
+    chain = _decoded_meshes(merged, tmp_path)
+    alone = [meshes for level in (0, 1) for meshes in _decoded_meshes(lod_path(files, level), tmp_path)]
+    assert len(chain) == len(alone) == 2
+    for (positions, normals), (level_positions, level_normals) in zip(chain, alone):
+        assert np.array_equal(positions, level_positions) and np.array_equal(normals, level_normals)
+    assert not np.array_equal(chain[0][0].shape, chain[1][0].shape)  # two levels, not one twice
+    checked = CliRunner().invoke(main, ["check", str(merged), "--json"])
+    assert checked.exit_code == 0, checked.stderr
+    entries = json.loads(checked.stdout)["files"][0]["meshes"]
+    assert [entry["status"] for entry in entries] == ["true", "true"]
 
 
 def test_simplify_refuses_to_ignore_compress_none_on_a_compressed_input(tmp_path, shared_meshes):

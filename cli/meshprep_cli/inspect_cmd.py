@@ -102,8 +102,8 @@ def format_report(report: dict) -> str:
         from meshprep import motion  # (only for --poses animation)
 
         lines.append(f"  between keyframes ({motion.proof_words(proven['samples'])}): cos φ ≥ "
-                     f"{proven['cos_phi']:.6f}, mesh {proven['mesh']!r}, animation "
-                     f"{proven['animation']!r} near t = {proven['time']:.4g} s")
+                     f"{proven['cos_phi']:.6f}, mesh {proven['mesh']!r}, "
+                     f"{motion.where_words(proven)}")
     elif covered["mode"] == "animation":
         lines.append("  between keyframes (proven): nothing animated changes cos φ")
     for mesh in report["meshes"]:

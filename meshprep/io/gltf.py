@@ -431,18 +431,60 @@ class _BlobWriter:
         #: id(bufferView JSON) -> the rows its meshopt OCTAHEDRAL filter encodes (when
         #: compressed; by identity, as pruning renumbers the views)
         self.filtered: dict[int, bytes] = {}
+        #: bytes of the meshopt fallback buffer (buffer 1, no data) that copied compressed
+        #: views lay out their plain data in, and the extension naming it
+        self.fallback = 0
+        self.fallback_codec: str | None = None
 
-    def view(self, payload: bytes, extra: dict | None = None) -> int:
+    def _put(self, payload: bytes) -> int:
+        """``payload`` appended to buffer 0, 4-byte aligned; its offset there."""
         pad = (-self.size) % 4
         if pad:
             self.parts.append(b"\0" * pad)
             self.size += pad
-        views = self.document.setdefault("bufferViews", [])
-        views.append({"buffer": 0, "byteOffset": self.size, "byteLength": len(payload),
-                      **(extra or {})})
         self.parts.append(payload)
         self.size += len(payload)
+        return self.size - len(payload)
+
+    def view(self, payload: bytes, extra: dict | None = None) -> int:
+        views = self.document.setdefault("bufferViews", [])
+        views.append({"buffer": 0, "byteOffset": self._put(payload), "byteLength": len(payload),
+                      **(extra or {})})
         return len(views) - 1
+
+    def copy_view(self, view: dict, buffers: list[bytes]) -> int:
+        """A copy of bufferView ``view`` (JSON) of a document whose buffers hold ``buffers``.
+
+        A view compressed with meshopt keeps its compressed bytes (copied into buffer 0)
+        and its plain layout, which now lies in the fallback buffer (buffer 1, which holds
+        no data: :meth:`buffers`), so its decoded bytes stay what they were."""
+        extra = {k: v for k, v in view.items() if k not in ("buffer", "byteOffset", "byteLength")}
+        extensions = extra.get("extensions") or {}
+        codec = next((name for name in gltf_codecs.MESHOPT if name in extensions), None)
+        if codec is None:
+            start = view.get("byteOffset", 0)
+            return self.view(buffers[view["buffer"]][start:start + view["byteLength"]], extra)
+        compressed = dict(extensions[codec])
+        start = compressed.get("byteOffset", 0)
+        payload = buffers[compressed["buffer"]][start:start + compressed["byteLength"]]
+        compressed.update(buffer=0, byteOffset=self._put(payload))
+        self.fallback += (-self.fallback) % 4
+        views = self.document.setdefault("bufferViews", [])
+        views.append({"buffer": 1, "byteOffset": self.fallback, "byteLength": view["byteLength"],
+                      **extra, "extensions": {**extensions, codec: compressed}})
+        self.fallback += view["byteLength"]
+        self.fallback_codec = codec
+        return len(views) - 1
+
+    def buffers(self) -> list[dict]:
+        """The document's buffers: buffer 0 (:meth:`blob`, if any), then the fallback buffer
+        of copied meshopt views."""
+        size = len(self.blob())
+        buffers = [{"byteLength": size}] if size else []
+        if self.fallback:
+            buffers.append({"byteLength": self.fallback,
+                            "extensions": {self.fallback_codec: {"fallback": True}}})
+        return buffers
 
     def accessor(self, stored: np.ndarray, kind: dict, target: int, bounds: bool = False) -> int:
         """A new accessor of ``stored`` ((count, width), the component type's dtype)
@@ -709,7 +751,9 @@ def _references(node, kind: str) -> list[tuple[dict, object]]:
     index, as (container, key), in no particular order: primitive attributes and
     indices, morph targets, skins, animation samplers, and the same keys in any extension
     (e.g. the ``attributes`` of ``EXT_mesh_gpu_instancing``); bufferViews of accessors,
-    sparse data and images. (A walk with a stack: 100,000 nodes cost no generator each.)"""
+    sparse data and images; the bitstream's bufferView of ``KHR_draco_mesh_compression``
+    (whose ``attributes`` are Draco's own ids). (A walk with a stack: 100,000 nodes cost
+    no generator each.)"""
     found: list[tuple[dict, object]] = []
     pending = [node]
     while pending:
@@ -720,6 +764,11 @@ def _references(node, kind: str) -> list[tuple[dict, object]]:
         if not isinstance(item, dict):
             continue
         for key, value in item.items():
+            if key == gltf_codecs.DRACO and isinstance(value, dict):
+                # its attributes are Draco attribute ids, not accessors
+                if kind == "bufferView" and isinstance(value.get("bufferView"), int):
+                    found.append((value, "bufferView"))
+                continue
             if kind == "bufferView" and key == "bufferView" and isinstance(value, int):
                 found.append((item, key))
             elif kind == "accessor" and key in _ACCESSOR_KEYS and isinstance(value, int):
@@ -757,14 +806,12 @@ def _prune(document: dict, candidates: set[int]) -> None:
 
 
 def _repack_views(document: dict, buffers: list[bytes], writer: _BlobWriter) -> None:
-    """Copy every bufferView into the writer's single buffer, in order (indices kept)."""
+    """Copy every bufferView into the writer's buffer, in order (indices kept; meshopt views
+    as :meth:`_BlobWriter.copy_view` copies them)."""
     views = document.get("bufferViews", [])
     document["bufferViews"] = []
     for view in views:
-        start = view.get("byteOffset", 0)
-        payload = buffers[view["buffer"]][start:start + view["byteLength"]]
-        writer.view(payload, {k: v for k, v in view.items()
-                              if k not in ("buffer", "byteOffset", "byteLength")})
+        writer.copy_view(view, buffers)
 
 
 def _place_images(document: dict, writer: _BlobWriter, source: Path, path: Path,

@@ -27,8 +27,9 @@ sampler); ``KHR_animation_pointer`` channels at ``/nodes/N/…`` count as channe
 and those at ``/meshes/M/weights`` are repeated for each level mesh of M.
 
 It builds such a file from level files written alone (each a GLB of the same scene, the
-same materials): the level meshes' accessors are copied byte for byte, so each level mesh
-keeps the tag measured on exactly its data. :func:`reader_view` is the document as these
+same materials): the level meshes' accessors are copied byte for byte (a compressed level's
+as compressed: its Draco bitstreams, its meshopt views), so each level mesh keeps the tag
+measured on exactly its data. :func:`reader_view` is the document as these
 readers draw its levels, for posing them.
 """
 
@@ -90,6 +91,7 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
             raise MeshprepError(f"level {level} of detail is not the same scene as level 0 "
                                 "(other meshes or materials)")
         copied: dict[int, int] = {}
+        views: dict[int, int] = {}  # (a Draco primitive's bitstream)
         indices = []
         for index, mesh in enumerate(other["meshes"]):
             mesh = copy.deepcopy(mesh)
@@ -97,6 +99,11 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
                 if container[key] not in copied:
                     copied[container[key]] = _copy_accessor(writer, other, blob, container[key])
                 container[key] = copied[container[key]]
+            for container, key in list(_references(mesh, "bufferView")):
+                if container[key] not in views:
+                    views[container[key]] = writer.copy_view(other["bufferViews"][container[key]],
+                                                             [blob])
+                container[key] = views[container[key]]
             mesh["name"] = f"{mesh.get('name') or f'mesh{index}'} LOD{level}"
             indices.append(len(meshes))
             meshes.append(mesh)
@@ -124,7 +131,7 @@ def add_levels(base: tuple[dict, bytes], levels: Sequence[tuple[dict, bytes]]
     if EXTENSION not in used:
         used.append(EXTENSION)
     blob = writer.blob()
-    document["buffers"] = [{"byteLength": len(blob)}] if blob else []
+    document["buffers"] = writer.buffers()
     if not blob:
         document.pop("bufferViews", None)
     check_document(document)  # what the reader checks first
@@ -222,11 +229,7 @@ def _copy_accessor(writer: _BlobWriter, document: dict, blob: bytes, index: int)
     the writer's document; its new index."""
     accessor = copy.deepcopy(document["accessors"][index])
     for container, key in list(_references(accessor, "bufferView")):
-        view = document["bufferViews"][container[key]]
-        start = view.get("byteOffset", 0)
-        container[key] = writer.view(blob[start:start + view["byteLength"]],
-                                     {k: v for k, v in view.items()
-                                      if k not in ("buffer", "byteOffset", "byteLength")})
+        container[key] = writer.copy_view(document["bufferViews"][container[key]], [blob])
     accessors = writer.document.setdefault("accessors", [])
     accessors.append(accessor)
     return len(accessors) - 1
