@@ -2,9 +2,10 @@
 
 The Python API (:mod:`meshprep.api`; imported at first use, so ``import meshprep`` stays
 light): :func:`load`, :func:`save`, :func:`analyze`, :func:`refine`, :func:`prepare`,
-:func:`check`, :func:`fit`, :func:`snippet`, with :class:`RefineSettings`, :class:`MeshprepError`,
-:class:`Scene` and :class:`Mesh`. Each function taking a mesh takes meshprep's Scene or
-Mesh, or a trimesh Trimesh or Scene, and gives back the kind it was given.
+:func:`simplify`, :func:`check`, :func:`fit`, :func:`snippet`, with
+:class:`RefineSettings`, :class:`MeshprepError`, :class:`Scene` and :class:`Mesh`. Each
+function taking a mesh takes meshprep's Scene or Mesh, or a trimesh Trimesh or Scene, and
+gives back the kind it was given.
 
 Pipeline stages, one module each (plain functions over numpy arrays):
 
@@ -34,18 +35,18 @@ __version__ = "0.1.0"
 
 #: Name -> the module that defines it.
 _EXPORTS = {
-    **dict.fromkeys(("load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet"),
-                    "meshprep.api"),
+    **dict.fromkeys(("load", "save", "analyze", "refine", "prepare", "simplify", "check", "fit",
+                     "snippet"), "meshprep.api"),
     "RefineSettings": "meshprep.pipeline",
     "MeshprepError": "meshprep.errors",
     "Scene": "meshprep.mesh",
     "Mesh": "meshprep.mesh",
 }
-__all__ = ["__version__", "load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet",
-           "RefineSettings", "MeshprepError", "Scene", "Mesh"]
+__all__ = ["__version__", "load", "save", "analyze", "refine", "prepare", "simplify", "check", "fit",
+           "snippet", "RefineSettings", "MeshprepError", "Scene", "Mesh"]
 
 if TYPE_CHECKING:
-    from meshprep.api import analyze, check, fit, load, prepare, refine, save, snippet
+    from meshprep.api import analyze, check, fit, load, prepare, refine, save, simplify, snippet
     from meshprep.errors import MeshprepError
     from meshprep.mesh import Mesh, Scene
     from meshprep.pipeline import RefineSettings
@@ -63,8 +64,9 @@ def __dir__() -> list[str]:
 
 class _Package(types.ModuleType):
     """meshprep itself, whose API names stay the API's: importing the submodule
-    ``meshprep.refine`` (or ``meshprep.check``) would otherwise set ``meshprep.refine`` to
-    that module, over the function (the module stays ``sys.modules["meshprep.refine"]``)."""
+    ``meshprep.refine`` (or ``meshprep.check``, ``meshprep.simplify``) would otherwise set
+    ``meshprep.refine`` to that module, over the function (the module stays
+    ``sys.modules["meshprep.refine"]``; ``importlib.import_module`` gives it)."""
 
     def __setattr__(self, name: str, value: Any) -> None:
         if name in _EXPORTS and isinstance(value, types.ModuleType):

@@ -8,7 +8,8 @@ or ``metadata["meshprep"]`` of a trimesh mesh. Bad input raises
 
 The file-level jobs the commands run are here too: :func:`refine_file` (load,
 :func:`prepare`, write, atomically: ``meshprep refine`` and every file of ``meshprep
-batch``) and :func:`plan_file` (``meshprep plan IN``).
+batch``), :func:`simplify_file` (``meshprep simplify``; :func:`simplify` in memory) and
+:func:`plan_file` (``meshprep plan IN``).
 
 Example::
 
@@ -37,6 +38,7 @@ from meshprep.approx import Approximation
 from meshprep.errors import MeshprepError
 from meshprep.mesh import Scene
 from meshprep.pipeline import SHADER_LANGUAGES, RefineSettings, plan_file, refine_file
+from meshprep.simplify import simplify_file, simplify_scene
 
 #: A meshprep Scene or Mesh, or a trimesh Trimesh or Scene; results come back as the same.
 MeshLike = TypeVar("MeshLike")
@@ -44,8 +46,8 @@ MeshLike = TypeVar("MeshLike")
 #: The formats a tag can be made for (those that store vertex normals and are written).
 TARGET_FORMATS = ("glb", "gltf", "ply", "obj")
 
-__all__ = ["load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet", "RefineSettings",
-           "refine_file", "plan_file", "SHADER_LANGUAGES"]
+__all__ = ["load", "save", "analyze", "refine", "prepare", "simplify", "check", "fit", "snippet",
+           "RefineSettings", "refine_file", "simplify_file", "plan_file", "SHADER_LANGUAGES"]
 
 
 def load(path: str | os.PathLike) -> Scene:
@@ -165,6 +167,39 @@ def prepare(data: MeshLike, settings: RefineSettings | None = None, target_forma
     ``data``'s kind, and the report ``meshprep refine --json`` prints without its file keys;
     :func:`save` writes them, and :func:`snippet` of a tag gives its shader code.
     """
+    settings = _settings(settings, options, target_format)
+    scene, restore = interop.as_scene(data)
+    refined, report = pipeline.prepare(scene, settings, target_format)
+    report.pop("approximation")
+    return restore(refined), report
+
+
+def simplify(data: MeshLike, max_distance: float | str, settings: RefineSettings | None = None,
+             target_format: str = "glb", *, target_faces: int | None = None,
+             ratio: float | None = None, **options: Any) -> tuple[MeshLike, dict]:
+    """Exactly what ``meshprep simplify`` writes, in memory: ``data`` refined to
+    ``settings.theta`` where it fails it, then the fewest faces kept that meet it in every
+    pose within ``max_distance`` of the input (a length, or a share of the bounding-box
+    diagonal as ``"0.1%"``; capped at ``target_faces`` or ``ratio`` × its faces), tagged
+    for ``target_format``.
+
+    ``settings`` (:class:`RefineSettings`) or its fields as keywords
+    (``simplify(scene, "0.1%", theta=31/32)``). Returns the tagged meshes, of ``data``'s
+    kind, and the report ``meshprep simplify --json`` prints without its file keys:
+    ``faces_in``, ``refined``, ``faces_out``, ``hausdorff`` (measured, both ways),
+    ``distance_bound`` (proven), ``theta_achieved``, and per mesh what stopped it
+    (``binds``: ``theta``, ``distance``, ``faces`` or ``topology``).
+    """
+    settings = _settings(settings, options, target_format)
+    scene, restore = interop.as_scene(data)
+    simplified, report = simplify_scene(scene, settings, max_distance, target_faces, ratio,
+                                        target_format)
+    return restore(simplified), report
+
+
+def _settings(settings: RefineSettings | None, options: dict, target_format: str) -> RefineSettings:
+    """``settings``, or one made of ``options``, with ``options`` over it; ``target_format``
+    checked."""
     if settings is None:
         settings = RefineSettings(**options)
     elif options:
@@ -173,10 +208,7 @@ def prepare(data: MeshLike, settings: RefineSettings | None = None, target_forma
         raise MeshprepError(f"{interop.kind(settings)}: not settings; pass meshprep.RefineSettings")
     if target_format not in TARGET_FORMATS:
         raise MeshprepError(f"target_format {target_format!r} is not one of {', '.join(TARGET_FORMATS)}")
-    scene, restore = interop.as_scene(data)
-    refined, report = pipeline.prepare(scene, settings, target_format)
-    report.pop("approximation")
-    return restore(refined), report
+    return settings
 
 
 def check(data: Any) -> dict:

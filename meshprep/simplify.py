@@ -987,31 +987,15 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
                      settings: RefineSettings, target_faces: int | None, ratio: float | None,
                      force: bool, unwritten: bool) -> list[dict]:
     started = time.perf_counter()
-    if any(theta == "auto" for _, _, theta in levels) or settings.position != "flat":
-        raise MeshprepError("simplify needs a number for Θ and flat positions")
-    if settings.poses == "animation":
-        raise MeshprepError(ANIMATION_REFUSED)
-    if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
-        # its collapse checks measure float normals: an encoding would need them as stored
-        raise MeshprepError("simplify writes float32 normals, uncompressed: --compress and "
-                            "--normal-bits are not supported by simplify yet")
-    if ratio is not None and not 0 < ratio <= 1:
-        raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
+    _check_settings(settings, [theta for _, _, theta in levels], ratio)
     formats = [check_target(target) for target, _, _ in levels]
     for target, _, _ in levels:
         io.check_targets(outputs(target, settings), force=force)  # before any work
     scene = io.load(source, normals=settings.normals)
-    codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
-    if codecs and (settings.compress == "none" or settings.normal_bits == 32):
-        raise MeshprepError(f"{source}: simplify writes the input's own compression: "
-                            "--compress none and --normal-bits 32 are not supported by simplify "
-                            "yet for a compressed input")
+    _check_codecs(scene, settings)
     budgets = [distance_budget(max_distance, scene.meshes) for _, max_distance, _ in levels]
     mesh_poses = poses.scene_poses(scene, settings.poses)
-    faces_in = sum(m.face_count for m in scene.meshes)
-    cap = target_faces if ratio is None else max(1, math.ceil(ratio * faces_in))
-    if target_faces is not None and ratio is not None:
-        cap = min(target_faces, cap)
+    cap = _face_cap(scene, target_faces, ratio)
     refinements: dict[tuple, list[Mesh]] = {}
     reports, written, laps = [], {}, []
     for (target, _, theta), target_format, budget in zip(levels, formats, budgets):
@@ -1020,39 +1004,17 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
         if key not in refinements:
             refinements[key], _ = scene_refiner(scene, level_settings, mesh_poses,
                                                 BYTES_PER_FACE[target_format])(theta)
-        refined = refinements[key]
         snippet_path = shader_path(target, settings.shader) if settings.shader else None
-        meshes, mesh_reports = simplify_refined(scene, refined, float(theta), budget, cap,
-                                                mesh_poses)
-        try:
-            tagged = tag_scene(scene.with_meshes(meshes), level_settings, target_format,
-                               mesh_poses)
-        except export.BelowTheta as error:  # its input met Θ: the collapses' checks failed
-            raise MeshprepError(f"simplify left a triangle at Θ = {error.theta!r}, below the "
-                                f"requested {error.requested!r}: a bug in meshprep, please "
-                                "report it with this input") from error
-        worst = min((m.tags for m in tagged.meshes), key=lambda tags: tags["theta"])
-        snippet = ({snippet_path: shaders.snippet(export.recommended(worst),
+        tagged, report = _simplified(scene, refinements[key], level_settings, budget, cap,
+                                     mesh_poses, target_format)
+        snippet = ({snippet_path: shaders.snippet(export.recommended(_loosest(tagged)),
                                                   settings.shader).encode()}
                    if snippet_path else {})
         files = io.encode(tagged, target, snippet)
         io.check_targets(files, force=force)
-        report = {
-            "file": str(source), "output": str(target), "theta": theta,
-            "max_distance": budget, "faces_in": faces_in,
-            "faces_out": sum(m.face_count for m in meshes),
-            "vertices_in": sum(m.vertex_count for m in scene.meshes),
-            "vertices_out": sum(m.vertex_count for m in meshes),
-            "refined": sum(m.face_count for m in refined),
-            "hausdorff": max((r["hausdorff"] for r in mesh_reports), default=0.0),
-            "hausdorff_rounding": max((r["hausdorff_rounding"] for r in mesh_reports),
-                                      default=0.0),
-            "distance_bound": max((r["distance_bound"] for r in mesh_reports), default=0.0),
-            "theta_achieved": worst["theta"],
-            "poses": worst.get("poses"),
-            "outputs": dict.fromkeys(map(str, files)),  # (the SHA-256 of each, below)
-            "meshes": mesh_reports,
-        }
+        report = {"file": str(source), "output": str(target), **report,
+                  "outputs": dict.fromkeys(map(str, files))}  # (the SHA-256 of each, below)
+        report["meshes"] = report.pop("meshes")  # (last, as the JSON always had it)
         if unwritten:
             report["files"] = files
             report["outputs"] = {str(path): digest for path, digest in io.digests(files).items()}
@@ -1067,6 +1029,92 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
     for report, lap, before in zip(reports, laps, [started] + laps):
         report["seconds"] = lap - before
     return reports
+
+
+def simplify_scene(scene: Scene, settings: RefineSettings, max_distance: float | str,
+                   target_faces: int | None = None, ratio: float | None = None,
+                   target_format: str = "glb") -> tuple[Scene, dict]:
+    """What :func:`simplify_file` writes, in memory: ``scene`` refined to ``settings.theta``
+    where it fails it, simplified within ``max_distance`` (:func:`distance_budget`; capped
+    at ``target_faces`` or ``ratio`` × its faces) and tagged for ``target_format``.
+
+    Returns the tagged scene and the report :func:`simplify_file` gives, without its file
+    keys (``file``, ``output``, ``outputs``) and ``seconds``.
+    """
+    _check_settings(settings, [settings.theta], ratio)
+    _check_codecs(scene, settings)
+    budget = distance_budget(max_distance, scene.meshes)
+    mesh_poses = poses.scene_poses(scene, settings.poses)
+    refined, _ = scene_refiner(scene, settings, mesh_poses,
+                               BYTES_PER_FACE[target_format])(settings.theta)
+    return _simplified(scene, refined, settings, budget, _face_cap(scene, target_faces, ratio),
+                       mesh_poses, target_format)
+
+
+def _check_settings(settings: RefineSettings, thetas: Sequence[float | str],
+                    ratio: float | None) -> None:
+    """One line for settings simplify cannot honour, before any work."""
+    if any(theta == "auto" for theta in thetas) or settings.position != "flat":
+        raise MeshprepError("simplify needs a number for Θ and flat positions")
+    if settings.poses == "animation":
+        raise MeshprepError(ANIMATION_REFUSED)
+    if settings.compress not in (None, "none") or settings.normal_bits not in (None, 32):
+        # its collapse checks measure float normals: an encoding would need them as stored
+        raise MeshprepError("simplify writes float32 normals, uncompressed: --compress and "
+                            "--normal-bits are not supported by simplify yet")
+    if ratio is not None and not 0 < ratio <= 1:
+        raise MeshprepError(f"the ratio must lie in (0, 1], not {ratio!r}")
+
+
+def _check_codecs(scene: Scene, settings: RefineSettings) -> None:
+    codecs = (scene.document or {}).get("codecs") if scene.format in ("gltf", "glb") else None
+    if codecs and (settings.compress == "none" or settings.normal_bits == 32):
+        raise MeshprepError(f"{scene.source}: simplify writes the input's own compression: "
+                            "--compress none and --normal-bits 32 are not supported by simplify "
+                            "yet for a compressed input")
+
+
+def _face_cap(scene: Scene, target_faces: int | None, ratio: float | None) -> int | None:
+    """The most faces the output may keep: ``target_faces``, ``ratio`` × the input's, or
+    the smaller of both (None: no cap)."""
+    cap = target_faces if ratio is None else max(
+        1, math.ceil(ratio * sum(m.face_count for m in scene.meshes)))
+    return cap if target_faces is None or ratio is None else min(target_faces, cap)
+
+
+def _simplified(scene: Scene, refined: list[Mesh], settings: RefineSettings, budget: float,
+                cap: int | None, mesh_poses: Sequence[Sequence], target_format: str
+                ) -> tuple[Scene, dict]:
+    """``scene``'s meshes ``refined`` (to ``settings.theta``) simplified within ``budget``
+    (a length) and tagged for ``target_format``; the report (without file keys)."""
+    theta = settings.theta
+    meshes, mesh_reports = simplify_refined(scene, refined, float(theta), budget, cap, mesh_poses)
+    try:
+        tagged = tag_scene(scene.with_meshes(meshes), settings, target_format, mesh_poses)
+    except export.BelowTheta as error:  # its input met Θ: the collapses' checks failed
+        raise MeshprepError(f"simplify left a triangle at Θ = {error.theta!r}, below the "
+                            f"requested {error.requested!r}: a bug in meshprep, please "
+                            "report it with this input") from error
+    worst = _loosest(tagged)
+    return tagged, {
+        "theta": theta, "max_distance": budget,
+        "faces_in": sum(m.face_count for m in scene.meshes),
+        "faces_out": sum(m.face_count for m in meshes),
+        "vertices_in": sum(m.vertex_count for m in scene.meshes),
+        "vertices_out": sum(m.vertex_count for m in meshes),
+        "refined": sum(m.face_count for m in refined),
+        "hausdorff": max((r["hausdorff"] for r in mesh_reports), default=0.0),
+        "hausdorff_rounding": max((r["hausdorff_rounding"] for r in mesh_reports), default=0.0),
+        "distance_bound": max((r["distance_bound"] for r in mesh_reports), default=0.0),
+        "theta_achieved": worst["theta"],
+        "poses": worst.get("poses"),
+        "meshes": mesh_reports,
+    }
+
+
+def _loosest(scene: Scene) -> dict:
+    """The tags of ``scene``'s mesh with the lowest Θ (its snippet serves every mesh)."""
+    return min((m.tags for m in scene.meshes), key=lambda tags: tags["theta"])
 
 
 def simplify_refined(scene: Scene, refined: Sequence[Mesh], theta: float, budget: float,

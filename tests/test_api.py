@@ -1,5 +1,6 @@
-"""The Python API (``import meshprep``): what ``meshprep refine`` writes, in memory; meshprep's
-and trimesh's meshes in, the same kind out with a true tag; bad input as the CLI's one line."""
+"""The Python API (``import meshprep``): what ``meshprep refine`` and ``meshprep simplify``
+write, in memory; meshprep's and trimesh's meshes in, the same kind out with a true tag; bad
+input as the CLI's one line."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from meshprep.pipeline import refine_meshes
 
 ROOT = Path(__file__).resolve().parents[1]
 SPOT = ROOT / "examples" / "spot.obj"
-FUNCTIONS = ("load", "save", "analyze", "refine", "prepare", "check", "fit", "snippet")
+FUNCTIONS = ("load", "save", "analyze", "refine", "prepare", "simplify", "check", "fit", "snippet")
 
 
 def _min_cos_phi(normals: np.ndarray, faces: np.ndarray) -> float:
@@ -45,6 +46,9 @@ def test_refine_stays_the_function_once_the_refiner_is_imported():
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env,
                          check=True).stdout.split()
     assert out == ["True", "True", "True"]
+    probe = "import meshprep, meshprep.simplify, inspect\nprint(inspect.isfunction(meshprep.simplify))"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env,
+                          check=True).stdout.split() == ["True"]
 
 
 def test_prepare_is_what_the_refine_command_writes(tmp_path):
@@ -58,6 +62,46 @@ def test_prepare_is_what_the_refine_command_writes(tmp_path):
     assert by_api.read_bytes() == by_cli.read_bytes()
     assert meshprep.snippet(refined.meshes[0].tags, "glsl") == Path(f"{by_cli}.glsl").read_text()
     assert report["faces_out"] == refined.meshes[0].face_count
+
+
+def test_simplify_is_what_the_simplify_command_writes(tmp_path):
+    """``meshprep.simplify`` in memory, saved, gives the bytes ``meshprep simplify`` writes,
+    and the report the command prints, less its file keys and times."""
+    import json
+
+    by_cli = tmp_path / "cli.glb"
+    result = CliRunner().invoke(main, ["simplify", str(SPOT), str(by_cli), "--theta", "0.875",
+                                       "--max-distance", "0.5%", "--shader", "glsl", "--json"])
+    assert result.exit_code == 0, result.output
+    simplified, report = meshprep.simplify(meshprep.load(SPOT), "0.5%", theta=0.875)
+    by_api = tmp_path / "api.glb"
+    meshprep.save(simplified, by_api)
+    assert by_api.read_bytes() == by_cli.read_bytes()
+    assert meshprep.snippet(simplified.meshes[0].tags, "glsl") == Path(f"{by_cli}.glsl").read_text()
+    printed = json.loads(result.output)
+    for key in ("faces_in", "refined", "faces_out", "theta_achieved", "distance_bound"):
+        assert report[key] == printed[key], key
+    assert report["faces_out"] < report["faces_in"] < report["refined"]
+    assert report["hausdorff"] <= report["max_distance"] and meshprep.check(simplified)["ok"]
+    assert not {"file", "output", "outputs", "seconds"} & set(report)
+
+
+def test_simplify_takes_a_trimesh_and_refuses_bad_budgets_in_one_line():
+    """A trimesh comes back a trimesh, simplified, its tag true for its normals; a budget of
+    0, a negative one or a bad share is the command line's one-line error."""
+    sphere = trimesh.creation.icosphere(subdivisions=4)
+    simplified, report = meshprep.simplify(sphere, 0.05, theta=0.96875, target_format="ply")
+    assert isinstance(simplified, trimesh.Trimesh)
+    assert report["faces_out"] == len(simplified.faces) < len(sphere.faces)
+    tag = simplified.metadata["meshprep"]
+    assert tag["theta"] >= 0.96875
+    assert _min_cos_phi(simplified.vertex_normals, simplified.faces) >= tag["theta"]
+    for budget in (0, -1.0, "x%"):
+        with pytest.raises(meshprep.MeshprepError) as error:
+            meshprep.simplify(sphere, budget, theta=0.96875)
+        assert "\n" not in str(error.value)
+    with pytest.raises(meshprep.MeshprepError, match="flat positions"):
+        meshprep.simplify(sphere, 0.05, theta=0.96875, position="pn")
 
 
 def test_a_trimesh_comes_back_a_trimesh_with_a_true_tag(tmp_path):

@@ -3,6 +3,7 @@ and gives every level exactly what simplifying the input alone within its budget
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import pytest
@@ -41,7 +42,7 @@ def test_each_level_is_what_simplify_alone_gives_it(shared_meshes, tmp_path, nam
 @pytest.fixture
 def refinements(monkeypatch) -> list[float]:
     """The Θ of every refinement simplify makes (its scene_refiner's calls), in order."""
-    import meshprep.simplify as simplify
+    simplify = importlib.import_module("meshprep.simplify")  # (meshprep.simplify: the API function)
 
     calls: list[float] = []
     refiner = simplify.scene_refiner

@@ -11,6 +11,7 @@ bytes.
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
@@ -203,7 +204,7 @@ def test_posed_checks_posed_on_demand_simplify_as_the_arrays_do(shared_meshes, t
                                                               monkeypatch, sample):
     """A mesh whose normals in every pose would take more than POSED_ARRAY_BYTES is posed
     for the vertices each check asks for instead: the same numbers, the same file."""
-    import meshprep.simplify as simplifier
+    simplifier = importlib.import_module("meshprep.simplify")  # (meshprep.simplify: the API function)
 
     source = (rigid_limbs_file(tmp_path / "limbs.glb") if sample == "rigid"
               else shared_meshes / SAMPLES / sample)

@@ -3,6 +3,7 @@ kept, on generated meshes (hypothesis) and on the shared scans and Khronos sampl
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 import subprocess
@@ -395,7 +396,7 @@ def test_a_simplified_face_below_theta_is_an_error_and_nothing_is_written(tmp_pa
     """The tag's own measurement is the last guard before writing: were a collapse ever to
     let a face below Θ, the file is refused (one line, calling it meshprep's bug, not the
     input's), not tagged with the lower Θ."""
-    import meshprep.simplify as simplifier
+    simplifier = importlib.import_module("meshprep.simplify")  # (meshprep.simplify: the API function)
 
     sphere = trimesh.creation.icosphere(3)
     source = tmp_path / "sphere.ply"
