@@ -1,6 +1,8 @@
-"""Refine whole folders: a local process pool, or an existing Dask distributed cluster.
+"""Refine (or simplify) whole folders: a local process pool, or an existing Dask
+distributed cluster.
 
-Every file is one :func:`meshprep.pipeline.refine_file` job. A file that fails is
+Every file is one :func:`meshprep.pipeline.refine_file` job (with a distance budget, one
+:func:`meshprep.simplify.simplify_file` job). A file that fails is
 recorded with its error and the others go on. The manifest ``DIR/meshprep-manifest.json``
 is rewritten atomically after every finished file and records the SHA-256 of every file
 each job wrote, so a batch killed at any moment (even by SIGKILL) keeps what it finished.
@@ -31,6 +33,7 @@ import stat
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from functools import partial
 from pathlib import Path
 
 from meshprep import __version__, io
@@ -107,20 +110,31 @@ def file_digest(path: Path) -> str:
     return digest.hexdigest()
 
 
-def settings_key(settings: RefineSettings, suffix: str) -> str:
+def settings_key(settings: RefineSettings, suffix: str,
+                 max_distance: float | str | None = None) -> str:
     """A stable digest of everything that decides an output."""
-    text = json.dumps({"settings": settings.to_dict(), "suffix": suffix, "version": __version__},
-                      sort_keys=True)
+    text = json.dumps({"settings": _recorded(settings, max_distance), "suffix": suffix,
+                       "version": __version__}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _recorded(settings: RefineSettings, max_distance: float | str | None) -> dict:
+    """The settings as a manifest records them (the distance budget of a simplifying
+    batch too; a refining batch's keys stay what they were)."""
+    return {**settings.to_dict(), **({"max_distance": max_distance} if max_distance is not None
+                                     else {})}
+
+
 def run_job(source: str, target: str, settings: RefineSettings, force: bool,
-            memory_share: float = 1.0, outside_uris: bool | None = None) -> dict:
+            memory_share: float = 1.0, outside_uris: bool | None = None,
+            max_distance: float | str | None = None) -> dict:
     """One file, its outputs left staged; never raises for a file's problem.
 
     ``memory_share``: this job's part of the machine's memory (:func:`refine_file`).
     ``outside_uris``: the batch's :func:`~meshprep.io.allow_outside_uris`, for a worker
     that does not share its memory (Dask's); None leaves the worker's own.
+    ``max_distance``: simplify within it (:func:`meshprep.simplify.simplify_file`)
+    instead of refining only.
 
     Failures come back as ``{"status": "failed", "error": ...}``; an interruption
     (KeyboardInterrupt, SystemExit) propagates.
@@ -129,8 +143,15 @@ def run_job(source: str, target: str, settings: RefineSettings, force: bool,
     if outside_uris is not None:
         io.allow_outside_uris(outside_uris)
     try:
-        report = refine_file(source, target, settings, force=force, keep_staged=True,
-                             memory_share=memory_share)
+        if max_distance is None:
+            report = refine_file(source, target, settings, force=force, keep_staged=True,
+                                 memory_share=memory_share)
+        else:
+            from meshprep.simplify import simplify_file
+
+            report = simplify_file(source, target, settings, max_distance, force=force,
+                                   keep_staged=True)
+            report["seconds_total"] = time.perf_counter() - started
         return {"status": "ok", **report}
     except MeshprepError as error:
         message = str(error)
@@ -155,6 +176,7 @@ def run_batch(
     force: bool = False,
     progress: Callable[[dict], None] | None = None,
     start: Callable[[int], None] | None = None,
+    max_distance: float | str | None = None,
 ) -> dict:
     """Refine every input into ``out_dir``; returns the manifest (also written there).
 
@@ -169,16 +191,24 @@ def run_batch(
     force : replace any existing output (never an input)
     progress : called with each finished entry
     start : called once, before the work, with the number of entries (files) in total
+    max_distance : simplify every file within this distance (a length, or a share of each
+        file's bounding-box diagonal as ``"0.1%"``) after refining it where it fails Θ
+        (:func:`meshprep.simplify.simplify_file`); None: refine only
     """
     out_dir = Path(out_dir)
+    if max_distance is not None:  # a budget or settings simplify refuses: before any work
+        from meshprep.simplify import check_settings, distance_budget
+
+        distance_budget(max_distance, [])
+        check_settings(settings, [settings.theta], None)
     manifest_path = out_dir / MANIFEST_NAME
     previous = _read_manifest(manifest_path)
     entries, jobs, left_out = plan_batch(inputs, out_dir, settings, suffix, previous, resume,
-                                         force)
+                                         force, max_distance)
     _prepare_folder(out_dir)
     with _only_batch(out_dir):
         manifest = _run_planned(out_dir, manifest_path, previous, entries, jobs, settings,
-                                workers, scheduler, progress, start)
+                                workers, scheduler, progress, start, max_distance)
     if left_out:
         manifest["left_out"] = left_out
         _write_json(manifest_path, manifest)
@@ -206,7 +236,8 @@ def _only_batch(out_dir: Path) -> Iterator[None]:
 def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: dict, jobs: list,
                  settings: RefineSettings, workers: int | None, scheduler: str | None,
                  progress: Callable[[dict], None] | None,
-                 start: Callable[[int], None] | None) -> dict:
+                 start: Callable[[int], None] | None,
+                 max_distance: float | str | None) -> dict:
     """:func:`run_batch` once it is planned and holds ``out_dir``."""
     io.check_targets([manifest_path], force=True)
     remove_stale_temps(out_dir)
@@ -231,7 +262,7 @@ def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: di
     until_redone = {output: previous[output] for output in redone
                     if previous.get(output, {}).get("status") in WRITTEN}
     manifest = {"generator": {"name": "meshprep", "version": __version__},
-                "settings": settings.to_dict(), "files": [], "earlier": earlier}
+                "settings": _recorded(settings, max_distance), "files": [], "earlier": earlier}
 
     def record(entry: dict | None = None) -> None:
         if entry is not None:
@@ -244,7 +275,8 @@ def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: di
     for entry in list(entries.values()) if progress is not None else []:
         progress(entry)
     try:
-        _run_jobs(jobs, settings, workers, scheduler, entries, record, progress)
+        _run_jobs(jobs, partial(run_job, settings=settings, max_distance=max_distance),
+                  workers, scheduler, entries, record, progress)
     except BaseException:
         # Interrupted: the workers have stopped; what they staged and nobody committed,
         # or left half-written, goes (the manifest keeps what was finished).
@@ -256,11 +288,12 @@ def _run_planned(out_dir: Path, manifest_path: Path, previous: dict, entries: di
     return manifest
 
 
-def _run_jobs(jobs: list, settings: RefineSettings, workers: int | None, scheduler: str | None,
+def _run_jobs(jobs: list, work: Callable[..., dict], workers: int | None, scheduler: str | None,
               entries: dict[str, dict], record: Callable[[dict], None],
               progress: Callable[[dict], None] | None) -> None:
-    """Run the jobs, committing each one's staged outputs once its digests are recorded."""
-    with contextlib.closing(_execute(jobs, settings, workers, scheduler)) as results:
+    """Run the jobs (each file through ``work``: :func:`run_job` with the batch's settings),
+    committing each one's staged outputs once its digests are recorded."""
+    with contextlib.closing(_execute(jobs, work, workers, scheduler)) as results:
         for entry, result in results:
             staged = result.pop("staged", None)
             done = {**entry, **result}
@@ -279,7 +312,8 @@ def _run_jobs(jobs: list, settings: RefineSettings, workers: int | None, schedul
 
 
 def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, suffix: str | None,
-               previous: dict[str, dict], resume: bool, force: bool) -> tuple[dict[str, dict], list]:
+               previous: dict[str, dict], resume: bool, force: bool,
+               max_distance: float | str | None = None) -> tuple[dict[str, dict], list]:
     """Decide, before any work, what every input becomes.
 
     Returns
@@ -324,7 +358,7 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
         if digest in recorded:  # a manifest's output found again: never refined again
             left_out.append(str(source))
             continue
-        entry["settings_key"] = key = settings_key(settings, target.suffix)
+        entry["settings_key"] = key = settings_key(settings, target.suffix, max_distance)
         done = previous.get(str(target), {})
         owned = done.get("outputs", {})
         planned = _planned(target, settings)
@@ -427,7 +461,7 @@ def _write_json(path: Path, document: dict) -> None:
     io.write_atomic(path, json.dumps(document, indent=2, allow_nan=False).encode())
 
 
-def _execute(jobs: list, settings: RefineSettings, workers: int | None,
+def _execute(jobs: list, work: Callable[..., dict], workers: int | None,
              scheduler: str | None) -> Iterator[tuple[dict, dict]]:
     """Run the jobs; yields ``(entry, result)`` as they finish.
 
@@ -437,7 +471,7 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
     if not jobs:
         return
     if scheduler:
-        yield from _execute_on_dask(jobs, settings, scheduler)
+        yield from _execute_on_dask(jobs, work, scheduler)
         return
     workers = workers or os.cpu_count() or 1
     share = 1 / min(workers, len(jobs))  # of the memory, for each file refined side by side
@@ -452,7 +486,7 @@ def _execute(jobs: list, settings: RefineSettings, workers: int | None,
 
     def submit_next() -> None:  # one job per free worker: nothing queued to outlive a Ctrl-C
         for entry, source, target, force in itertools.islice(waiting, 1):
-            running[pool.submit(run_job, source, target, settings, force, share)] = entry
+            running[pool.submit(work, source, target, force=force, memory_share=share)] = entry
 
     try:
         # The workers are forked now: a signal there must wait until they ignore it (and
@@ -496,7 +530,8 @@ def _leave_signals_to_the_batch(batch: int) -> None:
         os._exit(1)
 
 
-def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> Iterator[tuple[dict, dict]]:
+def _execute_on_dask(jobs: list, work: Callable[..., dict], scheduler: str
+                     ) -> Iterator[tuple[dict, dict]]:
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -508,7 +543,7 @@ def _execute_on_dask(jobs: list, settings: RefineSettings, scheduler: str) -> It
     except (OSError, ValueError, TypeError) as error:  # unreachable, or not an address
         raise MeshprepError(f"cannot reach the Dask scheduler at {scheduler} ({error})") from error
     with client:
-        futures = {client.submit(run_job, source, target, settings, force,
+        futures = {client.submit(work, source, target, force=force,
                                  outside_uris=io.outside_uris_allowed(), pure=False): entry
                    for entry, source, target, force in jobs}
         try:

@@ -932,7 +932,7 @@ def uv_stretch(mesh: Mesh, key: str = "uv") -> float | None:
 def simplify_file(source: str | Path, target: str | Path, settings: RefineSettings,
                   max_distance: float | str, target_faces: int | None = None,
                   ratio: float | None = None, force: bool = False,
-                  unwritten: bool = False) -> dict:
+                  unwritten: bool = False, keep_staged: bool = False) -> dict:
     """Simplify ``source`` to the fewest faces meeting ``settings.theta`` in every pose within
     ``max_distance`` (:func:`distance_budget`), tag it and write ``target`` atomically.
 
@@ -951,29 +951,34 @@ def simplify_file(source: str | Path, target: str | Path, settings: RefineSettin
         ``outputs`` and ``meshes``: per mesh its :func:`simplify` report with ``name``,
         ``refined``, ``hausdorff``, ``uv_stretch_in`` and ``uv_stretch_out``. With
         ``unwritten`` nothing is written: ``report["files"]`` holds the files (path ->
-        bytes) for the caller to write (:mod:`meshprep.lod` writes a chain at once)
+        bytes) for the caller to write (:mod:`meshprep.lod` writes a chain at once); with
+        ``keep_staged`` they are left as temporary files for the caller to
+        :func:`~meshprep.io.commit` (``report["staged"]``), as a batch does once it has
+        recorded them (:func:`meshprep.pipeline.refine_file`)
     """
     return simplify_levels(source, [(target, max_distance, None)], settings, target_faces,
-                           ratio, force, unwritten)[0]
+                           ratio, force, unwritten, keep_staged)[0]
 
 
 def simplify_levels(source: str | Path,
                     levels: Sequence[tuple[str | Path, float | str, float | None]],
                     settings: RefineSettings, target_faces: int | None = None,
                     ratio: float | None = None, force: bool = False,
-                    unwritten: bool = False) -> list[dict]:
+                    unwritten: bool = False, keep_staged: bool = False) -> list[dict]:
     """:func:`simplify_file` of ``source`` for each of ``levels`` ``(target, max_distance,
     theta)`` (``theta`` None: ``settings.theta``), the input loaded once and refined once
     per Θ (and target format): each level's files and report are what :func:`simplify_file`
     alone gives it. Without ``unwritten`` all levels are written together, after all are
-    made. A level's ``seconds`` is its own part: the first includes the load, a level
-    with a new Θ its refinement, the last the writing.
+    made (with ``keep_staged``, staged: the last report's ``staged``, for the caller to
+    :func:`~meshprep.io.commit`). A level's ``seconds`` is its own part: the first includes
+    the load, a level with a new Θ its refinement, the last the writing.
     """
     source = Path(source)
     levels = [(Path(target), budget, settings.theta if theta is None else theta)
               for target, budget, theta in levels]
     try:
-        return _simplify_levels(source, levels, settings, target_faces, ratio, force, unwritten)
+        return _simplify_levels(source, levels, settings, target_faces, ratio, force, unwritten,
+                                keep_staged)
     except MeshprepError as error:
         raise about(source, error, *[target for target, _, _ in levels]) from error
 
@@ -985,9 +990,9 @@ ANIMATION_REFUSED = ("simplify checks its collapses at the keyframes, not betwee
 
 def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float | str]],
                      settings: RefineSettings, target_faces: int | None, ratio: float | None,
-                     force: bool, unwritten: bool) -> list[dict]:
+                     force: bool, unwritten: bool, keep_staged: bool) -> list[dict]:
     started = time.perf_counter()
-    _check_settings(settings, [theta for _, _, theta in levels], ratio)
+    check_settings(settings, [theta for _, _, theta in levels], ratio)
     formats = [check_target(target) for target, _, _ in levels]
     for target, _, _ in levels:
         io.check_targets(outputs(target, settings), force=force)  # before any work
@@ -1022,7 +1027,12 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
         reports.append(report)
         laps.append(time.perf_counter())
     if not unwritten:
-        digests = io.write_atomic_group(written, force=force)  # the last step
+        digests: dict[Path, str] = {}
+        staged = io.stage(written, digests)  # the last step (its targets checked above)
+        if keep_staged:
+            reports[-1]["staged"] = staged
+        else:
+            io.commit(staged)
         laps[-1] = time.perf_counter()
         for report in reports:
             report["outputs"] = {path: digests[Path(path)] for path in report["outputs"]}
@@ -1041,7 +1051,7 @@ def simplify_scene(scene: Scene, settings: RefineSettings, max_distance: float |
     Returns the tagged scene and the report :func:`simplify_file` gives, without its file
     keys (``file``, ``output``, ``outputs``) and ``seconds``.
     """
-    _check_settings(settings, [settings.theta], ratio)
+    check_settings(settings, [settings.theta], ratio)
     _check_codecs(scene, settings)
     budget = distance_budget(max_distance, scene.meshes)
     mesh_poses = poses.scene_poses(scene, settings.poses)
@@ -1051,9 +1061,10 @@ def simplify_scene(scene: Scene, settings: RefineSettings, max_distance: float |
                        mesh_poses, target_format)
 
 
-def _check_settings(settings: RefineSettings, thetas: Sequence[float | str],
-                    ratio: float | None) -> None:
-    """One line for settings simplify cannot honour, before any work."""
+def check_settings(settings: RefineSettings, thetas: Sequence[float | str],
+                   ratio: float | None) -> None:
+    """One line for settings simplify cannot honour (with ``thetas``, the Θ of each level,
+    and ``ratio``), before any work."""
     if any(theta == "auto" for theta in thetas) or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
     if settings.poses == "animation":

@@ -376,3 +376,61 @@ def test_dask_workers_get_the_batch_s_permission_for_outside_uris(tmp_path):
     (failed,) = refused["files"]
     assert failed["status"] == "failed" and "outside the input's folder" in failed["error"]
     assert allowed["summary"]["ok"] == 1, allowed["files"]
+
+
+def test_a_simplifying_batch_writes_what_simplify_writes(assets, tmp_path):
+    """``batch --max-distance``: every good file becomes the very bytes ``meshprep simplify``
+    writes for it (tags true, fewer faces than the refining batch's), bad files fail in one
+    line each; --resume skips them with the same budget and redoes them with another, and a
+    refining batch's records are not taken for a simplifying one's."""
+    out = tmp_path / "out"
+    arguments = ["batch", str(assets), "--out", str(out), "--theta", "0.875", "--workers", "2"]
+    result = CliRunner().invoke(main, [*arguments, "--max-distance", "0.5%", "--json"])
+    assert result.exit_code == 1, result.output
+    manifest = json.loads(result.stdout)
+    assert manifest["settings"]["max_distance"] == "0.5%"
+    status = {Path(f["input"]).name: f["status"] for f in manifest["files"]}
+    assert status == {"spot.obj": "ok", "cube.obj": "ok", "duck.glb": "ok", "spot.ply": "ok",
+                      "corrupt.glb": "failed", "empty.ply": "failed", "unreadable.obj": "failed"}
+    done = [f for f in manifest["files"] if f["status"] == "ok"]
+    written = {f["output"]: Path(f["output"]).read_bytes() for f in done}
+    # (before this process loads any output: a file it loaded is an input, never replaced)
+    again = json.loads(CliRunner().invoke(main, [*arguments, "--max-distance", "0.5%", "--resume",
+                                                 "--json"]).stdout)
+    assert {f.get("skipped", False) for f in again["files"] if f["status"] == "ok"} == {True}
+    other = json.loads(CliRunner().invoke(main, [*arguments, "--max-distance", "2%", "--resume",
+                                                 "--json"]).stdout)
+    assert {f.get("skipped", False) for f in other["files"] if f["status"] == "ok"} == {False}
+    as_refine = json.loads(CliRunner().invoke(main, [*arguments, "--resume", "--json"]).stdout)
+    assert {f.get("skipped", False) for f in as_refine["files"] if f["status"] == "ok"} == {False}
+    refined = tmp_path / "refined"
+    CliRunner().invoke(main, ["batch", str(assets), "--out", str(refined), "--theta", "0.875",
+                              "--workers", "1"])
+    for entry in done:
+        alone = tmp_path / "alone" / Path(entry["output"]).relative_to(out)
+        alone.parent.mkdir(parents=True, exist_ok=True)
+        result = CliRunner().invoke(main, ["simplify", entry["input"], str(alone), "--theta",
+                                           "0.875", "--max-distance", "0.5%"])
+        assert result.exit_code == 0, result.output
+        assert written[entry["output"]] == alone.read_bytes(), entry["output"]
+        assert entry["faces_out"] == sum(m.face_count for m in io.load(alone).meshes)
+        plain = refined / Path(entry["output"]).relative_to(out)
+        assert entry["faces_out"] <= sum(m.face_count for m in io.load(plain).meshes)
+        assert entry["hausdorff"] <= entry["max_distance"]
+    assert CliRunner().invoke(main, ["check", str(tmp_path / "alone")]).exit_code == 0
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--theta", "0.9", "--max-distance", "0"], "positive finite"),
+    (["--theta", "0.9", "--max-distance", "x%"], "not a number or a percentage"),
+    (["--theta", "auto", "--max-distance", "1%"], "a number for Θ"),
+    (["--theta", "0.9", "--poses", "animation", "--max-distance", "1%"], "keyframes"),
+    (["--theta", "0.9", "--compress", "draco", "--max-distance", "1%"], "--compress"),
+])
+def test_a_simplifying_batch_simplify_would_refuse_is_refused_before_any_work(assets, tmp_path,
+                                                                             options, message):
+    out = tmp_path / "out"
+    result = CliRunner().invoke(main, ["batch", str(assets), "--out", str(out), *options])
+    assert result.exit_code == 1 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()

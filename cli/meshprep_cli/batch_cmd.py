@@ -1,4 +1,4 @@
-"""``meshprep batch``: refine and tag whole folders, locally or on a Dask cluster."""
+"""``meshprep batch``: refine (or simplify) and tag whole folders, locally or on a Dask cluster."""
 
 from __future__ import annotations
 
@@ -36,15 +36,20 @@ def _scheduler_address(ctx: click.Context, param: click.Parameter, value: str | 
               help="Local worker processes, 1 to 1024.  [default: CPU count]")
 @click.option("--scheduler", metavar="ADDRESS", default=None, callback=_scheduler_address,
               help="Run on an existing Dask distributed cluster (tcp://host:port).")
+@click.option("--max-distance", default=None,
+              help="Simplify every file too (as 'meshprep simplify'): the fewest faces meeting Θ "
+                   "within this two-sided distance of its input, a length (0.002) or a share of "
+                   "its bounding-box diagonal (0.1%).  [default: refine only]")
 @click.option("--resume", is_flag=True,
               help="Skip files already refined from the same content with the same settings; "
                    "replace outputs the manifest records as meshprep's, unchanged since.")
 @click.option("--force", is_flag=True, help="Replace existing outputs (never an input).")
 @click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
 def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str | None,
-                  workers: int | None, scheduler: str | None, resume: bool, force: bool,
-                  as_json: bool) -> None:
-    """Refine every mesh in INPUTS (files, folders, glob patterns) into --out.
+                  workers: int | None, scheduler: str | None, max_distance: str | None,
+                  resume: bool, force: bool, as_json: bool) -> None:
+    """Refine every mesh in INPUTS (files, folders, glob patterns) into --out; with
+    --max-distance, simplify each one too (as 'meshprep simplify' does).
 
     One bad file never stops the batch: it is listed with its error, and the exit status
     is 1 when any file failed. The manifest is written to DIR/meshprep-manifest.json after
@@ -62,10 +67,13 @@ def batch_command(inputs: tuple[str, ...], out_dir: Path, settings, suffix: str 
     Example:
       meshprep batch assets/ --out refined/ --theta 0.96875 --workers 2
       meshprep batch 'scans/**/*.ply' --out out/ --theta 0.875 --scheduler tcp://10.0.0.5:8786
+      meshprep batch scans/ --out shipped/ --theta 31/32 --max-distance 0.1% --format .glb
     """
-    options = dict(suffix=suffix, workers=workers, scheduler=scheduler, resume=resume, force=force)
+    options = dict(suffix=suffix, workers=workers, scheduler=scheduler, resume=resume, force=force,
+                   max_distance=max_distance)
     if not as_json and sys.stdout.isatty():
-        with click.progressbar(length=1, label="refining", show_pos=True, show_eta=True) as bar:
+        label = "refining" if max_distance is None else "simplifying"
+        with click.progressbar(length=1, label=label, show_pos=True, show_eta=True) as bar:
             def start(total: int) -> None:  # the real total, known before the work
                 bar.length = max(total, 1)
                 bar.render_progress()
