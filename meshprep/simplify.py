@@ -533,7 +533,7 @@ def _pass(positions, faces, error, pid, quadric, candidates, criterion, max_dist
                 gap, overlap = _fan_distance(positions, rotated[at, :size], inside[at, :size],
                                              new[at, :size], v[pick[at]])
                 face_bound[at, :size] = np.where(new[at, :size], np.where(
-                    overlap, fan_error[at, None, :size], -np.inf).max(axis=2) + gap, -np.inf)
+                    overlap, fan_error[at, None, :size] + gap, -np.inf).max(axis=2), -np.inf)
     bound = face_bound.max(axis=1)
     near_enough = bound <= max_distance
     rejected["distance"] += int((~near_enough).sum())
@@ -691,19 +691,23 @@ def _blend(sets: list[np.ndarray], theta: float, faces: np.ndarray, order: np.nd
 
 def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray,
                   stay: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per new face of collapses u -> v, a bound on its vertical gap to the old fan, and
-    which old faces lie under it; the gap is ``inf`` where none is proven.
+    """Per new face of collapses u -> v and old face under it, a bound on their vertical gap
+    where they overlap, and which old faces lie under each new one; ``inf`` where none is
+    proven.
 
     Both fans are projected along the old fan's area-weighted normal. When every triangle
     of both projects with positive area and the old fan winds once around ``u``, both are
     graphs over the same polygon (the ring), so each point of one lies straight above or
     below a point of the other: the vertical gap bounds the distance both ways. The gap
-    is linear on each cell of the two triangulations' overlay, so over a new face it is
-    largest at an overlay vertex in it: a ring vertex or ``v`` (gap 0), ``u`` if it
-    projects into the face, or where an old edge (u, a) crosses one of the face's edges
-    from ``v``. So a point of new face ``k`` is within ``gap[k]`` of a point of an old face
-    whose projection overlaps ``k``'s, and a point of old face ``j`` within ``gap[k]`` of a
-    point of a new face ``k`` that overlaps it.
+    is linear on each cell of the two triangulations' overlay (a new face ``k`` and an old
+    face ``j`` overlap in one convex cell), so over the cell it is largest at one of the
+    cell's vertices: a ring vertex or ``v`` (gap 0), ``u`` if it projects into ``k`` (it is
+    every old face's corner), or where one of ``j``'s two spokes (u, a) crosses one of
+    ``k``'s edges from ``v``. So a point of new face ``k`` is within ``gap[k, j]`` of a
+    point of an old face ``j`` under it, and a point of old face ``j`` within ``gap[k, j]``
+    of a point of a new face ``k`` over it. (Per pair, not the largest over the new face: a
+    collapse adds to each old face's bound only the gap over that face, so bounds grow
+    less along chains of collapses.)
 
     Parameters
     ----------
@@ -715,7 +719,8 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
 
     Returns
     -------
-    gap : (M, K) float64, per new face (meaningless where not ``stay``), rounding included
+    gap : (M, K, K) float64, ``[m, k, j]`` per new face ``k`` and old face ``j`` (meaningless
+        where they do not overlap), rounding included
     overlap : (M, K, K) bool, ``[m, k, j]``: the projections of new face ``k`` and old face
         ``j`` share more than a boundary (up to rounding, which ``gap`` allows for: a
         missed overlap is within rounding of one found)
@@ -743,13 +748,15 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
     weight_b = 1 - weight_v - weight_a
     within = stay & (np.minimum(np.minimum(weight_v, weight_a), weight_b) >= -1e-9)
     height = weight_v * flat_v[:, None, 2] + weight_a * a[..., 2] + weight_b * b[..., 2]
-    gap = np.where(within, np.abs(height), 0.0)  # u's own height is 0
+    # u is a corner of every old face: its gap (its own height is 0) counts for all of them
+    gap = np.repeat(np.where(within, np.abs(height), 0.0)[:, :, None], slots, axis=2)
     graphs &= within.any(axis=1)
     # old edges s·a_j (from u: every spoke is some old face's a) against new face k's edges
     # v + t·(a_k - v) and v + t·(b_k - v)
     ax, ay, az = (np.ascontiguousarray(a[..., i]) for i in range(3))  # (M, J) each
     vx, vy, vz = (flat_v[:, i, None] for i in range(3))
     crosses = np.zeros((count, slots, slots), dtype=bool)  # (M, J, K)
+    on_spoke = np.zeros((count, slots, slots))  # (M, J, K): the largest gap where spoke j crosses k
     spoke = corners[:, :, 1]  # (M, J): the spokes' ends
     for corner, end in ((a, spoke), (b, corners[:, :, 2])):
         lx, ly, lz = (corner[..., i] - flat_v[:, i, None] for i in range(3))  # (M, K) edge from v
@@ -759,17 +766,20 @@ def _fan_distance(positions: np.ndarray, corners: np.ndarray, inside: np.ndarray
         crossing = ((s_old >= 0) & (s_old <= 1) & (t_new >= 0) & (t_new <= 1)
                     & inside[:, :, None] & stay[:, None, :])
         height = np.abs(s_old * az[:, :, None] - vz[:, :, None] - t_new * lz[:, None, :])
-        gap = np.maximum(gap, np.where(crossing, height, 0.0).max(axis=1, initial=0.0))
+        on_spoke = np.maximum(on_spoke, np.where(crossing, height, 0.0))
         # (a spoke meeting the edge only at an end they share, v or a ring vertex, stays
         # outside the face)
         crosses |= crossing & (spoke[:, :, None] != end[:, None, :]) & (spoke != target[:, None])[..., None]
-    margin = ROUNDING * np.where(inside[..., None, None], np.abs(local), 0.0).max(axis=(1, 2, 3))
-    gap = np.where(graphs[:, None], gap + margin[:, None], np.inf)
     # Old face j is the ring polygon's part in the sector between its spokes to a_j and
-    # b_j, so a new face overlaps it when it is the face on the same ring side, holds u,
-    # or is crossed by one of those spokes (a spoke enters it through an edge from v)
+    # b_j (the spoke of the face after it), so a new face overlaps it when it is the face
+    # on the same ring side, holds u, or is crossed by one of those spokes (a spoke enters
+    # it through an edge from v); the crossings on those spokes are their cell's vertices
     after = np.argmax((corners[:, :, None, 2] == corners[:, None, :, 1]) & inside[:, None, :], axis=2)
     crossed = crosses | np.take_along_axis(crosses, after[..., None], axis=1)  # spokes to a_j, b_j
+    on_sides = np.maximum(on_spoke, np.take_along_axis(on_spoke, after[..., None], axis=1))
+    gap = np.maximum(gap, on_sides.transpose(0, 2, 1))
+    margin = ROUNDING * np.where(inside[..., None, None], np.abs(local), 0.0).max(axis=(1, 2, 3))
+    gap = np.where(graphs[:, None, None], gap + margin[:, None, None], np.inf)
     overlap = (crossed.transpose(0, 2, 1) | within[:, :, None]
                | np.eye(slots, dtype=bool)) & stay[:, :, None] & inside[:, None, :]
     return gap, overlap

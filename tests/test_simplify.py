@@ -8,6 +8,7 @@ import json
 import math
 import subprocess
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from test_export import error_codes, validate_gltf
 from test_refine import is_watertight, unit
 
 from meshprep import export, io, shaders
+from meshprep import hausdorff as certified
 from meshprep.errors import MeshprepError
 from meshprep.export import achieved_theta
 from meshprep.hausdorff import point_triangle_distance
@@ -142,10 +144,12 @@ def triangle_samples(triangles: np.ndarray, steps: int = 24) -> np.ndarray:
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), valence=st.integers(4, 9), bump=st.floats(0.0, 0.5),
        wobble=st.floats(0.0, 0.5), to=st.integers(0, 8))
+@example(seed=189, valence=7, bump=0.0, wobble=0.25, to=5)  # two ring points 0.1° apart
 def test_the_fan_distance_bound_is_never_beaten_by_sampled_points(seed, valence, bump, wobble, to):
-    """Each new face's gap bounds, both ways, its distance to the old faces said to lie
-    under it: every point of new face k is that close to one of them, and every point of
-    an old face that close to a new face over it."""
+    """Each (new face, old face under it) gap bounds their distance both ways: every point
+    of new face k is within gap[k, j] of one of the old faces j under it, and every point
+    of an old face j within gap[k, j] of one of the new faces k over it (what a face's
+    bound, the largest e_j + gap[k, j], rests on)."""
     rng = np.random.default_rng(seed)
     angles = np.sort(rng.uniform(0, 2 * np.pi, valence))
     if np.diff(np.concatenate([angles, [angles[0] + 2 * np.pi]])).max() > np.pi * 0.9:
@@ -166,16 +170,19 @@ def test_the_fan_distance_bound_is_never_beaten_by_sampled_points(seed, valence,
     new[:, 0] = ring[v]
     old_points, new_points = triangle_samples(old), triangle_samples(new)
     slack = 1e-12
-    for k in np.flatnonzero(stay):
-        under = np.flatnonzero(overlap[k])
-        assert len(under)
-        to_old = point_triangle_distance(new_points[k][:, None], old[under][None]).min(axis=1)
-        assert to_old.max() <= gap[k] + slack
-    for j in range(valence):
-        over = np.flatnonzero(overlap[:, j])
-        assert len(over)  # the new faces cover the old ones
-        excess = point_triangle_distance(old_points[j][:, None], new[over][None]) - gap[over]
-        assert excess.min(axis=1).max() <= slack
+    # (the exact distance, also to slivers: two ring points can be nearly one, and the
+    # distance to a sliver's edges alone, an upper bound, would fail the check falsely)
+    with mock.patch.object(certified, "SLIVER", 0.0):
+        for k in np.flatnonzero(stay):
+            under = np.flatnonzero(overlap[k])
+            assert len(under)
+            excess = point_triangle_distance(new_points[k][:, None], old[under][None]) - gap[k, under]
+            assert excess.min(axis=1).max() <= slack
+        for j in range(valence):
+            over = np.flatnonzero(overlap[:, j])
+            assert len(over)  # the new faces cover the old ones
+            excess = point_triangle_distance(old_points[j][:, None], new[over][None]) - gap[over, j]
+            assert excess.min(axis=1).max() <= slack
     assert not overlap[~stay].any()
 
 
