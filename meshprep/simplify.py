@@ -22,21 +22,23 @@ replaces, when a new face fails Θ, or when it could leave the distance budget.
 
 Distance: each face carries a bound ``e`` on its two-sided distance to the input. For a
 collapse, the old and new faces are projected along the old fan's average normal; where
-both are graphs over the ring polygon, each new face's vertical gap to the old faces under
-it (largest at ``u`` or where an old edge crosses one of its edges, :func:`_fan_distance`)
-bounds their distance both ways. A new face gets the largest ``e`` of the old faces under it
-plus its own gap, which the triangle inequality makes a true bound; a collapse is kept only
-if every new face's is ``≤ E``. (Bounding each new face by the old faces under it, not by
-the whole fan, leaves 14–26 % fewer faces on the bunny where the distance binds.)
+both are graphs over the ring polygon, the vertical gap between a new face and an old face
+under it, over their overlap (largest at ``u`` or where an old edge crosses one of the new
+face's edges, :func:`_fan_distance`), bounds their distance both ways. A new face ``k``
+gets the largest, over the old faces ``j`` under it, of ``e_j`` plus the gap over their
+overlap, which the triangle inequality makes a true bound; a collapse is kept only if
+every new face's is ``≤ E``. (Bounding each new face by the old faces under it, not by the
+whole fan, left 14–26 % fewer faces on the bunny where the distance binds; adding to each
+only the gap over its own overlap, not the new face's largest, 2–7 % fewer again.)
 
 What ``e`` means: every point of the face is within ``e`` of the input, and every point ``x``
 of the input is assigned to a face ``f`` with ``d(x, f) ≤ e_f``. A collapse keeps both: a
-point of a new face ``k`` is within its gap of a point of an old face ``g`` under it, so
-within ``e_g + gap_k`` of the input; an input point assigned to an old face ``g`` is within
-``e_g`` of a point of ``g``, which is within ``gap_k`` of a new face ``k`` over it (the new
-faces over ``g`` cover it), and is assigned to ``k``. Bounds grow along chains of
-collapses, so with ``recertify`` the passes, where they stop, re-base every ``e`` against
-the input (:func:`recertified`):
+point of a new face ``k`` is within ``gap_kg`` (their gap over their overlap) of a point of
+an old face ``g`` under it, so within ``e_g + gap_kg`` of the input; an input point
+assigned to an old face ``g`` is within ``e_g`` of a point of ``g``, which is within
+``gap_kg`` of a new face ``k`` over it (the new faces over ``g`` cover it), and is assigned
+to ``k``. Bounds grow along chains of collapses, so with ``recertify`` the passes, where
+they stop, re-base every ``e`` against the input (:func:`recertified`):
 ``max(min(e_f, c_f), r_f)``, ``c_f`` a certified bound on the distance from ``f`` to the input
 (a true forward bound, as ``e_f`` is: the smaller of two still is) and ``r_f`` the largest
 certified bound of the input pieces bounded against ``f`` (:mod:`meshprep.hausdorff`: the
