@@ -419,9 +419,11 @@ def plan_file(source: str | Path, settings: RefineSettings, degrees: Sequence[in
         from meshprep.simplify import (  # (it imports this module)
             ANIMATION_REFUSED,
             distance_budget,
+            measuring,
             simplify_refined,
         )
 
+        measuring()
         if settings.position != "flat":
             raise MeshprepError(f"{source}: simplifying needs flat positions, not "
                                 f"{settings.position!r} (the distance bound assumes them)")

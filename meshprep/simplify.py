@@ -63,6 +63,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -824,6 +825,17 @@ SAMPLES_PER_FACE = 4
 MIN_SAMPLES = 100_000
 
 
+def measuring() -> ModuleType:
+    """pymeshlab, which measures the distance of every simplified mesh to its input (the
+    ``[meshlab]`` extra); a one-line :class:`MeshprepError` naming it where it is missing."""
+    try:
+        import pymeshlab
+    except ImportError:
+        raise MeshprepError("simplify measures the distance to the input with pymeshlab: "
+                            "pip install 'meshprep[meshlab]'") from None
+    return pymeshlab
+
+
 def hausdorff(a: Mesh, b: Mesh, samples: int | None = None) -> float:
     """The two-sided Hausdorff distance between the surfaces of ``a`` and ``b``, measured:
     the largest distance from the vertices, edge samples and face samples of each to the
@@ -846,8 +858,7 @@ def hausdorff(a: Mesh, b: Mesh, samples: int | None = None) -> float:
     frames = [((mesh.positions - centre) / scale, mesh.faces) for mesh in (a, b)]
     if min(_area32(*frame) for frame in frames) <= AREA_FLOOR:
         return scale * max(_sampled_distance(*frames[i], *frames[1 - i]) for i in (0, 1))
-    import pymeshlab
-
+    pymeshlab = measuring()
     meshes = pymeshlab.MeshSet()
     for positions, faces in frames:
         meshes.add_mesh(pymeshlab.Mesh(vertex_matrix=positions, face_matrix=faces))
@@ -1075,8 +1086,10 @@ def simplify_scene(scene: Scene, settings: RefineSettings, max_distance: float |
 
 def check_settings(settings: RefineSettings, thetas: Sequence[float | str],
                    ratio: float | None) -> None:
-    """One line for settings simplify cannot honour (with ``thetas``, the Θ of each level,
-    and ``ratio``), before any work."""
+    """One line for what simplify cannot do, before any work: measure without pymeshlab
+    (:func:`measuring`), or honour these settings (with ``thetas``, the Θ of each level,
+    and ``ratio``)."""
+    measuring()
     if any(theta == "auto" for theta in thetas) or settings.position != "flat":
         raise MeshprepError("simplify needs a number for Θ and flat positions")
     if settings.poses == "animation":

@@ -64,44 +64,25 @@ def test_prepare_is_what_the_refine_command_writes(tmp_path):
     assert report["faces_out"] == refined.meshes[0].face_count
 
 
-def test_simplify_is_what_the_simplify_command_writes(tmp_path):
-    """``meshprep.simplify`` in memory, saved, gives the bytes ``meshprep simplify`` writes,
-    and the report the command prints, less its file keys and times."""
-    import json
-
-    by_cli = tmp_path / "cli.glb"
-    result = CliRunner().invoke(main, ["simplify", str(SPOT), str(by_cli), "--theta", "0.875",
-                                       "--max-distance", "0.5%", "--shader", "glsl", "--json"])
-    assert result.exit_code == 0, result.output
-    simplified, report = meshprep.simplify(meshprep.load(SPOT), "0.5%", theta=0.875)
-    by_api = tmp_path / "api.glb"
-    meshprep.save(simplified, by_api)
-    assert by_api.read_bytes() == by_cli.read_bytes()
-    assert meshprep.snippet(simplified.meshes[0].tags, "glsl") == Path(f"{by_cli}.glsl").read_text()
-    printed = json.loads(result.output)
-    for key in ("faces_in", "refined", "faces_out", "theta_achieved", "distance_bound"):
-        assert report[key] == printed[key], key
-    assert report["faces_out"] < report["faces_in"] < report["refined"]
-    assert report["hausdorff"] <= report["max_distance"] and meshprep.check(simplified)["ok"]
-    assert not {"file", "output", "outputs", "seconds"} & set(report)
-
-
-def test_simplify_takes_a_trimesh_and_refuses_bad_budgets_in_one_line():
-    """A trimesh comes back a trimesh, simplified, its tag true for its normals; a budget of
-    0, a negative one or a bad share is the command line's one-line error."""
-    sphere = trimesh.creation.icosphere(subdivisions=4)
-    simplified, report = meshprep.simplify(sphere, 0.05, theta=0.96875, target_format="ply")
-    assert isinstance(simplified, trimesh.Trimesh)
-    assert report["faces_out"] == len(simplified.faces) < len(sphere.faces)
-    tag = simplified.metadata["meshprep"]
-    assert tag["theta"] >= 0.96875
-    assert _min_cos_phi(simplified.vertex_normals, simplified.faces) >= tag["theta"]
-    for budget in (0, -1.0, "x%"):
-        with pytest.raises(meshprep.MeshprepError) as error:
-            meshprep.simplify(sphere, budget, theta=0.96875)
-        assert "\n" not in str(error.value)
-    with pytest.raises(meshprep.MeshprepError, match="flat positions"):
-        meshprep.simplify(sphere, 0.05, theta=0.96875, position="pn")
+def test_simplify_without_pymeshlab_is_one_line_naming_the_extra(tmp_path, monkeypatch):
+    """simplify measures its distance to the input with pymeshlab (the [meshlab] extra):
+    without it, the API, the command, a simplifying batch and plan's coarsening side each
+    refuse in one line naming the extra, before any work, and write nothing (they failed
+    with an internal ModuleNotFoundError after the work). The API's simplify itself is
+    tested in test_simplify.py, which needs the extra."""
+    monkeypatch.setitem(sys.modules, "pymeshlab", None)  # what a core install has
+    with pytest.raises(meshprep.MeshprepError, match=r"pymeshlab: pip install 'meshprep\[meshlab\]'"):
+        meshprep.simplify(meshprep.load(SPOT), "0.5%", theta=0.875)
+    for arguments in (["simplify", str(SPOT), str(tmp_path / "out.glb"), "--theta", "0.875",
+                       "--max-distance", "0.5%"],
+                      ["batch", str(SPOT), "--out", str(tmp_path / "batch"), "--theta", "0.875",
+                       "--max-distance", "0.5%"],
+                      ["plan", str(SPOT), "--max-error", "0.04", "--max-distance", "0.5%"]):
+        result = CliRunner().invoke(main, arguments)
+        assert result.exit_code == 1, (arguments, result.output)
+        assert len(result.stderr.strip().splitlines()) == 1
+        assert "meshprep[meshlab]" in result.stderr and "internal error" not in result.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_trimesh_comes_back_a_trimesh_with_a_true_tag(tmp_path):

@@ -21,8 +21,10 @@ from meshprep_cli.commands import main
 from test_export import error_codes, validate_gltf
 from test_refine import is_watertight, unit
 
+import meshprep
 from meshprep import export, io, shaders
 from meshprep import hausdorff as certified
+from meshprep.analysis import face_cos_phi
 from meshprep.errors import MeshprepError
 from meshprep.export import achieved_theta
 from meshprep.hausdorff import point_triangle_distance
@@ -540,3 +542,47 @@ def test_simplify_refuses_to_ignore_compress_none_on_a_compressed_input(tmp_path
                                        "--theta", "0.9", "--max-distance", "0.5%",
                                        "--compress", "none"])
     assert result.exit_code == 0, result.stderr
+
+
+EXAMPLE_SPOT = Path(__file__).resolve().parents[1] / "examples" / "spot.obj"
+
+
+def test_simplify_is_what_the_simplify_command_writes(tmp_path):
+    """``meshprep.simplify`` in memory, saved, gives the bytes ``meshprep simplify`` writes,
+    and the report the command prints, less its file keys and times."""
+    import json
+
+    by_cli = tmp_path / "cli.glb"
+    result = CliRunner().invoke(main, ["simplify", str(EXAMPLE_SPOT), str(by_cli), "--theta", "0.875",
+                                       "--max-distance", "0.5%", "--shader", "glsl", "--json"])
+    assert result.exit_code == 0, result.output
+    simplified, report = meshprep.simplify(meshprep.load(EXAMPLE_SPOT), "0.5%", theta=0.875)
+    by_api = tmp_path / "api.glb"
+    meshprep.save(simplified, by_api)
+    assert by_api.read_bytes() == by_cli.read_bytes()
+    assert meshprep.snippet(simplified.meshes[0].tags, "glsl") == Path(f"{by_cli}.glsl").read_text()
+    printed = json.loads(result.output)
+    for key in ("faces_in", "refined", "faces_out", "theta_achieved", "distance_bound"):
+        assert report[key] == printed[key], key
+    assert report["faces_out"] < report["faces_in"] < report["refined"]
+    assert report["hausdorff"] <= report["max_distance"] and meshprep.check(simplified)["ok"]
+    assert not {"file", "output", "outputs", "seconds"} & set(report)
+
+
+def test_simplify_takes_a_trimesh_and_refuses_bad_budgets_in_one_line():
+    """A trimesh comes back a trimesh, simplified, its tag true for its normals; a budget of
+    0, a negative one or a bad share is the command line's one-line error."""
+    sphere = trimesh.creation.icosphere(subdivisions=4)
+    simplified, report = meshprep.simplify(sphere, 0.05, theta=0.96875, target_format="ply")
+    assert isinstance(simplified, trimesh.Trimesh)
+    assert report["faces_out"] == len(simplified.faces) < len(sphere.faces)
+    tag = simplified.metadata["meshprep"]
+    assert tag["theta"] >= 0.96875
+    low = face_cos_phi(np.asarray(simplified.vertex_normals, dtype=np.float64), simplified.faces)[0]
+    assert low.min() >= tag["theta"]
+    for budget in (0, -1.0, "x%"):
+        with pytest.raises(MeshprepError) as error:
+            meshprep.simplify(sphere, budget, theta=0.96875)
+        assert "\n" not in str(error.value)
+    with pytest.raises(MeshprepError, match="flat positions"):
+        meshprep.simplify(sphere, 0.05, theta=0.96875, position="pn")
