@@ -203,9 +203,10 @@ def renders_png(images: dict, poly: str = "poly-1", title: str = "", dpi: int = 
     The heat maps show ``|I - I_exact|`` in 8-bit levels on one shared log colour scale.
     """
     import numpy as np
+
+    plt = _pyplot()  # (first: a one-line error without matplotlib)
     from matplotlib.colors import LogNorm
 
-    plt = _pyplot()
     shown = ("exact", "none", poly)
     pictures = images["labels"]
     mask = images["mask"]

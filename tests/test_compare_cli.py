@@ -121,3 +121,15 @@ def test_report_without_matplotlib_is_refused_before_the_work(
     code, _, err = run(shared_meshes / "spot.obj", "--report", tmp_path / "report")
     assert code == 1 and "pip install 'meshprep[plot]'" in err and err.count("\n") == 1
     assert not (tmp_path / "report").exists()
+
+
+def test_every_figure_without_matplotlib_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The figures raise the one-line error naming the extra, not an ImportError from a
+    matplotlib module imported before it (the render heat maps' colour scale was)."""
+    from meshprep import plot
+    from meshprep.errors import MeshprepError
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "matplotlib.colors", None)
+    with pytest.raises(MeshprepError, match=r"pip install 'meshprep\[plot\]'"):
+        plot.renders_png({"labels": {}, "mask": None})
