@@ -38,7 +38,7 @@ from pathlib import Path
 
 from meshprep import __version__, io
 from meshprep.errors import MeshprepError, out_of_memory
-from meshprep.pipeline import RefineSettings, output_suffix, refine_file, shader_path
+from meshprep.pipeline import RefineSettings, output_files, output_suffix, refine_file
 
 MANIFEST_NAME = "meshprep-manifest.json"
 
@@ -361,7 +361,7 @@ def plan_batch(inputs: Sequence[str], out_dir: Path, settings: RefineSettings, s
         entry["settings_key"] = key = settings_key(settings, target.suffix, max_distance)
         done = previous.get(str(target), {})
         owned = done.get("outputs", {})
-        planned = _planned(target, settings)
+        planned = output_files(target, settings)
         existing = [path for path in planned if os.path.lexists(path)]
         unchanged = all(path.is_file() and owned.get(str(path)) == file_digest(path)
                         for path in existing)
@@ -389,7 +389,7 @@ def _refuse_clashes(targets: dict[Path, list[Path]], settings: RefineSettings) -
     ``m.bin``; on a case-insensitive file system ``M.obj`` is ``m.obj``)."""
     writers: dict[str, set[Path]] = {}
     for target, sources in targets.items():
-        for path in _planned(target, settings):
+        for path in output_files(target, settings):
             writers.setdefault(str(path).casefold(), set()).update(sources)
     clashes = {name: sources for name, sources in writers.items() if len(sources) > 1}
     if clashes:
@@ -397,12 +397,6 @@ def _refuse_clashes(targets: dict[Path, list[Path]], settings: RefineSettings) -
                            for name, sources in sorted(clashes.items()))
         raise MeshprepError(f"{len(clashes)} output file(s) would each be written from several "
                             f"inputs ({listed}); rename them or batch them separately")
-
-
-def _planned(target: Path, settings: RefineSettings) -> list[Path]:
-    """Every file the job for ``target`` writes."""
-    snippet = [shader_path(target, settings.shader)] if settings.shader else []
-    return io.output_paths(target) + snippet
 
 
 def _refuse_inputs_as_targets(targets: dict[Path, list[Path]], settings: RefineSettings) -> None:
@@ -414,7 +408,7 @@ def _refuse_inputs_as_targets(targets: dict[Path, list[Path]], settings: RefineS
                 info = os.stat(source)
                 inodes[(info.st_dev, info.st_ino)] = source
     for target in targets:
-        for path in _planned(target, settings):
+        for path in output_files(target, settings):
             with contextlib.suppress(OSError):
                 info = os.stat(path)
                 if (info.st_dev, info.st_ino) in inodes:

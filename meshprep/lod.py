@@ -22,8 +22,8 @@ import numpy as np
 from meshprep import io
 from meshprep.analysis import check_theta
 from meshprep.errors import MeshprepError
-from meshprep.pipeline import RefineSettings, shader_path
-from meshprep.simplify import distance_budget, outputs, simplify_levels
+from meshprep.pipeline import RefineSettings, output_files, shader_path
+from meshprep.simplify import distance_budget, simplify_levels
 
 #: The screen the coverage hints assume: this many pixels high, a level's distance budget
 #: allowed to show as at most :data:`PIXEL_ERROR` pixels.
@@ -85,7 +85,7 @@ def simplify_chain(source: str | Path, target: str | Path, settings: RefineSetti
     single = one_file(target, separate)
     finals = [target] if single else [lod_path(target, k) for k in range(len(budgets))]
     for path in finals:  # before any work
-        io.check_targets(outputs(path, settings), force=force)
+        io.check_targets(output_files(path, settings), force=force)
     document = _document(source) if single else None
     if document is not None:
         from meshprep.io.gltf_lod import level_meshes

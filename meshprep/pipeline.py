@@ -123,8 +123,7 @@ def _refine_file(source: Path, target: Path, settings: RefineSettings, force: bo
     started = time.perf_counter()
     target_format = check_target(target)
     snippet_path = shader_path(target, settings.shader) if settings.shader else None
-    io.check_targets(io.output_paths(target) + ([snippet_path] if snippet_path else []),
-                     force=force)  # before any work
+    io.check_targets(output_files(target, settings), force=force)  # before any work
     refined, prepared = prepare(io.load(source, normals=settings.normals), settings, target_format,
                                 memory_share)
     chosen = prepared.pop("approximation")
@@ -731,6 +730,13 @@ def _as_stored(mesh: Mesh, levels: int | None) -> Mesh:
 def shader_path(target: Path, language: str) -> Path:
     """Where the snippet for ``target`` goes: ``OUT.glsl`` (``.hlsl``, ``.wgsl``)."""
     return target.with_name(f"{target.name}.{language}")
+
+
+def output_files(target: Path, settings: RefineSettings) -> list[Path]:
+    """Every file a job writing ``target`` writes (refine, simplify, a batch's file): the
+    mesh files (:func:`meshprep.io.output_paths`) and the shader snippet."""
+    snippet = [shader_path(target, settings.shader)] if settings.shader else []
+    return io.output_paths(target) + snippet
 
 
 def combined(reports: list[dict]) -> dict:

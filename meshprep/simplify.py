@@ -76,6 +76,7 @@ from meshprep.pipeline import (
     RefineSettings,
     _as_stored,
     check_target,
+    output_files,
     scene_refiner,
     shader_path,
     tag_scene,
@@ -1018,7 +1019,7 @@ def _simplify_levels(source: Path, levels: list[tuple[Path, float | str, float |
     check_settings(settings, [theta for _, _, theta in levels], ratio)
     formats = [check_target(target) for target, _, _ in levels]
     for target, _, _ in levels:
-        io.check_targets(outputs(target, settings), force=force)  # before any work
+        io.check_targets(output_files(target, settings), force=force)  # before any work
     scene = io.load(source, normals=settings.normals)
     _check_codecs(scene, settings)
     budgets = [distance_budget(max_distance, scene.meshes) for _, max_distance, _ in levels]
@@ -1201,12 +1202,6 @@ def posed_sets(mesh: Mesh, found: Sequence[poses.Pose]) -> ArraySets | poses.Pos
         return on_demand
     return ArraySets(poses.posed_normals(mesh, found), as_read=True,
                      turns=on_demand.rigid(np.arange(mesh.vertex_count)))
-
-
-def outputs(target: Path, settings: RefineSettings) -> list[Path]:
-    """Every file simplifying to ``target`` writes: the mesh files and the shader snippet."""
-    snippet = [shader_path(target, settings.shader)] if settings.shader else []
-    return io.output_paths(target) + snippet
 
 
 def _weight_levels(scene: Scene) -> list[int | None]:
