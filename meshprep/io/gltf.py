@@ -479,7 +479,7 @@ class _BlobWriter:
     def buffers(self) -> list[dict]:
         """The document's buffers: buffer 0 (:meth:`blob`, if any), then the fallback buffer
         of copied meshopt views."""
-        size = len(self.blob())
+        size = self.size + (-self.size) % 4  # len(self.blob()), without joining the parts
         buffers = [{"byteLength": size}] if size else []
         if self.fallback:
             buffers.append({"byteLength": self.fallback,
